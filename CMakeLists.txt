@@ -1,0 +1,38 @@
+cmake_minimum_required(VERSION 3.25)
+project(topomap VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(TOPOMAP_BUILD_TESTS "Build the unit and integration tests" ON)
+option(TOPOMAP_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
+
+# -O2 with debug info by default; the hot loops (BMU search, GCS adaptation)
+# are Eigen code that needs the optimiser to be useful at all.
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d videoio)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(absl REQUIRED)
+
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+include(TopomapHelpers)
+
+if(TOPOMAP_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+endif()
+if(TOPOMAP_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+endif()
+
+add_subdirectory(core)
+if(TOPOMAP_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()

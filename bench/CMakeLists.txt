@@ -1,0 +1,1 @@
+# Benchmarks print numbers; tests never time anything.

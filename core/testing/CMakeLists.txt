@@ -1,0 +1,1 @@
+# Test-only support: synthetic scenes and cameras built from opencv-doc photos.
