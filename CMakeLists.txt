@@ -11,10 +11,21 @@ endif()
 
 option(TOPOMAP_BUILD_TESTS "Build the unit and integration tests" ON)
 option(TOPOMAP_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
+# The BMU search and descriptor matching are float GEMMs; with the build
+# machine's vector units (AVX2/AVX-512 here) one GCS step against 1k cells
+# takes 3.8 ms instead of 7.4 ms (bench/pipeline_bench). Turn it off for
+# binaries that must run on other CPUs (the Docker image does). GCS replay
+# is bit-exact for one binary; a map moved between builds keeps every
+# acknowledged frame but may replay its unsnapshotted tail differently.
+option(TOPOMAP_NATIVE_ARCH "Optimise for the build machine's CPU" ON)
 
 # -O2 with debug info by default; the hot loops (BMU search, GCS adaptation)
 # are Eigen code that needs the optimiser to be useful at all.
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(TOPOMAP_NATIVE_ARCH)
+  # GCC 12 flags AVX-512 intrinsics inside Eigen as maybe-uninitialized.
+  add_compile_options(-march=native -Wno-maybe-uninitialized)
+endif()
 
 find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d videoio)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

@@ -13,7 +13,7 @@ build_packages=(
   libopencv-dev
   libeigen3-dev libabsl-dev
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
-  libsqlite3-dev sqlite3
+  libsqlite3-dev sqlite3 zlib1g-dev
   libspdlog-dev libfmt-dev
   libcli11-dev
   libgtest-dev libgmock-dev

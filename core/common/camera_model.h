@@ -17,8 +17,8 @@ namespace topomap {
 // wins. Non-square pixels are not modelled: fx is used for both axes.
 // Thread-compatible value type.
 struct CameraModel {
-  int width = 320;   // image width, pixels
-  int height = 240;  // image height, pixels
+  int width = 320;    // image width, pixels
+  int height = 240;   // image height, pixels
   double fx = 320.0;  // focal length, pixels
   double fy = 320.0;
   double cx = 160.0;  // principal point, pixels

@@ -14,7 +14,8 @@ namespace topomap {
 //  * `heading` (radians) rotates the camera's image axes into the world:
 //    a pixel p of a frame taken at pose (t, heading) with scale s metres per
 //    pixel and principal point c sees the world point
-//        W = t + s * R(heading) * (p - c),   R(a) = [cos a, -sin a; sin a, cos a]
+//        W = t + s * R(heading) * (p - c),   R(a) = [cos a, -sin a; sin a, cos
+//        a]
 //    so `t` is the world point under the image centre.
 struct Pose2d {
   double x = 0.0;

@@ -5,9 +5,9 @@
 #include "absl/status/statusor.h"
 
 // Returns from the enclosing function if `expr` (an absl::Status) is not OK.
-#define TOPOMAP_RETURN_IF_ERROR(expr)              \
-  do {                                             \
-    const ::absl::Status topomap_status_ = (expr); \
+#define TOPOMAP_RETURN_IF_ERROR(expr)                  \
+  do {                                                 \
+    const ::absl::Status topomap_status_ = (expr);     \
     if (!topomap_status_.ok()) return topomap_status_; \
   } while (0)
 

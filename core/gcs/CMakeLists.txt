@@ -1,1 +1,13 @@
-# core/gcs
+# core/gcs: the Growing Cell Structures network (Eigen only).
+add_library(topomap_gcs STATIC
+    bmu_search.cc
+    gcs_options.cc
+    gcs_validator.cc
+    growing_cell_structures.cc
+    prototype_store.cc)
+target_link_libraries(topomap_gcs PUBLIC topomap_common absl::btree absl::flat_hash_map absl::strings)
+
+topomap_add_test(NAME gcs_test
+    SOURCES growing_cell_structures_test.cc bmu_search_test.cc gcs_validator_test.cc
+        gcs_quality_test.cc
+    LIBS topomap_gcs)

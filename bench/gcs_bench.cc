@@ -1,0 +1,210 @@
+// Best-matching-unit search and GCS training speed, single thread.
+//
+// BM_Bmu*: 500 queries x 128 dims against 1k / 10k / 100k cells.
+//  * Batched: FindBestMatchesBatched (blocked float GEMM, Eigen).
+//  * NaiveLoop: the obvious triple loop, float accumulation.
+//  * NaiveEigen: one Eigen (w - x).squaredNorm() per pair (vectorised, but
+//    no GEMM), a stronger baseline.
+// BM_TrainStep: one Train() of a 500 x 128 frame against a 1k / 10k-cell
+// network (a triangulated grid restored with FromState).
+
+#include <benchmark/benchmark.h>
+
+#include <limits>
+#include <random>
+#include <vector>
+
+#include "core/gcs/bmu_search.h"
+#include "core/gcs/growing_cell_structures.h"
+#include "core/gcs/prototype_store.h"
+
+namespace topomap::gcs {
+namespace {
+
+constexpr int kDim = 128;
+constexpr int kQueries = 500;
+
+DescriptorMatrix RandomDescriptors(int rows, uint32_t seed) {
+  // SIFT-like magnitudes: non-negative, a few tens.
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(0.0f, 40.0f);
+  DescriptorMatrix m(rows, kDim);
+  for (int i = 0; i < rows; ++i) {
+    for (int j = 0; j < kDim; ++j) m(i, j) = u(rng);
+  }
+  return m;
+}
+
+PrototypeStore MakeStore(int cells) {
+  PrototypeStore store(kDim);
+  const DescriptorMatrix p = RandomDescriptors(cells, 1);
+  for (int i = 0; i < cells; ++i) store.Add(NodeId(i), &p(i, 0));
+  return store;
+}
+
+void SetCounters(benchmark::State& state, int cells) {
+  state.counters["pairs/s"] =
+      benchmark::Counter(static_cast<double>(kQueries) * cells,
+                         benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_BmuBatched(benchmark::State& state) {
+  const int cells = static_cast<int>(state.range(0));
+  const PrototypeStore store = MakeStore(cells);
+  const DescriptorMatrix q = RandomDescriptors(kQueries, 2);
+  for (auto _ : state) {
+    auto m = FindBestMatchesBatched(q, store);
+    benchmark::DoNotOptimize(m.data());
+  }
+  SetCounters(state, cells);
+}
+
+// The block-size sweep used to pick kBmuBlockNodes (10k cells).
+void BM_BmuBatchedBlock(benchmark::State& state) {
+  const int block = static_cast<int>(state.range(0));
+  const PrototypeStore store = MakeStore(10000);
+  const DescriptorMatrix q = RandomDescriptors(kQueries, 2);
+  for (auto _ : state) {
+    auto m = FindBestMatchesBatched(q, store, block);
+    benchmark::DoNotOptimize(m.data());
+  }
+  SetCounters(state, 10000);
+}
+
+void BM_BmuNaiveLoop(benchmark::State& state) {
+  const int cells = static_cast<int>(state.range(0));
+  const PrototypeStore store = MakeStore(cells);
+  const DescriptorMatrix q = RandomDescriptors(kQueries, 2);
+  std::vector<int> best(kQueries);
+  for (auto _ : state) {
+    for (int i = 0; i < kQueries; ++i) {
+      const float* x = &q(i, 0);
+      float b1 = std::numeric_limits<float>::infinity(), b2 = b1;
+      int s1 = -1;
+      for (int s = 0; s < cells; ++s) {
+        const float* w = store.row(s);
+        float d = 0.0f;
+        for (int j = 0; j < kDim; ++j) d += (x[j] - w[j]) * (x[j] - w[j]);
+        if (d < b2) {
+          if (d < b1) {
+            b2 = b1;
+            b1 = d;
+            s1 = s;
+          } else {
+            b2 = d;
+          }
+        }
+      }
+      best[i] = s1;
+    }
+    benchmark::DoNotOptimize(best.data());
+  }
+  SetCounters(state, cells);
+}
+
+void BM_BmuNaiveEigen(benchmark::State& state) {
+  const int cells = static_cast<int>(state.range(0));
+  const PrototypeStore store = MakeStore(cells);
+  const DescriptorMatrix q = RandomDescriptors(kQueries, 2);
+  const DescriptorMatrix& p = store.matrix();
+  std::vector<int> best(kQueries);
+  for (auto _ : state) {
+    for (int i = 0; i < kQueries; ++i) {
+      float b1 = std::numeric_limits<float>::infinity(), b2 = b1;
+      int s1 = -1;
+      for (int s = 0; s < cells; ++s) {
+        const float d = (p.row(s) - q.row(i)).squaredNorm();
+        if (d < b2) {
+          if (d < b1) {
+            b2 = b1;
+            b1 = d;
+            s1 = s;
+          } else {
+            b2 = d;
+          }
+        }
+      }
+      best[i] = s1;
+    }
+    benchmark::DoNotOptimize(best.data());
+  }
+  SetCounters(state, cells);
+}
+
+// A rows x cols grid, each square split by a diagonal: every cell is in a
+// triangle, degree <= 6, as a grown GCS.
+GcsState GridState(int cells) {
+  const int cols = 100;
+  const int rows = cells / cols;
+  const DescriptorMatrix p = RandomDescriptors(rows * cols, 3);
+  GcsState s;
+  s.dimension = kDim;
+  s.next_id = rows * cols;
+  const auto id = [&](int r, int c) { return NodeId(r * cols + c); };
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < cols; ++c) {
+      Node n;
+      n.id = id(r, c);
+      n.prototype = p.row(r * cols + c).transpose();
+      n.position = {c * 0.1, r * 0.1};
+      n.win_count = 1;
+      n.signal_counter = 1.0 + (r * cols + c) % 7;
+      // Neighbours in ascending id order.
+      if (r > 0) n.neighbours.push_back(id(r - 1, c));
+      if (r > 0 && c + 1 < cols) n.neighbours.push_back(id(r - 1, c + 1));
+      if (c > 0) n.neighbours.push_back(id(r, c - 1));
+      if (c + 1 < cols) n.neighbours.push_back(id(r, c + 1));
+      if (r + 1 < rows && c > 0) n.neighbours.push_back(id(r + 1, c - 1));
+      if (r + 1 < rows) n.neighbours.push_back(id(r + 1, c));
+      s.nodes.push_back(std::move(n));
+    }
+  }
+  return s;
+}
+
+void BM_TrainStep(benchmark::State& state) {
+  const int cells = static_cast<int>(state.range(0));
+  GcsOptions o;  // defaults: kDirect, lambda 100, kNearest
+  o.dimension = kDim;
+  o.deletion_interval = 250;
+  auto gcs = GrowingCellStructures::FromState(o, GridState(cells));
+  if (!gcs.ok()) {
+    state.SkipWithError(std::string(gcs.status().message()).c_str());
+    return;
+  }
+  std::vector<DescriptorMatrix> frames;
+  for (int i = 0; i < 8; ++i)
+    frames.push_back(RandomDescriptors(kQueries, 10 + i));
+  const std::vector<Eigen::Vector2d> positions(kQueries, {1.0, 2.0});
+  int64_t t = 0;
+  for (auto _ : state) {
+    auto s = gcs->Train(frames[t % frames.size()], positions, t);
+    ++t;
+    benchmark::DoNotOptimize(s);
+  }
+  state.counters["cells_end"] = gcs->size();
+}
+
+BENCHMARK(BM_BmuBatched)
+    ->Arg(1000)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BmuBatchedBlock)
+    ->RangeMultiplier(2)
+    ->Range(128, 8192)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BmuNaiveLoop)
+    ->Arg(1000)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BmuNaiveEigen)
+    ->Arg(1000)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_TrainStep)->Arg(1000)->Arg(10000)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace topomap::gcs

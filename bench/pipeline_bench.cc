@@ -1,0 +1,203 @@
+// The whole per-frame pipeline on 320 x 240 frames against a 1k-node map,
+// against SIFT extraction alone on the same frames (issue "Core I" target:
+// the pipeline runs at >= 0.8x the rate of SIFT alone), and the engine's
+// Ingest of an encoded JPEG frame end to end.
+//
+//   build/bench/pipeline_bench --benchmark_min_time=2
+#include <benchmark/benchmark.h>
+
+#include <opencv2/core.hpp>
+#include <optional>
+
+#include "core/engine/map_engine.h"
+#include "core/features/feature_matcher.h"
+#include "core/features/homography_motion.h"
+#include "core/features/sift_extractor.h"
+#include "core/gcs/growing_cell_structures.h"
+#include "core/testing/image_encoding.h"
+#include "core/testing/synthetic_seabed.h"
+#include "core/testing/trajectories.h"
+
+namespace topomap {
+namespace {
+
+constexpr double kMpp = 0.005;
+
+const testing::SyntheticSeabed& Seabed() {
+  static const testing::SyntheticSeabed* seabed = [] {
+    testing::SeabedOptions options;
+    options.width_px = 2048;
+    options.height_px = 2048;
+    options.metres_per_pixel = kMpp;
+    options.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+    return new testing::SyntheticSeabed(
+        testing::SyntheticSeabed::Create(options).value());
+  }();
+  return *seabed;
+}
+
+std::vector<Eigen::Vector2d> ZeroPositions(int n) {
+  return std::vector<Eigen::Vector2d>(n, Eigen::Vector2d::Zero());
+}
+
+CameraModel Camera() { return CameraModel::FromMetresPerPixel(320, 240, kMpp); }
+
+// 64 consecutive frames of a loop, rendered once.
+const std::vector<cv::Mat>& Frames() {
+  static const std::vector<cv::Mat>* frames = [] {
+    auto* out = new std::vector<cv::Mat>;
+    for (const Pose2d& p : testing::LoopTrajectory({5, 5}, 1.5, 100, 1)) {
+      if (out->size() == 64) break;
+      out->push_back(Seabed().Render(p, Camera()));
+    }
+    return out;
+  }();
+  return *frames;
+}
+
+void BM_SiftOnly(benchmark::State& state) {
+  cv::setNumThreads(1);
+  auto sift = features::SiftExtractor::Create(
+      engine::SensorConfig::Camera(SensorId("cam"), Camera()).sift);
+  size_t i = 0;
+  for (auto _ : state) {
+    auto f = sift->Extract(Frames()[i++ % Frames().size()]);
+    benchmark::DoNotOptimize(f);
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_SiftOnly)->Unit(benchmark::kMillisecond);
+
+// A network of the engine's camera configuration holding about 1k cells,
+// grown from the first frames; Reset() puts it back there so that a
+// benchmark loop always runs against 1k - 1.5k cells while it explores.
+class OneThousandCellMap {
+ public:
+  explicit OneThousandCellMap(const std::vector<features::FrameFeatures>& fs) {
+    const gcs::GcsOptions options =
+        engine::SensorConfig::Camera(SensorId("cam"), Camera()).gcs;
+    auto network = gcs::GrowingCellStructures::Create(options).value();
+    for (size_t k = 0; network.size() < 1000 && k < fs.size(); ++k) {
+      const auto& f = fs[k];
+      auto s = network.Train(f.descriptors, ZeroPositions(f.size()), k);
+      if (!s.ok()) std::abort();
+    }
+    start_ = network.ExportState();
+    network_.emplace(std::move(network));
+  }
+  gcs::GrowingCellStructures& network() { return *network_; }
+  void ResetIfLarge() {
+    if (network_->size() < 1500) return;
+    network_.emplace(
+        gcs::GrowingCellStructures::FromState(network_->options(), start_)
+            .value());
+  }
+
+ private:
+  gcs::GcsState start_;
+  std::optional<gcs::GrowingCellStructures> network_;
+};
+
+std::vector<features::FrameFeatures> AllFeatures() {
+  auto sift = features::SiftExtractor::Create(
+      engine::SensorConfig::Camera(SensorId("cam"), Camera()).sift);
+  std::vector<features::FrameFeatures> out;
+  for (const cv::Mat& f : Frames()) out.push_back(*sift->Extract(f));
+  return out;
+}
+
+void BM_MatchConsecutive(benchmark::State& state) {
+  const auto fs = AllFeatures();
+  const engine::MapOptions options;
+  size_t i = 1;
+  for (auto _ : state) {
+    auto m = features::MatchFeatures(fs[i % fs.size()].descriptors,
+                                     fs[(i - 1) % fs.size()].descriptors,
+                                     options.odometry.matcher);
+    benchmark::DoNotOptimize(m);
+    ++i;
+  }
+}
+BENCHMARK(BM_MatchConsecutive)->Unit(benchmark::kMillisecond);
+
+void BM_GcsStep1k(benchmark::State& state) {
+  const auto fs = AllFeatures();
+  OneThousandCellMap map(fs);
+  size_t i = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    map.ResetIfLarge();
+    state.ResumeTiming();
+    const auto& f = fs[i++ % fs.size()];
+    auto summary =
+        map.network().Train(f.descriptors, ZeroPositions(f.size()), i);
+    benchmark::DoNotOptimize(summary);
+  }
+  state.counters["nodes"] = map.network().size();
+}
+BENCHMARK(BM_GcsStep1k)->Unit(benchmark::kMillisecond);
+
+// SIFT + matching with the previous frame + homography + one GCS training
+// step against a ~1k-cell map: the front end and GCS of one frame.
+void BM_FrontEndPlusGcs(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const auto fs = AllFeatures();
+  OneThousandCellMap map(fs);
+  auto sift = features::SiftExtractor::Create(
+      engine::SensorConfig::Camera(SensorId("cam"), Camera()).sift);
+  const engine::MapOptions options;
+  size_t i = 1;
+  for (auto _ : state) {
+    state.PauseTiming();
+    map.ResetIfLarge();
+    state.ResumeTiming();
+    auto current = sift->Extract(Frames()[i % Frames().size()]);
+    const auto& previous = fs[(i - 1) % fs.size()];
+    auto matches = features::MatchFeatures(
+        current->descriptors, previous.descriptors, options.odometry.matcher);
+    auto motion = features::EstimatePlanarMotion(
+        previous.keypoints, current->keypoints, matches, Camera(),
+        options.odometry.motion);
+    benchmark::DoNotOptimize(motion);
+    auto summary = map.network().Train(current->descriptors,
+                                       ZeroPositions(current->size()), i);
+    benchmark::DoNotOptimize(summary);
+    ++i;
+  }
+  state.counters["nodes"] = map.network().size();
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_FrontEndPlusGcs)->Unit(benchmark::kMillisecond);
+
+// MapEngine::Ingest of JPEG frames of one vehicle flying a loop: decode,
+// SIFT, odometry, localisation, GCS, places. The map grows as it runs.
+void BM_EngineIngestJpeg(benchmark::State& state) {
+  cv::setNumThreads(1);
+  std::vector<std::vector<uint8_t>> jpegs;
+  for (const cv::Mat& f : Frames()) jpegs.push_back(testing::EncodeJpeg(f, 90));
+  engine::MapEngine engine;
+  const MapId map("bench");
+  (void)engine.CreateMap(map, engine::MapOptions());
+  (void)engine.AddSensor(
+      map, engine::SensorConfig::Camera(SensorId("cam"), Camera()));
+  int64_t seq = 0;
+  for (auto _ : state) {
+    engine::FrameInput frame;
+    frame.map = map;
+    frame.vehicle = VehicleId("auv");
+    frame.sequence = seq;
+    engine::SensorObservation obs;
+    obs.sensor = SensorId("cam");
+    obs.image = jpegs[seq % jpegs.size()];
+    frame.observations.push_back(std::move(obs));
+    auto r = engine.Ingest(frame);
+    if (!r.ok()) state.SkipWithError(std::string(r.status().message()).c_str());
+    ++seq;
+  }
+  state.counters["nodes"] = engine.Describe(map)->nodes;
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_EngineIngestJpeg)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace topomap

@@ -1,0 +1,11 @@
+# The map engine: the one entry point the server drives.
+add_library(topomap_engine
+    engine_types.cc perception.cc map_state.cc map_engine.cc)
+target_link_libraries(topomap_engine PUBLIC
+    topomap_features topomap_gcs topomap_map topomap_planning
+    topomap_localization topomap_fusion topomap_common)
+
+topomap_add_test(NAME engine_test
+    SOURCES map_engine_test.cc
+    LIBS topomap_engine topomap_testing
+    TIMEOUT 600)

@@ -1,0 +1,240 @@
+#ifndef TOPOMAP_CORE_ENGINE_ENGINE_TYPES_H_
+#define TOPOMAP_CORE_ENGINE_ENGINE_TYPES_H_
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "core/common/camera_model.h"
+#include "core/common/descriptors.h"
+#include "core/common/ids.h"
+#include "core/common/pose2d.h"
+#include "core/features/image_gate.h"
+#include "core/features/preprocessor.h"
+#include "core/features/sift_extractor.h"
+#include "core/features/visual_odometry.h"
+#include "core/gcs/gcs_options.h"
+#include "core/localization/localizer.h"
+#include "core/map/place_graph.h"
+#include "core/planning/planner.h"
+
+namespace topomap::engine {
+
+// What a sensor delivers.
+enum class SensorKind {
+  // A down-looking camera: encoded frames (JPEG/PNG) that the engine turns
+  // into SIFT, or ready-made 128-D SIFT with keypoint image coordinates.
+  // Drives the vehicle's visual odometry.
+  kCamera,
+  // Any other sensor: ready-made descriptors of its own dimension (a laser
+  // scan signature, a sonar profile), optionally with image coordinates.
+  kDescriptors,
+};
+
+// One sensor of a map: its own GCS network (second paper's sensorial space),
+// its descriptor dimension and its trust z in (0, 1].
+struct SensorConfig {
+  SensorId id;
+  SensorKind kind = SensorKind::kCamera;
+  int descriptor_dimension = 128;
+  double trust = 1.0;  // z of the integration function, in (0, 1]
+  CameraModel camera;  // kCamera, or kDescriptors with keypoints
+  features::PreprocessOptions preprocess;
+  features::SiftOptions sift;
+  gcs::GcsOptions gcs;
+  localization::LocalizerOptions localizer;
+
+  // A camera sensor with defaults tuned for 320 x 240 SIFT frames.
+  static SensorConfig Camera(SensorId id, const CameraModel& camera);
+  // A ready-made-descriptor sensor of dimension `dimension`.
+  static SensorConfig Descriptors(SensorId id, int dimension, double trust);
+
+  // OK, or InvalidArgument naming the bad field (gcs.dimension must equal
+  // descriptor_dimension; a camera needs a valid camera model).
+  absl::Status Validate() const;
+};
+
+// Options of one map. Plain value, validated once at CreateMap.
+struct MapOptions {
+  features::ImageGateOptions image_gate;
+  features::VisualOdometryOptions odometry;
+  map::PlaceGraphOptions place_graph;
+  // A new place is added when the vehicle has moved more than this since its
+  // last place, metres, or turned more than place_angle_rad.
+  double place_distance_m = 0.25;
+  double place_angle_rad = 0.5;
+  // A localisation counts (corrects the pose) only at or above this
+  // confidence (localization::Localization::confidence).
+  double min_localization_confidence = 0.25;
+  // How far to trust the prediction against a localisation. The corrected
+  // pose is predicted + k (localised - predicted) with k = P / (P + R): P
+  // grows by (odometry_sigma_m + odometry_sigma_fraction * step)^2 per
+  // visual-odometry step (by lost_step_sigma_m^2 when a step failed) and
+  // shrinks with each correction; R is the localisation's own standard
+  // error, at least localization_sigma_floor_m. A vehicle's first placement
+  // takes the localisation whole. Headings likewise, in radians.
+  double odometry_sigma_m = 0.0005;
+  double odometry_sigma_fraction = 0.02;
+  double odometry_sigma_rad = 0.002;
+  double lost_step_sigma_m = 0.1;
+  double lost_step_sigma_rad = 0.1;
+  double localization_sigma_floor_m = 0.002;
+  double localization_sigma_floor_rad = 0.002;
+  // Standard error of a pose prior, metres; 0 treats priors as exact.
+  double pose_prior_sigma_m = 0.0;
+  // A placed vehicle ignores localisations farther than this from its
+  // predicted pose, metres (guards against perceptual aliasing); 0 = no
+  // limit.
+  double max_correction_m = 0.0;
+  // A new place is joined to an earlier place within this distance when
+  // localisation succeeded (a revisit), unless that place is one of the
+  // vehicle's last `revisit_skip_recent` places.
+  double revisit_radius_m = 0.25;
+  int revisit_skip_recent = 8;
+  // Most keypoints or descriptors accepted in one perception.
+  int max_descriptors_per_frame = 4096;
+
+  absl::Status Validate() const;
+};
+
+// One sensor's perception of one instant: an encoded image (camera) or
+// ready-made descriptors, one per row, with optional keypoint pixels.
+struct SensorObservation {
+  SensorId sensor;
+  std::vector<uint8_t> image;  // JPEG or PNG; empty when descriptors given
+  DescriptorMatrix descriptors;
+  KeypointMatrix keypoints;  // 0 rows, or one per descriptor
+  // Altitude of the camera for this frame, metres (overrides the model's).
+  std::optional<double> altitude_m;
+};
+
+// One frame of one vehicle for one map.
+struct FrameInput {
+  MapId map;
+  VehicleId vehicle;
+  int64_t sequence = 0;      // per vehicle, strictly increasing, >= 0
+  int64_t timestamp_us = 0;  // capture time, microseconds
+  std::vector<SensorObservation> observations;
+  // An absolute pose from another system (USBL, INS): replaces the visual
+  // odometry's prediction for this frame.
+  std::optional<Pose2d> pose_prior;
+};
+
+// What the engine did with a frame. This is what an acknowledgement carries.
+struct IngestResult {
+  int64_t sequence = 0;
+  bool duplicate = false;  // already ingested: the stored result, unchanged
+  // False while a new vehicle has not yet been located on a non-empty map:
+  // its frames move its odometry but are not added to the map.
+  bool placed = false;
+  Pose2d odometry_pose;   // the prediction (visual odometry or prior)
+  Pose2d corrected_pose;  // after localisation against the map and fusion
+  bool odometry_ok = false;
+  int keypoints = 0;  // descriptors presented, all sensors
+  int odometry_matches = 0;
+  int odometry_inliers = 0;
+  bool localized = false;
+  int localization_matches = 0;          // candidates, all sensors
+  int localization_support = 0;          // agreeing matches, all sensors
+  double localization_confidence = 0.0;  // best over sensors
+  int nodes_added = 0;
+  int nodes_removed = 0;
+  int node_count = 0;            // all sensors, after the frame
+  std::optional<PlaceId> place;  // place created by this frame
+  bool revisit = false;          // that place was joined to an earlier one
+};
+
+// What one frame changed, for watchers (not stored).
+struct FrameChanges {
+  std::vector<std::pair<SensorId, NodeId>> nodes_added;
+  std::vector<std::pair<SensorId, NodeId>> nodes_removed;
+  std::vector<map::PlaceEdge> edges_added;
+};
+
+// Where a path starts or ends.
+struct PathEndpoint {
+  enum class Kind { kPlace, kPosition, kVehicle, kVisual };
+  Kind kind = Kind::kPlace;
+  PlaceId place;
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();
+  VehicleId vehicle;
+  std::vector<SensorObservation> observations;  // kVisual: the goal's look
+
+  static PathEndpoint AtPlace(PlaceId id) {
+    PathEndpoint e;
+    e.kind = Kind::kPlace;
+    e.place = id;
+    return e;
+  }
+  static PathEndpoint AtPosition(const Eigen::Vector2d& p) {
+    PathEndpoint e;
+    e.kind = Kind::kPosition;
+    e.position = p;
+    return e;
+  }
+  static PathEndpoint AtView(std::vector<SensorObservation> look) {
+    PathEndpoint e;
+    e.kind = Kind::kVisual;
+    e.observations = std::move(look);
+    return e;
+  }
+  static PathEndpoint AtVehicle(const VehicleId& v) {
+    PathEndpoint e;
+    e.kind = Kind::kVehicle;
+    e.vehicle = v;
+    return e;
+  }
+};
+
+struct PlanRequest {
+  MapId map;
+  PathEndpoint from;
+  PathEndpoint to;
+  planning::PlanOptions options;
+};
+
+struct LocalizeRequest {
+  MapId map;
+  std::vector<SensorObservation> observations;
+  std::optional<double> heading_prior;
+};
+
+struct LocalizeResult {
+  Pose2d pose;
+  int supporting_matches = 0;
+  int candidate_matches = 0;
+  double confidence = 0.0;
+  std::vector<std::pair<SensorId, NodeId>> support_nodes;
+  std::optional<PlaceId> nearest_place;
+};
+
+struct SensorInfo {
+  SensorConfig config;
+  int nodes = 0;
+};
+
+struct VehicleInfo {
+  VehicleId id;
+  bool placed = false;
+  Pose2d pose;
+  int64_t last_sequence = -1;
+  std::optional<PlaceId> last_place;
+  int frames = 0;
+};
+
+struct MapInfo {
+  MapId id;
+  MapOptions options;
+  std::vector<SensorInfo> sensors;
+  int nodes = 0;
+  int places = 0;
+  int place_edges = 0;
+  std::vector<VehicleInfo> vehicles;
+  int64_t frames = 0;
+};
+
+}  // namespace topomap::engine
+
+#endif  // TOPOMAP_CORE_ENGINE_ENGINE_TYPES_H_

@@ -1,0 +1,344 @@
+#include "core/engine/map_engine.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+#include <opencv2/core.hpp>
+#include <thread>
+
+#include "core/features/image_gate.h"
+#include "core/features/sift_extractor.h"
+#include "core/features/visual_odometry.h"
+#include "core/gcs/gcs_validator.h"
+#include "core/testing/image_encoding.h"
+#include "core/testing/synthetic_seabed.h"
+#include "core/testing/trajectories.h"
+
+namespace topomap::engine {
+namespace {
+
+constexpr double kMpp = 0.005;       // camera and mosaic: 5 mm per pixel
+constexpr double kNoiseSigma = 8.0;  // grey levels
+
+class MapEngineTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    cv::setNumThreads(1);
+    testing::SeabedOptions options;
+    options.width_px = 2048;
+    options.height_px = 2048;
+    options.metres_per_pixel = kMpp;
+    options.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+    auto seabed = testing::SyntheticSeabed::Create(options);
+    ASSERT_TRUE(seabed.ok()) << seabed.status();
+    seabed_ = new testing::SyntheticSeabed(*std::move(seabed));
+  }
+  static void TearDownTestSuite() { delete seabed_; }
+
+  static CameraModel Camera() {
+    return CameraModel::FromMetresPerPixel(320, 240, kMpp);
+  }
+
+  void CreateMap(MapEngine& engine, const MapId& id) {
+    ASSERT_TRUE(engine.CreateMap(id, MapOptions()).ok());
+    ASSERT_TRUE(
+        engine.AddSensor(id, SensorConfig::Camera(SensorId("cam"), Camera()))
+            .ok());
+  }
+
+  FrameInput Frame(const MapId& map, const std::string& vehicle, int64_t seq,
+                   const Pose2d& truth) const {
+    FrameInput f;
+    f.map = map;
+    f.vehicle = VehicleId(vehicle);
+    f.sequence = seq;
+    f.timestamp_us = seq * 33'366;
+    SensorObservation obs;
+    obs.sensor = SensorId("cam");
+    // Sensor noise, different in every frame, as a real camera has: without
+    // it visual odometry on rendered frames is unrealistically exact.
+    cv::Mat image = seabed_->Render(truth, Camera());
+    cv::Mat noise(image.size(), CV_16S);
+    cv::RNG rng(static_cast<uint64_t>(seq) * 7919 + vehicle.size());
+    rng.fill(noise, cv::RNG::NORMAL, 0, kNoiseSigma);
+    cv::Mat noisy;
+    image.convertTo(noisy, CV_16S);
+    noisy += noise;
+    noisy.convertTo(image, CV_8U);
+    obs.image = testing::EncodeJpeg(image, 92);
+    f.observations.push_back(std::move(obs));
+    return f;
+  }
+
+  static std::vector<Pose2d> Loop(int frames_per_loop, int loops) {
+    return testing::LoopTrajectory({5.0, 5.0}, 1.5, frames_per_loop, loops);
+  }
+
+  static testing::SyntheticSeabed* seabed_;
+};
+
+testing::SyntheticSeabed* MapEngineTest::seabed_ = nullptr;
+
+// Maps a loop, then flies it again: the second pass must localise against
+// the first pass's nodes, and the corrected trajectory must beat odometry.
+TEST_F(MapEngineTest, RevisitsLocaliseAndCorrectOdometry) {
+  MapEngine engine;
+  const MapId map("harbour");
+  CreateMap(engine, map);
+  const int per_loop = 100;
+  const std::vector<Pose2d> truth = Loop(per_loop, 2);
+
+  // Visual odometry alone on the same frames, for the papers' comparison
+  // (first paper, Table II: "visual odometry" against "SOM").
+  const SensorConfig camera = SensorConfig::Camera(SensorId("cam"), Camera());
+  auto sift = features::SiftExtractor::Create(camera.sift);
+  ASSERT_TRUE(sift.ok());
+  features::VisualOdometry odometry_only(Camera(), MapOptions().odometry,
+                                         truth[0]);
+
+  double odo_error = 0.0, corrected_error = 0.0;
+  int revisit_frames = 0, revisit_good = 0;
+  const double tolerance = 0.05 * 320 * kMpp;  // 5% of the image width
+  for (int i = 0; i < static_cast<int>(truth.size()); ++i) {
+    FrameInput f = Frame(map, "auv-1", i, truth[i]);
+    if (i == 0) f.pose_prior = truth[0];  // the map's frame is the world's
+    auto r = engine.Ingest(f);
+    ASSERT_TRUE(r.ok()) << "frame " << i << ": " << r.status();
+    EXPECT_TRUE(r->placed);
+    auto grey = features::DecodeGrayscale(f.observations[0].image, {});
+    ASSERT_TRUE(grey.ok());
+    auto frame_features = sift->Extract(*grey);
+    ASSERT_TRUE(frame_features.ok());
+    (void)odometry_only.AddFrame(*std::move(frame_features));
+    if (i >= per_loop) {
+      ++revisit_frames;
+      const double e = Distance(r->corrected_pose, truth[i]);
+      if (r->localized && e <= tolerance) ++revisit_good;
+      odo_error += Distance(odometry_only.pose(), truth[i]);
+      corrected_error += e;
+    }
+  }
+  const double share = static_cast<double>(revisit_good) / revisit_frames;
+  std::printf("revisit frames localised within %.3f m: %d/%d (%.1f%%)\n",
+              tolerance, revisit_good, revisit_frames, 100 * share);
+  std::printf(
+      "mean error on the revisit pass: odometry %.4f m, corrected %.4f m\n",
+      odo_error / revisit_frames, corrected_error / revisit_frames);
+  EXPECT_GE(share, 0.9);
+  EXPECT_LT(corrected_error, odo_error);
+
+  auto info = engine.Describe(map);
+  ASSERT_TRUE(info.ok());
+  EXPECT_GT(info->places, 10);
+  EXPECT_GE(info->place_edges, info->places - 1);
+  ASSERT_TRUE(engine
+                  .Read(map,
+                        [](const MapState& state) {
+                          EXPECT_TRUE(
+                              gcs::ValidateGraph(state.sensors()[0]->gcs).ok());
+                          int revisits = 0;
+                          for (const auto& e : state.places().edges()) {
+                            if (e.kind == map::EdgeKind::kRevisit) ++revisits;
+                          }
+                          EXPECT_GT(revisits, 0);
+                        })
+                  .ok());
+
+  // A new vehicle is placed by its first frame alone.
+  const Pose2d start = truth[37];
+  auto first = engine.Ingest(Frame(map, "auv-2", 0, start));
+  ASSERT_TRUE(first.ok()) << first.status();
+  EXPECT_TRUE(first->placed);
+  EXPECT_TRUE(first->localized);
+  EXPECT_LT(Distance(first->corrected_pose, start), tolerance);
+  EXPECT_LT(std::abs(WrapAngle(first->corrected_pose.heading - start.heading)),
+            0.05);
+
+  // Read-only localisation does not change the map.
+  const int nodes_before = engine.Describe(map)->nodes;
+  LocalizeRequest request;
+  request.map = map;
+  request.observations = Frame(map, "x", 0, truth[150]).observations;
+  auto fix = engine.Localize(request);
+  ASSERT_TRUE(fix.ok()) << fix.status();
+  EXPECT_LT(Distance(fix->pose, truth[150]), tolerance);
+  ASSERT_TRUE(fix->nearest_place.has_value());
+  EXPECT_EQ(engine.Describe(map)->nodes, nodes_before);
+
+  // A path across the map, to a position.
+  PlanRequest plan;
+  plan.map = map;
+  plan.from = PathEndpoint::AtVehicle(VehicleId("auv-1"));
+  plan.to = PathEndpoint::AtPosition(truth[50].translation());
+  auto path = engine.Plan(plan);
+  ASSERT_TRUE(path.ok()) << path.status();
+  EXPECT_GT(path->places.size(), 1u);
+  EXPECT_GT(path->cost, 0.0);
+
+  // The same goal given as what the camera would see there (a visual goal,
+  // first paper section 3) ends at a place near that position.
+  plan.to = PathEndpoint::AtView(Frame(map, "x", 1, truth[50]).observations);
+  auto visual = engine.Plan(plan);
+  ASSERT_TRUE(visual.ok()) << visual.status();
+  EXPECT_LT((visual->positions.back() - truth[50].translation()).norm(),
+            MapOptions().place_distance_m + tolerance);
+}
+
+TEST_F(MapEngineTest, DuplicateSequenceReturnsStoredResult) {
+  MapEngine engine;
+  const MapId map("m");
+  CreateMap(engine, map);
+  const std::vector<Pose2d> truth = Loop(100, 1);
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_TRUE(engine.Ingest(Frame(map, "v", i, truth[i])).ok());
+  }
+  const int nodes = engine.Describe(map)->nodes;
+  auto again = engine.Ingest(Frame(map, "v", 1, truth[1]));
+  ASSERT_TRUE(again.ok());
+  EXPECT_TRUE(again->duplicate);
+  EXPECT_EQ(again->sequence, 1);
+  EXPECT_EQ(engine.Describe(map)->nodes, nodes);
+  EXPECT_EQ(engine.Describe(map)->frames, 3);
+}
+
+TEST_F(MapEngineTest, BadInputGivesClearStatuses) {
+  MapEngine engine;
+  const MapId map("m");
+  CreateMap(engine, map);
+  const Pose2d pose{5, 5, 0};
+
+  EXPECT_EQ(engine.Ingest(Frame(MapId("nope"), "v", 0, pose)).status().code(),
+            absl::StatusCode::kNotFound);
+  FrameInput no_vehicle = Frame(map, "", 0, pose);
+  EXPECT_EQ(engine.Ingest(no_vehicle).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  FrameInput unknown_sensor = Frame(map, "v", 0, pose);
+  unknown_sensor.observations[0].sensor = SensorId("sonar");
+  EXPECT_EQ(engine.Ingest(unknown_sensor).status().code(),
+            absl::StatusCode::kNotFound);
+  FrameInput garbage = Frame(map, "v", 0, pose);
+  garbage.observations[0].image = {0x01, 0x02, 0x03, 0x04, 0x05};
+  auto bad = engine.Ingest(garbage);
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("image gate"), std::string::npos)
+      << bad.status();
+  FrameInput wrong_dim = Frame(map, "v", 0, pose);
+  wrong_dim.observations[0].image.clear();
+  wrong_dim.observations[0].descriptors = DescriptorMatrix::Zero(10, 64);
+  EXPECT_EQ(engine.Ingest(wrong_dim).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  FrameInput nan = Frame(map, "v", 0, pose);
+  nan.observations[0].image.clear();
+  nan.observations[0].descriptors = DescriptorMatrix::Zero(10, 128);
+  nan.observations[0].descriptors(3, 3) = NAN;
+  EXPECT_EQ(engine.Ingest(nan).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  FrameInput empty = Frame(map, "v", 0, pose);
+  empty.observations.clear();
+  EXPECT_EQ(engine.Ingest(empty).status().code(),
+            absl::StatusCode::kInvalidArgument);
+
+  ASSERT_TRUE(engine.Ingest(Frame(map, "v", 5, pose)).ok());
+  EXPECT_EQ(engine.Ingest(Frame(map, "v", 4, pose)).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(engine.Describe(map)->frames, 1);  // nothing bad was applied
+
+  EXPECT_EQ(engine.CreateMap(map, MapOptions()).code(),
+            absl::StatusCode::kAlreadyExists);
+  EXPECT_EQ(
+      engine.AddSensor(map, SensorConfig::Camera(SensorId("cam"), Camera()))
+          .code(),
+      absl::StatusCode::kAlreadyExists);
+  PlanRequest plan;
+  plan.map = map;
+  plan.from = PathEndpoint::AtPlace(PlaceId(1));
+  plan.to = PathEndpoint::AtPlace(PlaceId(999));
+  EXPECT_EQ(engine.Plan(plan).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_TRUE(engine.DeleteMap(map).ok());
+  EXPECT_EQ(engine.Describe(map).status().code(), absl::StatusCode::kNotFound);
+}
+
+// Two vehicles map one area from two threads while a reader localises and
+// plans: the graph stays valid, both trajectories are complete, and every
+// path the reader sees is a real path of the graph at that moment.
+TEST_F(MapEngineTest, ConcurrentVehiclesAndReader) {
+  MapEngine engine;
+  const MapId map("shared");
+  CreateMap(engine, map);
+  const std::vector<Pose2d> a = Loop(60, 1);
+  std::vector<Pose2d> b;
+  for (const Pose2d& p : testing::LoopTrajectory({5.5, 5.0}, 1.2, 60, 1)) {
+    b.push_back(p);
+  }
+  // Vehicle a starts first so the map has a frame to place b in.
+  ASSERT_TRUE(engine.Ingest(Frame(map, "a", 0, a[0])).ok());
+
+  std::atomic<bool> done{false};
+  std::atomic<int> failures{0};
+  auto fly = [&](const std::string& name, const std::vector<Pose2d>& path,
+                 int first) {
+    for (int i = first; i < static_cast<int>(path.size()); ++i) {
+      if (!engine.Ingest(Frame(map, name, i, path[i])).ok()) ++failures;
+    }
+  };
+  std::atomic<int> reads{0};
+  std::thread reader([&] {
+    int last_places = 0;
+    while (!done) {
+      auto info = engine.Describe(map);
+      if (!info.ok() || info->places < last_places) ++failures;
+      last_places = info->places;
+      ASSERT_TRUE(
+          engine
+              .Read(map,
+                    [&](const MapState& state) {
+                      if (!gcs::ValidateGraph(state.sensors()[0]->gcs).ok()) {
+                        ++failures;
+                      }
+                      if (state.places().size() < 2) return;
+                      PlanRequest plan;
+                      plan.map = map;
+                      plan.from = PathEndpoint::AtPlace(PlaceId(1));
+                      plan.to = PathEndpoint::AtPlace(
+                          state.places().IdAt(state.places().size() - 1));
+                      auto path = state.Plan(plan);
+                      if (!path.ok()) return;  // b may be disconnected
+                      double cost = 0.0;
+                      for (size_t k = 1; k < path->places.size(); ++k) {
+                        cost += Distance(
+                            state.places().place(path->places[k - 1])->pose,
+                            state.places().place(path->places[k])->pose);
+                      }
+                      if (std::abs(cost - path->cost) > 1e-9) ++failures;
+                    })
+              .ok());
+      ++reads;
+    }
+  });
+  std::thread ta(fly, "a", a, 1);
+  std::thread tb(fly, "b", b, 0);
+  ta.join();
+  tb.join();
+  done = true;
+  reader.join();
+  EXPECT_EQ(failures.load(), 0);
+  EXPECT_GT(reads.load(), 0);
+
+  auto info = engine.Describe(map);
+  ASSERT_TRUE(info.ok());
+  ASSERT_EQ(info->vehicles.size(), 2u);
+  EXPECT_EQ(info->vehicles[0].frames, static_cast<int>(a.size()));
+  EXPECT_EQ(info->vehicles[1].frames, static_cast<int>(b.size()));
+  EXPECT_EQ(info->frames, static_cast<int64_t>(a.size() + b.size()));
+  ASSERT_TRUE(engine
+                  .Read(map,
+                        [](const MapState& state) {
+                          EXPECT_TRUE(
+                              gcs::ValidateGraph(state.sensors()[0]->gcs).ok());
+                        })
+                  .ok());
+}
+
+}  // namespace
+}  // namespace topomap::engine

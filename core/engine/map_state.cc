@@ -1,0 +1,437 @@
+#include "core/engine/map_state.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
+#include "core/fusion/integration_function.h"
+#include "core/localization/localizer.h"
+
+namespace topomap::engine {
+namespace {
+
+// World positions of a perception's observations at `pose`: W = t + R o.
+std::vector<Eigen::Vector2d> WorldPositions(const Perception& p,
+                                            const Pose2d& pose) {
+  const Eigen::Matrix2d r = pose.rotation();
+  const Eigen::Vector2d t = pose.translation();
+  std::vector<Eigen::Vector2d> out(p.offsets.rows());
+  for (int i = 0; i < p.offsets.rows(); ++i) {
+    out[i] = t + r * p.offsets.row(i).transpose();
+  }
+  return out;
+}
+
+std::vector<NodeId> Unique(std::vector<NodeId> ids) {
+  std::sort(ids.begin(), ids.end());
+  ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+  return ids;
+}
+
+}  // namespace
+
+const IngestResult* VehicleState::FindFrame(int64_t sequence) const {
+  auto it = std::lower_bound(
+      frames.begin(), frames.end(), sequence,
+      [](const IngestResult& r, int64_t s) { return r.sequence < s; });
+  if (it == frames.end() || it->sequence != sequence) return nullptr;
+  return &*it;
+}
+
+MapState::MapState(const MapId& id, const MapOptions& options)
+    : id_(id), options_(options), places_(options.place_graph) {}
+
+absl::StatusOr<std::unique_ptr<MapState>> MapState::Create(
+    const MapId& id, const MapOptions& options) {
+  if (id.value().empty()) {
+    return absl::InvalidArgumentError("map id must not be empty");
+  }
+  TOPOMAP_RETURN_IF_ERROR(options.Validate());
+  return std::unique_ptr<MapState>(new MapState(id, options));
+}
+
+absl::Status MapState::AddSensor(const SensorConfig& config) {
+  if (sensor(config.id) != nullptr) {
+    return absl::AlreadyExistsError(absl::StrCat("map '", id_.value(),
+                                                 "' already has sensor '",
+                                                 config.id.value(), "'"));
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      auto pipeline,
+      SensorPipeline::Create(config, options_.image_gate,
+                             options_.max_descriptors_per_frame));
+  TOPOMAP_ASSIGN_OR_RETURN(auto network,
+                           gcs::GrowingCellStructures::Create(config.gcs));
+  sensors_.push_back(std::make_unique<SensorMap>(
+      SensorMap{config, std::move(pipeline), std::move(network)}));
+  return absl::OkStatus();
+}
+
+const SensorMap* MapState::sensor(const SensorId& id) const {
+  for (const auto& s : sensors_) {
+    if (s->config.id == id) return s.get();
+  }
+  return nullptr;
+}
+
+SensorMap* MapState::mutable_sensor(const SensorId& id) {
+  return const_cast<SensorMap*>(sensor(id));
+}
+
+int MapState::node_count() const {
+  int n = 0;
+  for (const auto& s : sensors_) n += s->gcs.size();
+  return n;
+}
+
+absl::StatusOr<IngestResult> MapState::Apply(
+    const FrameInput& frame, std::vector<Perception> perceptions,
+    FrameChanges* changes) {
+  VehicleState& vehicle = vehicles_[frame.vehicle];
+  vehicle.id = frame.vehicle;
+  IngestResult result;
+  result.sequence = frame.sequence;
+
+  // 1. Predict.
+  Pose2d predicted = vehicle.pose;
+  for (const Perception& p : perceptions) {
+    result.keypoints += p.features.size();
+  }
+  for (const Perception& p : perceptions) {
+    const SensorMap* s = sensor(p.sensor);
+    if (s->config.kind != SensorKind::kCamera || !p.has_keypoints) continue;
+    if (!vehicle.odometry) {
+      vehicle.odometry = std::make_unique<features::VisualOdometry>(
+          s->config.camera, options_.odometry, vehicle.pose);
+    }
+    auto step = vehicle.odometry->AddFrame(p.features);
+    if (step.ok()) {
+      result.odometry_ok = !step->first_frame;
+      result.odometry_matches = step->matches;
+      result.odometry_inliers = step->inliers;
+      predicted = step->pose;
+      const double sigma = options_.odometry_sigma_m +
+                           options_.odometry_sigma_fraction *
+                               step->motion.delta.translation().norm();
+      vehicle.position_variance += sigma * sigma;
+      vehicle.heading_variance +=
+          options_.odometry_sigma_rad * options_.odometry_sigma_rad;
+    } else {
+      vehicle.position_variance +=
+          options_.lost_step_sigma_m * options_.lost_step_sigma_m;
+      vehicle.heading_variance +=
+          options_.lost_step_sigma_rad * options_.lost_step_sigma_rad;
+    }
+    break;  // the first camera drives the odometry
+  }
+  if (frame.pose_prior) {
+    predicted = *frame.pose_prior;
+    vehicle.position_variance =
+        options_.pose_prior_sigma_m * options_.pose_prior_sigma_m;
+  }
+  result.odometry_pose = predicted;
+
+  // 2. Localise against each sensor's map (never changes the maps).
+  struct SensorFix {
+    SensorMap* sensor;
+    localization::Localization fix;
+  };
+  std::vector<SensorFix> fixes;
+  for (const Perception& p : perceptions) {
+    SensorMap* s = mutable_sensor(p.sensor);
+    if (s->gcs.size() == 0) continue;
+    std::optional<double> prior;
+    if (vehicle.placed) prior = predicted.heading;
+    auto fix = localization::Localize(s->gcs, p.features.descriptors, p.offsets,
+                                      prior, s->config.localizer);
+    if (!fix.ok()) continue;
+    result.localization_matches += fix->candidate_matches;
+    if (fix->confidence < options_.min_localization_confidence) continue;
+    if (vehicle.placed && options_.max_correction_m > 0 &&
+        Distance(fix->pose, predicted) > options_.max_correction_m) {
+      continue;
+    }
+    result.localization_support += fix->supporting_matches;
+    result.localization_confidence =
+        std::max(result.localization_confidence, fix->confidence);
+    fixes.push_back({s, *std::move(fix)});
+  }
+
+  // 3. Fuse (second paper, II.C): centroid, then each sensor's presented
+  // points moved by the displacement times (1 - z).
+  Pose2d corrected = predicted;
+  if (!fixes.empty()) {
+    std::vector<fusion::SensorEstimate> estimates;
+    double sin_sum = 0.0, cos_sum = 0.0;
+    // Variances of the trust-weighted means (independent sensors).
+    double trust_sum = 0.0, heading_trust_sum = 0.0;
+    double position_var = 0.0, heading_var = 0.0;
+    for (const SensorFix& f : fixes) {
+      const double z = f.sensor->config.trust;
+      estimates.push_back({f.sensor->config.id, f.fix.pose.translation(), z,
+                           f.fix.support_nodes});
+      const double sp =
+          std::max(f.fix.position_sigma_m, options_.localization_sigma_floor_m);
+      trust_sum += z;
+      position_var += z * z * sp * sp;
+      if (f.fix.heading_observed) {
+        sin_sum += z * std::sin(f.fix.pose.heading);
+        cos_sum += z * std::cos(f.fix.pose.heading);
+        const double sh = std::max(f.fix.heading_sigma_rad,
+                                   options_.localization_sigma_floor_rad);
+        heading_trust_sum += z;
+        heading_var += z * z * sh * sh;
+      }
+    }
+    position_var /= trust_sum * trust_sum;
+    TOPOMAP_ASSIGN_OR_RETURN(fusion::Integration fused,
+                             fusion::Integrate(estimates));
+    for (size_t i = 0; i < fixes.size(); ++i) {
+      if (fused.point_moves[i].isZero()) continue;
+      for (NodeId node : estimates[i].presented_nodes) {
+        TOPOMAP_RETURN_IF_ERROR(
+            fixes[i].sensor->gcs.MoveNodePosition(node, fused.point_moves[i]));
+      }
+    }
+    // Blend with the prediction by their variances; a vehicle not yet
+    // placed takes the localisation whole.
+    const double k = vehicle.placed
+                         ? vehicle.position_variance /
+                               (vehicle.position_variance + position_var)
+                         : 1.0;
+    corrected.x += k * (fused.fused.x() - predicted.x);
+    corrected.y += k * (fused.fused.y() - predicted.y);
+    vehicle.position_variance =
+        vehicle.placed ? (1.0 - k) * vehicle.position_variance : position_var;
+    if (heading_trust_sum > 0.0) {
+      heading_var /= heading_trust_sum * heading_trust_sum;
+      const double kh = vehicle.placed
+                            ? vehicle.heading_variance /
+                                  (vehicle.heading_variance + heading_var)
+                            : 1.0;
+      corrected.heading = WrapAngle(
+          predicted.heading +
+          kh * WrapAngle(std::atan2(sin_sum, cos_sum) - predicted.heading));
+      vehicle.heading_variance =
+          vehicle.placed ? (1.0 - kh) * vehicle.heading_variance : heading_var;
+    }
+    result.localized = true;
+  }
+
+  // A vehicle is placed by its first localisation, or at its prediction when
+  // the map has nothing to localise against yet (the first vehicle defines
+  // the map's frame).
+  if (!vehicle.placed) {
+    if (result.localized || node_count() == 0) vehicle.placed = true;
+  }
+  result.placed = vehicle.placed;
+  result.corrected_pose = corrected;
+  vehicle.pose = corrected;
+  if (vehicle.odometry) vehicle.odometry->ResetPose(corrected);
+
+  // 4. Train each sensor's map at the fused pose.
+  std::vector<std::pair<SensorId, std::vector<NodeId>>> observed;
+  if (vehicle.placed) {
+    for (const Perception& p : perceptions) {
+      SensorMap* s = mutable_sensor(p.sensor);
+      TOPOMAP_ASSIGN_OR_RETURN(
+          gcs::TrainSummary summary,
+          s->gcs.Train(p.features.descriptors, WorldPositions(p, corrected),
+                       frame.timestamp_us));
+      result.nodes_added += summary.inserted.size();
+      result.nodes_removed += summary.removed.size();
+      if (changes != nullptr) {
+        for (NodeId n : summary.inserted) {
+          changes->nodes_added.emplace_back(p.sensor, n);
+        }
+        for (NodeId n : summary.removed) {
+          changes->nodes_removed.emplace_back(p.sensor, n);
+        }
+      }
+      std::vector<NodeId> winners;
+      for (NodeId n : summary.winners) {
+        if (s->gcs.node(n) != nullptr) winners.push_back(n);
+      }
+      observed.emplace_back(p.sensor, Unique(std::move(winners)));
+    }
+  }
+  result.node_count = node_count();
+
+  // 5. The place graph (second paper's localisation space).
+  if (vehicle.placed) {
+    UpdatePlaces(vehicle, result, frame.timestamp_us, observed, &result,
+                 changes);
+  }
+
+  vehicle.last_sequence = frame.sequence;
+  ++frames_;
+  vehicle.frames.push_back(result);
+  return result;
+}
+
+void MapState::UpdatePlaces(
+    VehicleState& vehicle, const IngestResult& now, int64_t timestamp_us,
+    const std::vector<std::pair<SensorId, std::vector<NodeId>>>& observed,
+    IngestResult* out, FrameChanges* changes) {
+  const Pose2d& pose = now.corrected_pose;
+  if (vehicle.last_place) {
+    const map::Place* last = places_.place(*vehicle.last_place);
+    if (last != nullptr &&
+        Distance(last->pose, pose) <= options_.place_distance_m &&
+        std::abs(WrapAngle(last->pose.heading - pose.heading)) <=
+            options_.place_angle_rad) {
+      return;
+    }
+  }
+  // A revisit: after a localisation, the nearest earlier place, unless it is
+  // one this vehicle has just left.
+  std::optional<PlaceId> revisit;
+  if (now.localized) {
+    auto near = places_.NearestPlaceWithin(pose.translation(),
+                                           options_.revisit_radius_m);
+    if (near.ok() &&
+        std::find(vehicle.recent_places.begin(), vehicle.recent_places.end(),
+                  *near) == vehicle.recent_places.end()) {
+      revisit = *near;
+    }
+  }
+  const PlaceId id = places_.AddPlace(pose, vehicle.id, timestamp_us);
+  for (const auto& [sensor, nodes] : observed) {
+    // The place was just created, so linking cannot fail.
+    places_.LinkNodes(id, sensor, nodes).IgnoreError();
+  }
+  auto add_edge = [&](PlaceId other, map::EdgeKind kind) {
+    if (places_.AddEdge(id, other, kind).ok() && changes != nullptr) {
+      const map::Place* a = places_.place(id);
+      const map::Place* b = places_.place(other);
+      changes->edges_added.push_back(
+          {id, other, Distance(a->pose, b->pose), kind});
+    }
+  };
+  if (vehicle.last_place && places_.place(*vehicle.last_place) != nullptr) {
+    add_edge(*vehicle.last_place, map::EdgeKind::kOdometry);
+  }
+  if (revisit) {
+    add_edge(*revisit, map::EdgeKind::kRevisit);
+    out->revisit = true;
+  }
+  out->place = id;
+  vehicle.last_place = id;
+  vehicle.recent_places.push_back(id);
+  while (static_cast<int>(vehicle.recent_places.size()) >
+         options_.revisit_skip_recent) {
+    vehicle.recent_places.pop_front();
+  }
+}
+
+absl::StatusOr<LocalizeResult> MapState::Localize(
+    const std::vector<Perception>& perceptions,
+    std::optional<double> heading_prior) const {
+  std::vector<fusion::SensorEstimate> estimates;
+  LocalizeResult out;
+  double sin_sum = 0.0, cos_sum = 0.0;
+  std::string reasons;
+  for (const Perception& p : perceptions) {
+    const SensorMap* s = sensor(p.sensor);
+    auto fix = localization::Localize(s->gcs, p.features.descriptors, p.offsets,
+                                      heading_prior, s->config.localizer);
+    if (!fix.ok()) {
+      absl::StrAppend(&reasons, reasons.empty() ? "" : "; ", "sensor '",
+                      p.sensor.value(), "': ", fix.status().message());
+      continue;
+    }
+    out.candidate_matches += fix->candidate_matches;
+    out.supporting_matches += fix->supporting_matches;
+    out.confidence = std::max(out.confidence, fix->confidence);
+    for (NodeId n : fix->support_nodes)
+      out.support_nodes.emplace_back(p.sensor, n);
+    estimates.push_back(
+        {p.sensor, fix->pose.translation(), s->config.trust, {}});
+    if (fix->heading_observed) {
+      sin_sum += s->config.trust * std::sin(fix->pose.heading);
+      cos_sum += s->config.trust * std::cos(fix->pose.heading);
+    }
+  }
+  if (estimates.empty()) {
+    return absl::NotFoundError(
+        absl::StrCat("no match in map '", id_.value(), "': ", reasons));
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(fusion::Integration fused,
+                           fusion::Integrate(estimates));
+  out.pose.x = fused.fused.x();
+  out.pose.y = fused.fused.y();
+  out.pose.heading = (sin_sum != 0.0 || cos_sum != 0.0)
+                         ? std::atan2(sin_sum, cos_sum)
+                         : heading_prior.value_or(0.0);
+  auto near = places_.NearestPlace(fused.fused);
+  if (near.ok()) out.nearest_place = *near;
+  return out;
+}
+
+absl::StatusOr<PlaceId> MapState::ResolveEndpoint(
+    const PathEndpoint& endpoint) const {
+  switch (endpoint.kind) {
+    case PathEndpoint::Kind::kPlace:
+      if (places_.place(endpoint.place) == nullptr) {
+        return absl::NotFoundError(absl::StrCat(
+            "map '", id_.value(), "' has no place ", endpoint.place.value()));
+      }
+      return endpoint.place;
+    case PathEndpoint::Kind::kPosition:
+      if (!endpoint.position.allFinite()) {
+        return absl::InvalidArgumentError("position must be finite");
+      }
+      return places_.NearestPlace(endpoint.position);
+    case PathEndpoint::Kind::kVehicle: {
+      auto it = vehicles_.find(endpoint.vehicle);
+      if (it == vehicles_.end()) {
+        return absl::NotFoundError(absl::StrCat("map '", id_.value(),
+                                                "' has no vehicle '",
+                                                endpoint.vehicle.value(), "'"));
+      }
+      if (!it->second.placed) {
+        return absl::FailedPreconditionError(
+            absl::StrCat("vehicle '", endpoint.vehicle.value(),
+                         "' has not been located on the map yet"));
+      }
+      return places_.NearestPlace(it->second.pose.translation());
+    }
+    case PathEndpoint::Kind::kVisual:
+      // Images need SIFT, which MapEngine runs outside the map's lock; it
+      // turns a visual endpoint into a place before calling Plan.
+      return absl::InvalidArgumentError(
+          "a visual endpoint must be localised first (MapEngine::Plan)");
+  }
+  return absl::InvalidArgumentError("unknown endpoint kind");
+}
+
+absl::StatusOr<planning::PathResult> MapState::Plan(
+    const PlanRequest& request) const {
+  if (places_.empty()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("map '", id_.value(), "' has no places yet"));
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(PlaceId start, ResolveEndpoint(request.from));
+  TOPOMAP_ASSIGN_OR_RETURN(PlaceId goal, ResolveEndpoint(request.to));
+  return planning::PlanPath(places_, start, goal, request.options);
+}
+
+MapInfo MapState::Describe() const {
+  MapInfo info;
+  info.id = id_;
+  info.options = options_;
+  for (const auto& s : sensors_)
+    info.sensors.push_back({s->config, s->gcs.size()});
+  info.nodes = node_count();
+  info.places = places_.size();
+  info.place_edges = places_.edge_count();
+  for (const auto& [id, v] : vehicles_) {
+    info.vehicles.push_back({id, v.placed, v.pose, v.last_sequence,
+                             v.last_place, static_cast<int>(v.frames.size())});
+  }
+  info.frames = frames_;
+  return info;
+}
+
+}  // namespace topomap::engine

@@ -1,0 +1,124 @@
+#ifndef TOPOMAP_CORE_ENGINE_MAP_STATE_H_
+#define TOPOMAP_CORE_ENGINE_MAP_STATE_H_
+
+#include <deque>
+#include <map>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "core/engine/engine_types.h"
+#include "core/engine/perception.h"
+#include "core/features/visual_odometry.h"
+#include "core/gcs/growing_cell_structures.h"
+#include "core/map/place_graph.h"
+
+namespace topomap::engine {
+
+// One sensor's map (second paper: sensorial space).
+struct SensorMap {
+  SensorConfig config;
+  std::shared_ptr<const SensorPipeline> pipeline;
+  gcs::GrowingCellStructures gcs;
+};
+
+// One vehicle mapping into a map: its odometry state and last place.
+struct VehicleState {
+  VehicleId id;
+  bool placed = false;
+  Pose2d pose;  // last corrected pose
+  // Variances of `pose` (m^2 per axis, rad^2) for blending predictions with
+  // localisations (MapOptions::odometry_sigma_m and friends).
+  double position_variance = 0.0;
+  double heading_variance = 0.0;
+  int64_t last_sequence = -1;
+  std::optional<PlaceId> last_place;
+  std::deque<PlaceId> recent_places;  // newest last, revisit_skip_recent long
+  // Visual odometry of the vehicle's first camera sensor, created on its
+  // first camera frame.
+  std::unique_ptr<features::VisualOdometry> odometry;
+  // Every frame's result, ascending sequence (the trajectory: odometry and
+  // corrected pose per frame).
+  std::vector<IngestResult> frames;
+
+  const IngestResult* FindFrame(int64_t sequence) const;
+};
+
+// The algorithms of one map: several sensor maps, the place graph and the
+// vehicles that add to them. MapState knows nothing of locks or storage;
+// MapEngine guards it (one writer, or any number of readers) and persists
+// what Apply() did.
+//
+// Thread-compatible: const methods may run concurrently; Apply, AddSensor
+// need exclusive access.
+class MapState {
+ public:
+  static absl::StatusOr<std::unique_ptr<MapState>> Create(
+      const MapId& id, const MapOptions& options);
+
+  const MapId& id() const { return id_; }
+  const MapOptions& options() const { return options_; }
+
+  // AlreadyExists for a duplicate sensor id; InvalidArgument for a bad
+  // config.
+  absl::Status AddSensor(const SensorConfig& config);
+  const SensorMap* sensor(const SensorId& id) const;
+  const std::vector<std::unique_ptr<SensorMap>>& sensors() const {
+    return sensors_;
+  }
+
+  // Applies one frame of one vehicle (the caller checked its sequence):
+  //  1. predict: visual odometry of the first camera perception, or the
+  //     pose prior;
+  //  2. localise every perception against its sensor's map (first paper,
+  //     section 3), with the predicted heading as prior once placed;
+  //  3. fuse: the trust-weighted centroid of the sensors' estimates, each
+  //     sensor's supporting nodes moved by the displacement times (1 - z)
+  //     (second paper, II.C);
+  //  4. train every sensor map on its perception at the fused pose (eq. 4,
+  //     eq. 5, deletion), which also retrains the neighbourhoods of the
+  //     moved nodes;
+  //  5. add a place when the vehicle moved or turned enough, joined to its
+  //     last place and, after a localisation, to an earlier place nearby.
+  // Deterministic: the same state and inputs give the same result and state.
+  absl::StatusOr<IngestResult> Apply(const FrameInput& frame,
+                                     std::vector<Perception> perceptions,
+                                     FrameChanges* changes);
+
+  const map::PlaceGraph& places() const { return places_; }
+  const std::map<VehicleId, VehicleState>& vehicles() const {
+    return vehicles_;
+  }
+  int node_count() const;
+  int64_t frames() const { return frames_; }
+
+  // Read-only localisation of observations (already perceived).
+  absl::StatusOr<LocalizeResult> Localize(
+      const std::vector<Perception>& perceptions,
+      std::optional<double> heading_prior) const;
+
+  absl::StatusOr<planning::PathResult> Plan(const PlanRequest& request) const;
+
+  MapInfo Describe() const;
+
+ private:
+  MapState(const MapId& id, const MapOptions& options);
+  SensorMap* mutable_sensor(const SensorId& id);
+  absl::StatusOr<PlaceId> ResolveEndpoint(const PathEndpoint& endpoint) const;
+  void UpdatePlaces(
+      VehicleState& vehicle, const IngestResult& result, int64_t timestamp_us,
+      const std::vector<std::pair<SensorId, std::vector<NodeId>>>& observed,
+      IngestResult* out, FrameChanges* changes);
+
+  MapId id_;
+  MapOptions options_;
+  std::vector<std::unique_ptr<SensorMap>> sensors_;
+  map::PlaceGraph places_;
+  std::map<VehicleId, VehicleState> vehicles_;
+  int64_t frames_ = 0;
+};
+
+}  // namespace topomap::engine
+
+#endif  // TOPOMAP_CORE_ENGINE_MAP_STATE_H_

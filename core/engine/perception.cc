@@ -1,0 +1,118 @@
+#include "core/engine/perception.h"
+
+#include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
+
+namespace topomap::engine {
+
+absl::StatusOr<std::shared_ptr<const SensorPipeline>> SensorPipeline::Create(
+    const SensorConfig& config, const features::ImageGateOptions& gate,
+    int max_descriptors) {
+  TOPOMAP_RETURN_IF_ERROR(config.Validate());
+  std::shared_ptr<SensorPipeline> p(
+      new SensorPipeline(config, gate, max_descriptors));
+  if (config.kind == SensorKind::kCamera) {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        features::Preprocessor pre,
+        features::Preprocessor::Create(config.camera, config.preprocess));
+    p->preprocessor_.emplace(std::move(pre));
+    features::SiftOptions sift = config.sift;
+    sift.max_keypoints = std::min(sift.max_keypoints, max_descriptors);
+    TOPOMAP_ASSIGN_OR_RETURN(features::SiftExtractor extractor,
+                             features::SiftExtractor::Create(sift));
+    p->sift_.emplace(std::move(extractor));
+  }
+  return std::shared_ptr<const SensorPipeline>(std::move(p));
+}
+
+absl::StatusOr<Perception> SensorPipeline::Perceive(
+    const SensorObservation& obs) const {
+  const std::string who = absl::StrCat("sensor '", config_.id.value(), "': ");
+  Perception out;
+  out.sensor = config_.id;
+  if (!obs.image.empty()) {
+    if (!sift_) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(who, "takes descriptors, not images"));
+    }
+    if (obs.descriptors.size() > 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(who, "send an image or descriptors, not both"));
+    }
+    auto grey = features::DecodeGrayscale(obs.image, gate_);
+    if (!grey.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(who, grey.status().message()));
+    }
+    if (grey->cols != config_.camera.width ||
+        grey->rows != config_.camera.height) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          who, "image is ", grey->cols, "x", grey->rows, " but the camera is ",
+          config_.camera.width, "x", config_.camera.height));
+    }
+    TOPOMAP_ASSIGN_OR_RETURN(cv::Mat ready, preprocessor_->Apply(*grey));
+    TOPOMAP_ASSIGN_OR_RETURN(out.features, sift_->Extract(ready));
+    out.has_keypoints = true;
+  } else {
+    const DescriptorMatrix& d = obs.descriptors;
+    if (d.rows() == 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(who, "the observation has no image and no descriptors"));
+    }
+    if (d.cols() != config_.descriptor_dimension) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(who, "descriptors have dimension ", d.cols(),
+                       ", the sensor's is ", config_.descriptor_dimension));
+    }
+    if (d.rows() > max_descriptors_) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(who, d.rows(), " descriptors exceed the limit of ",
+                       max_descriptors_, " per frame"));
+    }
+    if (!d.allFinite()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(who, "descriptors contain NaN or Inf"));
+    }
+    if (obs.keypoints.rows() != 0 && obs.keypoints.rows() != d.rows()) {
+      return absl::InvalidArgumentError(absl::StrCat(who, obs.keypoints.rows(),
+                                                     " keypoints for ",
+                                                     d.rows(), " descriptors"));
+    }
+    if (!obs.keypoints.allFinite()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(who, "keypoints contain NaN or Inf"));
+    }
+    out.features.descriptors = d;
+    out.features.keypoints = obs.keypoints;
+    out.features.scales.assign(d.rows(), 0.0f);
+    out.features.image_width = config_.camera.width;
+    out.features.image_height = config_.camera.height;
+    out.has_keypoints = obs.keypoints.rows() > 0;
+  }
+
+  // Body-frame offsets s * (p - c) (core/common/pose2d.h); zero without
+  // image coordinates.
+  const int n = out.features.descriptors.rows();
+  out.offsets = localization::OffsetMatrix::Zero(n, 2);
+  if (out.has_keypoints) {
+    CameraModel camera = config_.camera;
+    if (obs.altitude_m) {
+      if (!(*obs.altitude_m > 0.0)) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(who, "altitude must be > 0 metres"));
+      }
+      camera.altitude_m = *obs.altitude_m;
+      camera.metres_per_pixel = 0.0;
+    }
+    const double s = camera.MetresPerPixel();
+    const Eigen::Vector2d c = camera.PrincipalPoint();
+    for (int i = 0; i < n; ++i) {
+      out.offsets.row(i) =
+          (s * (out.features.keypoints.row(i).cast<double>().transpose() - c))
+              .transpose();
+    }
+  }
+  return out;
+}
+
+}  // namespace topomap::engine

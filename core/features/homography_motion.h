@@ -1,0 +1,93 @@
+#ifndef TOPOMAP_CORE_FEATURES_HOMOGRAPHY_MOTION_H_
+#define TOPOMAP_CORE_FEATURES_HOMOGRAPHY_MOTION_H_
+
+#include <Eigen/Core>
+#include <string_view>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/common/camera_model.h"
+#include "core/common/descriptors.h"
+#include "core/common/pose2d.h"
+#include "core/features/feature_matcher.h"
+
+namespace topomap::features {
+
+// Robust estimators offered by cv::findHomography (OpenCV 4.6).
+enum class HomographyMethod {
+  kRansac,        // cv::RANSAC, classic
+  kRho,           // cv::RHO, PROSAC-based
+  kUsacDefault,   // cv::USAC_DEFAULT
+  kUsacFast,      // cv::USAC_FAST
+  kUsacAccurate,  // cv::USAC_ACCURATE
+  kUsacMagsac,    // cv::USAC_MAGSAC
+};
+const char* HomographyMethodName(HomographyMethod method);
+
+struct MotionOptions {
+  // Default picked by bench/features_bench.cc (BM_Homography/*): the fastest
+  // estimator that found as many inliers as the others on real SIFT matches.
+  HomographyMethod method = HomographyMethod::kUsacFast;
+  double reprojection_threshold_px = 3.0;  // inlier distance, pixels (> 0)
+  int min_inliers = 12;                    // fewer -> NotFound (>= 4)
+  int max_iterations = 2000;               // RANSAC iterations (>= 1)
+  double confidence = 0.995;               // in (0, 1)
+  // |scale - 1| above this -> FailedPrecondition. A down-looking camera at a
+  // steady altitude sees almost no scale change between frames.
+  double max_scale_change = 0.25;  // in (0, 1)
+  // |h20|, |h21| (1/pixel, after h22 = 1) above this -> FailedPrecondition:
+  // a flat floor seen by a down-looking camera gives a near-affine H.
+  double max_perspective = 1e-3;  // > 0
+
+  absl::Status Validate() const;
+};
+
+// Relative motion between two frames of a down-looking camera.
+struct PlanarMotion {
+  Pose2d delta;  // current camera pose in the previous camera's body frame, m
+  double scale = 1.0;  // sqrt|det A|, ~1 at constant altitude
+  int inliers = 0;
+  int matches = 0;
+  Eigen::Matrix3d homography =
+      Eigen::Matrix3d::Identity();  // current->previous px
+};
+
+// First paper, Figure 1: "the relative motion between frames is estimated,
+// using the correlated points and the homography matrix".
+//
+// H = findHomography(current_pts, previous_pts) maps current-frame pixels to
+// previous-frame pixels. With the frame convention of core/common/pose2d.h,
+// p_prev = c + R(dθ)(p_cur - c) + d/s for a planar rigid motion, so with
+// H normalised to h22 = 1 and A its top-left 2x2:
+//   dθ    = atan2(A10 - A01, A00 + A11)  (the rotation of A's polar
+//           decomposition, the least-squares rotation closest to A; it is
+//           robust to a small anisotropic scale where atan2(A10, A00) is not)
+//   scale = sqrt(|det A|)
+//   d     = H(c) - c, c the principal point (where the current frame's
+//           centre lands in the previous frame), pixels
+//   delta = {s d.x, s d.y, dθ}, s = camera.MetresPerPixel()
+// and the new pose is Compose(previous_pose, delta).
+//
+// `matches` use query = row of `current`, train = row of `previous`; they
+// are handed to the estimator in increasing descriptor distance.
+// Errors: invalid options/camera or out-of-range match indices ->
+// InvalidArgument; fewer than max(4, min_inliers) matches ->
+// FailedPrecondition; no homography found or fewer inliers than min_inliers
+// -> NotFound; a degenerate H (non-finite, det A <= 0 i.e. a reflection or
+// collapse, scale change or perspective beyond the limits) ->
+// FailedPrecondition. Messages name the numbers. Never returns a pose on
+// error. Thread-safe (a pure function; cv::findHomography keeps no state).
+absl::StatusOr<PlanarMotion> EstimatePlanarMotion(
+    const KeypointMatrix& previous, const KeypointMatrix& current,
+    const std::vector<FeatureMatch>& matches, const CameraModel& camera,
+    const MotionOptions& options);
+
+// The decomposition above for a given H (current -> previous pixels),
+// without the degeneracy checks; exposed for tests and tools.
+PlanarMotion MotionFromHomography(const Eigen::Matrix3d& homography,
+                                  const CameraModel& camera);
+
+}  // namespace topomap::features
+
+#endif  // TOPOMAP_CORE_FEATURES_HOMOGRAPHY_MOTION_H_

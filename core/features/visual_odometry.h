@@ -1,0 +1,77 @@
+#ifndef TOPOMAP_CORE_FEATURES_VISUAL_ODOMETRY_H_
+#define TOPOMAP_CORE_FEATURES_VISUAL_ODOMETRY_H_
+
+#include <optional>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/common/camera_model.h"
+#include "core/common/pose2d.h"
+#include "core/features/feature_matcher.h"
+#include "core/features/frame_features.h"
+#include "core/features/homography_motion.h"
+
+namespace topomap::features {
+
+struct VisualOdometryOptions {
+  MatcherOptions matcher;
+  MotionOptions motion;
+
+  absl::Status Validate() const;
+};
+
+struct OdometryStep {
+  Pose2d pose;          // world pose after this frame
+  PlanarMotion motion;  // relative to the previous frame (zero on the first)
+  bool first_frame = false;
+  int matches = 0;
+  int inliers = 0;
+};
+
+// Frame-to-frame visual odometry for one vehicle: each frame is matched to
+// the previous one (MatchFeatures, query = current), the relative motion is
+// estimated from the homography (EstimatePlanarMotion) and chained with
+// Compose(pose, delta).
+//
+// The first frame sets the reference; its step has first_frame = true and
+// the start pose. When a later frame's motion cannot be estimated, AddFrame
+// returns that status, the pose does NOT move, and the new frame becomes the
+// reference anyway so that the chain continues from what the camera sees
+// now (one lost step costs one step of motion, not every later one).
+// failures() counts such frames. A frame whose image size differs from the
+// camera's is rejected with InvalidArgument and is not used as reference.
+//
+// Not thread-safe: one instance per vehicle, driven by one thread (or
+// externally serialised).
+class VisualOdometry {
+ public:
+  VisualOdometry(const CameraModel& camera,
+                 const VisualOdometryOptions& options,
+                 const Pose2d& start = {});
+
+  absl::StatusOr<OdometryStep> AddFrame(FrameFeatures frame);
+
+  const Pose2d& pose() const { return pose_; }
+  // Moves the chained pose (e.g. after a map correction); the reference
+  // frame is kept, so the next step is relative to the corrected pose.
+  void ResetPose(const Pose2d& pose) { pose_ = pose; }
+
+  int frames() const { return static_cast<int>(inlier_history_.size()); }
+  int failures() const { return failures_; }
+  // Inlier count of every accepted frame so far, 0 for the first frame and
+  // for failed steps.
+  const std::vector<int>& inlier_history() const { return inlier_history_; }
+
+ private:
+  CameraModel camera_;
+  VisualOdometryOptions options_;
+  Pose2d pose_;
+  std::optional<FrameFeatures> reference_;
+  std::vector<int> inlier_history_;
+  int failures_ = 0;
+};
+
+}  // namespace topomap::features
+
+#endif  // TOPOMAP_CORE_FEATURES_VISUAL_ODOMETRY_H_

@@ -1,0 +1,74 @@
+#ifndef TOPOMAP_CORE_GCS_GCS_TYPES_H_
+#define TOPOMAP_CORE_GCS_GCS_TYPES_H_
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "core/common/ids.h"
+
+namespace topomap::gcs {
+
+// One cell of the network. Plain value; thread-compatible.
+struct Node {
+  NodeId id;
+  Eigen::VectorXf prototype;  // descriptor-space weight w (dimension floats)
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();  // world, metres
+  int64_t win_count = 0;  // observations this cell won
+  // Fritzke's local signal counter tau: +1 per win, decayed by (1 - beta)
+  // per signal. Exact between Train() calls.
+  double signal_counter = 0.0;
+  double error = 0.0;       // sum of squared distances of the inputs it won
+  int64_t last_update = 0;  // timestamp of the last frame that changed it
+  std::vector<NodeId> neighbours;  // topological edges, ascending, no dups
+};
+
+// Best and second-best cell of one query, squared Euclidean distance (eq. 1).
+// `second` is NodeId(-1) with +inf distance when the network has < 2 cells
+// (and `best` likewise when it is empty).
+struct BmuMatch {
+  int query = 0;  // row of the query matrix
+  NodeId best{-1};
+  float best_distance2 = std::numeric_limits<float>::infinity();
+  NodeId second{-1};
+  float second_distance2 = std::numeric_limits<float>::infinity();
+};
+
+// What one Train() call did.
+struct TrainSummary {
+  int signals = 0;  // input rows presented
+  // Per input row, the cell that owns the observation afterwards: the
+  // winner, or the cell created from the row (initial simplex, second-paper
+  // rule).
+  std::vector<NodeId> winners;
+  std::vector<NodeId> inserted;  // created cells, in creation order
+  std::vector<NodeId> removed;   // deleted cells, in deletion order
+  // Mean squared distance between each input and its winner at the moment
+  // it was presented (before any insertion it caused); rows that built the
+  // initial simplex are not counted. 0 when no row was counted.
+  double quantization_error = 0.0;
+};
+
+enum class TrainMode {
+  kGrow,       // adapt (eq. 4) + counters + positions + insertion + deletion
+  kAdaptOnly,  // eq. 4 only: prototypes move, nothing else changes
+};
+
+// The whole network as values, for exact persistence: restoring it with
+// GrowingCellStructures::FromState and continuing to train gives the same
+// bits as never having stopped.
+struct GcsState {
+  int dimension = 0;
+  std::vector<Node> nodes;  // ascending id
+  int64_t next_id = 0;      // id of the next cell created; > every node id
+  int64_t signals = 0;      // kGrow signals so far (lambda / deletion clock)
+  // Lazy decay: true counter = node.signal_counter * counter_scale. Train()
+  // folds it back to 1 before returning, so it is 1 in every exported state
+  // unless a state was written by hand.
+  double counter_scale = 1.0;
+};
+
+}  // namespace topomap::gcs
+
+#endif  // TOPOMAP_CORE_GCS_GCS_TYPES_H_

@@ -1,0 +1,618 @@
+#include "core/gcs/growing_cell_structures.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <iterator>
+#include <limits>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
+#include "core/gcs/bmu_search.h"
+#include "core/gcs/gcs_validator.h"
+
+namespace topomap::gcs {
+namespace {
+
+// Below this the lazy decay scale is folded into the counters so that the
+// raw counters (incremented by 1 / scale) stay far from overflow.
+constexpr double kMinCounterScale = 1e-100;
+
+bool AllFinite(const Eigen::Ref<const Eigen::VectorXf>& v) {
+  return v.allFinite();
+}
+
+void InsertSorted(std::vector<NodeId>& list, NodeId id) {
+  list.insert(std::lower_bound(list.begin(), list.end(), id), id);
+}
+
+void EraseSorted(std::vector<NodeId>& list, NodeId id) {
+  const auto it = std::lower_bound(list.begin(), list.end(), id);
+  if (it != list.end() && *it == id) list.erase(it);
+}
+
+}  // namespace
+
+GrowingCellStructures::GrowingCellStructures(const GcsOptions& options)
+    : options_(options), store_(options.dimension) {
+  const absl::Status status = options.Validate();
+  if (!status.ok()) {
+    std::fprintf(stderr, "GrowingCellStructures: %s\n",
+                 std::string(status.message()).c_str());
+    std::abort();
+  }
+}
+
+absl::StatusOr<GrowingCellStructures> GrowingCellStructures::Create(
+    const GcsOptions& options) {
+  TOPOMAP_RETURN_IF_ERROR(options.Validate());
+  return GrowingCellStructures(options);
+}
+
+// ---------------------------------------------------------------- queries
+
+int GrowingCellStructures::SlotOf(NodeId id) const {
+  const auto it = slot_by_id_.find(id.value());
+  return it == slot_by_id_.end() ? -1 : it->second;
+}
+
+const Node* GrowingCellStructures::node(NodeId id) const {
+  const int slot = SlotOf(id);
+  return slot < 0 ? nullptr : &nodes_[slot];
+}
+
+std::vector<NodeId> GrowingCellStructures::node_ids() const {
+  std::vector<NodeId> ids;
+  ids.reserve(slot_of_.size());
+  for (const auto& [id, slot] : slot_of_) ids.push_back(id);
+  return ids;
+}
+
+void GrowingCellStructures::ForEachNode(
+    const std::function<void(const Node&)>& fn) const {
+  for (const auto& [id, slot] : slot_of_) fn(nodes_[slot]);
+}
+
+std::vector<BmuMatch> GrowingCellStructures::FindBestMatches(
+    const DescriptorMatrix& queries) const {
+  return FindBestMatchesBatched(queries, store_);
+}
+
+absl::Status GrowingCellStructures::MoveNodePosition(
+    NodeId id, const Eigen::Vector2d& delta) {
+  if (!delta.allFinite()) {
+    return absl::InvalidArgumentError("MoveNodePosition: non-finite delta");
+  }
+  const int slot = SlotOf(id);
+  if (slot < 0) {
+    return absl::NotFoundError(
+        absl::StrCat("MoveNodePosition: no cell ", id.value()));
+  }
+  nodes_[slot].position += delta;
+  return absl::OkStatus();
+}
+
+// ------------------------------------------------------ graph bookkeeping
+
+int GrowingCellStructures::CreateCell(const float* prototype,
+                                      const Eigen::Vector2d& position,
+                                      int64_t timestamp) {
+  const NodeId id(next_id_++);
+  const int slot = store_.Add(id, prototype);
+  const size_t capacity = static_cast<size_t>(store_.matrix().rows());
+  if (nodes_.size() < capacity) {
+    nodes_.resize(capacity);
+    for (size_t i = mean_distance_.size(); i < capacity; ++i) {
+      nodes_[i].id = NodeId(-1);
+    }
+    mean_distance_.resize(capacity, 0.0);
+    mean_dirty_.resize(capacity, 1);
+    visit_mark_.resize(capacity, 0);
+  }
+  Node& n = nodes_[slot];
+  n = Node();
+  n.id = id;
+  n.prototype =
+      Eigen::Map<const Eigen::VectorXf>(prototype, options_.dimension);
+  n.position = position;
+  n.last_update = timestamp;
+  slot_of_.emplace(id, slot);
+  slot_by_id_[id.value()] = slot;
+  mean_dirty_[slot] = 1;
+  return slot;
+}
+
+void GrowingCellStructures::RemoveCell(int slot) {
+  Node& n = nodes_[slot];
+  for (NodeId nb : n.neighbours) {
+    const int other = SlotOf(nb);
+    EraseSorted(nodes_[other].neighbours, n.id);
+    mean_dirty_[other] = 1;
+  }
+  slot_of_.erase(n.id);
+  slot_by_id_.erase(n.id.value());
+  store_.Remove(slot);
+  n = Node();
+  n.id = NodeId(-1);
+}
+
+void GrowingCellStructures::Connect(int a, int b) {
+  InsertSorted(nodes_[a].neighbours, nodes_[b].id);
+  InsertSorted(nodes_[b].neighbours, nodes_[a].id);
+  mean_dirty_[a] = mean_dirty_[b] = 1;
+}
+
+void GrowingCellStructures::Disconnect(int a, int b) {
+  EraseSorted(nodes_[a].neighbours, nodes_[b].id);
+  EraseSorted(nodes_[b].neighbours, nodes_[a].id);
+  mean_dirty_[a] = mean_dirty_[b] = 1;
+}
+
+void GrowingCellStructures::MarkDirty(int slot) {
+  // A cell's mean distance depends on its own and its neighbours' weights.
+  mean_dirty_[slot] = 1;
+  for (NodeId nb : nodes_[slot].neighbours) mean_dirty_[SlotOf(nb)] = 1;
+}
+
+double GrowingCellStructures::MeanNeighbourDistance(int slot) const {
+  const auto& nbs = nodes_[slot].neighbours;
+  if (nbs.empty()) return -std::numeric_limits<double>::infinity();
+  double sum = 0.0;
+  for (NodeId nb : nbs) {
+    sum += std::sqrt(static_cast<double>(SquaredDistance(
+        store_.row(slot), store_.row(SlotOf(nb)), options_.dimension)));
+  }
+  return sum / static_cast<double>(nbs.size());
+}
+
+void GrowingCellStructures::FoldCounterScale() {
+  if (counter_scale_ == 1.0) return;
+  for (const auto& [id, slot] : slot_of_) {
+    nodes_[slot].signal_counter *= counter_scale_;
+  }
+  counter_scale_ = 1.0;
+}
+
+// ------------------------------------------------------------- adaptation
+
+void GrowingCellStructures::MoveToward(int slot, const float* x, double rate,
+                                       int64_t timestamp) {
+  // Element-wise float arithmetic only, so the result is the same whether
+  // or not the compiler vectorises it.
+  const float r = static_cast<float>(rate);
+  float* w = store_.mutable_row(slot);
+  for (int j = 0; j < options_.dimension; ++j) w[j] += r * (x[j] - w[j]);
+  store_.RefreshNorm(slot);
+  Node& n = nodes_[slot];
+  n.prototype = Eigen::Map<const Eigen::VectorXf>(w, options_.dimension);
+  n.last_update = timestamp;
+  MarkDirty(slot);
+}
+
+void GrowingCellStructures::Adapt(int winner, const float* x,
+                                  int64_t timestamp) {
+  if (options_.neighbourhood == Neighbourhood::kDirect) {
+    MoveToward(winner, x, options_.eps_b, timestamp);
+    if (options_.eps_n > 0.0) {
+      for (NodeId nb : nodes_[winner].neighbours) {
+        MoveToward(SlotOf(nb), x, options_.eps_n, timestamp);
+      }
+    }
+    return;
+  }
+  // Eq. 4 with a Gaussian of the hop distance: breadth-first in ascending
+  // id order, so the visiting order (and thus the result) is deterministic.
+  if (++visit_epoch_ == 0) {
+    std::fill(visit_mark_.begin(), visit_mark_.end(), 0);
+    visit_epoch_ = 1;
+  }
+  const double two_sigma2 =
+      2.0 * options_.gaussian_sigma_hops * options_.gaussian_sigma_hops;
+  std::vector<int> frontier{winner};
+  visit_mark_[winner] = visit_epoch_;
+  for (int hops = 0; hops <= options_.gaussian_radius_hops; ++hops) {
+    const double rate =
+        options_.eps_b *
+        std::exp(-static_cast<double>(hops * hops) / two_sigma2);
+    std::vector<int> next;
+    for (int slot : frontier) {
+      MoveToward(slot, x, rate, timestamp);
+      if (hops == options_.gaussian_radius_hops) continue;
+      for (NodeId nb : nodes_[slot].neighbours) {
+        const int s = SlotOf(nb);
+        if (visit_mark_[s] == visit_epoch_) continue;
+        visit_mark_[s] = visit_epoch_;
+        next.push_back(s);
+      }
+    }
+    frontier = std::move(next);
+  }
+}
+
+void GrowingCellStructures::RecordWin(int slot, float distance2,
+                                      const Eigen::Vector2d& position,
+                                      int64_t timestamp) {
+  Node& n = nodes_[slot];
+  ++n.win_count;
+  n.error += distance2;
+  n.signal_counter += 1.0 / counter_scale_;
+  if (options_.position_update == PositionUpdate::kRunningMean) {
+    n.position += (position - n.position) / static_cast<double>(n.win_count);
+  } else {
+    n.position += options_.position_rate * (position - n.position);
+  }
+  n.last_update = timestamp;
+}
+
+void GrowingCellStructures::BuildFrameGram(const DescriptorMatrix& inputs,
+                                           int first,
+                                           const std::vector<BmuMatch>& matches,
+                                           FrameGram& gram) const {
+  // A row can only become a cell if it is far from its winner, and its
+  // winner is at least as near as its frame-start best; the margin keeps
+  // float rounding from dropping a creator.
+  const double limit = 0.99 * options_.insertion_distance;
+  gram.column_of_row.assign(inputs.rows(), -1);
+  std::vector<int> far;
+  for (int row = first; row < inputs.rows(); ++row) {
+    if (limit > 0.0 && matches[row - first].best_distance2 > limit * limit) {
+      gram.column_of_row[row] = static_cast<int>(far.size());
+      far.push_back(row);
+    }
+  }
+  DescriptorMatrix far_inputs(far.size(), inputs.cols());
+  for (size_t k = 0; k < far.size(); ++k)
+    far_inputs.row(k) = inputs.row(far[k]);
+  gram.norms = inputs.rowwise().squaredNorm();
+  gram.gram.noalias() = inputs * far_inputs.transpose();
+  gram.ready = true;
+}
+
+int GrowingCellStructures::ChooseWinner(const DescriptorMatrix& inputs, int row,
+                                        const BmuMatch& frame_start,
+                                        const std::vector<Created>& created,
+                                        const FrameGram& gram) const {
+  const float* x = inputs.row(row).data();
+  int slot = SlotOf(frame_start.best);
+  if (slot < 0) slot = SlotOf(frame_start.second);
+  if (slot < 0) slot = SlotOf(FindBestMatchExact(x, store_).best);
+  float best = SquaredDistance(x, store_.row(slot), options_.dimension);
+  // Cells made from an input of this frame are screened by their distance
+  // to that input (the cell as created: the same frame-start view as the
+  // batched search); only one that screens near or below the current best
+  // is scored exactly. Cells made otherwise are scored exactly (few).
+  for (const Created& c : created) {
+    if (c.slot == slot || !store_.live(c.slot) || store_.id(c.slot) != c.id) {
+      continue;
+    }
+    const int column = c.row >= 0 ? gram.column_of_row[c.row] : -1;
+    if (column >= 0) {
+      const float screened =
+          gram.norms[row] + gram.norms[c.row] - 2.0f * gram.gram(row, column);
+      // Float rounding of the screen is far below this margin.
+      if (screened > best * 1.05f + 1.0f) continue;
+    }
+    const float d = SquaredDistance(x, store_.row(c.slot), options_.dimension);
+    if (d < best || (d == best && c.id < store_.id(slot))) {
+      best = d;
+      slot = c.slot;
+    }
+  }
+  return slot;
+}
+
+// --------------------------------------------------------------- training
+
+absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
+    const DescriptorMatrix& inputs,
+    const std::vector<Eigen::Vector2d>& positions, int64_t timestamp,
+    TrainMode mode) {
+  const int rows = static_cast<int>(inputs.rows());
+  const int dim = options_.dimension;
+  if (inputs.cols() != dim) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "Train: inputs have ", inputs.cols(), " columns, dimension is ", dim));
+  }
+  if (positions.size() != static_cast<size_t>(rows)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "Train: ", rows, " inputs but ", positions.size(), " positions"));
+  }
+  for (int i = 0; i < rows; ++i) {
+    if (!AllFinite(inputs.row(i).transpose()) || !positions[i].allFinite()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("Train: row ", i, " has a non-finite value"));
+    }
+  }
+  if (mode == TrainMode::kAdaptOnly && size() < 3) {
+    return absl::FailedPreconditionError(
+        "Train: kAdaptOnly needs a network of at least three cells");
+  }
+
+  TrainSummary summary;
+  summary.signals = rows;
+  summary.winners.assign(rows, NodeId(-1));
+  int row = 0;
+  // The first three inputs ever presented are the initial 2-simplex.
+  for (; row < rows && size() < 3; ++row) {
+    const int slot =
+        CreateCell(inputs.row(row).data(), positions[row], timestamp);
+    Node& n = nodes_[slot];
+    n.win_count = 1;
+    n.signal_counter = 1.0 / counter_scale_;
+    for (const auto& [id, other] : slot_of_) {
+      if (other != slot) Connect(slot, other);
+    }
+    summary.winners[row] = n.id;
+    summary.inserted.push_back(n.id);
+  }
+  if (row == rows) return summary;
+
+  // One batched search against the network as it is now.
+  const std::vector<BmuMatch> matches =
+      row == 0 ? FindBestMatchesBatched(inputs, store_)
+               : FindBestMatchesBatched(
+                     DescriptorMatrix(inputs.bottomRows(rows - row)), store_);
+  std::vector<Created> created;  // cells made during this frame
+  FrameGram gram;
+  double error_sum = 0.0;
+  const int first = row;
+  for (; row < rows; ++row) {
+    const float* x = inputs.row(row).data();
+    if (!created.empty() && !gram.ready) {
+      BuildFrameGram(inputs, first, matches, gram);
+    }
+    int winner = ChooseWinner(inputs, row, matches[row - first], created, gram);
+    float d2 = SquaredDistance(x, store_.row(winner), dim);
+    error_sum += d2;
+    if (mode == TrainMode::kAdaptOnly) {
+      Adapt(winner, x, timestamp);
+      summary.winners[row] = store_.id(winner);
+      continue;
+    }
+    const double limit = options_.insertion_distance;
+    bool far = limit > 0.0 && std::sqrt(static_cast<double>(d2)) > limit;
+    if (far && !MakeRoom(summary)) far = false;
+    if (far && !store_.live(winner)) {
+      // Making room deleted the winner: the exact winner of what is left.
+      winner = SlotOf(FindBestMatchExact(x, store_).best);
+      d2 = SquaredDistance(x, store_.row(winner), dim);
+      far = std::sqrt(static_cast<double>(d2)) > limit;
+    }
+    Adapt(winner, x, timestamp);
+    int owner = winner;
+    if (far) {
+      owner = InsertFromInput(winner, x, positions[row], timestamp);
+      created.push_back({store_.id(owner), owner, row});
+      summary.inserted.push_back(store_.id(owner));
+    } else {
+      RecordWin(winner, d2, positions[row], timestamp);
+    }
+    summary.winners[row] = store_.id(owner);
+
+    counter_scale_ *= 1.0 - options_.beta;
+    if (counter_scale_ < kMinCounterScale) FoldCounterScale();
+    ++signals_;
+    if (options_.lambda > 0 && signals_ % options_.lambda == 0) {
+      const int slot = InsertBetween(timestamp, summary);
+      if (slot >= 0) created.push_back({store_.id(slot), slot, -1});
+    }
+    if (options_.deletion_interval > 0 &&
+        signals_ % options_.deletion_interval == 0) {
+      DeleteWorst(summary.removed);
+    }
+  }
+  summary.quantization_error = error_sum / static_cast<double>(rows - first);
+  FoldCounterScale();
+  return summary;
+}
+
+// -------------------------------------------------------------- insertion
+
+bool GrowingCellStructures::MakeRoom(TrainSummary& summary) {
+  if (options_.max_nodes == 0 || size() < options_.max_nodes) return true;
+  DeleteWorst(summary.removed);
+  return size() < options_.max_nodes;
+}
+
+int GrowingCellStructures::InsertBetween(int64_t timestamp,
+                                         TrainSummary& summary) {
+  if (!MakeRoom(summary)) return -1;
+  // q: highest signal counter (raw counters share one scale, so comparing
+  // them compares the true counters); ties to the lower id.
+  int q = -1;
+  for (const auto& [id, slot] : slot_of_) {
+    if (q < 0 || nodes_[slot].signal_counter > nodes_[q].signal_counter) {
+      q = slot;
+    }
+  }
+  const bool nearest = options_.partner == InsertionPartner::kNearest;
+  int f = -1;
+  float f_d2 = 0.0f;
+  for (NodeId nb : nodes_[q].neighbours) {
+    const int s = SlotOf(nb);
+    const float d =
+        SquaredDistance(store_.row(q), store_.row(s), options_.dimension);
+    if (f < 0 || (nearest ? d < f_d2 : d > f_d2)) {
+      f = s;
+      f_d2 = d;
+    }
+  }
+  if (f < 0) return -1;  // unreachable in a valid graph of >= 3 cells
+  std::vector<NodeId> common;
+  std::set_intersection(nodes_[q].neighbours.begin(),
+                        nodes_[q].neighbours.end(),
+                        nodes_[f].neighbours.begin(),
+                        nodes_[f].neighbours.end(), std::back_inserter(common));
+  // Eq. 5.
+  Eigen::VectorXf w(options_.dimension);
+  for (int j = 0; j < options_.dimension; ++j) {
+    w[j] = 0.5f * (store_.row(q)[j] + store_.row(f)[j]);
+  }
+  const Eigen::Vector2d position =
+      0.5 * (nodes_[q].position + nodes_[f].position);
+  const int r = CreateCell(w.data(), position, timestamp);
+  const double from_q = options_.alpha * nodes_[q].signal_counter;
+  const double from_f = options_.alpha * nodes_[f].signal_counter;
+  nodes_[q].signal_counter -= from_q;
+  nodes_[f].signal_counter -= from_f;
+  nodes_[r].signal_counter = from_q + from_f;
+  nodes_[q].last_update = nodes_[f].last_update = timestamp;
+  if (!common.empty()) Disconnect(q, f);
+  Connect(r, q);
+  Connect(r, f);
+  for (NodeId c : common) Connect(r, SlotOf(c));
+  summary.inserted.push_back(nodes_[r].id);
+  return r;
+}
+
+int GrowingCellStructures::InsertFromInput(int winner, const float* x,
+                                           const Eigen::Vector2d& position,
+                                           int64_t timestamp) {
+  // The neighbour of the winner closest to the winner (second paper: "the
+  // BMU and his closest neighbour"); being adjacent to the winner, it
+  // closes a triangle with the new cell.
+  int closest = -1;
+  float closest_d2 = 0.0f;
+  for (NodeId nb : nodes_[winner].neighbours) {
+    const int s = SlotOf(nb);
+    const float d =
+        SquaredDistance(store_.row(winner), store_.row(s), options_.dimension);
+    if (closest < 0 || d < closest_d2) {
+      closest = s;
+      closest_d2 = d;
+    }
+  }
+  const int n = CreateCell(x, position, timestamp);
+  nodes_[n].win_count = 1;
+  nodes_[n].signal_counter = 1.0 / counter_scale_;
+  Connect(n, winner);
+  Connect(n, closest);
+  return n;
+}
+
+// --------------------------------------------------------------- deletion
+
+std::vector<NodeId> GrowingCellStructures::DeleteWorstCell() {
+  std::vector<NodeId> removed;
+  DeleteWorst(removed);
+  return removed;
+}
+
+void GrowingCellStructures::DeleteWorst(std::vector<NodeId>& removed) {
+  if (size() <= 3) return;
+  int victim = -1;
+  for (const auto& [id, slot] : slot_of_) {
+    if (mean_dirty_[slot]) {
+      mean_distance_[slot] = MeanNeighbourDistance(slot);
+      mean_dirty_[slot] = 0;
+    }
+    // Ascending id order plus a strict comparison: ties go to the lower id.
+    if (victim < 0 || mean_distance_[slot] > mean_distance_[victim]) {
+      victim = slot;
+    }
+  }
+  const std::vector<int> cascade = DeletionCascade(victim);
+  if (size() - static_cast<int>(cascade.size()) < 3) return;
+  for (int slot : cascade) {
+    removed.push_back(nodes_[slot].id);
+    RemoveCell(slot);
+  }
+}
+
+std::vector<int> GrowingCellStructures::DeletionCascade(int victim) const {
+  std::vector<int> order{victim};
+  absl::btree_map<NodeId, int> pending;  // ordered worklist: deterministic
+  absl::btree_map<NodeId, int> gone{{nodes_[victim].id, victim}};
+  for (NodeId nb : nodes_[victim].neighbours) pending.emplace(nb, SlotOf(nb));
+  const auto alive = [&](NodeId id) { return !gone.contains(id); };
+  while (!pending.empty()) {
+    const auto [id, slot] = *pending.begin();
+    pending.erase(pending.begin());
+    if (!alive(id)) continue;
+    // Is `id` still in a triangle of surviving cells?
+    const auto& nbs = nodes_[slot].neighbours;
+    bool in_triangle = false;
+    for (size_t i = 0; i < nbs.size() && !in_triangle; ++i) {
+      if (!alive(nbs[i])) continue;
+      const auto& other = nodes_[SlotOf(nbs[i])].neighbours;
+      for (size_t j = i + 1; j < nbs.size(); ++j) {
+        if (alive(nbs[j]) &&
+            std::binary_search(other.begin(), other.end(), nbs[j])) {
+          in_triangle = true;
+          break;
+        }
+      }
+    }
+    if (in_triangle) continue;
+    gone.emplace(id, slot);
+    order.push_back(slot);
+    for (NodeId nb : nbs) {
+      if (alive(nb)) pending.emplace(nb, SlotOf(nb));
+    }
+  }
+  return order;
+}
+
+// ------------------------------------------------------------ persistence
+
+GcsState GrowingCellStructures::ExportState() const {
+  GcsState state;
+  state.dimension = options_.dimension;
+  state.next_id = next_id_;
+  state.signals = signals_;
+  state.counter_scale = counter_scale_;
+  state.nodes.reserve(slot_of_.size());
+  for (const auto& [id, slot] : slot_of_) state.nodes.push_back(nodes_[slot]);
+  return state;
+}
+
+absl::StatusOr<GrowingCellStructures> GrowingCellStructures::FromState(
+    const GcsOptions& options, GcsState state) {
+  TOPOMAP_RETURN_IF_ERROR(options.Validate());
+  if (state.dimension != options.dimension) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FromState: state dimension ", state.dimension,
+                     " != options dimension ", options.dimension));
+  }
+  if (state.signals < 0 || !(state.counter_scale > 0.0) ||
+      !std::isfinite(state.counter_scale)) {
+    return absl::InvalidArgumentError(
+        "FromState: negative signals or bad counter_scale");
+  }
+  for (size_t i = 0; i < state.nodes.size(); ++i) {
+    const Node& n = state.nodes[i];
+    if (i > 0 && !(state.nodes[i - 1].id < n.id)) {
+      return absl::InvalidArgumentError(
+          "FromState: nodes are not in strictly ascending id order");
+    }
+    if (n.id.value() >= state.next_id) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "FromState: cell ", n.id.value(), " >= next_id ", state.next_id));
+    }
+    if ((n.prototype.size() == options.dimension && !n.prototype.allFinite()) ||
+        !n.position.allFinite() || !std::isfinite(n.signal_counter) ||
+        !std::isfinite(n.error) || n.signal_counter < 0 || n.error < 0 ||
+        n.win_count < 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("FromState: cell ", n.id.value(), " has a bad value"));
+    }
+  }
+  TOPOMAP_RETURN_IF_ERROR(ValidateCellGraph(options.dimension, state.nodes));
+
+  GrowingCellStructures gcs(options);
+  for (Node& n : state.nodes) {
+    // CreateCell hands out ids from next_id_; set it so the cell keeps its
+    // own.
+    gcs.next_id_ = n.id.value();
+    const int slot = gcs.CreateCell(n.prototype.data(), n.position, 0);
+    gcs.nodes_[slot] = std::move(n);
+  }
+  gcs.next_id_ = state.next_id;
+  gcs.signals_ = state.signals;
+  gcs.counter_scale_ = state.counter_scale;
+  return gcs;
+}
+
+}  // namespace topomap::gcs

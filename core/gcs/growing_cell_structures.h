@@ -1,0 +1,203 @@
+#ifndef TOPOMAP_CORE_GCS_GROWING_CELL_STRUCTURES_H_
+#define TOPOMAP_CORE_GCS_GROWING_CELL_STRUCTURES_H_
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "absl/container/btree_map.h"
+#include "absl/container/flat_hash_map.h"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/common/descriptors.h"
+#include "core/common/ids.h"
+#include "core/gcs/gcs_options.h"
+#include "core/gcs/gcs_types.h"
+#include "core/gcs/prototype_store.h"
+
+namespace topomap::gcs {
+
+// A Growing Cell Structures network (Fritzke, TR-93-026) of 2-simplices
+// whose cells are descriptor prototypes carrying a world position, as used
+// by the first paper ("Self organizing maps for AUVs mapping", sections
+// 2.1-2.2) and the second ("Sensor fusion based on multi-self-organizing
+// maps for SLAM", II.A "Construction of maps").
+//
+// Per input x with world position p (one row of a frame):
+//  * Winner s = argmin_i d_i, d_i = ||x - w_i||^2 (eq. 1).
+//  * Adaptation (eq. 4), w_j += alpha h_j (x - w_j): Neighbourhood::kDirect
+//    moves s by eps_b and its neighbours by eps_n (Fritzke);
+//    Neighbourhood::kGaussian uses alpha = eps_b, h = exp(-hops^2/2sigma^2)
+//    up to gaussian_radius_hops.
+//  * s wins: win_count + 1, error + d_s, signal counter + 1, position
+//    toward p (PositionUpdate). Then every signal counter *= (1 - beta).
+//  * Second paper: if insertion_distance > 0 and sqrt(d_s) exceeds it, x
+//    becomes a new cell (position p) joined to s and to the neighbour of s
+//    closest to s in descriptor space, a new triangle; the new cell then
+//    owns this observation (win_count 1, counter 1) instead of s. s and its
+//    neighbourhood are still adapted toward x, as the paper says.
+//  * Every lambda signals (eq. 5): q = cell with the highest signal counter,
+//    f = its nearest (first paper 2.2.1) or farthest (Fritzke) neighbour,
+//    w_new = (w_q + w_f) / 2, position = mean of theirs. Fritzke's split
+//    keeps the triangles: edge q-f is removed and the new cell joined to q,
+//    f and every common neighbour of q and f (if they have none, q-f is
+//    kept so q, f, new still form a triangle). q and f each hand the
+//    fraction alpha of their signal counter to the new cell (total
+//    conserved, the Voronoi-volume redistribution approximated).
+//  * Every deletion_interval signals, and before any insertion that would
+//    exceed max_nodes: first paper 2.2.2 / Figure 5 — the cell A with the
+//    highest mean Euclidean distance to its neighbours is removed with its
+//    edges, and so is every former neighbour left with one connection or
+//    none. The same rule is then applied in waves with Fritzke's criterion
+//    (a cell in no triangle is removed) until every remaining cell is in a
+//    triangle; a cell with <= 1 connection is in no triangle, so Figure 5's
+//    rule is exactly the first wave. If the cascade would leave fewer than
+//    three cells nothing is deleted (and a capped insertion is skipped).
+// The first three inputs ever presented become the initial triangle.
+//
+// Within one frame the winners are found by one batched search against the
+// network as it was at the start of the frame; inputs are then applied one
+// by one, and every cell created earlier in the same frame is also checked
+// (screened by its distance to the input it was made from, one GEMM per
+// frame, then scored exactly; if a frame-start winner was deleted, its
+// frame-start runner-up, or else an exhaustive search, is used). The only
+// approximation is therefore the drift of prototypes within one frame. Train is
+// fully deterministic (no RNG, ordered containers, ties to the lower NodeId,
+// distances independent of memory layout), so replaying logged frames on a
+// restored state reproduces the network bit for bit.
+//
+// Signal-counter decay is lazy: counters are kept relative to one global
+// scale, so a signal costs O(degree * dimension), not O(cells); Train folds
+// the scale back into the counters (O(cells)) before it returns, so every
+// Node seen between calls holds its true counter.
+//
+// Cell ids come from a counter, increase monotonically and are never
+// reused. Prototypes live in a dense slot matrix (PrototypeStore) for the
+// batched search; Node::prototype is a copy kept in sync.
+//
+// Threading: const methods may run concurrently with each other; Train,
+// MoveNodePosition and DeleteWorstCell need exclusive access. Pointers and
+// references to nodes stay valid until the next non-const call.
+class GrowingCellStructures {
+ public:
+  // Aborts the process if `options` is invalid; use Create to get a status.
+  explicit GrowingCellStructures(const GcsOptions& options);
+  // InvalidArgument if options.Validate() fails.
+  static absl::StatusOr<GrowingCellStructures> Create(
+      const GcsOptions& options);
+
+  // Presents one frame: row i of `inputs` (options().dimension columns) is
+  // an observation at world position `positions[i]` (metres), taken at
+  // `timestamp`. InvalidArgument for a wrong column count, a size mismatch
+  // or a non-finite value (nothing is changed then); FailedPrecondition
+  // for kAdaptOnly on a network of fewer than three cells.
+  absl::StatusOr<TrainSummary> Train(
+      const DescriptorMatrix& inputs,
+      const std::vector<Eigen::Vector2d>& positions, int64_t timestamp,
+      TrainMode mode = TrainMode::kGrow);
+
+  // Exact batched best and second-best cells of each query (see
+  // bmu_search.h: one blocked float GEMM, memory bounded at any size,
+  // distances re-scored exactly). queries.cols() must be
+  // options().dimension, otherwise every match is invalid.
+  std::vector<BmuMatch> FindBestMatches(const DescriptorMatrix& queries) const;
+
+  int size() const { return store_.size(); }
+  const Node* node(NodeId id) const;     // nullptr if absent
+  std::vector<NodeId> node_ids() const;  // ascending
+  // Calls `fn` for every cell in ascending id order.
+  void ForEachNode(const std::function<void(const Node&)>& fn) const;
+
+  // Fusion (second paper II.C step c): position += delta. NotFound for an
+  // unknown id, InvalidArgument for a non-finite delta.
+  absl::Status MoveNodePosition(NodeId id, const Eigen::Vector2d& delta);
+
+  // Runs the deletion rule once (see above) outside training; returns the
+  // removed ids in removal order (empty if it would leave < 3 cells).
+  std::vector<NodeId> DeleteWorstCell();
+
+  // The whole state (nodes ascending by id, counters, next id, signal
+  // clock, counter scale), prototypes bit for bit.
+  GcsState ExportState() const;
+  // InvalidArgument for invalid options, a dimension mismatch, non-finite or
+  // negative values, unsorted nodes or next_id <= a node id; the graph
+  // checks of ValidateCellGraph (FailedPrecondition) otherwise.
+  static absl::StatusOr<GrowingCellStructures> FromState(
+      const GcsOptions& options, GcsState state);
+
+  const GcsOptions& options() const { return options_; }
+
+ private:
+  int SlotOf(NodeId id) const;
+  int CreateCell(const float* prototype, const Eigen::Vector2d& position,
+                 int64_t timestamp);
+  void RemoveCell(int slot);
+  void Connect(int a, int b);
+  void Disconnect(int a, int b);
+  void MarkDirty(int slot);
+  void MoveToward(int slot, const float* x, double rate, int64_t timestamp);
+  void Adapt(int winner, const float* x, int64_t timestamp);
+  void RecordWin(int slot, float distance2, const Eigen::Vector2d& position,
+                 int64_t timestamp);
+  // A cell created during the current frame; `row` is the input it was
+  // made from, or -1 (inserted between two cells).
+  struct Created {
+    NodeId id;
+    int slot;
+    int row;
+  };
+  // Products between a frame's inputs and those of its inputs that may
+  // become cells (farther than insertion_distance from every cell at the
+  // start of the frame), computed on the first creation of the frame (one
+  // GEMM), to screen created cells.
+  struct FrameGram {
+    bool ready = false;
+    Eigen::MatrixXf gram;            // inputs * far_inputs^T
+    Eigen::VectorXf norms;           // squared row norms of the inputs
+    std::vector<int> column_of_row;  // column in gram, or -1 (not far)
+  };
+  void BuildFrameGram(const DescriptorMatrix& inputs, int first,
+                      const std::vector<BmuMatch>& matches,
+                      FrameGram& gram) const;
+  int ChooseWinner(const DescriptorMatrix& inputs, int row,
+                   const BmuMatch& frame_start,
+                   const std::vector<Created>& created,
+                   const FrameGram& gram) const;
+  int InsertBetween(int64_t timestamp, TrainSummary& summary);
+  int InsertFromInput(int winner, const float* x,
+                      const Eigen::Vector2d& position, int64_t timestamp);
+  bool MakeRoom(TrainSummary& summary);
+  void DeleteWorst(std::vector<NodeId>& removed);
+  std::vector<int> DeletionCascade(int victim) const;
+  double MeanNeighbourDistance(int slot) const;
+  void FoldCounterScale();
+
+  GcsOptions options_;
+  PrototypeStore store_;
+  std::vector<Node> nodes_;  // indexed by slot; free slots have id -1
+  absl::btree_map<NodeId, int> slot_of_;  // ordered: iteration is by id
+  // The same map for O(1) lookups on the hot path (SlotOf).
+  absl::flat_hash_map<int64_t, int> slot_by_id_;
+  int64_t next_id_ = 0;
+  int64_t signals_ = 0;
+  double counter_scale_ = 1.0;
+  // Cache of MeanNeighbourDistance per slot, recomputed lazily when dirty,
+  // so a deletion costs O(cells) plus the cells that changed.
+  std::vector<double> mean_distance_;
+  std::vector<char> mean_dirty_;
+  // Breadth-first search marks of the Gaussian neighbourhood.
+  std::vector<uint32_t> visit_mark_;
+  uint32_t visit_epoch_ = 0;
+};
+
+// Checks the live graph: symmetric edges, no self-loops, no duplicate
+// edges, no reference to a deleted cell, every cell in at least one
+// triangle once there are three or more cells, prototype dimensions. OK, or
+// Internal describing the first violation (a live network can only get
+// there through a bug). Defined in gcs_validator.cc.
+absl::Status ValidateGraph(const GrowingCellStructures& gcs);
+
+}  // namespace topomap::gcs
+
+#endif  // TOPOMAP_CORE_GCS_GROWING_CELL_STRUCTURES_H_

@@ -1,0 +1,554 @@
+#include "core/gcs/growing_cell_structures.h"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+
+#include "core/gcs/bmu_search.h"
+#include "core/gcs/gcs_test_util.h"
+
+namespace topomap::gcs {
+namespace {
+
+using ::testing::ElementsAre;
+using testing_util::ExpectStatesIdentical;
+using testing_util::Frame;
+using testing_util::MakeNode;
+using testing_util::MakeState;
+using testing_util::RandomFrame;
+
+GcsOptions SmallOptions(int dim) {
+  GcsOptions o;
+  o.dimension = dim;
+  return o;
+}
+
+GrowingCellStructures FromStateOrDie(const GcsOptions& o, GcsState s) {
+  auto g = GrowingCellStructures::FromState(o, std::move(s));
+  EXPECT_TRUE(g.ok()) << g.status();
+  return *std::move(g);
+}
+
+Frame OneRow(const Eigen::VectorXf& x, Eigen::Vector2d p = {0, 0}) {
+  Frame f;
+  f.inputs = x.transpose();
+  f.positions = {p};
+  return f;
+}
+
+// ------------------------------------------------------------- options
+
+TEST(GcsOptionsTest, DefaultsAreValidAndBadFieldsAreNamed) {
+  EXPECT_TRUE(GcsOptions().Validate().ok());
+  const auto bad = [](auto mutate) {
+    GcsOptions o;
+    mutate(o);
+    return o.Validate();
+  };
+  EXPECT_EQ(bad([](GcsOptions& o) { o.dimension = 0; }).code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_FALSE(bad([](GcsOptions& o) { o.eps_b = 0; }).ok());
+  EXPECT_FALSE(bad([](GcsOptions& o) { o.eps_n = std::nan(""); }).ok());
+  EXPECT_FALSE(bad([](GcsOptions& o) { o.lambda = -1; }).ok());
+  EXPECT_FALSE(bad([](GcsOptions& o) { o.beta = 1.0; }).ok());
+  EXPECT_FALSE(bad([](GcsOptions& o) { o.max_nodes = 2; }).ok());
+  EXPECT_FALSE(bad([](GcsOptions& o) { o.insertion_distance = -1; }).ok());
+  EXPECT_FALSE(bad([](GcsOptions& o) { o.gaussian_radius_hops = 0; }).ok());
+  EXPECT_THAT(std::string(bad([](GcsOptions& o) { o.alpha = 2; }).message()),
+              ::testing::HasSubstr("alpha"));
+  GcsOptions o;
+  o.position_rate = 0;
+  EXPECT_EQ(GrowingCellStructures::Create(o).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+// --------------------------------------------------------------- inputs
+
+TEST(GrowingCellStructuresTest, RejectsBadInputsAndChangesNothing) {
+  GrowingCellStructures gcs(SmallOptions(4));
+  std::mt19937 rng(1);
+  Frame f = RandomFrame(5, 4, rng);
+  ASSERT_TRUE(gcs.Train(f.inputs, f.positions, 1).ok());
+  const GcsState before = gcs.ExportState();
+
+  Frame wrong_dim = RandomFrame(5, 3, rng);
+  EXPECT_EQ(gcs.Train(wrong_dim.inputs, wrong_dim.positions, 2).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  Frame mismatch = RandomFrame(5, 4, rng);
+  mismatch.positions.pop_back();
+  EXPECT_EQ(gcs.Train(mismatch.inputs, mismatch.positions, 2).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  Frame nan = RandomFrame(5, 4, rng);
+  nan.inputs(3, 2) = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_EQ(gcs.Train(nan.inputs, nan.positions, 2).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  Frame inf = RandomFrame(5, 4, rng);
+  inf.positions[4].y() = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(gcs.Train(inf.inputs, inf.positions, 2).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  ExpectStatesIdentical(before, gcs.ExportState());
+
+  GrowingCellStructures empty(SmallOptions(4));
+  EXPECT_EQ(empty.Train(f.inputs, f.positions, 1, TrainMode::kAdaptOnly)
+                .status()
+                .code(),
+            absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(gcs.MoveNodePosition(NodeId(999), {1, 1}).code(),
+            absl::StatusCode::kNotFound);
+  EXPECT_EQ(gcs.MoveNodePosition(NodeId(0), {std::nan(""), 1}).code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+TEST(GrowingCellStructuresTest, FirstThreeInputsEverFormTheTriangle) {
+  GrowingCellStructures gcs(SmallOptions(2));
+  DescriptorMatrix two(2, 2);
+  two << 0, 0, 1, 0;
+  auto s1 = gcs.Train(two, {{5, 5}, {6, 5}}, 10);
+  ASSERT_TRUE(s1.ok());
+  EXPECT_THAT(s1->inserted, ElementsAre(NodeId(0), NodeId(1)));
+  EXPECT_EQ(gcs.size(), 2);
+  DescriptorMatrix more(2, 2);
+  more << 0, 1, 0.1f, 0.1f;
+  auto s2 = gcs.Train(more, {{5, 6}, {7, 7}}, 11);
+  ASSERT_TRUE(s2.ok());
+  EXPECT_THAT(s2->inserted, ElementsAre(NodeId(2)));
+  EXPECT_THAT(s2->winners, ElementsAre(NodeId(2), NodeId(0)));
+  EXPECT_EQ(gcs.size(), 3);
+  EXPECT_THAT(gcs.node(NodeId(2))->neighbours,
+              ElementsAre(NodeId(0), NodeId(1)));
+  EXPECT_EQ(gcs.node(NodeId(1))->position, Eigen::Vector2d(6, 5));
+  // The fourth input was adapted against the triangle: quantization error
+  // counts only it.
+  EXPECT_FLOAT_EQ(s2->quantization_error, 0.02f);
+  EXPECT_TRUE(ValidateGraph(gcs).ok());
+}
+
+// ----------------------------------------------------- adaptation, counters
+
+TEST(GrowingCellStructuresTest, AdaptsWinnerAndNeighboursPerEquationFour) {
+  GcsOptions o = SmallOptions(2);
+  o.eps_b = 0.5;
+  o.eps_n = 0.25;
+  o.lambda = 0;
+  GcsState st = MakeState(
+      2, {MakeNode(0, {0, 0}, {1, 2}), MakeNode(1, {4, 0}, {0, 2, 3}),
+          MakeNode(2, {0, 4}, {0, 1, 3}), MakeNode(3, {8, 8}, {1, 2})});
+  auto gcs = FromStateOrDie(o, st);
+  Eigen::VectorXf x(2);
+  x << 2, 0;
+  Frame f = OneRow(x);
+  auto s = gcs.Train(f.inputs, f.positions, 3);
+  ASSERT_TRUE(s.ok());
+  EXPECT_THAT(s->winners, ElementsAre(NodeId(0)));
+  EXPECT_EQ(gcs.node(NodeId(0))->prototype, Eigen::Vector2f(1, 0));
+  EXPECT_EQ(gcs.node(NodeId(1))->prototype, Eigen::Vector2f(3.5f, 0));
+  EXPECT_EQ(gcs.node(NodeId(2))->prototype, Eigen::Vector2f(0.5f, 3));
+  EXPECT_EQ(gcs.node(NodeId(3))->prototype, Eigen::Vector2f(8, 8));
+  EXPECT_EQ(gcs.node(NodeId(0))->error, 4.0);
+  EXPECT_EQ(gcs.node(NodeId(0))->win_count, 2);
+  EXPECT_EQ(gcs.node(NodeId(1))->last_update, 3);
+  EXPECT_EQ(gcs.node(NodeId(3))->last_update, 0);
+
+  // Gaussian: cell 3 is two hops away, h = exp(-4 / 2).
+  o.neighbourhood = Neighbourhood::kGaussian;
+  o.gaussian_sigma_hops = 1.0;
+  auto g = FromStateOrDie(o, st);
+  ASSERT_TRUE(g.Train(f.inputs, f.positions, 3).ok());
+  const float h2 = static_cast<float>(0.5 * std::exp(-2.0));
+  EXPECT_FLOAT_EQ(g.node(NodeId(3))->prototype[0], 8 + h2 * (2 - 8));
+  const float h1 = static_cast<float>(0.5 * std::exp(-0.5));
+  EXPECT_FLOAT_EQ(g.node(NodeId(1))->prototype[0], 4 + h1 * (2 - 4));
+  EXPECT_EQ(g.node(NodeId(0))->prototype, Eigen::Vector2f(1, 0));
+}
+
+TEST(GrowingCellStructuresTest, SignalCountersDecayLazilyButExactly) {
+  GcsOptions o = SmallOptions(2);
+  o.lambda = 0;
+  o.beta = 0.01;
+  auto gcs = FromStateOrDie(
+      o, MakeState(2, {MakeNode(0, {0, 0}, {1, 2}, {0, 0}, 2.0),
+                       MakeNode(1, {4, 0}, {0, 2}, {0, 0}, 8.0),
+                       MakeNode(2, {0, 4}, {0, 1}, {0, 0}, 4.0)}));
+  DescriptorMatrix x = DescriptorMatrix::Zero(50, 2);
+  ASSERT_TRUE(gcs.Train(x, std::vector<Eigen::Vector2d>(50, {0, 0}), 1).ok());
+  const double k = std::pow(0.99, 50);
+  EXPECT_NEAR(gcs.node(NodeId(1))->signal_counter, 8.0 * k, 1e-12);
+  EXPECT_NEAR(gcs.node(NodeId(2))->signal_counter, 4.0 * k, 1e-12);
+  // Cell 0 also won 50 signals: 2 k + sum_{i=1..50} 0.99^i.
+  const double wins = 0.99 * (1 - k) / 0.01;
+  EXPECT_NEAR(gcs.node(NodeId(0))->signal_counter, 2.0 * k + wins, 1e-9);
+  EXPECT_EQ(gcs.ExportState().counter_scale, 1.0);
+}
+
+TEST(GrowingCellStructuresTest, PositionsFollowTheWonObservations) {
+  GcsOptions o = SmallOptions(2);
+  o.lambda = 0;
+  GcsState st =
+      MakeState(2, {MakeNode(0, {0, 0}, {1, 2}, {3, 0}),
+                    MakeNode(1, {4, 0}, {0, 2}), MakeNode(2, {0, 4}, {0, 1})});
+  Frame f;
+  f.inputs = DescriptorMatrix::Zero(2, 2);  // exactly cell 0's prototype
+  f.positions = {{6, 3}, {0, 6}};
+  auto mean = FromStateOrDie(o, st);
+  ASSERT_TRUE(mean.Train(f.inputs, f.positions, 1).ok());
+  EXPECT_EQ(mean.node(NodeId(0))->win_count, 3);
+  EXPECT_TRUE(mean.node(NodeId(0))->position.isApprox(Eigen::Vector2d(3, 3)));
+  EXPECT_EQ(mean.node(NodeId(1))->position, Eigen::Vector2d(0, 0));
+
+  o.position_update = PositionUpdate::kAdaptive;
+  o.position_rate = 0.5;
+  auto adaptive = FromStateOrDie(o, st);
+  ASSERT_TRUE(adaptive.Train(f.inputs, f.positions, 1).ok());
+  // (3,0) -> (4.5,1.5) -> (2.25,3.75)
+  EXPECT_TRUE(
+      adaptive.node(NodeId(0))->position.isApprox(Eigen::Vector2d(2.25, 3.75)));
+
+  ASSERT_TRUE(adaptive.MoveNodePosition(NodeId(2), {1.5, -2}).ok());
+  EXPECT_EQ(adaptive.node(NodeId(2))->position, Eigen::Vector2d(1.5, -2));
+}
+
+TEST(GrowingCellStructuresTest, AdaptOnlyMovesPrototypesAndNothingElse) {
+  GcsOptions o = SmallOptions(6);
+  o.lambda = 1;
+  o.deletion_interval = 1;
+  o.insertion_distance = 0.01;
+  std::mt19937 rng(4);
+  GrowingCellStructures gcs(o);
+  Frame seed = RandomFrame(30, 6, rng);
+  ASSERT_TRUE(gcs.Train(seed.inputs, seed.positions, 1).ok());
+  const GcsState before = gcs.ExportState();
+  Frame f = RandomFrame(40, 6, rng);
+  auto s = gcs.Train(f.inputs, f.positions, 2, TrainMode::kAdaptOnly);
+  ASSERT_TRUE(s.ok());
+  EXPECT_TRUE(s->inserted.empty());
+  EXPECT_TRUE(s->removed.empty());
+  const GcsState after = gcs.ExportState();
+  ASSERT_EQ(after.nodes.size(), before.nodes.size());
+  EXPECT_EQ(after.signals, before.signals);
+  int moved = 0;
+  for (size_t i = 0; i < after.nodes.size(); ++i) {
+    const Node& a = after.nodes[i];
+    const Node& b = before.nodes[i];
+    EXPECT_EQ(a.win_count, b.win_count);
+    EXPECT_EQ(a.signal_counter, b.signal_counter);
+    EXPECT_EQ(a.position, b.position);
+    EXPECT_EQ(a.neighbours, b.neighbours);
+    moved += a.prototype != b.prototype;
+  }
+  EXPECT_GT(moved, 0);
+}
+
+// --------------------------------------------------------------- insertion
+
+// Two triangles 0-1-2 and 1-2-3 sharing edge 1-2; cell 1 has the highest
+// counter; its nearest neighbour is 2 and its farthest is 3.
+GcsState InsertionState() {
+  return MakeState(2, {MakeNode(0, {0, 0}, {1, 2}, {0, 0}, 1.0),
+                       MakeNode(1, {10, 0}, {0, 2, 3}, {2, 0}, 10.0),
+                       MakeNode(2, {11, 3}, {0, 1, 3}, {4, 6}, 6.0),
+                       MakeNode(3, {20, 20}, {1, 2}, {0, 0}, 1.0)});
+}
+
+TEST(GrowingCellStructuresTest, LambdaInsertionFollowsEquationFive) {
+  GcsOptions o = SmallOptions(2);
+  o.lambda = 1;
+  o.beta = 0.0;
+  o.eps_n = 0.0;
+  o.alpha = 0.25;
+  auto gcs = FromStateOrDie(o, InsertionState());
+  // The input sits on cell 3, so adaptation changes no prototype.
+  Eigen::VectorXf x(2);
+  x << 20, 20;
+  Frame f = OneRow(x);
+  auto s = gcs.Train(f.inputs, f.positions, 5);
+  ASSERT_TRUE(s.ok());
+  ASSERT_THAT(s->inserted, ElementsAre(NodeId(4)));
+  const Node* r = gcs.node(NodeId(4));
+  EXPECT_EQ(r->prototype, Eigen::Vector2f(10.5f, 1.5f));  // (w1 + w2) / 2
+  EXPECT_EQ(r->position, Eigen::Vector2d(3, 3));
+  // Edge 1-2 replaced by the new cell, joined to 1, 2 and their common
+  // neighbours 0 and 3.
+  EXPECT_THAT(r->neighbours,
+              ElementsAre(NodeId(0), NodeId(1), NodeId(2), NodeId(3)));
+  EXPECT_THAT(gcs.node(NodeId(1))->neighbours,
+              ElementsAre(NodeId(0), NodeId(3), NodeId(4)));
+  EXPECT_DOUBLE_EQ(gcs.node(NodeId(1))->signal_counter, 7.5);
+  EXPECT_DOUBLE_EQ(gcs.node(NodeId(2))->signal_counter, 4.5);
+  EXPECT_DOUBLE_EQ(r->signal_counter, 4.0);
+  EXPECT_EQ(r->win_count, 0);
+  EXPECT_TRUE(ValidateGraph(gcs).ok());
+
+  o.partner = InsertionPartner::kFarthest;
+  auto far = FromStateOrDie(o, InsertionState());
+  ASSERT_TRUE(far.Train(f.inputs, f.positions, 5).ok());
+  const Node* r2 = far.node(NodeId(4));
+  ASSERT_NE(r2, nullptr);
+  EXPECT_EQ(r2->prototype, Eigen::Vector2f(15, 10));  // between 1 and 3
+  // Edge 1-3 replaced; their only common neighbour is 2.
+  EXPECT_THAT(r2->neighbours, ElementsAre(NodeId(1), NodeId(2), NodeId(3)));
+  EXPECT_THAT(far.node(NodeId(1))->neighbours,
+              ElementsAre(NodeId(0), NodeId(2), NodeId(4)));
+  EXPECT_TRUE(ValidateGraph(far).ok());
+}
+
+TEST(GrowingCellStructuresTest, LambdaInsertionKeepsTrianglesWhileGrowing) {
+  GcsOptions o = SmallOptions(12);
+  o.lambda = 10;
+  std::mt19937 rng(9);
+  GrowingCellStructures gcs(o);
+  int inserted = 0;
+  for (int frame = 0; frame < 50; ++frame) {
+    Frame f = RandomFrame(20, 12, rng);
+    auto s = gcs.Train(f.inputs, f.positions, frame);
+    ASSERT_TRUE(s.ok());
+    inserted += s->inserted.size();
+    ASSERT_TRUE(ValidateGraph(gcs).ok()) << ValidateGraph(gcs);
+  }
+  // 3 initial cells, then one per 10 of the remaining 997 signals.
+  EXPECT_EQ(inserted, 3 + 99);
+  EXPECT_EQ(gcs.size(), 102);
+}
+
+TEST(GrowingCellStructuresTest, DistanceRuleInsertsWhenFarNotWhenNear) {
+  GcsOptions o = SmallOptions(2);
+  o.lambda = 0;
+  o.insertion_distance = 2.0;
+  auto gcs = FromStateOrDie(o, InsertionState());
+  Eigen::VectorXf near(2);
+  near << 11.5f, 1.5f;  // 1.58 from cell 2
+  Frame fn = OneRow(near, {9, 9});
+  auto s = gcs.Train(fn.inputs, fn.positions, 1);
+  ASSERT_TRUE(s.ok());
+  EXPECT_TRUE(s->inserted.empty());
+  EXPECT_THAT(s->winners, ElementsAre(NodeId(2)));
+  EXPECT_EQ(gcs.size(), 4);
+
+  Eigen::VectorXf far(2);
+  far << 10, -5;  // 5 from cell 1, its winner
+  Frame ff = OneRow(far, {-7, 8});
+  s = gcs.Train(ff.inputs, ff.positions, 2);
+  ASSERT_TRUE(s.ok());
+  ASSERT_THAT(s->inserted, ElementsAre(NodeId(4)));
+  EXPECT_THAT(s->winners, ElementsAre(NodeId(4)));
+  const Node* n = gcs.node(NodeId(4));
+  EXPECT_EQ(n->prototype, far);
+  EXPECT_EQ(n->position, Eigen::Vector2d(-7, 8));
+  EXPECT_EQ(n->win_count, 1);
+  // Joined to the winner (1) and the winner's closest neighbour (2).
+  EXPECT_THAT(n->neighbours, ElementsAre(NodeId(1), NodeId(2)));
+  EXPECT_TRUE(ValidateGraph(gcs).ok());
+
+  // A later input of the same frame already sees the new cell.
+  Frame two;
+  two.inputs.resize(2, 2);
+  two.inputs << 30, 30, 30.5f, 30;
+  two.positions = {{0, 0}, {1, 1}};
+  s = gcs.Train(two.inputs, two.positions, 3);
+  ASSERT_TRUE(s.ok());
+  ASSERT_EQ(s->inserted.size(), 1u);
+  EXPECT_EQ(s->winners[1], s->inserted[0]);
+}
+
+// ---------------------------------------------------------------- deletion
+
+// First paper, Figure 5. A strip of triangles P0..P5 (0-1-2, 1-2-3, 2-3-4,
+// 3-4-5); cell A (6) with five connections B, C, P0, P1, P2; B (7) hangs on
+// A and P0, C (8) on A and P2. A is far from everything, so it has the
+// highest mean distance to its neighbours.
+GcsState Figure5State() {
+  return MakeState(
+      2, {MakeNode(0, {0, 0}, {1, 2, 6, 7}), MakeNode(1, {1, 1}, {0, 2, 3, 6}),
+          MakeNode(2, {2, 0}, {0, 1, 3, 4, 6, 8}),
+          MakeNode(3, {3, 1}, {1, 2, 4, 5}), MakeNode(4, {4, 0}, {2, 3, 5}),
+          MakeNode(5, {5, 1}, {3, 4}), MakeNode(6, {50, 50}, {0, 1, 2, 7, 8}),
+          MakeNode(7, {0, 2}, {0, 6}), MakeNode(8, {2, 2}, {2, 6})});
+}
+
+TEST(GrowingCellStructuresTest, DeletionReproducesFigureFive) {
+  GcsOptions o = SmallOptions(2);
+  auto gcs = FromStateOrDie(o, Figure5State());
+  ASSERT_TRUE(ValidateGraph(gcs).ok());
+  EXPECT_THAT(gcs.DeleteWorstCell(),
+              ElementsAre(NodeId(6), NodeId(7), NodeId(8)));
+  EXPECT_THAT(gcs.node_ids(), ElementsAre(NodeId(0), NodeId(1), NodeId(2),
+                                          NodeId(3), NodeId(4), NodeId(5)));
+  // The rest is intact: its edges among themselves are unchanged.
+  const GcsState before = Figure5State();
+  for (int i = 0; i < 6; ++i) {
+    std::vector<NodeId> kept;
+    for (NodeId nb : before.nodes[i].neighbours) {
+      if (nb.value() < 6) kept.push_back(nb);
+    }
+    EXPECT_EQ(gcs.node(NodeId(i))->neighbours, kept) << "cell " << i;
+    EXPECT_EQ(gcs.node(NodeId(i))->prototype, before.nodes[i].prototype);
+  }
+  EXPECT_TRUE(ValidateGraph(gcs).ok());
+
+  // Same through training: deletion every signal, the input on cell 5.
+  o.deletion_interval = 1;
+  o.lambda = 0;
+  o.eps_n = 0;
+  auto trained = FromStateOrDie(o, Figure5State());
+  Eigen::VectorXf x(2);
+  x << 5, 1;
+  Frame f = OneRow(x);
+  auto s = trained.Train(f.inputs, f.positions, 1);
+  ASSERT_TRUE(s.ok());
+  EXPECT_THAT(s->removed, ElementsAre(NodeId(6), NodeId(7), NodeId(8)));
+  EXPECT_TRUE(ValidateGraph(trained).ok());
+}
+
+TEST(GrowingCellStructuresTest, DeletionCascadeRemovesCellsLeftOutOfTriangles) {
+  // Figure 5 plus D (9) in triangle A-P0-D and joined to P5: after A goes, D
+  // keeps two connections (P0, P5) but no triangle, so Fritzke's rule
+  // removes it too.
+  GcsState st = Figure5State();
+  st.nodes[0].neighbours = {NodeId(1), NodeId(2), NodeId(6), NodeId(7),
+                            NodeId(9)};
+  st.nodes[5].neighbours = {NodeId(3), NodeId(4), NodeId(9)};
+  st.nodes[6].neighbours = {NodeId(0), NodeId(1), NodeId(2),
+                            NodeId(7), NodeId(8), NodeId(9)};
+  st.nodes.push_back(MakeNode(9, {3, 3}, {0, 5, 6}));
+  st.next_id = 10;
+  auto gcs = FromStateOrDie(SmallOptions(2), st);
+  EXPECT_THAT(gcs.DeleteWorstCell(),
+              ElementsAre(NodeId(6), NodeId(7), NodeId(8), NodeId(9)));
+  EXPECT_EQ(gcs.size(), 6);
+  EXPECT_TRUE(ValidateGraph(gcs).ok());
+}
+
+TEST(GrowingCellStructuresTest, DeletionNeverLeavesFewerThanThreeCells) {
+  auto triangle = FromStateOrDie(
+      SmallOptions(2),
+      MakeState(2, {MakeNode(0, {0, 0}, {1, 2}), MakeNode(1, {4, 0}, {0, 2}),
+                    MakeNode(2, {0, 40}, {0, 1})}));
+  EXPECT_TRUE(triangle.DeleteWorstCell().empty());
+  EXPECT_EQ(triangle.size(), 3);
+  // Removing 3 from the diamond leaves the triangle 0-1-2.
+  auto diamond = FromStateOrDie(SmallOptions(2), InsertionState());
+  EXPECT_THAT(diamond.DeleteWorstCell(), ElementsAre(NodeId(3)));
+  EXPECT_TRUE(diamond.DeleteWorstCell().empty());
+  EXPECT_TRUE(ValidateGraph(diamond).ok());
+}
+
+TEST(GrowingCellStructuresTest, MaxNodesDeletesBeforeInserting) {
+  GcsOptions o = SmallOptions(8);
+  o.lambda = 2;
+  o.max_nodes = 15;
+  std::mt19937 rng(12);
+  GrowingCellStructures gcs(o);
+  int removed = 0;
+  for (int frame = 0; frame < 40; ++frame) {
+    Frame f = RandomFrame(10, 8, rng);
+    auto s = gcs.Train(f.inputs, f.positions, frame);
+    ASSERT_TRUE(s.ok());
+    removed += s->removed.size();
+    ASSERT_LE(gcs.size(), 15);
+    ASSERT_TRUE(ValidateGraph(gcs).ok());
+  }
+  EXPECT_GT(removed, 0);
+  EXPECT_GE(gcs.size(), 10);
+}
+
+// ------------------------------------------------------------- determinism
+
+GcsOptions BusyOptions(int dim) {
+  GcsOptions o = SmallOptions(dim);
+  o.lambda = 7;
+  o.deletion_interval = 23;
+  o.max_nodes = 60;
+  o.insertion_distance = 1.9;
+  o.eps_b = 0.1;
+  o.eps_n = 0.01;
+  return o;
+}
+
+TEST(GrowingCellStructuresTest, SameFramesGiveBitIdenticalNetworks) {
+  for (Neighbourhood nh : {Neighbourhood::kDirect, Neighbourhood::kGaussian}) {
+    GcsOptions o = BusyOptions(16);
+    o.neighbourhood = nh;
+    GrowingCellStructures a(o), b(o);
+    std::mt19937 rng(77);
+    int inserted = 0, removed = 0;
+    for (int frame = 0; frame < 60; ++frame) {
+      Frame f = RandomFrame(25, 16, rng);
+      auto sa = a.Train(f.inputs, f.positions, frame);
+      auto sb = b.Train(f.inputs, f.positions, frame);
+      ASSERT_TRUE(sa.ok() && sb.ok());
+      EXPECT_EQ(sa->winners, sb->winners);
+      inserted += sa->inserted.size();
+      removed += sa->removed.size();
+    }
+    EXPECT_GT(inserted, 20);
+    EXPECT_GT(removed, 10);
+    ExpectStatesIdentical(a.ExportState(), b.ExportState());
+  }
+}
+
+TEST(GrowingCellStructuresTest, RestoredStateContinuesBitForBit) {
+  for (bool gaussian : {false, true}) {
+    GcsOptions o = BusyOptions(16);
+    if (gaussian) o.neighbourhood = Neighbourhood::kGaussian;
+    o.partner =
+        gaussian ? InsertionPartner::kFarthest : InsertionPartner::kNearest;
+    std::mt19937 rng(5);
+    std::vector<Frame> frames;
+    for (int i = 0; i < 80; ++i) frames.push_back(RandomFrame(25, 16, rng));
+    GrowingCellStructures straight(o);
+    for (int i = 0; i < 40; ++i) {
+      ASSERT_TRUE(
+          straight.Train(frames[i].inputs, frames[i].positions, i).ok());
+    }
+    // Restored into a fresh, compact slot layout (the original has holes).
+    auto restored = FromStateOrDie(o, straight.ExportState());
+    ExpectStatesIdentical(straight.ExportState(), restored.ExportState());
+    for (int i = 40; i < 80; ++i) {
+      auto sa = straight.Train(frames[i].inputs, frames[i].positions, i);
+      auto sb = restored.Train(frames[i].inputs, frames[i].positions, i);
+      ASSERT_TRUE(sa.ok() && sb.ok());
+      EXPECT_EQ(sa->winners, sb->winners) << "frame " << i;
+    }
+    ExpectStatesIdentical(straight.ExportState(), restored.ExportState());
+  }
+}
+
+TEST(GrowingCellStructuresTest, FromStateRejectsBadStates) {
+  GcsOptions o = SmallOptions(2);
+  GcsState st = InsertionState();
+  st.dimension = 3;
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  st = InsertionState();
+  st.next_id = 3;
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  st = InsertionState();
+  std::swap(st.nodes[0], st.nodes[1]);
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  st = InsertionState();
+  st.nodes[2].prototype[1] = std::numeric_limits<float>::infinity();
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  st = InsertionState();
+  st.nodes[3].neighbours = {NodeId(2)};
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+  // Restored cells keep their ids; new ones continue from next_id.
+  st = InsertionState();
+  st.next_id = 40;
+  GcsOptions grow = o;
+  grow.lambda = 1;
+  auto g = FromStateOrDie(grow, st);
+  Frame f = OneRow(Eigen::Vector2f(20, 20));
+  auto s = g.Train(f.inputs, f.positions, 1);
+  ASSERT_TRUE(s.ok());
+  EXPECT_THAT(s->inserted, ElementsAre(NodeId(40)));
+}
+
+}  // namespace
+}  // namespace topomap::gcs

@@ -1,0 +1,100 @@
+#ifndef TOPOMAP_CORE_LOCALIZATION_LOCALIZER_H_
+#define TOPOMAP_CORE_LOCALIZATION_LOCALIZER_H_
+
+#include <Eigen/Core>
+#include <optional>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/common/descriptors.h"
+#include "core/common/ids.h"
+#include "core/common/pose2d.h"
+#include "core/gcs/growing_cell_structures.h"
+
+namespace topomap::localization {
+
+// Body-frame offsets of observations, metres, one row per descriptor: where
+// the observed point lies relative to the vehicle at heading 0. For a
+// down-looking camera this is s * (p - c) (core/common/pose2d.h); for a
+// sensor whose descriptors have no image position (a scan signature) it is
+// zero, and the heading cannot be observed.
+using OffsetMatrix = Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>;
+
+// Options of Localize(). Defaults suit 128-D SIFT from OpenCV 4.6, whose
+// descriptors have an L2 norm of about 512.
+struct LocalizerOptions {
+  // A descriptor matches its best node only if the Euclidean distance is at
+  // most this (first paper section 3: "correlating them with the nodes of
+  // the current trained SOM").
+  double max_descriptor_distance = 260.0;
+  // Lowe's ratio test between the best and second-best node distances;
+  // 1 disables it.
+  double ratio = 0.85;
+  // Fewer candidate matches than this is NotFound.
+  int min_matches = 8;
+  // Fewer votes agreeing on one pose than this is NotFound.
+  int min_inliers = 6;
+  // A vote agrees with a pose hypothesis when the node's world position is
+  // within this distance of where the pose puts the observation, metres.
+  double inlier_radius_m = 0.05;
+  // RANSAC hypotheses drawn from pairs of matches (deterministic: the
+  // sampler is seeded with `seed` on every call).
+  int ransac_iterations = 256;
+  uint32_t seed = 0x5eed;
+  // With a heading prior, hypotheses whose heading differs from it by more
+  // than this are discarded, radians.
+  double max_heading_deviation = 0.35;
+  // A pair of matches whose world distance and body distance differ by more
+  // than this fraction cannot come from one rigid placement.
+  double max_scale_mismatch = 0.15;
+
+  absl::Status Validate() const;
+};
+
+// The outcome of a successful localisation.
+struct Localization {
+  Pose2d pose;                 // vehicle pose in the world, metres/radians
+  int candidate_matches = 0;   // descriptors that passed distance and ratio
+  int supporting_matches = 0;  // candidates that agree with `pose`
+  // In [0, 1]: the share of candidates that agree, discounted when the
+  // support is thin: (inliers / candidates) * (1 - exp(-inliers /
+  // min_inliers)).
+  double confidence = 0.0;
+  std::vector<NodeId> support_nodes;  // distinct nodes that voted for `pose`
+  // For each supporting match, the row of the query descriptor and its node;
+  // fusion moves exactly these nodes (second paper, II.C step c).
+  std::vector<std::pair<int, NodeId>> support;
+  bool heading_observed = true;  // false when all offsets were zero
+  // Standard errors of the estimate from the agreeing votes' residuals:
+  // rms / sqrt(n) for the position, and that over the spread of the offsets
+  // for the heading (0 when the heading was not observed). They assume
+  // independent votes, so callers put a floor under them.
+  double position_sigma_m = 0.0;
+  double heading_sigma_rad = 0.0;
+};
+
+// Localises one perception against a sensor's map (first paper, section 3
+// and Table II: matching a new frame against the SOM). Each descriptor is
+// matched to its best and second-best node; each match says "the vehicle is
+// where this node's world position W puts the observation":
+//     t = W - R(heading) * offset                     (core/common/pose2d.h)
+// A rigid placement (heading and t) is found by RANSAC over pairs of matches
+// and refined by least squares on the agreeing votes. With zero offsets the
+// heading is the prior (or 0) and t is the consensus of the votes.
+//
+// Errors: InvalidArgument for mismatched sizes or options; NotFound when the
+// map is empty, too few descriptors match, or too few votes agree; the
+// message gives the counts. Never returns a made-up pose.
+//
+// Never changes `map`. Safe to call concurrently with other const calls on
+// `map` (it only calls FindBestMatches and node()).
+absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
+                                      const DescriptorMatrix& descriptors,
+                                      const OffsetMatrix& offsets,
+                                      std::optional<double> heading_prior,
+                                      const LocalizerOptions& options);
+
+}  // namespace topomap::localization
+
+#endif  // TOPOMAP_CORE_LOCALIZATION_LOCALIZER_H_
