@@ -5,7 +5,121 @@
 
 namespace topomap::engine {
 
-MapEngine::MapEngine(MapStore* store) : store_(store) {}
+absl::Status EngineOptions::Validate() const {
+  if (checkpoint_every_frames < 1) {
+    return absl::InvalidArgumentError("checkpoint_every_frames must be >= 1");
+  }
+  return absl::OkStatus();
+}
+
+MapEngine::MapEngine(MapStore* store, const EngineOptions& options)
+    : store_(store), options_(options) {}
+
+namespace {
+
+// Results are compared on what a client sees; doubles exactly, since the
+// replay runs the same deterministic code.
+bool SameResult(const IngestResult& a, const IngestResult& b) {
+  auto same_pose = [](const Pose2d& p, const Pose2d& q) {
+    return p.x == q.x && p.y == q.y && p.heading == q.heading;
+  };
+  return a.sequence == b.sequence && a.placed == b.placed &&
+         same_pose(a.odometry_pose, b.odometry_pose) &&
+         same_pose(a.corrected_pose, b.corrected_pose) &&
+         a.localized == b.localized && a.nodes_added == b.nodes_added &&
+         a.nodes_removed == b.nodes_removed && a.node_count == b.node_count &&
+         a.place == b.place && a.revisit == b.revisit;
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<MapState>> MapEngine::Rebuild(
+    const StoredMap& stored, OpenSummary* summary, int64_t* last_log_id) const {
+  std::unique_ptr<MapState> state;
+  if (stored.checkpoint) {
+    TOPOMAP_ASSIGN_OR_RETURN(state, MapState::FromSnapshot(*stored.checkpoint));
+  } else {
+    TOPOMAP_ASSIGN_OR_RETURN(state,
+                             MapState::Create(stored.id, stored.options));
+  }
+  for (const SensorConfig& config : stored.sensors) {
+    if (state->sensor(config.id) == nullptr) {
+      TOPOMAP_RETURN_IF_ERROR(state->AddSensor(config));
+    }
+  }
+  for (const auto& [vehicle, result] : stored.history) {
+    state->RestoreFrameResult(vehicle, result);
+  }
+  *last_log_id = stored.checkpoint_log_id;
+  for (const LoggedFrame& logged : stored.replay) {
+    std::vector<Perception> perceptions;
+    for (const SensorObservation& obs : logged.frame.observations) {
+      const SensorMap* s = state->sensor(obs.sensor);
+      if (s == nullptr) {
+        return absl::DataLossError(absl::StrCat(
+            "map '", stored.id.value(), "': logged frame ", logged.log_id,
+            " names unknown sensor '", obs.sensor.value(), "'"));
+      }
+      TOPOMAP_ASSIGN_OR_RETURN(Perception p, s->pipeline->Perceive(obs));
+      perceptions.push_back(std::move(p));
+    }
+    TOPOMAP_ASSIGN_OR_RETURN(
+        IngestResult result,
+        state->Apply(logged.frame, std::move(perceptions), nullptr));
+    if (summary != nullptr) {
+      ++summary->frames_replayed;
+      if (!SameResult(result, logged.result)) ++summary->replay_mismatches;
+    }
+    *last_log_id = logged.log_id;
+  }
+  return state;
+}
+
+absl::StatusOr<OpenSummary> MapEngine::Open() {
+  if (store_ == nullptr) {
+    return absl::FailedPreconditionError("the engine has no store to open");
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(std::vector<MapId> ids, store_->ListMaps());
+  OpenSummary summary;
+  for (const MapId& id : ids) {
+    TOPOMAP_ASSIGN_OR_RETURN(StoredMap stored, store_->LoadMap(id));
+    auto slot = std::make_shared<Slot>();
+    TOPOMAP_ASSIGN_OR_RETURN(slot->state,
+                             Rebuild(stored, &summary, &slot->last_log_id));
+    slot->frames_since_checkpoint = static_cast<int>(stored.replay.size());
+    std::lock_guard lock(mu_);
+    maps_[id] = std::move(slot);
+    ++summary.maps;
+  }
+  return summary;
+}
+
+absl::Status MapEngine::CheckpointLocked(Slot& slot) {
+  TOPOMAP_RETURN_IF_ERROR(
+      store_->WriteCheckpoint(slot.state->Export(), slot.last_log_id));
+  slot.frames_since_checkpoint = 0;
+  return absl::OkStatus();
+}
+
+absl::Status MapEngine::CheckpointAll() {
+  if (store_ == nullptr) return absl::OkStatus();
+  absl::Status first;
+  std::vector<std::shared_ptr<Slot>> slots;
+  {
+    std::lock_guard lock(mu_);
+    for (const auto& [id, slot] : maps_) slots.push_back(slot);
+  }
+  for (const auto& slot : slots) {
+    std::unique_lock lock(slot->mu);
+    if (slot->state == nullptr || slot->diverged ||
+        slot->frames_since_checkpoint == 0) {
+      continue;
+    }
+    absl::Status s = CheckpointLocked(*slot);
+    if (first.ok()) first = s;
+  }
+  return first;
+}
 
 namespace {
 
@@ -153,17 +267,51 @@ absl::StatusOr<IngestResult> MapEngine::Ingest(const FrameInput& frame,
         "vehicle '", frame.vehicle.value(), "' sent sequence ", frame.sequence,
         " after ", it->second.last_sequence, "; frames must arrive in order"));
   }
+  if (slot->diverged) {
+    return absl::UnavailableError(absl::StrCat(
+        "map '", frame.map.value(),
+        "' lost contact with its store and is read-only until a restart"));
+  }
   std::vector<Perception> logged;
   if (store_ != nullptr) logged = perceptions;
-  TOPOMAP_ASSIGN_OR_RETURN(
-      IngestResult result,
-      slot->state->Apply(frame, std::move(perceptions), changes));
-  if (store_ != nullptr) {
-    // TODO(storage): on a failed commit the in-memory map is ahead of the
-    // store; the storage issue reloads the map from its last durable state.
-    TOPOMAP_RETURN_IF_ERROR(
-        store_->CommitFrame(frame.map, frame, logged, result));
+  FrameChanges local_changes;
+  if (changes == nullptr) changes = &local_changes;
+  absl::StatusOr<IngestResult> result =
+      slot->state->Apply(frame, std::move(perceptions), changes);
+  absl::Status committed = result.status();
+  if (store_ != nullptr && result.ok()) {
+    absl::StatusOr<int64_t> log_id =
+        store_->CommitFrame(frame.map, frame, logged, *result);
+    committed = log_id.status();
+    if (log_id.ok()) slot->last_log_id = *log_id;
   }
+  if (!committed.ok()) {
+    // The memory is ahead of what is durable (or Apply stopped half-way):
+    // go back to the store's state, so that nothing unacknowledged stays.
+    if (store_ != nullptr) {
+      absl::StatusOr<StoredMap> stored = store_->LoadMap(frame.map);
+      int64_t last = 0;
+      absl::StatusOr<std::unique_ptr<MapState>> state =
+          stored.ok()
+              ? Rebuild(*stored, nullptr, &last)
+              : absl::StatusOr<std::unique_ptr<MapState>>(stored.status());
+      if (state.ok()) {
+        slot->state = *std::move(state);
+        slot->last_log_id = last;
+        slot->frames_since_checkpoint = static_cast<int>(stored->replay.size());
+      } else {
+        slot->diverged = true;
+      }
+    }
+    return committed;
+  }
+  if (store_ != nullptr &&
+      ++slot->frames_since_checkpoint >= options_.checkpoint_every_frames) {
+    // The frame is durable already; a failed checkpoint is retried on the
+    // next frame and costs only a longer replay.
+    CheckpointLocked(*slot).IgnoreError();
+  }
+  if (listener_) listener_(frame.map, frame.vehicle, *result, *changes);
   return result;
 }
 

@@ -29,11 +29,50 @@ namespace topomap::engine {
 //  * Frames of one vehicle must arrive in sequence order; a vehicle's
 //    frames sent concurrently are applied in whatever order they take the
 //    lock, and an older one than the last applied is refused.
+struct EngineOptions {
+  // A map's state is checkpointed to the store every this many frames (the
+  // frame log is replayed from the last checkpoint on open). Larger: less
+  // write work per frame, longer replay after a crash.
+  int checkpoint_every_frames = 500;
+
+  absl::Status Validate() const;
+};
+
+// What Open() found.
+struct OpenSummary {
+  int maps = 0;
+  int64_t frames_replayed = 0;
+  // Replayed frames whose result differs from the one acknowledged (0 when
+  // the binary that wrote the log replays it: GCS updates are
+  // deterministic).
+  int64_t replay_mismatches = 0;
+};
+
 class MapEngine {
  public:
+  // Called after each committed frame, under that map's write lock, in
+  // commit order: keep it quick (queue the change and return).
+  using ChangeListener =
+      std::function<void(const MapId&, const VehicleId&, const IngestResult&,
+                         const FrameChanges&)>;
+
   // `store` may be null (maps in memory only); otherwise it must outlive
-  // the engine.
-  explicit MapEngine(MapStore* store = nullptr);
+  // the engine. `options` must be valid.
+  explicit MapEngine(MapStore* store = nullptr,
+                     const EngineOptions& options = {});
+
+  // Loads every map of the store: its last checkpoint, then the frames
+  // logged after it, replayed through the same code as Ingest. Call once,
+  // before anything else. FailedPrecondition without a store; the store's
+  // status (e.g. DataLoss) if a map cannot be read.
+  absl::StatusOr<OpenSummary> Open();
+
+  // Writes a checkpoint of every map (e.g. at shutdown, so the next Open
+  // replays nothing). Returns the first error but tries every map.
+  absl::Status CheckpointAll();
+
+  // Set before serving; not synchronised with calls in flight.
+  void SetListener(ChangeListener listener) { listener_ = std::move(listener); }
 
   // InvalidArgument for a bad id or options, AlreadyExists for a taken id.
   absl::Status CreateMap(const MapId& id, const MapOptions& options);
@@ -71,7 +110,17 @@ class MapEngine {
   struct Slot {
     mutable std::shared_mutex mu;
     std::unique_ptr<MapState> state;  // guarded by mu
+    int64_t last_log_id = 0;          // newest frame in the store
+    int frames_since_checkpoint = 0;
+    // Set when a commit failed and the map could not be reloaded: the
+    // memory is ahead of the store, so writes are refused.
+    bool diverged = false;
   };
+  // A map rebuilt from what the store holds (checkpoint + replay).
+  absl::StatusOr<std::unique_ptr<MapState>> Rebuild(const StoredMap& stored,
+                                                    OpenSummary* summary,
+                                                    int64_t* last_log_id) const;
+  absl::Status CheckpointLocked(Slot& slot);
   absl::StatusOr<std::shared_ptr<Slot>> Find(const MapId& id) const;
   // The observations' perceptions, computed outside the map's lock.
   absl::StatusOr<std::vector<Perception>> Perceive(
@@ -79,6 +128,8 @@ class MapEngine {
       const std::vector<SensorObservation>& observations) const;
 
   MapStore* const store_;
+  const EngineOptions options_;
+  ChangeListener listener_;
   mutable std::mutex mu_;  // guards maps_ (the registry, not the maps)
   std::map<MapId, std::shared_ptr<Slot>> maps_;
 };

@@ -4,6 +4,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <opencv2/core.hpp>
 #include <thread>
 
@@ -338,6 +339,129 @@ TEST_F(MapEngineTest, ConcurrentVehiclesAndReader) {
                               gcs::ValidateGraph(state.sensors()[0]->gcs).ok());
                         })
                   .ok());
+}
+
+// Two sensors of different precision and trust (second paper, II.C): the
+// fused localisation is closer to the truth than the less-trusted sensor
+// alone.
+TEST_F(MapEngineTest, FusionBeatsTheLessTrustedSensor) {
+  MapEngine engine;
+  const MapId map("fused");
+  ASSERT_TRUE(engine.CreateMap(map, MapOptions()).ok());
+  SensorConfig precise = SensorConfig::Camera(SensorId("cam"), Camera());
+  precise.trust = 0.9;
+  // A second, noisier camera delivering ready-made SIFT: its keypoints are
+  // off by 3 px (sigma), as a cheaper sensor's would be.
+  SensorConfig noisy = SensorConfig::Camera(SensorId("cam2"), Camera());
+  noisy.kind = SensorKind::kDescriptors;
+  noisy.trust = 0.3;
+  noisy.localizer.inlier_radius_m = 12 * kMpp;
+  ASSERT_TRUE(engine.AddSensor(map, precise).ok());
+  ASSERT_TRUE(engine.AddSensor(map, noisy).ok());
+  auto sift = features::SiftExtractor::Create(noisy.sift);
+  ASSERT_TRUE(sift.ok());
+  cv::RNG rng(42);
+  auto second_look = [&](const FrameInput& f) {
+    auto grey = features::DecodeGrayscale(f.observations[0].image, {});
+    auto feats = sift->Extract(*grey);
+    SensorObservation obs;
+    obs.sensor = SensorId("cam2");
+    obs.descriptors = feats->descriptors;
+    obs.keypoints = feats->keypoints;
+    for (int k = 0; k < obs.keypoints.rows(); ++k) {
+      obs.keypoints(k, 0) += rng.gaussian(3.0);
+      obs.keypoints(k, 1) += rng.gaussian(3.0);
+    }
+    return obs;
+  };
+
+  const std::vector<Pose2d> truth = Loop(60, 2);
+  double fused_error = 0.0, noisy_error = 0.0;
+  int n = 0;
+  for (int i = 0; i < static_cast<int>(truth.size()); ++i) {
+    FrameInput f = Frame(map, "v", i, truth[i]);
+    f.observations.push_back(second_look(f));
+    if (i == 0) f.pose_prior = truth[0];
+    if (i < 60) {
+      ASSERT_TRUE(engine.Ingest(f).ok());
+      continue;
+    }
+    // Second pass: localise without mapping, fused and noisy-only.
+    LocalizeRequest both;
+    both.map = map;
+    both.observations = f.observations;
+    LocalizeRequest alone = both;
+    alone.observations.erase(alone.observations.begin());
+    auto fused = engine.Localize(both);
+    auto single = engine.Localize(alone);
+    if (!fused.ok() || !single.ok()) continue;
+    fused_error += Distance(fused->pose, truth[i]);
+    noisy_error += Distance(single->pose, truth[i]);
+    ++n;
+  }
+  ASSERT_GT(n, 50);
+  std::printf(
+      "mean localisation error over %d frames: noisy sensor %.4f m, "
+      "fused %.4f m\n",
+      n, noisy_error / n, fused_error / n);
+  EXPECT_LT(fused_error, noisy_error);
+  auto info = engine.Describe(map);
+  ASSERT_EQ(info->sensors.size(), 2u);
+  EXPECT_GT(info->sensors[0].nodes, 0);
+  EXPECT_GT(info->sensors[1].nodes, 0);
+}
+
+// A map exported mid-run and rebuilt from its snapshot continues exactly
+// like the original: the same results, bit for bit, and the same state.
+TEST_F(MapEngineTest, SnapshotContinuesBitForBit) {
+  auto original = MapState::Create(MapId("m"), MapOptions());
+  ASSERT_TRUE(original.ok());
+  ASSERT_TRUE((*original)
+                  ->AddSensor(SensorConfig::Camera(SensorId("cam"), Camera()))
+                  .ok());
+  const std::vector<Pose2d> truth = Loop(40, 1);
+  auto perceive = [&](const MapState& state, const FrameInput& f) {
+    std::vector<Perception> out;
+    for (const SensorObservation& obs : f.observations) {
+      out.push_back(*state.sensor(obs.sensor)->pipeline->Perceive(obs));
+    }
+    return out;
+  };
+  std::unique_ptr<MapState> copy;
+  for (int i = 0; i < static_cast<int>(truth.size()); ++i) {
+    const FrameInput f = Frame(MapId("m"), "v", i, truth[i]);
+    if (i == 20) {
+      auto restored = MapState::FromSnapshot((*original)->Export());
+      ASSERT_TRUE(restored.ok()) << restored.status();
+      copy = *std::move(restored);
+    }
+    auto a = (*original)->Apply(f, perceive(**original, f), nullptr);
+    ASSERT_TRUE(a.ok()) << a.status();
+    if (copy) {
+      auto b = copy->Apply(f, perceive(*copy, f), nullptr);
+      ASSERT_TRUE(b.ok()) << b.status();
+      EXPECT_EQ(a->corrected_pose.x, b->corrected_pose.x) << "frame " << i;
+      EXPECT_EQ(a->corrected_pose.y, b->corrected_pose.y) << "frame " << i;
+      EXPECT_EQ(a->corrected_pose.heading, b->corrected_pose.heading);
+      EXPECT_EQ(a->node_count, b->node_count);
+      EXPECT_EQ(a->place, b->place);
+    }
+  }
+  const MapSnapshot x = (*original)->Export();
+  const MapSnapshot y = copy->Export();
+  ASSERT_EQ(x.sensors[0].gcs.nodes.size(), y.sensors[0].gcs.nodes.size());
+  for (size_t k = 0; k < x.sensors[0].gcs.nodes.size(); ++k) {
+    const gcs::Node& n = x.sensors[0].gcs.nodes[k];
+    const gcs::Node& m = y.sensors[0].gcs.nodes[k];
+    ASSERT_EQ(n.id, m.id);
+    ASSERT_EQ(0, std::memcmp(n.prototype.data(), m.prototype.data(),
+                             n.prototype.size() * sizeof(float)));
+    ASSERT_EQ(n.position, m.position);
+    ASSERT_EQ(n.neighbours, m.neighbours);
+  }
+  EXPECT_EQ(x.places.size(), y.places.size());
+  EXPECT_EQ(x.edges.size(), y.edges.size());
+  EXPECT_EQ(x.frames, y.frames);
 }
 
 }  // namespace

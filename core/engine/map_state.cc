@@ -104,7 +104,9 @@ absl::StatusOr<IngestResult> MapState::Apply(
     if (!vehicle.odometry) {
       vehicle.odometry = std::make_unique<features::VisualOdometry>(
           s->config.camera, options_.odometry, vehicle.pose);
+      vehicle.odometry_sensor = s->config.id;
     }
+    if (vehicle.odometry_sensor != s->config.id) continue;
     auto step = vehicle.odometry->AddFrame(p.features);
     if (step.ok()) {
       result.odometry_ok = !step->first_frame;

@@ -9,6 +9,7 @@
 
 #include "absl/status/statusor.h"
 #include "core/engine/engine_types.h"
+#include "core/engine/map_snapshot.h"
 #include "core/engine/perception.h"
 #include "core/features/visual_odometry.h"
 #include "core/gcs/growing_cell_structures.h"
@@ -38,6 +39,7 @@ struct VehicleState {
   // Visual odometry of the vehicle's first camera sensor, created on its
   // first camera frame.
   std::unique_ptr<features::VisualOdometry> odometry;
+  SensorId odometry_sensor;
   // Every frame's result, ascending sequence (the trajectory: odometry and
   // corrected pose per frame).
   std::vector<IngestResult> frames;
@@ -56,6 +58,16 @@ class MapState {
  public:
   static absl::StatusOr<std::unique_ptr<MapState>> Create(
       const MapId& id, const MapOptions& options);
+
+  // A map exactly as in `snapshot` (map_snapshot.h). InvalidArgument or
+  // FailedPrecondition for an inconsistent snapshot.
+  static absl::StatusOr<std::unique_ptr<MapState>> FromSnapshot(
+      const MapSnapshot& snapshot);
+  // Everything but the trajectories (VehicleState::frames), which the
+  // frame log keeps.
+  MapSnapshot Export() const;
+  // Appends a stored frame result to a vehicle's trajectory while loading.
+  void RestoreFrameResult(const VehicleId& vehicle, const IngestResult& result);
 
   const MapId& id() const { return id_; }
   const MapOptions& options() const { return options_; }

@@ -59,6 +59,17 @@ class VisualOdometry {
 
   int frames() const { return static_cast<int>(inlier_history_.size()); }
   int failures() const { return failures_; }
+
+  // Persistence: the frame the next one is matched against, and a way to
+  // rebuild an odometry exactly as it was (pose, reference, history).
+  const std::optional<FrameFeatures>& reference() const { return reference_; }
+  void Restore(const Pose2d& pose, std::optional<FrameFeatures> reference,
+               std::vector<int> inlier_history, int failures) {
+    pose_ = pose;
+    reference_ = std::move(reference);
+    inlier_history_ = std::move(inlier_history);
+    failures_ = failures;
+  }
   // Inlier count of every accepted frame so far, 0 for the first frame and
   // for failed steps.
   const std::vector<int>& inlier_history() const { return inlier_history_; }

@@ -2,6 +2,7 @@
 #define TOPOMAP_CORE_MAP_PLACE_GRAPH_H_
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cstdint>
 #include <memory>
 #include <utility>
@@ -118,6 +119,12 @@ class PlaceGraph {
 
   // The edges touching `place`, each with a == place. NotFound if unknown.
   absl::StatusOr<std::vector<PlaceEdge>> Neighbours(PlaceId place) const;
+
+  // The id the next AddPlace will use; a storage layer saves it so that ids
+  // of removed places are never handed out again after a reload.
+  int64_t next_id() const { return next_id_; }
+  // Raises the counter (never lowers it below an existing id + 1).
+  void set_next_id(int64_t next) { next_id_ = std::max(next_id_, next); }
 
   int size() const { return static_cast<int>(places_.size()); }
   int edge_count() const { return edge_count_; }

@@ -1,0 +1,55 @@
+#ifndef TOPOMAP_CORE_ENGINE_MAP_SNAPSHOT_H_
+#define TOPOMAP_CORE_ENGINE_MAP_SNAPSHOT_H_
+
+#include <optional>
+#include <vector>
+
+#include "core/engine/engine_types.h"
+#include "core/features/frame_features.h"
+#include "core/gcs/gcs_types.h"
+#include "core/map/place_graph.h"
+
+namespace topomap::engine {
+
+// Everything of a vehicle that the next frame depends on. Its trajectory
+// (one IngestResult per frame) is not here: it lives in the frame log.
+struct VehicleSnapshot {
+  VehicleId id;
+  bool placed = false;
+  Pose2d pose;
+  double position_variance = 0.0;
+  double heading_variance = 0.0;
+  int64_t last_sequence = -1;
+  std::optional<PlaceId> last_place;
+  std::vector<PlaceId> recent_places;  // oldest first
+  // Visual odometry, present once the vehicle sent a camera frame.
+  bool has_odometry = false;
+  SensorId odometry_sensor;  // the camera that drives it
+  Pose2d odometry_pose;
+  std::optional<features::FrameFeatures> odometry_reference;
+  std::vector<int> odometry_inliers;
+  int odometry_failures = 0;
+};
+
+struct SensorSnapshot {
+  SensorConfig config;
+  gcs::GcsState gcs;
+};
+
+// A map exactly as it is in memory: restoring it with MapState::FromSnapshot
+// and applying the same next frames gives the same results and state as
+// never having stopped.
+struct MapSnapshot {
+  MapId id;
+  MapOptions options;
+  std::vector<SensorSnapshot> sensors;  // in the order they were added
+  std::vector<map::Place> places;       // ascending id, with node links
+  std::vector<map::PlaceEdge> edges;
+  int64_t next_place_id = 1;
+  std::vector<VehicleSnapshot> vehicles;  // ascending id
+  int64_t frames = 0;                     // frames applied so far
+};
+
+}  // namespace topomap::engine
+
+#endif  // TOPOMAP_CORE_ENGINE_MAP_SNAPSHOT_H_

@@ -1,0 +1,105 @@
+// MapState <-> MapSnapshot: the exact in-memory state of a map as values,
+// for checkpoints. Kept apart from the algorithms in map_state.cc.
+#include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
+#include "core/engine/map_state.h"
+
+namespace topomap::engine {
+
+MapSnapshot MapState::Export() const {
+  MapSnapshot snap;
+  snap.id = id_;
+  snap.options = options_;
+  for (const auto& s : sensors_) {
+    snap.sensors.push_back({s->config, s->gcs.ExportState()});
+  }
+  for (int slot = 0; slot < places_.size(); ++slot) {
+    snap.places.push_back(*places_.place(places_.IdAt(slot)));
+  }
+  std::sort(
+      snap.places.begin(), snap.places.end(),
+      [](const map::Place& a, const map::Place& b) { return a.id < b.id; });
+  snap.edges = places_.edges();
+  std::sort(snap.edges.begin(), snap.edges.end(),
+            [](const map::PlaceEdge& a, const map::PlaceEdge& b) {
+              return std::pair(a.a, a.b) < std::pair(b.a, b.b);
+            });
+  snap.next_place_id = places_.next_id();
+  for (const auto& [id, v] : vehicles_) {
+    VehicleSnapshot vs;
+    vs.id = id;
+    vs.placed = v.placed;
+    vs.pose = v.pose;
+    vs.position_variance = v.position_variance;
+    vs.heading_variance = v.heading_variance;
+    vs.last_sequence = v.last_sequence;
+    vs.last_place = v.last_place;
+    vs.recent_places.assign(v.recent_places.begin(), v.recent_places.end());
+    if (v.odometry) {
+      vs.has_odometry = true;
+      vs.odometry_sensor = v.odometry_sensor;
+      vs.odometry_pose = v.odometry->pose();
+      vs.odometry_reference = v.odometry->reference();
+      vs.odometry_inliers = v.odometry->inlier_history();
+      vs.odometry_failures = v.odometry->failures();
+    }
+    snap.vehicles.push_back(std::move(vs));
+  }
+  snap.frames = frames_;
+  return snap;
+}
+
+absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
+    const MapSnapshot& snap) {
+  TOPOMAP_ASSIGN_OR_RETURN(std::unique_ptr<MapState> state,
+                           Create(snap.id, snap.options));
+  for (const SensorSnapshot& s : snap.sensors) {
+    TOPOMAP_RETURN_IF_ERROR(state->AddSensor(s.config));
+    TOPOMAP_ASSIGN_OR_RETURN(
+        state->sensors_.back()->gcs,
+        gcs::GrowingCellStructures::FromState(s.config.gcs, s.gcs));
+  }
+  for (const map::Place& p : snap.places) {
+    TOPOMAP_RETURN_IF_ERROR(state->places_.RestorePlace(p));
+  }
+  for (const map::PlaceEdge& e : snap.edges) {
+    TOPOMAP_RETURN_IF_ERROR(state->places_.AddEdge(e.a, e.b, e.kind));
+  }
+  state->places_.set_next_id(snap.next_place_id);
+  for (const VehicleSnapshot& vs : snap.vehicles) {
+    VehicleState& v = state->vehicles_[vs.id];
+    v.id = vs.id;
+    v.placed = vs.placed;
+    v.pose = vs.pose;
+    v.position_variance = vs.position_variance;
+    v.heading_variance = vs.heading_variance;
+    v.last_sequence = vs.last_sequence;
+    v.last_place = vs.last_place;
+    v.recent_places.assign(vs.recent_places.begin(), vs.recent_places.end());
+    if (vs.has_odometry) {
+      const SensorMap* camera = state->sensor(vs.odometry_sensor);
+      if (camera == nullptr || camera->config.kind != SensorKind::kCamera) {
+        return absl::FailedPreconditionError(
+            absl::StrCat("snapshot of map '", snap.id.value(), "': vehicle '",
+                         vs.id.value(), "' has odometry from unknown camera '",
+                         vs.odometry_sensor.value(), "'"));
+      }
+      v.odometry = std::make_unique<features::VisualOdometry>(
+          camera->config.camera, snap.options.odometry, vs.odometry_pose);
+      v.odometry->Restore(vs.odometry_pose, vs.odometry_reference,
+                          vs.odometry_inliers, vs.odometry_failures);
+      v.odometry_sensor = vs.odometry_sensor;
+    }
+  }
+  state->frames_ = snap.frames;
+  return state;
+}
+
+void MapState::RestoreFrameResult(const VehicleId& vehicle,
+                                  const IngestResult& result) {
+  VehicleState& v = vehicles_[vehicle];
+  v.id = vehicle;
+  v.frames.push_back(result);
+}
+
+}  // namespace topomap::engine
