@@ -70,7 +70,7 @@ BENCHMARK(BM_SiftOnly)->Unit(benchmark::kMillisecond);
 
 // A network of the engine's camera configuration holding about 1k cells,
 // grown from the first frames; Reset() puts it back there so that a
-// benchmark loop always runs against 1k - 1.5k cells while it explores.
+// benchmark loop always runs against 1k - 1.1k cells while it explores.
 class OneThousandCellMap {
  public:
   explicit OneThousandCellMap(const std::vector<features::FrameFeatures>& fs) {
@@ -87,7 +87,7 @@ class OneThousandCellMap {
   }
   gcs::GrowingCellStructures& network() { return *network_; }
   void ResetIfLarge() {
-    if (network_->size() < 1500) return;
+    if (network_->size() < 1100) return;
     network_.emplace(
         gcs::GrowingCellStructures::FromState(network_->options(), start_)
             .value());

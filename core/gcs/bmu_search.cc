@@ -31,9 +31,31 @@ void Offer(float d, NodeId id, BmuMatch& m) {
 
 }  // namespace
 
-float SquaredDistance(const float* a, const float* b, int dimension) {
+// Both sums run in double over eight independent lanes added up in a fixed
+// order: the same bits on every build (ISO C++ mode keeps GCC from fusing
+// multiply-adds), and the compiler can vectorise the lanes.
+namespace {
+constexpr int kLanes = 8;
+
+double SumLanes(const double (&acc)[kLanes]) {
   double sum = 0.0;
-  for (int j = 0; j < dimension; ++j) {
+  for (int l = 0; l < kLanes; ++l) sum += acc[l];
+  return sum;
+}
+}  // namespace
+
+float SquaredDistance(const float* a, const float* b, int dimension) {
+  double acc[kLanes] = {};
+  int j = 0;
+  for (; j + kLanes <= dimension; j += kLanes) {
+    for (int l = 0; l < kLanes; ++l) {
+      const double d =
+          static_cast<double>(a[j + l]) - static_cast<double>(b[j + l]);
+      acc[l] += d * d;
+    }
+  }
+  double sum = SumLanes(acc);
+  for (; j < dimension; ++j) {
     const double d = static_cast<double>(a[j]) - static_cast<double>(b[j]);
     sum += d * d;
   }
@@ -41,8 +63,15 @@ float SquaredDistance(const float* a, const float* b, int dimension) {
 }
 
 float SquaredNorm(const float* a, int dimension) {
-  double sum = 0.0;
-  for (int j = 0; j < dimension; ++j) {
+  double acc[kLanes] = {};
+  int j = 0;
+  for (; j + kLanes <= dimension; j += kLanes) {
+    for (int l = 0; l < kLanes; ++l) {
+      acc[l] += static_cast<double>(a[j + l]) * static_cast<double>(a[j + l]);
+    }
+  }
+  double sum = SumLanes(acc);
+  for (; j < dimension; ++j) {
     sum += static_cast<double>(a[j]) * static_cast<double>(a[j]);
   }
   return static_cast<float>(sum);
