@@ -44,6 +44,7 @@ if(TOPOMAP_BUILD_BENCHMARKS)
 endif()
 
 add_subdirectory(core)
+add_subdirectory(storage)
 if(TOPOMAP_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()

@@ -1,0 +1,341 @@
+#include "storage/blob_codec.h"
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
+
+namespace topomap::storage {
+namespace {
+
+static_assert(std::numeric_limits<float>::is_iec559 &&
+              std::numeric_limits<double>::is_iec559);
+
+// Writers and readers of little-endian scalars. On a little-endian host
+// (every target we build for) the byte swap compiles away.
+template <typename T>
+T ToLittle(T v) {
+  if constexpr (std::endian::native == std::endian::big) {
+    auto bytes = std::bit_cast<std::array<uint8_t, sizeof(T)>>(v);
+    std::reverse(bytes.begin(), bytes.end());
+    return std::bit_cast<T>(bytes);
+  }
+  return v;
+}
+
+class Writer {
+ public:
+  template <typename T>
+  void Put(T v) {
+    v = ToLittle(v);
+    const size_t at = out.size();
+    out.resize(at + sizeof(T));
+    std::memcpy(out.data() + at, &v, sizeof(T));
+  }
+  template <typename T>
+  void PutArray(const T* data, size_t n) {
+    const size_t at = out.size();
+    out.resize(at + n * sizeof(T));
+    if constexpr (std::endian::native == std::endian::little) {
+      if (n > 0) std::memcpy(out.data() + at, data, n * sizeof(T));
+    } else {
+      for (size_t i = 0; i < n; ++i) {
+        const T v = ToLittle(data[i]);
+        std::memcpy(out.data() + at + i * sizeof(T), &v, sizeof(T));
+      }
+    }
+  }
+  void PutString(absl::string_view s) {
+    Put<uint32_t>(static_cast<uint32_t>(s.size()));
+    PutArray(reinterpret_cast<const uint8_t*>(s.data()), s.size());
+  }
+  Blob out;
+};
+
+class Reader {
+ public:
+  explicit Reader(absl::Span<const uint8_t> in) : in_(in) {}
+
+  template <typename T>
+  absl::Status Get(T& v) {
+    TOPOMAP_RETURN_IF_ERROR(Need(sizeof(T)));
+    std::memcpy(&v, in_.data() + pos_, sizeof(T));
+    v = ToLittle(v);
+    pos_ += sizeof(T);
+    return absl::OkStatus();
+  }
+  template <typename T>
+  absl::Status GetArray(T* data, size_t n) {
+    if (n > in_.size() / sizeof(T)) return Truncated();
+    TOPOMAP_RETURN_IF_ERROR(Need(n * sizeof(T)));
+    if constexpr (std::endian::native == std::endian::little) {
+      if (n > 0) std::memcpy(data, in_.data() + pos_, n * sizeof(T));
+    } else {
+      for (size_t i = 0; i < n; ++i) {
+        std::memcpy(&data[i], in_.data() + pos_ + i * sizeof(T), sizeof(T));
+        data[i] = ToLittle(data[i]);
+      }
+    }
+    pos_ += n * sizeof(T);
+    return absl::OkStatus();
+  }
+  absl::Status GetString(std::string& s) {
+    uint32_t n = 0;
+    TOPOMAP_RETURN_IF_ERROR(Get(n));
+    TOPOMAP_RETURN_IF_ERROR(Need(n));
+    s.assign(reinterpret_cast<const char*>(in_.data() + pos_), n);
+    pos_ += n;
+    return absl::OkStatus();
+  }
+  absl::Status ExpectEnd() const {
+    if (pos_ != in_.size()) {
+      return absl::DataLossError(absl::StrCat("blob has ", in_.size() - pos_,
+                                              " unexpected trailing bytes"));
+    }
+    return absl::OkStatus();
+  }
+
+ private:
+  absl::Status Need(size_t n) const {
+    return n <= in_.size() - pos_ ? absl::OkStatus() : Truncated();
+  }
+  absl::Status Truncated() const {
+    return absl::DataLossError(
+        absl::StrCat("blob truncated at byte ", pos_, " of ", in_.size()));
+  }
+  absl::Span<const uint8_t> in_;
+  size_t pos_ = 0;
+};
+
+constexpr uint8_t kFormatVersion = 1;
+constexpr uint8_t kUint8 = 0;
+constexpr uint8_t kFloat32 = 1;
+
+void PutDescriptors(Writer& w, const DescriptorMatrix& d) {
+  const bool small = FitsUint8(d);
+  w.Put<uint8_t>(small ? kUint8 : kFloat32);
+  w.Put<uint32_t>(static_cast<uint32_t>(d.rows()));
+  w.Put<uint32_t>(static_cast<uint32_t>(d.cols()));
+  if (small) {
+    const size_t at = w.out.size();
+    w.out.resize(at + d.size());
+    const float* src = d.data();
+    for (Eigen::Index i = 0; i < d.size(); ++i) {
+      w.out[at + i] = static_cast<uint8_t>(src[i]);
+    }
+  } else {
+    w.PutArray(d.data(), d.size());
+  }
+}
+
+absl::Status GetDescriptors(Reader& r, DescriptorMatrix& d) {
+  uint8_t format = 0;
+  uint32_t rows = 0, cols = 0;
+  TOPOMAP_RETURN_IF_ERROR(r.Get(format));
+  TOPOMAP_RETURN_IF_ERROR(r.Get(rows));
+  TOPOMAP_RETURN_IF_ERROR(r.Get(cols));
+  const uint64_t n = static_cast<uint64_t>(rows) * cols;
+  if (format == kUint8) {
+    std::vector<uint8_t> bytes(0);
+    // Check the length before allocating what the header claims.
+    if (n > (1u << 30)) return absl::DataLossError("descriptor blob too big");
+    bytes.resize(n);
+    TOPOMAP_RETURN_IF_ERROR(r.GetArray(bytes.data(), n));
+    d.resize(rows, cols);
+    float* dst = d.data();
+    for (uint64_t i = 0; i < n; ++i) dst[i] = static_cast<float>(bytes[i]);
+    return absl::OkStatus();
+  }
+  if (format != kFloat32) {
+    return absl::DataLossError(
+        absl::StrCat("unknown descriptor format ", format));
+  }
+  if (n > (1u << 28)) return absl::DataLossError("descriptor blob too big");
+  DescriptorMatrix m(rows, cols);
+  TOPOMAP_RETURN_IF_ERROR(r.GetArray(m.data(), n));
+  d = std::move(m);
+  return absl::OkStatus();
+}
+
+void PutKeypoints(Writer& w, const KeypointMatrix& k) {
+  w.Put<uint32_t>(static_cast<uint32_t>(k.rows()));
+  w.PutArray(k.data(), k.size());
+}
+
+absl::Status GetKeypoints(Reader& r, KeypointMatrix& k) {
+  uint32_t rows = 0;
+  TOPOMAP_RETURN_IF_ERROR(r.Get(rows));
+  if (rows > (1u << 28)) return absl::DataLossError("keypoint blob too big");
+  KeypointMatrix m(rows, 2);
+  TOPOMAP_RETURN_IF_ERROR(r.GetArray(m.data(), m.size()));
+  k = std::move(m);
+  return absl::OkStatus();
+}
+
+absl::Status CheckVersion(Reader& r) {
+  uint8_t version = 0;
+  TOPOMAP_RETURN_IF_ERROR(r.Get(version));
+  if (version != kFormatVersion) {
+    return absl::DataLossError(
+        absl::StrCat("unknown blob format version ", version));
+  }
+  return absl::OkStatus();
+}
+
+template <typename T>
+Blob EncodeArray(absl::Span<const T> values) {
+  Writer w;
+  w.PutArray(values.data(), values.size());
+  return std::move(w.out);
+}
+
+template <typename T>
+absl::StatusOr<std::vector<T>> DecodeArray(absl::Span<const uint8_t> blob) {
+  if (blob.size() % sizeof(T) != 0) {
+    return absl::DataLossError(absl::StrCat("array blob of ", blob.size(),
+                                            " bytes is not a multiple of ",
+                                            sizeof(T)));
+  }
+  std::vector<T> out(blob.size() / sizeof(T));
+  Reader r(blob);
+  TOPOMAP_RETURN_IF_ERROR(r.GetArray(out.data(), out.size()));
+  return out;
+}
+
+}  // namespace
+
+Blob EncodeFloats(absl::Span<const float> values) {
+  return EncodeArray(values);
+}
+absl::StatusOr<std::vector<float>> DecodeFloats(
+    absl::Span<const uint8_t> blob) {
+  return DecodeArray<float>(blob);
+}
+absl::Status DecodeFloatsInto(absl::Span<const uint8_t> blob,
+                              absl::Span<float> out) {
+  if (blob.size() != out.size() * sizeof(float)) {
+    return absl::DataLossError(absl::StrCat("float blob of ", blob.size(),
+                                            " bytes, expected ",
+                                            out.size() * sizeof(float)));
+  }
+  Reader r(blob);
+  return r.GetArray(out.data(), out.size());
+}
+Blob EncodeInt64s(absl::Span<const int64_t> values) {
+  return EncodeArray(values);
+}
+absl::StatusOr<std::vector<int64_t>> DecodeInt64s(
+    absl::Span<const uint8_t> blob) {
+  return DecodeArray<int64_t>(blob);
+}
+Blob EncodeInt32s(absl::Span<const int> values) {
+  static_assert(sizeof(int) == 4);
+  return EncodeArray(values);
+}
+absl::StatusOr<std::vector<int>> DecodeInt32s(absl::Span<const uint8_t> blob) {
+  return DecodeArray<int>(blob);
+}
+
+bool FitsUint8(const DescriptorMatrix& descriptors) {
+  const float* v = descriptors.data();
+  for (Eigen::Index i = 0; i < descriptors.size(); ++i) {
+    // Comparisons are false for NaN, so NaN falls to float32 as well.
+    if (!(v[i] >= 0.0f && v[i] <= 255.0f) || std::signbit(v[i]) ||
+        v[i] != std::floor(v[i])) {
+      return false;
+    }
+  }
+  return true;
+}
+
+Blob EncodeFrameFeatures(const features::FrameFeatures& f) {
+  Writer w;
+  w.Put(kFormatVersion);
+  w.Put<int32_t>(f.image_width);
+  w.Put<int32_t>(f.image_height);
+  PutKeypoints(w, f.keypoints);
+  PutDescriptors(w, f.descriptors);
+  w.Put<uint32_t>(static_cast<uint32_t>(f.scales.size()));
+  w.PutArray(f.scales.data(), f.scales.size());
+  return std::move(w.out);
+}
+
+absl::StatusOr<features::FrameFeatures> DecodeFrameFeatures(
+    absl::Span<const uint8_t> blob) {
+  Reader r(blob);
+  features::FrameFeatures f;
+  TOPOMAP_RETURN_IF_ERROR(CheckVersion(r));
+  int32_t width = 0, height = 0;
+  TOPOMAP_RETURN_IF_ERROR(r.Get(width));
+  TOPOMAP_RETURN_IF_ERROR(r.Get(height));
+  f.image_width = width;
+  f.image_height = height;
+  TOPOMAP_RETURN_IF_ERROR(GetKeypoints(r, f.keypoints));
+  TOPOMAP_RETURN_IF_ERROR(GetDescriptors(r, f.descriptors));
+  uint32_t scales = 0;
+  TOPOMAP_RETURN_IF_ERROR(r.Get(scales));
+  if (scales > blob.size()) return absl::DataLossError("scales truncated");
+  f.scales.resize(scales);
+  TOPOMAP_RETURN_IF_ERROR(r.GetArray(f.scales.data(), scales));
+  TOPOMAP_RETURN_IF_ERROR(r.ExpectEnd());
+  return f;
+}
+
+absl::StatusOr<Blob> EncodeFramePayload(
+    absl::Span<const engine::SensorObservation> observations,
+    absl::Span<const engine::Perception> perceptions) {
+  if (observations.size() != perceptions.size()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("frame has ", observations.size(), " observations but ",
+                     perceptions.size(), " perceptions"));
+  }
+  Writer w;
+  w.Put(kFormatVersion);
+  w.Put<uint32_t>(static_cast<uint32_t>(perceptions.size()));
+  for (size_t i = 0; i < perceptions.size(); ++i) {
+    const engine::Perception& p = perceptions[i];
+    w.PutString(p.sensor.value());
+    const std::optional<double>& altitude = observations[i].altitude_m;
+    w.Put<uint8_t>(altitude.has_value() ? 1 : 0);
+    w.Put<double>(altitude.value_or(0.0));
+    PutDescriptors(w, p.features.descriptors);
+    if (p.has_keypoints) {
+      PutKeypoints(w, p.features.keypoints);
+    } else {
+      PutKeypoints(w, KeypointMatrix());
+    }
+  }
+  return std::move(w.out);
+}
+
+absl::StatusOr<std::vector<engine::SensorObservation>> DecodeFramePayload(
+    absl::Span<const uint8_t> blob) {
+  Reader r(blob);
+  TOPOMAP_RETURN_IF_ERROR(CheckVersion(r));
+  uint32_t count = 0;
+  TOPOMAP_RETURN_IF_ERROR(r.Get(count));
+  if (count > blob.size()) return absl::DataLossError("payload truncated");
+  std::vector<engine::SensorObservation> out(count);
+  for (engine::SensorObservation& obs : out) {
+    std::string sensor;
+    TOPOMAP_RETURN_IF_ERROR(r.GetString(sensor));
+    obs.sensor = SensorId(std::move(sensor));
+    uint8_t has_altitude = 0;
+    double altitude = 0.0;
+    TOPOMAP_RETURN_IF_ERROR(r.Get(has_altitude));
+    TOPOMAP_RETURN_IF_ERROR(r.Get(altitude));
+    if (has_altitude != 0) obs.altitude_m = altitude;
+    TOPOMAP_RETURN_IF_ERROR(GetDescriptors(r, obs.descriptors));
+    TOPOMAP_RETURN_IF_ERROR(GetKeypoints(r, obs.keypoints));
+  }
+  TOPOMAP_RETURN_IF_ERROR(r.ExpectEnd());
+  return out;
+}
+
+}  // namespace topomap::storage

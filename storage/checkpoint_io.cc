@@ -1,0 +1,405 @@
+#include "storage/checkpoint_io.h"
+
+#include <algorithm>
+#include <string>
+
+#include "absl/container/flat_hash_map.h"
+#include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
+#include "storage/blob_codec.h"
+
+namespace topomap::storage {
+namespace {
+
+// Children before parents, so no ON DELETE CASCADE has to fan out.
+constexpr const char* kDeletes[] = {
+    "DELETE FROM gcs_edges WHERE map = ?",
+    "DELETE FROM gcs_nodes WHERE map = ?",
+    "DELETE FROM gcs_state WHERE map = ?",
+    "DELETE FROM place_nodes WHERE map = ?",
+    "DELETE FROM place_edges WHERE map = ?",
+    "DELETE FROM places WHERE map = ?",
+    "DELETE FROM vehicles WHERE map = ?",
+};
+
+absl::Status WriteGcs(Database& db, const std::string& map,
+                      const engine::SensorSnapshot& sensor) {
+  const std::string& sid = sensor.config.id.value();
+  const gcs::GcsState& g = sensor.gcs;
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement s,
+        db.Cached("INSERT INTO gcs_state(map, sensor, dimension, next_id, "
+                  "signals, counter_scale) VALUES(?,?,?,?,?,?)"));
+    s->Bind(1, map).Bind(2, sid).Bind(3, static_cast<int64_t>(g.dimension));
+    s->Bind(4, g.next_id).Bind(5, g.signals).Bind(6, g.counter_scale);
+    TOPOMAP_RETURN_IF_ERROR(s->Run());
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement node,
+      db.Cached("INSERT INTO gcs_nodes(map, sensor, id, prototype, x, y, "
+                "win_count, signal_counter, error, last_update) "
+                "VALUES(?,?,?,?,?,?,?,?,?,?)"));
+  Blob proto;
+  for (const gcs::Node& n : g.nodes) {
+    if (n.prototype.size() != g.dimension) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "sensor ", sid, " node ", n.id.value(), " has a prototype of ",
+          n.prototype.size(), " values, expected ", g.dimension));
+    }
+    proto = EncodeFloats(
+        absl::Span<const float>(n.prototype.data(), n.prototype.size()));
+    node->Reset();
+    node->Bind(1, map).Bind(2, sid).Bind(3, n.id.value()).BindBlob(4, proto);
+    node->Bind(5, n.position.x()).Bind(6, n.position.y());
+    node->Bind(7, n.win_count).Bind(8, n.signal_counter).Bind(9, n.error);
+    node->Bind(10, n.last_update);
+    TOPOMAP_RETURN_IF_ERROR(node->Run());
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement edge,
+      db.Cached("INSERT INTO gcs_edges(map, sensor, a, b) VALUES(?,?,?,?)"));
+  for (const gcs::Node& n : g.nodes) {
+    for (const NodeId& other : n.neighbours) {
+      // Each undirected edge appears in both nodes' lists; write it once.
+      if (other.value() <= n.id.value()) continue;
+      edge->Reset();
+      edge->Bind(1, map)
+          .Bind(2, sid)
+          .Bind(3, n.id.value())
+          .Bind(4, other.value());
+      TOPOMAP_RETURN_IF_ERROR(edge->Run());
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status WritePlaces(Database& db, const engine::MapSnapshot& snap) {
+  const std::string& map = snap.id.value();
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement place,
+      db.Cached("INSERT INTO places(map, id, x, y, heading, vehicle, "
+                "timestamp) VALUES(?,?,?,?,?,?,?)"));
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement link,
+      db.Cached("INSERT INTO place_nodes(map, place, ordinal, sensor, node) "
+                "VALUES(?,?,?,?,?)"));
+  for (const map::Place& p : snap.places) {
+    place->Reset();
+    place->Bind(1, map).Bind(2, p.id.value()).Bind(3, p.pose.x);
+    place->Bind(4, p.pose.y).Bind(5, p.pose.heading);
+    place->Bind(6, p.vehicle.value()).Bind(7, p.timestamp);
+    TOPOMAP_RETURN_IF_ERROR(place->Run());
+    for (size_t i = 0; i < p.observed_nodes.size(); ++i) {
+      link->Reset();
+      link->Bind(1, map).Bind(2, p.id.value()).Bind(3, static_cast<int64_t>(i));
+      link->Bind(4, p.observed_nodes[i].first.value());
+      link->Bind(5, p.observed_nodes[i].second.value());
+      TOPOMAP_RETURN_IF_ERROR(link->Run());
+    }
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement edge,
+      db.Cached("INSERT INTO place_edges(map, ordinal, a, b, weight, kind) "
+                "VALUES(?,?,?,?,?,?)"));
+  for (size_t i = 0; i < snap.edges.size(); ++i) {
+    const map::PlaceEdge& e = snap.edges[i];
+    edge->Reset();
+    edge->Bind(1, map).Bind(2, static_cast<int64_t>(i)).Bind(3, e.a.value());
+    edge->Bind(4, e.b.value()).Bind(5, e.weight);
+    edge->Bind(6, static_cast<int64_t>(e.kind));
+    TOPOMAP_RETURN_IF_ERROR(edge->Run());
+  }
+  return absl::OkStatus();
+}
+
+absl::Status WriteVehicles(Database& db, const engine::MapSnapshot& snap) {
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db.Cached("INSERT INTO vehicles(map, id, placed, x, y, heading, "
+                "position_variance, heading_variance, last_sequence, "
+                "last_place, recent_places, has_odometry, odometry_sensor, "
+                "odometry_x, odometry_y, odometry_heading, odometry_reference, "
+                "odometry_inliers, odometry_failures) "
+                "VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"));
+  for (const engine::VehicleSnapshot& v : snap.vehicles) {
+    std::vector<int64_t> recent;
+    recent.reserve(v.recent_places.size());
+    for (const PlaceId& p : v.recent_places) recent.push_back(p.value());
+    s->Reset();
+    s->Bind(1, snap.id.value()).Bind(2, v.id.value());
+    s->Bind(3, static_cast<int64_t>(v.placed));
+    s->Bind(4, v.pose.x).Bind(5, v.pose.y).Bind(6, v.pose.heading);
+    s->Bind(7, v.position_variance).Bind(8, v.heading_variance);
+    s->Bind(9, v.last_sequence);
+    if (v.last_place.has_value()) {
+      s->Bind(10, v.last_place->value());
+    } else {
+      s->BindNull(10);
+    }
+    s->BindBlob(11, EncodeInt64s(recent));
+    s->Bind(12, static_cast<int64_t>(v.has_odometry));
+    s->Bind(13, v.odometry_sensor.value());
+    s->Bind(14, v.odometry_pose.x).Bind(15, v.odometry_pose.y);
+    s->Bind(16, v.odometry_pose.heading);
+    if (v.odometry_reference.has_value()) {
+      s->BindBlob(17, EncodeFrameFeatures(*v.odometry_reference));
+    } else {
+      s->BindNull(17);
+    }
+    s->BindBlob(18, EncodeInt32s(v.odometry_inliers));
+    s->Bind(19, static_cast<int64_t>(v.odometry_failures));
+    TOPOMAP_RETURN_IF_ERROR(s->Run());
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ReadGcs(Database& db, const MapId& map,
+                     std::vector<engine::SensorSnapshot>& sensors) {
+  absl::flat_hash_map<std::string, gcs::GcsState*> by_id;
+  for (engine::SensorSnapshot& s : sensors) by_id[s.config.id.value()] = &s.gcs;
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement s,
+        db.Cached("SELECT sensor, id, prototype, x, y, win_count, "
+                  "signal_counter, error, last_update FROM gcs_nodes "
+                  "WHERE map = ? ORDER BY sensor, id"));
+    s->Bind(1, map.value());
+    std::string last_sensor;
+    gcs::GcsState* g = nullptr;
+    while (true) {
+      TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+      if (!row) break;
+      std::string sensor = s->ColumnText(0);
+      if (g == nullptr || sensor != last_sensor) {
+        auto it = by_id.find(sensor);
+        if (it == by_id.end()) {
+          return absl::DataLossError(
+              absl::StrCat("gcs node of unknown sensor ", sensor));
+        }
+        g = it->second;
+        last_sensor = std::move(sensor);
+      }
+      gcs::Node& n = g->nodes.emplace_back();
+      n.id = NodeId(s->ColumnInt(1));
+      n.prototype.resize(g->dimension);
+      absl::Status decoded =
+          DecodeFloatsInto(s->ColumnBlob(2),
+                           absl::Span<float>(n.prototype.data(), g->dimension));
+      if (!decoded.ok()) {
+        return absl::DataLossError(absl::StrCat("sensor ", last_sensor,
+                                                " node ", n.id.value(), ": ",
+                                                decoded.message()));
+      }
+      n.position = {s->ColumnDouble(3), s->ColumnDouble(4)};
+      n.win_count = s->ColumnInt(5);
+      n.signal_counter = s->ColumnDouble(6);
+      n.error = s->ColumnDouble(7);
+      n.last_update = s->ColumnInt(8);
+    }
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement e,
+      db.Cached("SELECT sensor, a, b FROM gcs_edges WHERE map = ? "
+                "ORDER BY sensor, a, b"));
+  e->Bind(1, map.value());
+  auto find_node = [](gcs::GcsState& g, int64_t id) -> gcs::Node* {
+    auto it = std::lower_bound(
+        g.nodes.begin(), g.nodes.end(), id,
+        [](const gcs::Node& n, int64_t v) { return n.id.value() < v; });
+    return it != g.nodes.end() && it->id.value() == id ? &*it : nullptr;
+  };
+  while (true) {
+    TOPOMAP_ASSIGN_OR_RETURN(const bool row, e->Step());
+    if (!row) break;
+    auto it = by_id.find(e->ColumnText(0));
+    gcs::Node* a =
+        it == by_id.end() ? nullptr : find_node(*it->second, e->ColumnInt(1));
+    gcs::Node* b =
+        it == by_id.end() ? nullptr : find_node(*it->second, e->ColumnInt(2));
+    if (a == nullptr || b == nullptr) {
+      return absl::DataLossError(absl::StrCat("gcs edge ", e->ColumnInt(1), "-",
+                                              e->ColumnInt(2),
+                                              " names a missing node"));
+    }
+    a->neighbours.push_back(b->id);
+    b->neighbours.push_back(a->id);
+  }
+  for (engine::SensorSnapshot& s : sensors) {
+    for (gcs::Node& n : s.gcs.nodes) {
+      std::sort(n.neighbours.begin(), n.neighbours.end());
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ReadPlaces(Database& db, engine::MapSnapshot& snap) {
+  const std::string& map = snap.id.value();
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement s,
+        db.Cached("SELECT id, x, y, heading, vehicle, timestamp FROM places "
+                  "WHERE map = ? ORDER BY id"));
+    s->Bind(1, map);
+    while (true) {
+      TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+      if (!row) break;
+      map::Place& p = snap.places.emplace_back();
+      p.id = PlaceId(s->ColumnInt(0));
+      p.pose = {s->ColumnDouble(1), s->ColumnDouble(2), s->ColumnDouble(3)};
+      p.vehicle = VehicleId(s->ColumnText(4));
+      p.timestamp = s->ColumnInt(5);
+    }
+  }
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement s,
+        db.Cached("SELECT place, sensor, node FROM place_nodes WHERE map = ? "
+                  "ORDER BY place, ordinal"));
+    s->Bind(1, map);
+    size_t at = 0;  // both sides are in ascending place id
+    while (true) {
+      TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+      if (!row) break;
+      const int64_t place = s->ColumnInt(0);
+      while (at < snap.places.size() && snap.places[at].id.value() < place) {
+        ++at;
+      }
+      if (at == snap.places.size() || snap.places[at].id.value() != place) {
+        return absl::DataLossError(
+            absl::StrCat("node link of missing place ", place));
+      }
+      snap.places[at].observed_nodes.emplace_back(SensorId(s->ColumnText(1)),
+                                                  NodeId(s->ColumnInt(2)));
+    }
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db.Cached("SELECT a, b, weight, kind FROM place_edges WHERE map = ? "
+                "ORDER BY ordinal"));
+  s->Bind(1, map);
+  while (true) {
+    TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+    if (!row) break;
+    map::PlaceEdge& e = snap.edges.emplace_back();
+    e.a = PlaceId(s->ColumnInt(0));
+    e.b = PlaceId(s->ColumnInt(1));
+    e.weight = s->ColumnDouble(2);
+    e.kind = static_cast<map::EdgeKind>(s->ColumnInt(3));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ReadVehicles(Database& db, engine::MapSnapshot& snap) {
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db.Cached("SELECT id, placed, x, y, heading, position_variance, "
+                "heading_variance, last_sequence, last_place, recent_places, "
+                "has_odometry, odometry_sensor, odometry_x, odometry_y, "
+                "odometry_heading, odometry_reference, odometry_inliers, "
+                "odometry_failures FROM vehicles WHERE map = ? ORDER BY id"));
+  s->Bind(1, snap.id.value());
+  while (true) {
+    TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+    if (!row) break;
+    engine::VehicleSnapshot& v = snap.vehicles.emplace_back();
+    v.id = VehicleId(s->ColumnText(0));
+    v.placed = s->ColumnInt(1) != 0;
+    v.pose = {s->ColumnDouble(2), s->ColumnDouble(3), s->ColumnDouble(4)};
+    v.position_variance = s->ColumnDouble(5);
+    v.heading_variance = s->ColumnDouble(6);
+    v.last_sequence = s->ColumnInt(7);
+    if (!s->IsNull(8)) v.last_place = PlaceId(s->ColumnInt(8));
+    TOPOMAP_ASSIGN_OR_RETURN(const std::vector<int64_t> recent,
+                             DecodeInt64s(s->ColumnBlob(9)));
+    for (int64_t p : recent) v.recent_places.emplace_back(p);
+    v.has_odometry = s->ColumnInt(10) != 0;
+    v.odometry_sensor = SensorId(s->ColumnText(11));
+    v.odometry_pose = {s->ColumnDouble(12), s->ColumnDouble(13),
+                       s->ColumnDouble(14)};
+    if (!s->IsNull(15)) {
+      TOPOMAP_ASSIGN_OR_RETURN(v.odometry_reference,
+                               DecodeFrameFeatures(s->ColumnBlob(15)));
+    }
+    TOPOMAP_ASSIGN_OR_RETURN(v.odometry_inliers,
+                             DecodeInt32s(s->ColumnBlob(16)));
+    v.odometry_failures = static_cast<int>(s->ColumnInt(17));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status WriteSnapshotRows(Database& db, const engine::MapSnapshot& snap,
+                               int64_t through_log_id, int64_t written_at_us) {
+  const std::string& map = snap.id.value();
+  for (const char* sql : kDeletes) {
+    TOPOMAP_ASSIGN_OR_RETURN(ScopedStatement s, db.Cached(sql));
+    s->Bind(1, map);
+    TOPOMAP_RETURN_IF_ERROR(s->Run());
+  }
+  for (const engine::SensorSnapshot& sensor : snap.sensors) {
+    TOPOMAP_RETURN_IF_ERROR(WriteGcs(db, map, sensor));
+  }
+  TOPOMAP_RETURN_IF_ERROR(WritePlaces(db, snap));
+  TOPOMAP_RETURN_IF_ERROR(WriteVehicles(db, snap));
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db.Cached("INSERT OR REPLACE INTO checkpoints(map, through_log_id, "
+                "frames, next_place_id, written_at) VALUES(?,?,?,?,?)"));
+  s->Bind(1, map).Bind(2, through_log_id).Bind(3, snap.frames);
+  s->Bind(4, snap.next_place_id).Bind(5, written_at_us);
+  return s->Run();
+}
+
+absl::StatusOr<std::optional<CheckpointRow>> ReadCheckpointRow(
+    Database& db, const MapId& map) {
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db.Cached("SELECT through_log_id, frames, next_place_id, written_at "
+                "FROM checkpoints WHERE map = ?"));
+  s->Bind(1, map.value());
+  TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+  if (!row) return std::optional<CheckpointRow>();
+  return CheckpointRow{s->ColumnInt(0), s->ColumnInt(1), s->ColumnInt(2),
+                       s->ColumnInt(3)};
+}
+
+absl::StatusOr<engine::MapSnapshot> ReadSnapshotRows(
+    Database& db, const MapId& map, const engine::MapOptions& options,
+    const std::vector<engine::SensorConfig>& sensors,
+    const CheckpointRow& row) {
+  engine::MapSnapshot snap;
+  snap.id = map;
+  snap.options = options;
+  snap.frames = row.frames;
+  snap.next_place_id = row.next_place_id;
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement s,
+        db.Cached("SELECT sensor, dimension, next_id, signals, counter_scale "
+                  "FROM gcs_state WHERE map = ?"));
+    s->Bind(1, map.value());
+    absl::flat_hash_map<std::string, gcs::GcsState> states;
+    while (true) {
+      TOPOMAP_ASSIGN_OR_RETURN(const bool r, s->Step());
+      if (!r) break;
+      gcs::GcsState& g = states[s->ColumnText(0)];
+      g.dimension = static_cast<int>(s->ColumnInt(1));
+      g.next_id = s->ColumnInt(2);
+      g.signals = s->ColumnInt(3);
+      g.counter_scale = s->ColumnDouble(4);
+    }
+    for (const engine::SensorConfig& config : sensors) {
+      auto it = states.find(config.id.value());
+      if (it == states.end()) continue;  // added after the checkpoint
+      snap.sensors.push_back({config, std::move(it->second)});
+    }
+  }
+  TOPOMAP_RETURN_IF_ERROR(ReadGcs(db, map, snap.sensors));
+  TOPOMAP_RETURN_IF_ERROR(ReadPlaces(db, snap));
+  TOPOMAP_RETURN_IF_ERROR(ReadVehicles(db, snap));
+  return snap;
+}
+
+}  // namespace topomap::storage

@@ -1,0 +1,123 @@
+// SIGKILLs a child that commits frames at random moments and checks that
+// every acknowledged frame survived, exactly once, in an intact database.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <random>
+#include <set>
+#include <string>
+#include <thread>
+
+#include "storage/sqlite_db.h"
+#include "storage/test_dir.h"
+
+namespace topomap::storage {
+namespace {
+
+using testing::TempDir;
+
+struct Child {
+  pid_t pid = -1;
+  int out = -1;  // read end of its stdout
+};
+
+Child Spawn(const std::string& db, int64_t first) {
+  int fds[2];
+  EXPECT_EQ(pipe(fds), 0);
+  Child c;
+  c.pid = fork();
+  if (c.pid == 0) {
+    dup2(fds[1], STDOUT_FILENO);
+    close(fds[0]);
+    close(fds[1]);
+    const std::string seq = std::to_string(first);
+    execl(STORAGE_CRASH_CHILD, STORAGE_CRASH_CHILD, db.c_str(), seq.c_str(),
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  close(fds[1]);
+  c.out = fds[0];
+  return c;
+}
+
+// Parses complete "ACK <seq>" lines; a torn last line is not an ack.
+void ParseAcks(const std::string& text, std::set<int64_t>& acked) {
+  size_t start = 0;
+  while (true) {
+    const size_t end = text.find('\n', start);
+    if (end == std::string::npos) break;
+    long long seq = 0;
+    if (std::sscanf(text.c_str() + start, "ACK %lld", &seq) == 1) {
+      acked.insert(seq);
+    }
+    start = end + 1;
+  }
+}
+
+TEST(CrashSafetyTest, AcknowledgedFramesSurviveSigkill) {
+  TempDir dir;
+  const std::string path = dir.File("crash.db");
+  std::mt19937 rng(20240611);
+  // The child needs ~0.2 s to start (dynamic loading of OpenCV and friends)
+  // and then commits a frame every few ms: kills land in start-up, schema
+  // creation, commits and checkpoints alike.
+  std::uniform_int_distribution<int> delay_ms(50, 450);
+  std::set<int64_t> acked;
+  int64_t next = 0;
+  constexpr int kKills = 24;
+  for (int round = 0; round < kKills; ++round) {
+    Child c = Spawn(path, next);
+    ASSERT_GT(c.pid, 0);
+    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms(rng)));
+    ASSERT_EQ(kill(c.pid, SIGKILL), 0);
+    int wstatus = 0;
+    ASSERT_EQ(waitpid(c.pid, &wstatus, 0), c.pid);
+    // It died of the kill, not of an error of its own.
+    ASSERT_TRUE(WIFSIGNALED(wstatus))
+        << "child exited " << WEXITSTATUS(wstatus);
+    std::string text;
+    char buf[4096];
+    ssize_t n;
+    while ((n = read(c.out, buf, sizeof(buf))) > 0) text.append(buf, n);
+    close(c.out);
+    ParseAcks(text, acked);
+    if (!acked.empty()) next = *acked.rbegin() + 1;
+
+    absl::StatusOr<Database> db = Database::Open(path, {.create = false});
+    if (!db.ok() && acked.empty()) continue;  // killed before creating it
+    ASSERT_TRUE(db.ok()) << db.status();
+    absl::StatusOr<std::vector<std::string>> integrity =
+        db->QueryTexts("PRAGMA integrity_check");
+    if (acked.empty() && !integrity.ok()) continue;  // not even a header yet
+    ASSERT_TRUE(integrity.ok()) << integrity.status();
+    EXPECT_EQ(*integrity, std::vector<std::string>{"ok"}) << "round " << round;
+    absl::StatusOr<std::vector<std::string>> fk =
+        db->QueryTexts("PRAGMA foreign_key_check");
+    ASSERT_TRUE(fk.ok());
+    EXPECT_TRUE(fk->empty()) << "round " << round;
+    if (acked.empty()) continue;
+    // Every acknowledged frame is there; none twice.
+    std::set<int64_t> stored;
+    absl::StatusOr<Statement> s = db->Prepare(
+        "SELECT sequence, count(*) FROM frames WHERE map = 'm' AND "
+        "vehicle = 'auv' GROUP BY sequence");
+    ASSERT_TRUE(s.ok()) << s.status();
+    while (*s->Step()) {
+      EXPECT_EQ(s->ColumnInt(1), 1) << "sequence " << s->ColumnInt(0);
+      stored.insert(s->ColumnInt(0));
+    }
+    for (int64_t seq : acked) {
+      ASSERT_TRUE(stored.count(seq))
+          << "acknowledged frame " << seq << " lost in round " << round;
+    }
+  }
+  EXPECT_GT(acked.size(), 20u)
+      << "the child barely ran; the test proved little";
+}
+
+}  // namespace
+}  // namespace topomap::storage

@@ -1,0 +1,150 @@
+// MapEngine over SqliteStore: a map reloaded from the database (checkpoint +
+// replayed log) continues exactly as if the process had never stopped.
+#include <gtest/gtest.h>
+
+#include <opencv2/core.hpp>
+
+#include "core/engine/map_engine.h"
+#include "core/testing/image_encoding.h"
+#include "core/testing/synthetic_seabed.h"
+#include "core/testing/trajectories.h"
+#include "storage/sqlite_store.h"
+#include "storage/test_dir.h"
+
+namespace topomap::storage {
+namespace {
+
+constexpr double kMpp = 0.005;
+const MapId kMap("m");
+
+CameraModel Camera() { return CameraModel::FromMetresPerPixel(320, 240, kMpp); }
+
+std::vector<engine::FrameInput> MakeFrames() {
+  topomap::testing::SeabedOptions options;
+  options.width_px = 2048;
+  options.height_px = 2048;
+  options.metres_per_pixel = kMpp;
+  options.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+  auto seabed = topomap::testing::SyntheticSeabed::Create(options);
+  EXPECT_TRUE(seabed.ok()) << seabed.status();
+  std::vector<engine::FrameInput> frames;
+  if (!seabed.ok()) return frames;
+  const std::vector<Pose2d> truth =
+      topomap::testing::LoopTrajectory({5.0, 5.0}, 1.5, 30, 1);
+  for (int i = 0; i < static_cast<int>(truth.size()); ++i) {
+    engine::FrameInput f;
+    f.map = kMap;
+    f.vehicle = VehicleId("auv");
+    f.sequence = i;
+    f.timestamp_us = i * 33'366;
+    engine::SensorObservation obs;
+    obs.sensor = SensorId("cam");
+    cv::Mat image = seabed->Render(truth[i], Camera());
+    cv::Mat noise(image.size(), CV_16S);
+    cv::RNG rng(static_cast<uint64_t>(i) * 7919 + 3);
+    rng.fill(noise, cv::RNG::NORMAL, 0, 8.0);
+    cv::Mat noisy;
+    image.convertTo(noisy, CV_16S);
+    noisy += noise;
+    noisy.convertTo(image, CV_8U);
+    obs.image = topomap::testing::EncodeJpeg(image, 92);
+    f.observations.push_back(std::move(obs));
+    frames.push_back(std::move(f));
+  }
+  return frames;
+}
+
+void ExpectSame(const engine::IngestResult& a, const engine::IngestResult& b,
+                int frame) {
+  SCOPED_TRACE(frame);
+  EXPECT_EQ(a.placed, b.placed);
+  EXPECT_EQ(a.odometry_pose.x, b.odometry_pose.x);
+  EXPECT_EQ(a.odometry_pose.y, b.odometry_pose.y);
+  EXPECT_EQ(a.odometry_pose.heading, b.odometry_pose.heading);
+  EXPECT_EQ(a.corrected_pose.x, b.corrected_pose.x);
+  EXPECT_EQ(a.corrected_pose.y, b.corrected_pose.y);
+  EXPECT_EQ(a.corrected_pose.heading, b.corrected_pose.heading);
+  EXPECT_EQ(a.odometry_inliers, b.odometry_inliers);
+  EXPECT_EQ(a.localized, b.localized);
+  EXPECT_EQ(a.localization_support, b.localization_support);
+  EXPECT_EQ(a.nodes_added, b.nodes_added);
+  EXPECT_EQ(a.nodes_removed, b.nodes_removed);
+  EXPECT_EQ(a.node_count, b.node_count);
+  EXPECT_EQ(a.place, b.place);
+  EXPECT_EQ(a.revisit, b.revisit);
+}
+
+TEST(EnginePersistenceTest, ReloadedMapContinuesBitForBit) {
+  cv::setNumThreads(1);
+  const std::vector<engine::FrameInput> frames = MakeFrames();
+  ASSERT_EQ(frames.size(), 30u);
+  constexpr int kStop = 18;  // checkpoints at 7 and 14, then 4 to replay
+
+  // Reference: one engine, never stopped, no store.
+  std::vector<engine::IngestResult> want;
+  {
+    engine::MapEngine engine;
+    ASSERT_TRUE(engine.CreateMap(kMap, {}).ok());
+    ASSERT_TRUE(engine
+                    .AddSensor(kMap, engine::SensorConfig::Camera(
+                                         SensorId("cam"), Camera()))
+                    .ok());
+    for (const engine::FrameInput& f : frames) {
+      auto r = engine.Ingest(f);
+      ASSERT_TRUE(r.ok()) << r.status();
+      want.push_back(*r);
+    }
+  }
+
+  storage::testing::TempDir dir;
+  StoreOptions options;
+  options.path = dir.File("map.db");
+  engine::EngineOptions engine_options;
+  engine_options.checkpoint_every_frames = 7;
+  {
+    auto store = SqliteStore::Open(options);
+    ASSERT_TRUE(store.ok()) << store.status();
+    engine::MapEngine engine(store->get(), engine_options);
+    ASSERT_TRUE(engine.Open().ok());
+    ASSERT_TRUE(engine.CreateMap(kMap, {}).ok());
+    ASSERT_TRUE(engine
+                    .AddSensor(kMap, engine::SensorConfig::Camera(
+                                         SensorId("cam"), Camera()))
+                    .ok());
+    for (int i = 0; i < kStop; ++i) {
+      auto r = engine.Ingest(frames[i]);
+      ASSERT_TRUE(r.ok()) << r.status();
+      ExpectSame(want[i], *r, i);
+    }
+  }  // "crash": no CheckpointAll, the tail is only in the log
+
+  auto store = SqliteStore::Open(options);
+  ASSERT_TRUE(store.ok()) << store.status();
+  {
+    auto stored = (*store)->LoadMap(kMap);
+    ASSERT_TRUE(stored.ok()) << stored.status();
+    EXPECT_TRUE(stored->checkpoint.has_value());
+    EXPECT_FALSE(stored->replay.empty());
+    EXPECT_EQ(stored->history.size() + stored->replay.size(),
+              static_cast<size_t>(kStop));
+  }
+  engine::MapEngine engine(store->get(), engine_options);
+  auto summary = engine.Open();
+  ASSERT_TRUE(summary.ok()) << summary.status();
+  EXPECT_EQ(summary->maps, 1);
+  EXPECT_GT(summary->frames_replayed, 0);
+  EXPECT_EQ(summary->replay_mismatches, 0);
+  // A retry of an acknowledged frame gets the stored result.
+  auto retry = engine.Ingest(frames[kStop - 1]);
+  ASSERT_TRUE(retry.ok()) << retry.status();
+  EXPECT_TRUE(retry->duplicate);
+  ExpectSame(want[kStop - 1], *retry, kStop - 1);
+  for (int i = kStop; i < static_cast<int>(frames.size()); ++i) {
+    auto r = engine.Ingest(frames[i]);
+    ASSERT_TRUE(r.ok()) << r.status();
+    ExpectSame(want[i], *r, i);
+  }
+}
+
+}  // namespace
+}  // namespace topomap::storage

@@ -1,0 +1,181 @@
+#include "storage/frame_log.h"
+
+#include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
+#include "storage/blob_codec.h"
+
+namespace topomap::storage {
+namespace {
+
+// Result columns, shared by the INSERT and the SELECTs so they cannot drift.
+#define TOPOMAP_RESULT_COLUMNS                                                 \
+  "placed, odometry_x, odometry_y, odometry_heading, corrected_x, "            \
+  "corrected_y, corrected_heading, odometry_ok, keypoints, odometry_matches, " \
+  "odometry_inliers, localized, localization_matches, localization_support, "  \
+  "localization_confidence, nodes_added, nodes_removed, node_count, place, "   \
+  "revisit"
+constexpr int kResultColumns = 20;
+
+void BindResult(Statement& s, int first, const engine::IngestResult& r) {
+  int i = first;
+  s.Bind(i++, static_cast<int64_t>(r.placed));
+  s.Bind(i++, r.odometry_pose.x);
+  s.Bind(i++, r.odometry_pose.y);
+  s.Bind(i++, r.odometry_pose.heading);
+  s.Bind(i++, r.corrected_pose.x);
+  s.Bind(i++, r.corrected_pose.y);
+  s.Bind(i++, r.corrected_pose.heading);
+  s.Bind(i++, static_cast<int64_t>(r.odometry_ok));
+  s.Bind(i++, static_cast<int64_t>(r.keypoints));
+  s.Bind(i++, static_cast<int64_t>(r.odometry_matches));
+  s.Bind(i++, static_cast<int64_t>(r.odometry_inliers));
+  s.Bind(i++, static_cast<int64_t>(r.localized));
+  s.Bind(i++, static_cast<int64_t>(r.localization_matches));
+  s.Bind(i++, static_cast<int64_t>(r.localization_support));
+  s.Bind(i++, r.localization_confidence);
+  s.Bind(i++, static_cast<int64_t>(r.nodes_added));
+  s.Bind(i++, static_cast<int64_t>(r.nodes_removed));
+  s.Bind(i++, static_cast<int64_t>(r.node_count));
+  if (r.place.has_value()) {
+    s.Bind(i++, r.place->value());
+  } else {
+    s.BindNull(i++);
+  }
+  s.Bind(i++, static_cast<int64_t>(r.revisit));
+}
+
+engine::IngestResult ReadResult(const Statement& s, int first,
+                                int64_t sequence) {
+  engine::IngestResult r;
+  int i = first;
+  r.sequence = sequence;
+  r.placed = s.ColumnInt(i++) != 0;
+  r.odometry_pose = {s.ColumnDouble(i), s.ColumnDouble(i + 1),
+                     s.ColumnDouble(i + 2)};
+  i += 3;
+  r.corrected_pose = {s.ColumnDouble(i), s.ColumnDouble(i + 1),
+                      s.ColumnDouble(i + 2)};
+  i += 3;
+  r.odometry_ok = s.ColumnInt(i++) != 0;
+  r.keypoints = static_cast<int>(s.ColumnInt(i++));
+  r.odometry_matches = static_cast<int>(s.ColumnInt(i++));
+  r.odometry_inliers = static_cast<int>(s.ColumnInt(i++));
+  r.localized = s.ColumnInt(i++) != 0;
+  r.localization_matches = static_cast<int>(s.ColumnInt(i++));
+  r.localization_support = static_cast<int>(s.ColumnInt(i++));
+  r.localization_confidence = s.ColumnDouble(i++);
+  r.nodes_added = static_cast<int>(s.ColumnInt(i++));
+  r.nodes_removed = static_cast<int>(s.ColumnInt(i++));
+  r.node_count = static_cast<int>(s.ColumnInt(i++));
+  if (!s.IsNull(i)) r.place = PlaceId(s.ColumnInt(i));
+  ++i;
+  r.revisit = s.ColumnInt(i++) != 0;
+  return r;
+}
+
+}  // namespace
+
+absl::StatusOr<int64_t> InsertFrame(Database& db, const MapId& map,
+                                    const engine::FrameInput& frame,
+                                    const std::vector<engine::Perception>& p,
+                                    const engine::IngestResult& result) {
+  TOPOMAP_ASSIGN_OR_RETURN(const Blob payload,
+                           EncodeFramePayload(frame.observations, p));
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db.Cached(
+          "INSERT INTO frames(map, vehicle, sequence, timestamp_us, "
+          "prior_x, prior_y, prior_heading, payload, " TOPOMAP_RESULT_COLUMNS
+          ") VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,"
+          "?)"));
+  static_assert(8 + kResultColumns == 28);
+  s->Bind(1, map.value()).Bind(2, frame.vehicle.value());
+  s->Bind(3, frame.sequence).Bind(4, frame.timestamp_us);
+  if (frame.pose_prior.has_value()) {
+    s->Bind(5, frame.pose_prior->x)
+        .Bind(6, frame.pose_prior->y)
+        .Bind(7, frame.pose_prior->heading);
+  } else {
+    s->BindNull(5).BindNull(6).BindNull(7);
+  }
+  s->BindBlob(8, payload);
+  BindResult(*s, 9, result);
+  absl::Status status = s->Run();
+  if (absl::IsAlreadyExists(status)) {
+    return absl::AlreadyExistsError(absl::StrCat(
+        "frame ", frame.sequence, " of vehicle ", frame.vehicle.value(),
+        " is already logged for map ", map.value()));
+  }
+  TOPOMAP_RETURN_IF_ERROR(status);
+  return db.LastInsertRowId();
+}
+
+absl::StatusOr<std::vector<std::pair<VehicleId, engine::IngestResult>>>
+ReadHistory(Database& db, const MapId& map, int64_t through) {
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db.Cached("SELECT vehicle, sequence, " TOPOMAP_RESULT_COLUMNS
+                " FROM frames WHERE map = ? AND log_id <= ? ORDER BY log_id"));
+  s->Bind(1, map.value()).Bind(2, through);
+  std::vector<std::pair<VehicleId, engine::IngestResult>> out;
+  while (true) {
+    TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+    if (!row) break;
+    out.emplace_back(VehicleId(s->ColumnText(0)),
+                     ReadResult(*s, 2, s->ColumnInt(1)));
+  }
+  return out;
+}
+
+absl::StatusOr<std::vector<engine::LoggedFrame>> ReadReplay(Database& db,
+                                                            const MapId& map,
+                                                            int64_t after) {
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db.Cached("SELECT log_id, vehicle, sequence, timestamp_us, prior_x, "
+                "prior_y, prior_heading, payload, " TOPOMAP_RESULT_COLUMNS
+                " FROM frames WHERE map = ? AND log_id > ? ORDER BY log_id"));
+  s->Bind(1, map.value()).Bind(2, after);
+  std::vector<engine::LoggedFrame> out;
+  while (true) {
+    TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+    if (!row) break;
+    engine::LoggedFrame f;
+    f.log_id = s->ColumnInt(0);
+    f.frame.map = map;
+    f.frame.vehicle = VehicleId(s->ColumnText(1));
+    f.frame.sequence = s->ColumnInt(2);
+    f.frame.timestamp_us = s->ColumnInt(3);
+    if (!s->IsNull(4)) {
+      f.frame.pose_prior =
+          Pose2d{s->ColumnDouble(4), s->ColumnDouble(5), s->ColumnDouble(6)};
+    }
+    if (s->IsNull(7)) {
+      return absl::DataLossError(
+          absl::StrCat("frame log id ", f.log_id, " of map ", map.value(),
+                       " is after the checkpoint but has no payload"));
+    }
+    absl::StatusOr<std::vector<engine::SensorObservation>> obs =
+        DecodeFramePayload(s->ColumnBlob(7));
+    if (!obs.ok()) {
+      return absl::DataLossError(absl::StrCat("frame log id ", f.log_id, ": ",
+                                              obs.status().message()));
+    }
+    f.frame.observations = *std::move(obs);
+    f.result = ReadResult(*s, 8, f.frame.sequence);
+    out.push_back(std::move(f));
+  }
+  return out;
+}
+
+absl::Status DropPayloads(Database& db, const MapId& map, int64_t after,
+                          int64_t through) {
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db.Cached("UPDATE frames SET payload = NULL WHERE map = ? AND "
+                "log_id > ? AND log_id <= ? AND payload IS NOT NULL"));
+  s->Bind(1, map.value()).Bind(2, after).Bind(3, through);
+  return s->Run();
+}
+
+}  // namespace topomap::storage

@@ -1,0 +1,188 @@
+#include "storage/schema.h"
+
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
+
+namespace topomap::storage {
+namespace {
+
+// Migration 1: the initial schema. gcs_edges deliberately has no foreign
+// key to gcs_nodes: checking two parents per edge doubled the time of a
+// 100k-node checkpoint (storage_bench), edges are only ever written whole
+// from a consistent snapshot, and LoadMap rejects an edge to a missing node
+// with DataLoss. Never edit a released migration; add a
+// new one that ALTERs, and raise kSchemaVersion.
+constexpr const char kMigration1[] = R"sql(
+CREATE TABLE schema_version(version INTEGER NOT NULL);
+CREATE TABLE maps(
+  id TEXT PRIMARY KEY NOT NULL,
+  options TEXT NOT NULL);
+CREATE TABLE sensors(
+  map TEXT NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  id TEXT NOT NULL,
+  kind INTEGER NOT NULL,
+  dimension INTEGER NOT NULL,
+  trust REAL NOT NULL,
+  config TEXT NOT NULL,
+  ordinal INTEGER NOT NULL,
+  PRIMARY KEY(map, id));
+CREATE TABLE frames(
+  log_id INTEGER PRIMARY KEY AUTOINCREMENT,
+  map TEXT NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  vehicle TEXT NOT NULL,
+  sequence INTEGER NOT NULL,
+  timestamp_us INTEGER NOT NULL,
+  prior_x, prior_y, prior_heading,
+  placed INTEGER NOT NULL,
+  odometry_x, odometry_y, odometry_heading,
+  corrected_x, corrected_y, corrected_heading,
+  odometry_ok INTEGER NOT NULL,
+  keypoints INTEGER NOT NULL,
+  odometry_matches INTEGER NOT NULL,
+  odometry_inliers INTEGER NOT NULL,
+  localized INTEGER NOT NULL,
+  localization_matches INTEGER NOT NULL,
+  localization_support INTEGER NOT NULL,
+  localization_confidence,
+  nodes_added INTEGER NOT NULL,
+  nodes_removed INTEGER NOT NULL,
+  node_count INTEGER NOT NULL,
+  place INTEGER,
+  revisit INTEGER NOT NULL,
+  payload BLOB,
+  UNIQUE(map, vehicle, sequence));
+CREATE INDEX frames_map_log ON frames(map, log_id);
+CREATE TABLE checkpoints(
+  map TEXT PRIMARY KEY NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  through_log_id INTEGER NOT NULL,
+  frames INTEGER NOT NULL,
+  next_place_id INTEGER NOT NULL,
+  written_at INTEGER NOT NULL);
+CREATE TABLE gcs_state(
+  map TEXT NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  sensor TEXT NOT NULL,
+  dimension INTEGER NOT NULL,
+  next_id INTEGER NOT NULL,
+  signals INTEGER NOT NULL,
+  counter_scale,
+  PRIMARY KEY(map, sensor),
+  FOREIGN KEY(map, sensor) REFERENCES sensors(map, id) ON DELETE CASCADE);
+CREATE TABLE gcs_nodes(
+  map TEXT NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  sensor TEXT NOT NULL,
+  id INTEGER NOT NULL,
+  prototype BLOB NOT NULL,
+  x, y,
+  win_count INTEGER NOT NULL,
+  signal_counter,
+  error,
+  last_update INTEGER NOT NULL,
+  PRIMARY KEY(map, sensor, id),
+  FOREIGN KEY(map, sensor) REFERENCES gcs_state(map, sensor)
+    ON DELETE CASCADE);
+CREATE TABLE gcs_edges(
+  map TEXT NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  sensor TEXT NOT NULL,
+  a INTEGER NOT NULL,
+  b INTEGER NOT NULL,
+  CHECK(a < b),
+  PRIMARY KEY(map, sensor, a, b),
+  FOREIGN KEY(map, sensor) REFERENCES gcs_state(map, sensor)
+    ON DELETE CASCADE) WITHOUT ROWID;
+CREATE TABLE places(
+  map TEXT NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  id INTEGER NOT NULL,
+  x, y, heading,
+  vehicle TEXT NOT NULL,
+  timestamp INTEGER NOT NULL,
+  PRIMARY KEY(map, id)) WITHOUT ROWID;
+CREATE TABLE place_edges(
+  map TEXT NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  ordinal INTEGER NOT NULL,
+  a INTEGER NOT NULL,
+  b INTEGER NOT NULL,
+  weight,
+  kind INTEGER NOT NULL,
+  PRIMARY KEY(map, ordinal),
+  FOREIGN KEY(map, a) REFERENCES places(map, id) ON DELETE CASCADE,
+  FOREIGN KEY(map, b) REFERENCES places(map, id) ON DELETE CASCADE)
+  WITHOUT ROWID;
+CREATE INDEX place_edges_a ON place_edges(map, a);
+CREATE INDEX place_edges_b ON place_edges(map, b);
+CREATE TABLE place_nodes(
+  map TEXT NOT NULL,
+  place INTEGER NOT NULL,
+  ordinal INTEGER NOT NULL,
+  sensor TEXT NOT NULL,
+  node INTEGER NOT NULL,
+  PRIMARY KEY(map, place, ordinal),
+  FOREIGN KEY(map, place) REFERENCES places(map, id) ON DELETE CASCADE)
+  WITHOUT ROWID;
+CREATE TABLE vehicles(
+  map TEXT NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  id TEXT NOT NULL,
+  placed INTEGER NOT NULL,
+  x, y, heading,
+  position_variance, heading_variance,
+  last_sequence INTEGER NOT NULL,
+  last_place INTEGER,
+  recent_places BLOB NOT NULL,
+  has_odometry INTEGER NOT NULL,
+  odometry_sensor TEXT NOT NULL,
+  odometry_x, odometry_y, odometry_heading,
+  odometry_reference BLOB,
+  odometry_inliers BLOB NOT NULL,
+  odometry_failures INTEGER NOT NULL,
+  PRIMARY KEY(map, id));
+)sql";
+
+const std::vector<const char*>& Migrations() {
+  static const std::vector<const char*> kMigrations = {kMigration1};
+  return kMigrations;
+}
+
+}  // namespace
+
+absl::StatusOr<int64_t> ReadSchemaVersion(Database& db) {
+  TOPOMAP_ASSIGN_OR_RETURN(
+      const int64_t tables,
+      db.QueryInt("SELECT count(*) FROM sqlite_schema WHERE type = 'table' "
+                  "AND name = 'schema_version'"));
+  if (tables == 0) return 0;
+  return db.QueryInt("SELECT max(version) FROM schema_version");
+}
+
+absl::Status Migrate(Database& db) {
+  static_assert(kSchemaVersion == 1, "add the migration to Migrations()");
+  TOPOMAP_ASSIGN_OR_RETURN(int64_t version, ReadSchemaVersion(db));
+  if (version > kSchemaVersion) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "database ", db.path(), " has schema version ", version,
+        ", newer than this build's ", kSchemaVersion, "; refusing to open it"));
+  }
+  if (version == kSchemaVersion) return absl::OkStatus();
+  if (db.IsReadOnly()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "database ", db.path(), " has schema version ", version,
+        " and needs migrating to ", kSchemaVersion, ", but it is read-only"));
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::Begin(db));
+  // Another process may have migrated between the read and the lock.
+  TOPOMAP_ASSIGN_OR_RETURN(version, ReadSchemaVersion(db));
+  if (version > kSchemaVersion) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("database ", db.path(), " has schema version ", version,
+                     ", newer than this build's ", kSchemaVersion));
+  }
+  for (int64_t v = version; v < kSchemaVersion; ++v) {
+    TOPOMAP_RETURN_IF_ERROR(db.Exec(Migrations()[v]));
+  }
+  TOPOMAP_RETURN_IF_ERROR(db.Exec("DELETE FROM schema_version"));
+  TOPOMAP_RETURN_IF_ERROR(db.Exec(
+      absl::StrCat("INSERT INTO schema_version VALUES(", kSchemaVersion, ")")));
+  return txn.Commit();
+}
+
+}  // namespace topomap::storage

@@ -1,0 +1,377 @@
+#include "storage/sqlite_store.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "core/common/status_macros.h"
+#include "storage/checkpoint_io.h"
+#include "storage/frame_log.h"
+#include "storage/options_codec.h"
+#include "storage/schema.h"
+
+namespace topomap::storage {
+namespace {
+
+int64_t NowMicros() {
+  return std::chrono::duration_cast<std::chrono::microseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+bool FileExists(const std::string& path) {
+  struct stat st;
+  return ::stat(path.c_str(), &st) == 0;
+}
+
+absl::Status FsyncFile(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY);
+  if (fd < 0) return absl::InternalError(absl::StrCat("open ", path));
+  const int rc = ::fsync(fd);
+  ::close(fd);
+  if (rc != 0) return absl::InternalError(absl::StrCat("fsync ", path));
+  return absl::OkStatus();
+}
+
+// The tables of one map, parents first (copy order); children first is the
+// reverse (delete order).
+constexpr const char* kMapTables[] = {
+    "maps",        "sensors",     "frames",    "checkpoints",
+    "gcs_state",   "gcs_nodes",   "gcs_edges", "places",
+    "place_edges", "place_nodes", "vehicles",
+};
+
+}  // namespace
+
+absl::Status StoreOptions::Validate() const {
+  if (path.empty()) return absl::InvalidArgumentError("store path is empty");
+  if (busy_timeout_ms < 0) {
+    return absl::InvalidArgumentError("store busy_timeout_ms must be >= 0");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(
+    const StoreOptions& options) {
+  TOPOMAP_RETURN_IF_ERROR(options.Validate());
+  TOPOMAP_ASSIGN_OR_RETURN(
+      Database db, Database::Open(options.path, {.read_only = options.read_only,
+                                                 .create = true,
+                                                 .busy_timeout_ms =
+                                                     options.busy_timeout_ms}));
+  // Read-only checks first: nothing below may alter a file we refuse (even
+  // journal_mode=WAL rewrites the header).
+  TOPOMAP_ASSIGN_OR_RETURN(const int64_t version, ReadSchemaVersion(db));
+  absl::StatusOr<std::vector<std::string>> check =
+      db.QueryTexts("PRAGMA quick_check");
+  if (!check.ok()) {
+    return absl::DataLossError(
+        absl::StrCat("quick_check of ", options.path,
+                     " failed: ", check.status().message()));
+  }
+  if (check->size() != 1 || (*check)[0] != "ok") {
+    return absl::DataLossError(absl::StrCat("quick_check of ", options.path,
+                                            ": ", absl::StrJoin(*check, "; ")));
+  }
+  if (version > kSchemaVersion) return Migrate(db);  // the refusal message
+  const bool read_only = options.read_only || db.IsReadOnly();
+  TOPOMAP_RETURN_IF_ERROR(db.Exec("PRAGMA foreign_keys = ON"));
+  if (!read_only) {
+    TOPOMAP_ASSIGN_OR_RETURN(const std::vector<std::string> mode,
+                             db.QueryTexts("PRAGMA journal_mode = WAL"));
+    if (mode.empty() || mode[0] != "wal") {
+      return absl::FailedPreconditionError(
+          absl::StrCat("cannot put ", options.path, " in WAL mode (got ",
+                       mode.empty() ? "nothing" : mode[0], ")"));
+    }
+    TOPOMAP_RETURN_IF_ERROR(db.Exec(options.synchronous == Synchronous::kFull
+                                        ? "PRAGMA synchronous = FULL"
+                                        : "PRAGMA synchronous = NORMAL"));
+  }
+  TOPOMAP_RETURN_IF_ERROR(Migrate(db));
+  return std::unique_ptr<SqliteStore>(
+      new SqliteStore(options, std::move(db), read_only));
+}
+
+absl::Status SqliteStore::CheckWritable() const {
+  if (read_only_) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("store ", options_.path, " is read-only"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::CheckMapExists(const MapId& id) {
+  TOPOMAP_ASSIGN_OR_RETURN(ScopedStatement s,
+                           db_.Cached("SELECT 1 FROM maps WHERE id = ?"));
+  s->Bind(1, id.value());
+  TOPOMAP_ASSIGN_OR_RETURN(const bool found, s->Step());
+  if (!found) return absl::NotFoundError(absl::StrCat("no map ", id.value()));
+  return absl::OkStatus();
+}
+
+absl::Status SqliteStore::CreateMap(const MapId& id,
+                                    const engine::MapOptions& options) {
+  TOPOMAP_RETURN_IF_ERROR(CheckWritable());
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::Begin(db_));
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db_.Cached("INSERT INTO maps(id, options) VALUES(?, ?)"));
+  s->Bind(1, id.value()).Bind(2, EncodeMapOptions(options));
+  absl::Status status = s->Run();
+  if (absl::IsAlreadyExists(status)) {
+    return absl::AlreadyExistsError(
+        absl::StrCat("map ", id.value(), " already exists"));
+  }
+  TOPOMAP_RETURN_IF_ERROR(status);
+  return txn.Commit();
+}
+
+absl::Status SqliteStore::AddSensor(const MapId& id,
+                                    const engine::SensorConfig& config) {
+  TOPOMAP_RETURN_IF_ERROR(CheckWritable());
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::Begin(db_));
+  TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db_.Cached("INSERT INTO sensors(map, id, kind, dimension, trust, config, "
+                 "ordinal) VALUES(?1, ?2, ?3, ?4, ?5, ?6, (SELECT count(*) "
+                 "FROM sensors WHERE map = ?1))"));
+  s->Bind(1, id.value()).Bind(2, config.id.value());
+  s->Bind(3, static_cast<int64_t>(config.kind));
+  s->Bind(4, static_cast<int64_t>(config.descriptor_dimension));
+  s->Bind(5, config.trust).Bind(6, EncodeSensorConfig(config));
+  absl::Status status = s->Run();
+  if (absl::IsAlreadyExists(status)) {
+    return absl::AlreadyExistsError(absl::StrCat(
+        "sensor ", config.id.value(), " already exists in map ", id.value()));
+  }
+  TOPOMAP_RETURN_IF_ERROR(status);
+  return txn.Commit();
+}
+
+absl::Status SqliteStore::DeleteMap(const MapId& id) {
+  TOPOMAP_RETURN_IF_ERROR(CheckWritable());
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::Begin(db_));
+  TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
+  // Children first: explicit deletes are set operations, where ON DELETE
+  // CASCADE would fan out row by row.
+  for (int i = std::size(kMapTables) - 1; i >= 0; --i) {
+    const std::string key =
+        kMapTables[i] == absl::string_view("maps") ? "id" : "map";
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement s,
+        db_.Cached(absl::StrCat("DELETE FROM ", kMapTables[i], " WHERE ", key,
+                                " = ?")));
+    s->Bind(1, id.value());
+    TOPOMAP_RETURN_IF_ERROR(s->Run());
+  }
+  return txn.Commit();
+}
+
+absl::StatusOr<int64_t> SqliteStore::CommitFrame(
+    const MapId& id, const engine::FrameInput& frame,
+    const std::vector<engine::Perception>& perceptions,
+    const engine::IngestResult& result) {
+  TOPOMAP_RETURN_IF_ERROR(CheckWritable());
+  if (frame.map != id) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "frame is for map ", frame.map.value(), ", committed to ", id.value()));
+  }
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::Begin(db_));
+  TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
+  TOPOMAP_ASSIGN_OR_RETURN(const int64_t log_id,
+                           InsertFrame(db_, id, frame, perceptions, result));
+  TOPOMAP_RETURN_IF_ERROR(txn.Commit());
+  return log_id;
+}
+
+absl::Status SqliteStore::WriteCheckpoint(const engine::MapSnapshot& snapshot,
+                                          int64_t through_log_id) {
+  TOPOMAP_RETURN_IF_ERROR(CheckWritable());
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::Begin(db_));
+  TOPOMAP_RETURN_IF_ERROR(CheckMapExists(snapshot.id));
+  TOPOMAP_ASSIGN_OR_RETURN(const std::optional<CheckpointRow> previous,
+                           ReadCheckpointRow(db_, snapshot.id));
+  const int64_t after = previous.has_value() ? previous->through_log_id : 0;
+  if (through_log_id < after) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "checkpoint of map ", snapshot.id.value(), " through log id ",
+        through_log_id, " is older than the stored one (", after, ")"));
+  }
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement s,
+        db_.Cached(
+            "SELECT coalesce(max(log_id), 0) FROM frames WHERE map = ?"));
+    s->Bind(1, snapshot.id.value());
+    TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+    const int64_t last = row ? s->ColumnInt(0) : 0;
+    if (through_log_id > last) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "checkpoint of map ", snapshot.id.value(), " through log id ",
+          through_log_id, " is past its last logged frame (", last, ")"));
+    }
+  }
+  TOPOMAP_RETURN_IF_ERROR(
+      WriteSnapshotRows(db_, snapshot, through_log_id, NowMicros()));
+  TOPOMAP_RETURN_IF_ERROR(
+      DropPayloads(db_, snapshot.id, after, through_log_id));
+  return txn.Commit();
+}
+
+absl::StatusOr<std::vector<MapId>> SqliteStore::ListMaps() {
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(ScopedStatement s,
+                           db_.Cached("SELECT id FROM maps ORDER BY id"));
+  std::vector<MapId> out;
+  while (true) {
+    TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+    if (!row) break;
+    out.emplace_back(s->ColumnText(0));
+  }
+  return out;
+}
+
+absl::StatusOr<engine::StoredMap> SqliteStore::LoadMap(const MapId& id) {
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::BeginDeferred(db_));
+  TOPOMAP_ASSIGN_OR_RETURN(engine::StoredMap map, LoadMapLocked(id));
+  TOPOMAP_RETURN_IF_ERROR(txn.Commit());
+  return map;
+}
+
+absl::StatusOr<engine::StoredMap> SqliteStore::LoadMapLocked(const MapId& id) {
+  engine::StoredMap map;
+  map.id = id;
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement s, db_.Cached("SELECT options FROM maps WHERE id = ?"));
+    s->Bind(1, id.value());
+    TOPOMAP_ASSIGN_OR_RETURN(const bool found, s->Step());
+    if (!found) return absl::NotFoundError(absl::StrCat("no map ", id.value()));
+    absl::StatusOr<engine::MapOptions> options =
+        DecodeMapOptions(s->ColumnText(0));
+    if (!options.ok()) {
+      return absl::DataLossError(absl::StrCat(
+          "options of map ", id.value(), ": ", options.status().message()));
+    }
+    map.options = *options;
+  }
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement s,
+        db_.Cached("SELECT id, config FROM sensors WHERE map = ? "
+                   "ORDER BY ordinal"));
+    s->Bind(1, id.value());
+    while (true) {
+      TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+      if (!row) break;
+      absl::StatusOr<engine::SensorConfig> config =
+          DecodeSensorConfig(s->ColumnText(1));
+      if (!config.ok()) {
+        return absl::DataLossError(absl::StrCat("config of sensor ",
+                                                s->ColumnText(0), ": ",
+                                                config.status().message()));
+      }
+      config->id = SensorId(s->ColumnText(0));
+      map.sensors.push_back(*std::move(config));
+    }
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(const std::optional<CheckpointRow> row,
+                           ReadCheckpointRow(db_, id));
+  if (row.has_value()) {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        map.checkpoint,
+        ReadSnapshotRows(db_, id, map.options, map.sensors, *row));
+    map.checkpoint_log_id = row->through_log_id;
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(map.history,
+                           ReadHistory(db_, id, map.checkpoint_log_id));
+  TOPOMAP_ASSIGN_OR_RETURN(map.replay,
+                           ReadReplay(db_, id, map.checkpoint_log_id));
+  return map;
+}
+
+absl::Status SqliteStore::Backup(const std::string& destination_path) {
+  if (FileExists(destination_path)) {
+    return absl::AlreadyExistsError(
+        absl::StrCat("backup destination ", destination_path, " exists"));
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      Database src,
+      Database::Open(options_.path,
+                     {.read_only = read_only_,
+                      .create = false,
+                      .busy_timeout_ms = options_.busy_timeout_ms}));
+  TOPOMAP_ASSIGN_OR_RETURN(Statement s, src.Prepare("VACUUM INTO ?"));
+  s.Bind(1, destination_path);
+  TOPOMAP_RETURN_IF_ERROR(s.Run());
+  return FsyncFile(destination_path);
+}
+
+absl::Status SqliteStore::BackupMap(const MapId& id,
+                                    const std::string& destination_path) {
+  if (FileExists(destination_path)) {
+    return absl::AlreadyExistsError(
+        absl::StrCat("backup destination ", destination_path, " exists"));
+  }
+  absl::Status status = [&]() -> absl::Status {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        Database dst,
+        Database::Open(destination_path,
+                       {.read_only = false,
+                        .create = true,
+                        .busy_timeout_ms = options_.busy_timeout_ms}));
+    TOPOMAP_RETURN_IF_ERROR(dst.Exec("PRAGMA foreign_keys = ON"));
+    TOPOMAP_RETURN_IF_ERROR(Migrate(dst));
+    {
+      TOPOMAP_ASSIGN_OR_RETURN(Statement attach,
+                               dst.Prepare("ATTACH DATABASE ? AS src"));
+      attach.Bind(1, options_.path);
+      TOPOMAP_RETURN_IF_ERROR(attach.Run());
+    }
+    {
+      // Deferred: the first read of src takes one WAL snapshot for every
+      // table, and src is never write-locked, so the store keeps writing.
+      TOPOMAP_ASSIGN_OR_RETURN(Transaction txn,
+                               Transaction::BeginDeferred(dst));
+      for (const char* table : kMapTables) {
+        const std::string key =
+            table == absl::string_view("maps") ? "id" : "map";
+        TOPOMAP_ASSIGN_OR_RETURN(
+            Statement copy,
+            dst.Prepare(absl::StrCat("INSERT INTO main.", table,
+                                     " SELECT * FROM src.", table, " WHERE ",
+                                     key, " = ?")));
+        copy.Bind(1, id.value());
+        TOPOMAP_RETURN_IF_ERROR(copy.Run());
+        if (table == absl::string_view("maps") &&
+            sqlite3_changes(dst.raw()) == 0) {
+          return absl::NotFoundError(absl::StrCat("no map ", id.value()));
+        }
+      }
+      TOPOMAP_RETURN_IF_ERROR(txn.Commit());
+    }
+    return dst.Exec("DETACH DATABASE src");
+  }();
+  if (!status.ok()) {
+    // Leave nothing half-made behind.
+    for (const char* suffix : {"", "-wal", "-shm", "-journal"}) {
+      std::remove(absl::StrCat(destination_path, suffix).c_str());
+    }
+  }
+  return status;
+}
+
+}  // namespace topomap::storage
