@@ -1,0 +1,179 @@
+// What the service adds on top of the engine: frames per second through
+// gRPC (320 x 240 JPEG, 1 and 4 vehicles, one map) against MapEngine::Ingest
+// in-process on the same frames, and localisation latency p50 / p99.
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <opencv2/core.hpp>
+#include <thread>
+
+#include "core/engine/map_engine.h"
+#include "server/proto_conversion.h"
+#include "tests/server_process.h"
+#include "tests/test_scene.h"
+
+namespace topomap::tests {
+namespace {
+
+constexpr int kFramesPerVehicle = 40;
+
+// Vehicle v's frames: a lane along x, 5 cm steps.
+std::vector<v1::IngestFrameRequest> Frames(const std::string& map, int v) {
+  std::vector<v1::IngestFrameRequest> out;
+  for (int i = 0; i < kFramesPerVehicle; ++i) {
+    out.push_back(TestScene::Get().ImageFrame(
+        map, "auv" + std::to_string(v), i,
+        Pose2d{0.8 + 0.05 * i, 0.8 + 0.9 * v, 0.0}));
+  }
+  return out;
+}
+
+void BM_EngineIngest(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const int vehicles = state.range(0);
+  std::vector<std::vector<v1::IngestFrameRequest>> frames;
+  for (int v = 0; v < vehicles; ++v) frames.push_back(Frames("m", v));
+  server::RequestLimits limits;
+  int64_t total = 0, run = 0;
+  for (auto _ : state) {
+    engine::MapEngine engine;
+    const v1::CreateMapRequest spec = TestScene::NewMap("m");
+    engine.CreateMap(MapId("m"), engine::MapOptions()).IgnoreError();
+    for (const auto& s : spec.sensors()) {
+      engine.AddSensor(MapId("m"), *server::SensorFromProto(s)).IgnoreError();
+    }
+    std::vector<std::thread> threads;
+    for (int v = 0; v < vehicles; ++v) {
+      threads.emplace_back([&, v] {
+        for (const auto& f : frames[v]) {
+          auto in = server::FrameFromProto(f.map_id(), f.frame(), limits);
+          if (!engine.Ingest(*in).ok()) std::abort();
+        }
+      });
+    }
+    for (auto& t : threads) t.join();
+    total += vehicles * kFramesPerVehicle;
+    ++run;
+  }
+  state.counters["frames_per_s"] =
+      benchmark::Counter(total, benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_EngineIngest)
+    ->Arg(1)
+    ->Arg(4)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(2);
+
+void BM_GrpcIngest(benchmark::State& state) {
+  const int vehicles = state.range(0);
+  auto server = ServerProcess::Start();
+  if (!server.ok()) {
+    state.SkipWithError("topomapd did not start");
+    return;
+  }
+  int64_t total = 0, run = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    const std::string map = "m" + std::to_string(run++);
+    std::vector<std::vector<v1::IngestFrameRequest>> frames;
+    for (int v = 0; v < vehicles; ++v) frames.push_back(Frames(map, v));
+    auto maps = v1::MapService::NewStub((*server)->channel());
+    v1::CreateMapResponse created;
+    maps->CreateMap(Ctx().get(), TestScene::NewMap(map), &created);
+    state.ResumeTiming();
+    std::vector<std::thread> threads;
+    for (int v = 0; v < vehicles; ++v) {
+      threads.emplace_back([&, v] {
+        auto mapping = v1::MappingService::NewStub((*server)->NewChannel());
+        grpc::ClientContext ctx;
+        auto stream = mapping->IngestStream(&ctx);
+        std::thread reader([&] {
+          v1::IngestAck a;
+          while (stream->Read(&a)) {
+            if (a.code() != 0) std::abort();
+          }
+        });
+        for (const auto& f : frames[v]) stream->Write(f);
+        stream->WritesDone();
+        reader.join();
+        stream->Finish();
+      });
+    }
+    for (auto& t : threads) t.join();
+    total += vehicles * kFramesPerVehicle;
+  }
+  state.counters["frames_per_s"] =
+      benchmark::Counter(total, benchmark::Counter::kIsRate);
+  (*server)->Stop();
+}
+BENCHMARK(BM_GrpcIngest)
+    ->Arg(1)
+    ->Arg(4)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(2);
+
+// Localisation latency, p50 / p99 over the calls of the run. Arg 0: JPEG
+// images against a camera-mapped strip (SIFT runs on the server); arg 1:
+// ready-made uint8 descriptors of the 16-D sonar sensor against a
+// sonar-mapped strip (no SIFT).
+void BM_GrpcLocalize(benchmark::State& state) {
+  const bool images = state.range(0) == 0;
+  auto server = ServerProcess::Start();
+  if (!server.ok()) {
+    state.SkipWithError("topomapd did not start");
+    return;
+  }
+  auto maps = v1::MapService::NewStub((*server)->channel());
+  auto mapping = v1::MappingService::NewStub((*server)->channel());
+  auto nav = v1::NavigationService::NewStub((*server)->channel());
+  v1::CreateMapResponse created;
+  maps->CreateMap(Ctx().get(), TestScene::NewMap("m"), &created);
+  std::mt19937 rng(1);
+  std::vector<v1::Observation> sonar_looks;
+  for (int i = 0; i < kFramesPerVehicle; ++i) {
+    const Pose2d pose{0.8 + 0.05 * i, 0.8, 0.0};
+    v1::IngestFrameResponse r;
+    if (images) {
+      mapping->IngestFrame(Ctx().get(),
+                           TestScene::Get().ImageFrame("m", "a", i, pose), &r);
+    } else {
+      v1::IngestFrameRequest f = TestScene::SonarFrame("m", "a", i, pose, rng);
+      sonar_looks.push_back(f.frame().observations(0));
+      mapping->IngestFrame(Ctx().get(), f, &r);
+    }
+  }
+  std::vector<v1::LocalizeRequest> queries;
+  for (int i = 0; i < 20; ++i) {
+    v1::LocalizeRequest q;
+    q.set_map_id("m");
+    *q.add_observations() = images ? TestScene::Get().CameraObservation(
+                                         Pose2d{0.82 + 0.09 * i, 0.81, 0.0})
+                                   : sonar_looks[(i * 7) % sonar_looks.size()];
+    queries.push_back(q);
+  }
+  std::vector<double> ms;
+  size_t k = 0;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    v1::LocalizeResponse r;
+    nav->Localize(Ctx().get(), queries[k++ % queries.size()], &r);
+    ms.push_back(std::chrono::duration<double, std::milli>(
+                     std::chrono::steady_clock::now() - t0)
+                     .count());
+  }
+  std::sort(ms.begin(), ms.end());
+  state.counters["p50_ms"] = ms[ms.size() / 2];
+  state.counters["p99_ms"] = ms[std::min(ms.size() - 1, ms.size() * 99 / 100)];
+  (*server)->Stop();
+}
+BENCHMARK(BM_GrpcLocalize)
+    ->Arg(0)
+    ->Arg(1)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(200);
+
+}  // namespace
+}  // namespace topomap::tests

@@ -1,0 +1,47 @@
+# topomapd: the gRPC service over core/engine (and storage/ when present).
+find_package(spdlog REQUIRED)
+find_package(gRPC CONFIG QUIET)
+
+# The SQLite store comes from storage/ (another part of the tree); without
+# it the server keeps maps in memory (BackupMap is FAILED_PRECONDITION).
+if(EXISTS ${CMAKE_SOURCE_DIR}/storage/CMakeLists.txt)
+  set(_topomap_storage_default ON)
+else()
+  set(_topomap_storage_default OFF)
+endif()
+option(TOPOMAP_SERVER_WITH_STORAGE "Link topomapd with storage/ (SQLite)"
+       ${_topomap_storage_default})
+
+add_library(topomap_server_lib STATIC
+    backup_service.cc
+    call_scope.cc
+    health_monitor.cc
+    inspection_service.cc
+    map_service.cc
+    mapping_service.cc
+    navigation_service.cc
+    proto_conversion.cc
+    server_options.cc
+    status_conversion.cc
+    token_authorizer.cc
+    topomap_server.cc
+    watch_hub.cc)
+target_link_libraries(topomap_server_lib PUBLIC
+    topomap_engine topomap_proto topomap_common
+    gRPC::grpc++ gRPC::grpc++_reflection spdlog::spdlog
+    absl::status absl::statusor absl::strings)
+if(TOPOMAP_SERVER_WITH_STORAGE)
+  target_link_libraries(topomap_server_lib PUBLIC topomap_storage)
+  target_compile_definitions(topomap_server_lib PRIVATE TOPOMAP_HAVE_STORAGE=1)
+else()
+  target_compile_definitions(topomap_server_lib PRIVATE TOPOMAP_HAVE_STORAGE=0)
+endif()
+
+add_executable(topomapd main.cc)
+target_link_libraries(topomapd PRIVATE topomap_server_lib ${OpenCV_LIBS})
+
+topomap_add_test(NAME server_test
+    SOURCES proto_conversion_test.cc server_options_test.cc
+            status_conversion_test.cc token_authorizer_test.cc
+            watch_hub_test.cc
+    LIBS topomap_server_lib)

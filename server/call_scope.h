@@ -1,0 +1,57 @@
+#ifndef TOPOMAP_SERVER_CALL_SCOPE_H_
+#define TOPOMAP_SERVER_CALL_SCOPE_H_
+
+#include <grpcpp/server_context.h>
+
+#include <chrono>
+#include <string>
+#include <string_view>
+
+#include "absl/status/status.h"
+#include "server/service_context.h"
+#include "server/token_authorizer.h"
+
+namespace topomap::server {
+
+// The common frame of one rpc: authorisation, the deadline check before the
+// engine is called, the status conversion and the one log line (method,
+// map, vehicle, status, duration; never payloads).
+//
+//   CallScope call(ctx_, context, "IngestFrame", Access::kWrite);
+//   call.set_map(request->map_id());
+//   if (auto s = call.Begin(); !s.ok()) return call.Finish(s);
+//   ...
+//   return call.Finish(status);
+//
+// One per call, used by the handler's thread only.
+class CallScope {
+ public:
+  CallScope(const ServiceContext& ctx, grpc::ServerContext* context,
+            std::string_view method, Access access);
+  // Logs the call (with UNKNOWN if Finish was never called).
+  ~CallScope();
+
+  void set_map(std::string_view map) { map_ = map; }
+  void set_vehicle(std::string_view vehicle) { vehicle_ = vehicle; }
+
+  // The token check, then Live().
+  absl::Status Begin();
+  // Cancelled or DeadlineExceeded once the client gave up or the deadline
+  // passed: the handler must then not call into the engine.
+  absl::Status Live() const;
+  // Records `status` for the log line and converts it for gRPC.
+  grpc::Status Finish(const absl::Status& status);
+
+ private:
+  const ServiceContext& ctx_;
+  grpc::ServerContext* const context_;
+  const std::string_view method_;
+  const Access access_;
+  const std::chrono::steady_clock::time_point start_;
+  std::string map_, vehicle_;
+  absl::Status status_ = absl::UnknownError("handler did not finish");
+};
+
+}  // namespace topomap::server
+
+#endif  // TOPOMAP_SERVER_CALL_SCOPE_H_

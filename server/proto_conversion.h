@@ -1,0 +1,78 @@
+#ifndef TOPOMAP_SERVER_PROTO_CONVERSION_H_
+#define TOPOMAP_SERVER_PROTO_CONVERSION_H_
+
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "core/engine/engine_types.h"
+#include "core/features/image_gate.h"
+#include "topomap/v1/topomap.pb.h"
+
+namespace topomap::server {
+
+namespace v1 = ::topomap::v1;
+
+// Server-wide limits on what one request may carry, from ServerOptions.
+// Every map's own limits are clamped to these.
+struct RequestLimits {
+  // Encoded images: size and byte limits checked from the header before
+  // anything decodes (features::InspectImage).
+  features::ImageGateOptions image_gate;
+  // Most descriptors (keypoints) in one observation.
+  int max_descriptors_per_frame = 4096;
+  // Most observations in one frame or localisation.
+  int max_observations = 16;
+};
+
+// Conversions between the API's messages and the engine's types. Every
+// *FromProto validates what the engine does not (encodings, lengths, ids,
+// server limits) and returns InvalidArgument naming the field; the engine
+// validates the rest. Thread-safe (pure functions).
+
+Pose2d PoseFromProto(const v1::Pose2d& p);
+void PoseToProto(const Pose2d& pose, v1::Pose2d* out);
+
+absl::StatusOr<engine::SensorConfig> SensorFromProto(const v1::SensorSpec& s);
+void SensorToProto(const engine::SensorConfig& config, v1::SensorSpec* out);
+
+// Unset fields take the engine's defaults, clamped to `limits`.
+absl::StatusOr<engine::MapOptions> MapOptionsFromProto(
+    const v1::MapOptions& options, const RequestLimits& limits);
+
+// Descriptors are unpacked (uint8 or float32 little-endian) into the
+// engine's float matrix; an image is passed through the server's gate.
+absl::StatusOr<engine::SensorObservation> ObservationFromProto(
+    const v1::Observation& obs, const RequestLimits& limits);
+absl::StatusOr<std::vector<engine::SensorObservation>> ObservationsFromProto(
+    const google::protobuf::RepeatedPtrField<v1::Observation>& obs,
+    const RequestLimits& limits);
+
+absl::StatusOr<engine::FrameInput> FrameFromProto(const std::string& map_id,
+                                                  const v1::Frame& frame,
+                                                  const RequestLimits& limits);
+
+void IngestResultToProto(const engine::IngestResult& r, v1::IngestResult* out);
+void MapInfoToProto(const engine::MapInfo& info, v1::MapDescription* out);
+void VehicleToProto(const engine::VehicleInfo& v, v1::VehicleDescription* out);
+
+absl::StatusOr<engine::LocalizeRequest> LocalizeFromProto(
+    const v1::LocalizeRequest& request, const RequestLimits& limits);
+void LocalizeResultToProto(const engine::LocalizeResult& r,
+                           v1::LocalizeResponse* out);
+
+absl::StatusOr<engine::PlanRequest> PlanFromProto(
+    const v1::PlanPathRequest& request, const RequestLimits& limits);
+void PathToProto(const planning::PathResult& path, v1::PlanPathResponse* out);
+
+void PlaceToProto(const map::Place& place, v1::PlaceMsg* out);
+void EdgeToProto(const map::PlaceEdge& edge, v1::PlaceEdgeMsg* out);
+
+// The watch event of one committed frame.
+v1::MapChange ChangeToProto(const MapId& map, const VehicleId& vehicle,
+                            const engine::IngestResult& result,
+                            const engine::FrameChanges& changes);
+
+}  // namespace topomap::server
+
+#endif  // TOPOMAP_SERVER_PROTO_CONVERSION_H_

@@ -1,0 +1,137 @@
+#include "server/server_options.h"
+
+#include <unistd.h>
+
+#include <CLI/CLI.hpp>
+#include <filesystem>
+#include <iostream>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+
+namespace topomap::server {
+namespace {
+
+absl::Status Bad(absl::string_view flag, absl::string_view why) {
+  return absl::InvalidArgumentError(absl::StrCat("--", flag, ": ", why));
+}
+
+bool Readable(const std::string& path) {
+  return access(path.c_str(), R_OK) == 0;
+}
+
+}  // namespace
+
+absl::Status ServerOptions::Validate() const {
+  const size_t colon = listen.rfind(':');
+  int port = -1;
+  if (colon == std::string::npos || colon == 0 ||
+      !absl::SimpleAtoi(listen.substr(colon + 1), &port) || port < 0 ||
+      port > 65535) {
+    return Bad("listen", absl::StrCat("'", listen, "' is not HOST:PORT"));
+  }
+  if (db.empty()) return Bad("db", "must not be empty");
+  const std::filesystem::path parent =
+      std::filesystem::absolute(db).parent_path();
+  if (!std::filesystem::is_directory(parent)) {
+    return Bad("db",
+               absl::StrCat("folder ", parent.string(), " does not exist"));
+  }
+  if (max_message_bytes < 1024 || max_message_bytes > (1LL << 30)) {
+    return Bad("max-message-bytes", "must be in [1024, 1 GiB]");
+  }
+  if (max_image_width < 32 || max_image_width > 16384 ||
+      max_image_height < 32 || max_image_height > 16384) {
+    return Bad("max-image-width/height", "must be in [32, 16384]");
+  }
+  if (max_keypoints_per_frame < 1 || max_keypoints_per_frame > 100000) {
+    return Bad("max-keypoints-per-frame", "must be in [1, 100000]");
+  }
+  if (threads < 2 || threads > 1024)
+    return Bad("threads", "must be in [2, 1024]");
+  if (max_inflight_ingests < 1)
+    return Bad("max-inflight-ingests", "must be >= 1");
+  if (watch_queue < 16) return Bad("watch-queue", "must be >= 16");
+  if (!(drain_seconds >= 0.0 && drain_seconds <= 600.0)) {
+    return Bad("drain-seconds", "must be in [0, 600]");
+  }
+  static const char* kLevels[] = {"trace", "debug",    "info", "warn",
+                                  "error", "critical", "off"};
+  if (std::find(std::begin(kLevels), std::end(kLevels), log_level) ==
+      std::end(kLevels)) {
+    return Bad("log-level",
+               "must be trace, debug, info, warn, error, critical or off");
+  }
+  if (!tokens.empty() && !Readable(tokens)) {
+    return Bad("tokens", absl::StrCat("cannot read ", tokens));
+  }
+  if (tls_cert.empty() != tls_key.empty()) {
+    return Bad("tls-cert/--tls-key", "give both or neither");
+  }
+  for (const std::string* f : {&tls_cert, &tls_key, &tls_client_ca}) {
+    if (!f->empty() && !Readable(*f)) {
+      return Bad("tls-*", absl::StrCat("cannot read ", *f));
+    }
+  }
+  if (!tls_client_ca.empty() && tls_cert.empty()) {
+    return Bad("tls-client-ca", "needs --tls-cert and --tls-key");
+  }
+  return absl::OkStatus();
+}
+
+int ParseServerOptions(int argc, char** argv, ServerOptions* o) {
+  CLI::App app{"topomapd: topological maps for underwater vehicles over gRPC"};
+  app.set_config("--config", "", "Read options from this TOML/INI file");
+  app.add_option("--listen", o->listen, "HOST:PORT to listen on")
+      ->capture_default_str();
+  app.add_option("--db", o->db, "SQLite database file")->capture_default_str();
+  app.add_option("--max-message-bytes", o->max_message_bytes,
+                 "Largest gRPC message accepted or sent, bytes")
+      ->capture_default_str();
+  app.add_option("--max-image-width", o->max_image_width,
+                 "Widest encoded frame accepted, pixels")
+      ->capture_default_str();
+  app.add_option("--max-image-height", o->max_image_height,
+                 "Tallest encoded frame accepted, pixels")
+      ->capture_default_str();
+  app.add_option("--max-keypoints-per-frame", o->max_keypoints_per_frame,
+                 "Most descriptors in one observation")
+      ->capture_default_str();
+  app.add_option("--threads", o->threads, "Most rpc threads")
+      ->capture_default_str();
+  app.add_option("--max-inflight-ingests", o->max_inflight_ingests,
+                 "Ingests processed at once; more get RESOURCE_EXHAUSTED")
+      ->capture_default_str();
+  app.add_option("--watch-queue", o->watch_queue,
+                 "Changes buffered per WatchMap stream")
+      ->capture_default_str();
+  app.add_option("--drain-seconds", o->drain_seconds,
+                 "Grace period for calls in flight at shutdown")
+      ->capture_default_str();
+  app.add_option("--log-level", o->log_level,
+                 "trace|debug|info|warn|error|critical|off")
+      ->capture_default_str();
+  app.add_option("--tokens", o->tokens,
+                 "Tokens file, lines '<token> read|write'; enables auth");
+  app.add_option("--tls-cert", o->tls_cert, "Server certificate (PEM)");
+  app.add_option("--tls-key", o->tls_key, "Server private key (PEM)");
+  app.add_option("--tls-client-ca", o->tls_client_ca,
+                 "CA of client certificates (PEM): requires mutual TLS");
+  app.add_flag("--reflection", o->reflection, "Enable gRPC server reflection");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    std::cout << app.help();
+    return 0;
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "topomapd: " << e.what() << "\n";
+    return 2;
+  }
+  if (absl::Status s = o->Validate(); !s.ok()) {
+    std::cerr << "topomapd: " << s.message() << "\n";
+    return 2;
+  }
+  return -1;
+}
+
+}  // namespace topomap::server

@@ -1,0 +1,58 @@
+#ifndef TOPOMAP_SERVER_SERVICE_CONTEXT_H_
+#define TOPOMAP_SERVER_SERVICE_CONTEXT_H_
+
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "absl/status/status.h"
+#include "core/engine/map_engine.h"
+#include "server/proto_conversion.h"
+#include "server/token_authorizer.h"
+#include "server/watch_hub.h"
+#include "spdlog/logger.h"
+
+namespace topomap::server {
+
+// Bounds the ingests being processed at once, so overload answers
+// RESOURCE_EXHAUSTED at once instead of queueing without end.
+// Thread-safe.
+class InflightLimiter {
+ public:
+  explicit InflightLimiter(int max) : max_(max) {}
+  // True when a slot was taken; Release() it afterwards.
+  bool TryAcquire() {
+    int n = count_.load();
+    while (n < max_) {
+      if (count_.compare_exchange_weak(n, n + 1)) return true;
+    }
+    return false;
+  }
+  void Release() { count_.fetch_sub(1); }
+
+ private:
+  const int max_;
+  std::atomic<int> count_{0};
+};
+
+// What every handler shares; owned by TopomapServer, which outlives the
+// services. Members are thread-safe objects or immutable after start-up.
+struct ServiceContext {
+  engine::MapEngine* engine = nullptr;
+  WatchHub* hub = nullptr;
+  const TokenAuthorizer* authorizer = nullptr;
+  std::shared_ptr<spdlog::logger> logger;
+  RequestLimits limits;
+  InflightLimiter* ingest_limiter = nullptr;
+  // True when the engine's listener feeds the hub; otherwise the mapping
+  // handlers publish each frame's changes after Ingest returns.
+  bool engine_publishes = false;
+  // Writes a consistent snapshot of one map to a file; null without a
+  // database (BackupMap is then FAILED_PRECONDITION).
+  std::function<absl::Status(const MapId&, const std::string&)> backup_map;
+};
+
+}  // namespace topomap::server
+
+#endif  // TOPOMAP_SERVER_SERVICE_CONTEXT_H_

@@ -1,0 +1,68 @@
+#ifndef TOPOMAP_SERVER_TOPOMAP_SERVER_H_
+#define TOPOMAP_SERVER_TOPOMAP_SERVER_H_
+
+#include <grpcpp/server.h>
+
+#include <memory>
+
+#include "absl/status/statusor.h"
+#include "core/engine/map_engine.h"
+#include "core/engine/map_store.h"
+#include "server/backup_service.h"
+#include "server/health_monitor.h"
+#include "server/inspection_service.h"
+#include "server/map_service.h"
+#include "server/mapping_service.h"
+#include "server/navigation_service.h"
+#include "server/server_options.h"
+#include "server/service_context.h"
+#include "spdlog/logger.h"
+
+namespace topomap::server {
+
+// topomapd's lifecycle: opens the store, loads the maps into the engine,
+// serves the API, and on Shutdown drains calls, checkpoints the maps and
+// closes the database, in that order, so nothing acknowledged is lost.
+//
+// Start() and Shutdown() are called from one thread (main); the services
+// run on gRPC's threads in between.
+class TopomapServer {
+ public:
+  // `options` must be valid (ServerOptions::Validate). Errors: the store or
+  // the tokens file cannot be opened, the maps cannot be loaded, the port
+  // cannot be bound (Unavailable).
+  static absl::StatusOr<std::unique_ptr<TopomapServer>> Start(
+      const ServerOptions& options, std::shared_ptr<spdlog::logger> logger);
+  ~TopomapServer();
+
+  int port() const { return port_; }
+  // Idempotent. Waits at most options.drain_seconds for calls in flight.
+  void Shutdown();
+
+ private:
+  TopomapServer(const ServerOptions& options,
+                std::shared_ptr<spdlog::logger> logger);
+  absl::Status Init();
+
+  const ServerOptions options_;
+  const std::shared_ptr<spdlog::logger> logger_;
+  std::unique_ptr<engine::MapStore> store_;  // null: maps in memory only
+  std::unique_ptr<engine::MapEngine> engine_;
+  TokenAuthorizer authorizer_;
+  std::unique_ptr<WatchHub> hub_;
+  std::unique_ptr<InflightLimiter> limiter_;
+  ServiceContext ctx_;
+  std::unique_ptr<MapService> map_service_;
+  std::unique_ptr<MappingService> mapping_service_;
+  std::unique_ptr<NavigationService> navigation_service_;
+  std::unique_ptr<InspectionService> inspection_service_;
+  std::unique_ptr<BackupService> backup_service_;
+  std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<HealthMonitor> health_;
+  int port_ = 0;
+  bool shut_down_ = false;
+};
+
+}  // namespace topomap::server
+
+#endif  // TOPOMAP_SERVER_TOPOMAP_SERVER_H_

@@ -1,0 +1,92 @@
+#include "server/watch_hub.h"
+
+namespace topomap::server {
+
+WatchHub::Watcher::Next WatchHub::Watcher::Wait(
+    std::chrono::milliseconds timeout, v1::MapChange* out) {
+  std::unique_lock lock(mu);
+  cv.wait_for(lock, timeout,
+              [&] { return !queue.empty() || closed || overflow; });
+  if (overflow) return Next::kOverflow;
+  if (!queue.empty()) {
+    *out = std::move(queue.front());
+    queue.pop_front();
+    return Next::kChange;
+  }
+  return closed ? Next::kClosed : Next::kTimeout;
+}
+
+std::shared_ptr<WatchHub::Watcher> WatchHub::Subscribe(const MapId& map) {
+  auto w = std::make_shared<Watcher>();
+  std::lock_guard lock(mu_);
+  if (shut_down_) {
+    w->closed = true;
+  } else {
+    watchers_[map].insert(w);
+  }
+  return w;
+}
+
+void WatchHub::Unsubscribe(const MapId& map,
+                           const std::shared_ptr<Watcher>& w) {
+  std::lock_guard lock(mu_);
+  auto it = watchers_.find(map);
+  if (it == watchers_.end()) return;
+  it->second.erase(w);
+  if (it->second.empty()) watchers_.erase(it);
+}
+
+bool WatchHub::HasWatchers(const MapId& map) const {
+  std::lock_guard lock(mu_);
+  return watchers_.count(map) > 0;
+}
+
+void WatchHub::Publish(const MapId& map, const v1::MapChange& change) {
+  std::lock_guard lock(mu_);
+  auto it = watchers_.find(map);
+  if (it == watchers_.end()) return;
+  for (const auto& w : it->second) {
+    std::lock_guard wl(w->mu);
+    if (w->closed || w->overflow) continue;
+    if (w->queue.size() >= max_queue_) {
+      w->overflow = true;
+      w->queue.clear();
+    } else {
+      w->queue.push_back(change);
+    }
+    w->cv.notify_one();
+  }
+}
+
+void WatchHub::CloseMap(const MapId& map) {
+  v1::MapChange gone;
+  gone.set_map_id(map.value());
+  gone.set_map_deleted(true);
+  std::lock_guard lock(mu_);
+  auto it = watchers_.find(map);
+  if (it == watchers_.end()) return;
+  for (const auto& w : it->second) {
+    std::lock_guard wl(w->mu);
+    // The deletion notice goes through even to a full queue: it is the
+    // last thing the watcher will receive.
+    w->queue.push_back(gone);
+    w->closed = true;
+    w->cv.notify_one();
+  }
+  watchers_.erase(it);
+}
+
+void WatchHub::Shutdown() {
+  std::lock_guard lock(mu_);
+  shut_down_ = true;
+  for (auto& [map, set] : watchers_) {
+    for (const auto& w : set) {
+      std::lock_guard wl(w->mu);
+      w->closed = true;
+      w->cv.notify_one();
+    }
+  }
+  watchers_.clear();
+}
+
+}  // namespace topomap::server

@@ -1,0 +1,67 @@
+#ifndef TOPOMAP_SERVER_WATCH_HUB_H_
+#define TOPOMAP_SERVER_WATCH_HUB_H_
+
+#include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <set>
+
+#include "core/common/ids.h"
+#include "topomap/v1/topomap.pb.h"
+
+namespace topomap::server {
+
+// Fans committed map changes out to WatchMap streams. The engine's change
+// listener publishes under the map's write lock, so Publish() only copies
+// the change into each watcher's queue and never blocks on a slow console:
+// a watcher whose queue is full is marked overflowed (its stream then ends
+// with RESOURCE_EXHAUSTED) rather than silently missing a change.
+//
+// Thread-safe: every method may be called from any thread.
+class WatchHub {
+ public:
+  class Watcher {
+   public:
+    enum class Next { kChange, kTimeout, kClosed, kOverflow };
+    // Waits up to `timeout` for the next change (moved into *out).
+    // kClosed once the map was deleted (after its map_deleted change was
+    // delivered) or the hub shut down.
+    Next Wait(std::chrono::milliseconds timeout, v1::MapChange* out);
+
+   private:
+    friend class WatchHub;
+    std::mutex mu;
+    std::condition_variable cv;
+    std::deque<v1::MapChange> queue;
+    bool closed = false;
+    bool overflow = false;
+  };
+
+  // `max_queue`: changes buffered per watcher before it overflows (> 0).
+  explicit WatchHub(size_t max_queue) : max_queue_(max_queue) {}
+
+  // A new watcher of `map`; Unsubscribe it when the stream ends.
+  std::shared_ptr<Watcher> Subscribe(const MapId& map);
+  void Unsubscribe(const MapId& map, const std::shared_ptr<Watcher>& w);
+
+  // True when someone watches `map` (lets the listener skip converting).
+  bool HasWatchers(const MapId& map) const;
+  void Publish(const MapId& map, const v1::MapChange& change);
+  // Delivers a map_deleted change and closes the map's watchers.
+  void CloseMap(const MapId& map);
+  // Closes every watcher, now and later (server shutting down).
+  void Shutdown();
+
+ private:
+  const size_t max_queue_;
+  mutable std::mutex mu_;  // guards watchers_, shut_down_
+  std::map<MapId, std::set<std::shared_ptr<Watcher>>> watchers_;
+  bool shut_down_ = false;
+};
+
+}  // namespace topomap::server
+
+#endif  // TOPOMAP_SERVER_WATCH_HUB_H_

@@ -1,0 +1,69 @@
+#include "server/watch_hub.h"
+
+#include <gtest/gtest.h>
+
+#include <thread>
+
+namespace topomap::server {
+namespace {
+
+using Next = WatchHub::Watcher::Next;
+constexpr std::chrono::milliseconds kShort(10);
+
+v1::MapChange Change(int64_t seq) {
+  v1::MapChange c;
+  c.set_sequence(seq);
+  return c;
+}
+
+TEST(WatchHubTest, DeliversInOrderToEveryWatcherOfTheMap) {
+  WatchHub hub(16);
+  auto a = hub.Subscribe(MapId("m"));
+  auto b = hub.Subscribe(MapId("m"));
+  auto other = hub.Subscribe(MapId("n"));
+  hub.Publish(MapId("m"), Change(1));
+  hub.Publish(MapId("m"), Change(2));
+  for (auto& w : {a, b}) {
+    v1::MapChange c;
+    ASSERT_EQ(w->Wait(kShort, &c), Next::kChange);
+    EXPECT_EQ(c.sequence(), 1);
+    ASSERT_EQ(w->Wait(kShort, &c), Next::kChange);
+    EXPECT_EQ(c.sequence(), 2);
+    EXPECT_EQ(w->Wait(kShort, &c), Next::kTimeout);
+  }
+  v1::MapChange c;
+  EXPECT_EQ(other->Wait(kShort, &c), Next::kTimeout);
+}
+
+TEST(WatchHubTest, OverflowIsReportedNotDropped) {
+  WatchHub hub(2);
+  auto w = hub.Subscribe(MapId("m"));
+  for (int i = 0; i < 3; ++i) hub.Publish(MapId("m"), Change(i));
+  v1::MapChange c;
+  EXPECT_EQ(w->Wait(kShort, &c), Next::kOverflow);
+}
+
+TEST(WatchHubTest, CloseMapSendsDeletionThenCloses) {
+  WatchHub hub(4);
+  auto w = hub.Subscribe(MapId("m"));
+  EXPECT_TRUE(hub.HasWatchers(MapId("m")));
+  hub.CloseMap(MapId("m"));
+  EXPECT_FALSE(hub.HasWatchers(MapId("m")));
+  v1::MapChange c;
+  ASSERT_EQ(w->Wait(kShort, &c), Next::kChange);
+  EXPECT_TRUE(c.map_deleted());
+  EXPECT_EQ(w->Wait(kShort, &c), Next::kClosed);
+}
+
+TEST(WatchHubTest, ShutdownWakesAWaitingWatcher) {
+  WatchHub hub(4);
+  auto w = hub.Subscribe(MapId("m"));
+  std::thread t([&] { hub.Shutdown(); });
+  v1::MapChange c;
+  EXPECT_EQ(w->Wait(std::chrono::seconds(30), &c), Next::kClosed);
+  t.join();
+  EXPECT_EQ(hub.Subscribe(MapId("m"))->Wait(kShort, &c), Next::kClosed);
+}
+
+}  // namespace
+}  // namespace topomap::server

@@ -1,0 +1,22 @@
+# Integration tests: each starts the real topomapd binary on a loopback
+# port with a temporary database and talks to it through the generated C++
+# stubs.
+add_library(topomap_test_support STATIC server_process.cc test_scene.cc)
+target_link_libraries(topomap_test_support PUBLIC
+    topomap_proto topomap_health_proto topomap_testing topomap_common
+    absl::status absl::statusor absl::strings)
+target_compile_definitions(topomap_test_support PUBLIC
+    TOPOMAPD_PATH="$<TARGET_FILE:topomapd>"
+    TOPOMAP_OPENCV_DATA_DIR="${TOPOMAP_OPENCV_DATA_DIR}"
+    TOPOMAP_TESTS_HAVE_STORAGE=$<BOOL:${TOPOMAP_SERVER_WITH_STORAGE}>)
+
+foreach(t rpc bad_input auth concurrency restart)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}_test.cc)
+    topomap_add_test(NAME ${t}_integration_test
+        SOURCES ${t}_test.cc
+        LIBS topomap_test_support
+        LABELS integration
+        TIMEOUT 240)
+    add_dependencies(${t}_integration_test topomapd)
+  endif()
+endforeach()

@@ -1,0 +1,265 @@
+// The bad-input list: each gets its status, changes nothing, and
+// the server keeps answering health.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <limits>
+#include <opencv2/core.hpp>
+
+#include "core/testing/image_encoding.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "tests/server_process.h"
+#include "tests/test_scene.h"
+
+namespace topomap::tests {
+namespace {
+
+class BadInputTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    auto s = ServerProcess::Start(
+        "", {"--max-message-bytes", "1048576", "--max-image-width", "2048",
+             "--max-image-height", "2048", "--max-keypoints-per-frame", "500"});
+    ASSERT_TRUE(s.ok()) << s.status();
+    server_ = *std::move(s);
+    maps_ = v1::MapService::NewStub(server_->channel());
+    mapping_ = v1::MappingService::NewStub(server_->channel());
+    nav_ = v1::NavigationService::NewStub(server_->channel());
+    v1::CreateMapResponse created;
+    ASSERT_TRUE(
+        maps_->CreateMap(Ctx().get(), TestScene::NewMap("reef"), &created)
+            .ok());
+    // One good frame so that "nothing changed" is measurable.
+    std::mt19937 rng(1);
+    v1::IngestFrameResponse r;
+    ASSERT_TRUE(mapping_
+                    ->IngestFrame(Ctx().get(),
+                                  TestScene::SonarFrame("reef", "auv", 0,
+                                                        Pose2d{1, 1, 0}, rng),
+                                  &r)
+                    .ok());
+    before_ = Describe();
+  }
+  void TearDown() override {
+    if (!server_) return;
+    // Still up, still healthy, nothing changed.
+    absl::StatusOr<int> h = CheckHealth(server_->channel());
+    ASSERT_TRUE(h.ok()) << h.status();
+    EXPECT_EQ(*h, grpc::health::v1::HealthCheckResponse::SERVING);
+    EXPECT_EQ(server_->Stop(), 0) << server_->Log();
+  }
+  v1::MapDescription Describe() {
+    v1::DescribeMapRequest d;
+    d.set_map_id("reef");
+    v1::MapDescription desc;
+    EXPECT_TRUE(maps_->DescribeMap(Ctx().get(), d, &desc).ok());
+    return desc;
+  }
+  void ExpectUnchanged() {
+    const v1::MapDescription now = Describe();
+    EXPECT_EQ(now.frames(), before_.frames());
+    EXPECT_EQ(now.nodes(), before_.nodes());
+    EXPECT_EQ(now.places(), before_.places());
+  }
+  grpc::Status Ingest(const v1::IngestFrameRequest& r) {
+    v1::IngestFrameResponse resp;
+    return mapping_->IngestFrame(Ctx().get(), r, &resp);
+  }
+  // A camera frame carrying `bytes` as its image.
+  static v1::IngestFrameRequest ImageBytes(const std::string& bytes,
+                                           int64_t seq = 1) {
+    v1::IngestFrameRequest r;
+    r.set_map_id("reef");
+    r.mutable_frame()->set_vehicle_id("cam-auv");
+    r.mutable_frame()->set_sequence(seq);
+    auto* o = r.mutable_frame()->add_observations();
+    o->set_sensor_id("cam");
+    o->set_image(bytes);
+    return r;
+  }
+  static std::string Str(const std::vector<uint8_t>& v) {
+    return std::string(v.begin(), v.end());
+  }
+  static v1::IngestFrameRequest Floats(const std::vector<float>& values,
+                                       int dim) {
+    v1::IngestFrameRequest r;
+    r.set_map_id("reef");
+    r.mutable_frame()->set_vehicle_id("auv");
+    r.mutable_frame()->set_sequence(1);
+    auto* o = r.mutable_frame()->add_observations();
+    o->set_sensor_id("sonar");
+    auto* d = o->mutable_descriptors();
+    d->set_encoding(v1::PackedDescriptors::ENCODING_FLOAT32);
+    d->set_dimension(dim);
+    d->set_data(values.data(), values.size() * sizeof(float));
+    return r;
+  }
+
+  std::unique_ptr<ServerProcess> server_;
+  std::unique_ptr<v1::MapService::Stub> maps_;
+  std::unique_ptr<v1::MappingService::Stub> mapping_;
+  std::unique_ptr<v1::NavigationService::Stub> nav_;
+  v1::MapDescription before_;
+};
+
+constexpr auto kInvalid = grpc::StatusCode::INVALID_ARGUMENT;
+
+TEST_F(BadInputTest, BrokenAndHostileImages) {
+  const TestScene& scene = TestScene::Get();
+  const std::string jpeg = Str(scene.Jpeg(Pose2d{1.5, 1.5, 0}));
+  // Truncated JPEG, empty image, 1 x 1 image.
+  EXPECT_EQ(Ingest(ImageBytes(jpeg.substr(0, jpeg.size() / 2))).error_code(),
+            kInvalid);
+  EXPECT_EQ(Ingest(ImageBytes("")).error_code(), kInvalid);
+  EXPECT_EQ(Ingest(ImageBytes(Str(testing::EncodePng(
+                       cv::Mat(1, 1, CV_8UC1, cv::Scalar(9))))))
+                .error_code(),
+            kInvalid);
+  // A 30000 x 30000 JPEG header in a few hundred bytes: patch the SOF0
+  // size of a real small JPEG.
+  std::string huge =
+      Str(testing::EncodeJpeg(cv::Mat(64, 64, CV_8UC1, cv::Scalar(100)), 90));
+  const size_t sof = huge.find("\xFF\xC0");
+  ASSERT_NE(sof, std::string::npos);
+  huge[sof + 5] = static_cast<char>(30000 >> 8);
+  huge[sof + 6] = static_cast<char>(30000 & 0xFF);
+  huge[sof + 7] = static_cast<char>(30000 >> 8);
+  huge[sof + 8] = static_cast<char>(30000 & 0xFF);
+  ASSERT_LT(huge.size(), 1000u);
+  grpc::Status s = Ingest(ImageBytes(huge));
+  EXPECT_EQ(s.error_code(), kInvalid);
+  EXPECT_NE(s.error_message().find("image gate"), std::string::npos);
+  // A PNG bomb: 4000 x 4000 zeros compress to a few KB.
+  const std::string bomb =
+      Str(testing::EncodePng(cv::Mat(4000, 4000, CV_8UC1, cv::Scalar(0))));
+  ASSERT_LT(bomb.size(), 100000u);
+  EXPECT_EQ(Ingest(ImageBytes(bomb)).error_code(), kInvalid);
+  // TIFF, DICOM, WebP and random bytes.
+  EXPECT_EQ(Ingest(ImageBytes(std::string("II*\0", 4) + std::string(200, 'x')))
+                .error_code(),
+            kInvalid);
+  EXPECT_EQ(Ingest(ImageBytes(std::string(128, '\0') + "DICM" +
+                              std::string(200, 'x')))
+                .error_code(),
+            kInvalid);
+  EXPECT_EQ(Ingest(ImageBytes("RIFF\x10\0\0\0WEBPVP8 " + std::string(200, 'x')))
+                .error_code(),
+            kInvalid);
+  std::mt19937 rng(3);
+  std::string random(5000, '\0');
+  for (char& c : random) c = static_cast<char>(rng());
+  EXPECT_EQ(Ingest(ImageBytes(random)).error_code(), kInvalid);
+  ExpectUnchanged();
+}
+
+TEST_F(BadInputTest, BadDescriptors) {
+  const int dim = TestScene::kSonarDim;
+  std::vector<float> ok(dim * 3, 1.0f);
+  std::vector<float> ragged(dim * 3 - 1, 1.0f);
+  EXPECT_EQ(Ingest(Floats(ragged, dim)).error_code(), kInvalid);
+  EXPECT_EQ(Ingest(Floats(ok, dim / 2)).error_code(), kInvalid);  // wrong dim
+  std::vector<float> nan = ok, inf = ok;
+  nan[5] = std::numeric_limits<float>::quiet_NaN();
+  inf[7] = -std::numeric_limits<float>::infinity();
+  EXPECT_EQ(Ingest(Floats(nan, dim)).error_code(), kInvalid);
+  EXPECT_EQ(Ingest(Floats(inf, dim)).error_code(), kInvalid);
+  std::vector<float> many(dim * 501, 1.0f);  // limit is 500
+  EXPECT_EQ(Ingest(Floats(many, dim)).error_code(), kInvalid);
+  ExpectUnchanged();
+}
+
+TEST_F(BadInputTest, BadFramesAndIds) {
+  std::mt19937 rng(5);
+  v1::IngestFrameRequest empty =
+      TestScene::SonarFrame("reef", "auv", 1, Pose2d{1, 1, 0}, rng);
+  empty.mutable_frame()->clear_observations();
+  EXPECT_EQ(Ingest(empty).error_code(), kInvalid);
+  EXPECT_EQ(Ingest(TestScene::SonarFrame("reef", "", 1, Pose2d{1, 1, 0}, rng))
+                .error_code(),
+            kInvalid);
+  EXPECT_EQ(
+      Ingest(TestScene::SonarFrame("nowhere", "auv", 1, Pose2d{1, 1, 0}, rng))
+          .error_code(),
+      grpc::StatusCode::NOT_FOUND);
+  v1::IngestFrameRequest unknown_sensor =
+      TestScene::SonarFrame("reef", "auv", 1, Pose2d{1, 1, 0}, rng);
+  unknown_sensor.mutable_frame()->mutable_observations(0)->set_sensor_id("x");
+  EXPECT_EQ(Ingest(unknown_sensor).error_code(), grpc::StatusCode::NOT_FOUND);
+  ExpectUnchanged();
+
+  // A duplicate sequence is idempotent: the stored result, nothing new.
+  v1::IngestFrameResponse dup;
+  ASSERT_TRUE(mapping_
+                  ->IngestFrame(Ctx().get(),
+                                TestScene::SonarFrame("reef", "auv", 0,
+                                                      Pose2d{3, 3, 0}, rng),
+                                &dup)
+                  .ok());
+  EXPECT_TRUE(dup.result().duplicate());
+  EXPECT_NEAR(dup.result().corrected_pose().x(), 1.0, 1e-9);
+  ExpectUnchanged();
+}
+
+TEST_F(BadInputTest, BadPaths) {
+  v1::PlanPathRequest plan;
+  plan.set_map_id("reef");
+  plan.mutable_from()->set_place_id(1);
+  plan.mutable_to()->set_place_id(999);  // no such place
+  v1::PlanPathResponse path;
+  EXPECT_EQ(nav_->PlanPath(Ctx().get(), plan, &path).error_code(),
+            grpc::StatusCode::NOT_FOUND);
+  // Start equal to goal: a one-place path of cost 0.
+  plan.mutable_to()->set_place_id(1);
+  ASSERT_TRUE(nav_->PlanPath(Ctx().get(), plan, &path).ok());
+  EXPECT_EQ(path.place_ids_size(), 1);
+  EXPECT_EQ(path.cost(), 0.0);
+  plan.set_map_id("nowhere");
+  EXPECT_EQ(nav_->PlanPath(Ctx().get(), plan, &path).error_code(),
+            grpc::StatusCode::NOT_FOUND);
+  // A path on a deleted map (its places went with it).
+  v1::CreateMapResponse created;
+  ASSERT_TRUE(
+      maps_->CreateMap(Ctx().get(), TestScene::NewMap("gone"), &created).ok());
+  v1::DeleteMapRequest del;
+  del.set_map_id("gone");
+  v1::DeleteMapResponse deleted;
+  ASSERT_TRUE(maps_->DeleteMap(Ctx().get(), del, &deleted).ok());
+  plan.set_map_id("gone");
+  EXPECT_EQ(nav_->PlanPath(Ctx().get(), plan, &path).error_code(),
+            grpc::StatusCode::NOT_FOUND);
+  plan.set_map_id("reef");
+  plan.clear_to();
+  EXPECT_EQ(nav_->PlanPath(Ctx().get(), plan, &path).error_code(), kInvalid);
+}
+
+TEST_F(BadInputTest, OversizeMessageAndDeadlines) {
+  // Over --max-message-bytes (1 MiB).
+  v1::IngestFrameRequest big = ImageBytes(std::string(2 << 20, 'x'));
+  EXPECT_EQ(Ingest(big).error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  // An expired deadline commits nothing.
+  std::mt19937 rng(9);
+  grpc::ClientContext expired;
+  expired.set_deadline(std::chrono::system_clock::now() -
+                       std::chrono::seconds(1));
+  v1::IngestFrameResponse r;
+  EXPECT_EQ(mapping_
+                ->IngestFrame(&expired,
+                              TestScene::SonarFrame("reef", "auv", 1,
+                                                    Pose2d{1.5, 1, 0}, rng),
+                              &r)
+                .error_code(),
+            grpc::StatusCode::DEADLINE_EXCEEDED);
+  ExpectUnchanged();
+  // No deadline at all is accepted (the server imposes none).
+  grpc::ClientContext none;
+  EXPECT_TRUE(mapping_
+                  ->IngestFrame(&none,
+                                TestScene::SonarFrame("reef", "auv", 1,
+                                                      Pose2d{1.5, 1, 0}, rng),
+                                &r)
+                  .ok());
+  EXPECT_EQ(Describe().frames(), before_.frames() + 1);
+}
+
+}  // namespace
+}  // namespace topomap::tests
