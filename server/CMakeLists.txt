@@ -13,6 +13,7 @@ option(TOPOMAP_SERVER_WITH_STORAGE "Link topomapd with storage/ (SQLite)"
        ${_topomap_storage_default})
 
 add_library(topomap_server_lib STATIC
+    allocator_tuning.cc
     backup_service.cc
     call_scope.cc
     health_monitor.cc
