@@ -1,0 +1,58 @@
+# The typed C++ client library and the `topomap` operator console.
+find_package(gRPC CONFIG QUIET)  # imported targets are per directory
+add_library(topomap_client STATIC topomap_client.cc)
+target_link_libraries(topomap_client PUBLIC
+    topomap_proto topomap_health_proto gRPC::grpc++
+    absl::status absl::statusor absl::strings)
+target_include_directories(topomap_client PUBLIC ${CMAKE_SOURCE_DIR})
+
+add_library(topomap_console_lib STATIC
+    map_renderer.cc
+    commands/console.cc
+    commands/maps_commands.cc
+    commands/ingest_command.cc
+    commands/localize_command.cc
+    commands/path_command.cc
+    commands/render_command.cc
+    commands/watch_command.cc
+    commands/backup_command.cc
+    commands/health_command.cc)
+target_link_libraries(topomap_console_lib PUBLIC
+    topomap_client opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
+
+add_executable(topomap console_main.cc)
+target_link_libraries(topomap PRIVATE topomap_console_lib)
+
+if(TOPOMAP_BUILD_TESTS)
+  # Unit tests of the pieces that need no server.
+  topomap_add_test(NAME client_test
+      SOURCES map_renderer_test.cc commands/console_test.cc
+      LIBS topomap_console_lib)
+  # The console binary against a real topomapd.
+  # tests/ defines topomap_test_support (the topomapd launcher) later in
+  # the root list; linking it by name works regardless of order.
+  if(EXISTS ${CMAKE_SOURCE_DIR}/tests/server_process.cc)
+    topomap_add_test(NAME console_integration_test
+        SOURCES console_integration_test.cc topomap_client_test.cc
+        LIBS topomap_client topomap_test_support topomap_testing
+        LABELS integration
+        TIMEOUT 300)
+    target_compile_definitions(console_integration_test PRIVATE
+        TOPOMAP_CONSOLE_PATH="$<TARGET_FILE:topomap>")
+    add_dependencies(console_integration_test topomapd topomap)
+  endif()
+  add_test(NAME docker_config_test
+      COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/docker/check_docker.py
+              ${CMAKE_SOURCE_DIR})
+endif()
+
+if(TOPOMAP_BUILD_TESTS)
+  # The API from another language: Python stubs from proto/ (protoc with
+  # Debian's grpc_python_plugin) against a real topomapd.
+  add_test(NAME python_client_test
+      COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py
+              $<TARGET_FILE:topomapd> ${CMAKE_SOURCE_DIR}/proto
+              ${TOPOMAP_OPENCV_DATA_DIR})
+  set_tests_properties(python_client_test PROPERTIES
+      TIMEOUT 240 LABELS integration)
+endif()

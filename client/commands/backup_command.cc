@@ -1,0 +1,48 @@
+// `topomap backup --map M (--out FILE | --server-path PATH)`.
+#include <iostream>
+#include <memory>
+
+#include "client/commands/console.h"
+
+namespace topomap::client {
+
+void AddBackupCommand(CLI::App& app, Console* console) {
+  struct Flags {
+    std::string map, out, server_path;
+  };
+  auto f = std::make_shared<Flags>();
+  CLI::App* cmd =
+      app.add_subcommand("backup", "A consistent SQLite snapshot of one map");
+  cmd->add_option("--map", f->map, "Map id")->required();
+  auto* out =
+      cmd->add_option("--out", f->out, "Download it to this local file");
+  auto* sp = cmd->add_option("--server-path", f->server_path,
+                             "Write it on the server's disk at this path");
+  out->excludes(sp);
+  cmd->callback([console, f] {
+    if (f->out.empty() == f->server_path.empty()) {
+      console->exit_code = console->Fail(
+          absl::InvalidArgumentError("give one of --out or --server-path"));
+      return;
+    }
+    auto client = console->Connect();
+    if (!client) return;
+    absl::StatusOr<int64_t> bytes =
+        f->out.empty() ? client->BackupToServerPath(f->map, f->server_path)
+                       : client->DownloadBackup(f->map, f->out);
+    if (!bytes.ok()) {
+      console->exit_code = console->Fail(bytes.status());
+      return;
+    }
+    const std::string& where = f->out.empty() ? f->server_path : f->out;
+    if (console->json) {
+      std::cout << "{\"map_id\":\"" << f->map << "\",\"path\":\"" << where
+                << "\",\"bytes\":" << *bytes << "}\n";
+    } else {
+      std::cout << "backed up " << f->map << " to " << where << " (" << *bytes
+                << " bytes)\n";
+    }
+  });
+}
+
+}  // namespace topomap::client

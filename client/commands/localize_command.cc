@@ -1,0 +1,45 @@
+// `topomap localize IMAGE`: where on the map an image was taken.
+#include <iostream>
+#include <memory>
+
+#include "absl/strings/str_format.h"
+#include "client/commands/console.h"
+
+namespace topomap::client {
+
+void AddLocalizeCommand(CLI::App& app, Console* console) {
+  struct Flags {
+    std::string image, map, sensor = "cam";
+  };
+  auto f = std::make_shared<Flags>();
+  CLI::App* cmd = app.add_subcommand("localize", "Locate an image on a map");
+  cmd->add_option("IMAGE", f->image, "JPEG or PNG file")->required();
+  cmd->add_option("--map", f->map, "Map id")->required();
+  cmd->add_option("--sensor", f->sensor, "Camera sensor id")
+      ->capture_default_str();
+  cmd->callback([console, f] {
+    auto client = console->Connect();
+    if (!client) return;
+    auto bytes = ReadFileBytes(f->image);
+    if (!bytes.ok()) {
+      console->exit_code = console->Fail(bytes.status());
+      return;
+    }
+    auto r = client->LocalizeImage(f->map, f->sensor, *std::move(bytes));
+    if (!r.ok()) {
+      console->exit_code = console->Fail(r.status());
+      return;
+    }
+    if (console->json) {
+      console->PrintJson(*r);
+      return;
+    }
+    std::cout << absl::StrFormat(
+        "pose x %.3f m  y %.3f m  heading %.3f rad  confidence %.2f  "
+        "(%d of %d matches)  nearest place %d\n",
+        r->pose().x(), r->pose().y(), r->pose().heading(), r->confidence(),
+        r->supporting_matches(), r->candidate_matches(), r->nearest_place_id());
+  });
+}
+
+}  // namespace topomap::client

@@ -1,0 +1,211 @@
+// `topomap maps list|create|info|delete` and `topomap sensors add`.
+#include <iostream>
+#include <memory>
+
+#include "absl/strings/str_format.h"
+#include "client/commands/console.h"
+
+namespace topomap::client {
+namespace {
+
+// Flags describing one sensor, shared by `maps create` and `sensors add`.
+struct SensorFlags {
+  std::string id = "cam";
+  std::string kind = "camera";
+  int dimension = 128;
+  double trust = 1.0;
+  int width = 320, height = 240;
+  double mpp = 0.005;  // metres per pixel; 0 = use fx and altitude
+  double fx = 0, altitude = 0;
+
+  void Add(CLI::App* cmd, const std::string& prefix) {
+    cmd->add_option("--" + prefix + "id", id, "Sensor id")
+        ->capture_default_str();
+    cmd->add_option("--" + prefix + "kind", kind, "camera | descriptors")
+        ->check(CLI::IsMember({"camera", "descriptors"}))
+        ->capture_default_str();
+    cmd->add_option("--" + prefix + "dim", dimension,
+                    "Descriptor length (128 for a camera)")
+        ->capture_default_str();
+    cmd->add_option("--" + prefix + "trust", trust, "Fusion trust in (0, 1]")
+        ->capture_default_str();
+    cmd->add_option("--" + prefix + "width", width, "Camera image width, px")
+        ->capture_default_str();
+    cmd->add_option("--" + prefix + "height", height, "Camera image height, px")
+        ->capture_default_str();
+    cmd->add_option("--" + prefix + "mpp", mpp,
+                    "Ground metres per pixel (0 = from --fx and --altitude)")
+        ->capture_default_str();
+    cmd->add_option("--" + prefix + "fx", fx, "Focal length, px");
+    cmd->add_option("--" + prefix + "altitude", altitude, "Altitude, metres");
+  }
+
+  v1::SensorSpec Spec() const {
+    v1::SensorSpec s;
+    s.set_sensor_id(id);
+    s.set_trust(trust);
+    if (kind == "camera") {
+      s.set_kind(v1::SENSOR_KIND_CAMERA);
+      s.set_descriptor_dimension(128);
+      v1::CameraModel* c = s.mutable_camera();
+      c->set_width(width);
+      c->set_height(height);
+      // Without a focal length the camera is an ideal pinhole whose ground
+      // footprint is given by mpp alone; fx only matters for altitude.
+      c->set_fx(fx > 0 ? fx : width);
+      c->set_fy(fx > 0 ? fx : width);
+      c->set_cx(width / 2.0);
+      c->set_cy(height / 2.0);
+      c->set_altitude_m(altitude);
+      c->set_metres_per_pixel(mpp);
+    } else {
+      s.set_kind(v1::SENSOR_KIND_DESCRIPTORS);
+      s.set_descriptor_dimension(dimension);
+    }
+    return s;
+  }
+};
+
+void PrintDescription(const v1::MapDescription& d) {
+  std::cout << absl::StrFormat(
+      "map %s: %d nodes, %d places, %d place edges, %d frames\n", d.map_id(),
+      d.nodes(), d.places(), d.place_edges(), d.frames());
+  for (const auto& s : d.sensors()) {
+    std::cout << absl::StrFormat(
+        "  sensor %-10s %-11s dim %-4d trust %.2f nodes %d\n",
+        s.spec().sensor_id(),
+        s.spec().kind() == v1::SENSOR_KIND_CAMERA ? "camera" : "descriptors",
+        s.spec().descriptor_dimension(), s.spec().trust(), s.nodes());
+  }
+  for (const auto& v : d.vehicles()) {
+    std::cout << absl::StrFormat(
+        "  vehicle %-10s %s pose (%.3f, %.3f, %.3f) frames %d last seq %d\n",
+        v.vehicle_id(), v.placed() ? "placed  " : "unplaced", v.pose().x(),
+        v.pose().y(), v.pose().heading(), v.frames(), v.last_sequence());
+  }
+}
+
+}  // namespace
+
+void AddMapsCommands(CLI::App& app, Console* console) {
+  CLI::App* maps = app.add_subcommand("maps", "List, create, describe, delete");
+  maps->require_subcommand(1);
+
+  maps->add_subcommand("list", "The ids of every map")->callback([console] {
+    auto client = console->Connect();
+    if (!client) return;
+    auto ids = client->ListMaps();
+    if (!ids.ok()) {
+      console->exit_code = console->Fail(ids.status());
+      return;
+    }
+    if (console->json) {
+      v1::ListMapsResponse r;
+      for (const auto& id : *ids) r.add_map_ids(id);
+      console->PrintJson(r);
+    } else {
+      for (const auto& id : *ids) std::cout << id << "\n";
+    }
+  });
+
+  struct CreateFlags {
+    std::string map;
+    bool no_sensor = false;
+    SensorFlags sensor;
+    double place_distance = -1;
+  };
+  auto cf = std::make_shared<CreateFlags>();
+  CLI::App* create = maps->add_subcommand(
+      "create", "Create a map, by default with one camera sensor 'cam'");
+  create->add_option("MAP", cf->map, "Map id")->required();
+  create->add_flag("--no-sensor", cf->no_sensor, "Create without sensors");
+  cf->sensor.Add(create, "sensor-");
+  create->add_option("--place-distance", cf->place_distance,
+                     "New place every this many metres (server default)");
+  create->callback([console, cf] {
+    auto client = console->Connect();
+    if (!client) return;
+    v1::CreateMapRequest req;
+    req.set_map_id(cf->map);
+    if (!cf->no_sensor) *req.add_sensors() = cf->sensor.Spec();
+    if (cf->place_distance >= 0) {
+      req.mutable_options()->set_place_distance_m(cf->place_distance);
+    }
+    auto d = client->CreateMap(req);
+    if (!d.ok()) {
+      console->exit_code = console->Fail(d.status());
+      return;
+    }
+    if (console->json) {
+      console->PrintJson(*d);
+    } else {
+      std::cout << "created ";
+      PrintDescription(*d);
+    }
+  });
+
+  auto map_id = std::make_shared<std::string>();
+  CLI::App* info = maps->add_subcommand("info", "Counts, sensors, vehicles");
+  info->add_option("MAP", *map_id, "Map id")->required();
+  info->callback([console, map_id] {
+    auto client = console->Connect();
+    if (!client) return;
+    auto d = client->DescribeMap(*map_id);
+    if (!d.ok()) {
+      console->exit_code = console->Fail(d.status());
+      return;
+    }
+    if (console->json) {
+      console->PrintJson(*d);
+    } else {
+      PrintDescription(*d);
+    }
+  });
+
+  auto del_id = std::make_shared<std::string>();
+  CLI::App* del = maps->add_subcommand("delete", "Delete a map and its data");
+  del->add_option("MAP", *del_id, "Map id")->required();
+  del->callback([console, del_id] {
+    auto client = console->Connect();
+    if (!client) return;
+    absl::Status s = client->DeleteMap(*del_id);
+    if (!s.ok()) {
+      console->exit_code = console->Fail(s);
+      return;
+    }
+    if (console->json) {
+      std::cout << "{\"deleted\":\"" << *del_id << "\"}\n";
+    } else {
+      std::cout << "deleted " << *del_id << "\n";
+    }
+  });
+}
+
+void AddSensorsCommands(CLI::App& app, Console* console) {
+  CLI::App* sensors = app.add_subcommand("sensors", "Sensors of a map");
+  sensors->require_subcommand(1);
+  struct AddFlags {
+    std::string map;
+    SensorFlags sensor;
+  };
+  auto f = std::make_shared<AddFlags>();
+  CLI::App* add = sensors->add_subcommand("add", "Add a sensor to a map");
+  add->add_option("--map", f->map, "Map id")->required();
+  f->sensor.Add(add, "");
+  add->callback([console, f] {
+    auto client = console->Connect();
+    if (!client) return;
+    absl::Status s = client->AddSensor(f->map, f->sensor.Spec());
+    if (!s.ok()) {
+      console->exit_code = console->Fail(s);
+      return;
+    }
+    if (console->json) {
+      console->PrintJson(f->sensor.Spec());
+    } else {
+      std::cout << "added sensor " << f->sensor.id << " to " << f->map << "\n";
+    }
+  });
+}
+
+}  // namespace topomap::client

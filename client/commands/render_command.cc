@@ -1,0 +1,110 @@
+// `topomap render --map M --png OUT.png --svg OUT.svg [--from A --to B]`.
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <opencv2/imgcodecs.hpp>
+
+#include "client/commands/console.h"
+#include "client/map_renderer.h"
+
+namespace topomap::client {
+
+void AddRenderCommand(CLI::App& app, Console* console) {
+  struct Flags {
+    std::string map, png, svg, from, to, algo = "astar";
+    int size = 1000;
+  };
+  auto f = std::make_shared<Flags>();
+  CLI::App* cmd = app.add_subcommand(
+      "render", "Draw the map (places, edges, nodes, trajectories) to PNG/SVG");
+  cmd->add_option("--map", f->map, "Map id")->required();
+  cmd->add_option("--png", f->png, "PNG file to write");
+  cmd->add_option("--svg", f->svg, "SVG file to write");
+  cmd->add_option("--size", f->size, "Longer side, pixels")
+      ->capture_default_str();
+  cmd->add_option("--from", f->from, "Highlight a planned path from here");
+  cmd->add_option("--to", f->to, "... to here (both needed)");
+  cmd->callback([console, f] {
+    if (f->png.empty() && f->svg.empty()) {
+      console->exit_code =
+          console->Fail(absl::InvalidArgumentError("give --png and/or --svg"));
+      return;
+    }
+    auto client = console->Connect();
+    if (!client) return;
+    auto graph = client->GetMapGraph(f->map, /*include_trajectories=*/true);
+    if (!graph.ok()) {
+      console->exit_code = console->Fail(graph.status());
+      return;
+    }
+    std::unique_ptr<v1::PlanPathResponse> path;
+    if (!f->from.empty() && !f->to.empty()) {
+      v1::PlanPathRequest req;
+      req.set_map_id(f->map);
+      auto from = ParseEndpoint(f->from, "cam");
+      auto to = ParseEndpoint(f->to, "cam");
+      if (!from.ok() || !to.ok()) {
+        console->exit_code =
+            console->Fail(from.ok() ? to.status() : from.status());
+        return;
+      }
+      *req.mutable_from() = *from;
+      *req.mutable_to() = *to;
+      auto r = client->PlanPath(req);
+      if (!r.ok()) {
+        console->exit_code = console->Fail(r.status());
+        return;
+      }
+      path = std::make_unique<v1::PlanPathResponse>(*std::move(r));
+    }
+    RenderOptions ro;
+    ro.size_px = f->size;
+    MapRenderer renderer(ro);
+    if (!f->png.empty()) {
+      auto img = renderer.RenderPng(*graph, path.get());
+      if (!img.ok()) {
+        console->exit_code = console->Fail(img.status());
+        return;
+      }
+      bool ok = false;
+      try {
+        ok = cv::imwrite(f->png, *img);
+      } catch (const cv::Exception&) {
+        ok = false;
+      }
+      if (!ok) {
+        console->exit_code =
+            console->Fail(absl::InternalError("cannot write " + f->png));
+        return;
+      }
+    }
+    if (!f->svg.empty()) {
+      auto svg = renderer.RenderSvg(*graph, path.get());
+      if (!svg.ok()) {
+        console->exit_code = console->Fail(svg.status());
+        return;
+      }
+      std::ofstream out(f->svg);
+      out << *svg;
+      if (!out) {
+        console->exit_code =
+            console->Fail(absl::InternalError("cannot write " + f->svg));
+        return;
+      }
+    }
+    if (console->json) {
+      std::cout << "{\"places\":" << graph->places.size()
+                << ",\"nodes\":" << graph->nodes.size()
+                << ",\"vehicles\":" << graph->vehicles.size() << "}\n";
+    } else {
+      std::cout << "rendered " << graph->places.size() << " places, "
+                << graph->nodes.size() << " nodes, " << graph->vehicles.size()
+                << " vehicles";
+      if (!f->png.empty()) std::cout << " to " << f->png;
+      if (!f->svg.empty()) std::cout << " and " << f->svg;
+      std::cout << "\n";
+    }
+  });
+}
+
+}  // namespace topomap::client

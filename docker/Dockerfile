@@ -1,0 +1,37 @@
+# topomap: topomapd (the gRPC server) and topomap (the operator console).
+#
+#   docker build -f docker/Dockerfile -t topomap .      (from the repo root)
+#
+# The build stage installs with the project's own script and runs the same
+# cmake configuration as scripts/test.sh, minus tests and benchmarks and
+# with portable code (the image may run on another CPU than it was built on).
+
+FROM debian:12 AS build
+ENV DEBIAN_FRONTEND=noninteractive
+COPY . /src
+WORKDIR /src
+RUN scripts/install-deps.sh && rm -rf /var/lib/apt/lists/*
+RUN cmake -S /src -B /build -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+      -DTOPOMAP_NATIVE_ARCH=OFF -DTOPOMAP_BUILD_TESTS=OFF \
+      -DTOPOMAP_BUILD_BENCHMARKS=OFF \
+ && cmake --build /build -j "$(nproc)" --target topomapd topomap \
+ && strip --strip-debug /build/server/topomapd /build/client/topomap
+
+FROM debian:12 AS runtime
+ENV DEBIAN_FRONTEND=noninteractive
+COPY scripts/install-deps.sh /tmp/install-deps.sh
+RUN /tmp/install-deps.sh --runtime && rm -rf /var/lib/apt/lists/* /tmp/install-deps.sh
+COPY --from=build /build/server/topomapd /build/client/topomap /usr/local/bin/
+COPY docker/topomapd-entrypoint.sh /usr/local/bin/topomapd-entrypoint
+RUN useradd --system --uid 10001 --home-dir /var/lib/topomap --create-home topomap \
+ && chmod 0755 /usr/local/bin/topomapd-entrypoint
+USER topomap
+WORKDIR /var/lib/topomap
+# 4096 x 4096, the server's default image limit.
+ENV OPENCV_IO_MAX_IMAGE_PIXELS=16777216 \
+    TOPOMAP_SERVER=127.0.0.1:50051
+EXPOSE 50051
+VOLUME ["/var/lib/topomap"]
+HEALTHCHECK --interval=15s --timeout=5s --start-period=20s \
+  CMD ["topomap", "health"]
+ENTRYPOINT ["topomapd-entrypoint"]
