@@ -83,7 +83,7 @@ struct Painter {
 };
 
 void Draw(const MapGraph& g, const v1::PlanPathResponse* path, const Frame& f,
-          Painter& out) {
+          bool cell_links, Painter& out) {
   std::map<std::pair<std::string, int64_t>, cv::Point2d> node_at;
   for (const auto& n : g.nodes) {
     node_at[{n.sensor_id(), n.node_id()}] =
@@ -91,6 +91,7 @@ void Draw(const MapGraph& g, const v1::PlanPathResponse* path, const Frame& f,
   }
   const cv::Scalar grey(170, 170, 170), dark(60, 60, 60);
   for (const auto& n : g.nodes) {
+    if (!cell_links) break;
     const cv::Point2d a = node_at[{n.sensor_id(), n.node_id()}];
     for (int64_t m : n.neighbours()) {
       auto it = node_at.find({n.sensor_id(), m});
@@ -210,7 +211,7 @@ absl::StatusOr<cv::Mat> MapRenderer::RenderPng(
   const Frame f = Fit(graph, options_);
   cv::Mat img(f.height, f.width, CV_8UC3, cv::Scalar(255, 255, 255));
   PngPainter p(&img);
-  Draw(graph, path, f, p);
+  Draw(graph, path, f, options_.cell_links, p);
   return img;
 }
 
@@ -219,7 +220,7 @@ absl::StatusOr<std::string> MapRenderer::RenderSvg(
   if (absl::Status s = options_.Validate(); !s.ok()) return s;
   const Frame f = Fit(graph, options_);
   SvgPainter p;
-  Draw(graph, path, f, p);
+  Draw(graph, path, f, options_.cell_links, p);
   return absl::StrFormat(
       "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"%d\" height=\"%d\" "
       "viewBox=\"0 0 %d %d\">\n<rect width=\"100%%\" height=\"100%%\" "

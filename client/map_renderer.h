@@ -15,16 +15,20 @@ struct RenderOptions {
   int size_px = 1000;
   // Empty margin around the map, pixels, in [0, size_px / 4].
   int margin_px = 40;
+  // Also draw the GCS neighbour links. They join cells that are alike in
+  // descriptor space, which may lie far apart on the floor, so on a real
+  // map they cover the picture; off by default.
+  bool cell_links = false;
 
   absl::Status Validate() const;
 };
 
-// A picture of a map: GCS nodes as small grey dots with their neighbour
-// links, places as circles joined by their edges (odometry thin, revisits
-// dashed-looking magenta), each vehicle's corrected trajectory in its own
-// colour, an optional planned path highlighted in thick yellow, and a
-// scale bar in metres. World x is right and y is down (core/common/pose2d.h),
-// which is also image orientation, so no axis is flipped.
+// A picture of a map: GCS nodes as small grey dots (with their neighbour
+// links when asked), places as circles joined by their edges (odometry thin,
+// revisits dashed-looking magenta), each vehicle's corrected trajectory in its
+// own colour, an optional planned path highlighted in thick yellow, and a scale
+// bar in metres. World x is right and y is down (core/common/pose2d.h), which
+// is also image orientation, so no axis is flipped.
 //
 // Stateless; thread-safe.
 class MapRenderer {

@@ -13,6 +13,7 @@ void AddRenderCommand(CLI::App& app, Console* console) {
   struct Flags {
     std::string map, png, svg, from, to, algo = "astar";
     int size = 1000;
+    bool cell_links = false;
   };
   auto f = std::make_shared<Flags>();
   CLI::App* cmd = app.add_subcommand(
@@ -22,6 +23,8 @@ void AddRenderCommand(CLI::App& app, Console* console) {
   cmd->add_option("--svg", f->svg, "SVG file to write");
   cmd->add_option("--size", f->size, "Longer side, pixels")
       ->capture_default_str();
+  cmd->add_flag("--cell-links", f->cell_links,
+                "Also draw GCS neighbour links (descriptor-space topology)");
   cmd->add_option("--from", f->from, "Highlight a planned path from here");
   cmd->add_option("--to", f->to, "... to here (both needed)");
   cmd->callback([console, f] {
@@ -59,6 +62,7 @@ void AddRenderCommand(CLI::App& app, Console* console) {
     }
     RenderOptions ro;
     ro.size_px = f->size;
+    ro.cell_links = f->cell_links;
     MapRenderer renderer(ro);
     if (!f->png.empty()) {
       auto img = renderer.RenderPng(*graph, path.get());
