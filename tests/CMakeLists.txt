@@ -20,3 +20,11 @@ foreach(t rpc bad_input auth concurrency restart)
     add_dependencies(${t}_integration_test topomapd)
   endif()
 endforeach()
+
+# The README's demo line, end to end against the real server and console.
+if(TARGET topomap)
+  add_test(NAME demo_line
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/demo_test.sh
+                   $<TARGET_FILE:topomapd> ${CMAKE_BINARY_DIR})
+  set_tests_properties(demo_line PROPERTIES TIMEOUT 300 LABELS integration)
+endif()
