@@ -63,9 +63,8 @@ absl::StatusOr<std::unique_ptr<MapState>> MapEngine::Rebuild(
       TOPOMAP_ASSIGN_OR_RETURN(Perception p, s->pipeline->Perceive(obs));
       perceptions.push_back(std::move(p));
     }
-    TOPOMAP_ASSIGN_OR_RETURN(
-        IngestResult result,
-        state->Apply(logged.frame, std::move(perceptions), nullptr));
+    TOPOMAP_ASSIGN_OR_RETURN(IngestResult result,
+                             state->Apply(logged.frame, perceptions, nullptr));
     if (summary != nullptr) {
       ++summary->frames_replayed;
       if (!SameResult(result, logged.result)) ++summary->replay_mismatches;
@@ -272,16 +271,14 @@ absl::StatusOr<IngestResult> MapEngine::Ingest(const FrameInput& frame,
         "map '", frame.map.value(),
         "' lost contact with its store and is read-only until a restart"));
   }
-  std::vector<Perception> logged;
-  if (store_ != nullptr) logged = perceptions;
   FrameChanges local_changes;
   if (changes == nullptr) changes = &local_changes;
   absl::StatusOr<IngestResult> result =
-      slot->state->Apply(frame, std::move(perceptions), changes);
+      slot->state->Apply(frame, perceptions, changes);
   absl::Status committed = result.status();
   if (store_ != nullptr && result.ok()) {
     absl::StatusOr<int64_t> log_id =
-        store_->CommitFrame(frame.map, frame, logged, *result);
+        store_->CommitFrame(frame.map, frame, perceptions, *result);
     committed = log_id.status();
     if (log_id.ok()) slot->last_log_id = *log_id;
   }

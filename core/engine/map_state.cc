@@ -86,7 +86,7 @@ int MapState::node_count() const {
 }
 
 absl::StatusOr<IngestResult> MapState::Apply(
-    const FrameInput& frame, std::vector<Perception> perceptions,
+    const FrameInput& frame, const std::vector<Perception>& perceptions,
     FrameChanges* changes) {
   VehicleState& vehicle = vehicles_[frame.vehicle];
   vehicle.id = frame.vehicle;

@@ -95,7 +95,7 @@ class MapState {
   //     last place and, after a localisation, to an earlier place nearby.
   // Deterministic: the same state and inputs give the same result and state.
   absl::StatusOr<IngestResult> Apply(const FrameInput& frame,
-                                     std::vector<Perception> perceptions,
+                                     const std::vector<Perception>& perceptions,
                                      FrameChanges* changes);
 
   const map::PlaceGraph& places() const { return places_; }
