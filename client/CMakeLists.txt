@@ -8,6 +8,7 @@ target_include_directories(topomap_client PUBLIC ${CMAKE_SOURCE_DIR})
 
 add_library(topomap_console_lib STATIC
     map_renderer.cc
+    descriptor_file.cc
     commands/console.cc
     commands/maps_commands.cc
     commands/ingest_command.cc
@@ -26,7 +27,8 @@ target_link_libraries(topomap PRIVATE topomap_console_lib)
 if(TOPOMAP_BUILD_TESTS)
   # Unit tests of the pieces that need no server.
   topomap_add_test(NAME client_test
-      SOURCES map_renderer_test.cc commands/console_test.cc
+      SOURCES map_renderer_test.cc descriptor_file_test.cc
+              commands/console_test.cc
       LIBS topomap_console_lib)
   # The console binary against a real topomapd.
   # tests/ defines topomap_test_support (the topomapd launcher) later in
@@ -35,6 +37,7 @@ if(TOPOMAP_BUILD_TESTS)
     topomap_add_test(NAME console_integration_test
         SOURCES console_integration_test.cc topomap_client_test.cc
         LIBS topomap_client topomap_test_support topomap_testing
+             topomap_features
         LABELS integration
         TIMEOUT 300)
     target_compile_definitions(console_integration_test PRIVATE

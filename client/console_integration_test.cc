@@ -5,8 +5,10 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <opencv2/core/persistence.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <regex>
 #include <set>
@@ -16,6 +18,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "client/topomap_client.h"
+#include "core/features/sift_extractor.h"
 #include "tests/server_process.h"
 #include "tests/test_scene.h"
 
@@ -27,25 +30,16 @@ using tests::TestScene;
 
 constexpr int kFrames = 20;
 
-class ConsoleTest : public ::testing::Test {
+// Runs the console binary against `address_`, its output in files under
+// `dir_`.
+class ConsoleRunner : public ::testing::Test {
  protected:
-  void SetUp() override {
-    auto s = ServerProcess::Start();
-    ASSERT_TRUE(s.ok()) << s.status();
-    server_ = *std::move(s);
-    ClientOptions o;
-    o.server = server_->address();
-    client_ = *TopomapClient::Create(o);
-    frames_ = server_->dir() + "/frames";
-  }
-
   // Starts the console with `args` after --server; stdout/stderr go to
-  // files in the server's folder.
+  // files in dir_.
   pid_t Spawn(std::vector<std::string> args) {
-    args.insert(args.begin(),
-                {TOPOMAP_CONSOLE_PATH, "--server", server_->address()});
-    const std::string out = server_->dir() + "/console.out";
-    const std::string err = server_->dir() + "/console.err";
+    args.insert(args.begin(), {TOPOMAP_CONSOLE_PATH, "--server", address_});
+    const std::string out = dir_ + "/console.out";
+    const std::string err = dir_ + "/console.err";
     pid_t pid = fork();
     if (pid == 0) {
       FILE* f1 = freopen(out.c_str(), "w", stdout);
@@ -67,7 +61,7 @@ class ConsoleTest : public ::testing::Test {
   }
 
   std::string Slurp(const std::string& name) const {
-    std::ifstream in(server_->dir() + "/" + name);
+    std::ifstream in(dir_ + "/" + name);
     std::stringstream s;
     s << in.rdbuf();
     return s.str();
@@ -79,6 +73,24 @@ class ConsoleTest : public ::testing::Test {
     out_ = Slurp("console.out");
     err_ = Slurp("console.err");
     return code;
+  }
+
+  std::string address_, dir_;
+  std::string out_, err_;
+};
+
+class ConsoleTest : public ConsoleRunner {
+ protected:
+  void SetUp() override {
+    auto s = ServerProcess::Start();
+    ASSERT_TRUE(s.ok()) << s.status();
+    server_ = *std::move(s);
+    address_ = server_->address();
+    dir_ = server_->dir();
+    ClientOptions o;
+    o.server = server_->address();
+    client_ = *TopomapClient::Create(o);
+    frames_ = server_->dir() + "/frames";
   }
 
   // The numeric value of "field" in a JSON line (proto JSON quotes int64).
@@ -101,6 +113,75 @@ class ConsoleTest : public ::testing::Test {
     }
   }
 
+  // The kFrames views of WriteFrames as a descriptor file: the server's
+  // own SIFT (core/features, default options) on each view, descriptors as
+  // uint8, keypoints in pixels, timestamps 1000 s + 0.1 s per frame.
+  std::string WriteDescriptorFile(const std::string& name) {
+    auto sift = features::SiftExtractor::Create(features::SiftOptions());
+    EXPECT_TRUE(sift.ok()) << sift.status();
+    const std::string path = dir_ + "/" + name;
+    cv::FileStorage fs(path, cv::FileStorage::WRITE);
+    fs << "sensor"
+       << "cam";
+    fs << "frames"
+       << "[";
+    for (int i = 0; i < kFrames; ++i) {
+      const std::vector<uint8_t> jpeg =
+          TestScene::Get().Jpeg(Pose2d{1.5 + 0.06 * i, 1.5, 0.0});
+      const cv::Mat grey = cv::imdecode(jpeg, cv::IMREAD_GRAYSCALE);
+      auto f = sift->Extract(grey);
+      EXPECT_TRUE(f.ok()) << f.status();
+      EXPECT_GT(f->size(), 100);
+      cv::Mat kp(f->size(), 2, CV_32F, const_cast<float*>(f->keypoints.data()));
+      cv::Mat d(f->size(), 128, CV_32F,
+                const_cast<float*>(f->descriptors.data()));
+      cv::Mat d8;
+      d.convertTo(d8, CV_8U);
+      fs << "{"
+         << "timestamp" << 1000.0 + 0.1 * i << "keypoints" << kp
+         << "descriptors" << d8 << "}";
+    }
+    fs << "]";
+    fs.release();
+    return path;
+  }
+
+  // Runs `ingest SOURCE` at 4 frames/s, kills it once at least five frames
+  // are committed, then resumes it: every frame is acknowledged once.
+  void InterruptThenResume(const std::string& source) {
+    ASSERT_EQ(Run({"maps", "create", "reef"}), 0) << err_;
+    const pid_t pid = Spawn({"ingest", source, "--map", "reef", "--rate", "4"});
+    int64_t frames = 0;
+    for (int i = 0; i < 600 && frames < 5; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      auto d = client_->DescribeMap("reef");
+      ASSERT_TRUE(d.ok());
+      frames = d->frames();
+    }
+    ASSERT_GE(frames, 5);
+    kill(pid, SIGKILL);
+    EXPECT_EQ(Wait(pid), -1);
+    // A frame in flight when it died is committed (or not) by now.
+    std::this_thread::sleep_for(std::chrono::seconds(1));
+    auto before = client_->DescribeMap("reef");
+    ASSERT_TRUE(before.ok());
+    ASSERT_EQ(before->vehicles_size(), 1);
+    const int64_t last = before->vehicles(0).last_sequence();
+    ASSERT_LT(last, kFrames - 1) << "the first run was not interrupted";
+    EXPECT_EQ(before->frames(), last + 1);
+
+    ASSERT_EQ(Run({"--json", "ingest", source, "--map", "reef", "--resume"}), 0)
+        << err_;
+    EXPECT_EQ(Field(out_, "first_sequence"), last + 1);
+    EXPECT_EQ(Field(out_, "sent"), kFrames - (last + 1));
+    EXPECT_EQ(Field(out_, "duplicates"), 0);
+    auto after = client_->DescribeMap("reef");
+    ASSERT_TRUE(after.ok());
+    EXPECT_EQ(after->frames(), kFrames);  // every frame acknowledged once
+    EXPECT_EQ(after->vehicles(0).last_sequence(), kFrames - 1);
+    EXPECT_EQ(after->vehicles(0).frames(), kFrames);
+  }
+
   void CreateAndIngest() {
     WriteFrames();
     ASSERT_EQ(Run({"maps", "create", "reef"}), 0) << err_;
@@ -117,7 +198,6 @@ class ConsoleTest : public ::testing::Test {
   std::unique_ptr<ServerProcess> server_;
   std::unique_ptr<TopomapClient> client_;
   std::string frames_;
-  std::string out_, err_;
 };
 
 TEST_F(ConsoleTest, MapsCreateListInfoDelete) {
@@ -228,38 +308,186 @@ TEST_F(ConsoleTest, IngestLocalizePathRenderBackup) {
 
 TEST_F(ConsoleTest, IngestResumesAfterAnInterruptedRun) {
   WriteFrames();
-  ASSERT_EQ(Run({"maps", "create", "reef"}), 0) << err_;
-  // 4 frames/s, killed once at least five frames are committed.
-  const pid_t pid = Spawn({"ingest", frames_, "--map", "reef", "--rate", "4"});
-  int64_t frames = 0;
-  for (int i = 0; i < 600 && frames < 5; ++i) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    auto d = client_->DescribeMap("reef");
-    ASSERT_TRUE(d.ok());
-    frames = d->frames();
-  }
-  ASSERT_GE(frames, 5);
-  kill(pid, SIGKILL);
-  EXPECT_EQ(Wait(pid), -1);
-  // A frame in flight when it died is committed (or not) by now.
-  std::this_thread::sleep_for(std::chrono::seconds(1));
-  auto before = client_->DescribeMap("reef");
-  ASSERT_TRUE(before.ok());
-  ASSERT_EQ(before->vehicles_size(), 1);
-  const int64_t last = before->vehicles(0).last_sequence();
-  ASSERT_LT(last, kFrames - 1) << "the first run was not interrupted";
-  EXPECT_EQ(before->frames(), last + 1);
+  InterruptThenResume(frames_);
+}
 
-  ASSERT_EQ(Run({"--json", "ingest", frames_, "--map", "reef", "--resume"}), 0)
+TEST_F(ConsoleTest, IngestDescriptorFile) {
+  const std::string file = WriteDescriptorFile("frames.yml.gz");
+  ASSERT_EQ(Run({"maps", "create", "reef"}), 0) << err_;
+  ASSERT_EQ(
+      Run({"--json", "ingest", file, "--map", "reef", "--vehicle", "auv1"}), 0)
       << err_;
-  EXPECT_EQ(Field(out_, "first_sequence"), last + 1);
-  EXPECT_EQ(Field(out_, "sent"), kFrames - (last + 1));
+  EXPECT_EQ(Field(out_, "sent"), kFrames);
   EXPECT_EQ(Field(out_, "duplicates"), 0);
-  auto after = client_->DescribeMap("reef");
-  ASSERT_TRUE(after.ok());
-  EXPECT_EQ(after->frames(), kFrames);  // every frame acknowledged once
-  EXPECT_EQ(after->vehicles(0).last_sequence(), kFrames - 1);
-  EXPECT_EQ(after->vehicles(0).frames(), kFrames);
+  EXPECT_EQ(Field(out_, "last_sequence"), kFrames - 1);
+  EXPECT_NE(err_.find(absl::StrCat("/", kFrames, "  ")), std::string::npos)
+      << "the progress line shows the file's frame count: " << err_;
+
+  ASSERT_EQ(Run({"--json", "maps", "info", "reef"}), 0);
+  EXPECT_EQ(Field(out_, "frames"), kFrames);
+  EXPECT_EQ(Field(out_, "last_sequence"), kFrames - 1);
+  EXPECT_GT(Field(out_, "nodes"), 100);
+  EXPECT_GE(Field(out_, "places"), 3);
+  // The keypoints drove the visual odometry: the vehicle is where the last
+  // view was taken, 19 x 6 cm along +x from the first.
+  auto d = client_->DescribeMap("reef");
+  ASSERT_TRUE(d.ok());
+  ASSERT_EQ(d->vehicles_size(), 1);
+  EXPECT_TRUE(d->vehicles(0).placed());
+  EXPECT_NEAR(d->vehicles(0).pose().x(), 0.06 * (kFrames - 1), 0.05);
+  EXPECT_NEAR(d->vehicles(0).pose().y(), 0.0, 0.05);
+  // The timestamps arrived: each place carries the one of its frame.
+  auto graph = client_->GetMapGraph("reef");
+  ASSERT_TRUE(graph.ok()) << graph.status();
+  ASSERT_GE(graph->places.size(), 3u);
+  for (const auto& p : graph->places) {
+    const int64_t t = p.timestamp_us() - 1000000000;
+    EXPECT_TRUE(t >= 0 && t % 100000 == 0 && t / 100000 < kFrames)
+        << p.timestamp_us();
+  }
+  // A camera image of the strip localises on the descriptor-built map.
+  const std::string probe = dir_ + "/probe.jpg";
+  {
+    const auto jpeg = TestScene::Get().Jpeg(Pose2d{1.5 + 0.33, 1.52, 0.0});
+    std::ofstream(probe, std::ios::binary)
+        .write(reinterpret_cast<const char*>(jpeg.data()), jpeg.size());
+  }
+  ASSERT_EQ(Run({"--json", "localize", probe, "--map", "reef"}), 0) << err_;
+  EXPECT_NEAR(Field(out_, "x"), 0.33, 0.05) << out_;
+
+  // The same file again: every frame a duplicate, nothing changes.
+  ASSERT_EQ(Run({"--json", "ingest", file, "--map", "reef", "--quiet"}), 0)
+      << err_;
+  EXPECT_EQ(Field(out_, "duplicates"), kFrames);
+  EXPECT_TRUE(err_.empty()) << err_;
+  auto again = client_->DescribeMap("reef");
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->frames(), kFrames);
+  EXPECT_EQ(again->nodes(), d->nodes());
+}
+
+TEST_F(ConsoleTest, IngestContinuesAVehicleFromASecondSource) {
+  const std::string file = WriteDescriptorFile("dive1.yml");
+  ASSERT_EQ(Run({"maps", "create", "reef"}), 0) << err_;
+  ASSERT_EQ(Run({"ingest", file, "--map", "reef", "--quiet"}), 0) << err_;
+  // The second dive's file numbered after the first: new sequences, not
+  // duplicates of the first file's.
+  ASSERT_EQ(Run({"--json", "ingest", file, "--map", "reef", "--quiet",
+                 "--first-sequence", absl::StrCat(kFrames)}),
+            0)
+      << err_;
+  EXPECT_EQ(Field(out_, "first_sequence"), kFrames);
+  EXPECT_EQ(Field(out_, "last_sequence"), 2 * kFrames - 1);
+  EXPECT_EQ(Field(out_, "sent"), kFrames);
+  EXPECT_EQ(Field(out_, "duplicates"), 0);
+  auto d = client_->DescribeMap("reef");
+  ASSERT_TRUE(d.ok());
+  EXPECT_EQ(d->frames(), 2 * kFrames);
+  EXPECT_EQ(d->vehicles(0).last_sequence(), 2 * kFrames - 1);
+  // --resume with it: nothing left, and it says so.
+  ASSERT_EQ(Run({"ingest", file, "--map", "reef", "--first-sequence",
+                 absl::StrCat(kFrames), "--resume"}),
+            0)
+      << err_;
+  EXPECT_NE(out_.find(absl::StrFormat(
+                "ingested 0 frames (sequences %d..%d were already "
+                "acknowledged) into reef as auv1: %d nodes",
+                kFrames, 2 * kFrames - 1, d->nodes())),
+            std::string::npos)
+      << out_;
+  EXPECT_TRUE(err_.empty()) << err_;
+}
+
+TEST_F(ConsoleTest, IngestDescriptorFileResumesAfterAnInterruptedRun) {
+  InterruptThenResume(WriteDescriptorFile("frames.json"));
+}
+
+TEST_F(ConsoleTest, IngestRejectsBadDescriptorFiles) {
+  ASSERT_EQ(Run({"maps", "create", "reef"}), 0) << err_;
+  ASSERT_EQ(Run({"sensors", "add", "--map", "reef", "--id", "sonar", "--kind",
+                 "descriptors", "--dim", "16"}),
+            0)
+      << err_;
+  auto write = [&](const std::string& name, const std::string& text) {
+    const std::string path = dir_ + "/" + name;
+    std::ofstream(path) << text;
+    return path;
+  };
+  // One frame of `rows` x `cols` uint8 descriptors, optionally keypoints.
+  auto frame = [](const std::string& sensor, int rows, int cols, int kp_cols) {
+    std::string data, kp;
+    for (int i = 0; i < rows * cols; ++i) {
+      absl::StrAppend(&data, i == 0 ? "" : ", ", i % 200);
+    }
+    for (int i = 0; i < rows * kp_cols; ++i) {
+      absl::StrAppend(&kp, i == 0 ? "" : ", ", 10 + i);
+    }
+    std::string text =
+        absl::StrCat("%YAML:1.0\n---\nframes:\n  - sensor: ", sensor, "\n");
+    if (kp_cols > 0) {
+      absl::StrAppend(&text,
+                      "    keypoints: !!opencv-matrix\n      rows: ", rows,
+                      "\n      cols: ", kp_cols,
+                      "\n      dt: f\n      data: [ ", kp, " ]\n");
+    }
+    absl::StrAppend(
+        &text, "    descriptors: !!opencv-matrix\n      rows: ", rows,
+        "\n      cols: ", cols, "\n      dt: u\n      data: [ ", data, " ]\n");
+    return text;
+  };
+  const struct {
+    std::string path;
+    std::string code, message;
+  } cases[] = {
+      {dir_ + "/missing.yml", "NOT_FOUND", "cannot read"},
+      {write("syntax.yml", "%YAML:1.0\n---\nframes: [ { descriptors: [ 1,"),
+       "INVALID_ARGUMENT", "not a valid OpenCV FileStorage file"},
+      {write("garbage.json", "\x01\x02 not json"), "INVALID_ARGUMENT",
+       "FileStorage"},
+      {write("no_frames.yml", "%YAML:1.0\n---\nsensor: cam\n"),
+       "INVALID_ARGUMENT", "needs `frames`"},
+      {write("kp_shape.yml", frame("cam", 4, 128, 3)), "INVALID_ARGUMENT",
+       "frame 0: keypoints must be N x 2"},
+      // The dimension and the sensor are checked against the map before
+      // the first frame is sent.
+      {write("dim.yml", frame("cam", 4, 16, 2)), "INVALID_ARGUMENT",
+       "16-D descriptors for sensor 'cam', which takes 128-D"},
+      {write("dim_sonar.yml", frame("sonar", 4, 128, 0)), "INVALID_ARGUMENT",
+       "128-D descriptors for sensor 'sonar', which takes 16-D"},
+      {write("sensor.yml", frame("lidar", 4, 16, 0)), "NOT_FOUND",
+       "map reef has no sensor 'lidar'"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.path);
+    EXPECT_EQ(Run({"ingest", c.path, "--map", "reef"}), 1);
+    EXPECT_NE(err_.find("error: " + c.code + ": "), std::string::npos) << err_;
+    EXPECT_NE(err_.find(c.message), std::string::npos) << err_;
+    EXPECT_TRUE(out_.empty()) << out_;
+  }
+  // An explicit --sensor that the file's frames contradict.
+  EXPECT_EQ(Run({"ingest", write("named.yml", frame("cam", 4, 128, 2)), "--map",
+                 "reef", "--sensor", "sonar"}),
+            1);
+  EXPECT_NE(err_.find("error: INVALID_ARGUMENT: "), std::string::npos) << err_;
+  EXPECT_NE(err_.find("names sensor 'cam', but --sensor sonar was given"),
+            std::string::npos)
+      << err_;
+  // An unknown map is the server's NOT_FOUND, before any frame.
+  EXPECT_EQ(Run({"ingest", write("ok.yml", frame("sonar", 4, 16, 0)), "--map",
+                 "nowhere"}),
+            1);
+  EXPECT_NE(err_.find("NOT_FOUND"), std::string::npos) << err_;
+  // Nothing was ingested, and the server is still up.
+  auto d = client_->DescribeMap("reef");
+  ASSERT_TRUE(d.ok());
+  EXPECT_EQ(d->frames(), 0);
+  ASSERT_EQ(Run({"health"}), 0);
+  // The good sonar file goes in (a sensor of its own dimension).
+  ASSERT_EQ(Run({"--json", "ingest", dir_ + "/ok.yml", "--map", "reef",
+                 "--vehicle", "sub"}),
+            0)
+      << err_;
+  EXPECT_EQ(Field(out_, "sent"), 1);
 }
 
 TEST_F(ConsoleTest, WatchPrintsChanges) {
@@ -293,6 +521,157 @@ TEST_F(ConsoleTest, HealthExitCodes) {
   ASSERT_EQ(server_->Stop(), 0);
   EXPECT_EQ(Run({"health"}), 1);
   EXPECT_EQ(out_, "UNREACHABLE\n");
+}
+
+// topomapd with TLS, client certificates and a tokens file, set up with
+// the README's openssl commands. Started here rather than by ServerProcess,
+// whose start-up health probe speaks plaintext.
+class ConsoleTlsTest : public ConsoleRunner {
+ protected:
+  void SetUp() override {
+    std::string tmpl =
+        (std::filesystem::temp_directory_path() / "topomap-tls-XXXXXX")
+            .string();
+    ASSERT_NE(mkdtemp(tmpl.data()), nullptr);
+    dir_ = tmpl;
+    // The README's "Tokens and TLS" commands, verbatim.
+    const std::string script = R"(set -e
+openssl req -x509 -newkey rsa:2048 -nodes -days 365 -subj "/CN=topomap CA" \
+    -keyout ca.key -out ca.pem
+openssl req -newkey rsa:2048 -nodes -subj "/CN=localhost" \
+    -keyout server.key -out server.csr
+printf 'subjectAltName=DNS:localhost,IP:127.0.0.1\n' > server.ext
+openssl x509 -req -in server.csr -CA ca.pem -CAkey ca.key -CAcreateserial \
+    -days 365 -extfile server.ext -out server.pem
+openssl req -newkey rsa:2048 -nodes -subj "/CN=console-1" \
+    -keyout client.key -out client.csr
+openssl x509 -req -in client.csr -CA ca.pem -CAkey ca.key -CAcreateserial \
+    -days 365 -out client.pem
+)";
+    std::ofstream(dir_ + "/certs.sh") << script;
+    ASSERT_EQ(std::system(absl::StrCat("cd '", dir_,
+                                       "' && sh certs.sh > openssl.log 2>&1")
+                              .c_str()),
+              0)
+        << "openssl failed (is it installed?): " << Slurp("openssl.log");
+    std::ofstream(dir_ + "/tokens.txt")
+        << "# operators\nwriter-secret write\n\nreader-secret read\n";
+
+    std::vector<std::string> args = {TOPOMAPD_PATH,
+                                     "--listen",
+                                     "127.0.0.1:0",
+                                     "--db",
+                                     dir_ + "/topomap.db",
+                                     "--drain-seconds",
+                                     "1",
+                                     "--tokens",
+                                     dir_ + "/tokens.txt",
+                                     "--tls-cert",
+                                     dir_ + "/server.pem",
+                                     "--tls-key",
+                                     dir_ + "/server.key",
+                                     "--tls-client-ca",
+                                     dir_ + "/ca.pem"};
+    const std::string log = dir_ + "/topomapd.log";
+    server_pid_ = fork();
+    ASSERT_GE(server_pid_, 0);
+    if (server_pid_ == 0) {
+      FILE* f = freopen(log.c_str(), "w", stderr);
+      (void)f;
+      std::vector<char*> argv;
+      for (auto& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      execv(argv[0], argv.data());
+      _exit(127);
+    }
+    const std::regex port_re(R"(\(port (\d+)\))");
+    std::smatch m;
+    for (int i = 0; i < 3000 && address_.empty(); ++i) {
+      const std::string text = Slurp("topomapd.log");
+      if (std::regex_search(text, m, port_re)) {
+        address_ = absl::StrCat("localhost:", m[1].str());
+      } else {
+        ASSERT_EQ(waitpid(server_pid_, nullptr, WNOHANG), 0)
+            << "topomapd exited: " << text;
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
+    }
+    ASSERT_FALSE(address_.empty()) << Slurp("topomapd.log");
+    int health = 1;
+    for (int i = 0; i < 100 && health != 0; ++i) {
+      health = Run(Tls({"health"}));
+      if (health != 0)
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    ASSERT_EQ(health, 0) << err_ << Slurp("topomapd.log");
+  }
+
+  void TearDown() override {
+    if (server_pid_ > 0) {
+      kill(server_pid_, SIGTERM);
+      waitpid(server_pid_, nullptr, 0);
+    }
+    std::error_code ec;
+    if (!dir_.empty()) std::filesystem::remove_all(dir_, ec);
+  }
+
+  // `args` after the mutual-TLS flags.
+  std::vector<std::string> Tls(std::vector<std::string> args) const {
+    args.insert(args.begin(),
+                {"--tls-ca", dir_ + "/ca.pem", "--tls-cert",
+                 dir_ + "/client.pem", "--tls-key", dir_ + "/client.key"});
+    return args;
+  }
+
+  pid_t server_pid_ = -1;
+};
+
+TEST_F(ConsoleTlsTest, MutualTlsAndTokens) {
+  ASSERT_EQ(Run(Tls({"--token", "writer-secret", "maps", "create", "reef"})), 0)
+      << err_;
+  ASSERT_EQ(Run(Tls({"--token", "reader-secret", "maps", "list"})), 0) << err_;
+  EXPECT_EQ(out_, "reef\n");
+  // A read token cannot change a map; a missing or unknown token is
+  // refused.
+  EXPECT_EQ(Run(Tls({"--token", "reader-secret", "maps", "delete", "reef"})),
+            1);
+  EXPECT_NE(err_.find("error: PERMISSION_DENIED: "), std::string::npos) << err_;
+  EXPECT_EQ(Run(Tls({"maps", "list"})), 1);
+  EXPECT_NE(err_.find("error: UNAUTHENTICATED: "), std::string::npos) << err_;
+  EXPECT_EQ(Run(Tls({"--token", "guess", "maps", "list"})), 1);
+  EXPECT_NE(err_.find("error: UNAUTHENTICATED: "), std::string::npos) << err_;
+  // The token may come from the environment instead.
+  setenv("TOPOMAP_TOKEN", "reader-secret", 1);
+  const int from_env = Run(Tls({"maps", "list"}));
+  unsetenv("TOPOMAP_TOKEN");
+  EXPECT_EQ(from_env, 0) << err_;
+  EXPECT_EQ(out_, "reef\n");
+
+  // Without a client certificate, or in plaintext, there is no connection.
+  EXPECT_EQ(Run({"--tls-ca", dir_ + "/ca.pem", "--token", "reader-secret",
+                 "maps", "list"}),
+            1);
+  EXPECT_NE(err_.find("error: UNAVAILABLE: "), std::string::npos) << err_;
+  EXPECT_EQ(Run({"--token", "reader-secret", "maps", "list"}), 1);
+  EXPECT_NE(err_.find("error: UNAVAILABLE: "), std::string::npos) << err_;
+  // Trusting the wrong CA (here the client's own certificate, which did
+  // not sign the server's) fails the check of the server's certificate.
+  EXPECT_EQ(Run({"--tls-ca", dir_ + "/client.pem", "--tls-cert",
+                 dir_ + "/client.pem", "--tls-key", dir_ + "/client.key",
+                 "--token", "reader-secret", "maps", "list"}),
+            1);
+  EXPECT_NE(err_.find("error: UNAVAILABLE: "), std::string::npos) << err_;
+
+  // Flag mistakes are caught before connecting.
+  EXPECT_NE(Run({"--tls-ca", dir_ + "/ca.pem", "--tls-key",
+                 dir_ + "/client.key", "maps", "list"}),
+            0);
+  EXPECT_NE(err_.find("--tls-cert"), std::string::npos) << err_;
+  EXPECT_EQ(Run({"--tls-ca", dir_ + "/tokens.txt", "maps", "list"}), 1);
+  EXPECT_NE(err_.find("error: INVALID_ARGUMENT: tls_ca_file: "),
+            std::string::npos)
+      << err_;
+  EXPECT_NE(err_.find("is not a PEM file"), std::string::npos) << err_;
 }
 
 }  // namespace

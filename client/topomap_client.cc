@@ -7,6 +7,25 @@
 #include "absl/strings/str_cat.h"
 
 namespace topomap::client {
+namespace {
+
+// The contents of the PEM file `path`; `field` names the option in errors.
+absl::StatusOr<std::string> ReadPem(const char* field,
+                                    const std::string& path) {
+  std::ifstream in(path);
+  if (!in) {
+    return absl::NotFoundError(absl::StrCat(field, ": cannot read ", path));
+  }
+  std::stringstream pem;
+  pem << in.rdbuf();
+  if (pem.str().find("-----BEGIN ") == std::string::npos) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ": ", path, " is not a PEM file"));
+  }
+  return pem.str();
+}
+
+}  // namespace
 
 absl::Status FromGrpc(const grpc::Status& status) {
   if (status.ok()) return absl::OkStatus();
@@ -24,6 +43,15 @@ absl::Status ClientOptions::Validate() const {
   }
   if (initial_backoff.count() < 0) {
     return absl::InvalidArgumentError("initial_backoff: must be >= 0");
+  }
+  if (tls_cert_file.empty() != tls_key_file.empty()) {
+    return absl::InvalidArgumentError(
+        "tls_cert_file and tls_key_file: give both or neither");
+  }
+  if (!tls_cert_file.empty() && tls_ca_file.empty()) {
+    return absl::InvalidArgumentError(
+        "tls_cert_file: a client certificate needs TLS; give tls_ca_file "
+        "(the CA of the server's certificate) too");
   }
   return absl::OkStatus();
 }
@@ -58,15 +86,21 @@ absl::StatusOr<std::unique_ptr<TopomapClient>> TopomapClient::Create(
   if (options.tls_ca_file.empty()) {
     creds = grpc::InsecureChannelCredentials();
   } else {
-    std::ifstream in(options.tls_ca_file);
-    if (!in) {
-      return absl::NotFoundError(
-          absl::StrCat("tls_ca_file: cannot read ", options.tls_ca_file));
-    }
-    std::stringstream pem;
-    pem << in.rdbuf();
     grpc::SslCredentialsOptions ssl;
-    ssl.pem_root_certs = pem.str();
+    absl::StatusOr<std::string> ca =
+        ReadPem("tls_ca_file", options.tls_ca_file);
+    if (!ca.ok()) return ca.status();
+    ssl.pem_root_certs = *std::move(ca);
+    if (!options.tls_cert_file.empty()) {
+      absl::StatusOr<std::string> cert =
+          ReadPem("tls_cert_file", options.tls_cert_file);
+      if (!cert.ok()) return cert.status();
+      absl::StatusOr<std::string> key =
+          ReadPem("tls_key_file", options.tls_key_file);
+      if (!key.ok()) return key.status();
+      ssl.pem_cert_chain = *std::move(cert);
+      ssl.pem_private_key = *std::move(key);
+    }
     creds = grpc::SslCredentials(ssl);
   }
   grpc::ChannelArguments args;

@@ -28,6 +28,11 @@ struct ClientOptions {
   // PEM file of the CA that signed the server's certificate; empty = an
   // insecure (plaintext) channel.
   std::string tls_ca_file;
+  // PEM certificate chain and private key this client presents to a server
+  // that requires client certificates (mutual TLS, topomapd
+  // --tls-client-ca). Both or neither; they need tls_ca_file.
+  std::string tls_cert_file;
+  std::string tls_key_file;
   // Deadline of each attempt of a unary call (and of a whole GetMapGraph or
   // DownloadBackup stream). > 0.
   std::chrono::milliseconds deadline{30000};
@@ -74,8 +79,10 @@ class WatchCancellation {
 // Thread-safe: one client may be shared by many threads (gRPC stubs are).
 class TopomapClient {
  public:
-  // InvalidArgument for bad options, NotFound/Internal if the CA file
-  // cannot be read. Does not connect (channels connect lazily).
+  // InvalidArgument for bad options, NotFound if a TLS file (CA,
+  // certificate, key) cannot be read. Does not connect (channels connect
+  // lazily), so a server that rejects the certificate shows up as
+  // UNAVAILABLE on the first call.
   static absl::StatusOr<std::unique_ptr<TopomapClient>> Create(
       const ClientOptions& options);
 

@@ -153,5 +153,50 @@ TEST(ClientOptionsTest, Validate) {
             absl::StatusCode::kNotFound);
 }
 
+TEST(ClientOptionsTest, ClientCertificateNeedsItsKeyAndTls) {
+  ClientOptions o;
+  o.tls_cert_file = "client.pem";
+  EXPECT_EQ(o.Validate().code(), absl::StatusCode::kInvalidArgument);
+  o.tls_key_file = "client.key";
+  // Both given, but on a plaintext channel.
+  const absl::Status plaintext = o.Validate();
+  EXPECT_EQ(plaintext.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(plaintext.message().find("tls_ca_file"), std::string::npos)
+      << plaintext;
+  o.tls_ca_file = "ca.pem";
+  EXPECT_TRUE(o.Validate().ok());
+  o.tls_cert_file.clear();
+  EXPECT_EQ(o.Validate().code(), absl::StatusCode::kInvalidArgument);
+}
+
+TEST(ClientOptionsTest, TlsFilesMustBeReadablePem) {
+  const std::string dir = ::testing::TempDir();
+  const std::string pem = dir + "/client_options_test_ca.pem";
+  const std::string junk = dir + "/client_options_test_junk.pem";
+  // Only the framing is checked here; gRPC parses the certificate itself.
+  std::ofstream(pem) << "-----BEGIN CERTIFICATE-----\nAA==\n"
+                        "-----END CERTIFICATE-----\n";
+  std::ofstream(junk) << "not a certificate\n";
+  ClientOptions o;
+  o.tls_ca_file = junk;
+  auto c = TopomapClient::Create(o);
+  EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(c.status().message().find("tls_ca_file"), std::string::npos)
+      << c.status();
+  o.tls_ca_file = pem;
+  o.tls_cert_file = dir + "/client_options_test_missing.pem";
+  o.tls_key_file = pem;
+  c = TopomapClient::Create(o);
+  EXPECT_EQ(c.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(c.status().message().find("tls_cert_file"), std::string::npos)
+      << c.status();
+  o.tls_cert_file = pem;
+  o.tls_key_file = junk;
+  c = TopomapClient::Create(o);
+  EXPECT_EQ(c.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(c.status().message().find("tls_key_file"), std::string::npos)
+      << c.status();
+}
+
 }  // namespace
 }  // namespace topomap::client

@@ -8,14 +8,15 @@
 set -euo pipefail
 
 build_packages=(
-  build-essential cmake pkg-config git ca-certificates
+  build-essential cmake pkg-config git ca-certificates openssl
   clang-format
   libopencv-dev
   libeigen3-dev libabsl-dev
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
+  libssl-dev
   libsqlite3-dev sqlite3 zlib1g-dev
   libspdlog-dev libfmt-dev
-  libcli11-dev
+  libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev
   libbenchmark-dev
   libboost-graph-dev
@@ -30,6 +31,7 @@ runtime_packages=(
   libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406
   libopencv-features2d406 libopencv-calib3d406 libopencv-videoio406
   libgrpc++1.51 libprotobuf32 libabsl20220623 libsqlite3-0 libspdlog1.10 libfmt9
+  libssl3
 )
 
 if [[ "${1:-}" == "--runtime" ]]; then

@@ -14,10 +14,14 @@ void AddBackupCommand(CLI::App& app, Console* console) {
   CLI::App* cmd =
       app.add_subcommand("backup", "A consistent SQLite snapshot of one map");
   cmd->add_option("--map", f->map, "Map id")->required();
-  auto* out =
-      cmd->add_option("--out", f->out, "Download it to this local file");
-  auto* sp = cmd->add_option("--server-path", f->server_path,
-                             "Write it on the server's disk at this path");
+  cmd->footer(
+      "Give --out or --server-path. The snapshot is an SQLite database\n"
+      "holding only this map.");
+  auto* out = cmd->add_option("--out", f->out,
+                              "Download the snapshot to this local file");
+  auto* sp = cmd->add_option(
+      "--server-path", f->server_path,
+      "Have the server write it at this absolute path on its own disk");
   out->excludes(sp);
   cmd->callback([console, f] {
     if (f->out.empty() == f->server_path.empty()) {

@@ -9,8 +9,13 @@ namespace topomap::client {
 
 void AddHealthCommand(CLI::App& app, Console* console) {
   auto service = std::make_shared<std::string>();
-  CLI::App* cmd = app.add_subcommand("health", "grpc.health.v1 check");
-  cmd->add_option("--service", *service, "Service name; empty = the server");
+  CLI::App* cmd = app.add_subcommand(
+      "health",
+      "grpc.health.v1 check: SERVING, NOT_SERVING or UNREACHABLE; exit 0 "
+      "only when SERVING");
+  cmd->add_option("--service", *service,
+                  "Service to check, e.g. topomap.v1.MappingService; empty "
+                  "= the whole server");
   cmd->callback([console, service] {
     // A health probe must answer quickly, not retry for seconds.
     console->options.max_retries = 0;

@@ -1,5 +1,6 @@
-// `topomap ingest SOURCE`: a folder of images (in name order) or a video
-// file into one map as one vehicle, with a progress line on stderr.
+// `topomap ingest SOURCE`: a folder of images (in name order), a video file
+// or a descriptor file (client/descriptor_file.h) into one map as one
+// vehicle, with a progress line on stderr.
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
@@ -12,6 +13,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_format.h"
 #include "client/commands/console.h"
+#include "client/descriptor_file.h"
 
 namespace topomap::client {
 namespace {
@@ -23,17 +25,36 @@ struct IngestFlags {
   std::string map;
   std::string vehicle = "auv1";
   std::string sensor = "cam";
+  bool sensor_given = false;  // --sensor was on the command line
+  int64_t first_sequence = 0;
   double rate_hz = 0;
   bool resume = false;
   bool quiet = false;
 };
 
-// Frames of a folder or a video, each an encoded image, by index.
+// Frames to send, in order; frame i is sent with sequence number i.
 class FrameSource {
  public:
+  virtual ~FrameSource() = default;
+  // Total frames; <= 0 when unknown (a video that does not say).
+  virtual int64_t count() const = 0;
+  // Checks the source against the map before anything is sent.
+  virtual absl::Status CheckMap(const v1::MapDescription& map) const {
+    return absl::OkStatus();
+  }
+  // Skips the next `n` frames (a resumed run).
+  virtual void Skip(int64_t n) = 0;
+  // Fills the next frame's observations, timestamp and pose prior (not its
+  // vehicle or sequence); false at the end.
+  virtual absl::StatusOr<bool> Next(v1::Frame* frame) = 0;
+};
+
+// A folder of .jpg/.jpeg/.png (name order) or a video, for one camera.
+class ImageSource : public FrameSource {
+ public:
   static absl::StatusOr<std::unique_ptr<FrameSource>> Open(
-      const std::string& path) {
-    std::unique_ptr<FrameSource> s(new FrameSource());
+      const std::string& path, const std::string& sensor) {
+    std::unique_ptr<ImageSource> s(new ImageSource(sensor));
     std::error_code ec;
     if (fs::is_directory(path, ec)) {
       for (const auto& e : fs::directory_iterator(path, ec)) {
@@ -53,78 +74,186 @@ class FrameSource {
     if (!fs::exists(path, ec)) return absl::NotFoundError("no such " + path);
     s->video_ = std::make_unique<cv::VideoCapture>(path);
     if (!s->video_->isOpened()) {
-      return absl::InvalidArgumentError("cannot open video " + path);
+      return absl::InvalidArgumentError(
+          "cannot open video " + path +
+          " (descriptor files must end in .yml, .yaml, .json or .xml, "
+          "optionally .gz)");
     }
     s->count_ = static_cast<int64_t>(s->video_->get(cv::CAP_PROP_FRAME_COUNT));
     return s;
   }
 
-  // Total frames; <= 0 when the video does not say.
-  int64_t count() const { return count_; }
+  int64_t count() const override { return count_; }
 
-  // The next frame's encoded bytes; false at the end.
-  bool Next(std::string* bytes) {
+  void Skip(int64_t n) override {
+    if (video_ == nullptr) {
+      next_ += n;
+      return;
+    }
+    cv::Mat frame;
+    for (int64_t i = 0; i < n && video_->read(frame); ++i) {
+    }
+  }
+
+  absl::StatusOr<bool> Next(v1::Frame* frame) override {
+    std::string bytes;
     if (video_ == nullptr) {
       if (next_ >= files_.size()) return false;
       absl::StatusOr<std::string> b = ReadFileBytes(files_[next_++]);
-      if (!b.ok()) return false;
-      *bytes = *std::move(b);
-      return true;
+      if (!b.ok()) return b.status();
+      bytes = *std::move(b);
+    } else {
+      cv::Mat image;
+      if (!video_->read(image) || image.empty()) return false;
+      std::vector<uint8_t> buf;
+      cv::imencode(".jpg", image, buf, {cv::IMWRITE_JPEG_QUALITY, 90});
+      bytes.assign(buf.begin(), buf.end());
     }
-    cv::Mat frame;
-    if (!video_->read(frame) || frame.empty()) return false;
-    std::vector<uint8_t> buf;
-    cv::imencode(".jpg", frame, buf, {cv::IMWRITE_JPEG_QUALITY, 90});
-    bytes->assign(buf.begin(), buf.end());
-    ++next_;
+    v1::Observation* o = frame->add_observations();
+    o->set_sensor_id(sensor_);
+    o->set_image(std::move(bytes));
     return true;
   }
 
  private:
-  FrameSource() = default;
+  explicit ImageSource(std::string sensor) : sensor_(std::move(sensor)) {}
+  std::string sensor_;
   std::vector<std::string> files_;
   std::unique_ptr<cv::VideoCapture> video_;
   size_t next_ = 0;
   int64_t count_ = 0;
 };
 
+// Ready-made descriptors from an OpenCV FileStorage file.
+class DescriptorSource : public FrameSource {
+ public:
+  // `sensor` is the sensor of frames that name none; when the operator
+  // gave it explicitly, frames naming another one are an error rather than
+  // a silent surprise.
+  static absl::StatusOr<std::unique_ptr<FrameSource>> Open(
+      const std::string& path, const std::string& sensor, bool sensor_given) {
+    absl::StatusOr<DescriptorFile> file = DescriptorFile::Open(path, sensor);
+    if (!file.ok()) return file.status();
+    if (sensor_given) {
+      for (const auto& [named, dim] : file->dimensions()) {
+        if (named != sensor) {
+          return absl::InvalidArgumentError(absl::StrFormat(
+              "%s names sensor '%s', but --sensor %s was given (it applies "
+              "only to frames naming no sensor; drop --sensor or fix the "
+              "file's `sensor:` keys)",
+              path, named, sensor));
+        }
+      }
+    }
+    return std::unique_ptr<FrameSource>(new DescriptorSource(*std::move(file)));
+  }
+
+  int64_t count() const override { return file_.size(); }
+
+  // Every sensor of the file exists on the map with the file's dimension,
+  // so a wrong file fails before its first frame instead of at it.
+  absl::Status CheckMap(const v1::MapDescription& map) const override {
+    for (const auto& [sensor, dim] : file_.dimensions()) {
+      const v1::SensorDescription* found = nullptr;
+      for (const auto& s : map.sensors()) {
+        if (s.spec().sensor_id() == sensor) found = &s;
+      }
+      if (found == nullptr) {
+        return absl::NotFoundError(absl::StrFormat(
+            "map %s has no sensor '%s' (the file's frames name it; add it "
+            "with `topomap sensors add` or pick another with --sensor)",
+            map.map_id(), sensor));
+      }
+      if (found->spec().descriptor_dimension() != dim) {
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "the file has %d-D descriptors for sensor '%s', which takes "
+            "%d-D descriptors on map %s",
+            dim, sensor, found->spec().descriptor_dimension(), map.map_id()));
+      }
+    }
+    return absl::OkStatus();
+  }
+
+  void Skip(int64_t n) override { next_ += n; }
+
+  absl::StatusOr<bool> Next(v1::Frame* frame) override {
+    if (next_ >= file_.size()) return false;
+    absl::StatusOr<DescriptorFile::Frame> f = file_.Read(next_++);
+    if (!f.ok()) return f.status();
+    frame->set_timestamp_us(f->timestamp_us);
+    if (f->has_pose_prior) *frame->mutable_pose_prior() = f->pose_prior;
+    *frame->add_observations() = std::move(f->observation);
+    return true;
+  }
+
+ private:
+  explicit DescriptorSource(DescriptorFile file) : file_(std::move(file)) {}
+  DescriptorFile file_;
+  int64_t next_ = 0;
+};
+
+absl::StatusOr<std::unique_ptr<FrameSource>> OpenSource(const IngestFlags& f) {
+  std::error_code ec;
+  if (!fs::is_directory(f.source, ec) &&
+      DescriptorFile::HasDescriptorFileName(f.source)) {
+    return DescriptorSource::Open(f.source, f.sensor, f.sensor_given);
+  }
+  return ImageSource::Open(f.source, f.sensor);
+}
+
 int RunIngest(Console* console, const IngestFlags& f) {
   auto client = console->Connect();
   if (!client) return console->exit_code;
-  auto src = FrameSource::Open(f.source);
+  auto src = OpenSource(f);
   if (!src.ok()) return console->Fail(src.status());
-  // Sequence numbers are frame indices, so a rerun of the same source
-  // sends the same (sequence, frame) pairs and the server deduplicates.
-  int64_t first = 0;
-  if (f.resume) {
+  // Sequence numbers are first_sequence + frame index, so a rerun of the
+  // same source sends the same (sequence, frame) pairs and the server
+  // deduplicates.
+  int64_t first = f.first_sequence;
+  int32_t nodes = 0;  // the map's, until a frame's result says
+  {
     auto d = client->DescribeMap(f.map);
     if (!d.ok()) return console->Fail(d.status());
-    for (const auto& v : d->vehicles()) {
-      if (v.vehicle_id() == f.vehicle) first = v.last_sequence() + 1;
+    nodes = d->nodes();
+    if (absl::Status s = (*src)->CheckMap(*d); !s.ok()) {
+      return console->Fail(s);
+    }
+    if (f.resume) {
+      for (const auto& v : d->vehicles()) {
+        if (v.vehicle_id() == f.vehicle) {
+          first = std::max(first, v.last_sequence() + 1);
+        }
+      }
     }
   }
   const int64_t total = (*src)->count();
-  std::string bytes;
-  int64_t seq = 0;
-  for (; seq < first && (*src)->Next(&bytes); ++seq) {
-  }
+  (*src)->Skip(first - f.first_sequence);
+  int64_t seq = first;
   int64_t sent = 0, duplicates = 0, placed = 0, localized = 0, places = 0;
-  int32_t nodes = 0;
   const auto start = std::chrono::steady_clock::now();
   const auto period = f.rate_hz > 0
                           ? std::chrono::duration<double>(1.0 / f.rate_hz)
                           : std::chrono::duration<double>(0);
-  for (; (*src)->Next(&bytes); ++seq) {
+  for (;; ++seq) {
+    v1::Frame frame;
+    absl::StatusOr<bool> more = (*src)->Next(&frame);
+    if (!more.ok() || !*more) {
+      if (more.ok()) break;
+      if (!f.quiet && sent > 0) std::cerr << "\n";
+      std::cerr << "frame " << seq << ": ";
+      return console->Fail(more.status());
+    }
+    frame.set_vehicle_id(f.vehicle);
+    frame.set_sequence(seq);
     if (f.rate_hz > 0) {
       std::this_thread::sleep_until(
           start +
           std::chrono::duration_cast<std::chrono::steady_clock::duration>(
               period * sent));
     }
-    auto r =
-        client->IngestImage(f.map, f.vehicle, seq, f.sensor, std::move(bytes));
+    auto r = client->IngestFrame(f.map, frame);
     if (!r.ok()) {
-      if (!f.quiet) std::cerr << "\n";
+      if (!f.quiet && sent > 0) std::cerr << "\n";
       std::cerr << "frame " << seq << ": ";
       return console->Fail(r.status());
     }
@@ -135,6 +264,7 @@ int RunIngest(Console* console, const IngestFlags& f) {
     places += r->place_id() != 0;
     nodes = r->node_count();
     if (!f.quiet) {
+      const int64_t index = seq - f.first_sequence;  // in the source
       const double secs = std::chrono::duration<double>(
                               std::chrono::steady_clock::now() - start)
                               .count();
@@ -142,14 +272,15 @@ int RunIngest(Console* console, const IngestFlags& f) {
       std::string eta = "?";
       if (total > 0 && fps > 0) {
         eta = absl::StrFormat("%.0fs",
-                              std::max<double>(0, total - seq - 1) / fps);
+                              std::max<double>(0, total - index - 1) / fps);
       }
       std::cerr << absl::StrFormat(
-          "\rframe %d/%s  %.1f frames/s  nodes %d  places +%d  ETA %s   ", seq,
-          total > 0 ? absl::StrCat(total) : "?", fps, nodes, places, eta);
+          "\rframe %d/%s  %.1f frames/s  nodes %d  places +%d  ETA %s   ",
+          index, total > 0 ? absl::StrCat(total) : "?", fps, nodes, places,
+          eta);
     }
   }
-  if (!f.quiet) std::cerr << "\n";
+  if (!f.quiet && sent > 0) std::cerr << "\n";
   if (console->json) {
     std::cout << absl::StrFormat(
         "{\"map_id\":\"%s\",\"vehicle_id\":\"%s\",\"first_sequence\":%d,"
@@ -158,10 +289,19 @@ int RunIngest(Console* console, const IngestFlags& f) {
         f.map, f.vehicle, first, seq - 1, sent, duplicates, placed, localized,
         places, nodes);
   } else {
+    std::string what;
+    if (sent > 0) {
+      what = absl::StrFormat("sequences %d..%d, %d duplicates", first, seq - 1,
+                             duplicates);
+    } else if (first > f.first_sequence) {
+      what = absl::StrFormat("sequences %d..%d were already acknowledged",
+                             f.first_sequence, first - 1);
+    } else {
+      what = "the source has no frames";
+    }
     std::cout << absl::StrFormat(
-        "ingested %d frames (sequences %d..%d, %d duplicates) into %s as %s: "
-        "%d nodes, %d new places\n",
-        sent, first, seq - 1, duplicates, f.map, f.vehicle, nodes, places);
+        "ingested %d frames (%s) into %s as %s: %d nodes, %d new places\n",
+        sent, what, f.map, f.vehicle, nodes, places);
   }
   return 0;
 }
@@ -172,20 +312,48 @@ void AddIngestCommand(CLI::App& app, Console* console) {
   auto f = std::make_shared<IngestFlags>();
   CLI::App* cmd = app.add_subcommand(
       "ingest",
-      "Feed a folder of images (name order) or a video as one vehicle");
-  cmd->add_option("SOURCE", f->source, "Folder of .jpg/.png or a video file")
+      "Feed images, a video or a descriptor file into a map as one vehicle");
+  cmd->footer(
+      "Frame i of SOURCE is sent as sequence number --first-sequence + i\n"
+      "and counts once it is acknowledged (committed). Rerunning the same\n"
+      "source is harmless: the server answers known sequences as\n"
+      "duplicates. A vehicle's next source continues its numbering with\n"
+      "--first-sequence. A progress line goes to stderr, the summary (or\n"
+      "--json) to stdout.\n"
+      "A descriptor file holds frames of ready-made descriptors (N x D,\n"
+      "uint8 or float) with optional keypoints (N x 2 pixels), timestamp,\n"
+      "sensor, altitude and pose prior; every frame is checked, and its\n"
+      "sensors against the map, before the first is sent.");
+  cmd->add_option("SOURCE", f->source,
+                  "A folder of .jpg/.jpeg/.png files, a video file (any "
+                  "format OpenCV's VideoCapture opens), or a descriptor "
+                  "file: OpenCV FileStorage .yml/.yaml/.json/.xml, "
+                  "optionally .gz (format in docs/CONSOLE.md)")
       ->required();
-  cmd->add_option("--map", f->map, "Map id")->required();
+  cmd->add_option("--map", f->map, "Map id (it must exist)")->required();
   cmd->add_option("--vehicle", f->vehicle, "Vehicle id")->capture_default_str();
-  cmd->add_option("--sensor", f->sensor, "Camera sensor id")
-      ->capture_default_str();
+  auto* sensor =
+      cmd->add_option("--sensor", f->sensor,
+                      "Sensor id: the camera that took the images; for a "
+                      "descriptor file, the sensor of frames that name none")
+          ->capture_default_str();
   cmd->add_option("--rate", f->rate_hz,
                   "Frames per second; 0 = as fast as the server takes them")
+      ->check(CLI::Range(0.0, 1000.0))
+      ->capture_default_str();
+  cmd->add_option("--first-sequence", f->first_sequence,
+                  "Sequence number of the source's first frame, to continue "
+                  "a vehicle's numbering from an earlier source")
+      ->check(CLI::Range(int64_t{0}, int64_t{1} << 53))
       ->capture_default_str();
   cmd->add_flag("--resume", f->resume,
-                "Continue after the vehicle's last acknowledged sequence");
-  cmd->add_flag("--quiet", f->quiet, "No progress line");
-  cmd->callback([console, f] { console->exit_code = RunIngest(console, *f); });
+                "Start after the vehicle's last acknowledged sequence "
+                "(continue an interrupted run)");
+  cmd->add_flag("--quiet", f->quiet, "No progress line on stderr");
+  cmd->callback([console, f, sensor] {
+    f->sensor_given = sensor->count() > 0;
+    console->exit_code = RunIngest(console, *f);
+  });
 }
 
 }  // namespace topomap::client

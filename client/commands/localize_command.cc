@@ -12,8 +12,15 @@ void AddLocalizeCommand(CLI::App& app, Console* console) {
     std::string image, map, sensor = "cam";
   };
   auto f = std::make_shared<Flags>();
-  CLI::App* cmd = app.add_subcommand("localize", "Locate an image on a map");
-  cmd->add_option("IMAGE", f->image, "JPEG or PNG file")->required();
+  CLI::App* cmd = app.add_subcommand(
+      "localize", "Where on a map an image was taken (changes nothing)");
+  cmd->footer(
+      "Prints the pose (metres, radians), its confidence in [0, 1], the\n"
+      "supporting of the candidate matches and the nearest place;\n"
+      "NOT_FOUND when nothing on the map matches.");
+  cmd->add_option("IMAGE", f->image,
+                  "JPEG or PNG file of the camera's image size")
+      ->required();
   cmd->add_option("--map", f->map, "Map id")->required();
   cmd->add_option("--sensor", f->sensor, "Camera sensor id")
       ->capture_default_str();

@@ -21,23 +21,33 @@ struct SensorFlags {
   void Add(CLI::App* cmd, const std::string& prefix) {
     cmd->add_option("--" + prefix + "id", id, "Sensor id")
         ->capture_default_str();
-    cmd->add_option("--" + prefix + "kind", kind, "camera | descriptors")
+    cmd->add_option("--" + prefix + "kind", kind,
+                    "camera (JPEG/PNG frames or 128-D SIFT; drives the "
+                    "odometry) | descriptors (any other sensor)")
         ->check(CLI::IsMember({"camera", "descriptors"}))
         ->capture_default_str();
     cmd->add_option("--" + prefix + "dim", dimension,
-                    "Descriptor length (128 for a camera)")
+                    "Descriptor length of a descriptors sensor, 1..4096 (a "
+                    "camera is always 128)")
         ->capture_default_str();
-    cmd->add_option("--" + prefix + "trust", trust, "Fusion trust in (0, 1]")
+    cmd->add_option("--" + prefix + "trust", trust,
+                    "Fusion trust z in (0, 1]: how much this sensor's "
+                    "position estimate counts")
         ->capture_default_str();
-    cmd->add_option("--" + prefix + "width", width, "Camera image width, px")
+    cmd->add_option("--" + prefix + "width", width,
+                    "Camera image width, px (frames must be this size)")
         ->capture_default_str();
     cmd->add_option("--" + prefix + "height", height, "Camera image height, px")
         ->capture_default_str();
     cmd->add_option("--" + prefix + "mpp", mpp,
-                    "Ground metres per pixel (0 = from --fx and --altitude)")
+                    "Camera ground metres per pixel; 0 = --" + prefix +
+                        "altitude / --" + prefix + "fx")
         ->capture_default_str();
-    cmd->add_option("--" + prefix + "fx", fx, "Focal length, px");
-    cmd->add_option("--" + prefix + "altitude", altitude, "Altitude, metres");
+    cmd->add_option("--" + prefix + "fx", fx,
+                    "Camera focal length, px (unset = the image width)");
+    cmd->add_option("--" + prefix + "altitude", altitude,
+                    "Camera height above the floor, metres (for --" + prefix +
+                        "mpp 0; a frame's own altitude overrides it)");
   }
 
   v1::SensorSpec Spec() const {
@@ -88,7 +98,8 @@ void PrintDescription(const v1::MapDescription& d) {
 }  // namespace
 
 void AddMapsCommands(CLI::App& app, Console* console) {
-  CLI::App* maps = app.add_subcommand("maps", "List, create, describe, delete");
+  CLI::App* maps =
+      app.add_subcommand("maps", "List, create, describe and delete maps");
   maps->require_subcommand(1);
 
   maps->add_subcommand("list", "The ids of every map")->callback([console] {
@@ -121,7 +132,8 @@ void AddMapsCommands(CLI::App& app, Console* console) {
   create->add_flag("--no-sensor", cf->no_sensor, "Create without sensors");
   cf->sensor.Add(create, "sensor-");
   create->add_option("--place-distance", cf->place_distance,
-                     "New place every this many metres (server default)");
+                     "Add a place each time a vehicle moved this many "
+                     "metres; unset = the server's default (0.25)");
   create->callback([console, cf] {
     auto client = console->Connect();
     if (!client) return;
@@ -145,7 +157,8 @@ void AddMapsCommands(CLI::App& app, Console* console) {
   });
 
   auto map_id = std::make_shared<std::string>();
-  CLI::App* info = maps->add_subcommand("info", "Counts, sensors, vehicles");
+  CLI::App* info = maps->add_subcommand(
+      "info", "Counts, sensors and vehicles (pose, frames, last sequence)");
   info->add_option("MAP", *map_id, "Map id")->required();
   info->callback([console, map_id] {
     auto client = console->Connect();
@@ -163,7 +176,8 @@ void AddMapsCommands(CLI::App& app, Console* console) {
   });
 
   auto del_id = std::make_shared<std::string>();
-  CLI::App* del = maps->add_subcommand("delete", "Delete a map and its data");
+  CLI::App* del = maps->add_subcommand(
+      "delete", "Delete a map and everything in it (cannot be undone)");
   del->add_option("MAP", *del_id, "Map id")->required();
   del->callback([console, del_id] {
     auto client = console->Connect();
@@ -182,14 +196,15 @@ void AddMapsCommands(CLI::App& app, Console* console) {
 }
 
 void AddSensorsCommands(CLI::App& app, Console* console) {
-  CLI::App* sensors = app.add_subcommand("sensors", "Sensors of a map");
+  CLI::App* sensors = app.add_subcommand("sensors", "Add sensors to a map");
   sensors->require_subcommand(1);
   struct AddFlags {
     std::string map;
     SensorFlags sensor;
   };
   auto f = std::make_shared<AddFlags>();
-  CLI::App* add = sensors->add_subcommand("add", "Add a sensor to a map");
+  CLI::App* add = sensors->add_subcommand(
+      "add", "Add a sensor (with its own self-organising map) to a map");
   add->add_option("--map", f->map, "Map id")->required();
   f->sensor.Add(add, "");
   add->callback([console, f] {

@@ -12,16 +12,21 @@ void AddPathCommand(CLI::App& app, Console* console) {
     std::string map, from, to, algo = "astar", sensor = "cam";
   };
   auto f = std::make_shared<Flags>();
-  CLI::App* cmd = app.add_subcommand("path", "Plan a path between places");
+  CLI::App* cmd = app.add_subcommand(
+      "path", "Plan the cheapest path over a map's place graph");
   cmd->add_option("--map", f->map, "Map id")->required();
-  cmd->add_option("--from", f->from, "place:N, X,Y (metres) or vehicle:NAME")
+  cmd->add_option("--from", f->from,
+                  "Start: place:N, X,Y (the place nearest to that point, "
+                  "metres) or vehicle:NAME (its last place)")
       ->required();
-  cmd->add_option("--to", f->to, "place:N, X,Y (metres) or image:PATH")
+  cmd->add_option("--to", f->to,
+                  "Goal: place:N, X,Y (metres) or image:PATH (the place "
+                  "nearest to where that image localises)")
       ->required();
   cmd->add_option("--algo", f->algo, "dijkstra | astar")
       ->check(CLI::IsMember({"dijkstra", "astar"}))
       ->capture_default_str();
-  cmd->add_option("--sensor", f->sensor, "Camera sensor of an image: goal")
+  cmd->add_option("--sensor", f->sensor, "Camera sensor of an image:PATH goal")
       ->capture_default_str();
   cmd->callback([console, f] {
     auto client = console->Connect();

@@ -19,14 +19,22 @@ void AddRenderCommand(CLI::App& app, Console* console) {
   CLI::App* cmd = app.add_subcommand(
       "render", "Draw the map (places, edges, nodes, trajectories) to PNG/SVG");
   cmd->add_option("--map", f->map, "Map id")->required();
+  cmd->footer("Give --png, --svg or both.");
   cmd->add_option("--png", f->png, "PNG file to write");
   cmd->add_option("--svg", f->svg, "SVG file to write");
-  cmd->add_option("--size", f->size, "Longer side, pixels")
+  cmd->add_option("--size", f->size, "Longer side of the drawing, pixels")
+      ->check(CLI::Range(200, 8000))
       ->capture_default_str();
   cmd->add_flag("--cell-links", f->cell_links,
                 "Also draw GCS neighbour links (descriptor-space topology)");
-  cmd->add_option("--from", f->from, "Highlight a planned path from here");
-  cmd->add_option("--to", f->to, "... to here (both needed)");
+  auto* from = cmd->add_option(
+      "--from", f->from,
+      "Highlight the planned (A*) path from here: place:N, X,Y or "
+      "vehicle:NAME, as in `path`");
+  auto* to =
+      cmd->add_option("--to", f->to, "... to here: place:N, X,Y or image:PATH");
+  from->needs(to);
+  to->needs(from);
   cmd->callback([console, f] {
     if (f->png.empty() && f->svg.empty()) {
       console->exit_code =

@@ -13,7 +13,14 @@ void AddWatchCommand(CLI::App& app, Console* console) {
     int64_t count = 0;
   };
   auto f = std::make_shared<Flags>();
-  CLI::App* cmd = app.add_subcommand("watch", "Live changes and vehicle poses");
+  CLI::App* cmd = app.add_subcommand(
+      "watch", "Print a map's changes and vehicle poses as they are committed");
+  cmd->footer(
+      "One line per committed frame, until Ctrl-C, --count or the map's\n"
+      "deletion:\n"
+      "  VEHICLE seq N placed|unplaced pose (X, Y, HEADING) nodes +ADDED "
+      "-REMOVED [place ID]\n"
+      "With --json, one MapChange (proto/topomap/v1/topomap.proto) per line.");
   cmd->add_option("--map", f->map, "Map id")->required();
   cmd->add_option("--count", f->count,
                   "Stop after this many changes; 0 = never")
