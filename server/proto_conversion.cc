@@ -124,8 +124,12 @@ absl::StatusOr<engine::SensorConfig> SensorFromProto(const v1::SensorSpec& s) {
       }
       config = engine::SensorConfig::Camera(SensorId(s.sensor_id()), camera);
       if (s.trust() != 0.0) config.trust = s.trust();
+      config.preprocess.equalize = s.equalize_contrast();
       break;
     case v1::SENSOR_KIND_DESCRIPTORS:
+      if (s.equalize_contrast()) {
+        return Invalid("equalize_contrast", "applies to camera images only");
+      }
       config = engine::SensorConfig::Descriptors(
           SensorId(s.sensor_id()), s.descriptor_dimension(),
           s.trust() == 0.0 ? 1.0 : s.trust());
@@ -145,6 +149,7 @@ void SensorToProto(const engine::SensorConfig& config, v1::SensorSpec* out) {
                     : v1::SENSOR_KIND_DESCRIPTORS);
   out->set_descriptor_dimension(config.descriptor_dimension);
   out->set_trust(config.trust);
+  out->set_equalize_contrast(config.preprocess.equalize);
   v1::CameraModel* c = out->mutable_camera();
   c->set_width(config.camera.width);
   c->set_height(config.camera.height);

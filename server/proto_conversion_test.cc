@@ -118,6 +118,30 @@ TEST(ProtoConversionTest, SensorSpecRoundTrip) {
   EXPECT_FALSE(SensorFromProto(s).ok());
 }
 
+TEST(ProtoConversionTest, ContrastEqualisationIsACameraOption) {
+  v1::SensorSpec s;
+  s.set_sensor_id("cam");
+  s.set_kind(v1::SENSOR_KIND_CAMERA);
+  s.mutable_camera()->set_width(320);
+  s.mutable_camera()->set_height(240);
+  s.mutable_camera()->set_fx(320);
+  s.mutable_camera()->set_fy(320);
+  s.mutable_camera()->set_metres_per_pixel(0.005);
+  auto plain = SensorFromProto(s);
+  ASSERT_TRUE(plain.ok()) << plain.status();
+  EXPECT_FALSE(plain->preprocess.equalize);
+  s.set_equalize_contrast(true);
+  auto clahe = SensorFromProto(s);
+  ASSERT_TRUE(clahe.ok()) << clahe.status();
+  EXPECT_TRUE(clahe->preprocess.equalize);
+  v1::SensorSpec back;
+  SensorToProto(*clahe, &back);
+  EXPECT_TRUE(back.equalize_contrast());
+  s.set_kind(v1::SENSOR_KIND_DESCRIPTORS);
+  s.set_descriptor_dimension(16);
+  EXPECT_FALSE(SensorFromProto(s).ok());
+}
+
 TEST(ProtoConversionTest, MapOptionsAreClampedToServerLimits) {
   RequestLimits limits;
   limits.image_gate.max_width = 1024;

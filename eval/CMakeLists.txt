@@ -1,0 +1,38 @@
+# The evaluation: a scene generator with ground truth and the papers'
+# experiments, run through a real topomapd (docs/EVALUATION.md).
+find_package(gRPC CONFIG QUIET)
+find_package(nlohmann_json 3 REQUIRED)
+
+add_library(topomap_eval_scene STATIC
+    scene/water_conditions.cc
+    scene/scenario.cc)
+target_link_libraries(topomap_eval_scene PUBLIC
+    topomap_testing topomap_common opencv_core opencv_imgproc absl::statusor
+    absl::strings)
+target_include_directories(topomap_eval_scene PUBLIC ${CMAKE_SOURCE_DIR})
+
+add_library(topomap_eval_lib STATIC
+    metrics.cc
+    service_runner.cc
+    experiments.cc)
+target_link_libraries(topomap_eval_lib PUBLIC
+    topomap_eval_scene topomap_client topomap_engine topomap_storage
+    nlohmann_json::nlohmann_json)
+
+add_executable(topomap_eval topomap_eval_main.cc)
+target_link_libraries(topomap_eval PRIVATE topomap_eval_lib)
+
+topomap_add_test(NAME eval_test
+    SOURCES metrics_test.cc scene/water_conditions_test.cc
+    LIBS topomap_eval_lib)
+
+# The small configuration of the whole evaluation against the real server,
+# with the bounds a regression must not cross.
+if(TOPOMAP_BUILD_TESTS AND EXISTS ${CMAKE_SOURCE_DIR}/tests/server_process.cc)
+  topomap_add_test(NAME eval_small_test
+      SOURCES eval_small_test.cc
+      LIBS topomap_eval_lib topomap_test_support
+      LABELS integration
+      TIMEOUT 900)
+  add_dependencies(eval_small_test topomapd)
+endif()

@@ -1,0 +1,143 @@
+// The evaluation's small configuration through the real topomapd, with the
+// bounds docs/EVALUATION.md promises. The full runs stay out of CI.
+#include <gtest/gtest.h>
+
+#include <opencv2/core.hpp>
+
+#include "client/topomap_client.h"
+#include "eval/experiments.h"
+#include "tests/server_process.h"
+
+namespace topomap::eval {
+namespace {
+
+class EvalSmallTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    cv::setNumThreads(1);
+    auto server = tests::ServerProcess::Start();
+    ASSERT_TRUE(server.ok()) << server.status();
+    server_ = server->release();
+    client::ClientOptions o;
+    o.server = server_->address();
+    o.deadline = std::chrono::minutes(5);
+    auto c = client::TopomapClient::Create(o);
+    ASSERT_TRUE(c.ok()) << c.status();
+    client_ = c->release();
+  }
+  static void TearDownTestSuite() {
+    delete client_;
+    if (server_ != nullptr) EXPECT_EQ(server_->Stop(), 0);
+    delete server_;
+  }
+  static EvalConfig Config() {
+    EvalConfig c = EvalConfig::Small();
+    c.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+    c.backup_dir = server_->dir();
+    return c;
+  }
+  static tests::ServerProcess* server_;
+  static client::TopomapClient* client_;
+};
+tests::ServerProcess* EvalSmallTest::server_ = nullptr;
+client::TopomapClient* EvalSmallTest::client_ = nullptr;
+
+TEST_F(EvalSmallTest, LoopCorrectsOdometryAndTheMapStopsGrowing) {
+  auto r = RunLoop(*client_, Config());
+  ASSERT_TRUE(r.ok()) << r.status();
+  const auto& passes = (*r)["passes"];
+  ASSERT_EQ(passes.size(), 3u);
+  for (int p = 1; p < 3; ++p) {
+    SCOPED_TRACE(p + 1);
+    EXPECT_LT(passes[p]["corrected_error_m"].get<double>(),
+              passes[p]["odometry_error_m"].get<double>());
+    EXPECT_GT(passes[p]["localized_share"].get<double>(), 0.8);
+  }
+  // The map's growth flattens on the replayed passes (first paper, Table I
+  // and Figure 8).
+  const auto& nodes = (*r)["nodes_per_frame"];
+  const int n = Config().frames_per_loop;
+  const int first = nodes[n - 1].get<int>();
+  const int third = nodes[3 * n - 1].get<int>() - nodes[2 * n - 1].get<int>();
+  EXPECT_GT(first, 0);
+  EXPECT_LT(third, first / 3);
+  EXPECT_EQ((*r)["growth"].size(), 6u);
+}
+
+// Clear and harbour water: the replayed passes localise and the map beats
+// odometry once the water degrades it (level 2). Level 4 is where it
+// breaks (docs/EVALUATION.md); no bound is set there.
+TEST_F(EvalSmallTest, RobustnessDegradesGracefully) {
+  auto r = RunRobustness(*client_, Config());
+  ASSERT_TRUE(r.ok()) << r.status();
+  const auto& levels = (*r)["levels"];
+  ASSERT_EQ(levels.size(), Config().robustness_levels.size());
+  for (const auto& level : levels) {
+    const int l = level["level"].get<int>();
+    SCOPED_TRACE(l);
+    if (l <= 2) {
+      const auto& plain = level["plain"];
+      for (int p = 1; p < 3; ++p) {
+        EXPECT_GT(plain["passes"][p]["localized_share"].get<double>(), 0.8);
+      }
+      if (l == 2) {
+        for (int p = 1; p < 3; ++p) {
+          EXPECT_LT(plain["passes"][p]["corrected_error_m"].get<double>(),
+                    plain["passes"][p]["odometry_error_m"].get<double>());
+        }
+      }
+    }
+    // Equalising the contrast never finds fewer key points in murky water.
+    if (l >= 2) {
+      EXPECT_GE(level["clahe"]["mean_keypoints"].get<double>(),
+                level["plain"]["mean_keypoints"].get<double>());
+    }
+  }
+}
+
+// The second paper's Table II: fusion gives a gain for both sensors, and
+// each map compresses what it was shown (Table I).
+TEST_F(EvalSmallTest, FusionGainsForBothSensors) {
+  auto r = RunFusion(*client_, Config());
+  ASSERT_TRUE(r.ok()) << r.status();
+  const auto& sensors = (*r)["sensors"];
+  ASSERT_EQ(sensors.size(), 2u);
+  for (const auto& s : sensors) {
+    SCOPED_TRACE(s["sensor"].get<std::string>());
+    EXPECT_GT(s["frames_compared"].get<int>(),
+              Config().fusion_frames_per_loop / 2);
+    EXPECT_GT(s["gain"].get<double>(), 0.0);
+    EXPECT_GT(s["compression"].get<double>(), 0.5);
+  }
+}
+
+// Every frame of every vehicle acknowledged, the map shared; the rates are
+// reported, not asserted (speed is for benchmarks).
+TEST_F(EvalSmallTest, CostRunsEveryVehicleCount) {
+  const EvalConfig config = Config();
+  auto r = RunCost(*client_, config);
+  ASSERT_TRUE(r.ok()) << r.status();
+  const auto& runs = (*r)["runs"];
+  ASSERT_EQ(runs.size(), config.vehicle_counts.size());
+  for (size_t i = 0; i < runs.size(); ++i) {
+    EXPECT_EQ(runs[i]["frames"].get<int>(),
+              config.vehicle_counts[i] * config.cost_frames_per_loop * 3);
+    EXPECT_GT(runs[i]["frames_per_second"].get<double>(), 0.0);
+  }
+  EXPECT_GT(runs.back()["final_nodes"].get<int>(),
+            runs.front()["final_nodes"].get<int>());
+}
+
+// The served map, read back from a backup, quantises its descriptors
+// within 1.3x of k-means at the same number of centres.
+TEST_F(EvalSmallTest, GrownMapQuantisesNearKMeans) {
+  auto r = RunQuality(*client_, Config());
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_GT((*r)["nodes"].get<int>(), 100);
+  EXPECT_GT((*r)["descriptors"].get<int>(), (*r)["nodes"].get<int>());
+  EXPECT_LT((*r)["ratio"].get<double>(), 1.3);
+  EXPECT_GT((*r)["ratio"].get<double>(), 0.5);  // a sane k-means
+}
+
+}  // namespace
+}  // namespace topomap::eval

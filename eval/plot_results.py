@@ -1,0 +1,226 @@
+#!/usr/bin/python3
+"""Figures and tables of docs/EVALUATION.md from topomap_eval's JSON.
+
+    /usr/bin/python3 eval/plot_results.py RESULTS_DIR OUT_DIR
+
+writes OUT_DIR/{growth,loop,robustness,fusion,cost,quality}.png for the
+experiments present in RESULTS_DIR and prints the report's tables as
+Markdown. Uses Debian's python3-matplotlib (no network, no pip).
+"""
+import json
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+# The papers' numbers, as printed in their tables.
+PAPER_GROWTH = [(50, 5108, 76), (120, 9360, 198), (171, 11628, 287),
+                (342, 23256, 386), (684, 46512, 545), (1026, 69768, 683)]
+PAPER_TABLE2 = [(0.33, 0.09), (0.68, 0.35), (1.00, 0.17)]
+PAPER_FUSION = {"laser": (7399, 195, 0.97365, 500, 340, 0.32),
+                "camera": (3028, 201, 0.93362, 650, 550, 0.1538)}
+
+
+def load(d, name):
+    p = os.path.join(d, name + ".json")
+    return json.load(open(p)) if os.path.exists(p) else None
+
+
+def growth(r, out):
+    fig, ax = plt.subplots(figsize=(6.4, 4))
+    n = r["nodes_per_frame"]
+    ax.plot(range(1, len(n) + 1), n, label="topomap nodes (camera map)")
+    per = len(n) // 3
+    for p in (1, 2):
+        ax.axvline(p * per, color="grey", lw=0.8, ls=":")
+    ax2 = ax.twinx()
+    ax2.plot([f for f, _, _ in PAPER_GROWTH], [m for _, _, m in PAPER_GROWTH],
+             "o--", color="C3", label="paper, Table I (right axis)")
+    ax.set_xlabel("frames")
+    ax.set_ylabel("nodes (topomap)")
+    ax2.set_ylabel("nodes (paper)")
+    ax.set_title("Map growth on the loop flown three times")
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "growth.png"), dpi=110)
+    print("\n### Map growth (first paper, Table I)\n")
+    print("| paper frames | paper key points | paper nodes | our frames "
+          "| our key points | our nodes | nodes / key points |")
+    print("|---|---|---|---|---|---|---|")
+    for g, (pf, pk, pn) in zip(r["growth"], PAPER_GROWTH):
+        print(f"| {pf} | {pk} | {pn} | {g['frames']} | {g['keypoints']} | "
+              f"{g['nodes']} | {g['nodes'] / g['keypoints']:.1%} |")
+
+
+def loop(r, out):
+    import math
+    t, o, c = r["truth_xy"], r["odometry_xy"], r["corrected_xy"]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
+    a.plot([p[0] for p in t], [p[1] for p in t], "k-", lw=2, label="truth")
+    a.plot([p[0] for p in o], [p[1] for p in o], "r-", lw=0.8,
+           label="visual odometry")
+    a.plot([p[0] for p in c], [p[1] for p in c], "b-", lw=0.8,
+           label="topomap (corrected)")
+    a.set_aspect("equal")
+    a.invert_yaxis()
+    a.set_xlabel("x (m)")
+    a.set_ylabel("y (m)")
+    a.legend(loc="upper right", fontsize=8)
+    a.set_title("Three passes over the reference")
+    eo = [math.dist(p, q) for p, q in zip(o, t)]
+    ec = [math.dist(p, q) for p, q in zip(c, t)]
+    b.plot(eo, "r-", lw=0.8, label="visual odometry")
+    b.plot(ec, "b-", lw=0.8, label="topomap (corrected)")
+    per = len(t) // 3
+    for p in (1, 2):
+        b.axvline(p * per, color="grey", lw=0.8, ls=":")
+    b.set_xlabel("frame")
+    b.set_ylabel("position error (m)")
+    b.legend(fontsize=8)
+    b.set_title("Error per frame (cf. first paper, Figure 9)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "loop.png"), dpi=110)
+    print("\n### Localisation against odometry (first paper, Table II)\n")
+    print("| pass | paper VO | paper SOM | paper SOM/VO | our VO | our corrected "
+          "| our corrected/VO | our VO (m) | our corrected (m) | localised |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for p, (pv, ps) in zip(r["passes"], PAPER_TABLE2):
+        print(f"| {p['pass']} | {pv:.2f} | {ps:.2f} | {ps / pv:.2f} | "
+              f"{p['odometry_normalised']:.2f} | {p['corrected_normalised']:.2f} "
+              f"| {p['ratio']:.2f} | {p['odometry_error_m']:.4f} | "
+              f"{p['corrected_error_m']:.4f} | {p['localized_share']:.1%} |")
+    print(f"\nPath {r['path_length_m']:.1f} m over {r['frames']} frames. "
+          f"ATE RMSE: odometry {r['odometry_ate_rmse_m']:.4f} m, corrected "
+          f"{r['corrected_ate_rmse_m']:.4f} m. RPE over 10 frames: odometry "
+          f"{r['odometry_rpe10_m']:.4f} m / {math.degrees(r['odometry_rpe10_rad']):.2f} deg, "
+          f"corrected {r['corrected_rpe10_m']:.4f} m / "
+          f"{math.degrees(r['corrected_rpe10_rad']):.2f} deg.")
+
+
+def robustness(r, out):
+    lv = r["levels"]
+    x = [l["level"] for l in lv]
+
+    def replay(l, key):
+        ps = l["passes"][1:]
+        return sum(p[key] for p in ps) / len(ps)
+
+    fig, a = plt.subplots(figsize=(6.8, 4.2))
+    for variant, style in (("plain", "-"), ("clahe", "--")):
+        tag = "" if variant == "plain" else ", CLAHE"
+        a.semilogy(x, [max(1e-4, replay(l[variant], "odometry_error_m")) for l in lv],
+                   "r" + style + "o", label="visual odometry" + tag)
+        a.semilogy(x, [max(1e-4, replay(l[variant], "corrected_error_m")) for l in lv],
+                   "b" + style + "o", label="topomap (corrected)" + tag)
+    a.set_xlabel("water level (0 clear ... 4 very murky)")
+    a.set_ylabel("mean position error, passes 2-3 (m)")
+    a.legend(loc="upper left", fontsize=7)
+    a.set_title("Robustness to underwater conditions")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "robustness.png"), dpi=110)
+    print("\n### Robustness\n")
+    print("| level | CLAHE | key points / frame | odometry steps OK | VO error, passes 2-3 (m) "
+          "| corrected (m) | corrected / VO | localised |")
+    print("|---|---|---|---|---|---|---|---|")
+    for l in lv:
+        for variant in ("plain", "clahe"):
+            v = l[variant]
+            vo, co = replay(v, "odometry_error_m"), replay(v, "corrected_error_m")
+            print(f"| {l['level']} | {'yes' if variant == 'clahe' else 'no'} "
+                  f"| {v['mean_keypoints']:.0f} | {v['odometry_ok_share']:.1%} "
+                  f"| {vo:.4f} | {co:.4f} | {co / vo if vo else 0:.2f} "
+                  f"| {replay(v, 'localized_share'):.1%} |")
+
+
+def fusion(r, out):
+    fig, a = plt.subplots(figsize=(6.4, 4))
+    for s, col in zip(r["sensors"], ("C0", "C1")):
+        a.plot(s["accumulated_without_series"], "--", color=col,
+               label=f"{s['sensor']} alone")
+        a.plot(s["accumulated_with_series"], "-", color=col,
+               label=f"{s['sensor']} in the fused map")
+    a.set_xlabel("frame of the second pass")
+    a.set_ylabel("accumulated position error (m)")
+    a.set_title("Accumulated error without and with fusion (cf. Figs. 7, 8)")
+    a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "fusion.png"), dpi=110)
+    print("\n### Fusion (second paper, Tables I and II)\n")
+    print("| sensor | trust | presented | nodes | compression | error without (m) "
+          "| error with (m) | gain |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, (pres, nodes, comp, wo, w, g) in PAPER_FUSION.items():
+        print(f"| paper: {name} | | {pres} | {nodes} | {comp:.1%} | {wo} | {w} | {g:.1%} |")
+    for s in r["sensors"]:
+        print(f"| topomap: {s['sensor']} | {s['trust']} | {s['presented_descriptors']} "
+              f"| {s['nodes']} | {s['compression']:.1%} | "
+              f"{s['accumulated_error_without_m']:.3f} | {s['accumulated_error_with_m']:.3f} "
+              f"| {s['gain']:.1%} |")
+
+
+def cost(r, out):
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    one = r["runs"][0]
+    lat = one["latency_ms_vehicle1"]
+    acc, total = [], 0.0
+    for v in lat:
+        total += v / 1000.0
+        acc.append(total)
+    a.plot(acc, "b-")
+    a.set_xlabel("frame")
+    a.set_ylabel("accumulated processing time (s)", color="b")
+    a2 = a.twinx()
+    a2.plot(one["nodes_vehicle1"], "g-", lw=0.8)
+    a2.set_ylabel("nodes", color="g")
+    a.set_title("Time as the map grows (cf. second paper, Fig. 11)")
+    v = [x["vehicles"] for x in r["runs"]]
+    b.plot(v, [x["frames_per_second"] for x in r["runs"]], "o-")
+    b.set_xticks(v)
+    b.set_xlabel("vehicles sharing one map")
+    b.set_ylabel("frames per second, all vehicles")
+    b.set_title("Throughput through gRPC (2 cores)")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "cost.png"), dpi=110)
+    print("\n### Cost\n")
+    print("| vehicles | frames | frames/s (all) | latency p50 (ms) | p99 (ms) | final nodes |")
+    print("|---|---|---|---|---|---|")
+    for x in r["runs"]:
+        print(f"| {x['vehicles']} | {x['frames']} | {x['frames_per_second']:.1f} | "
+              f"{x['latency_p50_ms']:.1f} | {x['latency_p99_ms']:.1f} | {x['final_nodes']} |")
+
+
+def quality(r, out):
+    fig, a = plt.subplots(figsize=(4.5, 3.6))
+    a.bar(["GCS (served map)", "k-means"], [r["gcs_mse"], r["kmeans_mse"]],
+          color=["C0", "C7"])
+    a.set_ylabel("mean squared quantisation error")
+    a.set_title(f"{r['nodes']} centres, {r['descriptors']} descriptors")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "quality.png"), dpi=110)
+    print("\n### GCS quality\n")
+    print(f"{r['frames']} frames, {r['descriptors']} SIFT descriptors, {r['nodes']} "
+          f"nodes: GCS MSE {r['gcs_mse']:.0f}, k-means ({r['kmeans_iterations']} Lloyd "
+          f"iterations, k-means++) {r['kmeans_mse']:.0f}, ratio {r['ratio']:.3f}.")
+
+
+def main():
+    src, out = sys.argv[1], sys.argv[2]
+    os.makedirs(out, exist_ok=True)
+    loop_r = load(src, "loop")
+    if loop_r:
+        growth(loop_r, out)
+        loop(loop_r, out)
+    for name, fn in (("robustness", robustness), ("fusion", fusion),
+                     ("cost", cost), ("quality", quality)):
+        r = load(src, name)
+        if r:
+            fn(r, out)
+
+
+if __name__ == "__main__":
+    main()
