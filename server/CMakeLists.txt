@@ -1,6 +1,7 @@
 # topomapd: the gRPC service over core/engine (and storage/ when present).
 find_package(spdlog REQUIRED)
 find_package(gRPC CONFIG QUIET)
+find_package(OpenSSL REQUIRED)  # TLS file checks; gRPC links it anyway
 
 # The SQLite store comes from storage/ (another part of the tree); without
 # it the server keeps maps in memory (BackupMap is FAILED_PRECONDITION).
@@ -15,21 +16,26 @@ option(TOPOMAP_SERVER_WITH_STORAGE "Link topomapd with storage/ (SQLite)"
 add_library(topomap_server_lib STATIC
     allocator_tuning.cc
     backup_service.cc
+    call_counter.cc
     call_scope.cc
     health_monitor.cc
+    health_service.cc
     inspection_service.cc
     map_service.cc
     mapping_service.cc
     navigation_service.cc
+    observed_store.cc
+    open_streams.cc
     proto_conversion.cc
     server_options.cc
     status_conversion.cc
+    tls_files.cc
     token_authorizer.cc
     topomap_server.cc
     watch_hub.cc)
 target_link_libraries(topomap_server_lib PUBLIC
-    topomap_engine topomap_proto topomap_common
-    gRPC::grpc++ gRPC::grpc++_reflection spdlog::spdlog
+    topomap_engine topomap_proto topomap_health_proto topomap_common
+    gRPC::grpc++ gRPC::grpc++_reflection spdlog::spdlog OpenSSL::Crypto
     absl::status absl::statusor absl::strings)
 if(TOPOMAP_SERVER_WITH_STORAGE)
   target_link_libraries(topomap_server_lib PUBLIC topomap_storage)
@@ -44,5 +50,5 @@ target_link_libraries(topomapd PRIVATE topomap_server_lib ${OpenCV_LIBS})
 topomap_add_test(NAME server_test
     SOURCES proto_conversion_test.cc server_options_test.cc
             status_conversion_test.cc token_authorizer_test.cc
-            watch_hub_test.cc
+            watch_hub_test.cc observed_store_test.cc health_service_test.cc
     LIBS topomap_server_lib)

@@ -56,6 +56,10 @@ int main(int argc, char** argv) {
   logger->set_level(spdlog::level::from_str(options.log_level));
   logger->flush_on(spdlog::level::info);
 
+  // A write past RLIMIT_FSIZE must fail with EFBIG (a failed call, health
+  // NOT_SERVING) instead of killing the process with everything in flight.
+  signal(SIGXFSZ, SIG_IGN);
+
   // SIGINT/SIGTERM are taken by sigwait below, never by a handler, so the
   // shutdown sequence runs on the main thread with no async-signal limits.
   // Blocked before any thread starts, so every thread inherits the mask.

@@ -56,8 +56,18 @@ grpc::Status MappingService::IngestFrame(grpc::ServerContext* context,
 grpc::Status MappingService::IngestStream(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::IngestAck, v1::IngestFrameRequest>* stream) {
+  // The vehicle resends what was not acknowledged once the server is back.
+  const grpc::Status stopping(
+      grpc::StatusCode::UNAVAILABLE,
+      "server shutting down; resend unacknowledged frames when it is back");
+  std::unique_ptr<OpenStreams::Handle> open;
+  if (ctx_.streams != nullptr) {
+    open = ctx_.streams->Open(context);
+    if (open == nullptr) return stopping;
+  }
   v1::IngestFrameRequest request;
   while (stream->Read(&request)) {
+    if (open != nullptr && !open->Busy()) return stopping;
     v1::IngestAck ack;
     ack.set_sequence(request.frame().sequence());
     absl::Status s =
@@ -77,7 +87,10 @@ grpc::Status MappingService::IngestStream(
     if (!stream->Write(ack)) {
       return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
     }
+    if (open != nullptr && !open->Idle()) return stopping;
   }
+  // Read() also ends when shutdown cancelled this idle stream; the client
+  // then sees CANCELLED.
   return grpc::Status::OK;
 }
 

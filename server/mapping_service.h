@@ -18,7 +18,9 @@ class MappingService final : public v1::MappingService::Service {
                            const v1::IngestFrameRequest* request,
                            v1::IngestFrameResponse* response) override;
   // Frames are processed one at a time in arrival order, so the acks come
-  // back in the order the frames were sent.
+  // back in the order the frames were sent. At shutdown an idle stream is
+  // cancelled and a busy one ends UNAVAILABLE after its frame's ack
+  // (OpenStreams).
   grpc::Status IngestStream(
       grpc::ServerContext* context,
       grpc::ServerReaderWriter<v1::IngestAck, v1::IngestFrameRequest>* stream)

@@ -8,6 +8,7 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "server/tls_files.h"
 
 namespace topomap::server {
 namespace {
@@ -65,23 +66,14 @@ absl::Status ServerOptions::Validate() const {
   if (!tokens.empty() && !Readable(tokens)) {
     return Bad("tokens", absl::StrCat("cannot read ", tokens));
   }
-  if (tls_cert.empty() != tls_key.empty()) {
-    return Bad("tls-cert/--tls-key", "give both or neither");
-  }
-  for (const std::string* f : {&tls_cert, &tls_key, &tls_client_ca}) {
-    if (!f->empty() && !Readable(*f)) {
-      return Bad("tls-*", absl::StrCat("cannot read ", *f));
-    }
-  }
-  if (!tls_client_ca.empty() && tls_cert.empty()) {
-    return Bad("tls-client-ca", "needs --tls-cert and --tls-key");
-  }
-  return absl::OkStatus();
+  return CheckTlsFiles(tls_cert, tls_key, tls_client_ca);
 }
 
 int ParseServerOptions(int argc, char** argv, ServerOptions* o) {
   CLI::App app{"topomapd: topological maps for underwater vehicles over gRPC"};
   app.set_config("--config", "", "Read options from this TOML/INI file");
+  // A misspelt key in the file must stop the start, not be ignored.
+  app.allow_config_extras(CLI::config_extras_mode::error);
   app.add_option("--listen", o->listen, "HOST:PORT to listen on")
       ->capture_default_str();
   app.add_option("--db", o->db, "SQLite database file")->capture_default_str();

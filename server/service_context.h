@@ -8,6 +8,7 @@
 
 #include "absl/status/status.h"
 #include "core/engine/map_engine.h"
+#include "server/open_streams.h"
 #include "server/proto_conversion.h"
 #include "server/token_authorizer.h"
 #include "server/watch_hub.h"
@@ -45,6 +46,8 @@ struct ServiceContext {
   std::shared_ptr<spdlog::logger> logger;
   RequestLimits limits;
   InflightLimiter* ingest_limiter = nullptr;
+  // Open IngestStreams, ended at shutdown; null = not tracked (tests).
+  OpenStreams* streams = nullptr;
   // True when the engine's listener feeds the hub; otherwise the mapping
   // handlers publish each frame's changes after Ingest returns.
   bool engine_publishes = false;

@@ -1,14 +1,22 @@
 #include "server/topomap_server.h"
 
+#include <grpc/grpc.h>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/impl/server_builder_option.h>
+#include <grpcpp/impl/server_builder_plugin.h>
 #include <grpcpp/resource_quota.h>
 #include <grpcpp/security/server_credentials.h>
 #include <grpcpp/server_builder.h>
 
+#include <condition_variable>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
@@ -44,6 +52,23 @@ absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> Credentials(
   return grpc::SslServerCredentials(ssl);
 }
 
+// Takes a plugin out of a ServerBuilder. Needed for reflection: linking
+// libgrpc++_reflection registers its plugin in a static initialiser, so
+// every server of the process would serve reflection, --reflection or not
+// (reflection_test caught it).
+class WithoutPlugin final : public grpc::ServerBuilderOption {
+ public:
+  explicit WithoutPlugin(std::string name) : name_(std::move(name)) {}
+  void UpdateArguments(grpc::ChannelArguments*) override {}
+  void UpdatePlugins(std::vector<std::unique_ptr<grpc::ServerBuilderPlugin>>*
+                         plugins) override {
+    std::erase_if(*plugins, [&](const auto& p) { return p->name() == name_; });
+  }
+
+ private:
+  const std::string name_;
+};
+
 }  // namespace
 
 TopomapServer::TopomapServer(const ServerOptions& options,
@@ -70,7 +95,9 @@ absl::Status TopomapServer::Init() {
   so.path = options_.db;
   TOPOMAP_ASSIGN_OR_RETURN(auto store, storage::SqliteStore::Open(so));
   storage::SqliteStore* sqlite = store.get();
-  store_ = std::move(store);
+  auto observed = std::make_unique<ObservedStore>(std::move(store));
+  observed_ = observed.get();
+  store_ = std::move(observed);
   ctx_.backup_map = [sqlite](const MapId& id, const std::string& path) {
     return sqlite->BackupMap(id, path);
   };
@@ -103,6 +130,7 @@ absl::Status TopomapServer::Init() {
   ctx_.authorizer = &authorizer_;
   ctx_.logger = logger_;
   ctx_.ingest_limiter = limiter_.get();
+  ctx_.streams = &streams_;
   ctx_.limits.image_gate.max_width = options_.max_image_width;
   ctx_.limits.image_gate.max_height = options_.max_image_height;
   ctx_.limits.image_gate.max_bytes = options_.max_message_bytes;
@@ -115,11 +143,34 @@ absl::Status TopomapServer::Init() {
   backup_service_ = std::make_unique<BackupService>(
       ctx_, std::filesystem::absolute(options_.db).parent_path().string());
 
-  grpc::EnableDefaultHealthCheckService(true);
+  // Our own grpc.health.v1 (see health_service.h), not gRPC's, probed
+  // before the first call can arrive.
+  grpc::EnableDefaultHealthCheckService(false);
+  health_service_ = std::make_unique<HealthService>();
+  health_ = std::make_unique<HealthMonitor>(
+      health_service_.get(),
+      [db = options_.db, observed = observed_]() -> absl::Status {
+        TOPOMAP_RETURN_IF_ERROR(HealthMonitor::DatabaseWritable(db));
+        return observed == nullptr ? absl::OkStatus()
+                                   : observed->last_write_failure();
+      },
+      std::vector<std::string>{
+          "topomap.v1.MapService", "topomap.v1.MappingService",
+          "topomap.v1.NavigationService", "topomap.v1.InspectionService",
+          "topomap.v1.BackupService"},
+      logger_, std::chrono::milliseconds(1000));
+  if (observed_ != nullptr) {
+    // A failed write turns health NOT_SERVING at once, not a period later.
+    observed_->set_on_change([h = health_.get()] { h->Poke(); });
+  }
   if (options_.reflection)
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   TOPOMAP_ASSIGN_OR_RETURN(auto creds, Credentials(options_));
   grpc::ServerBuilder builder;
+  if (!options_.reflection) {
+    builder.SetOption(
+        std::make_unique<WithoutPlugin>("proto_server_reflection"));
+  }
   builder.AddListeningPort(options_.listen, creds, &port_);
   builder.SetMaxReceiveMessageSize(
       static_cast<int>(options_.max_message_bytes));
@@ -127,23 +178,28 @@ absl::Status TopomapServer::Init() {
   grpc::ResourceQuota quota("topomapd");
   quota.SetMaxThreads(options_.threads);
   builder.SetResourceQuota(quota);
+  std::vector<
+      std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
+      interceptors;
+  interceptors.push_back(calls_.InterceptorFactory());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   builder.RegisterService(map_service_.get());
   builder.RegisterService(mapping_service_.get());
   builder.RegisterService(navigation_service_.get());
   builder.RegisterService(inspection_service_.get());
   builder.RegisterService(backup_service_.get());
+  builder.RegisterService(health_service_.get());
+  // How long an idle rpc thread waits for work before looking again. At
+  // shutdown a thread whose call just ended waits this long once more
+  // before it can exit: gRPC's 10 s default added up to 10 s to every
+  // stop with a call in flight (shutdown_test).
+  builder.SetSyncServerOption(
+      grpc::ServerBuilder::SyncServerOption::CQ_TIMEOUT_MSEC, 200);
   server_ = builder.BuildAndStart();
   if (server_ == nullptr || port_ == 0) {
     return absl::UnavailableError(
         absl::StrCat("cannot listen on ", options_.listen));
   }
-  health_ = std::make_unique<HealthMonitor>(
-      server_->GetHealthCheckService(), options_.db,
-      std::vector<std::string>{
-          "topomap.v1.MapService", "topomap.v1.MappingService",
-          "topomap.v1.NavigationService", "topomap.v1.InspectionService",
-          "topomap.v1.BackupService"},
-      logger_, std::chrono::milliseconds(1000));
   logger_->info("listening on {} (port {}){}{}", options_.listen, port_,
                 authorizer_.enabled() ? ", tokens required" : "",
                 options_.tls_cert.empty() ? "" : ", TLS");
@@ -156,12 +212,48 @@ void TopomapServer::Shutdown() {
   if (server_ != nullptr) {
     logger_->info("shutting down: draining calls (up to {} s)",
                   options_.drain_seconds);
+    // Long-lived streams would otherwise hold the drain for its whole
+    // deadline: health watchers (told NOT_SERVING, then ended), map
+    // watchers (closed), and vehicles' ingest streams idle between frames
+    // (cancelled; one busy with a frame ends after that frame's ack).
     if (health_ != nullptr) health_->Stop();
-    // Watch streams would otherwise hold the drain for its whole deadline.
     hub_->Shutdown();
-    server_->Shutdown(std::chrono::system_clock::now() +
-                      std::chrono::milliseconds(
-                          static_cast<int64_t>(options_.drain_seconds * 1000)));
+    streams_.Shutdown();
+    const auto deadline = std::chrono::system_clock::now() +
+                          std::chrono::milliseconds(static_cast<int64_t>(
+                              options_.drain_seconds * 1000));
+    // grpc::Server::Shutdown refuses new calls at once, cancels those left
+    // at the deadline, and returns only when every client connection has
+    // closed. An idle client (a console between changes, any open channel)
+    // answers the GOAWAY only on its gRPC's backup poll, 5 s by default and
+    // twice over, so a stop took ~10 s with nothing left to drain. Hence:
+    // once no handler runs, disconnect whoever is still connected.
+    std::mutex mu;
+    std::condition_variable cv;
+    bool stopped = false;
+    std::thread stopper([&] {
+      server_->Shutdown(deadline);
+      std::lock_guard lock(mu);
+      stopped = true;
+      cv.notify_all();
+    });
+    // Idle for five rounds (>= 0.5 s) first, so that the last responses
+    // are read by their clients before the connections go.
+    int idle_rounds = 0;
+    while (true) {
+      {
+        std::unique_lock lock(mu);
+        if (cv.wait_for(lock, std::chrono::milliseconds(100),
+                        [&] { return stopped; })) {
+          break;
+        }
+      }
+      idle_rounds =
+          calls_.WaitIdle(std::chrono::milliseconds(100)) ? idle_rounds + 1 : 0;
+      // Repeated: a connection may arrive before gRPC stops listening.
+      if (idle_rounds >= 5) grpc_server_cancel_all_calls(server_->c_server());
+    }
+    stopper.join();
     server_->Wait();
   }
   if (engine_ != nullptr && store_ != nullptr) {
@@ -170,6 +262,7 @@ void TopomapServer::Shutdown() {
     }
   }
   engine_.reset();
+  observed_ = nullptr;
   store_.reset();  // closes the database
   logger_->info("stopped");
 }

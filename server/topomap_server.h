@@ -9,11 +9,15 @@
 #include "core/engine/map_engine.h"
 #include "core/engine/map_store.h"
 #include "server/backup_service.h"
+#include "server/call_counter.h"
 #include "server/health_monitor.h"
+#include "server/health_service.h"
 #include "server/inspection_service.h"
 #include "server/map_service.h"
 #include "server/mapping_service.h"
 #include "server/navigation_service.h"
+#include "server/observed_store.h"
+#include "server/open_streams.h"
 #include "server/server_options.h"
 #include "server/service_context.h"
 #include "spdlog/logger.h"
@@ -36,7 +40,9 @@ class TopomapServer {
   ~TopomapServer();
 
   int port() const { return port_; }
-  // Idempotent. Waits at most options.drain_seconds for calls in flight.
+  // Idempotent. Ends the long-lived streams (health and map watchers,
+  // idle ingest streams), waits at most options.drain_seconds for the
+  // other calls in flight, then checkpoints and closes the database.
   void Shutdown();
 
  private:
@@ -47,16 +53,20 @@ class TopomapServer {
   const ServerOptions options_;
   const std::shared_ptr<spdlog::logger> logger_;
   std::unique_ptr<engine::MapStore> store_;  // null: maps in memory only
+  ObservedStore* observed_ = nullptr;        // store_ itself, or null
   std::unique_ptr<engine::MapEngine> engine_;
   TokenAuthorizer authorizer_;
   std::unique_ptr<WatchHub> hub_;
   std::unique_ptr<InflightLimiter> limiter_;
+  OpenStreams streams_;
+  CallCounter calls_;
   ServiceContext ctx_;
   std::unique_ptr<MapService> map_service_;
   std::unique_ptr<MappingService> mapping_service_;
   std::unique_ptr<NavigationService> navigation_service_;
   std::unique_ptr<InspectionService> inspection_service_;
   std::unique_ptr<BackupService> backup_service_;
+  std::unique_ptr<HealthService> health_service_;  // outlives server_
   std::unique_ptr<grpc::Server> server_;
   std::unique_ptr<HealthMonitor> health_;
   int port_ = 0;

@@ -1,7 +1,8 @@
 # Integration tests: each starts the real topomapd binary on a loopback
 # port with a temporary database and talks to it through the generated C++
 # stubs.
-add_library(topomap_test_support STATIC server_process.cc test_scene.cc)
+add_library(topomap_test_support STATIC
+    map_readback.cc server_process.cc test_scene.cc)
 target_link_libraries(topomap_test_support PUBLIC
     topomap_proto topomap_health_proto topomap_testing topomap_common
     absl::status absl::statusor absl::strings)
@@ -10,7 +11,31 @@ target_compile_definitions(topomap_test_support PUBLIC
     TOPOMAP_OPENCV_DATA_DIR="${TOPOMAP_OPENCV_DATA_DIR}"
     TOPOMAP_TESTS_HAVE_STORAGE=$<BOOL:${TOPOMAP_SERVER_WITH_STORAGE}>)
 
-foreach(t rpc bad_input auth concurrency restart)
+# Client stubs of grpc.reflection.v1alpha (Debian ships the server side in
+# libgrpc++_reflection but not the .proto), for reflection_test only.
+# protoc and its gRPC plugin are the ones proto/ found.
+set(_refl_out ${CMAKE_CURRENT_BINARY_DIR}/grpc/reflection/v1alpha/reflection)
+add_custom_command(
+    OUTPUT ${_refl_out}.pb.cc ${_refl_out}.pb.h
+           ${_refl_out}.grpc.pb.cc ${_refl_out}.grpc.pb.h
+    COMMAND ${Protobuf_PROTOC_EXECUTABLE}
+        --proto_path=${CMAKE_CURRENT_SOURCE_DIR}/proto
+        --cpp_out=${CMAKE_CURRENT_BINARY_DIR}
+        --grpc_out=${CMAKE_CURRENT_BINARY_DIR}
+        --plugin=protoc-gen-grpc=${GRPC_CPP_PLUGIN}
+        ${CMAKE_CURRENT_SOURCE_DIR}/proto/grpc/reflection/v1alpha/reflection.proto
+    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/proto/grpc/reflection/v1alpha/reflection.proto
+    COMMENT "protoc grpc/reflection/v1alpha/reflection.proto")
+add_library(topomap_reflection_proto STATIC
+    ${_refl_out}.pb.cc ${_refl_out}.grpc.pb.cc)
+target_include_directories(topomap_reflection_proto PUBLIC
+    ${CMAKE_CURRENT_BINARY_DIR})
+# Through topomap_proto: protobuf and gRPC's imported targets live there.
+target_link_libraries(topomap_reflection_proto PUBLIC topomap_proto)
+target_compile_options(topomap_reflection_proto PRIVATE -w)
+
+foreach(t rpc bad_input auth concurrency restart tls reflection health
+          overload config shutdown)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}_test.cc)
     topomap_add_test(NAME ${t}_integration_test
         SOURCES ${t}_test.cc
@@ -20,6 +45,10 @@ foreach(t rpc bad_input auth concurrency restart)
     add_dependencies(${t}_integration_test topomapd)
   endif()
 endforeach()
+if(TARGET reflection_integration_test)
+  target_link_libraries(reflection_integration_test PRIVATE
+      topomap_reflection_proto)
+endif()
 
 # The README's demo line, end to end against the real server and console.
 if(TARGET topomap)

@@ -33,7 +33,9 @@ class AuthTest : public ::testing::Test {
             .ok());
   }
   void TearDown() override {
-    if (server_) EXPECT_EQ(server_->Stop(), 0);
+    if (server_) {
+      EXPECT_EQ(server_->Stop(), 0);
+    }
     server_.reset();
     std::filesystem::remove_all(dir_);
   }

@@ -2,12 +2,16 @@
 // the server keeps answering health.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <atomic>
 #include <cstring>
 #include <limits>
 #include <opencv2/core.hpp>
+#include <thread>
 
 #include "core/testing/image_encoding.h"
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "tests/map_readback.h"
 #include "tests/server_process.h"
 #include "tests/test_scene.h"
 
@@ -259,6 +263,113 @@ TEST_F(BadInputTest, OversizeMessageAndDeadlines) {
                                 &r)
                   .ok());
   EXPECT_EQ(Describe().frames(), before_.frames() + 1);
+}
+
+// A stream cut short (cancelled by the client, or past its deadline) while
+// the server works through its frames: what the server had committed
+// before the cut is stored, nothing after it is, and sending the frames
+// again on a new stream stores each exactly once (the committed ones come
+// back as duplicates). Sonar frames, each its own fsync'ed commit: the
+// server stored ~1200 in 500 ms here, so it cannot get through kMaxFrames
+// before a 200 ms deadline; the client writes from its own thread (flow
+// control lets it run ahead) while the main thread reads acks.
+class CutStreamTest : public BadInputTest {
+ protected:
+  static constexpr int kMaxFrames = 10000;
+  struct Run {
+    int written = 0;  // frames handed to the stream
+    int acked = 0;    // acks received, all OK
+    int duplicates = 0;
+    grpc::Status status;
+  };
+  static v1::IngestFrameRequest Frame(const std::string& vehicle, int seq) {
+    std::mt19937 rng(seq);  // the same frame when it is sent again
+    return TestScene::SonarFrame("reef", vehicle, seq,
+                                 Pose2d{0.5 + 0.001 * seq, 2.0, 0.0}, rng);
+  }
+  // Streams frames 0.. of `vehicle` (at most `count`) until a write fails;
+  // with `cancel`, cancels the call once the first ack arrived.
+  Run Stream(grpc::ClientContext* ctx, const std::string& vehicle, int count,
+             bool cancel) {
+    Run run;
+    auto stream = mapping_->IngestStream(ctx);
+    std::atomic<int> written{0};
+    std::thread writer([&] {
+      for (int i = 0; i < count; ++i) {
+        if (!stream->Write(Frame(vehicle, i))) break;
+        ++written;
+      }
+      stream->WritesDone();
+    });
+    v1::IngestAck ack;
+    while (stream->Read(&ack)) {
+      EXPECT_EQ(ack.code(), 0) << ack.message();
+      EXPECT_EQ(ack.sequence(), run.acked);
+      ++run.acked;
+      if (ack.result().duplicate()) ++run.duplicates;
+      if (cancel && run.acked == 1) ctx->TryCancel();
+    }
+    writer.join();
+    run.written = written;
+    run.status = stream->Finish();
+    return run;
+  }
+  int64_t StoredOf(const std::string& vehicle) {
+    absl::StatusOr<StoredFrames> stored =
+        ReadStoredFrames(server_->channel(), "reef");
+    EXPECT_TRUE(stored.ok()) << stored.status();
+    if (!stored.ok()) return -1;
+    const std::vector<int64_t>& seqs = stored->sequences[vehicle];
+    for (size_t i = 0; i < seqs.size(); ++i) {
+      EXPECT_EQ(seqs[i], static_cast<int64_t>(i)) << vehicle;
+    }
+    return static_cast<int64_t>(seqs.size());
+  }
+  // The cut run's frames again from the first, on a fresh stream: the
+  // stored ones and the next 100 unstored ones (all of them when fewer).
+  void ExpectRetryStoresEachOnce(const std::string& vehicle, const Run& cut,
+                                 int64_t stored_after_cut) {
+    const int count =
+        std::min<int>(cut.written, static_cast<int>(stored_after_cut) + 100);
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() +
+                     std::chrono::seconds(120));
+    const Run retry = Stream(&ctx, vehicle, count, false);
+    ASSERT_TRUE(retry.status.ok()) << retry.status.error_message();
+    EXPECT_EQ(retry.written, count);
+    EXPECT_EQ(retry.acked, count);
+    EXPECT_EQ(retry.duplicates, stored_after_cut);
+    EXPECT_EQ(StoredOf(vehicle), count);
+  }
+};
+
+TEST_F(CutStreamTest, CancelledStreamCommitsNothingAfterTheCancel) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  const Run cut = Stream(&ctx, "cancelled", kMaxFrames, true);
+  EXPECT_EQ(cut.status.error_code(), grpc::StatusCode::CANCELLED)
+      << cut.status.error_message();
+  const int64_t stored = StoredOf("cancelled");
+  RecordProperty("written", cut.written);
+  RecordProperty("stored", static_cast<int>(stored));
+  EXPECT_GE(stored, cut.acked);  // everything acknowledged is there
+  EXPECT_LT(stored, cut.written) << "the cancel stopped nothing";
+  ExpectRetryStoresEachOnce("cancelled", cut, stored);
+}
+
+TEST_F(CutStreamTest, StreamPastItsDeadlineCommitsNothingAfterIt) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() +
+                   std::chrono::milliseconds(200));
+  const Run cut = Stream(&ctx, "late", kMaxFrames, false);
+  EXPECT_EQ(cut.status.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED)
+      << cut.status.error_message();
+  const int64_t stored = StoredOf("late");
+  RecordProperty("written", cut.written);
+  RecordProperty("stored", static_cast<int>(stored));
+  EXPECT_GE(stored, cut.acked);
+  EXPECT_LT(stored, cut.written) << "the deadline stopped nothing";
+  ExpectRetryStoresEachOnce("late", cut, stored);
 }
 
 }  // namespace

@@ -23,7 +23,9 @@ class RpcTest : public ::testing::Test {
     backup_ = v1::BackupService::NewStub(server_->channel());
   }
   void TearDown() override {
-    if (server_) EXPECT_EQ(server_->Stop(), 0) << server_->Log();
+    if (server_) {
+      EXPECT_EQ(server_->Stop(), 0) << server_->Log();
+    }
   }
 
   // 12 camera frames along +x from (1.5, 1.5), 6 cm apart: three places.

@@ -1,0 +1,68 @@
+#ifndef TOPOMAP_SERVER_OPEN_STREAMS_H_
+#define TOPOMAP_SERVER_OPEN_STREAMS_H_
+
+#include <grpcpp/server_context.h>
+
+#include <map>
+#include <memory>
+#include <mutex>
+
+namespace topomap::server {
+
+// The client-streaming calls (IngestStream) that are open, so that
+// shutdown can end the idle ones. A vehicle keeps its stream open for the
+// whole mission; between frames the handler is blocked in Read(), which
+// only a cancellation interrupts, so without this an idle vehicle held the
+// shutdown for the whole --drain-seconds (shutdown_test).
+//
+// Shutdown() cancels every stream that is idle (waiting for its next
+// message); a stream that is busy with a message finishes it, sends its
+// ack, and then sees Idle() return false and ends itself. So no frame
+// that was being processed loses its ack, and nothing waits for a vehicle
+// that has nothing to send.
+//
+//   auto handle = streams.Open(context);
+//   if (handle == nullptr) return <UNAVAILABLE>;  // already stopping
+//   while (stream->Read(&msg)) {
+//     if (!handle->Busy()) return <UNAVAILABLE>;
+//     ... process, write the ack ...
+//     if (!handle->Idle()) return <UNAVAILABLE>;
+//   }
+//
+// Thread-safe. A Handle is used by its handler's thread only and must not
+// outlive the call's ServerContext.
+class OpenStreams {
+ public:
+  class Handle {
+   public:
+    ~Handle();  // unregisters
+    // The stream has a message to work on. False when the server is
+    // stopping: the message must not be started.
+    bool Busy();
+    // Done with the message, back to waiting. False when the server is
+    // stopping: end the stream.
+    bool Idle();
+
+   private:
+    friend class OpenStreams;
+    Handle(OpenStreams* owner, grpc::ServerContext* context)
+        : owner_(owner), context_(context) {}
+    OpenStreams* const owner_;
+    grpc::ServerContext* const context_;
+  };
+
+  // Registers an open stream, idle; null once Shutdown() was called.
+  std::unique_ptr<Handle> Open(grpc::ServerContext* context);
+  // From now on: cancels the idle streams, and makes every Busy()/Idle()
+  // answer false. Idempotent.
+  void Shutdown();
+
+ private:
+  std::mutex mu_;
+  std::map<grpc::ServerContext*, bool> busy_;  // guarded by mu_
+  bool stopping_ = false;                      // guarded by mu_
+};
+
+}  // namespace topomap::server
+
+#endif  // TOPOMAP_SERVER_OPEN_STREAMS_H_
