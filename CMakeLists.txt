@@ -11,9 +11,9 @@ endif()
 
 option(TOPOMAP_BUILD_TESTS "Build the unit and integration tests" ON)
 option(TOPOMAP_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
-# The BMU search and descriptor matching are float GEMMs; with the build
-# machine's vector units (AVX2/AVX-512 here) one GCS step against 1k cells
-# takes 3.8 ms instead of 7.4 ms (bench/pipeline_bench). Turn it off for
+# The BMU search and descriptor matching are float GEMMs that use the build
+# machine's vector units (AVX2/AVX-512 here): one GCS step against 1k cells
+# takes 2.0 ms (bench/pipeline_bench BM_GcsStep1k). Turn it off for
 # binaries that must run on other CPUs (the Docker image does). GCS replay
 # is bit-exact for one binary; a map moved between builds keeps every
 # acknowledged frame but may replay its unsnapshotted tail differently.

@@ -4,14 +4,26 @@
 // Ingest of an encoded JPEG frame end to end.
 //
 //   build/bench/pipeline_bench --benchmark_min_time=2
+//
+// Other jobs share the 2 cores: compare the two with repetitions in random
+// order and read the medians of the CPU time:
+//   --benchmark_filter='SiftOnly|FrontEnd' --benchmark_repetitions=9
+//   --benchmark_enable_random_interleaving=true
+// Measured so on the 2-core target (cpu medians): SIFT 19.5 - 19.6 ms,
+// front end + GCS 22.2 - 23.1 ms, 0.85 - 0.87x; of the 3.4 ms of our own
+// code, 1.1 ms is the BMU GEMM and 0.5 ms the matching GEMM. Before the
+// GCS's vectorised tile scan, deferred refreshes and batched distances and
+// the matcher's single pass: 24.0 - 26.2 vs 19.5 - 19.9 ms, 0.76 - 0.81x.
 #include <benchmark/benchmark.h>
 
 #include <opencv2/core.hpp>
 #include <optional>
 
 #include "core/engine/map_engine.h"
+#include "core/features/allocator_tuning.h"
 #include "core/features/feature_matcher.h"
 #include "core/features/homography_motion.h"
+#include "core/features/preprocessor.h"
 #include "core/features/sift_extractor.h"
 #include "core/gcs/growing_cell_structures.h"
 #include "core/testing/image_encoding.h"
@@ -22,6 +34,13 @@ namespace topomap {
 namespace {
 
 constexpr double kMpp = 0.005;
+
+// The allocator settings topomapd runs with (server::TuneAllocator sets the
+// same values at the start of its main): the product runs that way, so the
+// benchmarks do too. Without them SIFT's pyramids and the MiB-sized GEMM
+// tiles of matching and of the GCS search are sometimes fresh mmap'd pages,
+// which makes SIFT's time depend on what ran between two calls.
+const bool kAllocatorTuned = features::TuneAllocatorForFrames();
 
 const testing::SyntheticSeabed& Seabed() {
   static const testing::SyntheticSeabed* seabed = [] {
@@ -59,6 +78,7 @@ void BM_SiftOnly(benchmark::State& state) {
   cv::setNumThreads(1);
   auto sift = features::SiftExtractor::Create(
       engine::SensorConfig::Camera(SensorId("cam"), Camera()).sift);
+  Frames();  // render them outside the timed loop if this runs first
   size_t i = 0;
   for (auto _ : state) {
     auto f = sift->Extract(Frames()[i++ % Frames().size()]);
@@ -69,8 +89,9 @@ void BM_SiftOnly(benchmark::State& state) {
 BENCHMARK(BM_SiftOnly)->Unit(benchmark::kMillisecond);
 
 // A network of the engine's camera configuration holding about 1k cells,
-// grown from the first frames; Reset() puts it back there so that a
-// benchmark loop always runs against 1k - 1.1k cells while it explores.
+// grown from the first frames; ResetIfLarge() puts it back there so that
+// every frame starts against 1k - 1.1k cells while it explores (a frame of
+// new ground adds 100 - 250 cells).
 class OneThousandCellMap {
  public:
   explicit OneThousandCellMap(const std::vector<features::FrameFeatures>& fs) {
@@ -137,21 +158,27 @@ void BM_GcsStep1k(benchmark::State& state) {
 }
 BENCHMARK(BM_GcsStep1k)->Unit(benchmark::kMillisecond);
 
-// SIFT + matching with the previous frame + homography + one GCS training
-// step against a ~1k-cell map: the front end and GCS of one frame.
+// Pre-processing (the engine's camera configuration: no distortion, no
+// CLAHE, so a shallow copy) + SIFT + matching with the previous frame +
+// homography + one GCS training step against a ~1k-cell map: the front end
+// and GCS of one frame, as SensorPipeline::Perceive and the map run them.
 void BM_FrontEndPlusGcs(benchmark::State& state) {
   cv::setNumThreads(1);
   const auto fs = AllFeatures();
   OneThousandCellMap map(fs);
-  auto sift = features::SiftExtractor::Create(
-      engine::SensorConfig::Camera(SensorId("cam"), Camera()).sift);
+  const engine::SensorConfig config =
+      engine::SensorConfig::Camera(SensorId("cam"), Camera());
+  auto preprocessor =
+      features::Preprocessor::Create(config.camera, config.preprocess);
+  auto sift = features::SiftExtractor::Create(config.sift);
   const engine::MapOptions options;
   size_t i = 1;
   for (auto _ : state) {
     state.PauseTiming();
     map.ResetIfLarge();
     state.ResumeTiming();
-    auto current = sift->Extract(Frames()[i % Frames().size()]);
+    auto ready = preprocessor->Apply(Frames()[i % Frames().size()]);
+    auto current = sift->Extract(*ready);
     const auto& previous = fs[(i - 1) % fs.size()];
     auto matches = features::MatchFeatures(
         current->descriptors, previous.descriptors, options.odometry.matcher);

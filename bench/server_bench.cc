@@ -8,7 +8,7 @@
 #include <thread>
 
 #include "core/engine/map_engine.h"
-#include "server/allocator_tuning.h"
+#include "core/features/allocator_tuning.h"
 #include "server/proto_conversion.h"
 #include "tests/server_process.h"
 #include "tests/test_scene.h"
@@ -31,7 +31,7 @@ std::vector<v1::IngestFrameRequest> Frames(const std::string& map, int v) {
 
 void BM_EngineIngest(benchmark::State& state) {
   // The same allocator settings as topomapd, so the comparison is fair.
-  server::TuneAllocator();
+  features::TuneAllocatorForFrames();
   cv::setNumThreads(1);
   const int vehicles = state.range(0);
   std::vector<std::vector<v1::IngestFrameRequest>> frames;

@@ -14,7 +14,6 @@ option(TOPOMAP_SERVER_WITH_STORAGE "Link topomapd with storage/ (SQLite)"
        ${_topomap_storage_default})
 
 add_library(topomap_server_lib STATIC
-    allocator_tuning.cc
     backup_service.cc
     call_counter.cc
     call_scope.cc

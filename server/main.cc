@@ -10,7 +10,7 @@
 #include <opencv2/core.hpp>
 #include <string>
 
-#include "server/allocator_tuning.h"
+#include "core/features/allocator_tuning.h"
 #include "server/server_options.h"
 #include "server/topomap_server.h"
 #include "spdlog/sinks/stdout_color_sinks.h"
@@ -41,7 +41,7 @@ void EnsurePixelLimit(const topomap::server::ServerOptions& o, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  topomap::server::TuneAllocator();
+  topomap::features::TuneAllocatorForFrames();
   topomap::server::ServerOptions options;
   if (int code = topomap::server::ParseServerOptions(argc, argv, &options);
       code >= 0) {

@@ -1,6 +1,7 @@
 # core/features: the vision front end. Encoded bytes -> gate -> grey image ->
 # preprocessing -> SIFT -> matching -> homography motion -> visual odometry.
 add_library(topomap_features STATIC
+    allocator_tuning.cc
     feature_matcher.cc
     homography_motion.cc
     image_gate.cc
@@ -16,6 +17,7 @@ target_link_libraries(topomap_features PUBLIC
 find_package(ZLIB REQUIRED)
 topomap_add_test(NAME features_test
     SOURCES
+      allocator_tuning_test.cc
       feature_matcher_test.cc
       homography_motion_test.cc
       image_gate_test.cc

@@ -1,6 +1,8 @@
 #include "core/gcs/bmu_search.h"
 
 #include <algorithm>
+#include <cstdint>
+#include <cstring>
 #include <limits>
 #include <utility>
 
@@ -32,8 +34,10 @@ void Offer(float d, NodeId id, BmuMatch& m) {
 }  // namespace
 
 // Both sums run in double over eight independent lanes added up in a fixed
-// order: the same bits on every build (ISO C++ mode keeps GCC from fusing
-// multiply-adds), and the compiler can vectorise the lanes.
+// order. The bits depend only on the values and on the build: GCC's C++
+// modes contract acc += d * d into a fused multiply-add where the target has
+// one (-march=native here), so two builds may differ in the last bit, one
+// build never does.
 namespace {
 constexpr int kLanes = 8;
 
@@ -42,24 +46,170 @@ double SumLanes(const double (&acc)[kLanes]) {
   for (int l = 0; l < kLanes; ++l) sum += acc[l];
   return sum;
 }
+
+// One SquaredDistance is a chain of dimension / 8 dependent multiply-adds
+// per lane, bound by their latency; kRows distances from the same `a` run
+// side by side, which keeps the units busy, and convert `a` once. Every
+// lane of every row sees exactly the arithmetic of the one-row case.
+typedef float FloatLanes __attribute__((vector_size(kLanes * sizeof(float))));
+typedef double DoubleLanes
+    __attribute__((vector_size(kLanes * sizeof(double))));
+constexpr int kDistanceRows = 4;
+
+// Out-parameters rather than vector return values: those change the ABI
+// between builds with and without AVX-512, which GCC warns about.
+void WidenLanes(const float* p, DoubleLanes& out) {
+  FloatLanes f;
+  std::memcpy(&f, p, sizeof(f));
+  out = __builtin_convertvector(f, DoubleLanes);
+}
+
+template <int kRows>
+void DistanceKernel(const float* a, const float* const* rows, int dimension,
+                    float* out) {
+  DoubleLanes acc[kRows] = {};
+  int j = 0;
+  for (; j + kLanes <= dimension; j += kLanes) {
+    DoubleLanes x;
+    WidenLanes(a + j, x);
+    // Unrolled, or GCC keeps acc[] in memory and chains every update
+    // through a store and a load.
+#pragma GCC unroll 8
+    for (int r = 0; r < kRows; ++r) {
+      DoubleLanes w;
+      WidenLanes(rows[r] + j, w);
+      const DoubleLanes d = x - w;
+      acc[r] += d * d;
+    }
+  }
+  for (int r = 0; r < kRows; ++r) {
+    double sum = 0.0;
+    for (int l = 0; l < kLanes; ++l) sum += acc[r][l];
+    for (int t = j; t < dimension; ++t) {
+      const double d =
+          static_cast<double>(a[t]) - static_cast<double>(rows[r][t]);
+      sum += d * d;
+    }
+    out[r] = static_cast<float>(sum);
+  }
+}
+
+// The two lowest keys of one query, ties to the lower slot: exactly what a
+// sequential scan with strict comparisons keeps (the first minimum, then the
+// first minimum of the rest). Free slots have +inf keys and never enter.
+struct TopTwo {
+  float first_key = kInf;
+  int first_slot = -1;
+  float second_key = kInf;
+  int second_slot = -1;
+
+  // A finite key of any slot not offered before, in any order.
+  void Merge(float key, int slot) {
+    if (!(key < kInf)) return;
+    if (first_slot < 0 || key < first_key ||
+        (key == first_key && slot < first_slot)) {
+      second_key = first_key;
+      second_slot = first_slot;
+      first_key = key;
+      first_slot = slot;
+    } else if (second_slot < 0 || key < second_key ||
+               (key == second_key && slot < second_slot)) {
+      second_key = key;
+      second_slot = slot;
+    }
+  }
+  // A key of a slot above every slot offered before.
+  void Push(float key, int slot) {
+    if (key < second_key) {
+      if (key < first_key) {
+        second_key = first_key;
+        second_slot = first_slot;
+        first_key = key;
+        first_slot = slot;
+      } else {
+        second_key = key;
+        second_slot = slot;
+      }
+    }
+  }
+};
+
+// The scan of the distance tiles was 30% of the search when it kept the two
+// best keys one element at a time, a branch per element (500 queries x 1k
+// cells: 1.53 ms, 1.10 ms now, which is the GEMM's time; bench/gcs_bench); here
+// kKeyLanes independent lanes each keep their own two best with branch-free
+// selects (GCC vector extensions: AVX-512, AVX2 or SSE, whatever the build
+// targets), and the lanes are merged at the end. Per lane the selects are the
+// sequential scan's, so the merged result is the same slot pair.
+constexpr int kKeyLanes = 16;
+typedef float KeyVector __attribute__((vector_size(kKeyLanes * sizeof(float))));
+typedef int32_t SlotVector
+    __attribute__((vector_size(kKeyLanes * sizeof(int32_t))));
+
+void LoadKeys(const float* p, KeyVector& out) {
+  std::memcpy(&out, p, sizeof(out));
+}
+
+// Offers key_j = norms[j] - 2 dots[j] of slots first_slot + j, j < n (all
+// above the slots `top` holds) to `top`.
+void ScanKeys(const float* norms, const float* dots, int n, int first_slot,
+              TopTwo& top) {
+  int j = 0;
+  if (n >= kKeyLanes) {
+    KeyVector key1, key2;
+    SlotVector slot1, slot2, slot;
+    for (int l = 0; l < kKeyLanes; ++l) {
+      key1[l] = key2[l] = kInf;
+      slot1[l] = slot2[l] = -1;
+      slot[l] = first_slot + l;
+    }
+    for (; j + kKeyLanes <= n; j += kKeyLanes) {
+      KeyVector norm, dot;
+      LoadKeys(norms + j, norm);
+      LoadKeys(dots + j, dot);
+      const KeyVector key = norm - 2.0f * dot;
+      const SlotVector below1 = key < key1;
+      const SlotVector below2 = key < key2;
+      key2 = below1 ? key1 : (below2 ? key : key2);
+      slot2 = below1 ? slot1 : (below2 ? slot : slot2);
+      key1 = below1 ? key : key1;
+      slot1 = below1 ? slot : slot1;
+      slot += kKeyLanes;
+    }
+    // The lowest (key, slot) of the lanes' firsts is the first of the
+    // block; the second is the lowest of the other lanes' firsts and that
+    // lane's second (within a lane the first precedes the second).
+    for (int pick = 0; pick < 2; ++pick) {
+      float key = kInf;
+      for (int l = 0; l < kKeyLanes; ++l) key = std::min(key, key1[l]);
+      if (!(key < kInf)) break;
+      int lane = -1;
+      for (int l = 0; l < kKeyLanes; ++l) {
+        if (key1[l] == key && (lane < 0 || slot1[l] < slot1[lane])) lane = l;
+      }
+      top.Merge(key, slot1[lane]);
+      key1[lane] = key2[lane];
+      slot1[lane] = slot2[lane];
+    }
+  }
+  for (; j < n; ++j) top.Push(norms[j] - 2.0f * dots[j], first_slot + j);
+}
+
 }  // namespace
 
 float SquaredDistance(const float* a, const float* b, int dimension) {
-  double acc[kLanes] = {};
-  int j = 0;
-  for (; j + kLanes <= dimension; j += kLanes) {
-    for (int l = 0; l < kLanes; ++l) {
-      const double d =
-          static_cast<double>(a[j + l]) - static_cast<double>(b[j + l]);
-      acc[l] += d * d;
-    }
+  float out;
+  DistanceKernel<1>(a, &b, dimension, &out);
+  return out;
+}
+
+void SquaredDistances(const float* a, const float* const* rows, int count,
+                      int dimension, float* out) {
+  int k = 0;
+  for (; k + kDistanceRows <= count; k += kDistanceRows) {
+    DistanceKernel<kDistanceRows>(a, rows + k, dimension, out + k);
   }
-  double sum = SumLanes(acc);
-  for (; j < dimension; ++j) {
-    const double d = static_cast<double>(a[j]) - static_cast<double>(b[j]);
-    sum += d * d;
-  }
-  return static_cast<float>(sum);
+  for (; k < count; ++k) DistanceKernel<1>(a, rows + k, dimension, out + k);
 }
 
 float SquaredNorm(const float* a, int dimension) {
@@ -92,8 +242,7 @@ std::vector<BmuMatch> FindBestMatchesBatched(const DescriptorMatrix& queries,
 
   // Candidate slots by approximate key ||w||^2 - 2 x.w (||x||^2 is constant
   // per query and cannot change the ranking).
-  std::vector<std::pair<float, int>> best(m, {kInf, -1});
-  std::vector<std::pair<float, int>> second(m, {kInf, -1});
+  std::vector<TopTwo> top(m);
   const DescriptorMatrix& protos = store.matrix();
   const Eigen::VectorXf& norms = store.squared_norms();
   DescriptorMatrix tile;  // one allocation reused by every block
@@ -104,32 +253,23 @@ std::vector<BmuMatch> FindBestMatchesBatched(const DescriptorMatrix& queries,
       tile.resize(qn, sn);
       tile.noalias() =
           queries.middleRows(q0, qn) * protos.middleRows(s0, sn).transpose();
-      const float* norm = norms.data() + s0;
       for (int i = 0; i < qn; ++i) {
-        const float* dot = tile.data() + static_cast<Eigen::Index>(i) * sn;
-        auto& b = best[q0 + i];
-        auto& s = second[q0 + i];
-        for (int j = 0; j < sn; ++j) {
-          const float key = norm[j] - 2.0f * dot[j];
-          if (key < s.first) {
-            if (key < b.first) {
-              s = b;
-              b = {key, s0 + j};
-            } else {
-              s = {key, s0 + j};
-            }
-          }
-        }
+        ScanKeys(norms.data() + s0,
+                 tile.data() + static_cast<Eigen::Index>(i) * sn, sn, s0,
+                 top[q0 + i]);
       }
     }
   }
   // Free slots have +inf keys, so a candidate slot is always live.
   for (int i = 0; i < m; ++i) {
     const float* x = queries.data() + static_cast<Eigen::Index>(i) * dim;
-    for (int slot : {best[i].second, second[i].second}) {
-      if (slot < 0) continue;
-      Offer(SquaredDistance(x, store.row(slot), dim), store.id(slot), out[i]);
-    }
+    const int slots[2] = {top[i].first_slot, top[i].second_slot};
+    const int count = slots[1] >= 0 ? 2 : (slots[0] >= 0 ? 1 : 0);
+    const float* rows[2];
+    float d2[2];
+    for (int k = 0; k < count; ++k) rows[k] = store.row(slots[k]);
+    SquaredDistances(x, rows, count, dim, d2);
+    for (int k = 0; k < count; ++k) Offer(d2[k], store.id(slots[k]), out[i]);
   }
   return out;
 }

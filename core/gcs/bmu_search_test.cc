@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <limits>
 #include <random>
 #include <vector>
@@ -148,6 +149,61 @@ TEST(BmuSearchTest, TiesGoToTheLowerId) {
   EXPECT_EQ(b.best_distance2, 1.0f);
   EXPECT_EQ(b.second_distance2, 1.0f);
   EXPECT_LT(b.best, b.second);
+}
+
+TEST(BmuSearchTest, SquaredDistancesEqualsSquaredDistanceBitForBit) {
+  std::mt19937 rng(11);
+  for (int dim : {1, 7, 8, 13, 128}) {
+    const DescriptorMatrix a = RandomMatrix(1, dim, rng) * 200.0f;
+    const DescriptorMatrix b = RandomMatrix(11, dim, rng) * 200.0f;
+    std::vector<const float*> rows;
+    for (int k = 0; k < b.rows(); ++k) rows.push_back(b.row(k).data());
+    for (int count = 0; count <= 11; ++count) {
+      std::vector<float> got(count + 1, -1.0f);
+      SquaredDistances(a.data(), rows.data(), count, dim, got.data());
+      for (int k = 0; k < count; ++k) {
+        EXPECT_EQ(got[k], SquaredDistance(a.data(), rows[k], dim))
+            << "dim " << dim << " count " << count << " row " << k;
+      }
+      EXPECT_EQ(got[count], -1.0f) << "wrote past count " << count;
+    }
+  }
+}
+
+// The scan keeps its two best keys in 16 lanes and merges them; ties between
+// equal prototypes must still go to the lowest slots, whichever lanes, scan
+// blocks or tail they fall in.
+TEST(BmuSearchTest, EqualPrototypesInAnyLaneGoToTheLowestSlots) {
+  constexpr int kCells = 45;  // two full 16-lane chunks and a tail of 13
+  std::mt19937 rng(12);
+  const DescriptorMatrix far = RandomMatrix(kCells, 8, rng) +
+                               DescriptorMatrix::Constant(kCells, 8, 5.0f);
+  DescriptorMatrix q = RandomMatrix(1, 8, rng);
+  const std::vector<std::vector<int>> tie_sets = {
+      {5, 21},         // same lane, two chunks
+      {5, 22, 33},     // different lanes, and the tail
+      {21, 37, 38},    // second chunk and tail
+      {40, 44},        // tail only
+      {3, 4, 19, 35},  // neighbouring lanes
+      {2, 6, 9, 40},   // three lanes of the first chunk
+      {3, 17, 30}};    // three lanes over two chunks
+  for (const auto& ties : tie_sets) {
+    PrototypeStore store(8);
+    for (int slot = 0; slot < kCells; ++slot) {
+      const bool tie = std::find(ties.begin(), ties.end(), slot) != ties.end();
+      // Ids ascend with slots, so the lowest slots are the lowest ids.
+      store.Add(NodeId(slot), tie ? q.data() : far.row(slot).data());
+    }
+    for (int block : {kBmuBlockNodes, 20, 16, 7}) {
+      SCOPED_TRACE(::testing::Message()
+                   << "block " << block << ", first tie " << ties[0]);
+      const BmuMatch m = FindBestMatchesBatched(q, store, block)[0];
+      EXPECT_EQ(m.best, NodeId(ties[0]));
+      EXPECT_EQ(m.second, NodeId(ties[1]));
+      EXPECT_EQ(m.best_distance2, 0.0f);
+      EXPECT_EQ(m.second_distance2, 0.0f);
+    }
+  }
 }
 
 }  // namespace

@@ -110,6 +110,7 @@ int GrowingCellStructures::CreateCell(const float* prototype,
     mean_distance_.resize(capacity, 0.0);
     mean_dirty_.resize(capacity, 1);
     visit_mark_.resize(capacity, 0);
+    move_flags_.resize(capacity, 0);
   }
   Node& n = nodes_[slot];
   n = Node();
@@ -156,21 +157,43 @@ void GrowingCellStructures::MarkDirty(int slot) {
   for (NodeId nb : nodes_[slot].neighbours) mean_dirty_[SlotOf(nb)] = 1;
 }
 
+template <typename Fn>
+void GrowingCellStructures::ForEachNeighbourDistance(int slot,
+                                                     const float* from,
+                                                     Fn&& fn) const {
+  // In chunks, so that SquaredDistances can run several at once (hub cells
+  // have over a hundred neighbours).
+  constexpr int kChunk = 8;
+  const std::vector<NodeId>& nbs = nodes_[slot].neighbours;
+  int slots[kChunk];
+  const float* rows[kChunk];
+  float d2[kChunk];
+  for (size_t k0 = 0; k0 < nbs.size(); k0 += kChunk) {
+    const int n = static_cast<int>(std::min<size_t>(kChunk, nbs.size() - k0));
+    for (int k = 0; k < n; ++k) {
+      slots[k] = SlotOf(nbs[k0 + k]);
+      rows[k] = store_.row(slots[k]);
+    }
+    SquaredDistances(from, rows, n, options_.dimension, d2);
+    for (int k = 0; k < n; ++k) fn(slots[k], d2[k]);
+  }
+}
+
 double GrowingCellStructures::MeanNeighbourDistance(int slot) const {
   const auto& nbs = nodes_[slot].neighbours;
   if (nbs.empty()) return -std::numeric_limits<double>::infinity();
   double sum = 0.0;
-  for (NodeId nb : nbs) {
-    sum += std::sqrt(static_cast<double>(SquaredDistance(
-        store_.row(slot), store_.row(SlotOf(nb)), options_.dimension)));
-  }
+  ForEachNeighbourDistance(slot, store_.row(slot), [&](int, float d2) {
+    sum += std::sqrt(static_cast<double>(d2));
+  });
   return sum / static_cast<double>(nbs.size());
 }
 
 void GrowingCellStructures::FoldCounterScale() {
   if (counter_scale_ == 1.0) return;
-  for (const auto& [id, slot] : slot_of_) {
-    nodes_[slot].signal_counter *= counter_scale_;
+  // Slot order: each counter is scaled on its own, the order cannot matter.
+  for (Node& n : nodes_) {
+    if (n.id.value() >= 0) n.signal_counter *= counter_scale_;
   }
   counter_scale_ = 1.0;
 }
@@ -179,16 +202,41 @@ void GrowingCellStructures::FoldCounterScale() {
 
 void GrowingCellStructures::MoveToward(int slot, const float* x, double rate,
                                        int64_t timestamp) {
-  // Element-wise float arithmetic only, so the result is the same whether
-  // or not the compiler vectorises it.
+  // Element-wise float arithmetic only (Eigen vectorises it; GCC at -O2
+  // did not vectorise the plain loop), so every element gets the same bits
+  // either way.
   const float r = static_cast<float>(rate);
-  float* w = store_.mutable_row(slot);
-  for (int j = 0; j < options_.dimension; ++j) w[j] += r * (x[j] - w[j]);
-  store_.RefreshNorm(slot);
-  Node& n = nodes_[slot];
-  n.prototype = Eigen::Map<const Eigen::VectorXf>(w, options_.dimension);
-  n.last_update = timestamp;
-  MarkDirty(slot);
+  Eigen::Map<Eigen::VectorXf> w(store_.mutable_row(slot), options_.dimension);
+  w += r * (Eigen::Map<const Eigen::VectorXf>(x, options_.dimension) - w);
+  nodes_[slot].last_update = timestamp;
+  uint8_t& flags = move_flags_[slot];
+  if (!(flags & kUnsynced)) unsynced_slots_.push_back(slot);
+  if (!(flags & kMeanStale)) moved_slots_.push_back(slot);
+  flags |= kUnsynced | kMeanStale;
+}
+
+void GrowingCellStructures::SyncMovedPrototypes() {
+  for (int slot : unsynced_slots_) {
+    move_flags_[slot] &= ~kUnsynced;
+    // A slot freed since it moved holds nothing; one reused since holds a
+    // new cell whose state CreateCell set, and refreshing it is harmless.
+    if (!store_.live(slot)) continue;
+    store_.RefreshNorm(slot);
+    nodes_[slot].prototype =
+        Eigen::Map<const Eigen::VectorXf>(store_.row(slot), options_.dimension);
+  }
+  unsynced_slots_.clear();
+}
+
+void GrowingCellStructures::MarkMovedDirty() {
+  // With today's edges: a mean distance depends on the cell's prototype and
+  // its current neighbours'; edges changed since the move marked both ends
+  // (Connect, Disconnect, RemoveCell).
+  for (int slot : moved_slots_) {
+    move_flags_[slot] &= ~kMeanStale;
+    if (store_.live(slot)) MarkDirty(slot);
+  }
+  moved_slots_.clear();
 }
 
 void GrowingCellStructures::Adapt(int winner, const float* x,
@@ -246,34 +294,54 @@ void GrowingCellStructures::RecordWin(int slot, float distance2,
   n.last_update = timestamp;
 }
 
-void GrowingCellStructures::BuildFrameGram(const DescriptorMatrix& inputs,
-                                           int first,
-                                           const std::vector<BmuMatch>& matches,
-                                           FrameGram& gram) const {
+void GrowingCellStructures::BuildFrameGram(
+    const DescriptorMatrix& inputs, int first,
+    const std::vector<BmuMatch>& matches) {
+  FrameGram& gram = frame_gram_;
   // A row can only become a cell if it is far from its winner, and its
   // winner is at least as near as its frame-start best; the margin keeps
   // float rounding from dropping a creator.
   const double limit = 0.99 * options_.insertion_distance;
   gram.column_of_row.assign(inputs.rows(), -1);
-  std::vector<int> far;
+  gram.far_rows.clear();
   for (int row = first; row < inputs.rows(); ++row) {
     if (limit > 0.0 && matches[row - first].best_distance2 > limit * limit) {
-      gram.column_of_row[row] = static_cast<int>(far.size());
-      far.push_back(row);
+      gram.column_of_row[row] = static_cast<int>(gram.far_rows.size());
+      gram.far_rows.push_back(row);
     }
   }
-  DescriptorMatrix far_inputs(far.size(), inputs.cols());
-  for (size_t k = 0; k < far.size(); ++k)
-    far_inputs.row(k) = inputs.row(far[k]);
+  gram.far_inputs.resize(gram.far_rows.size(), inputs.cols());
+  for (size_t k = 0; k < gram.far_rows.size(); ++k) {
+    gram.far_inputs.row(k) = inputs.row(gram.far_rows[k]);
+  }
   gram.norms = inputs.rowwise().squaredNorm();
-  gram.gram.noalias() = inputs * far_inputs.transpose();
+  gram.block_begin = gram.block_end = 0;
   gram.ready = true;
+}
+
+void GrowingCellStructures::ComputeGramBlock(const DescriptorMatrix& inputs,
+                                             int row) {
+  // 64 rows: a GEMM still large enough to run at full speed, and the
+  // skipped upper triangle is most of the saving already.
+  constexpr int kBlockRows = 64;
+  FrameGram& gram = frame_gram_;
+  const int end = std::min<int>(inputs.rows(), row + kBlockRows);
+  // Creators of cells screened in this block are rows below `end`.
+  const int columns = static_cast<int>(
+      std::lower_bound(gram.far_rows.begin(), gram.far_rows.end(), end) -
+      gram.far_rows.begin());
+  gram.block.resize(end - row, columns);
+  gram.block.noalias() = inputs.middleRows(row, end - row) *
+                         gram.far_inputs.topRows(columns).transpose();
+  gram.block_begin = row;
+  gram.block_end = end;
 }
 
 int GrowingCellStructures::ChooseWinner(const DescriptorMatrix& inputs, int row,
                                         const BmuMatch& frame_start,
                                         const std::vector<Created>& created,
-                                        const FrameGram& gram) const {
+                                        float& distance2) const {
+  const FrameGram& gram = frame_gram_;
   const float* x = inputs.row(row).data();
   int slot = SlotOf(frame_start.best);
   if (slot < 0) slot = SlotOf(frame_start.second);
@@ -283,23 +351,28 @@ int GrowingCellStructures::ChooseWinner(const DescriptorMatrix& inputs, int row,
   // to that input (the cell as created: the same frame-start view as the
   // batched search); only one that screens near or below the current best
   // is scored exactly. Cells made otherwise are scored exactly (few).
+  // The screen comes first: it is the cheap test that rejects almost every
+  // cell, and skipping a cell has no side effect, so the order of the tests
+  // cannot change the winner.
+  const float norm = gram.ready ? gram.norms[row] : 0.0f;
+  // Float rounding of the screen is far below this margin.
+  float screen_limit = best * 1.05f + 1.0f;
   for (const Created& c : created) {
+    if (c.column >= 0) {
+      const float screened = norm + c.norm - 2.0f * gram.product(row, c.column);
+      if (screened > screen_limit) continue;
+    }
     if (c.slot == slot || !store_.live(c.slot) || store_.id(c.slot) != c.id) {
       continue;
-    }
-    const int column = c.row >= 0 ? gram.column_of_row[c.row] : -1;
-    if (column >= 0) {
-      const float screened =
-          gram.norms[row] + gram.norms[c.row] - 2.0f * gram.gram(row, column);
-      // Float rounding of the screen is far below this margin.
-      if (screened > best * 1.05f + 1.0f) continue;
     }
     const float d = SquaredDistance(x, store_.row(c.slot), options_.dimension);
     if (d < best || (d == best && c.id < store_.id(slot))) {
       best = d;
       slot = c.slot;
+      screen_limit = best * 1.05f + 1.0f;
     }
   }
+  distance2 = best;
   return slot;
 }
 
@@ -319,8 +392,12 @@ absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
     return absl::InvalidArgumentError(absl::StrCat(
         "Train: ", rows, " inputs but ", positions.size(), " positions"));
   }
+  // One vectorised pass: x * 0 is 0 for every finite x and NaN otherwise
+  // (Eigen's allFinite() was 6% of a frame's training).
+  const bool inputs_finite = !std::isnan((inputs.array() * 0.0f).sum());
   for (int i = 0; i < rows; ++i) {
-    if (!AllFinite(inputs.row(i).transpose()) || !positions[i].allFinite()) {
+    if ((!inputs_finite && !AllFinite(inputs.row(i).transpose())) ||
+        !positions[i].allFinite()) {
       return absl::InvalidArgumentError(
           absl::StrCat("Train: row ", i, " has a non-finite value"));
     }
@@ -355,16 +432,16 @@ absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
                : FindBestMatchesBatched(
                      DescriptorMatrix(inputs.bottomRows(rows - row)), store_);
   std::vector<Created> created;  // cells made during this frame
-  FrameGram gram;
+  frame_gram_.ready = false;
   double error_sum = 0.0;
   const int first = row;
   for (; row < rows; ++row) {
     const float* x = inputs.row(row).data();
-    if (!created.empty() && !gram.ready) {
-      BuildFrameGram(inputs, first, matches, gram);
+    if (frame_gram_.ready && row >= frame_gram_.block_end) {
+      ComputeGramBlock(inputs, row);
     }
-    int winner = ChooseWinner(inputs, row, matches[row - first], created, gram);
-    float d2 = SquaredDistance(x, store_.row(winner), dim);
+    float d2;
+    int winner = ChooseWinner(inputs, row, matches[row - first], created, d2);
     error_sum += d2;
     if (mode == TrainMode::kAdaptOnly) {
       Adapt(winner, x, timestamp);
@@ -383,8 +460,11 @@ absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
     Adapt(winner, x, timestamp);
     int owner = winner;
     if (far) {
+      if (!frame_gram_.ready) BuildFrameGram(inputs, first, matches);
       owner = InsertFromInput(winner, x, positions[row], timestamp);
-      created.push_back({store_.id(owner), owner, row});
+      const int column = frame_gram_.column_of_row[row];
+      created.push_back({store_.id(owner), owner, column,
+                         column >= 0 ? frame_gram_.norms[row] : 0.0f});
       summary.inserted.push_back(store_.id(owner));
     } else {
       RecordWin(winner, d2, positions[row], timestamp);
@@ -396,7 +476,7 @@ absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
     ++signals_;
     if (options_.lambda > 0 && signals_ % options_.lambda == 0) {
       const int slot = InsertBetween(timestamp, summary);
-      if (slot >= 0) created.push_back({store_.id(slot), slot, -1});
+      if (slot >= 0) created.push_back({store_.id(slot), slot, -1, 0.0f});
     }
     if (options_.deletion_interval > 0 &&
         signals_ % options_.deletion_interval == 0) {
@@ -405,6 +485,7 @@ absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
   }
   summary.quantization_error = error_sum / static_cast<double>(rows - first);
   FoldCounterScale();
+  SyncMovedPrototypes();
   return summary;
 }
 
@@ -430,15 +511,12 @@ int GrowingCellStructures::InsertBetween(int64_t timestamp,
   const bool nearest = options_.partner == InsertionPartner::kNearest;
   int f = -1;
   float f_d2 = 0.0f;
-  for (NodeId nb : nodes_[q].neighbours) {
-    const int s = SlotOf(nb);
-    const float d =
-        SquaredDistance(store_.row(q), store_.row(s), options_.dimension);
+  ForEachNeighbourDistance(q, store_.row(q), [&](int s, float d) {
     if (f < 0 || (nearest ? d < f_d2 : d > f_d2)) {
       f = s;
       f_d2 = d;
     }
-  }
+  });
   if (f < 0) return -1;  // unreachable in a valid graph of >= 3 cells
   std::vector<NodeId> common;
   std::set_intersection(nodes_[q].neighbours.begin(),
@@ -475,15 +553,12 @@ int GrowingCellStructures::InsertFromInput(int winner, const float* x,
   // closes a triangle with the new cell.
   int closest = -1;
   float closest_d2 = 0.0f;
-  for (NodeId nb : nodes_[winner].neighbours) {
-    const int s = SlotOf(nb);
-    const float d =
-        SquaredDistance(store_.row(winner), store_.row(s), options_.dimension);
+  ForEachNeighbourDistance(winner, store_.row(winner), [&](int s, float d) {
     if (closest < 0 || d < closest_d2) {
       closest = s;
       closest_d2 = d;
     }
-  }
+  });
   const int n = CreateCell(x, position, timestamp);
   nodes_[n].win_count = 1;
   nodes_[n].signal_counter = 1.0 / counter_scale_;
@@ -502,6 +577,7 @@ std::vector<NodeId> GrowingCellStructures::DeleteWorstCell() {
 
 void GrowingCellStructures::DeleteWorst(std::vector<NodeId>& removed) {
   if (size() <= 3) return;
+  MarkMovedDirty();
   int victim = -1;
   for (const auto& [id, slot] : slot_of_) {
     if (mean_dirty_[slot]) {

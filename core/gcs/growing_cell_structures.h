@@ -59,8 +59,8 @@ namespace topomap::gcs {
 // Within one frame the winners are found by one batched search against the
 // network as it was at the start of the frame; inputs are then applied one
 // by one, and every cell created earlier in the same frame is also checked
-// (screened by its distance to the input it was made from, one GEMM per
-// frame, then scored exactly; if a frame-start winner was deleted, its
+// (screened by its distance to the input it was made from, a GEMM per block
+// of 64 rows, then scored exactly; if a frame-start winner was deleted, its
 // frame-start runner-up, or else an exhaustive search, is used). The only
 // approximation is therefore the drift of prototypes within one frame. Train is
 // fully deterministic (no RNG, ordered containers, ties to the lower NodeId,
@@ -74,7 +74,8 @@ namespace topomap::gcs {
 //
 // Cell ids come from a counter, increase monotonically and are never
 // reused. Prototypes live in a dense slot matrix (PrototypeStore) for the
-// batched search; Node::prototype is a copy kept in sync.
+// batched search; Node::prototype is a copy, up to date whenever Train is
+// not running.
 //
 // Threading: const methods may run concurrently with each other; Train,
 // MoveNodePosition and DeleteWorstCell need exclusive access. Pointers and
@@ -137,33 +138,58 @@ class GrowingCellStructures {
   void Disconnect(int a, int b);
   void MarkDirty(int slot);
   void MoveToward(int slot, const float* x, double rate, int64_t timestamp);
+  // Brings the squared norms and Node::prototype of the cells moved since
+  // the last call up to date (end of every Train).
+  void SyncMovedPrototypes();
+  // Marks the mean distances of the cells moved since the last call, and of
+  // their neighbours, stale (before a deletion reads them).
+  void MarkMovedDirty();
   void Adapt(int winner, const float* x, int64_t timestamp);
   void RecordWin(int slot, float distance2, const Eigen::Vector2d& position,
                  int64_t timestamp);
-  // A cell created during the current frame; `row` is the input it was
-  // made from, or -1 (inserted between two cells).
+  // A cell created during the current frame. `column` is the row of
+  // FrameGram::far_inputs it was made from, with that input's squared norm,
+  // or -1 when it is not screened (inserted between two cells, or made from
+  // an input that was near at the start of the frame).
   struct Created {
     NodeId id;
     int slot;
-    int row;
+    int column;
+    float norm;
   };
   // Products between a frame's inputs and those of its inputs that may
   // become cells (farther than insertion_distance from every cell at the
-  // start of the frame), computed on the first creation of the frame (one
-  // GEMM), to screen created cells.
+  // start of the frame), to screen created cells. Set up on the first
+  // creation of the frame; the products are computed one block of rows at a
+  // time, each block only against the far inputs above its last row (a
+  // cell can only be created by an earlier row), about half of the full
+  // product. A member so that its buffers are reused from frame to frame.
   struct FrameGram {
     bool ready = false;
-    Eigen::MatrixXf gram;            // inputs * far_inputs^T
+    DescriptorMatrix far_inputs;     // the far rows, in row order
+    std::vector<int> far_rows;       // their rows, ascending
     Eigen::VectorXf norms;           // squared row norms of the inputs
-    std::vector<int> column_of_row;  // column in gram, or -1 (not far)
+    std::vector<int> column_of_row;  // row of far_inputs, or -1 (not far)
+    int block_begin = 0;             // rows [block_begin, block_end) ...
+    int block_end = 0;
+    // ... times far_inputs.topRows(block.cols())^T, row-major so that one
+    // input's products are contiguous.
+    DescriptorMatrix block;
+    float product(int row, int column) const {
+      return block(row - block_begin, column);
+    }
   };
   void BuildFrameGram(const DescriptorMatrix& inputs, int first,
-                      const std::vector<BmuMatch>& matches,
-                      FrameGram& gram) const;
+                      const std::vector<BmuMatch>& matches);
+  void ComputeGramBlock(const DescriptorMatrix& inputs, int row);
+  // The winner's slot; its squared distance to the input in `distance2`.
   int ChooseWinner(const DescriptorMatrix& inputs, int row,
                    const BmuMatch& frame_start,
-                   const std::vector<Created>& created,
-                   const FrameGram& gram) const;
+                   const std::vector<Created>& created, float& distance2) const;
+  // Calls fn(neighbour_slot, squared_distance) for each neighbour of `slot`
+  // in neighbour order, the distance taken from `from`.
+  template <typename Fn>
+  void ForEachNeighbourDistance(int slot, const float* from, Fn&& fn) const;
   int InsertBetween(int64_t timestamp, TrainSummary& summary);
   int InsertFromInput(int winner, const float* x,
                       const Eigen::Vector2d& position, int64_t timestamp);
@@ -189,6 +215,19 @@ class GrowingCellStructures {
   // Breadth-first search marks of the Gaussian neighbourhood.
   std::vector<uint32_t> visit_mark_;
   uint32_t visit_epoch_ = 0;
+  // A move of a prototype only writes its slot row and lists the slot once;
+  // the dependent state is brought up to date in bulk when it is needed: a
+  // hub cell (degree > 100 in a grown camera map) moves its whole
+  // neighbourhood for every input it wins, and refreshing norm, node copy
+  // and the mean distances of the neighbours' neighbours per move cost more
+  // than the moves themselves. Both refreshes are pure functions of the
+  // current prototypes, so the results are bit for bit those of refreshing
+  // after every move.
+  enum MoveFlag : uint8_t { kUnsynced = 1, kMeanStale = 2 };
+  std::vector<uint8_t> move_flags_;  // per slot, MoveFlag bits
+  std::vector<int> unsynced_slots_;  // norm + Node::prototype out of date
+  std::vector<int> moved_slots_;     // mean distances not yet marked dirty
+  FrameGram frame_gram_;
 };
 
 // Checks the live graph: symmetric edges, no self-loops, no duplicate

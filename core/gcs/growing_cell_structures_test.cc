@@ -90,6 +90,13 @@ TEST(GrowingCellStructuresTest, RejectsBadInputsAndChangesNothing) {
   inf.positions[4].y() = std::numeric_limits<double>::infinity();
   EXPECT_EQ(gcs.Train(inf.inputs, inf.positions, 2).status().code(),
             absl::StatusCode::kInvalidArgument);
+  Frame inf_input = RandomFrame(5, 4, rng);
+  inf_input.inputs(1, 0) = -std::numeric_limits<float>::infinity();
+  const auto inf_status =
+      gcs.Train(inf_input.inputs, inf_input.positions, 2).status();
+  EXPECT_EQ(inf_status.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(inf_status.message()),
+              ::testing::HasSubstr("row 1 "));
   ExpectStatesIdentical(before, gcs.ExportState());
 
   GrowingCellStructures empty(SmallOptions(4));
@@ -513,6 +520,67 @@ TEST(GrowingCellStructuresTest, RestoredStateContinuesBitForBit) {
       EXPECT_EQ(sa->winners, sb->winners) << "frame " << i;
     }
     ExpectStatesIdentical(straight.ExportState(), restored.ExportState());
+  }
+}
+
+// Training defers the norms of moved prototypes, their Node copies and the
+// staleness of mean neighbour distances; a network restored from its state
+// has none of that history, so every query and the deletion rule must agree
+// with it.
+TEST(GrowingCellStructuresTest, DeferredRefreshesMatchARestoredNetwork) {
+  for (Neighbourhood nh : {Neighbourhood::kDirect, Neighbourhood::kGaussian}) {
+    GcsOptions o = SmallOptions(16);
+    o.neighbourhood = nh;
+    o.lambda = 0;
+    o.insertion_distance = 1.9;
+    o.eps_b = 0.5;
+    o.eps_n = 0.05;  // neighbours move too
+    GrowingCellStructures trained(o);
+    std::mt19937 rng(21);
+    // Grows by the distance rule: inputs this spread out become cells.
+    for (int frame = 0; frame < 10; ++frame) {
+      Frame f = RandomFrame(25, 16, rng, 4.0f);
+      ASSERT_TRUE(trained.Train(f.inputs, f.positions, frame).ok());
+    }
+    ASSERT_GT(trained.size(), 100);
+    // Fills the mean-distance cache; the frames after it must mark what
+    // they move as stale.
+    ASSERT_FALSE(trained.DeleteWorstCell().empty());
+    // Inputs 1.2 from a cell, within the insertion distance: cells mostly
+    // just move (by 0.6 for a winner), with no edge change to mark them.
+    std::normal_distribution<float> normal;
+    for (int frame = 10; frame < 20; ++frame) {
+      const std::vector<NodeId> ids = trained.node_ids();
+      Frame f = RandomFrame(25, 16, rng);
+      for (int i = 0; i < 25; ++i) {
+        Eigen::VectorXf dir(16);
+        for (int j = 0; j < 16; ++j) dir[j] = normal(rng);
+        f.inputs.row(i) = (trained.node(ids[rng() % ids.size()])->prototype +
+                           1.2f * dir.normalized())
+                              .transpose();
+      }
+      ASSERT_TRUE(trained.Train(f.inputs, f.positions, frame).ok());
+    }
+    auto restored = FromStateOrDie(o, trained.ExportState());
+    trained.ForEachNode([&](const Node& n) {
+      const Node* r = restored.node(n.id);
+      ASSERT_NE(r, nullptr);
+      EXPECT_EQ(n.prototype, r->prototype);
+    });
+    const Frame probe = RandomFrame(40, 16, rng, 4.0f);
+    const auto a = trained.FindBestMatches(probe.inputs);
+    const auto b = restored.FindBestMatches(probe.inputs);
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].best, b[i].best) << "query " << i;
+      EXPECT_EQ(a[i].best_distance2, b[i].best_distance2) << "query " << i;
+      EXPECT_EQ(a[i].second, b[i].second) << "query " << i;
+    }
+    // The restored network computes every mean distance afresh.
+    for (int k = 0; k < 20; ++k) {
+      EXPECT_EQ(trained.DeleteWorstCell(), restored.DeleteWorstCell())
+          << "deletion " << k;
+    }
+    ExpectStatesIdentical(trained.ExportState(), restored.ExportState());
   }
 }
 

@@ -35,7 +35,8 @@ class PrototypeStore {
   bool live(int slot) const { return ids_[slot].value() >= 0; }
   NodeId id(int slot) const { return ids_[slot]; }
   const float* row(int slot) const { return matrix_.data() + Offset(slot); }
-  // Callers that write through this must call RefreshNorm(slot) afterwards.
+  // Callers that write through this must call RefreshNorm(slot) before the
+  // store is searched again (GrowingCellStructures does it once per frame).
   float* mutable_row(int slot) { return matrix_.data() + Offset(slot); }
   void RefreshNorm(int slot);
 
