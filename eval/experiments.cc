@@ -11,6 +11,8 @@
 #include "core/engine/engine_types.h"
 #include "core/engine/map_engine.h"
 #include "core/engine/perception.h"
+#include "core/gcs/bmu_search.h"
+#include "core/gcs/prototype_store.h"
 #include "eval/metrics.h"
 #include "eval/scene/scenario.h"
 #include "eval/service_runner.h"
@@ -300,12 +302,10 @@ absl::StatusOr<json> RunCost(client::TopomapClient& client,
                      config.cost_frames_per_loop, 3, config.level, vehicles);
     if (!scenario.ok()) return scenario.status();
     const std::string map = NewMapId(absl::StrCat("cost", vehicles));
-    const auto start = std::chrono::steady_clock::now();
     auto runs = MapScenario(client, **scenario, map, SensorSetup());
     if (!runs.ok()) return runs.status();
     // MapScenario renders every frame before it sends the first; the rate
-    // counts from the first send (the latencies' sum per vehicle).
-    (void)start;
+    // counts the sending only (the busiest vehicle's sum of latencies).
     double busiest_ms = 0;
     int frames = 0;
     json latency = json::array(), nodes = json::array();
@@ -345,36 +345,32 @@ absl::StatusOr<json> RunCost(client::TopomapClient& client,
 
 namespace {
 
-// Mean squared distance of each row of `data` to its nearest row of
-// `centres`, as one GEMM per block (||x||^2 - 2 x.w + ||w||^2).
+// The centres as a prototype store, for the GCS's own batched search.
+gcs::PrototypeStore StoreOf(const DescriptorMatrix& centres) {
+  gcs::PrototypeStore store(static_cast<int>(centres.cols()));
+  for (int i = 0; i < centres.rows(); ++i)
+    store.Add(NodeId(i), centres.row(i).data());
+  return store;
+}
+
+// Mean squared distance of each row of `data` to its nearest centre.
 double QuantizationError(const DescriptorMatrix& data,
                          const DescriptorMatrix& centres) {
-  const Eigen::VectorXf cn = centres.rowwise().squaredNorm();
   double sum = 0;
-  constexpr int kBlock = 2048;
-  for (int b = 0; b < data.rows(); b += kBlock) {
-    const int n = std::min<int>(kBlock, data.rows() - b);
-    const auto x = data.middleRows(b, n);
-    Eigen::MatrixXf d = -2.0f * x * centres.transpose();
-    d.rowwise() += cn.transpose();
-    for (int i = 0; i < n; ++i) {
-      sum += std::max(0.0f, d.row(i).minCoeff() + x.row(i).squaredNorm());
-    }
+  for (const gcs::BmuMatch& m :
+       gcs::FindBestMatchesBatched(data, StoreOf(centres))) {
+    sum += m.best_distance2;
   }
   return data.rows() > 0 ? sum / data.rows() : 0.0;
 }
 
-// Index of the nearest centre of every row, one GEMM per block.
+// Index of the nearest centre of every row.
 std::vector<int> Assign(const DescriptorMatrix& data,
                         const DescriptorMatrix& centres) {
-  const Eigen::VectorXf cn = centres.rowwise().squaredNorm();
   std::vector<int> label(data.rows());
-  constexpr int kBlock = 2048;
-  for (int b = 0; b < data.rows(); b += kBlock) {
-    const int n = std::min<int>(kBlock, data.rows() - b);
-    Eigen::MatrixXf d = -2.0f * data.middleRows(b, n) * centres.transpose();
-    d.rowwise() += cn.transpose();
-    for (int i = 0; i < n; ++i) d.row(i).minCoeff(&label[b + i]);
+  for (const gcs::BmuMatch& m :
+       gcs::FindBestMatchesBatched(data, StoreOf(centres))) {
+    label[m.query] = static_cast<int>(m.best.value());
   }
   return label;
 }
