@@ -1,6 +1,8 @@
 // What the service adds on top of the engine: frames per second through
-// gRPC (320 x 240 JPEG, 1 and 4 vehicles, one map) against MapEngine::Ingest
-// in-process on the same frames, and localisation latency p50 / p99.
+// gRPC (320 x 240 JPEG, 1 and 4 vehicles, one map, IngestStream, SQLite)
+// against the engine in-process on the same frames (no database), called
+// one frame at a time (BM_EngineIngest) and reading ahead as a stream does
+// (BM_EngineIngestReadAhead); and localisation latency p50 / p99.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -9,6 +11,7 @@
 
 #include "core/engine/map_engine.h"
 #include "core/features/allocator_tuning.h"
+#include "server/ingest_queue.h"
 #include "server/proto_conversion.h"
 #include "tests/server_process.h"
 #include "tests/test_scene.h"
@@ -29,15 +32,52 @@ std::vector<v1::IngestFrameRequest> Frames(const std::string& map, int v) {
   return out;
 }
 
-void BM_EngineIngest(benchmark::State& state) {
+// One vehicle's frames through the engine, one call at a time.
+void IngestEach(engine::MapEngine& engine,
+                const std::vector<v1::IngestFrameRequest>& frames) {
+  const server::RequestLimits limits;
+  for (const auto& f : frames) {
+    auto in = server::FrameFromProto(f.map_id(), f.frame(), limits);
+    if (!engine.Ingest(*in).ok()) std::abort();
+  }
+}
+
+// The same, as topomapd drives a stream: a second thread prepares
+// (decodes, SIFT) the next frames, one queued at most, while this one
+// commits (server::IngestQueue, as IngestStream uses it).
+void IngestReadingAhead(engine::MapEngine& engine,
+                        const std::vector<v1::IngestFrameRequest>& frames) {
+  server::IngestQueue queue(nullptr, 1);
+  std::thread reader([&] {
+    const server::RequestLimits limits;
+    for (const auto& f : frames) {
+      auto in = server::FrameFromProto(f.map_id(), f.frame(), limits);
+      auto prepared = engine.Prepare(*in);
+      if (!prepared.ok()) std::abort();
+      auto pending = std::make_unique<server::PendingFrame>();
+      pending->prepared.emplace(*std::move(prepared));
+      if (!queue.Push(pending)) std::abort();
+    }
+    queue.Done();
+  });
+  while (auto pending = queue.Pop()) {
+    if (!engine.Commit(*std::move(pending->prepared)).ok()) std::abort();
+  }
+  reader.join();
+}
+
+// state.range(0) vehicles ingesting into one in-process map (no database)
+// at once, each with `ingest`.
+void RunEngine(benchmark::State& state,
+               void (*ingest)(engine::MapEngine&,
+                              const std::vector<v1::IngestFrameRequest>&)) {
   // The same allocator settings as topomapd, so the comparison is fair.
   features::TuneAllocatorForFrames();
   cv::setNumThreads(1);
   const int vehicles = state.range(0);
   std::vector<std::vector<v1::IngestFrameRequest>> frames;
   for (int v = 0; v < vehicles; ++v) frames.push_back(Frames("m", v));
-  server::RequestLimits limits;
-  int64_t total = 0, run = 0;
+  int64_t total = 0;
   for (auto _ : state) {
     engine::MapEngine engine;
     const v1::CreateMapRequest spec = TestScene::NewMap("m");
@@ -47,21 +87,29 @@ void BM_EngineIngest(benchmark::State& state) {
     }
     std::vector<std::thread> threads;
     for (int v = 0; v < vehicles; ++v) {
-      threads.emplace_back([&, v] {
-        for (const auto& f : frames[v]) {
-          auto in = server::FrameFromProto(f.map_id(), f.frame(), limits);
-          if (!engine.Ingest(*in).ok()) std::abort();
-        }
-      });
+      threads.emplace_back([&, v] { ingest(engine, frames[v]); });
     }
     for (auto& t : threads) t.join();
     total += vehicles * kFramesPerVehicle;
-    ++run;
   }
   state.counters["frames_per_s"] =
       benchmark::Counter(total, benchmark::Counter::kIsRate);
 }
+
+void BM_EngineIngest(benchmark::State& state) { RunEngine(state, IngestEach); }
 BENCHMARK(BM_EngineIngest)
+    ->Arg(1)
+    ->Arg(4)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(2);
+
+// The fair reference for BM_GrpcIngest, whose streams read ahead the same
+// way.
+void BM_EngineIngestReadAhead(benchmark::State& state) {
+  RunEngine(state, IngestReadingAhead);
+}
+BENCHMARK(BM_EngineIngestReadAhead)
     ->Arg(1)
     ->Arg(4)
     ->Unit(benchmark::kMillisecond)

@@ -226,6 +226,45 @@ TEST_F(ConsoleTest, MapsCreateListInfoDelete) {
   EXPECT_NE(Run({"maps", "frobnicate"}), 0);
 }
 
+// --gcs-* reach the sensor's SensorSpec.gcs: DescribeMap shows them, the
+// unset ones keep the kind's defaults, and a bad one is the server's
+// INVALID_ARGUMENT naming the field.
+TEST_F(ConsoleTest, GcsFlagsSetTheSensorsMap) {
+  ASSERT_EQ(Run({"maps", "create", "reef", "--gcs-max-nodes", "300",
+                 "--gcs-insertion-distance", "250"}),
+            0)
+      << err_;
+  ASSERT_EQ(Run({"--json", "maps", "info", "reef"}), 0) << err_;
+  EXPECT_EQ(Field(out_, "max_nodes"), 300) << out_;
+  EXPECT_EQ(Field(out_, "insertion_distance"), 250) << out_;
+  EXPECT_EQ(Field(out_, "lambda"), 0) << out_;  // the camera's default
+  ASSERT_EQ(Run({"maps", "info", "reef"}), 0) << err_;
+  EXPECT_NE(out_.find("gcs insertion_distance 250 lambda 0 max_nodes 300\n"),
+            std::string::npos)
+      << out_;
+
+  ASSERT_EQ(Run({"maps", "create", "wreck", "--no-sensor"}), 0) << err_;
+  ASSERT_EQ(Run({"sensors", "add", "--map", "wreck", "--id", "sonar", "--kind",
+                 "descriptors", "--dim", "16", "--gcs-lambda", "400"}),
+            0)
+      << err_;
+  ASSERT_EQ(Run({"maps", "info", "wreck"}), 0) << err_;
+  EXPECT_NE(out_.find("gcs insertion_distance 0 lambda 400 max_nodes 0 "
+                      "(no cap)\n"),
+            std::string::npos)
+      << out_;
+
+  EXPECT_EQ(Run({"sensors", "add", "--map", "wreck", "--id", "sonar2", "--kind",
+                 "descriptors", "--dim", "16", "--gcs-max-nodes", "2"}),
+            1);
+  EXPECT_NE(err_.find("INVALID_ARGUMENT"), std::string::npos) << err_;
+  EXPECT_NE(err_.find("gcs.max_nodes"), std::string::npos) << err_;
+  EXPECT_EQ(Run({"maps", "create", "dock", "--gcs-lambda", "-1"}), 1);
+  EXPECT_NE(err_.find("gcs.lambda"), std::string::npos) << err_;
+  EXPECT_EQ(Run({"maps", "info", "dock"}), 1);  // nothing was created
+  EXPECT_NE(err_.find("NOT_FOUND"), std::string::npos) << err_;
+}
+
 TEST_F(ConsoleTest, IngestLocalizePathRenderBackup) {
   ASSERT_NO_FATAL_FAILURE(CreateAndIngest());
   ASSERT_EQ(Run({"--json", "maps", "info", "reef"}), 0);

@@ -23,7 +23,7 @@ add_executable(topomap_eval topomap_eval_main.cc)
 target_link_libraries(topomap_eval PRIVATE topomap_eval_lib)
 
 topomap_add_test(NAME eval_test
-    SOURCES metrics_test.cc scene/water_conditions_test.cc
+    SOURCES metrics_test.cc scene/scenario_test.cc scene/water_conditions_test.cc
     LIBS topomap_eval_lib)
 
 # The small configuration of the whole evaluation against the real server,

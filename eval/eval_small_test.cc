@@ -27,7 +27,9 @@ class EvalSmallTest : public ::testing::Test {
   }
   static void TearDownTestSuite() {
     delete client_;
-    if (server_ != nullptr) EXPECT_EQ(server_->Stop(), 0);
+    if (server_ != nullptr) {
+      EXPECT_EQ(server_->Stop(), 0);
+    }
     delete server_;
   }
   static EvalConfig Config() {
@@ -137,6 +139,63 @@ TEST_F(EvalSmallTest, GrownMapQuantisesNearKMeans) {
   EXPECT_GT((*r)["descriptors"].get<int>(), (*r)["nodes"].get<int>());
   EXPECT_LT((*r)["ratio"].get<double>(), 1.3);
   EXPECT_GT((*r)["ratio"].get<double>(), 0.5);  // a sane k-means
+}
+
+// The "nodes" experiment's point (docs/EVALUATION.md, 7): the camera map's
+// GCS options reach the server through SensorSpec.gcs, a max_nodes cap holds
+// on every frame, and the capped map still beats odometry and still covers
+// the loop. Two of the settings only, to keep CI short.
+TEST_F(EvalSmallTest, NodeCapHoldsAndStillCorrectsOdometry) {
+  constexpr int kCap = 683;
+  EvalConfig config = Config();
+  GcsSetting capped;
+  capped.name = "capped";
+  capped.gcs.set_max_nodes(kCap);
+  config.gcs_settings = {GcsSetting{"default", {}}, capped};
+  auto r = RunNodes(*client_, config);
+  ASSERT_TRUE(r.ok()) << r.status();
+  const auto& settings = (*r)["settings"];
+  ASSERT_EQ(settings.size(), 2u);
+  const auto& plain = settings[0];
+  const auto& cap = settings[1];
+  EXPECT_EQ(plain["gcs"]["max_nodes"].get<int>(), 0);
+  EXPECT_EQ(cap["gcs"]["max_nodes"].get<int>(), kCap);
+  // The camera's other defaults stay in force.
+  EXPECT_EQ(cap["gcs"]["insertion_distance"].get<double>(),
+            plain["gcs"]["insertion_distance"].get<double>());
+  EXPECT_LE(cap["most_nodes"].get<int>(), kCap);
+  EXPECT_GT(plain["final_nodes"].get<int>(), 2 * kCap);
+  for (int p = 1; p < 3; ++p) {
+    SCOPED_TRACE(p + 1);
+    const auto& pass = cap["passes"][p];
+    EXPECT_LE(pass["nodes"].get<int>(), kCap);
+    EXPECT_LT(pass["corrected_error_m"].get<double>(),
+              pass["odometry_error_m"].get<double>());
+    EXPECT_GT(pass["localized_share"].get<double>(), 0.8);
+  }
+  EXPECT_GT(cap["pass1_localized_share"].get<double>(), 0.8);
+}
+
+// The lawnmower survey flown twice (docs/EVALUATION.md, 8): the re-survey
+// localises against the survey's map and holds the vehicle well inside
+// odometry's drift, and flying the same lanes again adds far fewer nodes
+// than mapping them did. At small size the corrected error is about a tenth
+// of odometry's on the re-survey; the bounds leave room for noise, not for a
+// map that stops correcting.
+TEST_F(EvalSmallTest, ResurveyLocalisesAgainstTheSurvey) {
+  auto r = RunSurvey(*client_, Config());
+  ASSERT_TRUE(r.ok()) << r.status();
+  const auto& passes = (*r)["passes"];
+  ASSERT_EQ(passes.size(), 2u);
+  ASSERT_EQ((*r)["lanes"].size(), 8u);  // four lanes per pass
+  const auto& resurvey = passes[1];
+  EXPECT_LT(resurvey["corrected_error_m"].get<double>(),
+            0.5 * resurvey["odometry_error_m"].get<double>());
+  EXPECT_GT(resurvey["localized_share"].get<double>(), 0.8);
+  EXPECT_LT((*r)["corrected_ate_rmse_m"].get<double>(),
+            0.5 * (*r)["odometry_ate_rmse_m"].get<double>());
+  EXPECT_LT(resurvey["nodes_added"].get<int>(),
+            passes[0]["nodes_added"].get<int>() / 2);
 }
 
 }  // namespace

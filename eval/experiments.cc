@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <random>
 
 #include "absl/strings/str_cat.h"
@@ -49,31 +50,57 @@ std::string NewMapId(const std::string& experiment) {
 
 json PoseXY(const Pose2d& p) { return json::array({p.x, p.y}); }
 
-// The per-pass analysis of one vehicle's loop run (Table II).
-json AnalyseLoop(const VehicleRun& run, int frames_per_loop, int loops,
-                 bool series) {
-  std::vector<Pose2d> truth, predicted, corrected;
-  for (const FrameRecord& f : run.frames) {
-    truth.push_back(f.truth);
-    predicted.push_back(f.predicted);
-    corrected.push_back(f.corrected);
+// One vehicle's run as three trajectories: the truth, the odometry alone
+// (ChainOdometry) and the corrected pose.
+struct Trajectories {
+  explicit Trajectories(const VehicleRun& run) : run(run) {
+    std::vector<Pose2d> predicted;
+    for (const FrameRecord& f : run.frames) {
+      truth.push_back(f.truth);
+      predicted.push_back(f.predicted);
+      corrected.push_back(f.corrected);
+    }
+    odometry = ChainOdometry(predicted, corrected);
   }
-  const std::vector<Pose2d> odometry = ChainOdometry(predicted, corrected);
+  const VehicleRun& run;
+  std::vector<Pose2d> truth, odometry, corrected;
+};
+
+// A contiguous stretch of a run, frames [begin, end).
+struct Span {
+  int begin = 0;
+  int end = 0;
+};
+
+// Mean position error of odometry and of the corrected pose over `s`, their
+// ratio and the share of its frames the server localised (Table II's
+// columns).
+json SpanErrors(const Trajectories& t, Span s) {
+  int localized = 0;
+  for (int i = s.begin; i < s.end; ++i) localized += t.run.frames[i].localized;
+  const double eo = MeanPositionError(t.odometry, t.truth, s.begin, s.end);
+  const double ec = MeanPositionError(t.corrected, t.truth, s.begin, s.end);
+  return {{"odometry_error_m", eo},
+          {"corrected_error_m", ec},
+          {"ratio", eo > 0 ? ec / eo : 0.0},
+          {"localized_share",
+           s.end > s.begin ? static_cast<double>(localized) / (s.end - s.begin)
+                           : 0.0}};
+}
+
+// The per-pass analysis of one vehicle's run (Table II): SpanErrors per
+// pass, normalised by odometry's largest pass error, and ATE and RPE over
+// the whole run.
+json AnalysePasses(const Trajectories& t, const std::vector<Span>& spans,
+                   bool series) {
   json passes = json::array();
   double max_odometry = 0.0;
-  for (int p = 0; p < loops; ++p) {
-    const int begin = p * frames_per_loop, end = begin + frames_per_loop;
-    int localized = 0;
-    for (int i = begin; i < end; ++i) localized += run.frames[i].localized;
-    const double eo = MeanPositionError(odometry, truth, begin, end);
-    const double ec = MeanPositionError(corrected, truth, begin, end);
-    max_odometry = std::max(max_odometry, eo);
-    passes.push_back({{"pass", p + 1},
-                      {"odometry_error_m", eo},
-                      {"corrected_error_m", ec},
-                      {"ratio", eo > 0 ? ec / eo : 0.0},
-                      {"localized_share",
-                       static_cast<double>(localized) / frames_per_loop}});
+  for (size_t p = 0; p < spans.size(); ++p) {
+    json pass = SpanErrors(t, spans[p]);
+    pass["pass"] = p + 1;
+    max_odometry =
+        std::max(max_odometry, pass["odometry_error_m"].get<double>());
+    passes.push_back(std::move(pass));
   }
   for (json& p : passes) {
     p["odometry_normalised"] =
@@ -83,52 +110,121 @@ json AnalyseLoop(const VehicleRun& run, int frames_per_loop, int loops,
         max_odometry > 0 ? p["corrected_error_m"].get<double>() / max_odometry
                          : 0;
   }
-  const RelativePoseError rpe_o = RelativeError(odometry, truth, 10);
-  const RelativePoseError rpe_c = RelativeError(corrected, truth, 10);
+  const RelativePoseError rpe_o = RelativeError(t.odometry, t.truth, 10);
+  const RelativePoseError rpe_c = RelativeError(t.corrected, t.truth, 10);
   json out = {
-      {"frames", run.frames.size()},
+      {"frames", t.run.frames.size()},
       {"path_length_m",
        [&] {
          double d = 0;
-         for (size_t i = 1; i < truth.size(); ++i)
-           d += Distance(truth[i - 1], truth[i]);
+         for (size_t i = 1; i < t.truth.size(); ++i)
+           d += Distance(t.truth[i - 1], t.truth[i]);
          return d;
        }()},
       {"passes", passes},
-      {"odometry_ate_rmse_m", AbsoluteTrajectoryRmse(odometry, truth)},
-      {"corrected_ate_rmse_m", AbsoluteTrajectoryRmse(corrected, truth)},
+      {"odometry_ate_rmse_m", AbsoluteTrajectoryRmse(t.odometry, t.truth)},
+      {"corrected_ate_rmse_m", AbsoluteTrajectoryRmse(t.corrected, t.truth)},
       {"odometry_rpe10_m", rpe_o.translation_rmse_m},
       {"corrected_rpe10_m", rpe_c.translation_rmse_m},
       {"odometry_rpe10_rad", rpe_o.rotation_rmse_rad},
       {"corrected_rpe10_rad", rpe_c.rotation_rmse_rad},
   };
   if (series) {
-    json t = json::array(), o = json::array(), c = json::array();
-    for (size_t i = 0; i < truth.size(); ++i) {
-      t.push_back(PoseXY(truth[i]));
-      o.push_back(PoseXY(odometry[i]));
-      c.push_back(PoseXY(corrected[i]));
+    json tr = json::array(), o = json::array(), c = json::array();
+    for (size_t i = 0; i < t.truth.size(); ++i) {
+      tr.push_back(PoseXY(t.truth[i]));
+      o.push_back(PoseXY(t.odometry[i]));
+      c.push_back(PoseXY(t.corrected[i]));
     }
-    out["truth_xy"] = t;
+    out["truth_xy"] = tr;
     out["odometry_xy"] = o;
     out["corrected_xy"] = c;
   }
   return out;
 }
 
+// A loop run's passes: `loops` spans of frames_per_loop frames.
+json AnalyseLoop(const VehicleRun& run, int frames_per_loop, int loops,
+                 bool series) {
+  std::vector<Span> spans;
+  for (int p = 0; p < loops; ++p) {
+    spans.push_back({p * frames_per_loop, (p + 1) * frames_per_loop});
+  }
+  return AnalysePasses(Trajectories(run), spans, series);
+}
+
+// The contiguous stretches of `labels` equal to `value`, in order.
+std::vector<Span> SpansOf(const std::vector<int>& labels, int value) {
+  std::vector<Span> spans;
+  for (int i = 0; i < static_cast<int>(labels.size()); ++i) {
+    if (labels[i] != value) continue;
+    if (spans.empty() || spans.back().end != i) spans.push_back({i, i});
+    spans.back().end = i + 1;
+  }
+  return spans;
+}
+
+GcsSetting Setting(std::string name, std::optional<double> insertion_distance,
+                   std::optional<int> lambda, std::optional<int> max_nodes) {
+  GcsSetting s;
+  s.name = std::move(name);
+  if (insertion_distance) s.gcs.set_insertion_distance(*insertion_distance);
+  if (lambda) s.gcs.set_lambda(*lambda);
+  if (max_nodes) s.gcs.set_max_nodes(*max_nodes);
+  return s;
+}
+
+// The "nodes" experiment's settings. The camera's default grows by the
+// distance rule (insertion_distance 200, lambda 0); the first paper grew by
+// Fritzke's lambda alone. `cap` is a cap between the paper's 683 nodes and
+// the default's count.
+std::vector<GcsSetting> NodeSettings(int cap) {
+  return {
+      Setting("default", std::nullopt, std::nullopt, std::nullopt),
+      Setting("insertion_distance 250", 250.0, std::nullopt, std::nullopt),
+      Setting("lambda 100, no distance rule", 0.0, 100, std::nullopt),
+      Setting("lambda 300, no distance rule", 0.0, 300, std::nullopt),
+      Setting(absl::StrCat("max_nodes ", cap), std::nullopt, std::nullopt, cap),
+      Setting("max_nodes 683 (the paper's count)", std::nullopt, std::nullopt,
+              683),
+  };
+}
+
+// The fields set in `g`, as JSON.
+json GcsJson(const v1::GcsSpec& g) {
+  json j = json::object();
+  if (g.has_eps_b()) j["eps_b"] = g.eps_b();
+  if (g.has_eps_n()) j["eps_n"] = g.eps_n();
+  if (g.has_lambda()) j["lambda"] = g.lambda();
+  if (g.has_insertion_distance()) {
+    j["insertion_distance"] = g.insertion_distance();
+  }
+  if (g.has_alpha()) j["alpha"] = g.alpha();
+  if (g.has_beta()) j["beta"] = g.beta();
+  if (g.has_deletion_interval()) j["deletion_interval"] = g.deletion_interval();
+  if (g.has_max_nodes()) j["max_nodes"] = g.max_nodes();
+  return j;
+}
+
 }  // namespace
 
-EvalConfig EvalConfig::Full() { return EvalConfig(); }
+EvalConfig EvalConfig::Full() {
+  EvalConfig c;
+  c.gcs_settings = NodeSettings(5000);
+  return c;
+}
 
 EvalConfig EvalConfig::Small() {
   EvalConfig c;
+  c.gcs_settings = NodeSettings(1500);
   c.frames_per_loop = 60;
   c.robustness_levels = {0, 2, 4};
   c.robustness_frames_per_loop = 48;
-  c.fusion_frames_per_loop = 48;
+  c.fusion_frames_per_loop = 96;
   c.vehicle_counts = {1, 2};
   c.cost_frames_per_loop = 30;
   c.quality_frames = 8;
+  c.survey_step_m = 0.1;
   return c;
 }
 
@@ -341,6 +437,178 @@ absl::StatusOr<json> RunCost(client::TopomapClient& client,
   }
   return json{
       {"experiment", "cost"}, {"level", config.level}, {"runs", runs_out}};
+}
+
+absl::StatusOr<json> RunSurvey(client::TopomapClient& client,
+                               const EvalConfig& config) {
+  Scenario::Options o;
+  o.path = Scenario::Path::kLawnmower;
+  o.loops = config.survey_passes;
+  o.lane_length_m = config.survey_lane_length_m;
+  o.step_m = config.survey_step_m;
+  o.level = config.level;
+  o.image_width = config.image_width;
+  o.data_dir = config.data_dir;
+  auto scenario = Scenario::Create(o);
+  if (!scenario.ok()) return scenario.status();
+  const VehicleTrack& track = (*scenario)->vehicles()[0];
+  std::vector<Span> passes;
+  for (int p = 0; p < config.survey_passes; ++p) {
+    const std::vector<Span> s = SpansOf(track.pass, p);
+    if (s.size() != 1) return absl::InternalError("survey: a pass is split");
+    passes.push_back(s[0]);
+  }
+  const std::string map = NewMapId("survey");
+  auto runs = MapScenario(client, **scenario, map, SensorSetup());
+  (void)client.DeleteMap(map);
+  if (!runs.ok()) return runs.status();
+  const VehicleRun& run = (*runs)[0];
+  const Trajectories t(run);
+  json out = AnalysePasses(t, passes, true);
+
+  std::vector<int64_t> keypoints_to(run.frames.size() + 1, 0);
+  for (size_t i = 0; i < run.frames.size(); ++i) {
+    keypoints_to[i + 1] = keypoints_to[i] + run.frames[i].keypoints;
+  }
+  auto nodes_before = [&](int i) {
+    return i > 0 ? run.frames[i - 1].node_count : 0;
+  };
+  for (size_t p = 0; p < passes.size(); ++p) {
+    const Span s = passes[p];
+    json& pass = out["passes"][p];
+    const int nodes = run.frames[s.end - 1].node_count;
+    pass["frames"] = s.end - s.begin;
+    pass["nodes"] = nodes;  // after the pass
+    pass["nodes_added"] = nodes - nodes_before(s.begin);
+    pass["keypoints"] = keypoints_to[s.end];  // since the first frame
+    pass["nodes_per_keypoint"] =
+        keypoints_to[s.end] > 0 ? double(nodes) / keypoints_to[s.end] : 0.0;
+  }
+  // Per lane of every pass: on the first pass the first lane has only its
+  // own frames to localise against, while each later lane overlaps the one
+  // before it by a third of the footprint.
+  json lanes = json::array();
+  const int lane_count =
+      1 + *std::max_element(track.lane.begin(), track.lane.end());
+  for (size_t p = 0; p < passes.size(); ++p) {
+    for (int l = 0; l < lane_count; ++l) {
+      for (const Span& s : SpansOf(track.lane, l)) {
+        if (s.begin < passes[p].begin || s.end > passes[p].end) continue;
+        json lane = SpanErrors(t, s);
+        lane["pass"] = p + 1;
+        lane["lane"] = l + 1;
+        lane["frames"] = s.end - s.begin;
+        lane["nodes_added"] =
+            run.frames[s.end - 1].node_count - nodes_before(s.begin);
+        lanes.push_back(std::move(lane));
+      }
+    }
+  }
+  json transits = json::array();
+  for (const Span& s : SpansOf(track.pass, -1)) {
+    json transit = SpanErrors(t, s);
+    transit["frames"] = s.end - s.begin;
+    transits.push_back(std::move(transit));
+  }
+  json nodes = json::array();
+  for (const FrameRecord& f : run.frames) nodes.push_back(f.node_count);
+  out["experiment"] = "survey";
+  out["level"] = config.level;
+  out["lanes_per_pass"] = lane_count;
+  out["lane_length_m"] = config.survey_lane_length_m;
+  out["lane_spacing_m"] = 0.8;
+  out["step_m"] = config.survey_step_m;
+  out["lanes"] = lanes;
+  out["transits"] = transits;
+  out["nodes_per_frame"] = nodes;
+  out["pass_of_frame"] = track.pass;
+  out["lane_of_frame"] = track.lane;
+  return out;
+}
+
+absl::StatusOr<json> RunNodes(client::TopomapClient& client,
+                              const EvalConfig& config) {
+  if (config.gcs_settings.empty()) {
+    return absl::InvalidArgumentError("nodes: gcs_settings is empty");
+  }
+  auto scenario =
+      MakeScenario(config, Scenario::Path::kLoop3, config.frames_per_loop,
+                   config.loops, config.level);
+  if (!scenario.ok()) return scenario.status();
+  const int per_pass = config.frames_per_loop;
+  json settings = json::array();
+  for (const GcsSetting& g : config.gcs_settings) {
+    SensorSetup setup;
+    setup.gcs = g.gcs;
+    const std::string map = NewMapId("nodes");
+    auto runs = MapScenario(client, **scenario, map, setup);
+    if (!runs.ok()) return runs.status();
+    // What the server holds, not what was asked for: the options in force
+    // and the camera map's own node count.
+    auto desc = client.DescribeMap(map);
+    // Whether the final map still covers the whole loop: a capped map can
+    // keep correcting the vehicle against the cells of the last few frames
+    // alone, having forgotten the rest. The first pass's views, localised
+    // read-only against the map after the last pass, tell them apart.
+    auto fixes = LocalizeFrames(client, **scenario, map, setup, 0, per_pass);
+    (void)client.DeleteMap(map);
+    if (!desc.ok()) return desc.status();
+    if (!fixes.ok()) return fixes.status();
+    int fixed = 0;
+    double fix_error = 0;
+    for (int k = 0; k < per_pass; ++k) {
+      if (!(*fixes)[k]) continue;
+      ++fixed;
+      fix_error += Distance(*(*fixes)[k], (*scenario)->vehicles()[0].poses[k]);
+    }
+    const v1::SensorDescription* cam = nullptr;
+    for (const auto& d : desc->sensors()) {
+      if (d.spec().sensor_id() == "cam") cam = &d;
+    }
+    if (cam == nullptr) return absl::InternalError("nodes: no camera sensor");
+
+    const VehicleRun& run = (*runs)[0];
+    json r = AnalyseLoop(run, per_pass, config.loops, false);
+    int64_t keypoints = 0;
+    int most_nodes = 0;
+    double latency_ms = 0;
+    json per_frame = json::array();
+    for (size_t i = 0; i < run.frames.size(); ++i) {
+      const FrameRecord& f = run.frames[i];
+      keypoints += f.keypoints;
+      most_nodes = std::max(most_nodes, f.node_count);
+      latency_ms += f.latency_ms;
+      per_frame.push_back(f.node_count);
+      const int pass = static_cast<int>(i) / per_pass;
+      if ((static_cast<int>(i) + 1) % per_pass == 0 &&
+          pass < static_cast<int>(r["passes"].size())) {
+        json& p = r["passes"][pass];
+        p["nodes"] = f.node_count;
+        p["keypoints"] = keypoints;
+        p["nodes_per_keypoint"] =
+            keypoints > 0 ? double(f.node_count) / keypoints : 0.0;
+      }
+    }
+    r["name"] = g.name;
+    r["override"] = GcsJson(g.gcs);
+    r["gcs"] = GcsJson(cam->spec().gcs());
+    r["final_nodes"] = cam->nodes();
+    r["most_nodes"] = most_nodes;  // the largest count after any frame
+    r["keypoints"] = keypoints;
+    r["nodes_per_keypoint"] =
+        keypoints > 0 ? double(cam->nodes()) / keypoints : 0.0;
+    r["pass1_localized_share"] = double(fixed) / per_pass;
+    r["pass1_localization_error_m"] = fixed > 0 ? fix_error / fixed : 0.0;
+    r["mean_latency_ms"] =
+        run.frames.empty() ? 0.0 : latency_ms / run.frames.size();
+    r["nodes_per_frame"] = per_frame;
+    settings.push_back(r);
+  }
+  return json{{"experiment", "nodes"},
+              {"level", config.level},
+              {"frames_per_pass", per_pass},
+              {"loops", config.loops},
+              {"settings", settings}};
 }
 
 namespace {

@@ -10,6 +10,13 @@
 
 namespace topomap::eval {
 
+// One camera GCS configuration of the "nodes" experiment: the SensorSpec.gcs
+// fields set in `gcs` override the server's camera defaults.
+struct GcsSetting {
+  std::string name;  // as the report shows it
+  v1::GcsSpec gcs;
+};
+
 // Sizes of the evaluation. Full() is the papers' scale (1026 frames on the
 // loop, as in the first paper's Table I); Small() is the configuration the
 // test suite runs, a few minutes on two cores.
@@ -27,6 +34,14 @@ struct EvalConfig {
   int quality_frames = 60;          // the stretch whose map k-means is run on
   int kmeans_iterations = 20;       // Lloyd iterations
   std::string backup_dir = "/tmp";  // where the quality run's map lands
+  // The survey: four lanes 0.8 m apart of this length, frames this far
+  // apart along the path, the whole survey flown this many times.
+  double survey_lane_length_m = 4.0;
+  double survey_step_m = 0.03;
+  int survey_passes = 2;
+  // The "nodes" experiment's camera settings, each mapped on the loop
+  // (frames_per_loop x loops at `level`); Full() and Small() fill it.
+  std::vector<GcsSetting> gcs_settings;
 
   static EvalConfig Full();
   static EvalConfig Small();
@@ -57,6 +72,22 @@ absl::StatusOr<nlohmann::json> RunCost(client::TopomapClient& client,
 // same descriptors.
 absl::StatusOr<nlohmann::json> RunQuality(client::TopomapClient& client,
                                           const EvalConfig& config);
+
+// Experiment 7: the node count against accuracy. The loop of RunLoop mapped
+// once per config.gcs_settings entry; per setting the camera nodes and key
+// points after each pass, odometry and corrected error per pass, and how
+// much of the first pass the final map still localises (read-only).
+// InvalidArgument when gcs_settings is empty.
+absl::StatusOr<nlohmann::json> RunNodes(client::TopomapClient& client,
+                                        const EvalConfig& config);
+
+// Experiment 8: a lawnmower survey at `level`, flown survey_passes times
+// (a survey, then a re-survey of the same lanes after a transit home). Per
+// pass and per lane of each pass: odometry and corrected error, their
+// ratio and the share localised; per pass the nodes after it and nodes per
+// key point; ATE and RPE over the run; the trajectories for a plot.
+absl::StatusOr<nlohmann::json> RunSurvey(client::TopomapClient& client,
+                                         const EvalConfig& config);
 
 }  // namespace topomap::eval
 

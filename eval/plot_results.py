@@ -3,7 +3,7 @@
 
     /usr/bin/python3 eval/plot_results.py RESULTS_DIR OUT_DIR
 
-writes OUT_DIR/{growth,loop,robustness,fusion,cost,quality}.png for the
+writes OUT_DIR/{growth,loop,robustness,fusion,cost,quality,nodes,survey}.png for the
 experiments present in RESULTS_DIR and prints the report's tables as
 Markdown. Uses Debian's python3-matplotlib (no network, no pip).
 """
@@ -208,6 +208,125 @@ def quality(r, out):
           f"iterations, k-means++) {r['kmeans_mse']:.0f}, ratio {r['ratio']:.3f}.")
 
 
+def nodes(r, out):
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
+    settings = r["settings"]
+    per = r["frames_per_pass"]
+    for i, st in enumerate(settings):
+        n = st["nodes_per_frame"]
+        a.semilogy(range(1, len(n) + 1), [max(1, v) for v in n],
+                   color=f"C{i}", lw=1, label=st["name"])
+    for p in range(1, r["loops"]):
+        a.axvline(p * per, color="grey", lw=0.8, ls=":")
+    a.set_xlabel("frames")
+    a.set_ylabel("camera map nodes")
+    a.set_title("Map size per GCS setting")
+    a.legend(fontsize=7)
+    passes = range(1, r["loops"] + 1)
+    b.semilogy(passes, [max(1e-4, p["odometry_error_m"])
+                        for p in settings[0]["passes"]],
+               "k--o", label="visual odometry")
+    for i, st in enumerate(settings):
+        b.semilogy(passes, [max(1e-4, p["corrected_error_m"])
+                            for p in st["passes"]],
+                   "-o", color=f"C{i}", ms=4, label=st["name"])
+    b.set_xticks(list(passes))
+    b.set_xlabel("pass")
+    b.set_ylabel("mean position error (m)")
+    b.set_title("Corrected error per pass")
+    b.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "nodes.png"), dpi=110)
+    print(f"\n### Nodes against accuracy ({r['size']} size, "
+          f"{per} frames per pass)\n")
+    print("| setting | insertion distance | lambda | max nodes | nodes after "
+          "each pass | nodes / key points | VO error per pass (m) | corrected "
+          "per pass (m) | localised, passes 2-3 | final map localises pass 1 "
+          "| its error (m) | ms / frame |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for st in settings:
+        g = st["gcs"]
+        ps = st["passes"]
+        replay = ps[1:] or ps
+        loc = sum(p["localized_share"] for p in replay) / len(replay)
+        counts = " / ".join(str(p["nodes"]) for p in ps)
+        vo = " / ".join(f"{p['odometry_error_m']:.4f}" for p in ps)
+        corrected = " / ".join(f"{p['corrected_error_m']:.4f}" for p in ps)
+        print(f"| {st['name']} | {g['insertion_distance']:g} | {g['lambda']} "
+              f"| {g['max_nodes'] or 'none'} | {counts} "
+              f"| {st['nodes_per_keypoint']:.2%} | {vo} | {corrected} "
+              f"| {loc:.1%} | {st['pass1_localized_share']:.1%} "
+              f"| {st['pass1_localization_error_m']:.4f} "
+              f"| {st['mean_latency_ms']:.0f} |")
+
+def survey(r, out):
+    import math
+    t, o, c = r["truth_xy"], r["odometry_xy"], r["corrected_xy"]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.4),
+                               gridspec_kw={"width_ratios": [1.4, 1]})
+    a.plot([p[0] for p in t], [p[1] for p in t], "k-", lw=2, label="truth")
+    a.plot([p[0] for p in o], [p[1] for p in o], "r-", lw=0.8,
+           label="visual odometry")
+    a.plot([p[0] for p in c], [p[1] for p in c], "b-", lw=0.8,
+           label="topomap (corrected)")
+    a.set_aspect("equal")
+    a.invert_yaxis()
+    a.set_xlabel("x (m)")
+    a.set_ylabel("y (m)")
+    a.legend(loc="center", fontsize=8)  # between lanes 2 and 3
+    a.set_title(f"Lawnmower survey flown {len(r['passes'])} times")
+    lanes = r["lanes"]
+    n = r["lanes_per_pass"]
+    x = range(1, n + 1)
+    for pas, style in ((1, "-o"), (2, "--s")):
+        ls = [l for l in lanes if l["pass"] == pas]
+        if not ls:
+            continue
+        name = "survey" if pas == 1 else "re-survey"
+        b.semilogy(x, [max(1e-4, l["odometry_error_m"]) for l in ls],
+                   "r" + style, label=f"visual odometry, {name}")
+        b.semilogy(x, [max(1e-4, l["corrected_error_m"]) for l in ls],
+                   "b" + style, label=f"topomap (corrected), {name}")
+    b.set_xticks(list(x))
+    b.set_xlabel("lane")
+    b.set_ylabel("mean position error (m)")
+    b.set_title("Error per lane")
+    b.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "survey.png"), dpi=110)
+    print(f"\n### Survey (lawnmower, {r['size']} size, {r['image_width']} px, "
+          f"level {r['level']})\n")
+    print("| pass | lane | frames | VO (m) | corrected (m) | corrected / VO "
+          "| localised | nodes added | nodes after the pass | nodes / key points |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for p in r["passes"]:
+        for l in (l for l in lanes if l["pass"] == p["pass"]):
+            print(f"| {l['pass']} | {l['lane']} | {l['frames']} "
+                  f"| {l['odometry_error_m']:.4f} | {l['corrected_error_m']:.4f} "
+                  f"| {l['ratio']:.2f} | {l['localized_share']:.1%} "
+                  f"| {l['nodes_added']} | | |")
+        print(f"| **{p['pass']}** | **all** | {p['frames']} "
+              f"| {p['odometry_error_m']:.4f} | {p['corrected_error_m']:.4f} "
+              f"| {p['ratio']:.2f} | {p['localized_share']:.1%} "
+              f"| {p['nodes_added']} | {p['nodes']} "
+              f"| {p['nodes_per_keypoint']:.2%} |")
+    transit = r["transits"]
+    tr = ""
+    if transit:
+        tr = (f" The transit home ({sum(x['frames'] for x in transit)} frames) "
+              f"is in neither pass: VO {transit[0]['odometry_error_m']:.4f} m, "
+              f"corrected {transit[0]['corrected_error_m']:.4f} m.")
+    print(f"\nPath {r['path_length_m']:.1f} m over {r['frames']} frames "
+          f"({r['lanes_per_pass']} lanes of {r['lane_length_m']:g} m, "
+          f"{r['lane_spacing_m']:g} m apart, a frame every {r['step_m']:g} m)."
+          f"{tr} ATE RMSE: odometry {r['odometry_ate_rmse_m']:.4f} m, "
+          f"corrected {r['corrected_ate_rmse_m']:.4f} m. RPE over 10 frames: "
+          f"odometry {r['odometry_rpe10_m']:.4f} m / "
+          f"{math.degrees(r['odometry_rpe10_rad']):.2f} deg, corrected "
+          f"{r['corrected_rpe10_m']:.4f} m / "
+          f"{math.degrees(r['corrected_rpe10_rad']):.2f} deg.")
+
+
 def main():
     src, out = sys.argv[1], sys.argv[2]
     os.makedirs(out, exist_ok=True)
@@ -216,7 +335,8 @@ def main():
         growth(loop_r, out)
         loop(loop_r, out)
     for name, fn in (("robustness", robustness), ("fusion", fusion),
-                     ("cost", cost), ("quality", quality)):
+                     ("cost", cost), ("quality", quality), ("nodes", nodes),
+                     ("survey", survey)):
         r = load(src, name)
         if r:
             fn(r, out)

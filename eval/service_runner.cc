@@ -71,6 +71,7 @@ absl::StatusOr<std::vector<VehicleRun>> MapScenario(
     s->set_trust(setup.main_trust);
     s->set_equalize_contrast(setup.equalize_contrast);
     SetCamera(scenario.MainCamera(), s->mutable_camera());
+    if (setup.gcs) *s->mutable_gcs() = *setup.gcs;
   }
   if (setup.second) {
     v1::SensorSpec* s = create.add_sensors();
@@ -79,6 +80,7 @@ absl::StatusOr<std::vector<VehicleRun>> MapScenario(
     s->set_trust(setup.second_trust);
     s->set_equalize_contrast(setup.equalize_contrast);
     SetCamera(scenario.SecondCamera(), s->mutable_camera());
+    if (setup.gcs) *s->mutable_gcs() = *setup.gcs;
   }
   if (auto created = client.CreateMap(create); !created.ok()) {
     return created.status();

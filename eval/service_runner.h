@@ -19,6 +19,9 @@ struct SensorSetup {
   double main_trust = 0.8;
   double second_trust = 0.4;
   bool equalize_contrast = false;  // CLAHE before SIFT, both cameras
+  // SensorSpec.gcs of both cameras: the set fields override the server's
+  // camera defaults (the "nodes" experiment); nullopt = the defaults.
+  std::optional<v1::GcsSpec> gcs;
 };
 
 // What the server answered for one frame, beside the truth.

@@ -29,24 +29,26 @@ int main(int argc, char** argv) {
   CLI::App app{"Runs topomap's evaluation against a running topomapd"};
   std::string server = "127.0.0.1:50051", size = "full", out = "eval-results";
   std::string data_dir = "/usr/share/doc/opencv-doc/examples/data";
-  std::vector<std::string> which = {"loop", "robustness", "fusion", "cost",
-                                    "quality"};
+  std::vector<std::string> which = {"loop",    "robustness", "fusion", "cost",
+                                    "quality", "nodes",      "survey"};
   int level = -1, width = 320;
   app.add_option("--server", server, "topomapd address")->capture_default_str();
   app.add_option("--size", size, "full (the papers' scale) or small (CI)")
       ->check(CLI::IsMember({"full", "small"}))
       ->capture_default_str();
   app.add_option("--experiments", which,
-                 "Any of loop, robustness, fusion, cost, quality")
-      ->check(
-          CLI::IsMember({"loop", "robustness", "fusion", "cost", "quality"}))
+                 "Any of loop, robustness, fusion, cost, quality, nodes, "
+                 "survey")
+      ->check(CLI::IsMember({"loop", "robustness", "fusion", "cost", "quality",
+                             "nodes", "survey"}))
       ->capture_default_str();
   app.add_option("--out", out, "Folder for the JSON results")
       ->capture_default_str();
   app.add_option("--data-dir", data_dir, "opencv-doc photographs")
       ->capture_default_str();
   app.add_option("--level", level,
-                 "Water level 0..4 for loop, fusion, cost, quality "
+                 "Water level 0..4 for loop, fusion, cost, quality, nodes, "
+                 "survey "
                  "(default: the size's)")
       ->check(CLI::Range(0, 4));
   app.add_option("--width", width, "Camera width: 320 (x 240) or 640 (x 480)")
@@ -74,7 +76,9 @@ int main(int argc, char** argv) {
       {"robustness", topomap::eval::RunRobustness},
       {"fusion", topomap::eval::RunFusion},
       {"cost", topomap::eval::RunCost},
-      {"quality", topomap::eval::RunQuality}};
+      {"quality", topomap::eval::RunQuality},
+      {"nodes", topomap::eval::RunNodes},
+      {"survey", topomap::eval::RunSurvey}};
   std::filesystem::create_directories(out);
   for (const std::string& name : which) {
     const auto start = std::chrono::steady_clock::now();

@@ -19,6 +19,7 @@ add_library(topomap_server_lib STATIC
     call_scope.cc
     health_monitor.cc
     health_service.cc
+    ingest_queue.cc
     inspection_service.cc
     map_service.cc
     mapping_service.cc
@@ -50,4 +51,5 @@ topomap_add_test(NAME server_test
     SOURCES proto_conversion_test.cc server_options_test.cc
             status_conversion_test.cc token_authorizer_test.cc
             watch_hub_test.cc observed_store_test.cc health_service_test.cc
+            ingest_queue_test.cc
     LIBS topomap_server_lib)

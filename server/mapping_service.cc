@@ -1,40 +1,75 @@
 #include "server/mapping_service.h"
 
+#include <atomic>
+#include <thread>
+
 #include "core/common/status_macros.h"
-#include "server/call_scope.h"
 #include "server/status_conversion.h"
 
 namespace topomap::server {
+namespace {
 
-absl::Status MappingService::IngestOne(grpc::ServerContext* context,
-                                       const char* method,
-                                       const v1::IngestFrameRequest& request,
-                                       v1::IngestResult* out) {
-  CallScope call(ctx_, context, method, Access::kWrite);
-  call.set_map(request.map_id());
-  call.set_vehicle(request.frame().vehicle_id());
-  auto run = [&]() -> absl::Status {
-    TOPOMAP_RETURN_IF_ERROR(call.Begin());
+// Frames read ahead of the one being applied, per stream: one is enough to
+// keep a second core on SIFT, and bounds a stream's memory.
+constexpr int kReadAhead = 1;
+
+// Statuses that end the whole stream rather than one frame's ack.
+bool EndsStream(const absl::Status& s) {
+  return s.code() == absl::StatusCode::kUnauthenticated ||
+         s.code() == absl::StatusCode::kPermissionDenied ||
+         s.code() == absl::StatusCode::kCancelled ||
+         s.code() == absl::StatusCode::kDeadlineExceeded;
+}
+
+absl::Status Busy() {
+  return absl::ResourceExhaustedError("too many frames in flight; retry later");
+}
+
+}  // namespace
+
+std::unique_ptr<PendingFrame> MappingService::Prepare(
+    grpc::ServerContext* context, const char* method,
+    const v1::IngestFrameRequest& request,
+    const std::function<bool()>& enter) const {
+  auto frame = std::make_unique<PendingFrame>();
+  frame->call =
+      std::make_unique<CallScope>(ctx_, context, method, Access::kWrite);
+  frame->call->set_map(request.map_id());
+  frame->call->set_vehicle(request.frame().vehicle_id());
+  frame->sequence = request.frame().sequence();
+  frame->status = [&]() -> absl::Status {
+    TOPOMAP_RETURN_IF_ERROR(frame->call->Begin());
     TOPOMAP_ASSIGN_OR_RETURN(
-        engine::FrameInput frame,
+        engine::FrameInput input,
         FrameFromProto(request.map_id(), request.frame(), ctx_.limits));
-    if (!ctx_.ingest_limiter->TryAcquire()) {
-      return absl::ResourceExhaustedError(
-          "too many frames in flight; retry later");
-    }
-    struct Release {
-      InflightLimiter* l;
-      ~Release() { l->Release(); }
-    } release{ctx_.ingest_limiter};
-    // Checked as late as possible: past this point the frame commits.
+    if (!enter()) return Busy();
+    frame->entered = true;
+    TOPOMAP_ASSIGN_OR_RETURN(engine::MapEngine::PreparedFrame prepared,
+                             ctx_.engine->Prepare(input));
+    frame->prepared.emplace(std::move(prepared));
+    return absl::OkStatus();
+  }();
+  return frame;
+}
+
+absl::Status MappingService::Commit(PendingFrame& frame,
+                                    v1::IngestResult* out) const {
+  CallScope& call = *frame.call;
+  auto run = [&]() -> absl::Status {
+    TOPOMAP_RETURN_IF_ERROR(frame.status);
     TOPOMAP_RETURN_IF_ERROR(call.Live());
+    const MapId map = frame.prepared->frame().map;
+    const VehicleId vehicle = frame.prepared->frame().vehicle;
     engine::FrameChanges changes;
-    TOPOMAP_ASSIGN_OR_RETURN(engine::IngestResult result,
-                             ctx_.engine->Ingest(frame, &changes));
+    // Asked again under the map's lock: a frame that waited there past its
+    // deadline is not applied.
+    TOPOMAP_ASSIGN_OR_RETURN(
+        engine::IngestResult result,
+        ctx_.engine->Commit(*std::move(frame.prepared), &changes,
+                            [&call] { return call.Live(); }));
     if (!ctx_.engine_publishes && !result.duplicate &&
-        ctx_.hub->HasWatchers(frame.map)) {
-      ctx_.hub->Publish(
-          frame.map, ChangeToProto(frame.map, frame.vehicle, result, changes));
+        ctx_.hub->HasWatchers(map)) {
+      ctx_.hub->Publish(map, ChangeToProto(map, vehicle, result, changes));
     }
     IngestResultToProto(result, out);
     return absl::OkStatus();
@@ -47,9 +82,12 @@ absl::Status MappingService::IngestOne(grpc::ServerContext* context,
 grpc::Status MappingService::IngestFrame(grpc::ServerContext* context,
                                          const v1::IngestFrameRequest* request,
                                          v1::IngestFrameResponse* response) {
-  // IngestOne logs the call; this only converts.
-  absl::Status s =
-      IngestOne(context, "IngestFrame", *request, response->mutable_result());
+  InflightLimiter* limiter = ctx_.ingest_limiter;
+  std::unique_ptr<PendingFrame> frame =
+      Prepare(context, "IngestFrame", *request,
+              [limiter] { return limiter->TryAcquire(); });
+  absl::Status s = Commit(*frame, response->mutable_result());
+  if (frame->entered) limiter->Release();
   return ToGrpcStatus(s);
 }
 
@@ -57,38 +95,85 @@ grpc::Status MappingService::IngestStream(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::IngestAck, v1::IngestFrameRequest>* stream) {
   // The vehicle resends what was not acknowledged once the server is back.
-  const grpc::Status stopping(
-      grpc::StatusCode::UNAVAILABLE,
+  const absl::Status stopping = absl::UnavailableError(
       "server shutting down; resend unacknowledged frames when it is back");
   std::unique_ptr<OpenStreams::Handle> open;
   if (ctx_.streams != nullptr) {
     open = ctx_.streams->Open(context);
-    if (open == nullptr) return stopping;
+    if (open == nullptr) return ToGrpcStatus(stopping);
   }
-  v1::IngestFrameRequest request;
-  while (stream->Read(&request)) {
-    if (open != nullptr && !open->Busy()) return stopping;
+  IngestQueue queue(ctx_.ingest_limiter, kReadAhead);
+
+  // Reads and prepares; stops at the end of the stream, at shutdown, or
+  // after a frame whose status ends the stream (that frame is still queued,
+  // so the frames before it are acknowledged first).
+  std::atomic<bool> reader_stopped{false};
+  std::thread reader([&] {
+    v1::IngestFrameRequest request;
+    while (stream->Read(&request)) {
+      if (open != nullptr && !open->Busy()) {
+        reader_stopped = true;
+        break;
+      }
+      std::unique_ptr<PendingFrame> frame = Prepare(
+          context, "IngestStream", request, [&queue] { return queue.Enter(); });
+      const bool last = EndsStream(frame->status);
+      if (!queue.Push(frame)) {
+        // The writer gave up on the stream: this frame is not applied.
+        frame->call->Finish(absl::AbortedError(
+            "the stream ended before this frame was applied; resend it"));
+        break;
+      }
+      if (last) break;
+    }
+    queue.Done();
+  });
+
+  absl::Status end;
+  bool stopped = false;
+  bool reader_ends = false;
+  while (std::unique_ptr<PendingFrame> frame = queue.Pop()) {
     v1::IngestAck ack;
-    ack.set_sequence(request.frame().sequence());
-    absl::Status s =
-        IngestOne(context, "IngestStream", request, ack.mutable_result());
-    // Whole-stream failures end the stream; a bad frame only gets its ack.
-    if (s.code() == absl::StatusCode::kUnauthenticated ||
-        s.code() == absl::StatusCode::kPermissionDenied ||
-        s.code() == absl::StatusCode::kCancelled ||
-        s.code() == absl::StatusCode::kDeadlineExceeded) {
-      return ToGrpcStatus(s);
+    ack.set_sequence(frame->sequence);
+    // The reader stops by itself after a frame that failed this way.
+    reader_ends = EndsStream(frame->status);
+    absl::Status s = Commit(*frame, ack.mutable_result());
+    if (frame->entered) queue.Leave();
+    if (EndsStream(s)) {
+      end = s;
+      break;
     }
     if (!s.ok()) {
+      // A bad frame only gets its ack.
       ack.clear_result();
       ack.set_code(static_cast<int>(s.code()));
       ack.set_message(std::string(s.message()));
     }
     if (!stream->Write(ack)) {
-      return grpc::Status(grpc::StatusCode::CANCELLED, "client went away");
+      end = absl::CancelledError("client went away");
+      break;
     }
-    if (open != nullptr && !open->Idle()) return stopping;
+    if (open != nullptr && !open->Idle()) {
+      stopped = true;
+      break;
+    }
   }
+  if (reader_stopped) stopped = true;  // the reader met the shutdown
+  // Frames read ahead but not applied end unacknowledged; the vehicle
+  // resends them.
+  for (std::unique_ptr<PendingFrame>& left : queue.Abandon()) {
+    left->call->Finish(end.ok() ? stopping : end);
+    if (open != nullptr) open->Idle();
+  }
+  // Otherwise the reader may be blocked in Read() for a frame that will
+  // never come (the client then sees CANCELLED).
+  if (!reader_ends && !reader_stopped && !queue.reader_done()) {
+    context->TryCancel();
+  }
+  reader.join();
+  // Frames the reader prepared after Abandon() were dropped by Push.
+  if (!end.ok()) return ToGrpcStatus(end);
+  if (stopped) return ToGrpcStatus(stopping);
   // Read() also ends when shutdown cancelled this idle stream; the client
   // then sees CANCELLED.
   return grpc::Status::OK;

@@ -6,7 +6,7 @@ std::unique_ptr<OpenStreams::Handle> OpenStreams::Open(
     grpc::ServerContext* context) {
   std::lock_guard lock(mu_);
   if (stopping_) return nullptr;
-  busy_[context] = false;
+  busy_[context] = 0;
   return std::unique_ptr<Handle>(new Handle(this, context));
 }
 
@@ -17,7 +17,7 @@ void OpenStreams::Shutdown() {
   // Under the lock: a handle unregisters (before its context dies) only
   // after taking it, so every context here is alive.
   for (auto& [context, busy] : busy_) {
-    if (!busy) context->TryCancel();
+    if (busy == 0) context->TryCancel();
   }
 }
 
@@ -29,13 +29,14 @@ OpenStreams::Handle::~Handle() {
 bool OpenStreams::Handle::Busy() {
   std::lock_guard lock(owner_->mu_);
   if (owner_->stopping_) return false;
-  owner_->busy_[context_] = true;
+  ++owner_->busy_[context_];
   return true;
 }
 
 bool OpenStreams::Handle::Idle() {
   std::lock_guard lock(owner_->mu_);
-  owner_->busy_[context_] = false;
+  int& busy = owner_->busy_[context_];
+  if (busy > 0) --busy;
   return !owner_->stopping_;
 }
 

@@ -15,11 +15,12 @@ namespace topomap::server {
 // only a cancellation interrupts, so without this an idle vehicle held the
 // shutdown for the whole --drain-seconds (shutdown_test).
 //
-// Shutdown() cancels every stream that is idle (waiting for its next
-// message); a stream that is busy with a message finishes it, sends its
-// ack, and then sees Idle() return false and ends itself. So no frame
-// that was being processed loses its ack, and nothing waits for a vehicle
-// that has nothing to send.
+// Shutdown() cancels every stream that is idle (no message in hand); a
+// stream that is busy with messages finishes the one being applied, sends
+// its ack, and then sees Idle() return false and ends itself. So no frame
+// that was being applied loses its ack, and nothing waits for a vehicle
+// that has nothing to send. A stream may hold several messages at once
+// (IngestStream reads ahead): each Busy() is matched by one Idle().
 //
 //   auto handle = streams.Open(context);
 //   if (handle == nullptr) return <UNAVAILABLE>;  // already stopping
@@ -29,18 +30,18 @@ namespace topomap::server {
 //     if (!handle->Idle()) return <UNAVAILABLE>;
 //   }
 //
-// Thread-safe. A Handle is used by its handler's thread only and must not
-// outlive the call's ServerContext.
+// Thread-safe. A Handle may be used from the call's reader and writer
+// threads and must not outlive the call's ServerContext.
 class OpenStreams {
  public:
   class Handle {
    public:
     ~Handle();  // unregisters
-    // The stream has a message to work on. False when the server is
-    // stopping: the message must not be started.
+    // The stream has one more message in hand. False when the server is
+    // stopping: the message must not be started (and is not counted).
     bool Busy();
-    // Done with the message, back to waiting. False when the server is
-    // stopping: end the stream.
+    // Done with one message. False when the server is stopping: end the
+    // stream.
     bool Idle();
 
    private:
@@ -59,8 +60,9 @@ class OpenStreams {
 
  private:
   std::mutex mu_;
-  std::map<grpc::ServerContext*, bool> busy_;  // guarded by mu_
-  bool stopping_ = false;                      // guarded by mu_
+  // Messages in hand per open stream; guarded by mu_.
+  std::map<grpc::ServerContext*, int> busy_;
+  bool stopping_ = false;  // guarded by mu_
 };
 
 }  // namespace topomap::server

@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/strip.h"
 #include "core/common/status_macros.h"
 
 namespace topomap::server {
@@ -83,6 +84,43 @@ absl::Status DescriptorsFromProto(const v1::PackedDescriptors& d,
   return absl::OkStatus();
 }
 
+// Applies the set fields of `spec` over `gcs` (the sensor kind's defaults)
+// and validates the result with GcsOptions::Validate, so the rules live in
+// one place. Its "GcsOptions.<field>" is renamed to the API's "gcs.<field>"
+// (the GcsSpec fields carry the same names).
+absl::Status ApplyGcs(const v1::GcsSpec& spec, const SensorId& sensor,
+                      gcs::GcsOptions* gcs) {
+  if (spec.has_eps_b()) gcs->eps_b = spec.eps_b();
+  if (spec.has_eps_n()) gcs->eps_n = spec.eps_n();
+  if (spec.has_lambda()) gcs->lambda = spec.lambda();
+  if (spec.has_insertion_distance()) {
+    gcs->insertion_distance = spec.insertion_distance();
+  }
+  if (spec.has_alpha()) gcs->alpha = spec.alpha();
+  if (spec.has_beta()) gcs->beta = spec.beta();
+  if (spec.has_deletion_interval()) {
+    gcs->deletion_interval = spec.deletion_interval();
+  }
+  if (spec.has_max_nodes()) gcs->max_nodes = spec.max_nodes();
+  const absl::Status valid = gcs->Validate();
+  if (valid.ok()) return valid;
+  absl::string_view why = valid.message();
+  const bool renamed = absl::ConsumePrefix(&why, "GcsOptions.");
+  return absl::InvalidArgumentError(absl::StrCat(
+      "sensor '", sensor.value(), "': gcs", renamed ? "." : ": ", why));
+}
+
+void GcsToProto(const gcs::GcsOptions& gcs, v1::GcsSpec* out) {
+  out->set_eps_b(gcs.eps_b);
+  out->set_eps_n(gcs.eps_n);
+  out->set_lambda(gcs.lambda);
+  out->set_insertion_distance(gcs.insertion_distance);
+  out->set_alpha(gcs.alpha);
+  out->set_beta(gcs.beta);
+  out->set_deletion_interval(gcs.deletion_interval);
+  out->set_max_nodes(gcs.max_nodes);
+}
+
 }  // namespace
 
 Pose2d PoseFromProto(const v1::Pose2d& p) {
@@ -138,6 +176,9 @@ absl::StatusOr<engine::SensorConfig> SensorFromProto(const v1::SensorSpec& s) {
     default:
       return Invalid("kind", "must be CAMERA or DESCRIPTORS");
   }
+  if (s.has_gcs()) {
+    TOPOMAP_RETURN_IF_ERROR(ApplyGcs(s.gcs(), config.id, &config.gcs));
+  }
   TOPOMAP_RETURN_IF_ERROR(config.Validate());
   return config;
 }
@@ -160,6 +201,7 @@ void SensorToProto(const engine::SensorConfig& config, v1::SensorSpec* out) {
   for (double d : config.camera.distortion) c->add_distortion(d);
   c->set_altitude_m(config.camera.altitude_m);
   c->set_metres_per_pixel(config.camera.metres_per_pixel);
+  GcsToProto(config.gcs, out->mutable_gcs());
 }
 
 absl::StatusOr<engine::MapOptions> MapOptionsFromProto(

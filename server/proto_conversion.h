@@ -33,6 +33,10 @@ struct RequestLimits {
 Pose2d PoseFromProto(const v1::Pose2d& p);
 void PoseToProto(const Pose2d& pose, v1::Pose2d* out);
 
+// The set fields of `s.gcs` override the kind's defaults
+// (SensorConfig::Camera / ::Descriptors); a bad value is InvalidArgument
+// "sensor 'ID': gcs.FIELD = V: must be ...". SensorToProto fills every
+// GcsSpec field with the value in force.
 absl::StatusOr<engine::SensorConfig> SensorFromProto(const v1::SensorSpec& s);
 void SensorToProto(const engine::SensorConfig& config, v1::SensorSpec* out);
 

@@ -6,6 +6,8 @@
 #include <cstring>
 #include <limits>
 
+#include "absl/strings/str_cat.h"
+
 namespace topomap::server {
 namespace {
 
@@ -118,7 +120,7 @@ TEST(ProtoConversionTest, SensorSpecRoundTrip) {
   EXPECT_FALSE(SensorFromProto(s).ok());
 }
 
-TEST(ProtoConversionTest, ContrastEqualisationIsACameraOption) {
+v1::SensorSpec CameraSpec() {
   v1::SensorSpec s;
   s.set_sensor_id("cam");
   s.set_kind(v1::SENSOR_KIND_CAMERA);
@@ -127,6 +129,11 @@ TEST(ProtoConversionTest, ContrastEqualisationIsACameraOption) {
   s.mutable_camera()->set_fx(320);
   s.mutable_camera()->set_fy(320);
   s.mutable_camera()->set_metres_per_pixel(0.005);
+  return s;
+}
+
+TEST(ProtoConversionTest, ContrastEqualisationIsACameraOption) {
+  v1::SensorSpec s = CameraSpec();
   auto plain = SensorFromProto(s);
   ASSERT_TRUE(plain.ok()) << plain.status();
   EXPECT_FALSE(plain->preprocess.equalize);
@@ -140,6 +147,154 @@ TEST(ProtoConversionTest, ContrastEqualisationIsACameraOption) {
   s.set_kind(v1::SENSOR_KIND_DESCRIPTORS);
   s.set_descriptor_dimension(16);
   EXPECT_FALSE(SensorFromProto(s).ok());
+}
+
+TEST(ProtoConversionTest, GcsSpecOverridesTheCameraDefaults) {
+  v1::SensorSpec s = CameraSpec();
+  s.mutable_gcs()->set_max_nodes(300);
+  s.mutable_gcs()->set_lambda(250);
+  s.mutable_gcs()->set_eps_n(0.001);
+  auto c = SensorFromProto(s);
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->gcs.max_nodes, 300);
+  EXPECT_EQ(c->gcs.lambda, 250);
+  EXPECT_EQ(c->gcs.eps_n, 0.001);
+  // Unset fields keep the camera's own defaults, not GcsOptions'.
+  const gcs::GcsOptions d =
+      engine::SensorConfig::Camera(SensorId("cam"), c->camera).gcs;
+  ASSERT_NE(d.insertion_distance, gcs::GcsOptions().insertion_distance);
+  EXPECT_EQ(c->gcs.insertion_distance, d.insertion_distance);
+  EXPECT_EQ(c->gcs.eps_b, d.eps_b);
+  EXPECT_EQ(c->gcs.alpha, d.alpha);
+  EXPECT_EQ(c->gcs.beta, d.beta);
+  EXPECT_EQ(c->gcs.deletion_interval, d.deletion_interval);
+  EXPECT_EQ(c->gcs.dimension, 128);
+}
+
+TEST(ProtoConversionTest, GcsSpecOverridesTheDescriptorDefaults) {
+  v1::SensorSpec s;
+  s.set_sensor_id("sonar");
+  s.set_kind(v1::SENSOR_KIND_DESCRIPTORS);
+  s.set_descriptor_dimension(16);
+  // An explicit 0 is a value, not "unset": it turns eq. 5 insertion off.
+  s.mutable_gcs()->set_lambda(0);
+  s.mutable_gcs()->set_insertion_distance(40.0);
+  s.mutable_gcs()->set_deletion_interval(500);
+  s.mutable_gcs()->set_alpha(0.25);
+  s.mutable_gcs()->set_beta(0.01);
+  s.mutable_gcs()->set_eps_b(0.1);
+  auto c = SensorFromProto(s);
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->gcs.lambda, 0);
+  EXPECT_EQ(c->gcs.insertion_distance, 40.0);
+  EXPECT_EQ(c->gcs.deletion_interval, 500);
+  EXPECT_EQ(c->gcs.alpha, 0.25);
+  EXPECT_EQ(c->gcs.beta, 0.01);
+  EXPECT_EQ(c->gcs.eps_b, 0.1);
+  const gcs::GcsOptions d =
+      engine::SensorConfig::Descriptors(SensorId("sonar"), 16, 1.0).gcs;
+  EXPECT_EQ(c->gcs.eps_n, d.eps_n);
+  EXPECT_EQ(c->gcs.max_nodes, d.max_nodes);
+  EXPECT_EQ(c->gcs.dimension, 16);
+  // Without a GcsSpec at all, every default holds.
+  s.clear_gcs();
+  c = SensorFromProto(s);
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->gcs.lambda, d.lambda);
+  EXPECT_EQ(c->gcs.insertion_distance, d.insertion_distance);
+}
+
+TEST(ProtoConversionTest, SensorToProtoReportsTheGcsInForce) {
+  v1::SensorSpec s = CameraSpec();
+  s.mutable_gcs()->set_max_nodes(300);
+  auto c = SensorFromProto(s);
+  ASSERT_TRUE(c.ok()) << c.status();
+  v1::SensorSpec back;
+  SensorToProto(*c, &back);
+  ASSERT_TRUE(back.has_gcs());
+  const v1::GcsSpec& g = back.gcs();
+  EXPECT_TRUE(g.has_eps_b() && g.has_eps_n() && g.has_lambda() &&
+              g.has_insertion_distance() && g.has_alpha() && g.has_beta() &&
+              g.has_deletion_interval() && g.has_max_nodes());
+  EXPECT_EQ(g.max_nodes(), 300);
+  EXPECT_EQ(g.insertion_distance(), c->gcs.insertion_distance);
+  EXPECT_EQ(g.lambda(), c->gcs.lambda);
+  EXPECT_EQ(g.eps_b(), c->gcs.eps_b);
+  // What DescribeMap shows creates the same sensor again.
+  auto again = SensorFromProto(back);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(again->gcs.max_nodes, c->gcs.max_nodes);
+  EXPECT_EQ(again->gcs.eps_n, c->gcs.eps_n);
+  EXPECT_EQ(again->gcs.beta, c->gcs.beta);
+  EXPECT_EQ(again->gcs.deletion_interval, c->gcs.deletion_interval);
+}
+
+TEST(ProtoConversionTest, RejectsEachBadGcsValueNamingIt) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  struct Case {
+    const char* field;
+    void (*set)(v1::GcsSpec*);
+  };
+  const Case cases[] = {
+      {"eps_b", [](v1::GcsSpec* g) { g->set_eps_b(0.0); }},
+      {"eps_b", [](v1::GcsSpec* g) { g->set_eps_b(1.5); }},
+      {"eps_n", [](v1::GcsSpec* g) { g->set_eps_n(-0.1); }},
+      {"lambda", [](v1::GcsSpec* g) { g->set_lambda(-1); }},
+      {"insertion_distance",
+       [](v1::GcsSpec* g) { g->set_insertion_distance(-1.0); }},
+      {"alpha", [](v1::GcsSpec* g) { g->set_alpha(1.5); }},
+      {"beta", [](v1::GcsSpec* g) { g->set_beta(1.0); }},
+      {"deletion_interval",
+       [](v1::GcsSpec* g) { g->set_deletion_interval(-5); }},
+      {"max_nodes", [](v1::GcsSpec* g) { g->set_max_nodes(2); }},
+      {"max_nodes", [](v1::GcsSpec* g) { g->set_max_nodes(-1); }},
+  };
+  for (const Case& c : cases) {
+    v1::SensorSpec s = CameraSpec();
+    c.set(s.mutable_gcs());
+    SCOPED_TRACE(s.gcs().ShortDebugString());
+    auto r = SensorFromProto(s);
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_NE(r.status().message().find(absl::StrCat("gcs.", c.field, " = ")),
+              std::string::npos)
+        << r.status();
+    EXPECT_NE(r.status().message().find("sensor 'cam'"), std::string::npos)
+        << r.status();
+  }
+  // Non-finite values fail every range check.
+  for (double bad : {nan, inf}) {
+    for (int field = 0; field < 5; ++field) {
+      v1::SensorSpec s = CameraSpec();
+      v1::GcsSpec* g = s.mutable_gcs();
+      const char* name[] = {"eps_b", "eps_n", "insertion_distance", "alpha",
+                            "beta"};
+      switch (field) {
+        case 0:
+          g->set_eps_b(bad);
+          break;
+        case 1:
+          g->set_eps_n(bad);
+          break;
+        case 2:
+          g->set_insertion_distance(bad);
+          break;
+        case 3:
+          g->set_alpha(bad);
+          break;
+        default:
+          g->set_beta(bad);
+      }
+      SCOPED_TRACE(g->ShortDebugString());
+      auto r = SensorFromProto(s);
+      ASSERT_FALSE(r.ok());
+      EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+      EXPECT_NE(r.status().message().find(absl::StrCat("gcs.", name[field])),
+                std::string::npos)
+          << r.status();
+    }
+  }
 }
 
 TEST(ProtoConversionTest, MapOptionsAreClampedToServerLimits) {

@@ -117,19 +117,32 @@ constexpr uint8_t kFormatVersion = 1;
 constexpr uint8_t kUint8 = 0;
 constexpr uint8_t kFloat32 = 1;
 
+// Writes `n` values as bytes into `out` and returns whether each byte gives
+// the same float bits back. One branch-free pass the compiler vectorises:
+// this runs for every frame committed.
+bool NarrowToUint8(const float* v, size_t n, uint8_t* out) {
+  bool exact = true;
+  for (size_t i = 0; i < n; ++i) {
+    // NaN and negatives clamp to 0, then fail the comparison (or the sign
+    // test, for -0).
+    const float c = v[i] >= 0.0f ? (v[i] <= 255.0f ? v[i] : 255.0f) : 0.0f;
+    const uint8_t b = static_cast<uint8_t>(static_cast<int>(c));
+    out[i] = b;
+    exact &= static_cast<float>(b) == v[i] && !std::signbit(v[i]);
+  }
+  return exact;
+}
+
 void PutDescriptors(Writer& w, const DescriptorMatrix& d) {
-  const bool small = FitsUint8(d);
-  w.Put<uint8_t>(small ? kUint8 : kFloat32);
+  const size_t header = w.out.size();
+  w.Put<uint8_t>(kUint8);
   w.Put<uint32_t>(static_cast<uint32_t>(d.rows()));
   w.Put<uint32_t>(static_cast<uint32_t>(d.cols()));
-  if (small) {
-    const size_t at = w.out.size();
-    w.out.resize(at + d.size());
-    const float* src = d.data();
-    for (Eigen::Index i = 0; i < d.size(); ++i) {
-      w.out[at + i] = static_cast<uint8_t>(src[i]);
-    }
-  } else {
+  const size_t at = w.out.size();
+  w.out.resize(at + d.size());
+  if (!NarrowToUint8(d.data(), d.size(), w.out.data() + at)) {
+    w.out.resize(at);
+    w.out[header] = kFloat32;
     w.PutArray(d.data(), d.size());
   }
 }
@@ -243,15 +256,8 @@ absl::StatusOr<std::vector<int>> DecodeInt32s(absl::Span<const uint8_t> blob) {
 }
 
 bool FitsUint8(const DescriptorMatrix& descriptors) {
-  const float* v = descriptors.data();
-  for (Eigen::Index i = 0; i < descriptors.size(); ++i) {
-    // Comparisons are false for NaN, so NaN falls to float32 as well.
-    if (!(v[i] >= 0.0f && v[i] <= 255.0f) || std::signbit(v[i]) ||
-        v[i] != std::floor(v[i])) {
-      return false;
-    }
-  }
-  return true;
+  std::vector<uint8_t> scratch(descriptors.size());
+  return NarrowToUint8(descriptors.data(), descriptors.size(), scratch.data());
 }
 
 Blob EncodeFrameFeatures(const features::FrameFeatures& f) {

@@ -232,7 +232,9 @@ TEST_F(ShutdownTest, ACallInFlightIsDrainedNotCut) {
   EXPECT_TRUE(last);
   stop.join();
   EXPECT_EQ(code, 0) << server_->Log();
-  EXPECT_LT(seconds, kExitBoundSeconds) << server_->Log();
+  // It ended when the call did, not at the end of the drain. (The exit also
+  // checkpoints this large map; on a loaded machine the test took 12 s.)
+  EXPECT_LT(seconds, kDrainSeconds) << server_->Log();
 }
 
 #else

@@ -17,6 +17,14 @@ struct SensorFlags {
   int width = 320, height = 240;
   double mpp = 0.005;  // metres per pixel; 0 = use fx and altitude
   double fx = 0, altitude = 0;
+  // The sensor's self-organising map (SensorSpec.gcs); sent only when given,
+  // so the server's defaults for the kind apply otherwise. The server
+  // validates them (one set of rules, its messages name the field).
+  int gcs_lambda = 0, gcs_max_nodes = 0;
+  double gcs_insertion_distance = 0;
+  CLI::Option* gcs_lambda_opt = nullptr;
+  CLI::Option* gcs_max_nodes_opt = nullptr;
+  CLI::Option* gcs_insertion_distance_opt = nullptr;
 
   void Add(CLI::App* cmd, const std::string& prefix) {
     cmd->add_option("--" + prefix + "id", id, "Sensor id")
@@ -48,6 +56,20 @@ struct SensorFlags {
     cmd->add_option("--" + prefix + "altitude", altitude,
                     "Camera height above the floor, metres (for --" + prefix +
                         "mpp 0; a frame's own altitude overrides it)");
+    gcs_insertion_distance_opt = cmd->add_option(
+        "--gcs-insertion-distance", gcs_insertion_distance,
+        "GCS: a descriptor farther than this from its best cell becomes a "
+        "new cell (SIFT units; larger = fewer nodes); 0 = never. Unset = "
+        "the server's default (camera 200, descriptors 0)");
+    gcs_lambda_opt = cmd->add_option(
+        "--gcs-lambda", gcs_lambda,
+        "GCS: insert a cell every this many descriptors (Fritzke's lambda); "
+        "0 = never. Unset = the server's default (camera 0, descriptors "
+        "100)");
+    gcs_max_nodes_opt = cmd->add_option(
+        "--gcs-max-nodes", gcs_max_nodes,
+        "GCS: most cells of this sensor's map, >= 3 (the worst cell is "
+        "deleted to make room); 0 = no cap (the default)");
   }
 
   v1::SensorSpec Spec() const {
@@ -72,6 +94,14 @@ struct SensorFlags {
       s.set_kind(v1::SENSOR_KIND_DESCRIPTORS);
       s.set_descriptor_dimension(dimension);
     }
+    auto given = [](const CLI::Option* o) { return o && o->count() > 0; };
+    if (given(gcs_insertion_distance_opt)) {
+      s.mutable_gcs()->set_insertion_distance(gcs_insertion_distance);
+    }
+    if (given(gcs_lambda_opt)) s.mutable_gcs()->set_lambda(gcs_lambda);
+    if (given(gcs_max_nodes_opt)) {
+      s.mutable_gcs()->set_max_nodes(gcs_max_nodes);
+    }
     return s;
   }
 };
@@ -86,6 +116,11 @@ void PrintDescription(const v1::MapDescription& d) {
         s.spec().sensor_id(),
         s.spec().kind() == v1::SENSOR_KIND_CAMERA ? "camera" : "descriptors",
         s.spec().descriptor_dimension(), s.spec().trust(), s.nodes());
+    const v1::GcsSpec& g = s.spec().gcs();
+    std::cout << absl::StrFormat(
+        "    gcs insertion_distance %g lambda %d max_nodes %d%s\n",
+        g.insertion_distance(), g.lambda(), g.max_nodes(),
+        g.max_nodes() == 0 ? " (no cap)" : "");
   }
   for (const auto& v : d.vehicles()) {
     std::cout << absl::StrFormat(

@@ -74,10 +74,14 @@ struct MapOptions {
   // visual-odometry step (by lost_step_sigma_m^2 when a step failed) and
   // shrinks with each correction; R is the localisation's own standard
   // error, at least localization_sigma_floor_m. A vehicle's first placement
-  // takes the localisation whole. Headings likewise, in radians.
+  // takes the localisation whole. Headings likewise, in radians: the
+  // homography's heading step is good to about 0.03 degrees (the loop's
+  // odometry RPE), so a larger odometry_sigma_rad lets every noisy
+  // localisation turn the vehicle (0.002 doubled the heading RPE and cost
+  // 25% of ATE on docs/EVALUATION.md's loop).
   double odometry_sigma_m = 0.0005;
   double odometry_sigma_fraction = 0.02;
-  double odometry_sigma_rad = 0.002;
+  double odometry_sigma_rad = 0.0005;
   double lost_step_sigma_m = 0.1;
   double lost_step_sigma_rad = 0.1;
   double localization_sigma_floor_m = 0.002;

@@ -86,6 +86,7 @@ absl::StatusOr<OpenSummary> MapEngine::Open() {
     TOPOMAP_ASSIGN_OR_RETURN(slot->state,
                              Rebuild(stored, &summary, &slot->last_log_id));
     slot->frames_since_checkpoint = static_cast<int>(stored.replay.size());
+    PublishPipelines(*slot);
     std::lock_guard lock(mu_);
     maps_[id] = std::move(slot);
     ++summary.maps;
@@ -136,6 +137,18 @@ absl::StatusOr<std::shared_ptr<MapEngine::Slot>> MapEngine::Find(
   return it->second;
 }
 
+void MapEngine::PublishPipelines(Slot& slot) {
+  std::map<SensorId, std::shared_ptr<const SensorPipeline>> pipelines;
+  if (slot.state != nullptr) {
+    for (const auto& sensor : slot.state->sensors()) {
+      pipelines[sensor->config.id] = sensor->pipeline;
+    }
+  }
+  std::lock_guard lock(slot.pipelines_mu);
+  slot.pipelines = std::move(pipelines);
+  slot.live = slot.state != nullptr;
+}
+
 absl::Status MapEngine::CreateMap(const MapId& id, const MapOptions& options) {
   TOPOMAP_ASSIGN_OR_RETURN(auto state, MapState::Create(id, options));
   std::lock_guard lock(mu_);
@@ -147,6 +160,7 @@ absl::Status MapEngine::CreateMap(const MapId& id, const MapOptions& options) {
     TOPOMAP_RETURN_IF_ERROR(store_->CreateMap(id, options));
   auto slot = std::make_shared<Slot>();
   slot->state = std::move(state);
+  PublishPipelines(*slot);
   maps_.emplace(id, std::move(slot));
   return absl::OkStatus();
 }
@@ -155,10 +169,14 @@ absl::Status MapEngine::DeleteMap(const MapId& id) {
   std::lock_guard lock(mu_);
   auto it = maps_.find(id);
   if (it == maps_.end()) return NoMap(id);
+  // A reference of our own: erase() below drops the registry's, and the
+  // slot's mutex must outlive map_lock (declared after, so unlocked first).
+  const std::shared_ptr<Slot> slot = it->second;
   // Writers in flight on this map finish first; later ones find no map.
-  std::unique_lock map_lock(it->second->mu);
+  std::unique_lock map_lock(slot->mu);
   if (store_ != nullptr) TOPOMAP_RETURN_IF_ERROR(store_->DeleteMap(id));
-  it->second->state.reset();  // callers already holding the slot see NotFound
+  slot->state.reset();  // callers already holding the slot see NotFound
+  PublishPipelines(*slot);
   maps_.erase(it);
   return absl::OkStatus();
 }
@@ -173,7 +191,9 @@ absl::Status MapEngine::AddSensor(const MapId& id, const SensorConfig& config) {
         "map '", id.value(), "' already has sensor '", config.id.value(), "'"));
   }
   if (store_ != nullptr) TOPOMAP_RETURN_IF_ERROR(store_->AddSensor(id, config));
-  return slot->state->AddSensor(config);
+  absl::Status added = slot->state->AddSensor(config);
+  PublishPipelines(*slot);
+  return added;
 }
 
 std::vector<MapId> MapEngine::ListMaps() const {
@@ -200,15 +220,16 @@ absl::StatusOr<std::vector<Perception>> MapEngine::Perceive(
   }
   std::vector<std::shared_ptr<const SensorPipeline>> pipelines;
   {
-    std::shared_lock lock(slot.mu);
-    if (slot.state == nullptr) return NoMap(id);
+    // Not the map's lock: the update in progress is not waited for.
+    std::lock_guard lock(slot.pipelines_mu);
+    if (!slot.live) return NoMap(id);  // deleted since it was found
     for (const SensorObservation& obs : observations) {
-      const SensorMap* s = slot.state->sensor(obs.sensor);
-      if (s == nullptr) {
+      auto it = slot.pipelines.find(obs.sensor);
+      if (it == slot.pipelines.end()) {
         return absl::NotFoundError(absl::StrCat(
             "map '", id.value(), "' has no sensor '", obs.sensor.value(), "'"));
       }
-      pipelines.push_back(s->pipeline);
+      pipelines.push_back(it->second);
     }
   }
   // Decoding and SIFT: the costly part, outside the map's lock, so that
@@ -228,37 +249,71 @@ absl::StatusOr<std::vector<Perception>> MapEngine::Perceive(
   return perceptions;
 }
 
+namespace {
+
+// The stored result of (vehicle, sequence), marked as a duplicate, if that
+// frame was already ingested.
+std::optional<IngestResult> StoredResult(const MapState& state,
+                                         const FrameInput& frame) {
+  auto it = state.vehicles().find(frame.vehicle);
+  if (it == state.vehicles().end()) return std::nullopt;
+  const IngestResult* r = it->second.FindFrame(frame.sequence);
+  if (r == nullptr) return std::nullopt;
+  IngestResult copy = *r;
+  copy.duplicate = true;
+  return copy;
+}
+
+}  // namespace
+
 absl::StatusOr<IngestResult> MapEngine::Ingest(const FrameInput& frame,
                                                FrameChanges* changes) {
+  TOPOMAP_ASSIGN_OR_RETURN(PreparedFrame prepared, Prepare(frame));
+  return Commit(std::move(prepared), changes);
+}
+
+absl::StatusOr<MapEngine::PreparedFrame> MapEngine::Prepare(
+    const FrameInput& frame) const {
   if (frame.vehicle.value().empty()) {
     return absl::InvalidArgumentError("vehicle id must not be empty");
   }
   if (frame.sequence < 0) {
     return absl::InvalidArgumentError("sequence number must be >= 0");
   }
-  TOPOMAP_ASSIGN_OR_RETURN(auto slot, Find(frame.map));
-
-  // A retry is answered from the trajectory without extracting anything.
-  auto stored = [&](const MapState& state) -> std::optional<IngestResult> {
-    auto it = state.vehicles().find(frame.vehicle);
-    if (it == state.vehicles().end()) return std::nullopt;
-    const IngestResult* r = it->second.FindFrame(frame.sequence);
-    if (r == nullptr) return std::nullopt;
-    IngestResult copy = *r;
-    copy.duplicate = true;
-    return copy;
-  };
+  PreparedFrame prepared;
+  TOPOMAP_ASSIGN_OR_RETURN(prepared.slot_, Find(frame.map));
+  prepared.frame_ = frame;
   {
-    std::shared_lock lock(slot->mu);
-    if (slot->state == nullptr) return NoMap(frame.map);
-    if (auto r = stored(*slot->state)) return *r;
+    // A retry is answered from the trajectory without extracting anything,
+    // if the map is free to look: waiting for the update in progress would
+    // keep this frame's SIFT from overlapping it (Commit checks again).
+    std::shared_lock lock(prepared.slot_->mu, std::try_to_lock);
+    if (lock.owns_lock()) {
+      if (prepared.slot_->state == nullptr) return NoMap(frame.map);
+      prepared.stored_ = StoredResult(*prepared.slot_->state, frame);
+      if (prepared.stored_) return prepared;
+    }
   }
-  TOPOMAP_ASSIGN_OR_RETURN(std::vector<Perception> perceptions,
-                           Perceive(*slot, frame.map, frame.observations));
+  TOPOMAP_ASSIGN_OR_RETURN(
+      prepared.perceptions_,
+      Perceive(*prepared.slot_, frame.map, frame.observations));
+  return prepared;
+}
 
+absl::StatusOr<IngestResult> MapEngine::Commit(
+    PreparedFrame prepared, FrameChanges* changes,
+    const StillWanted& still_wanted) {
+  if (prepared.slot_ == nullptr) {
+    return absl::FailedPreconditionError("the frame was not prepared");
+  }
+  if (prepared.stored_) return *prepared.stored_;
+  Slot* const slot = prepared.slot_.get();
+  const FrameInput& frame = prepared.frame_;
+  const std::vector<Perception>& perceptions = prepared.perceptions_;
   std::unique_lock lock(slot->mu);
   if (slot->state == nullptr) return NoMap(frame.map);
-  if (auto r = stored(*slot->state)) return *r;
+  // Sent twice while the first was being applied.
+  if (auto r = StoredResult(*slot->state, frame)) return *r;
   auto it = slot->state->vehicles().find(frame.vehicle);
   if (it != slot->state->vehicles().end() &&
       frame.sequence <= it->second.last_sequence) {
@@ -266,6 +321,7 @@ absl::StatusOr<IngestResult> MapEngine::Ingest(const FrameInput& frame,
         "vehicle '", frame.vehicle.value(), "' sent sequence ", frame.sequence,
         " after ", it->second.last_sequence, "; frames must arrive in order"));
   }
+  if (still_wanted) TOPOMAP_RETURN_IF_ERROR(still_wanted());
   if (slot->diverged) {
     return absl::UnavailableError(absl::StrCat(
         "map '", frame.map.value(),
@@ -294,6 +350,7 @@ absl::StatusOr<IngestResult> MapEngine::Ingest(const FrameInput& frame,
               : absl::StatusOr<std::unique_ptr<MapState>>(stored.status());
       if (state.ok()) {
         slot->state = *std::move(state);
+        PublishPipelines(*slot);
         slot->last_log_id = last;
         slot->frames_since_checkpoint = static_cast<int>(stored->replay.size());
       } else {

@@ -5,6 +5,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <shared_mutex>
 #include <vector>
 
@@ -89,9 +90,32 @@ class MapEngine {
   // sensor), InvalidArgument (bad observation, missing vehicle id, negative
   // sequence), FailedPrecondition (a sequence older than the vehicle's last
   // that was never ingested), and the store's status when it could not
-  // commit (the frame is then not applied).
+  // commit (the frame is then not applied). Same as Commit(Prepare(frame)).
   absl::StatusOr<IngestResult> Ingest(const FrameInput& frame,
                                       FrameChanges* changes = nullptr);
+
+  // Ingest in two steps, so that a caller can perceive the next frame of a
+  // stream while the previous one is applied:
+  //
+  //   absl::StatusOr<PreparedFrame> p = engine.Prepare(frame);  // no lock
+  //   ... (in order, per vehicle)
+  //   absl::StatusOr<IngestResult> r = engine.Commit(*std::move(p));
+  //
+  // Prepare checks the frame, answers a retry from the stored result and
+  // runs the perception (decoding, SIFT) outside the map's lock. It never
+  // changes the map.
+  class PreparedFrame;
+  absl::StatusOr<PreparedFrame> Prepare(const FrameInput& frame) const;
+
+  // Applies and commits a prepared frame under the map's write lock. If
+  // `still_wanted` is given, it is called under that lock just before the
+  // frame is applied; a non-OK status (the caller gave up, say) is returned
+  // and nothing changes. Errors as for Ingest; NotFound if the map was
+  // deleted since Prepare.
+  using StillWanted = std::function<absl::Status()>;
+  absl::StatusOr<IngestResult> Commit(PreparedFrame prepared,
+                                      FrameChanges* changes = nullptr,
+                                      const StillWanted& still_wanted = {});
 
   // Localises observations against a map without changing it. NotFound when
   // nothing matches (the message says why).
@@ -110,7 +134,16 @@ class MapEngine {
   struct Slot {
     mutable std::shared_mutex mu;
     std::unique_ptr<MapState> state;  // guarded by mu
-    int64_t last_log_id = 0;          // newest frame in the store
+    // The sensors' perception pipelines, a copy of state's, behind a lock
+    // of their own: perceiving a frame (SIFT) must not wait for the update
+    // in progress, or a stream could not perceive its next frame while the
+    // previous one is applied. Written under mu too (unique) and
+    // pipelines_mu.
+    mutable std::mutex pipelines_mu;
+    std::map<SensorId, std::shared_ptr<const SensorPipeline>>
+        pipelines;            // guarded by pipelines_mu
+    bool live = false;        // state != nullptr; guarded by pipelines_mu
+    int64_t last_log_id = 0;  // newest frame in the store
     int frames_since_checkpoint = 0;
     // Set when a commit failed and the map could not be reloaded: the
     // memory is ahead of the store, so writes are refused.
@@ -122,6 +155,9 @@ class MapEngine {
                                                     int64_t* last_log_id) const;
   absl::Status CheckpointLocked(Slot& slot);
   absl::StatusOr<std::shared_ptr<Slot>> Find(const MapId& id) const;
+  // Copies the state's pipelines into slot.pipelines; call with slot.mu
+  // held (unique) after the state or its sensors changed.
+  static void PublishPipelines(Slot& slot);
   // The observations' perceptions, computed outside the map's lock.
   absl::StatusOr<std::vector<Perception>> Perceive(
       const Slot& slot, const MapId& id,
@@ -132,6 +168,26 @@ class MapEngine {
   ChangeListener listener_;
   mutable std::mutex mu_;  // guards maps_ (the registry, not the maps)
   std::map<MapId, std::shared_ptr<Slot>> maps_;
+};
+
+// A frame that went through MapEngine::Prepare: its perceptions, or the
+// stored result of a retry. Move-only; hand it to Commit of the engine that
+// made it.
+class MapEngine::PreparedFrame {
+ public:
+  PreparedFrame(PreparedFrame&&) = default;
+  PreparedFrame& operator=(PreparedFrame&&) = default;
+
+  const FrameInput& frame() const { return frame_; }
+
+ private:
+  friend class MapEngine;
+  PreparedFrame() = default;
+
+  std::shared_ptr<Slot> slot_;  // the map as it was found by Prepare
+  FrameInput frame_;
+  std::vector<Perception> perceptions_;
+  std::optional<IngestResult> stored_;  // a retry: the stored result
 };
 
 }  // namespace topomap::engine

@@ -203,6 +203,88 @@ TEST_F(MapEngineTest, DuplicateSequenceReturnsStoredResult) {
   EXPECT_EQ(engine.Describe(map)->frames, 3);
 }
 
+TEST_F(MapEngineTest, PrepareThenCommitIsIngest) {
+  MapEngine split, whole;
+  const MapId map("m");
+  CreateMap(split, map);
+  CreateMap(whole, map);
+  const std::vector<Pose2d> truth = Loop(100, 1);
+  // The next frame is prepared before the previous one is committed, as a
+  // stream's read-ahead does.
+  absl::StatusOr<MapEngine::PreparedFrame> next =
+      split.Prepare(Frame(map, "v", 0, truth[0]));
+  ASSERT_TRUE(next.ok()) << next.status();
+  for (int i = 0; i < 6; ++i) {
+    MapEngine::PreparedFrame current = *std::move(next);
+    if (i + 1 < 6) {
+      next = split.Prepare(Frame(map, "v", i + 1, truth[i + 1]));
+      ASSERT_TRUE(next.ok()) << next.status();
+    }
+    absl::StatusOr<IngestResult> a = split.Commit(std::move(current));
+    absl::StatusOr<IngestResult> b = whole.Ingest(Frame(map, "v", i, truth[i]));
+    ASSERT_TRUE(a.ok()) << a.status();
+    ASSERT_TRUE(b.ok()) << b.status();
+    EXPECT_EQ(a->node_count, b->node_count) << "frame " << i;
+    EXPECT_EQ(a->corrected_pose.x, b->corrected_pose.x) << "frame " << i;
+    EXPECT_EQ(a->corrected_pose.y, b->corrected_pose.y) << "frame " << i;
+  }
+  EXPECT_EQ(split.Describe(map)->frames, 6);
+  // A retry is answered by Prepare from the stored result.
+  absl::StatusOr<MapEngine::PreparedFrame> retry =
+      split.Prepare(Frame(map, "v", 2, truth[2]));
+  ASSERT_TRUE(retry.ok());
+  absl::StatusOr<IngestResult> again = split.Commit(*std::move(retry));
+  ASSERT_TRUE(again.ok());
+  EXPECT_TRUE(again->duplicate);
+  EXPECT_EQ(split.Describe(map)->frames, 6);
+}
+
+TEST_F(MapEngineTest, CommitNotWantedChangesNothing) {
+  MapEngine engine;
+  const MapId map("m");
+  CreateMap(engine, map);
+  const std::vector<Pose2d> truth = Loop(100, 1);
+  ASSERT_TRUE(engine.Ingest(Frame(map, "v", 0, truth[0])).ok());
+  const MapInfo before = *engine.Describe(map);
+
+  // The caller gave up (deadline passed) while the frame waited for the
+  // map's lock: it is not applied, and the status is the caller's.
+  auto prepared = engine.Prepare(Frame(map, "v", 1, truth[1]));
+  ASSERT_TRUE(prepared.ok());
+  int asked = 0;
+  absl::StatusOr<IngestResult> r =
+      engine.Commit(*std::move(prepared), nullptr, [&] {
+        ++asked;
+        return absl::DeadlineExceededError("deadline passed");
+      });
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kDeadlineExceeded);
+  EXPECT_EQ(asked, 1);
+  const MapInfo after = *engine.Describe(map);
+  EXPECT_EQ(after.frames, before.frames);
+  EXPECT_EQ(after.nodes, before.nodes);
+
+  // The frame was never ingested: sending it again applies it.
+  absl::StatusOr<IngestResult> resent =
+      engine.Ingest(Frame(map, "v", 1, truth[1]));
+  ASSERT_TRUE(resent.ok()) << resent.status();
+  EXPECT_FALSE(resent->duplicate);
+  EXPECT_EQ(engine.Describe(map)->frames, before.frames + 1);
+}
+
+TEST_F(MapEngineTest, CommitAfterDeleteIsNotFound) {
+  MapEngine engine;
+  const MapId map("m");
+  CreateMap(engine, map);
+  auto prepared = engine.Prepare(Frame(map, "v", 0, Loop(100, 1)[0]));
+  ASSERT_TRUE(prepared.ok());
+  ASSERT_TRUE(engine.DeleteMap(map).ok());
+  // Re-created under the same id: the frame was perceived for the old map.
+  CreateMap(engine, map);
+  absl::StatusOr<IngestResult> r = engine.Commit(*std::move(prepared));
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(engine.Describe(map)->frames, 0);
+}
+
 TEST_F(MapEngineTest, BadInputGivesClearStatuses) {
   MapEngine engine;
   const MapId map("m");

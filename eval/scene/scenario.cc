@@ -24,6 +24,58 @@ std::vector<double> Altitudes(int n, double variation, double phase) {
   return a;
 }
 
+// The survey flown `flights` times: the lanes of LawnmowerTrajectory, then
+// between two flights a straight transit from the last lane's end back to
+// the first lane's start. Consecutive poses stay at most `step_m` apart
+// (a turn in place at each corner, as at the lanes' own corners), so the
+// odometry never loses the previous frame.
+void SurveyTrack(const Eigen::Vector2d& origin, double lane_length_m, int lanes,
+                 double step_m, int flights, VehicleTrack* t) {
+  constexpr double kLaneSpacingM = 0.8;
+  const std::vector<Pose2d> survey = testing::LawnmowerTrajectory(
+      origin, lane_length_m, kLaneSpacingM, lanes, step_m);
+  // The lanes head 0 or pi and the legs joining them pi/2: a lane begins
+  // wherever the heading leaves pi/2.
+  std::vector<int> lane_of(survey.size());
+  int lane = 0;
+  for (size_t i = 0; i < survey.size(); ++i) {
+    const bool on_lane = std::abs(std::sin(survey[i].heading)) < 0.5;
+    if (on_lane && i > 0 && lane_of[i - 1] < 0) ++lane;
+    lane_of[i] = on_lane ? lane : -1;
+  }
+  const Pose2d end = survey.back();
+  const Eigen::Vector2d home = origin - Eigen::Vector2d(end.x, end.y);
+  const int transit_steps =
+      std::max(1, static_cast<int>(std::lround(home.norm() / step_m)));
+  const double transit_heading = std::atan2(home.y(), home.x());
+  for (int flight = 0; flight < flights; ++flight) {
+    if (flight > 0) {
+      // Both ends excluded: the last lane's end is already in the track and
+      // the first lane's start begins the next flight.
+      for (int k = 1; k < transit_steps; ++k) {
+        const Eigen::Vector2d p =
+            Eigen::Vector2d(end.x, end.y) + home * (double(k) / transit_steps);
+        t->poses.push_back({p.x(), p.y(), WrapAngle(transit_heading)});
+        t->pass.push_back(-1);
+        t->lane.push_back(-1);
+      }
+    }
+    for (size_t i = 0; i < survey.size(); ++i) {
+      t->poses.push_back(survey[i]);
+      t->pass.push_back(flight);
+      t->lane.push_back(lane_of[i]);
+    }
+  }
+}
+
+// Labels of a loop path: one pass per circle, no lanes.
+void LabelLoops(int frames_per_loop, VehicleTrack* t) {
+  for (int i = 0; i < t->frames(); ++i) {
+    t->pass.push_back(i / frames_per_loop);
+    t->lane.push_back(-1);
+  }
+}
+
 }  // namespace
 
 Scenario::Scenario(Options o, testing::SyntheticSeabed seabed)
@@ -37,6 +89,12 @@ absl::StatusOr<std::unique_ptr<Scenario>> Scenario::Create(const Options& o) {
   }
   if (o.frames_per_loop < 8 || o.loops < 1) {
     return absl::InvalidArgumentError("frames_per_loop >= 8 and loops >= 1");
+  }
+  // Consecutive survey frames must overlap well, also across a corner's
+  // quarter turn (the footprint is 1.6 m x 1.2 m).
+  if (!(o.step_m > 0.0 && o.step_m <= 0.3) || !(o.lane_length_m > 0.0)) {
+    return absl::InvalidArgumentError(
+        "step_m must be in (0, 0.3] and lane_length_m > 0");
   }
   testing::SeabedOptions so;
   so.width_px = so.height_px = o.seabed_px;
@@ -56,22 +114,21 @@ absl::StatusOr<std::unique_ptr<Scenario>> Scenario::Create(const Options& o) {
   switch (o.path) {
     case Path::kLoop3: {
       const double r = std::min(1.5, side / 2 - half_diag - 0.2);
-      VehicleTrack t{
-          "auv-1",
-          testing::LoopTrajectory(centre, r, o.frames_per_loop, o.loops),
-          {}};
+      VehicleTrack t;
+      t.id = "auv-1";
+      t.poses = testing::LoopTrajectory(centre, r, o.frames_per_loop, o.loops);
       t.altitudes_m = Altitudes(t.frames(), variation, 0.0);
+      LabelLoops(o.frames_per_loop, &t);
       s->vehicles_.push_back(std::move(t));
       break;
     }
     case Path::kLawnmower: {
       const double margin = half_diag + 0.2;
       // Four lanes 0.8 m apart: a third of the footprint overlaps.
-      const double lane = std::min(4.0, side - 2 * margin);
-      VehicleTrack t{
-          "auv-1",
-          testing::LawnmowerTrajectory({margin, margin}, lane, 0.8, 4, 0.03),
-          {}};
+      const double lane = std::min(o.lane_length_m, side - 2 * margin);
+      VehicleTrack t;
+      t.id = "auv-1";
+      SurveyTrack({margin, margin}, lane, 4, o.step_m, o.loops, &t);
       t.altitudes_m = Altitudes(t.frames(), variation, 0.0);
       s->vehicles_.push_back(std::move(t));
       break;
@@ -86,11 +143,11 @@ absl::StatusOr<std::unique_ptr<Scenario>> Scenario::Create(const Options& o) {
         const double a = 2.0 * std::numbers::pi * v / n;
         const Eigen::Vector2d c =
             centre + 0.5 * r * Eigen::Vector2d(std::cos(a), std::sin(a));
-        VehicleTrack t{
-            absl::StrCat("auv-", v + 1),
-            testing::LoopTrajectory(c, r, o.frames_per_loop, o.loops),
-            {}};
+        VehicleTrack t;
+        t.id = absl::StrCat("auv-", v + 1);
+        t.poses = testing::LoopTrajectory(c, r, o.frames_per_loop, o.loops);
         t.altitudes_m = Altitudes(t.frames(), variation, v * 1.7);
+        LabelLoops(o.frames_per_loop, &t);
         s->vehicles_.push_back(std::move(t));
       }
       break;

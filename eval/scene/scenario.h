@@ -14,11 +14,20 @@
 
 namespace topomap::eval {
 
-// One vehicle's ground truth: a pose and an altitude per frame.
+// One vehicle's ground truth: a pose and an altitude per frame, and where
+// each frame sits in the flight plan, so experiments can score a pass or a
+// lane without re-deriving the plan from the poses.
 struct VehicleTrack {
   std::string id;
   std::vector<Pose2d> poses;
   std::vector<double> altitudes_m;
+  // Per frame: the pass (0-based: a circle of a loop path, one flight of
+  // the survey), or -1 on the transit leg that brings a surveying vehicle
+  // back to the first lane's start between passes.
+  std::vector<int> pass;
+  // Per frame: the survey lane (0-based) being flown, or -1 off the lanes
+  // (the legs joining them, the transit, and every frame of a loop path).
+  std::vector<int> lane;
   int frames() const { return static_cast<int>(poses.size()); }
 };
 
@@ -40,15 +49,24 @@ class Scenario {
  public:
   enum class Path {
     kLoop3,      // the first paper's Figure 9: one circle flown three times
-    kLawnmower,  // a survey of parallel lanes
+    kLawnmower,  // a survey of four parallel lanes, flown `loops` times
     kCrossing,   // `vehicles` loops whose centres ring the seabed's centre
   };
 
   struct Options {
     Path path = Path::kLoop3;
     int frames_per_loop = 342;  // kLoop3, kCrossing
+    // kLoop3, kCrossing: circles flown. kLawnmower: times the survey is
+    // flown; between two flights a straight transit leg returns the vehicle
+    // to the first lane's start, so the re-survey flies the same lanes in
+    // the same order and the frames stay continuous for the odometry.
     int loops = 3;
-    int vehicles = 2;       // kCrossing
+    int vehicles = 2;  // kCrossing
+    // kLawnmower: the lanes' length (shortened to fit the seabed) and the
+    // distance between consecutive frames along the path, metres. The lanes
+    // are 0.8 m apart: a third of the 1.2 m footprint overlaps.
+    double lane_length_m = 4.0;
+    double step_m = 0.03;
     int image_width = 320;  // 320 x 240 or 640 x 480
     int level = 0;          // WaterConditions::Level
     uint32_t seed = 1;
