@@ -171,7 +171,6 @@ grpc::Status MappingService::IngestStream(
     context->TryCancel();
   }
   reader.join();
-  // Frames the reader prepared after Abandon() were dropped by Push.
   if (!end.ok()) return ToGrpcStatus(end);
   if (stopped) return ToGrpcStatus(stopping);
   // Read() also ends when shutdown cancelled this idle stream; the client
