@@ -52,7 +52,7 @@ void IngestReadingAhead(engine::MapEngine& engine,
     const server::RequestLimits limits;
     for (const auto& f : frames) {
       auto in = server::FrameFromProto(f.map_id(), f.frame(), limits);
-      auto prepared = engine.Prepare(*in);
+      auto prepared = engine.Prepare(*std::move(in));
       if (!prepared.ok()) std::abort();
       auto pending = std::make_unique<server::PendingFrame>();
       pending->prepared.emplace(*std::move(prepared));

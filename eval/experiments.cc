@@ -27,19 +27,26 @@ using nlohmann::json;
 // The first paper's Table I: frames at which the map was measured.
 constexpr int kPaperFrames[] = {50, 120, 171, 342, 684, 1026};
 
+// What every experiment's scenario takes from the config.
+Scenario::Options ScenarioOptions(const EvalConfig& config, Scenario::Path path,
+                                  int level) {
+  Scenario::Options o;
+  o.path = path;
+  o.level = level;
+  o.image_width = config.image_width;
+  o.data_dir = config.data_dir;
+  return o;
+}
+
 absl::StatusOr<std::unique_ptr<Scenario>> MakeScenario(const EvalConfig& config,
                                                        Scenario::Path path,
                                                        int frames_per_loop,
                                                        int loops, int level,
                                                        int vehicles = 1) {
-  Scenario::Options o;
-  o.path = path;
+  Scenario::Options o = ScenarioOptions(config, path, level);
   o.frames_per_loop = frames_per_loop;
   o.loops = loops;
   o.vehicles = vehicles;
-  o.level = level;
-  o.image_width = config.image_width;
-  o.data_dir = config.data_dir;
   return Scenario::Create(o);
 }
 
@@ -441,14 +448,11 @@ absl::StatusOr<json> RunCost(client::TopomapClient& client,
 
 absl::StatusOr<json> RunSurvey(client::TopomapClient& client,
                                const EvalConfig& config) {
-  Scenario::Options o;
-  o.path = Scenario::Path::kLawnmower;
+  Scenario::Options o =
+      ScenarioOptions(config, Scenario::Path::kLawnmower, config.level);
   o.loops = config.survey_passes;
   o.lane_length_m = config.survey_lane_length_m;
   o.step_m = config.survey_step_m;
-  o.level = config.level;
-  o.image_width = config.image_width;
-  o.data_dir = config.data_dir;
   auto scenario = Scenario::Create(o);
   if (!scenario.ok()) return scenario.status();
   const VehicleTrack& track = (*scenario)->vehicles()[0];

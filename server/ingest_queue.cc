@@ -25,11 +25,12 @@ void IngestQueue::Leave() {
   if (--in_flight_ == 0 && limiter_ != nullptr) limiter_->Release();
 }
 
-bool IngestQueue::Push(std::unique_ptr<PendingFrame>& frame) {
+bool IngestQueue::Push(std::unique_ptr<PendingFrame>& frame, bool last) {
   std::unique_lock lock(mu_);
   changed_.wait(lock, [&] { return abandoned_ || frames_.size() < capacity_; });
   if (abandoned_) return false;
   frames_.push_back(std::move(frame));
+  done_ = done_ || last;
   changed_.notify_all();
   return true;
 }

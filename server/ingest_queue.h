@@ -49,9 +49,10 @@ class IngestQueue {
   // of the limiter and none is free (the frame is then refused).
   bool Enter();
   // Reader: queues a frame (moving from `frame`), waiting while `capacity`
-  // frames wait. False, with `frame` left as it was, once the writer called
-  // Abandon().
-  bool Push(std::unique_ptr<PendingFrame>& frame);
+  // frames wait; with `last`, also Done() in the same step, so the writer
+  // never sees the reader's last frame without knowing it is the last.
+  // False, with `frame` left as it was, once the writer called Abandon().
+  bool Push(std::unique_ptr<PendingFrame>& frame, bool last = false);
   // Reader: no more frames will come.
   void Done();
 

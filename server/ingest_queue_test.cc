@@ -32,6 +32,18 @@ TEST(IngestQueueTest, FramesComeOutInOrderThenNull) {
   EXPECT_EQ(queue.Pop(), nullptr);
 }
 
+TEST(IngestQueueTest, TheLastFrameEndsTheReaderWithIt) {
+  IngestQueue queue(nullptr, 2);
+  auto f = Frame(9);
+  ASSERT_TRUE(queue.Push(f, /*last=*/true));
+  // Done in the same step: the writer knows no Read() is pending.
+  EXPECT_TRUE(queue.reader_done());
+  auto popped = queue.Pop();
+  ASSERT_NE(popped, nullptr);
+  EXPECT_EQ(popped->sequence, 9);
+  EXPECT_EQ(queue.Pop(), nullptr);
+}
+
 TEST(IngestQueueTest, AStreamTakesOneSlotWhateverItsReadAhead) {
   InflightLimiter limiter(1);
   IngestQueue a(&limiter, 2), b(&limiter, 2);

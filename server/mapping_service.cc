@@ -45,7 +45,7 @@ std::unique_ptr<PendingFrame> MappingService::Prepare(
     if (!enter()) return Busy();
     frame->entered = true;
     TOPOMAP_ASSIGN_OR_RETURN(engine::MapEngine::PreparedFrame prepared,
-                             ctx_.engine->Prepare(input));
+                             ctx_.engine->Prepare(std::move(input)));
     frame->prepared.emplace(std::move(prepared));
     return absl::OkStatus();
   }();
@@ -118,25 +118,22 @@ grpc::Status MappingService::IngestStream(
       std::unique_ptr<PendingFrame> frame = Prepare(
           context, "IngestStream", request, [&queue] { return queue.Enter(); });
       const bool last = EndsStream(frame->status);
-      if (!queue.Push(frame)) {
+      if (!queue.Push(frame, last)) {
         // The writer gave up on the stream: this frame is not applied.
         frame->call->Finish(absl::AbortedError(
             "the stream ended before this frame was applied; resend it"));
         break;
       }
-      if (last) break;
+      if (last) return;  // Push marked the queue done
     }
     queue.Done();
   });
 
   absl::Status end;
   bool stopped = false;
-  bool reader_ends = false;
   while (std::unique_ptr<PendingFrame> frame = queue.Pop()) {
     v1::IngestAck ack;
     ack.set_sequence(frame->sequence);
-    // The reader stops by itself after a frame that failed this way.
-    reader_ends = EndsStream(frame->status);
     absl::Status s = Commit(*frame, ack.mutable_result());
     if (frame->entered) queue.Leave();
     if (EndsStream(s)) {
@@ -167,7 +164,7 @@ grpc::Status MappingService::IngestStream(
   }
   // Otherwise the reader may be blocked in Read() for a frame that will
   // never come (the client then sees CANCELLED).
-  if (!reader_ends && !reader_stopped && !queue.reader_done()) {
+  if (!reader_stopped && !queue.reader_done()) {
     context->TryCancel();
   }
   reader.join();

@@ -273,7 +273,7 @@ absl::StatusOr<IngestResult> MapEngine::Ingest(const FrameInput& frame,
 }
 
 absl::StatusOr<MapEngine::PreparedFrame> MapEngine::Prepare(
-    const FrameInput& frame) const {
+    FrameInput frame) const {
   if (frame.vehicle.value().empty()) {
     return absl::InvalidArgumentError("vehicle id must not be empty");
   }
@@ -282,21 +282,21 @@ absl::StatusOr<MapEngine::PreparedFrame> MapEngine::Prepare(
   }
   PreparedFrame prepared;
   TOPOMAP_ASSIGN_OR_RETURN(prepared.slot_, Find(frame.map));
-  prepared.frame_ = frame;
+  prepared.frame_ = std::move(frame);
+  const FrameInput& f = prepared.frame_;
   {
     // A retry is answered from the trajectory without extracting anything,
     // if the map is free to look: waiting for the update in progress would
     // keep this frame's SIFT from overlapping it (Commit checks again).
     std::shared_lock lock(prepared.slot_->mu, std::try_to_lock);
     if (lock.owns_lock()) {
-      if (prepared.slot_->state == nullptr) return NoMap(frame.map);
-      prepared.stored_ = StoredResult(*prepared.slot_->state, frame);
+      if (prepared.slot_->state == nullptr) return NoMap(f.map);
+      prepared.stored_ = StoredResult(*prepared.slot_->state, f);
       if (prepared.stored_) return prepared;
     }
   }
-  TOPOMAP_ASSIGN_OR_RETURN(
-      prepared.perceptions_,
-      Perceive(*prepared.slot_, frame.map, frame.observations));
+  TOPOMAP_ASSIGN_OR_RETURN(prepared.perceptions_,
+                           Perceive(*prepared.slot_, f.map, f.observations));
   return prepared;
 }
 

@@ -105,7 +105,8 @@ class MapEngine {
   // runs the perception (decoding, SIFT) outside the map's lock. It never
   // changes the map.
   class PreparedFrame;
-  absl::StatusOr<PreparedFrame> Prepare(const FrameInput& frame) const;
+  // `frame` is taken by value: move it in to spare a copy of its image.
+  absl::StatusOr<PreparedFrame> Prepare(FrameInput frame) const;
 
   // Applies and commits a prepared frame under the map's write lock. If
   // `still_wanted` is given, it is called under that lock just before the
