@@ -2,11 +2,17 @@
 // gRPC (320 x 240 JPEG, 1 and 4 vehicles, one map, IngestStream, SQLite)
 // against the engine in-process on the same frames (no database), called
 // one frame at a time (BM_EngineIngest) and reading ahead as a stream does
-// (BM_EngineIngestReadAhead); and localisation latency p50 / p99.
+// (BM_EngineIngestReadAhead); and localisation latency p50 / p99. The
+// ingest benchmarks also give the CPU time per frame (topomapd's alone for
+// gRPC, the client's apart).
 #include <benchmark/benchmark.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <ctime>
+#include <fstream>
 #include <opencv2/core.hpp>
+#include <sstream>
 #include <thread>
 
 #include "core/engine/map_engine.h"
@@ -20,6 +26,35 @@ namespace topomap::tests {
 namespace {
 
 constexpr int kFramesPerVehicle = 40;
+
+// CPU seconds used so far by this process (every thread).
+double ProcessCpuSeconds() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return t.tv_sec + t.tv_nsec * 1e-9;
+}
+
+// CPU seconds (user + system) used so far by process `pid`, from
+// /proc/<pid>/stat (fields 14 and 15, in clock ticks).
+double ProcessCpuSeconds(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string line;
+  std::getline(in, line);
+  // The command name (field 2) may hold spaces; fields resume after ')'.
+  std::istringstream rest(line.substr(line.rfind(')') + 2));
+  std::string field;
+  double ticks = 0.0;
+  for (int i = 3; i <= 15 && rest >> field; ++i) {
+    if (i >= 14) ticks += std::stod(field);
+  }
+  return ticks / sysconf(_SC_CLK_TCK);
+}
+
+// CPU cost per frame: less noisy than frames per second on a shared
+// machine, and what decides throughput once every core is busy.
+benchmark::Counter MsPerFrame(double cpu_seconds, int64_t frames) {
+  return benchmark::Counter(frames > 0 ? 1e3 * cpu_seconds / frames : 0.0);
+}
 
 // Vehicle v's frames: a lane along x, 5 cm steps.
 std::vector<v1::IngestFrameRequest> Frames(const std::string& map, int v) {
@@ -78,7 +113,9 @@ void RunEngine(benchmark::State& state,
   std::vector<std::vector<v1::IngestFrameRequest>> frames;
   for (int v = 0; v < vehicles; ++v) frames.push_back(Frames("m", v));
   int64_t total = 0;
+  double cpu = 0.0;
   for (auto _ : state) {
+    const double cpu0 = ProcessCpuSeconds();
     engine::MapEngine engine;
     const v1::CreateMapRequest spec = TestScene::NewMap("m");
     engine.CreateMap(MapId("m"), engine::MapOptions()).IgnoreError();
@@ -91,9 +128,11 @@ void RunEngine(benchmark::State& state,
     }
     for (auto& t : threads) t.join();
     total += vehicles * kFramesPerVehicle;
+    cpu += ProcessCpuSeconds() - cpu0;
   }
   state.counters["frames_per_s"] =
       benchmark::Counter(total, benchmark::Counter::kIsRate);
+  state.counters["cpu_ms_per_frame"] = MsPerFrame(cpu, total);
 }
 
 void BM_EngineIngest(benchmark::State& state) { RunEngine(state, IngestEach); }
@@ -124,6 +163,7 @@ void BM_GrpcIngest(benchmark::State& state) {
     return;
   }
   int64_t total = 0, run = 0;
+  double server_cpu = 0.0, client_cpu = 0.0;
   for (auto _ : state) {
     state.PauseTiming();
     const std::string map = "m" + std::to_string(run++);
@@ -132,6 +172,8 @@ void BM_GrpcIngest(benchmark::State& state) {
     auto maps = v1::MapService::NewStub((*server)->channel());
     v1::CreateMapResponse created;
     maps->CreateMap(Ctx().get(), TestScene::NewMap(map), &created);
+    const double server0 = ProcessCpuSeconds((*server)->pid());
+    const double client0 = ProcessCpuSeconds();
     state.ResumeTiming();
     std::vector<std::thread> threads;
     for (int v = 0; v < vehicles; ++v) {
@@ -153,9 +195,13 @@ void BM_GrpcIngest(benchmark::State& state) {
     }
     for (auto& t : threads) t.join();
     total += vehicles * kFramesPerVehicle;
+    server_cpu += ProcessCpuSeconds((*server)->pid()) - server0;
+    client_cpu += ProcessCpuSeconds() - client0;
   }
   state.counters["frames_per_s"] =
       benchmark::Counter(total, benchmark::Counter::kIsRate);
+  state.counters["cpu_ms_per_frame"] = MsPerFrame(server_cpu, total);
+  state.counters["client_cpu_ms_per_frame"] = MsPerFrame(client_cpu, total);
   (*server)->Stop();
 }
 BENCHMARK(BM_GrpcIngest)

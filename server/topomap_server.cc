@@ -111,7 +111,8 @@ absl::Status TopomapServer::Init() {
   engine_->SetListener([hub](const MapId& map, const VehicleId& vehicle,
                              const engine::IngestResult& result,
                              const engine::FrameChanges& changes) {
-    // Under the map's write lock: only copy into the queues.
+    // In commit order, holding up the map's next write: only copy into the
+    // queues.
     if (!result.duplicate && hub->HasWatchers(map)) {
       hub->Publish(map, ChangeToProto(map, vehicle, result, changes));
     }

@@ -17,6 +17,10 @@ MapEngine::MapEngine(MapStore* store, const EngineOptions& options)
 
 namespace {
 
+absl::Status NoMap(const MapId& id) {
+  return absl::NotFoundError(absl::StrCat("no map '", id.value(), "'"));
+}
+
 // Results are compared on what a client sees; doubles exactly, since the
 // replay runs the same deterministic code.
 bool SameResult(const IngestResult& a, const IngestResult& b) {
@@ -101,6 +105,45 @@ absl::Status MapEngine::CheckpointLocked(Slot& slot) {
   return absl::OkStatus();
 }
 
+void MapEngine::RecoverLocked(Slot& slot) const {
+  slot.store_failed = false;
+  absl::StatusOr<StoredMap> stored = store_->LoadMap(slot.state->id());
+  int64_t last = 0;
+  absl::StatusOr<std::unique_ptr<MapState>> state =
+      stored.ok() ? Rebuild(*stored, nullptr, &last)
+                  : absl::StatusOr<std::unique_ptr<MapState>>(stored.status());
+  if (!state.ok()) {
+    slot.diverged = true;
+    return;
+  }
+  slot.state = *std::move(state);
+  PublishPipelines(slot);
+  slot.last_log_id = last;
+  slot.frames_since_checkpoint = static_cast<int>(stored->replay.size());
+}
+
+void MapEngine::SettleLocked(Slot& slot) const {
+  std::lock_guard store_lock(slot.store_mu);
+  if (slot.store_failed) RecoverLocked(slot);
+}
+
+absl::StatusOr<std::shared_lock<std::shared_mutex>> MapEngine::ReadLock(
+    Slot& slot, const MapId& id) const {
+  for (;;) {
+    std::shared_lock lock(slot.mu);
+    if (slot.state == nullptr) return NoMap(id);
+    {
+      // The write of the last frame applied may still be in flight.
+      std::lock_guard store_lock(slot.store_mu);
+      if (!slot.store_failed) return lock;
+    }
+    lock.unlock();
+    std::unique_lock unique(slot.mu);
+    if (slot.state == nullptr) return NoMap(id);
+    SettleLocked(slot);
+  }
+}
+
 absl::Status MapEngine::CheckpointAll() {
   if (store_ == nullptr) return absl::OkStatus();
   absl::Status first;
@@ -111,23 +154,15 @@ absl::Status MapEngine::CheckpointAll() {
   }
   for (const auto& slot : slots) {
     std::unique_lock lock(slot->mu);
-    if (slot->state == nullptr || slot->diverged ||
-        slot->frames_since_checkpoint == 0) {
-      continue;
-    }
+    if (slot->state == nullptr) continue;
+    std::lock_guard store_lock(slot->store_mu);
+    if (slot->store_failed) RecoverLocked(*slot);
+    if (slot->diverged || slot->frames_since_checkpoint == 0) continue;
     absl::Status s = CheckpointLocked(*slot);
     if (first.ok()) first = s;
   }
   return first;
 }
-
-namespace {
-
-absl::Status NoMap(const MapId& id) {
-  return absl::NotFoundError(absl::StrCat("no map '", id.value(), "'"));
-}
-
-}  // namespace
 
 absl::StatusOr<std::shared_ptr<MapEngine::Slot>> MapEngine::Find(
     const MapId& id) const {
@@ -174,6 +209,7 @@ absl::Status MapEngine::DeleteMap(const MapId& id) {
   const std::shared_ptr<Slot> slot = it->second;
   // Writers in flight on this map finish first; later ones find no map.
   std::unique_lock map_lock(slot->mu);
+  std::lock_guard store_lock(slot->store_mu);  // after the write in flight
   if (store_ != nullptr) TOPOMAP_RETURN_IF_ERROR(store_->DeleteMap(id));
   slot->state.reset();  // callers already holding the slot see NotFound
   PublishPipelines(*slot);
@@ -185,6 +221,8 @@ absl::Status MapEngine::AddSensor(const MapId& id, const SensorConfig& config) {
   TOPOMAP_ASSIGN_OR_RETURN(auto slot, Find(id));
   std::unique_lock lock(slot->mu);
   if (slot->state == nullptr) return NoMap(id);
+  std::lock_guard store_lock(slot->store_mu);  // after the write in flight
+  if (slot->store_failed) RecoverLocked(*slot);
   TOPOMAP_RETURN_IF_ERROR(config.Validate());
   if (slot->state->sensor(config.id) != nullptr) {
     return absl::AlreadyExistsError(absl::StrCat(
@@ -205,8 +243,7 @@ std::vector<MapId> MapEngine::ListMaps() const {
 
 absl::StatusOr<MapInfo> MapEngine::Describe(const MapId& id) const {
   TOPOMAP_ASSIGN_OR_RETURN(auto slot, Find(id));
-  std::shared_lock lock(slot->mu);
-  if (slot->state == nullptr) return NoMap(id);
+  TOPOMAP_ASSIGN_OR_RETURN(auto lock, ReadLock(*slot, id));
   return slot->state->Describe();
 }
 
@@ -291,8 +328,17 @@ absl::StatusOr<MapEngine::PreparedFrame> MapEngine::Prepare(
     std::shared_lock lock(prepared.slot_->mu, std::try_to_lock);
     if (lock.owns_lock()) {
       if (prepared.slot_->state == nullptr) return NoMap(f.map);
-      prepared.stored_ = StoredResult(*prepared.slot_->state, f);
-      if (prepared.stored_) return prepared;
+      std::optional<IngestResult> stored =
+          StoredResult(*prepared.slot_->state, f);
+      if (stored) {
+        // Answered only once durable: its write may be in flight. If that
+        // failed, Commit recovers and decides.
+        std::lock_guard store_lock(prepared.slot_->store_mu);
+        if (!prepared.slot_->store_failed) {
+          prepared.stored_ = std::move(stored);
+          return prepared;
+        }
+      }
     }
   }
   TOPOMAP_ASSIGN_OR_RETURN(prepared.perceptions_,
@@ -312,8 +358,15 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
   const std::vector<Perception>& perceptions = prepared.perceptions_;
   std::unique_lock lock(slot->mu);
   if (slot->state == nullptr) return NoMap(frame.map);
-  // Sent twice while the first was being applied.
-  if (auto r = StoredResult(*slot->state, frame)) return *r;
+  // Frames applied after a failed write are gone from the store: back to
+  // what it holds before anything else.
+  if (slot->store_failed) SettleLocked(*slot);
+  // Sent twice while the first was being applied or written: answered once
+  // that write is done (and if it failed, applied afresh).
+  if (StoredResult(*slot->state, frame)) {
+    SettleLocked(*slot);
+    if (auto r = StoredResult(*slot->state, frame)) return *r;
+  }
   auto it = slot->state->vehicles().find(frame.vehicle);
   if (it != slot->state->vehicles().end() &&
       frame.sequence <= it->second.last_sequence) {
@@ -331,42 +384,47 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
   if (changes == nullptr) changes = &local_changes;
   absl::StatusOr<IngestResult> result =
       slot->state->Apply(frame, perceptions, changes);
-  absl::Status committed = result.status();
-  if (store_ != nullptr && result.ok()) {
-    absl::StatusOr<int64_t> log_id =
-        store_->CommitFrame(frame.map, frame, perceptions, *result);
-    committed = log_id.status();
-    if (log_id.ok()) slot->last_log_id = *log_id;
-  }
-  if (!committed.ok()) {
-    // The memory is ahead of what is durable (or Apply stopped half-way):
-    // go back to the store's state, so that nothing unacknowledged stays.
-    if (store_ != nullptr) {
-      absl::StatusOr<StoredMap> stored = store_->LoadMap(frame.map);
-      int64_t last = 0;
-      absl::StatusOr<std::unique_ptr<MapState>> state =
-          stored.ok()
-              ? Rebuild(*stored, nullptr, &last)
-              : absl::StatusOr<std::unique_ptr<MapState>>(stored.status());
-      if (state.ok()) {
-        slot->state = *std::move(state);
-        PublishPipelines(*slot);
-        slot->last_log_id = last;
-        slot->frames_since_checkpoint = static_cast<int>(stored->replay.size());
-      } else {
-        slot->diverged = true;
-      }
+  if (store_ == nullptr) {
+    if (result.ok() && listener_) {
+      listener_(frame.map, frame.vehicle, *result, *changes);
     }
-    return committed;
+    return result;
   }
-  if (store_ != nullptr &&
-      ++slot->frames_since_checkpoint >= options_.checkpoint_every_frames) {
+  // Writes go in apply order: this one after the previous frame's.
+  std::unique_lock store_lock(slot->store_mu);
+  if (!result.ok()) {
+    // Apply may have stopped half-way: nothing of it may stay.
+    RecoverLocked(*slot);
+    return result.status();
+  }
+  // Every so many frames the state is checkpointed, which needs it whole
+  // and durable: keep the map's lock through the write then.
+  const bool checkpoint =
+      ++slot->frames_since_checkpoint >= options_.checkpoint_every_frames;
+  if (!checkpoint) lock.unlock();  // the next frame applies meanwhile
+  absl::StatusOr<int64_t> log_id =
+      slot->store_failed
+          ? absl::UnavailableError(absl::StrCat(
+                "map '", frame.map.value(),
+                "': an earlier frame could not be stored, so this one was "
+                "not either; send it again"))
+          : store_->CommitFrame(frame.map, frame, perceptions, *result);
+  if (log_id.ok()) {
+    slot->last_log_id = *log_id;
+    if (listener_) listener_(frame.map, frame.vehicle, *result, *changes);
     // The frame is durable already; a failed checkpoint is retried on the
     // next frame and costs only a longer replay.
-    CheckpointLocked(*slot).IgnoreError();
+    if (checkpoint) CheckpointLocked(*slot).IgnoreError();
+    return result;
   }
-  if (listener_) listener_(frame.map, frame.vehicle, *result, *changes);
-  return result;
+  // The memory is ahead of what is durable, by this frame and any applied
+  // after it (their writes see the flag and fail too): go back to the
+  // store's state, unless one of them already has.
+  slot->store_failed = true;
+  store_lock.unlock();
+  if (!lock.owns_lock()) lock.lock();
+  if (slot->state != nullptr) SettleLocked(*slot);
+  return log_id.status();
 }
 
 absl::StatusOr<LocalizeResult> MapEngine::Localize(
@@ -374,8 +432,7 @@ absl::StatusOr<LocalizeResult> MapEngine::Localize(
   TOPOMAP_ASSIGN_OR_RETURN(auto slot, Find(request.map));
   TOPOMAP_ASSIGN_OR_RETURN(std::vector<Perception> perceptions,
                            Perceive(*slot, request.map, request.observations));
-  std::shared_lock lock(slot->mu);
-  if (slot->state == nullptr) return NoMap(request.map);
+  TOPOMAP_ASSIGN_OR_RETURN(auto lock, ReadLock(*slot, request.map));
   return slot->state->Localize(perceptions, request.heading_prior);
 }
 
@@ -396,16 +453,14 @@ absl::StatusOr<planning::PathResult> MapEngine::Plan(
     }
     *e = PathEndpoint::AtPlace(*fix.nearest_place);
   }
-  std::shared_lock lock(slot->mu);
-  if (slot->state == nullptr) return NoMap(request.map);
+  TOPOMAP_ASSIGN_OR_RETURN(auto lock, ReadLock(*slot, request.map));
   return slot->state->Plan(resolved);
 }
 
 absl::Status MapEngine::Read(
     const MapId& id, const std::function<void(const MapState&)>& reader) const {
   TOPOMAP_ASSIGN_OR_RETURN(auto slot, Find(id));
-  std::shared_lock lock(slot->mu);
-  if (slot->state == nullptr) return NoMap(id);
+  TOPOMAP_ASSIGN_OR_RETURN(auto lock, ReadLock(*slot, id));
   reader(*slot->state);
   return absl::OkStatus();
 }

@@ -1,6 +1,7 @@
 #ifndef TOPOMAP_CORE_ENGINE_MAP_ENGINE_H_
 #define TOPOMAP_CORE_ENGINE_MAP_ENGINE_H_
 
+#include <atomic>
 #include <functional>
 #include <map>
 #include <memory>
@@ -24,9 +25,15 @@ namespace topomap::engine {
 //  * On one map, writers (Ingest, AddSensor) are serialised by the map's
 //    lock; SIFT and image decoding run before it is taken, so vehicles of
 //    one map still extract features in parallel.
+//  * A frame's store write runs after the map's lock is released, in
+//    apply order, so the next frame is applied while this one is made
+//    durable; the frame is acknowledged (Commit returns) after its write.
+//    If a write fails, the frames applied after it fail too and the map
+//    goes back to what the store holds.
 //  * Readers (Describe, Localize, Plan, Read) hold the map's shared lock:
-//    they wait at most for the one update in progress and never see half of
-//    it.
+//    they wait at most for the one update in progress and its store write,
+//    never see half of an update, and never see a frame that is not
+//    durable.
 //  * Frames of one vehicle must arrive in sequence order; a vehicle's
 //    frames sent concurrently are applied in whatever order they take the
 //    lock, and an older one than the last applied is refused.
@@ -51,8 +58,9 @@ struct OpenSummary {
 
 class MapEngine {
  public:
-  // Called after each committed frame, under that map's write lock, in
-  // commit order: keep it quick (queue the change and return).
+  // Called after each committed frame (durable, when there is a store), in
+  // commit order, while that map's next write waits: keep it quick (queue
+  // the change and return). It must not call back into the engine.
   using ChangeListener =
       std::function<void(const MapId&, const VehicleId&, const IngestResult&,
                          const FrameChanges&)>;
@@ -108,11 +116,14 @@ class MapEngine {
   // `frame` is taken by value: move it in to spare a copy of its image.
   absl::StatusOr<PreparedFrame> Prepare(FrameInput frame) const;
 
-  // Applies and commits a prepared frame under the map's write lock. If
-  // `still_wanted` is given, it is called under that lock just before the
-  // frame is applied; a non-OK status (the caller gave up, say) is returned
-  // and nothing changes. Errors as for Ingest; NotFound if the map was
-  // deleted since Prepare.
+  // Applies a prepared frame under the map's write lock, then writes it to
+  // the store after that lock is released (in apply order) and returns
+  // once it is durable. If `still_wanted` is given, it is called under the
+  // lock just before the frame is applied; a non-OK status (the caller
+  // gave up, say) is returned and nothing changes. Errors as for Ingest;
+  // NotFound if the map was deleted since Prepare; Unavailable if an
+  // earlier frame's write failed after this one was applied on top of it
+  // (nothing of it stays: send it again).
   using StillWanted = std::function<absl::Status()>;
   absl::StatusOr<IngestResult> Commit(PreparedFrame prepared,
                                       FrameChanges* changes = nullptr,
@@ -142,19 +153,39 @@ class MapEngine {
     // pipelines_mu.
     mutable std::mutex pipelines_mu;
     std::map<SensorId, std::shared_ptr<const SensorPipeline>>
-        pipelines;            // guarded by pipelines_mu
-    bool live = false;        // state != nullptr; guarded by pipelines_mu
-    int64_t last_log_id = 0;  // newest frame in the store
-    int frames_since_checkpoint = 0;
-    // Set when a commit failed and the map could not be reloaded: the
-    // memory is ahead of the store, so writes are refused.
+        pipelines;      // guarded by pipelines_mu
+    bool live = false;  // state != nullptr; guarded by pipelines_mu
+    // The map's store writes, one at a time in apply order: a committer
+    // takes it before it releases mu and writes after, so the next frame
+    // is applied meanwhile. Lock order: mu, then store_mu; never mu while
+    // holding store_mu.
+    std::mutex store_mu;
+    // A write failed: the state holds frames the store does not. Later
+    // writes are skipped until RecoverLocked. Set under store_mu, read
+    // under either lock.
+    std::atomic<bool> store_failed{false};
+    int64_t last_log_id = 0;  // newest frame in the store; under store_mu
+    int frames_since_checkpoint = 0;  // under mu
+    // Set when the map could not be reloaded after a failed write: the
+    // memory is ahead of the store, so writes are refused. Under both.
     bool diverged = false;
   };
   // A map rebuilt from what the store holds (checkpoint + replay).
   absl::StatusOr<std::unique_ptr<MapState>> Rebuild(const StoredMap& stored,
                                                     OpenSummary* summary,
                                                     int64_t* last_log_id) const;
+  // Both take slot.mu (unique) and slot.store_mu held. Checkpoint: the
+  // state, every frame of which is durable, to the store.
   absl::Status CheckpointLocked(Slot& slot);
+  // The state rebuilt from what the store holds, after a failed write (or
+  // an Apply that stopped half-way); diverged if that fails too.
+  void RecoverLocked(Slot& slot) const;
+  // With slot.mu held (unique): waits for the store write in flight and,
+  // if a write failed, recovers. Afterwards the whole state is durable.
+  void SettleLocked(Slot& slot) const;
+  // slot.mu shared, once every frame in the state is durable (see Slot).
+  absl::StatusOr<std::shared_lock<std::shared_mutex>> ReadLock(
+      Slot& slot, const MapId& id) const;
   absl::StatusOr<std::shared_ptr<Slot>> Find(const MapId& id) const;
   // Copies the state's pipelines into slot.pipelines; call with slot.mu
   // held (unique) after the state or its sensors changed.

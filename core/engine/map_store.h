@@ -38,8 +38,10 @@ struct StoredMap {
 };
 
 // Where MapEngine makes its maps durable. The engine calls the write
-// methods while it holds the map's write lock, in the order the changes
-// were applied, and acknowledges a change only after the call returned OK.
+// methods one at a time per map, in the order the changes were applied
+// (CommitFrame after the map's write lock is released, while the next frame
+// may be applied), and acknowledges a change only after the call returned
+// OK.
 // On an error nothing of that call is stored (one transaction per call).
 // storage/ implements it over SQLite.
 //
