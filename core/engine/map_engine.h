@@ -170,6 +170,7 @@ class MapEngine {
     // memory is ahead of the store, so writes are refused. Under both.
     bool diverged = false;
   };
+  static absl::Status NoMap(const MapId& id);  // NotFound, naming the map
   // A map rebuilt from what the store holds (checkpoint + replay).
   absl::StatusOr<std::unique_ptr<MapState>> Rebuild(const StoredMap& stored,
                                                     OpenSummary* summary,

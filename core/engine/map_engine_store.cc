@@ -1,0 +1,155 @@
+// MapEngine and its store: opening the maps it holds, checkpoints, going
+// back to what it holds after a failed write, and the read lock that waits
+// for the write in flight. The write itself is in Commit (map_engine.cc).
+#include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
+#include "core/engine/map_engine.h"
+
+namespace topomap::engine {
+
+namespace {
+
+// Results are compared on what a client sees; doubles exactly, since the
+// replay runs the same deterministic code.
+bool SameResult(const IngestResult& a, const IngestResult& b) {
+  auto same_pose = [](const Pose2d& p, const Pose2d& q) {
+    return p.x == q.x && p.y == q.y && p.heading == q.heading;
+  };
+  return a.sequence == b.sequence && a.placed == b.placed &&
+         same_pose(a.odometry_pose, b.odometry_pose) &&
+         same_pose(a.corrected_pose, b.corrected_pose) &&
+         a.localized == b.localized && a.nodes_added == b.nodes_added &&
+         a.nodes_removed == b.nodes_removed && a.node_count == b.node_count &&
+         a.place == b.place && a.revisit == b.revisit;
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<MapState>> MapEngine::Rebuild(
+    const StoredMap& stored, OpenSummary* summary, int64_t* last_log_id) const {
+  std::unique_ptr<MapState> state;
+  if (stored.checkpoint) {
+    TOPOMAP_ASSIGN_OR_RETURN(state, MapState::FromSnapshot(*stored.checkpoint));
+  } else {
+    TOPOMAP_ASSIGN_OR_RETURN(state,
+                             MapState::Create(stored.id, stored.options));
+  }
+  for (const SensorConfig& config : stored.sensors) {
+    if (state->sensor(config.id) == nullptr) {
+      TOPOMAP_RETURN_IF_ERROR(state->AddSensor(config));
+    }
+  }
+  for (const auto& [vehicle, result] : stored.history) {
+    state->RestoreFrameResult(vehicle, result);
+  }
+  *last_log_id = stored.checkpoint_log_id;
+  for (const LoggedFrame& logged : stored.replay) {
+    std::vector<Perception> perceptions;
+    for (const SensorObservation& obs : logged.frame.observations) {
+      const SensorMap* s = state->sensor(obs.sensor);
+      if (s == nullptr) {
+        return absl::DataLossError(absl::StrCat(
+            "map '", stored.id.value(), "': logged frame ", logged.log_id,
+            " names unknown sensor '", obs.sensor.value(), "'"));
+      }
+      TOPOMAP_ASSIGN_OR_RETURN(Perception p, s->pipeline->Perceive(obs));
+      perceptions.push_back(std::move(p));
+    }
+    TOPOMAP_ASSIGN_OR_RETURN(IngestResult result,
+                             state->Apply(logged.frame, perceptions, nullptr));
+    if (summary != nullptr) {
+      ++summary->frames_replayed;
+      if (!SameResult(result, logged.result)) ++summary->replay_mismatches;
+    }
+    *last_log_id = logged.log_id;
+  }
+  return state;
+}
+
+absl::StatusOr<OpenSummary> MapEngine::Open() {
+  if (store_ == nullptr) {
+    return absl::FailedPreconditionError("the engine has no store to open");
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(std::vector<MapId> ids, store_->ListMaps());
+  OpenSummary summary;
+  for (const MapId& id : ids) {
+    TOPOMAP_ASSIGN_OR_RETURN(StoredMap stored, store_->LoadMap(id));
+    auto slot = std::make_shared<Slot>();
+    TOPOMAP_ASSIGN_OR_RETURN(slot->state,
+                             Rebuild(stored, &summary, &slot->last_log_id));
+    slot->frames_since_checkpoint = static_cast<int>(stored.replay.size());
+    PublishPipelines(*slot);
+    std::lock_guard lock(mu_);
+    maps_[id] = std::move(slot);
+    ++summary.maps;
+  }
+  return summary;
+}
+
+absl::Status MapEngine::CheckpointLocked(Slot& slot) {
+  TOPOMAP_RETURN_IF_ERROR(
+      store_->WriteCheckpoint(slot.state->Export(), slot.last_log_id));
+  slot.frames_since_checkpoint = 0;
+  return absl::OkStatus();
+}
+
+void MapEngine::RecoverLocked(Slot& slot) const {
+  slot.store_failed = false;
+  absl::StatusOr<StoredMap> stored = store_->LoadMap(slot.state->id());
+  int64_t last = 0;
+  absl::StatusOr<std::unique_ptr<MapState>> state =
+      stored.ok() ? Rebuild(*stored, nullptr, &last)
+                  : absl::StatusOr<std::unique_ptr<MapState>>(stored.status());
+  if (!state.ok()) {
+    slot.diverged = true;
+    return;
+  }
+  slot.state = *std::move(state);
+  PublishPipelines(slot);
+  slot.last_log_id = last;
+  slot.frames_since_checkpoint = static_cast<int>(stored->replay.size());
+}
+
+void MapEngine::SettleLocked(Slot& slot) const {
+  std::lock_guard store_lock(slot.store_mu);
+  if (slot.store_failed) RecoverLocked(slot);
+}
+
+absl::StatusOr<std::shared_lock<std::shared_mutex>> MapEngine::ReadLock(
+    Slot& slot, const MapId& id) const {
+  for (;;) {
+    std::shared_lock lock(slot.mu);
+    if (slot.state == nullptr) return NoMap(id);
+    {
+      // The write of the last frame applied may still be in flight.
+      std::lock_guard store_lock(slot.store_mu);
+      if (!slot.store_failed) return lock;
+    }
+    lock.unlock();
+    std::unique_lock unique(slot.mu);
+    if (slot.state == nullptr) return NoMap(id);
+    SettleLocked(slot);
+  }
+}
+
+absl::Status MapEngine::CheckpointAll() {
+  if (store_ == nullptr) return absl::OkStatus();
+  absl::Status first;
+  std::vector<std::shared_ptr<Slot>> slots;
+  {
+    std::lock_guard lock(mu_);
+    for (const auto& [id, slot] : maps_) slots.push_back(slot);
+  }
+  for (const auto& slot : slots) {
+    std::unique_lock lock(slot->mu);
+    if (slot->state == nullptr) continue;
+    std::lock_guard store_lock(slot->store_mu);
+    if (slot->store_failed) RecoverLocked(*slot);
+    if (slot->diverged || slot->frames_since_checkpoint == 0) continue;
+    absl::Status s = CheckpointLocked(*slot);
+    if (first.ok()) first = s;
+  }
+  return first;
+}
+
+}  // namespace topomap::engine
