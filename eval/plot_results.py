@@ -29,6 +29,21 @@ def load(d, name):
     return json.load(open(p)) if os.path.exists(p) else None
 
 
+def save(fig, out, name):
+    """Lays out `fig` and writes it to OUT_DIR/name.png."""
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, name + ".png"), dpi=110)
+
+
+def finish_error_axis(ax, xs, xlabel, title):
+    """Ticks, labels and legend of a mean-position-error plot over `xs`."""
+    ax.set_xticks(list(xs))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("mean position error (m)")
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+
+
 def growth(r, out):
     fig, ax = plt.subplots(figsize=(6.4, 4))
     n = r["nodes_per_frame"]
@@ -46,8 +61,7 @@ def growth(r, out):
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
     ax.legend(h1 + h2, l1 + l2, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "growth.png"), dpi=110)
+    save(fig, out, "growth")
     print("\n### Map growth (first paper, Table I)\n")
     print("| paper frames | paper key points | paper nodes | our frames "
           "| our key points | our nodes | nodes / key points |")
@@ -83,8 +97,7 @@ def loop(r, out):
     b.set_ylabel("position error (m)")
     b.legend(fontsize=8)
     b.set_title("Error per frame (cf. first paper, Figure 9)")
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "loop.png"), dpi=110)
+    save(fig, out, "loop")
     print("\n### Localisation against odometry (first paper, Table II)\n")
     print("| pass | paper VO | paper SOM | paper SOM/VO | our VO | our corrected "
           "| our corrected/VO | our VO (m) | our corrected (m) | localised |")
@@ -121,8 +134,7 @@ def robustness(r, out):
     a.set_ylabel("mean position error, passes 2-3 (m)")
     a.legend(loc="upper left", fontsize=7)
     a.set_title("Robustness to underwater conditions")
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "robustness.png"), dpi=110)
+    save(fig, out, "robustness")
     print("\n### Robustness\n")
     print("| level | CLAHE | key points / frame | odometry steps OK | VO error, passes 2-3 (m) "
           "| corrected (m) | corrected / VO | localised |")
@@ -148,8 +160,7 @@ def fusion(r, out):
     a.set_ylabel("accumulated position error (m)")
     a.set_title("Accumulated error without and with fusion (cf. Figs. 7, 8)")
     a.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "fusion.png"), dpi=110)
+    save(fig, out, "fusion")
     print("\n### Fusion (second paper, Tables I and II)\n")
     print("| sensor | trust | presented | nodes | compression | error without (m) "
           "| error with (m) | gain |")
@@ -184,8 +195,7 @@ def cost(r, out):
     b.set_xlabel("vehicles sharing one map")
     b.set_ylabel("frames per second, all vehicles")
     b.set_title("Throughput through gRPC (2 cores)")
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "cost.png"), dpi=110)
+    save(fig, out, "cost")
     print("\n### Cost\n")
     print("| vehicles | frames | frames/s (all) | latency p50 (ms) | p99 (ms) | final nodes |")
     print("|---|---|---|---|---|---|")
@@ -200,8 +210,7 @@ def quality(r, out):
           color=["C0", "C7"])
     a.set_ylabel("mean squared quantisation error")
     a.set_title(f"{r['nodes']} centres, {r['descriptors']} descriptors")
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "quality.png"), dpi=110)
+    save(fig, out, "quality")
     print("\n### GCS quality\n")
     print(f"{r['frames']} frames, {r['descriptors']} SIFT descriptors, {r['nodes']} "
           f"nodes: GCS MSE {r['gcs_mse']:.0f}, k-means ({r['kmeans_iterations']} Lloyd "
@@ -230,13 +239,8 @@ def nodes(r, out):
         b.semilogy(passes, [max(1e-4, p["corrected_error_m"])
                             for p in st["passes"]],
                    "-o", color=f"C{i}", ms=4, label=st["name"])
-    b.set_xticks(list(passes))
-    b.set_xlabel("pass")
-    b.set_ylabel("mean position error (m)")
-    b.set_title("Corrected error per pass")
-    b.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "nodes.png"), dpi=110)
+    finish_error_axis(b, passes, "pass", "Corrected error per pass")
+    save(fig, out, "nodes")
     print(f"\n### Nodes against accuracy ({r['size']} size, "
           f"{per} frames per pass)\n")
     print("| setting | insertion distance | lambda | max nodes | nodes after "
@@ -287,13 +291,8 @@ def survey(r, out):
                    "r" + style, label=f"visual odometry, {name}")
         b.semilogy(x, [max(1e-4, l["corrected_error_m"]) for l in ls],
                    "b" + style, label=f"topomap (corrected), {name}")
-    b.set_xticks(list(x))
-    b.set_xlabel("lane")
-    b.set_ylabel("mean position error (m)")
-    b.set_title("Error per lane")
-    b.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(os.path.join(out, "survey.png"), dpi=110)
+    finish_error_axis(b, x, "lane", "Error per lane")
+    save(fig, out, "survey")
     print(f"\n### Survey (lawnmower, {r['size']} size, {r['image_width']} px, "
           f"level {r['level']})\n")
     print("| pass | lane | frames | VO (m) | corrected (m) | corrected / VO "
