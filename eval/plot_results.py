@@ -35,6 +35,20 @@ def save(fig, out, name):
     fig.savefig(os.path.join(out, name + ".png"), dpi=110)
 
 
+def plot_trajectories(ax, truth, odometry, corrected):
+    """Truth, odometry and corrected x/y tracks, seen from above the seabed."""
+    ax.plot([p[0] for p in truth], [p[1] for p in truth], "k-", lw=2,
+            label="truth")
+    ax.plot([p[0] for p in odometry], [p[1] for p in odometry], "r-", lw=0.8,
+            label="visual odometry")
+    ax.plot([p[0] for p in corrected], [p[1] for p in corrected], "b-",
+            lw=0.8, label="topomap (corrected)")
+    ax.set_aspect("equal")
+    ax.invert_yaxis()
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+
+
 def finish_error_axis(ax, xs, xlabel, title):
     """Ticks, labels and legend of a mean-position-error plot over `xs`."""
     ax.set_xticks(list(xs))
@@ -75,15 +89,7 @@ def loop(r, out):
     import math
     t, o, c = r["truth_xy"], r["odometry_xy"], r["corrected_xy"]
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
-    a.plot([p[0] for p in t], [p[1] for p in t], "k-", lw=2, label="truth")
-    a.plot([p[0] for p in o], [p[1] for p in o], "r-", lw=0.8,
-           label="visual odometry")
-    a.plot([p[0] for p in c], [p[1] for p in c], "b-", lw=0.8,
-           label="topomap (corrected)")
-    a.set_aspect("equal")
-    a.invert_yaxis()
-    a.set_xlabel("x (m)")
-    a.set_ylabel("y (m)")
+    plot_trajectories(a, t, o, c)
     a.legend(loc="upper right", fontsize=8)
     a.set_title("Three passes over the reference")
     eo = [math.dist(p, q) for p, q in zip(o, t)]
@@ -263,20 +269,13 @@ def nodes(r, out):
               f"| {st['pass1_localization_error_m']:.4f} "
               f"| {st['mean_latency_ms']:.0f} |")
 
+
 def survey(r, out):
     import math
     t, o, c = r["truth_xy"], r["odometry_xy"], r["corrected_xy"]
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.4),
                                gridspec_kw={"width_ratios": [1.4, 1]})
-    a.plot([p[0] for p in t], [p[1] for p in t], "k-", lw=2, label="truth")
-    a.plot([p[0] for p in o], [p[1] for p in o], "r-", lw=0.8,
-           label="visual odometry")
-    a.plot([p[0] for p in c], [p[1] for p in c], "b-", lw=0.8,
-           label="topomap (corrected)")
-    a.set_aspect("equal")
-    a.invert_yaxis()
-    a.set_xlabel("x (m)")
-    a.set_ylabel("y (m)")
+    plot_trajectories(a, t, o, c)
     a.legend(loc="center", fontsize=8)  # between lanes 2 and 3
     a.set_title(f"Lawnmower survey flown {len(r['passes'])} times")
     lanes = r["lanes"]
