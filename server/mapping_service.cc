@@ -58,19 +58,13 @@ absl::Status MappingService::Commit(PendingFrame& frame,
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(frame.status);
     TOPOMAP_RETURN_IF_ERROR(call.Live());
-    const MapId map = frame.prepared->frame().map;
-    const VehicleId vehicle = frame.prepared->frame().vehicle;
-    engine::FrameChanges changes;
     // Asked again under the map's lock: a frame that waited there past its
-    // deadline is not applied.
+    // deadline is not applied. Watchers hear of the change from the
+    // engine's listener (TopomapServer).
     TOPOMAP_ASSIGN_OR_RETURN(
         engine::IngestResult result,
-        ctx_.engine->Commit(*std::move(frame.prepared), &changes,
+        ctx_.engine->Commit(*std::move(frame.prepared), nullptr,
                             [&call] { return call.Live(); }));
-    if (!ctx_.engine_publishes && !result.duplicate &&
-        ctx_.hub->HasWatchers(map)) {
-      ctx_.hub->Publish(map, ChangeToProto(map, vehicle, result, changes));
-    }
     IngestResultToProto(result, out);
     return absl::OkStatus();
   };

@@ -48,9 +48,6 @@ struct ServiceContext {
   InflightLimiter* ingest_limiter = nullptr;
   // Open IngestStreams, ended at shutdown; null = not tracked (tests).
   OpenStreams* streams = nullptr;
-  // True when the engine's listener feeds the hub; otherwise the mapping
-  // handlers publish each frame's changes after Ingest returns.
-  bool engine_publishes = false;
   // Writes a consistent snapshot of one map to a file; null without a
   // database (BackupMap is then FAILED_PRECONDITION).
   std::function<absl::Status(const MapId&, const std::string&)> backup_map;

@@ -117,7 +117,6 @@ absl::Status TopomapServer::Init() {
       hub->Publish(map, ChangeToProto(map, vehicle, result, changes));
     }
   });
-  ctx_.engine_publishes = true;
   if (store_ != nullptr) {
     TOPOMAP_ASSIGN_OR_RETURN(engine::OpenSummary opened, engine_->Open());
     logger_->info(
