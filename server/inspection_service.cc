@@ -41,10 +41,7 @@ void CopyGraph(const engine::MapState& state, bool trajectories,
   }
   for (const auto& [id, v] : state.vehicles()) {
     v1::VehicleTrack& t = out->vehicles.emplace_back();
-    engine::VehicleInfo info{id,           v.placed,
-                             v.pose,       v.last_sequence,
-                             v.last_place, static_cast<int>(v.frames.size())};
-    VehicleToProto(info, t.mutable_vehicle());
+    VehicleToProto(v.Info(), t.mutable_vehicle());
     if (!trajectories) continue;
     for (const engine::IngestResult& r : v.frames) {
       v1::TrajectoryPoint* p = t.add_trajectory();

@@ -162,11 +162,31 @@ absl::StatusOr<engine::SensorConfig> SensorFromProto(const v1::SensorSpec& s) {
       }
       config = engine::SensorConfig::Camera(SensorId(s.sensor_id()), camera);
       if (s.trust() != 0.0) config.trust = s.trust();
-      config.preprocess.equalize = s.equalize_contrast();
+      switch (s.contrast()) {
+        case v1::CONTRAST_MODE_AUTO:
+          config.preprocess.contrast = features::ContrastMode::kAuto;
+          break;
+        case v1::CONTRAST_MODE_ON:
+          config.preprocess.contrast = features::ContrastMode::kOn;
+          break;
+        case v1::CONTRAST_MODE_OFF:
+          config.preprocess.contrast = features::ContrastMode::kOff;
+          break;
+        default:
+          return Invalid("contrast", "must be AUTO, ON or OFF");
+      }
+      if (s.equalize_contrast()) {
+        if (s.contrast() == v1::CONTRAST_MODE_OFF) {
+          return Invalid("equalize_contrast",
+                         "contradicts contrast = CONTRAST_MODE_OFF");
+        }
+        config.preprocess.contrast = features::ContrastMode::kOn;
+      }
       break;
     case v1::SENSOR_KIND_DESCRIPTORS:
-      if (s.equalize_contrast()) {
-        return Invalid("equalize_contrast", "applies to camera images only");
+      if (s.equalize_contrast() || s.contrast() != v1::CONTRAST_MODE_AUTO) {
+        return Invalid(s.equalize_contrast() ? "equalize_contrast" : "contrast",
+                       "applies to camera images only");
       }
       config = engine::SensorConfig::Descriptors(
           SensorId(s.sensor_id()), s.descriptor_dimension(),
@@ -190,7 +210,19 @@ void SensorToProto(const engine::SensorConfig& config, v1::SensorSpec* out) {
                     : v1::SENSOR_KIND_DESCRIPTORS);
   out->set_descriptor_dimension(config.descriptor_dimension);
   out->set_trust(config.trust);
-  out->set_equalize_contrast(config.preprocess.equalize);
+  out->set_equalize_contrast(config.preprocess.contrast ==
+                             features::ContrastMode::kOn);
+  switch (config.preprocess.contrast) {
+    case features::ContrastMode::kAuto:
+      out->set_contrast(v1::CONTRAST_MODE_AUTO);
+      break;
+    case features::ContrastMode::kOn:
+      out->set_contrast(v1::CONTRAST_MODE_ON);
+      break;
+    case features::ContrastMode::kOff:
+      out->set_contrast(v1::CONTRAST_MODE_OFF);
+      break;
+  }
   v1::CameraModel* c = out->mutable_camera();
   c->set_width(config.camera.width);
   c->set_height(config.camera.height);
@@ -339,6 +371,20 @@ absl::StatusOr<engine::FrameInput> FrameFromProto(const std::string& map_id,
   return in;
 }
 
+v1::TrackingState TrackingStateToProto(engine::TrackingState state) {
+  switch (state) {
+    case engine::TrackingState::kTracking:
+      return v1::TRACKING_STATE_TRACKING;
+    case engine::TrackingState::kCoasting:
+      return v1::TRACKING_STATE_COASTING;
+    case engine::TrackingState::kLost:
+      return v1::TRACKING_STATE_LOST;
+    case engine::TrackingState::kRelocalized:
+      return v1::TRACKING_STATE_RELOCALIZED;
+  }
+  return v1::TRACKING_STATE_TRACKING;
+}
+
 void IngestResultToProto(const engine::IngestResult& r, v1::IngestResult* out) {
   out->set_sequence(r.sequence);
   out->set_duplicate(r.duplicate);
@@ -358,6 +404,7 @@ void IngestResultToProto(const engine::IngestResult& r, v1::IngestResult* out) {
   out->set_node_count(r.node_count);
   out->set_place_id(r.place ? r.place->value() : 0);
   out->set_revisit(r.revisit);
+  out->set_tracking_state(TrackingStateToProto(r.tracking));
 }
 
 void VehicleToProto(const engine::VehicleInfo& v, v1::VehicleDescription* out) {
@@ -367,6 +414,8 @@ void VehicleToProto(const engine::VehicleInfo& v, v1::VehicleDescription* out) {
   out->set_last_sequence(v.last_sequence);
   out->set_last_place_id(v.last_place ? v.last_place->value() : 0);
   out->set_frames(v.frames);
+  out->set_tracking_state(TrackingStateToProto(v.tracking));
+  out->set_position_sigma_m(v.position_sigma_m);
 }
 
 void MapInfoToProto(const engine::MapInfo& info, v1::MapDescription* out) {
@@ -510,6 +559,7 @@ v1::MapChange ChangeToProto(const MapId& map, const VehicleId& vehicle,
   c.set_sequence(result.sequence);
   c.set_placed(result.placed);
   PoseToProto(result.corrected_pose, c.mutable_vehicle_pose());
+  c.set_tracking_state(TrackingStateToProto(result.tracking));
   for (const auto& [sensor, node] : changes.nodes_added) {
     v1::NodeRef* n = c.add_nodes_added();
     n->set_sensor_id(sensor.value());

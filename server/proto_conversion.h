@@ -56,6 +56,8 @@ absl::StatusOr<engine::FrameInput> FrameFromProto(const std::string& map_id,
                                                   const v1::Frame& frame,
                                                   const RequestLimits& limits);
 
+// The engine's tracking state in the API.
+v1::TrackingState TrackingStateToProto(engine::TrackingState state);
 void IngestResultToProto(const engine::IngestResult& r, v1::IngestResult* out);
 void MapInfoToProto(const engine::MapInfo& info, v1::MapDescription* out);
 void VehicleToProto(const engine::VehicleInfo& v, v1::VehicleDescription* out);

@@ -136,16 +136,32 @@ TEST(ProtoConversionTest, ContrastEqualisationIsACameraOption) {
   v1::SensorSpec s = CameraSpec();
   auto plain = SensorFromProto(s);
   ASSERT_TRUE(plain.ok()) << plain.status();
-  EXPECT_FALSE(plain->preprocess.equalize);
+  EXPECT_EQ(plain->preprocess.contrast, features::ContrastMode::kAuto);
+  s.set_contrast(v1::CONTRAST_MODE_OFF);
+  auto off = SensorFromProto(s);
+  ASSERT_TRUE(off.ok()) << off.status();
+  EXPECT_EQ(off->preprocess.contrast, features::ContrastMode::kOff);
+  // The old flag still forces CLAHE on, and cannot be combined with OFF.
+  EXPECT_FALSE(SensorFromProto([&] {
+                 v1::SensorSpec t = s;
+                 t.set_equalize_contrast(true);
+                 return t;
+               }())
+                   .ok());
+  s.set_contrast(v1::CONTRAST_MODE_AUTO);
   s.set_equalize_contrast(true);
   auto clahe = SensorFromProto(s);
   ASSERT_TRUE(clahe.ok()) << clahe.status();
-  EXPECT_TRUE(clahe->preprocess.equalize);
+  EXPECT_EQ(clahe->preprocess.contrast, features::ContrastMode::kOn);
   v1::SensorSpec back;
   SensorToProto(*clahe, &back);
   EXPECT_TRUE(back.equalize_contrast());
+  EXPECT_EQ(back.contrast(), v1::CONTRAST_MODE_ON);
   s.set_kind(v1::SENSOR_KIND_DESCRIPTORS);
   s.set_descriptor_dimension(16);
+  EXPECT_FALSE(SensorFromProto(s).ok());
+  s.set_equalize_contrast(false);
+  s.set_contrast(v1::CONTRAST_MODE_ON);
   EXPECT_FALSE(SensorFromProto(s).ok());
 }
 

@@ -254,6 +254,13 @@ Blob EncodeInt32s(absl::Span<const int> values) {
 absl::StatusOr<std::vector<int>> DecodeInt32s(absl::Span<const uint8_t> blob) {
   return DecodeArray<int>(blob);
 }
+Blob EncodeDoubles(absl::Span<const double> values) {
+  return EncodeArray(values);
+}
+absl::StatusOr<std::vector<double>> DecodeDoubles(
+    absl::Span<const uint8_t> blob) {
+  return DecodeArray<double>(blob);
+}
 
 bool FitsUint8(const DescriptorMatrix& descriptors) {
   std::vector<uint8_t> scratch(descriptors.size());

@@ -35,6 +35,10 @@ absl::StatusOr<std::vector<int64_t>> DecodeInt64s(
     absl::Span<const uint8_t> blob);
 Blob EncodeInt32s(absl::Span<const int> values);
 absl::StatusOr<std::vector<int>> DecodeInt32s(absl::Span<const uint8_t> blob);
+// float64 arrays (a vehicle's tracking state).
+Blob EncodeDoubles(absl::Span<const double> values);
+absl::StatusOr<std::vector<double>> DecodeDoubles(
+    absl::Span<const uint8_t> blob);
 
 // True when every value is a whole number in [0, 255] without a sign bit,
 // i.e. uint8 storage gives the same float bits back (SIFT descriptors).

@@ -120,8 +120,8 @@ absl::Status WriteVehicles(Database& db, const engine::MapSnapshot& snap) {
                 "position_variance, heading_variance, last_sequence, "
                 "last_place, recent_places, has_odometry, odometry_sensor, "
                 "odometry_x, odometry_y, odometry_heading, odometry_reference, "
-                "odometry_inliers, odometry_failures) "
-                "VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"));
+                "odometry_inliers, odometry_failures, tracking) "
+                "VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"));
   for (const engine::VehicleSnapshot& v : snap.vehicles) {
     std::vector<int64_t> recent;
     recent.reserve(v.recent_places.size());
@@ -149,6 +149,7 @@ absl::Status WriteVehicles(Database& db, const engine::MapSnapshot& snap) {
     }
     s->BindBlob(18, EncodeInt32s(v.odometry_inliers));
     s->Bind(19, static_cast<int64_t>(v.odometry_failures));
+    s->BindBlob(20, EncodeDoubles(v.tracking.Encode()));
     TOPOMAP_RETURN_IF_ERROR(s->Run());
   }
   return absl::OkStatus();
@@ -297,7 +298,8 @@ absl::Status ReadVehicles(Database& db, engine::MapSnapshot& snap) {
                 "heading_variance, last_sequence, last_place, recent_places, "
                 "has_odometry, odometry_sensor, odometry_x, odometry_y, "
                 "odometry_heading, odometry_reference, odometry_inliers, "
-                "odometry_failures FROM vehicles WHERE map = ? ORDER BY id"));
+                "odometry_failures, tracking FROM vehicles WHERE map = ? "
+                "ORDER BY id"));
   s->Bind(1, snap.id.value());
   while (true) {
     TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
@@ -324,6 +326,18 @@ absl::Status ReadVehicles(Database& db, engine::MapSnapshot& snap) {
     TOPOMAP_ASSIGN_OR_RETURN(v.odometry_inliers,
                              DecodeInt32s(s->ColumnBlob(16)));
     v.odometry_failures = static_cast<int>(s->ColumnInt(17));
+    // Maps written before tracking states existed have none: the defaults.
+    if (!s->IsNull(18)) {
+      TOPOMAP_ASSIGN_OR_RETURN(const std::vector<double> tracking,
+                               DecodeDoubles(s->ColumnBlob(18)));
+      absl::StatusOr<engine::TrackingMemory> memory =
+          engine::TrackingMemory::Decode(tracking);
+      if (!memory.ok()) {
+        return absl::DataLossError(absl::StrCat(
+            "vehicle '", v.id.value(), "': ", memory.status().message()));
+      }
+      v.tracking = *memory;
+    }
   }
   return absl::OkStatus();
 }

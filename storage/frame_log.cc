@@ -13,8 +13,8 @@ namespace {
   "corrected_y, corrected_heading, odometry_ok, keypoints, odometry_matches, " \
   "odometry_inliers, localized, localization_matches, localization_support, "  \
   "localization_confidence, nodes_added, nodes_removed, node_count, place, "   \
-  "revisit"
-constexpr int kResultColumns = 20;
+  "revisit, tracking_state"
+constexpr int kResultColumns = 21;
 
 void BindResult(Statement& s, int first, const engine::IngestResult& r) {
   int i = first;
@@ -42,6 +42,7 @@ void BindResult(Statement& s, int first, const engine::IngestResult& r) {
     s.BindNull(i++);
   }
   s.Bind(i++, static_cast<int64_t>(r.revisit));
+  s.Bind(i++, static_cast<int64_t>(r.tracking));
 }
 
 engine::IngestResult ReadResult(const Statement& s, int first,
@@ -70,6 +71,10 @@ engine::IngestResult ReadResult(const Statement& s, int first,
   if (!s.IsNull(i)) r.place = PlaceId(s.ColumnInt(i));
   ++i;
   r.revisit = s.ColumnInt(i++) != 0;
+  const int64_t tracking = s.ColumnInt(i++);
+  r.tracking = tracking >= 0 && tracking <= 3
+                   ? static_cast<engine::TrackingState>(tracking)
+                   : engine::TrackingState::kTracking;
   return r;
 }
 
@@ -87,8 +92,8 @@ absl::StatusOr<int64_t> InsertFrame(Database& db, const MapId& map,
           "INSERT INTO frames(map, vehicle, sequence, timestamp_us, "
           "prior_x, prior_y, prior_heading, payload, " TOPOMAP_RESULT_COLUMNS
           ") VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,"
-          "?)"));
-  static_assert(8 + kResultColumns == 28);
+          "?,?)"));
+  static_assert(8 + kResultColumns == 29);
   s->Bind(1, map.value()).Bind(2, frame.vehicle.value());
   s->Bind(3, frame.sequence).Bind(4, frame.timestamp_us);
   if (frame.pose_prior.has_value()) {

@@ -25,6 +25,7 @@ void VisitMapOptions(engine::MapOptions& o, V& v) {
   v("image_gate.max_bytes", o.image_gate.max_bytes);
   v("odometry.matcher.ratio", o.odometry.matcher.ratio);
   v("odometry.matcher.cross_check", o.odometry.matcher.cross_check);
+  v("odometry.motion.model", o.odometry.motion.model);
   v("odometry.motion.method", o.odometry.motion.method);
   v("odometry.motion.reprojection_threshold_px",
     o.odometry.motion.reprojection_threshold_px);
@@ -33,6 +34,7 @@ void VisitMapOptions(engine::MapOptions& o, V& v) {
   v("odometry.motion.confidence", o.odometry.motion.confidence);
   v("odometry.motion.max_scale_change", o.odometry.motion.max_scale_change);
   v("odometry.motion.max_perspective", o.odometry.motion.max_perspective);
+  v("odometry.altitude_reversion", o.odometry.altitude_reversion);
   v("place_graph.grid_cell_size_m", o.place_graph.grid_cell_size_m);
   v("place_distance_m", o.place_distance_m);
   v("place_angle_rad", o.place_angle_rad);
@@ -46,6 +48,13 @@ void VisitMapOptions(engine::MapOptions& o, V& v) {
   v("localization_sigma_floor_rad", o.localization_sigma_floor_rad);
   v("pose_prior_sigma_m", o.pose_prior_sigma_m);
   v("max_correction_m", o.max_correction_m);
+  v("correction_gate_footprints", o.correction_gate_footprints);
+  v("strong_fix_support", o.strong_fix_support);
+  v("strong_fix_confidence", o.strong_fix_confidence);
+  v("max_coast_frames", o.max_coast_frames);
+  v("lost_sigma_footprints", o.lost_sigma_footprints);
+  v("max_rejected_fixes", o.max_rejected_fixes);
+  v("untrusted_position_sigma_m", o.untrusted_position_sigma_m);
   v("revisit_radius_m", o.revisit_radius_m);
   v("revisit_skip_recent", o.revisit_skip_recent);
   v("max_descriptors_per_frame", o.max_descriptors_per_frame);
@@ -70,7 +79,9 @@ void VisitSensorConfig(engine::SensorConfig& c, V& v) {
   v("camera.altitude_m", c.camera.altitude_m);
   v("camera.metres_per_pixel", c.camera.metres_per_pixel);
   v("preprocess.undistort", c.preprocess.undistort);
-  v("preprocess.equalize", c.preprocess.equalize);
+  // ContrastMode: stored 0 (the old "off" default) reads as kAuto, the
+  // new default; 1 is kOn in both.
+  v("preprocess.equalize", c.preprocess.contrast);
   v("preprocess.clahe_clip_limit", c.preprocess.clahe_clip_limit);
   v("preprocess.clahe_tile_grid", c.preprocess.clahe_tile_grid);
   v("sift.max_keypoints", c.sift.max_keypoints);
@@ -78,6 +89,9 @@ void VisitSensorConfig(engine::SensorConfig& c, V& v) {
   v("sift.contrast_threshold", c.sift.contrast_threshold);
   v("sift.edge_threshold", c.sift.edge_threshold);
   v("sift.sigma", c.sift.sigma);
+  v("sift.min_keypoints", c.sift.min_keypoints);
+  v("sift.min_contrast_threshold", c.sift.min_contrast_threshold);
+  v("sift.bucket_grid", c.sift.bucket_grid);
   v("gcs.dimension", c.gcs.dimension);
   v("gcs.eps_b", c.gcs.eps_b);
   v("gcs.eps_n", c.gcs.eps_n);

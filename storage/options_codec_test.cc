@@ -29,6 +29,8 @@ engine::MapOptions OddMapOptions() {
   o.odometry.motion.confidence = 0.9951234567890123;
   o.odometry.motion.max_scale_change = 0.1 + 0.2;
   o.odometry.motion.max_perspective = 1.2345678901234567e-7;
+  o.odometry.motion.model = features::MotionModel::kHomography;
+  o.odometry.altitude_reversion = 0.0123;
   o.place_graph.grid_cell_size_m = M_PI;
   o.place_distance_m = 0.26;
   o.place_angle_rad = 0.51;
@@ -42,6 +44,13 @@ engine::MapOptions OddMapOptions() {
   o.localization_sigma_floor_rad = 0.0024;
   o.pose_prior_sigma_m = std::numeric_limits<double>::max();
   o.max_correction_m = 1.0 / 7.0;
+  o.correction_gate_footprints = 0.11;
+  o.strong_fix_support = 21;
+  o.strong_fix_confidence = 0.31;
+  o.max_coast_frames = 9;
+  o.lost_sigma_footprints = 0.51;
+  o.max_rejected_fixes = 4;
+  o.untrusted_position_sigma_m = 0.021;
   o.revisit_radius_m = 0.27;
   o.revisit_skip_recent = 9;
   o.max_descriptors_per_frame = 4097;
@@ -56,8 +65,8 @@ engine::SensorConfig OddSensorConfig() {
   c.camera = {
       321, 241,   300.1, 300.2, 160.3, 120.4, {-0.1, 0.02, 1e-5, -2e-5, 0.003},
       2.5, 0.0031};
-  c.preprocess = {true, true, 2.5, 9};
-  c.sift = {501, 4, 0.041, 10.5, 1.61};
+  c.preprocess = {true, features::ContrastMode::kOff, 2.5, 9};
+  c.sift = {501, 4, 0.041, 10.5, 1.61, 101, 0.0041, 3};
   c.gcs.dimension = 64;
   c.gcs.eps_b = 0.061;
   c.gcs.eps_n = 0.0021;
@@ -90,8 +99,9 @@ TEST(OptionsCodecTest, MapOptionsRoundTripEveryField) {
   const std::string text = EncodeMapOptions(odd);
   const std::vector<std::string> lines = Lines(text);
   const std::vector<std::string> defaults = Lines(EncodeMapOptions({}));
-  // 5 gate + 2 matcher + 7 motion + 1 place graph + 15 map fields.
-  ASSERT_EQ(lines.size(), 30u);
+  // 5 gate + 2 matcher + 8 motion + 1 altitude + 1 place graph + 15 map
+  // fields + 7 tracking fields.
+  ASSERT_EQ(lines.size(), 39u);
   ASSERT_EQ(defaults.size(), lines.size());
   for (size_t i = 0; i < lines.size(); ++i) {
     EXPECT_NE(lines[i], defaults[i])
@@ -117,8 +127,8 @@ TEST(OptionsCodecTest, SensorConfigRoundTripEveryField) {
   const std::string text = EncodeSensorConfig(odd);
   const std::vector<std::string> lines = Lines(text);
   const std::vector<std::string> defaults = Lines(EncodeSensorConfig({}));
-  // 3 + 13 camera + 4 preprocess + 5 sift + 15 gcs + 9 localizer.
-  ASSERT_EQ(lines.size(), 49u);
+  // 3 + 13 camera + 4 preprocess + 8 sift + 15 gcs + 9 localizer.
+  ASSERT_EQ(lines.size(), 52u);
   ASSERT_EQ(defaults.size(), lines.size());
   for (size_t i = 0; i < lines.size(); ++i) {
     EXPECT_NE(lines[i], defaults[i])

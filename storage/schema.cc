@@ -138,8 +138,18 @@ CREATE TABLE vehicles(
   PRIMARY KEY(map, id));
 )sql";
 
+// Version 2: tracking states (docs/STORAGE.md). A vehicle's tracking memory
+// (engine::TrackingMemory, float64 array; NULL = the defaults) and each
+// frame's tracking state (engine::TrackingState; 0 = tracking, as every
+// frame before version 2 was treated).
+constexpr const char* kMigration2 = R"sql(
+ALTER TABLE vehicles ADD COLUMN tracking BLOB;
+ALTER TABLE frames ADD COLUMN tracking_state INTEGER NOT NULL DEFAULT 0;
+)sql";
+
 const std::vector<const char*>& Migrations() {
-  static const std::vector<const char*> kMigrations = {kMigration1};
+  static const std::vector<const char*> kMigrations = {kMigration1,
+                                                       kMigration2};
   return kMigrations;
 }
 
@@ -155,7 +165,7 @@ absl::StatusOr<int64_t> ReadSchemaVersion(Database& db) {
 }
 
 absl::Status Migrate(Database& db) {
-  static_assert(kSchemaVersion == 1, "add the migration to Migrations()");
+  static_assert(kSchemaVersion == 2, "add the migration to Migrations()");
   TOPOMAP_ASSIGN_OR_RETURN(int64_t version, ReadSchemaVersion(db));
   if (version > kSchemaVersion) {
     return absl::FailedPreconditionError(absl::StrCat(

@@ -101,6 +101,24 @@ absl::Status MapOptions::Validate() const {
       !(localization_sigma_floor_rad > 0.0)) {
     return absl::InvalidArgumentError("localization sigma floors must be > 0");
   }
+  if (!(correction_gate_footprints > 0.0) || !(lost_sigma_footprints > 0.0) ||
+      !(untrusted_position_sigma_m > 0.0) ||
+      !std::isfinite(correction_gate_footprints + lost_sigma_footprints +
+                     untrusted_position_sigma_m)) {
+    return absl::InvalidArgumentError(
+        "correction_gate_footprints, lost_sigma_footprints and "
+        "untrusted_position_sigma_m must be finite and > 0");
+  }
+  if (strong_fix_support < 2 || max_coast_frames < 0 ||
+      max_rejected_fixes < 1) {
+    return absl::InvalidArgumentError(
+        "strong_fix_support must be >= 2, max_coast_frames >= 0 and "
+        "max_rejected_fixes >= 1");
+  }
+  if (!(strong_fix_confidence >= 0.0 && strong_fix_confidence <= 1.0)) {
+    return absl::InvalidArgumentError(
+        "strong_fix_confidence must be in [0, 1]");
+  }
   if (revisit_skip_recent < 1) {
     return absl::InvalidArgumentError("revisit_skip_recent must be >= 1");
   }

@@ -92,6 +92,31 @@ struct MapOptions {
   // predicted pose, metres (guards against perceptual aliasing); 0 = no
   // limit.
   double max_correction_m = 0.0;
+  // Tracking (TrackingState). Every length here is a fraction of the
+  // camera's footprint width (pixels x ground scale), so the defaults hold
+  // for any camera; a map whose vehicles have no camera uses 1 m instead.
+  // - A localisation farther from the prediction than
+  //   max(correction_gate_footprints x footprint, 3 sigma of the pose) is a
+  //   large correction, accepted only on strong support: at least
+  //   strong_fix_support agreeing matches and strong_fix_confidence. A lost
+  //   vehicle, and a new one on a non-empty map, is searched for over the
+  //   whole map with no heading prior and is placed only on strong support.
+  // - When a step's odometry fails the pose coasts on the motion model and
+  //   its sigma grows by lost_step_sigma_m (+ half the modelled step).
+  // - The vehicle is lost after more than max_coast_frames coasted frames in
+  //   a row, when its position sigma passes lost_sigma_footprints x
+  //   footprint, or after max_rejected_fixes frames in a row whose
+  //   localisations the gate refused.
+  // - A frame not backed by a localisation moves the cells it trains by a
+  //   weight min(1, untrusted_position_sigma_m^2 / variance of the pose), and
+  //   a lost vehicle's frames do not train the map at all.
+  double correction_gate_footprints = 0.1;
+  int strong_fix_support = 20;
+  double strong_fix_confidence = 0.3;
+  int max_coast_frames = 8;
+  double lost_sigma_footprints = 0.5;
+  int max_rejected_fixes = 3;
+  double untrusted_position_sigma_m = 0.02;
   // A new place is joined to an earlier place within this distance when
   // localisation succeeded (a revisit), unless that place is one of the
   // vehicle's last `revisit_skip_recent` places.
@@ -113,6 +138,23 @@ struct SensorObservation {
   // Altitude of the camera for this frame, metres (overrides the model's).
   std::optional<double> altitude_m;
 };
+
+// Where a vehicle's pose comes from (IngestResult, VehicleInfo).
+enum class TrackingState {
+  // The pose is backed by this frame's odometry or localisation.
+  kTracking = 0,
+  // Neither worked for this frame: the pose was predicted by the vehicle's
+  // motion model (its recent velocity) and its uncertainty grew.
+  kCoasting = 1,
+  // Coasted too long, or its uncertainty passed the bound, or the map kept
+  // disagreeing with it: the pose is not trusted, the map is not trained
+  // from it, and every frame is searched for over the whole map.
+  kLost = 2,
+  // This frame found a lost vehicle again (global relocalisation on strong
+  // geometric support); the pose jumped to where the map says.
+  kRelocalized = 3,
+};
+const char* TrackingStateName(TrackingState state);
 
 // One frame of one vehicle for one map.
 struct FrameInput {
@@ -140,6 +182,7 @@ struct IngestResult {
   int odometry_matches = 0;
   int odometry_inliers = 0;
   bool localized = false;
+  TrackingState tracking = TrackingState::kTracking;
   int localization_matches = 0;          // candidates, all sensors
   int localization_support = 0;          // agreeing matches, all sensors
   double localization_confidence = 0.0;  // best over sensors
@@ -222,6 +265,9 @@ struct SensorInfo {
 struct VehicleInfo {
   VehicleId id;
   bool placed = false;
+  TrackingState tracking = TrackingState::kTracking;
+  // Standard deviation of the position, metres (the pose filter's).
+  double position_sigma_m = 0.0;
   Pose2d pose;
   int64_t last_sequence = -1;
   std::optional<PlaceId> last_place;

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "core/engine/engine_types.h"
+#include "core/engine/tracking.h"
 #include "core/features/frame_features.h"
 #include "core/gcs/gcs_types.h"
 #include "core/map/place_graph.h"
@@ -19,6 +20,7 @@ struct VehicleSnapshot {
   Pose2d pose;
   double position_variance = 0.0;
   double heading_variance = 0.0;
+  TrackingMemory tracking;
   int64_t last_sequence = -1;
   std::optional<PlaceId> last_place;
   std::vector<PlaceId> recent_places;  // oldest first

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
@@ -12,13 +13,13 @@ namespace topomap::engine {
 namespace {
 
 // World positions of a perception's observations at `pose`: W = t + R o.
-std::vector<Eigen::Vector2d> WorldPositions(const Perception& p,
-                                            const Pose2d& pose) {
+std::vector<Eigen::Vector2d> WorldPositions(
+    const localization::OffsetMatrix& offsets, const Pose2d& pose) {
   const Eigen::Matrix2d r = pose.rotation();
   const Eigen::Vector2d t = pose.translation();
-  std::vector<Eigen::Vector2d> out(p.offsets.rows());
-  for (int i = 0; i < p.offsets.rows(); ++i) {
-    out[i] = t + r * p.offsets.row(i).transpose();
+  std::vector<Eigen::Vector2d> out(offsets.rows());
+  for (int i = 0; i < offsets.rows(); ++i) {
+    out[i] = t + r * offsets.row(i).transpose();
   }
   return out;
 }
@@ -37,6 +38,19 @@ const IngestResult* VehicleState::FindFrame(int64_t sequence) const {
       [](const IngestResult& r, int64_t s) { return r.sequence < s; });
   if (it == frames.end() || it->sequence != sequence) return nullptr;
   return &*it;
+}
+
+VehicleInfo VehicleState::Info() const {
+  VehicleInfo info;
+  info.id = id;
+  info.placed = placed;
+  info.tracking = tracking.state;
+  info.position_sigma_m = std::sqrt(position_variance);
+  info.pose = pose;
+  info.last_sequence = last_sequence;
+  info.last_place = last_place;
+  info.frames = static_cast<int>(frames.size());
+  return info;
 }
 
 MapState::MapState(const MapId& id, const MapOptions& options)
@@ -85,19 +99,15 @@ int MapState::node_count() const {
   return n;
 }
 
-absl::StatusOr<IngestResult> MapState::Apply(
-    const FrameInput& frame, const std::vector<Perception>& perceptions,
-    FrameChanges* changes) {
-  VehicleState& vehicle = vehicles_[frame.vehicle];
-  vehicle.id = frame.vehicle;
-  IngestResult result;
-  result.sequence = frame.sequence;
-
-  // 1. Predict.
+absl::StatusOr<Pose2d> MapState::Predict(
+    VehicleState& vehicle, const FrameInput& frame,
+    const std::vector<Perception>& perceptions,
+    std::vector<localization::OffsetMatrix>* offsets, bool* coasted,
+    IngestResult* result) {
   Pose2d predicted = vehicle.pose;
-  for (const Perception& p : perceptions) {
-    result.keypoints += p.features.size();
-  }
+  TrackingMemory& memory = vehicle.tracking;
+  *coasted = false;
+  bool odometry_ran = false;
   for (const Perception& p : perceptions) {
     const SensorMap* s = sensor(p.sensor);
     if (s->config.kind != SensorKind::kCamera || !p.has_keypoints) continue;
@@ -107,12 +117,16 @@ absl::StatusOr<IngestResult> MapState::Apply(
       vehicle.odometry_sensor = s->config.id;
     }
     if (vehicle.odometry_sensor != s->config.id) continue;
-    auto step = vehicle.odometry->AddFrame(p.features);
+    odometry_ran = true;
+    auto step = vehicle.odometry->AddFrame(p.features, p.altitude_m);
     if (step.ok()) {
-      result.odometry_ok = !step->first_frame;
-      result.odometry_matches = step->matches;
-      result.odometry_inliers = step->inliers;
+      result->odometry_ok = !step->first_frame;
+      result->odometry_matches = step->matches;
+      result->odometry_inliers = step->inliers;
       predicted = step->pose;
+      if (!step->first_frame) {
+        RecordStep(step->motion.delta, frame.timestamp_us, &memory);
+      }
       const double sigma = options_.odometry_sigma_m +
                            options_.odometry_sigma_fraction *
                                step->motion.delta.translation().norm();
@@ -120,39 +134,143 @@ absl::StatusOr<IngestResult> MapState::Apply(
       vehicle.heading_variance +=
           options_.odometry_sigma_rad * options_.odometry_sigma_rad;
     } else {
-      vehicle.position_variance +=
-          options_.lost_step_sigma_m * options_.lost_step_sigma_m;
-      vehicle.heading_variance +=
-          options_.lost_step_sigma_rad * options_.lost_step_sigma_rad;
+      // Coast: the motion model stands in for the failed step, and the
+      // pose's uncertainty grows by a lost step plus half the modelled one.
+      predicted = Coast(memory, vehicle.pose, frame.timestamp_us);
+      *coasted = true;
+      const double sm = options_.lost_step_sigma_m +
+                        0.5 * memory.velocity.translation().norm();
+      const double sh = options_.lost_step_sigma_rad +
+                        0.5 * std::abs(memory.velocity.heading);
+      vehicle.position_variance += sm * sm;
+      vehicle.heading_variance += sh * sh;
     }
     break;  // the first camera drives the odometry
+  }
+  if (odometry_ran) {
+    memory.metres_per_pixel = vehicle.odometry->metres_per_pixel();
+  }
+  if (frame.timestamp_us > 0) memory.last_timestamp_us = frame.timestamp_us;
+  // Offsets at the tracked ground scale: a camera frame without its own
+  // altitude was perceived at the camera model's, and the odometry knows
+  // better how high the vehicle is.
+  const double ratio =
+      vehicle.odometry ? vehicle.odometry->altitude_ratio() : 1.0;
+  offsets->clear();
+  for (const Perception& p : perceptions) {
+    const SensorMap* s = sensor(p.sensor);
+    const bool rescale = ratio != 1.0 && !p.altitude_m && p.has_keypoints &&
+                         s->config.kind == SensorKind::kCamera;
+    offsets->push_back(rescale ? localization::OffsetMatrix(p.offsets * ratio)
+                               : p.offsets);
   }
   if (frame.pose_prior) {
     predicted = *frame.pose_prior;
     vehicle.position_variance =
         options_.pose_prior_sigma_m * options_.pose_prior_sigma_m;
+    *coasted = false;
+    memory.state = TrackingState::kTracking;
+    memory.coasted = 0;
+    memory.rejected_fixes = 0;
   }
+  return predicted;
+}
+
+double MapState::FootprintWidth(const VehicleState& vehicle) const {
+  if (vehicle.odometry) {
+    const SensorMap* s = sensor(vehicle.odometry_sensor);
+    if (s != nullptr) {
+      return s->config.camera.width * vehicle.odometry->metres_per_pixel();
+    }
+  }
+  for (const auto& s : sensors_) {
+    if (s->config.kind == SensorKind::kCamera) {
+      return s->config.camera.width * s->config.camera.MetresPerPixel();
+    }
+  }
+  return 1.0;
+}
+
+absl::StatusOr<IngestResult> MapState::Apply(
+    const FrameInput& frame, const std::vector<Perception>& perceptions,
+    FrameChanges* changes) {
+  VehicleState& vehicle = vehicles_[frame.vehicle];
+  vehicle.id = frame.vehicle;
+  TrackingMemory& memory = vehicle.tracking;
+  IngestResult result;
+  result.sequence = frame.sequence;
+  for (const Perception& p : perceptions) {
+    result.keypoints += p.features.size();
+  }
+
+  // 1. Predict.
+  std::vector<localization::OffsetMatrix> offsets;
+  bool coasted = false;
+  TOPOMAP_ASSIGN_OR_RETURN(
+      const Pose2d predicted,
+      Predict(vehicle, frame, perceptions, &offsets, &coasted, &result));
   result.odometry_pose = predicted;
 
-  // 2. Localise against each sensor's map (never changes the maps).
+  // 2. Localise against each sensor's map (never changes the maps). A
+  // tracked vehicle is searched for around its predicted heading, within a
+  // gate that widens with the heading's uncertainty; a lost or new one over
+  // the whole map, with no prior.
+  // A pose prior places a vehicle where another system says it is.
+  if (frame.pose_prior) vehicle.placed = true;
+  const bool searching =
+      !vehicle.placed || memory.state == TrackingState::kLost;
+  const double footprint = FootprintWidth(vehicle);
+  const double gate =
+      std::max(options_.correction_gate_footprints * footprint,
+               3.0 * std::sqrt(2.0 * vehicle.position_variance));
+  const double heading_sigma = std::sqrt(vehicle.heading_variance);
   struct SensorFix {
     SensorMap* sensor;
     localization::Localization fix;
   };
   std::vector<SensorFix> fixes;
-  for (const Perception& p : perceptions) {
+  bool refused = false, large = false;
+  for (size_t i = 0; i < perceptions.size(); ++i) {
+    const Perception& p = perceptions[i];
     SensorMap* s = mutable_sensor(p.sensor);
     if (s->gcs.size() == 0) continue;
+    localization::LocalizerOptions lo = s->config.localizer;
     std::optional<double> prior;
-    if (vehicle.placed) prior = predicted.heading;
-    auto fix = localization::Localize(s->gcs, p.features.descriptors, p.offsets,
-                                      prior, s->config.localizer);
+    if (!searching) {
+      lo.max_heading_deviation =
+          std::max(lo.max_heading_deviation, 3.0 * heading_sigma);
+      if (lo.max_heading_deviation < std::numbers::pi) {
+        prior = predicted.heading;
+      }
+    }
+    auto fix = localization::Localize(s->gcs, p.features.descriptors,
+                                      offsets[i], prior, lo);
     if (!fix.ok()) continue;
     result.localization_matches += fix->candidate_matches;
     if (fix->confidence < options_.min_localization_confidence) continue;
-    if (vehicle.placed && options_.max_correction_m > 0 &&
-        Distance(fix->pose, predicted) > options_.max_correction_m) {
-      continue;
+    const bool strong =
+        fix->supporting_matches >= options_.strong_fix_support &&
+        fix->confidence >= options_.strong_fix_confidence;
+    const double correction = Distance(fix->pose, predicted);
+    if (searching) {
+      // The first vehicle's frames on an empty map never get here; a new
+      // or lost vehicle is placed only where the map says so clearly.
+      if (!strong) {
+        refused = true;
+        continue;
+      }
+    } else {
+      if (options_.max_correction_m > 0 &&
+          correction > options_.max_correction_m) {
+        continue;
+      }
+      if (correction > gate) {
+        if (!strong) {
+          refused = true;
+          continue;
+        }
+        large = true;
+      }
     }
     result.localization_support += fix->supporting_matches;
     result.localization_confidence =
@@ -163,6 +281,9 @@ absl::StatusOr<IngestResult> MapState::Apply(
   // 3. Fuse (second paper, II.C): centroid, then each sensor's presented
   // points moved by the displacement times (1 - z).
   Pose2d corrected = predicted;
+  // A search's find, or a large correction, replaces the prediction whole:
+  // the prediction was wrong, so blending with it would only drag the pose.
+  const bool take_whole = searching || large;
   if (!fixes.empty()) {
     std::vector<fusion::SensorEstimate> estimates;
     double sin_sum = 0.0, cos_sum = 0.0;
@@ -189,36 +310,59 @@ absl::StatusOr<IngestResult> MapState::Apply(
     position_var /= trust_sum * trust_sum;
     TOPOMAP_ASSIGN_OR_RETURN(fusion::Integration fused,
                              fusion::Integrate(estimates));
-    for (size_t i = 0; i < fixes.size(); ++i) {
+    // A search's find moves no cells: the map is right, the vehicle was
+    // wrong.
+    for (size_t i = 0; i < fixes.size() && !take_whole; ++i) {
       if (fused.point_moves[i].isZero()) continue;
       for (NodeId node : estimates[i].presented_nodes) {
         TOPOMAP_RETURN_IF_ERROR(
             fixes[i].sensor->gcs.MoveNodePosition(node, fused.point_moves[i]));
       }
     }
-    // Blend with the prediction by their variances; a vehicle not yet
-    // placed takes the localisation whole.
-    const double k = vehicle.placed
-                         ? vehicle.position_variance /
-                               (vehicle.position_variance + position_var)
-                         : 1.0;
+    // Blend with the prediction by their variances.
+    const double k = take_whole
+                         ? 1.0
+                         : vehicle.position_variance /
+                               (vehicle.position_variance + position_var);
     corrected.x += k * (fused.fused.x() - predicted.x);
     corrected.y += k * (fused.fused.y() - predicted.y);
     vehicle.position_variance =
-        vehicle.placed ? (1.0 - k) * vehicle.position_variance : position_var;
+        take_whole ? position_var : (1.0 - k) * vehicle.position_variance;
     if (heading_trust_sum > 0.0) {
       heading_var /= heading_trust_sum * heading_trust_sum;
-      const double kh = vehicle.placed
-                            ? vehicle.heading_variance /
-                                  (vehicle.heading_variance + heading_var)
-                            : 1.0;
+      const double kh = take_whole
+                            ? 1.0
+                            : vehicle.heading_variance /
+                                  (vehicle.heading_variance + heading_var);
       corrected.heading = WrapAngle(
           predicted.heading +
           kh * WrapAngle(std::atan2(sin_sum, cos_sum) - predicted.heading));
       vehicle.heading_variance =
-          vehicle.placed ? (1.0 - kh) * vehicle.heading_variance : heading_var;
+          take_whole ? heading_var : (1.0 - kh) * vehicle.heading_variance;
     }
     result.localized = true;
+  }
+
+  // The tracking state.
+  if (result.localized) {
+    memory.state = vehicle.placed && take_whole ? TrackingState::kRelocalized
+                                                : TrackingState::kTracking;
+    memory.coasted = 0;
+    memory.rejected_fixes = 0;
+  } else {
+    memory.rejected_fixes = refused ? memory.rejected_fixes + 1 : 0;
+    memory.coasted = coasted ? memory.coasted + 1 : 0;
+    if (memory.state != TrackingState::kLost) {
+      memory.state =
+          coasted ? TrackingState::kCoasting : TrackingState::kTracking;
+      const double limit = options_.lost_sigma_footprints * footprint;
+      if (vehicle.placed &&
+          (memory.coasted > options_.max_coast_frames ||
+           vehicle.position_variance > limit * limit ||
+           memory.rejected_fixes >= options_.max_rejected_fixes)) {
+        memory.state = TrackingState::kLost;
+      }
+    }
   }
 
   // A vehicle is placed by its first localisation, or at its prediction when
@@ -228,19 +372,31 @@ absl::StatusOr<IngestResult> MapState::Apply(
     if (result.localized || node_count() == 0) vehicle.placed = true;
   }
   result.placed = vehicle.placed;
+  result.tracking = memory.state;
   result.corrected_pose = corrected;
   vehicle.pose = corrected;
   if (vehicle.odometry) vehicle.odometry->ResetPose(corrected);
 
-  // 4. Train each sensor's map at the fused pose.
+  // 4. Train each sensor's map at the fused pose; cell positions move in
+  // proportion to how well that pose is known. A lost vehicle's frames
+  // teach the map nothing.
+  const bool trains = vehicle.placed && memory.state != TrackingState::kLost;
+  const double position_weight =
+      result.localized
+          ? 1.0
+          : std::min(1.0, options_.untrusted_position_sigma_m *
+                              options_.untrusted_position_sigma_m /
+                              std::max(vehicle.position_variance, 1e-12));
   std::vector<std::pair<SensorId, std::vector<NodeId>>> observed;
-  if (vehicle.placed) {
-    for (const Perception& p : perceptions) {
+  if (trains) {
+    for (size_t i = 0; i < perceptions.size(); ++i) {
+      const Perception& p = perceptions[i];
       SensorMap* s = mutable_sensor(p.sensor);
       TOPOMAP_ASSIGN_OR_RETURN(
           gcs::TrainSummary summary,
-          s->gcs.Train(p.features.descriptors, WorldPositions(p, corrected),
-                       frame.timestamp_us));
+          s->gcs.Train(
+              p.features.descriptors, WorldPositions(offsets[i], corrected),
+              frame.timestamp_us, gcs::TrainMode::kGrow, position_weight));
       result.nodes_added += summary.inserted.size();
       result.nodes_removed += summary.removed.size();
       if (changes != nullptr) {
@@ -261,7 +417,7 @@ absl::StatusOr<IngestResult> MapState::Apply(
   result.node_count = node_count();
 
   // 5. The place graph (second paper's localisation space).
-  if (vehicle.placed) {
+  if (trains) {
     UpdatePlaces(vehicle, result, frame.timestamp_us, observed, &result,
                  changes);
   }
@@ -341,6 +497,16 @@ absl::StatusOr<LocalizeResult> MapState::Localize(
     if (!fix.ok()) {
       absl::StrAppend(&reasons, reasons.empty() ? "" : "; ", "sensor '",
                       p.sensor.value(), "': ", fix.status().message());
+      continue;
+    }
+    // The same bound as for a vehicle's own frames: below it, the answer is
+    // more often wrong than right (docs/EVALUATION.md, confidence).
+    if (fix->confidence < options_.min_localization_confidence) {
+      absl::StrAppend(&reasons, reasons.empty() ? "" : "; ", "sensor '",
+                      p.sensor.value(), "': confidence ", fix->confidence, " (",
+                      fix->supporting_matches, " of ", fix->candidate_matches,
+                      " matches agree) is below the map's bound ",
+                      options_.min_localization_confidence);
       continue;
     }
     out.candidate_matches += fix->candidate_matches;
@@ -428,9 +594,8 @@ MapInfo MapState::Describe() const {
   info.nodes = node_count();
   info.places = places_.size();
   info.place_edges = places_.edge_count();
-  for (const auto& [id, v] : vehicles_) {
-    info.vehicles.push_back({id, v.placed, v.pose, v.last_sequence,
-                             v.last_place, static_cast<int>(v.frames.size())});
+  for (const auto& [unused, v] : vehicles_) {
+    info.vehicles.push_back(v.Info());
   }
   info.frames = frames_;
   return info;

@@ -11,6 +11,7 @@
 #include "core/engine/engine_types.h"
 #include "core/engine/map_snapshot.h"
 #include "core/engine/perception.h"
+#include "core/engine/tracking.h"
 #include "core/features/visual_odometry.h"
 #include "core/gcs/growing_cell_structures.h"
 #include "core/map/place_graph.h"
@@ -33,6 +34,7 @@ struct VehicleState {
   // localisations (MapOptions::odometry_sigma_m and friends).
   double position_variance = 0.0;
   double heading_variance = 0.0;
+  TrackingMemory tracking;
   int64_t last_sequence = -1;
   std::optional<PlaceId> last_place;
   std::deque<PlaceId> recent_places;  // newest last, revisit_skip_recent long
@@ -45,6 +47,8 @@ struct VehicleState {
   std::vector<IngestResult> frames;
 
   const IngestResult* FindFrame(int64_t sequence) const;
+  // What DescribeMap says of it.
+  VehicleInfo Info() const;
 };
 
 // The algorithms of one map: several sensor maps, the place graph and the
@@ -117,6 +121,18 @@ class MapState {
  private:
   MapState(const MapId& id, const MapOptions& options);
   SensorMap* mutable_sensor(const SensorId& id);
+  // Step 1 of Apply: the prediction (odometry, motion model or prior), the
+  // pose's variance grown with it, and `offsets` (one per perception) at
+  // the tracked ground scale. Sets `*coasted` when the motion model had to
+  // stand in for the odometry.
+  absl::StatusOr<Pose2d> Predict(
+      VehicleState& vehicle, const FrameInput& frame,
+      const std::vector<Perception>& perceptions,
+      std::vector<localization::OffsetMatrix>* offsets, bool* coasted,
+      IngestResult* result);
+  // The camera footprint's width that the tracking lengths are fractions
+  // of (MapOptions), metres.
+  double FootprintWidth(const VehicleState& vehicle) const;
   absl::StatusOr<PlaceId> ResolveEndpoint(const PathEndpoint& endpoint) const;
   void UpdatePlaces(
       VehicleState& vehicle, const IngestResult& result, int64_t timestamp_us,

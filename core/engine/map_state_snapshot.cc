@@ -32,6 +32,7 @@ MapSnapshot MapState::Export() const {
     vs.pose = v.pose;
     vs.position_variance = v.position_variance;
     vs.heading_variance = v.heading_variance;
+    vs.tracking = v.tracking;
     vs.last_sequence = v.last_sequence;
     vs.last_place = v.last_place;
     vs.recent_places.assign(v.recent_places.begin(), v.recent_places.end());
@@ -73,6 +74,7 @@ absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
     v.pose = vs.pose;
     v.position_variance = vs.position_variance;
     v.heading_variance = vs.heading_variance;
+    v.tracking = vs.tracking;
     v.last_sequence = vs.last_sequence;
     v.last_place = vs.last_place;
     v.recent_places.assign(vs.recent_places.begin(), vs.recent_places.end());
@@ -87,7 +89,8 @@ absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
       v.odometry = std::make_unique<features::VisualOdometry>(
           camera->config.camera, snap.options.odometry, vs.odometry_pose);
       v.odometry->Restore(vs.odometry_pose, vs.odometry_reference,
-                          vs.odometry_inliers, vs.odometry_failures);
+                          vs.odometry_inliers, vs.odometry_failures,
+                          vs.tracking.metres_per_pixel);
       v.odometry_sensor = vs.odometry_sensor;
     }
   }

@@ -12,15 +12,13 @@ absl::StatusOr<std::shared_ptr<const SensorPipeline>> SensorPipeline::Create(
   std::shared_ptr<SensorPipeline> p(
       new SensorPipeline(config, gate, max_descriptors));
   if (config.kind == SensorKind::kCamera) {
-    TOPOMAP_ASSIGN_OR_RETURN(
-        features::Preprocessor pre,
-        features::Preprocessor::Create(config.camera, config.preprocess));
-    p->preprocessor_.emplace(std::move(pre));
     features::SiftOptions sift = config.sift;
     sift.max_keypoints = std::min(sift.max_keypoints, max_descriptors);
-    TOPOMAP_ASSIGN_OR_RETURN(features::SiftExtractor extractor,
-                             features::SiftExtractor::Create(sift));
-    p->sift_.emplace(std::move(extractor));
+    sift.min_keypoints = std::min(sift.min_keypoints, sift.max_keypoints);
+    TOPOMAP_ASSIGN_OR_RETURN(
+        features::FrontEnd front_end,
+        features::FrontEnd::Create(config.camera, config.preprocess, sift));
+    p->front_end_.emplace(std::move(front_end));
   }
   return std::shared_ptr<const SensorPipeline>(std::move(p));
 }
@@ -31,7 +29,7 @@ absl::StatusOr<Perception> SensorPipeline::Perceive(
   Perception out;
   out.sensor = config_.id;
   if (!obs.image.empty()) {
-    if (!sift_) {
+    if (!front_end_) {
       return absl::InvalidArgumentError(
           absl::StrCat(who, "takes descriptors, not images"));
     }
@@ -50,8 +48,10 @@ absl::StatusOr<Perception> SensorPipeline::Perceive(
           who, "image is ", grey->cols, "x", grey->rows, " but the camera is ",
           config_.camera.width, "x", config_.camera.height));
     }
-    TOPOMAP_ASSIGN_OR_RETURN(cv::Mat ready, preprocessor_->Apply(*grey));
-    TOPOMAP_ASSIGN_OR_RETURN(out.features, sift_->Extract(ready));
+    TOPOMAP_ASSIGN_OR_RETURN(features::FrontEndResult extracted,
+                             front_end_->Extract(*grey));
+    out.features = std::move(extracted.features);
+    out.equalized = extracted.equalized;
     out.has_keypoints = true;
   } else {
     const DescriptorMatrix& d = obs.descriptors;
@@ -103,6 +103,7 @@ absl::StatusOr<Perception> SensorPipeline::Perceive(
       }
       camera.altitude_m = *obs.altitude_m;
       camera.metres_per_pixel = 0.0;
+      out.altitude_m = obs.altitude_m;
     }
     const double s = camera.MetresPerPixel();
     const Eigen::Vector2d c = camera.PrincipalPoint();

@@ -7,6 +7,7 @@
 #include "absl/status/statusor.h"
 #include "core/engine/engine_types.h"
 #include "core/features/frame_features.h"
+#include "core/features/front_end.h"
 #include "core/localization/localizer.h"
 
 namespace topomap::engine {
@@ -18,6 +19,12 @@ struct Perception {
   features::FrameFeatures features;    // keypoints may have 0 rows
   localization::OffsetMatrix offsets;  // one row per descriptor, metres
   bool has_keypoints = false;
+  bool equalized = false;  // the front end ran SIFT on the CLAHE frame
+  // The frame's own altitude (SensorObservation::altitude_m), when it had
+  // one: `offsets` were computed from it. Without it they use the camera
+  // model's altitude, and MapState rescales them by the vehicle's tracked
+  // altitude.
+  std::optional<double> altitude_m;
 };
 
 // Turns one sensor's raw observations into Perceptions: the image gate, the
@@ -49,8 +56,7 @@ class SensorPipeline {
   SensorConfig config_;
   features::ImageGateOptions gate_;
   int max_descriptors_;
-  std::optional<features::Preprocessor> preprocessor_;
-  std::optional<features::SiftExtractor> sift_;
+  std::optional<features::FrontEnd> front_end_;
 };
 
 }  // namespace topomap::engine

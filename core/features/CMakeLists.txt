@@ -3,6 +3,7 @@
 add_library(topomap_features STATIC
     allocator_tuning.cc
     feature_matcher.cc
+    front_end.cc
     homography_motion.cc
     image_gate.cc
     preprocessor.cc
@@ -19,6 +20,7 @@ topomap_add_test(NAME features_test
     SOURCES
       allocator_tuning_test.cc
       feature_matcher_test.cc
+      front_end_test.cc
       homography_motion_test.cc
       image_gate_test.cc
       preprocessor_test.cc

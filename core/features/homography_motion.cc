@@ -31,7 +31,95 @@ int CvMethod(HomographyMethod m) {
   return cv::RANSAC;
 }
 
+// Least-squares similarity dst = s R src + t over `idx` (Umeyama 1991,
+// 2-D), as a 3x3 matrix.
+Eigen::Matrix3d Umeyama(const std::vector<cv::Point2f>& src,
+                        const std::vector<cv::Point2f>& dst,
+                        const std::vector<int>& idx) {
+  Eigen::Vector2d ms = Eigen::Vector2d::Zero(), md = Eigen::Vector2d::Zero();
+  for (int i : idx) {
+    ms += Eigen::Vector2d(src[i].x, src[i].y);
+    md += Eigen::Vector2d(dst[i].x, dst[i].y);
+  }
+  ms /= idx.size();
+  md /= idx.size();
+  double a = 0.0, b = 0.0, var = 0.0;
+  for (int i : idx) {
+    const Eigen::Vector2d p = Eigen::Vector2d(src[i].x, src[i].y) - ms;
+    const Eigen::Vector2d q = Eigen::Vector2d(dst[i].x, dst[i].y) - md;
+    a += p.dot(q);
+    b += p.x() * q.y() - p.y() * q.x();
+    var += p.squaredNorm();
+  }
+  Eigen::Matrix3d h = Eigen::Matrix3d::Identity();
+  if (!(var > 0.0)) {
+    h.topRightCorner<2, 1>() = md - ms;
+    return h;
+  }
+  // s R = [[a, -b], [b, a]] / var.
+  Eigen::Matrix2d sr;
+  sr << a / var, -b / var, b / var, a / var;
+  h.topLeftCorner<2, 2>() = sr;
+  h.topRightCorner<2, 1>() = md - sr * ms;
+  return h;
+}
+
+std::vector<int> SimilarityInliers(const std::vector<cv::Point2f>& src,
+                                   const std::vector<cv::Point2f>& dst,
+                                   const Eigen::Matrix3d& h, double threshold) {
+  std::vector<int> idx;
+  const double t2 = threshold * threshold;
+  for (int i = 0; i < static_cast<int>(src.size()); ++i) {
+    const Eigen::Vector2d p =
+        h.topLeftCorner<2, 2>() * Eigen::Vector2d(src[i].x, src[i].y) +
+        h.topRightCorner<2, 1>();
+    if ((p - Eigen::Vector2d(dst[i].x, dst[i].y)).squaredNorm() <= t2) {
+      idx.push_back(i);
+    }
+  }
+  return idx;
+}
+
 }  // namespace
+
+absl::StatusOr<Eigen::Matrix3d> FitSimilarity(
+    const std::vector<cv::Point2f>& src, const std::vector<cv::Point2f>& dst,
+    const MotionOptions& options, int* inliers) {
+  cv::Mat a, mask;
+  try {
+    a = cv::estimateAffinePartial2D(src, dst, mask, cv::RANSAC,
+                                    options.reprojection_threshold_px,
+                                    options.max_iterations, options.confidence,
+                                    /*refineIters=*/0);
+  } catch (const cv::Exception& e) {
+    return absl::NotFoundError(
+        absl::StrCat("estimateAffinePartial2D failed: ", e.what()));
+  }
+  if (a.empty()) {
+    return absl::NotFoundError(
+        absl::StrCat("no similarity found from ", src.size(), " matches"));
+  }
+  std::vector<int> idx;
+  for (int i = 0; i < mask.rows; ++i) {
+    if (mask.at<uchar>(i)) idx.push_back(i);
+  }
+  Eigen::Matrix3d h = Eigen::Matrix3d::Identity();
+  for (int r = 0; r < 2; ++r) {
+    for (int c = 0; c < 3; ++c) h(r, c) = a.at<double>(r, c);
+  }
+  // Least squares on the consensus, then a recount with the refined model;
+  // twice, as the set may grow once the model is exact.
+  for (int round = 0; round < 2 && idx.size() >= 2; ++round) {
+    const Eigen::Matrix3d refined = Umeyama(src, dst, idx);
+    std::vector<int> recount =
+        SimilarityInliers(src, dst, refined, options.reprojection_threshold_px);
+    if (recount.size() < idx.size()) break;
+    h = refined;
+    idx = std::move(recount);
+  }
+  *inliers = static_cast<int>(idx.size());
+  return h;
+}
 
 const char* HomographyMethodName(HomographyMethod method) {
   switch (method) {
@@ -52,6 +140,11 @@ const char* HomographyMethodName(HomographyMethod method) {
 }
 
 absl::Status MotionOptions::Validate() const {
+  if (model != MotionModel::kSimilarity && model != MotionModel::kHomography) {
+    return absl::InvalidArgumentError(
+        "motion model must be similarity or "
+        "homography");
+  }
   if (!(reprojection_threshold_px > 0.0)) {
     return absl::InvalidArgumentError("reprojection_threshold_px must be > 0");
   }
@@ -97,7 +190,7 @@ absl::StatusOr<PlanarMotion> EstimatePlanarMotion(
   const int n = static_cast<int>(matches.size());
   if (n < needed) {
     return absl::FailedPreconditionError(
-        absl::StrCat("too few matches for a homography: ", n, " < ", needed));
+        absl::StrCat("too few matches for the motion: ", n, " < ", needed));
   }
   for (int i = 0; i < n; ++i) {
     const FeatureMatch& m = matches[i];
@@ -122,29 +215,37 @@ absl::StatusOr<PlanarMotion> EstimatePlanarMotion(
     cur[i] = {current(m.query, 0), current(m.query, 1)};
     prev[i] = {previous(m.train, 0), previous(m.train, 1)};
   }
-  cv::Mat h, mask;
-  try {
-    h = cv::findHomography(cur, prev, CvMethod(options.method),
-                           options.reprojection_threshold_px, mask,
-                           options.max_iterations, options.confidence);
-  } catch (const cv::Exception& e) {
-    return absl::NotFoundError(
-        absl::StrCat("findHomography failed: ", e.what()));
+  Eigen::Matrix3d hm;
+  int inliers = 0;
+  if (options.model == MotionModel::kSimilarity) {
+    absl::StatusOr<Eigen::Matrix3d> sim =
+        FitSimilarity(cur, prev, options, &inliers);
+    if (!sim.ok()) return sim.status();
+    hm = *sim;
+  } else {
+    cv::Mat h, mask;
+    try {
+      h = cv::findHomography(cur, prev, CvMethod(options.method),
+                             options.reprojection_threshold_px, mask,
+                             options.max_iterations, options.confidence);
+    } catch (const cv::Exception& e) {
+      return absl::NotFoundError(
+          absl::StrCat("findHomography failed: ", e.what()));
+    }
+    if (h.empty()) {
+      return absl::NotFoundError(
+          absl::StrCat("no homography found from ", n, " matches with ",
+                       HomographyMethodName(options.method)));
+    }
+    inliers = cv::countNonZero(mask);
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) hm(r, c) = h.at<double>(r, c);
+    }
   }
-  if (h.empty()) {
-    return absl::NotFoundError(
-        absl::StrCat("no homography found from ", n, " matches with ",
-                     HomographyMethodName(options.method)));
-  }
-  const int inliers = cv::countNonZero(mask);
   if (inliers < options.min_inliers) {
-    return absl::NotFoundError(absl::StrCat("homography has ", inliers,
+    return absl::NotFoundError(absl::StrCat("motion has ", inliers,
                                             " inliers of ", n, " matches < ",
                                             options.min_inliers));
-  }
-  Eigen::Matrix3d hm;
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) hm(r, c) = h.at<double>(r, c);
   }
   if (!hm.allFinite() || std::abs(hm(2, 2)) < 1e-12) {
     return absl::FailedPreconditionError("degenerate homography: not finite");

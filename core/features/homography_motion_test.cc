@@ -128,13 +128,13 @@ TEST(EstimatePlanarMotionTest, ExactCorrespondences) {
 
 TEST(EstimatePlanarMotionTest, TooFewOrEmptyMatches) {
   const CameraModel cam = CameraModel::FromMetresPerPixel(320, 240, 0.01);
-  Points p = Correspond(Eigen::Matrix3d::Identity(), 11);
+  Points p = Correspond(Eigen::Matrix3d::Identity(), 7);
   auto m = EstimatePlanarMotion(p.previous, p.current, p.matches, cam, {});
   EXPECT_EQ(m.status().code(), absl::StatusCode::kFailedPrecondition);
-  EXPECT_THAT(std::string(m.status().message()), HasSubstr("11 < 12"));
+  EXPECT_THAT(std::string(m.status().message()), HasSubstr("7 < 8"));
   m = EstimatePlanarMotion({}, {}, {}, cam, {});
   EXPECT_EQ(m.status().code(), absl::StatusCode::kFailedPrecondition);
-  EXPECT_THAT(std::string(m.status().message()), HasSubstr("0 < 12"));
+  EXPECT_THAT(std::string(m.status().message()), HasSubstr("0 < 8"));
 }
 
 TEST(EstimatePlanarMotionTest, OutOfRangeMatch) {
@@ -169,14 +169,21 @@ TEST(EstimatePlanarMotionTest, RejectsDegenerateHomographies) {
     const Points p = Correspond(h, 60);
     // Classic RANSAC returns whatever fits; our checks must catch it.
     MotionOptions o;
+    o.model = MotionModel::kHomography;
     o.method = HomographyMethod::kRansac;
     auto m = EstimatePlanarMotion(p.previous, p.current, p.matches, cam, o);
     EXPECT_EQ(m.status().code(), absl::StatusCode::kFailedPrecondition) << why;
     EXPECT_THAT(std::string(m.status().message()), HasSubstr(why));
     // Other estimators may already refuse the sample (USAC rejects
-    // orientation flips); either way no pose comes out.
+    // orientation flips, a similarity cannot fit a mirror or a tilt);
+    // either way no pose comes out.
+    MotionOptions usac;
+    usac.model = MotionModel::kHomography;
     EXPECT_FALSE(
-        EstimatePlanarMotion(p.previous, p.current, p.matches, cam, {}).ok());
+        EstimatePlanarMotion(p.previous, p.current, p.matches, cam, usac).ok());
+    EXPECT_FALSE(
+        EstimatePlanarMotion(p.previous, p.current, p.matches, cam, {}).ok())
+        << why;
   }
 }
 
@@ -193,6 +200,7 @@ TEST(EstimatePlanarMotionTest, EveryMethodWorks) {
         HomographyMethod::kUsacDefault, HomographyMethod::kUsacFast,
         HomographyMethod::kUsacAccurate, HomographyMethod::kUsacMagsac}) {
     MotionOptions o;
+    o.model = MotionModel::kHomography;
     o.method = method;
     auto m = EstimatePlanarMotion(p.previous, p.current, p.matches, cam, o);
     ASSERT_TRUE(m.ok()) << HomographyMethodName(method) << ": " << m.status();
@@ -201,6 +209,28 @@ TEST(EstimatePlanarMotionTest, EveryMethodWorks) {
     EXPECT_NEAR(m->delta.x, 0.05, 1e-3) << HomographyMethodName(method);
     EXPECT_NEAR(m->delta.heading, 0.05, 1e-3) << HomographyMethodName(method);
   }
+}
+
+// The default 4-DoF model: exact rotation, scale and translation from noisy
+// correspondences with gross outliers, the scale included (the camera rose
+// by 4%).
+TEST(EstimatePlanarMotionTest, SimilarityRecoversScaleAndMotion) {
+  const CameraModel cam = CameraModel::FromMetresPerPixel(320, 240, 0.01);
+  const Pose2d delta{12.0, -7.0, 0.12};
+  Points p = Correspond(HomographyOf(delta, 1.04, cam.PrincipalPoint()), 100);
+  const Points noise = Correspond(Eigen::Matrix3d::Identity(), 30, 9);
+  p.previous.topRows(30) = noise.previous;
+  auto m = EstimatePlanarMotion(p.previous, p.current, p.matches, cam, {});
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_GE(m->inliers, 68);
+  EXPECT_LE(m->inliers, 72);
+  // Correspond() adds pixel noise, so exact to a few 1e-4.
+  EXPECT_NEAR(m->scale, 1.04, 1e-3);
+  EXPECT_NEAR(m->delta.heading, 0.12, 1e-3);
+  const Eigen::Matrix3d h = HomographyOf(delta, 1.04, cam.PrincipalPoint());
+  const PlanarMotion exact = MotionFromHomography(h, cam);
+  EXPECT_NEAR(m->delta.x, exact.delta.x, 1e-3);
+  EXPECT_NEAR(m->delta.y, exact.delta.y, 1e-3);
 }
 
 TEST(MotionOptionsTest, Validate) {

@@ -7,7 +7,23 @@
 
 namespace topomap::features {
 
+const char* ContrastModeName(ContrastMode mode) {
+  switch (mode) {
+    case ContrastMode::kAuto:
+      return "auto";
+    case ContrastMode::kOn:
+      return "on";
+    case ContrastMode::kOff:
+      return "off";
+  }
+  return "unknown";
+}
+
 absl::Status PreprocessOptions::Validate() const {
+  if (contrast != ContrastMode::kAuto && contrast != ContrastMode::kOn &&
+      contrast != ContrastMode::kOff) {
+    return absl::InvalidArgumentError("contrast mode must be auto, on or off");
+  }
   if (!(clahe_clip_limit > 0.0)) {
     return absl::InvalidArgumentError("clahe_clip_limit must be > 0");
   }
@@ -42,6 +58,12 @@ absl::StatusOr<Preprocessor> Preprocessor::Create(
 }
 
 absl::StatusOr<cv::Mat> Preprocessor::Apply(const cv::Mat& grey) const {
+  absl::StatusOr<cv::Mat> out = Undistort(grey);
+  if (!out.ok() || options_.contrast != ContrastMode::kOn) return out;
+  return Equalize(*out);
+}
+
+absl::StatusOr<cv::Mat> Preprocessor::Undistort(const cv::Mat& grey) const {
   if (grey.type() != CV_8UC1 || grey.cols != camera_.width ||
       grey.rows != camera_.height) {
     return absl::InvalidArgumentError(
@@ -49,28 +71,33 @@ absl::StatusOr<cv::Mat> Preprocessor::Apply(const cv::Mat& grey) const {
                      camera_.height, " 8-bit grey frame, got ", grey.cols,
                      " x ", grey.rows, " type ", grey.type()));
   }
-  cv::Mat out = grey;
+  if (map1_.empty()) return grey;
   try {
-    if (!map1_.empty()) {
-      cv::Mat undistorted;
-      cv::remap(out, undistorted, map1_, map2_, cv::INTER_LINEAR,
-                cv::BORDER_CONSTANT, 0);
-      out = undistorted;
-    }
-    if (options_.equalize) {
-      // cv::CLAHE keeps per-call scratch buffers, so one per call keeps
-      // Apply thread-safe; creating it costs microseconds.
-      cv::Ptr<cv::CLAHE> clahe = cv::createCLAHE(
-          options_.clahe_clip_limit,
-          cv::Size(options_.clahe_tile_grid, options_.clahe_tile_grid));
-      cv::Mat equalised;
-      clahe->apply(out, equalised);
-      out = equalised;
-    }
+    cv::Mat undistorted;
+    cv::remap(grey, undistorted, map1_, map2_, cv::INTER_LINEAR,
+              cv::BORDER_CONSTANT, 0);
+    return undistorted;
   } catch (const cv::Exception& e) {
-    return absl::InternalError(absl::StrCat("preprocess failed: ", e.what()));
+    return absl::InternalError(absl::StrCat("undistortion failed: ", e.what()));
   }
-  return out;
+}
+
+absl::StatusOr<cv::Mat> Preprocessor::Equalize(const cv::Mat& grey) const {
+  if (grey.type() != CV_8UC1 || grey.empty()) {
+    return absl::InvalidArgumentError("CLAHE expects an 8-bit grey frame");
+  }
+  try {
+    // cv::CLAHE keeps per-call scratch buffers, so one per call keeps
+    // Equalize thread-safe; creating it costs microseconds.
+    cv::Ptr<cv::CLAHE> clahe = cv::createCLAHE(
+        options_.clahe_clip_limit,
+        cv::Size(options_.clahe_tile_grid, options_.clahe_tile_grid));
+    cv::Mat equalised;
+    clahe->apply(grey, equalised);
+    return equalised;
+  } catch (const cv::Exception& e) {
+    return absl::InternalError(absl::StrCat("CLAHE failed: ", e.what()));
+  }
 }
 
 }  // namespace topomap::features

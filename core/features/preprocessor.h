@@ -9,13 +9,24 @@
 
 namespace topomap::features {
 
+// Whether frames are equalised (CLAHE) before SIFT.
+enum class ContrastMode {
+  // Decided per frame from the frame itself (FrontEnd): CLAHE when the raw
+  // frame does not fill SIFT's keypoint budget and CLAHE finds more.
+  kAuto = 0,
+  kOn = 1,   // always
+  kOff = 2,  // never
+};
+const char* ContrastModeName(ContrastMode mode);
+
 struct PreprocessOptions {
   // Remove lens + water-refraction distortion with the camera's calibrated
   // coefficients (a no-op when the camera has none).
   bool undistort = false;
   // Contrast-limited adaptive histogram equalisation, for the dim, hazy
-  // contrast of underwater frames.
-  bool equalize = false;
+  // contrast of underwater frames. Apply() equalises only for kOn; kAuto is
+  // FrontEnd's decision, through Undistort() and Equalize().
+  ContrastMode contrast = ContrastMode::kAuto;
   double clahe_clip_limit = 2.0;  // > 0; OpenCV's contrast limit per tile
   int clahe_tile_grid = 8;        // tiles per side, in [1, 64]
 
@@ -41,8 +52,12 @@ class Preprocessor {
   // enabled it is a shallow copy of `grey` (shares its pixels).
   // Pixels that map outside the source after undistortion are 0.
   absl::StatusOr<cv::Mat> Apply(const cv::Mat& grey) const;
+  // The two steps of Apply on their own (same contract for `grey`).
+  absl::StatusOr<cv::Mat> Undistort(const cv::Mat& grey) const;
+  absl::StatusOr<cv::Mat> Equalize(const cv::Mat& grey) const;
 
   bool undistorts() const { return !map1_.empty(); }
+  const PreprocessOptions& options() const { return options_; }
 
  private:
   Preprocessor(const CameraModel& camera, const PreprocessOptions& options)

@@ -66,7 +66,7 @@ TEST(PreprocessorTest, ClaheRaisesContrastOfADimFrame) {
   cv::Mat dim;
   test::LoadGrey("fruits.jpg")(cv::Rect(50, 50, 320, 240))
       .convertTo(dim, CV_8U, 0.15, 20);  // murky: grey levels 20..58
-  auto pre = Preprocessor::Create(cam, {.equalize = true});
+  auto pre = Preprocessor::Create(cam, {.contrast = ContrastMode::kOn});
   ASSERT_TRUE(pre.ok());
   auto out = pre->Apply(dim);
   ASSERT_TRUE(out.ok());

@@ -3,6 +3,7 @@
 
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -26,11 +27,25 @@ struct SiftOptions {
   double edge_threshold = 10;
   // Gaussian blur of the base octave, pixels (> 0).
   double sigma = 1.6;
+  // The keypoint floor: a frame that gives fewer than this many keypoints
+  // is detected again with the contrast threshold divided by 3, down to
+  // min_contrast_threshold, until it has them (0 disables; low-texture
+  // seabed such as sand gives 10-30 keypoints at 0.04 and over a hundred at
+  // 0.0044). Textured frames pay nothing: they reach the floor at once.
+  int min_keypoints = 100;
+  double min_contrast_threshold = 0.004;  // in (0, contrast_threshold]
+  // Bucketing: the frame is cut into bucket_grid x bucket_grid tiles and
+  // every tile first keeps its strongest max_keypoints / bucket_grid^2
+  // keypoints; the slots left go to the strongest of the rest. So a lamp's
+  // hot spot cannot take every keypoint of a saturated frame. 1 disables
+  // (the strongest max_keypoints overall, as cv::SIFT's nfeatures).
+  int bucket_grid = 4;
 
   absl::Status Validate() const;
 };
 
-// Detects SIFT keypoints and computes their 128-float descriptors.
+// Detects SIFT keypoints and computes their 128-float descriptors, with the
+// keypoint floor and the bucketing described in SiftOptions.
 //
 // Threading: Extract is const. OpenCV 4.6's SIFT_Impl::detectAndCompute only
 // reads its parameters, and sift_extractor_test checks that concurrent calls
@@ -55,16 +70,29 @@ class SiftExtractor {
 
   // `grey` must be a non-empty CV_8UC1 image (InvalidArgument otherwise).
   // A featureless image gives an empty FrameFeatures (OK status).
-  absl::StatusOr<FrameFeatures> Extract(const cv::Mat& grey) const;
+  absl::StatusOr<FrameFeatures> Extract(const cv::Mat& grey) const {
+    return ExtractFrom(grey, 0);
+  }
+  // The floor's ladder from rung `first` on (rung 0 = contrast_threshold),
+  // for callers that tried rung 0 on another image first; one detection per
+  // rung until the floor is reached, the richest result kept.
+  absl::StatusOr<FrameFeatures> ExtractFrom(const cv::Mat& grey,
+                                            int first) const;
+  // One detection at the threshold of `rung` in [0, rungs()).
+  absl::StatusOr<FrameFeatures> ExtractAt(const cv::Mat& grey, int rung) const;
+  int rungs() const { return static_cast<int>(ladder_.size()); }
 
   const SiftOptions& options() const { return options_; }
 
  private:
-  SiftExtractor(const SiftOptions& options, cv::Ptr<cv::SIFT> sift)
-      : options_(options), sift_(std::move(sift)) {}
+  SiftExtractor(const SiftOptions& options,
+                std::vector<cv::Ptr<cv::SIFT>> ladder)
+      : options_(options), ladder_(std::move(ladder)) {}
 
   SiftOptions options_;
-  cv::Ptr<cv::SIFT> sift_;
+  // One detector per contrast threshold, contrast_threshold first and each
+  // next one a third of the last (at least min_contrast_threshold).
+  std::vector<cv::Ptr<cv::SIFT>> ladder_;
 };
 
 }  // namespace topomap::features

@@ -27,6 +27,7 @@ TEST(SiftExtractorTest, ExtractsTheStrongestKeypoints) {
   ASSERT_FALSE(photo.empty());
   SiftOptions o;
   o.max_keypoints = 300;
+  o.bucket_grid = 1;  // the strongest overall (bucketing: below)
   auto sift = SiftExtractor::Create(o);
   ASSERT_TRUE(sift.ok());
   auto f = sift->Extract(photo);
@@ -73,6 +74,52 @@ TEST(SiftExtractorTest, FeaturelessAndInvalidImages) {
             absl::StatusCode::kInvalidArgument);
   EXPECT_EQ(sift->Extract(cv::Mat(240, 320, CV_8UC3)).status().code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+// A frame whose left half is bright and textured and whose right half is
+// dim: without bucketing the bright half takes nearly every keypoint.
+TEST(SiftExtractorTest, BucketingSpreadsKeypointsOverTheFrame) {
+  const cv::Mat photo = test::LoadGrey("baboon.jpg");
+  ASSERT_FALSE(photo.empty());
+  cv::Mat frame = photo(cv::Rect(0, 0, 320, 240)).clone();
+  cv::Mat right = frame(cv::Rect(160, 0, 160, 240));
+  right.convertTo(right, CV_8U, 0.5, 60);
+  // Keypoints in the dim right half among the strongest `n` of the frame,
+  // or among what the extractor keeps.
+  auto right_of = [](const FrameFeatures& f) {
+    int n = 0;
+    for (int i = 0; i < f.size(); ++i) n += f.keypoints(i, 0) >= 160;
+    return n;
+  };
+  auto extract = [&](int grid, int cap) {
+    SiftOptions o;
+    o.bucket_grid = grid;
+    o.max_keypoints = cap;
+    auto f = SiftExtractor::Create(o)->Extract(frame);
+    EXPECT_TRUE(f.ok());
+    EXPECT_EQ(f->size(), cap);
+    return *f;
+  };
+  const int plain = right_of(extract(1, 200));
+  const int candidates = right_of(extract(1, 400));  // what bucketing sees
+  const FrameFeatures bucketed = extract(4, 200);
+  EXPECT_LT(plain, candidates);
+  // Each of the 8 right tiles may claim 200 / 16 = 12 of the candidates.
+  EXPECT_EQ(right_of(bucketed), std::min(candidates, 8 * 12));
+  // Rows are still in SIFT's order; the first is the strongest overall.
+  EXPECT_EQ(bucketed.keypoints.row(0), extract(1, 200).keypoints.row(0));
+}
+
+TEST(SiftOptionsTest, FloorAndBucketsAreValidated) {
+  for (auto bad : {+[](SiftOptions& o) { o.min_keypoints = -1; },
+                   +[](SiftOptions& o) { o.min_contrast_threshold = 0; },
+                   +[](SiftOptions& o) { o.min_contrast_threshold = 0.05; },
+                   +[](SiftOptions& o) { o.bucket_grid = 0; },
+                   +[](SiftOptions& o) { o.bucket_grid = 17; }}) {
+    SiftOptions o;
+    bad(o);
+    EXPECT_EQ(o.Validate().code(), absl::StatusCode::kInvalidArgument);
+  }
 }
 
 // The threading contract in the header: concurrent Extract calls on one

@@ -17,6 +17,13 @@ namespace topomap::features {
 struct VisualOdometryOptions {
   MatcherOptions matcher;
   MotionOptions motion;
+  // Without an altimeter reading, the ground scale (metres per pixel) is
+  // tracked from the images: each step multiplies it by the motion's scale
+  // change, and pulls it back toward the camera model's by this fraction,
+  // which bounds the random walk of chained scale errors (a stationary
+  // spread of about sigma_step / sqrt(2 * reversion)) while a swell of a
+  // few hundred frames' period is followed to within about 10%. In [0, 1].
+  double altitude_reversion = 0.01;
 
   absl::Status Validate() const;
 };
@@ -27,12 +34,17 @@ struct OdometryStep {
   bool first_frame = false;
   int matches = 0;
   int inliers = 0;
+  double metres_per_pixel = 0.0;  // this frame's ground scale
 };
 
 // Frame-to-frame visual odometry for one vehicle: each frame is matched to
 // the previous one (MatchFeatures, query = current), the relative motion is
-// estimated from the homography (EstimatePlanarMotion) and chained with
-// Compose(pose, delta).
+// estimated (EstimatePlanarMotion: a similarity by default) and chained with
+// Compose(pose, delta), the translation measured at the previous frame's
+// ground scale. Each frame's ground scale is its altimeter reading over the
+// focal length when it has one (`altitude_m`), otherwise the previous
+// frame's times the motion's scale change (the camera rose by that factor),
+// pulled toward the camera model's by `altitude_reversion`.
 //
 // The first frame sets the reference; its step has first_frame = true and
 // the start pose. When a later frame's motion cannot be estimated, AddFrame
@@ -50,12 +62,20 @@ class VisualOdometry {
                  const VisualOdometryOptions& options,
                  const Pose2d& start = {});
 
-  absl::StatusOr<OdometryStep> AddFrame(FrameFeatures frame);
+  absl::StatusOr<OdometryStep> AddFrame(
+      FrameFeatures frame, std::optional<double> altitude_m = std::nullopt);
 
   const Pose2d& pose() const { return pose_; }
   // Moves the chained pose (e.g. after a map correction); the reference
   // frame is kept, so the next step is relative to the corrected pose.
   void ResetPose(const Pose2d& pose) { pose_ = pose; }
+
+  // The ground scale of the last frame (the reference), metres per pixel.
+  double metres_per_pixel() const { return metres_per_pixel_; }
+  // Its ratio to the camera model's: the tracked altitude over the model's.
+  double altitude_ratio() const {
+    return metres_per_pixel_ / camera_.MetresPerPixel();
+  }
 
   int frames() const { return static_cast<int>(inlier_history_.size()); }
   int failures() const { return failures_; }
@@ -64,11 +84,13 @@ class VisualOdometry {
   // rebuild an odometry exactly as it was (pose, reference, history).
   const std::optional<FrameFeatures>& reference() const { return reference_; }
   void Restore(const Pose2d& pose, std::optional<FrameFeatures> reference,
-               std::vector<int> inlier_history, int failures) {
+               std::vector<int> inlier_history, int failures,
+               double metres_per_pixel) {
     pose_ = pose;
     reference_ = std::move(reference);
     inlier_history_ = std::move(inlier_history);
     failures_ = failures;
+    if (metres_per_pixel > 0.0) metres_per_pixel_ = metres_per_pixel;
   }
   // Inlier count of every accepted frame so far, 0 for the first frame and
   // for failed steps.
@@ -81,6 +103,7 @@ class VisualOdometry {
   std::optional<FrameFeatures> reference_;
   std::vector<int> inlier_history_;
   int failures_ = 0;
+  double metres_per_pixel_;  // of the reference frame
 };
 
 }  // namespace topomap::features

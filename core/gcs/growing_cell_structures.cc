@@ -287,9 +287,11 @@ void GrowingCellStructures::RecordWin(int slot, float distance2,
   n.error += distance2;
   n.signal_counter += 1.0 / counter_scale_;
   if (options_.position_update == PositionUpdate::kRunningMean) {
-    n.position += (position - n.position) / static_cast<double>(n.win_count);
+    n.position += position_weight_ * (position - n.position) /
+                  static_cast<double>(n.win_count);
   } else {
-    n.position += options_.position_rate * (position - n.position);
+    n.position +=
+        position_weight_ * options_.position_rate * (position - n.position);
   }
   n.last_update = timestamp;
 }
@@ -381,8 +383,13 @@ int GrowingCellStructures::ChooseWinner(const DescriptorMatrix& inputs, int row,
 absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
     const DescriptorMatrix& inputs,
     const std::vector<Eigen::Vector2d>& positions, int64_t timestamp,
-    TrainMode mode) {
+    TrainMode mode, double position_weight) {
   const int rows = static_cast<int>(inputs.rows());
+  if (!(position_weight >= 0.0 && position_weight <= 1.0)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "Train: position_weight ", position_weight, " is outside [0, 1]"));
+  }
+  position_weight_ = position_weight;
   const int dim = options_.dimension;
   if (inputs.cols() != dim) {
     return absl::InvalidArgumentError(absl::StrCat(

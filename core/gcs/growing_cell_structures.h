@@ -93,10 +93,14 @@ class GrowingCellStructures {
   // `timestamp`. InvalidArgument for a wrong column count, a size mismatch
   // or a non-finite value (nothing is changed then); FailedPrecondition
   // for kAdaptOnly on a network of fewer than three cells.
+  // `position_weight` in [0, 1] scales how far a winner's position moves
+  // toward the observation's (PositionUpdate), for a frame whose pose is
+  // uncertain; new cells take the observation's position whatever it is.
+  // InvalidArgument outside [0, 1].
   absl::StatusOr<TrainSummary> Train(
       const DescriptorMatrix& inputs,
       const std::vector<Eigen::Vector2d>& positions, int64_t timestamp,
-      TrainMode mode = TrainMode::kGrow);
+      TrainMode mode = TrainMode::kGrow, double position_weight = 1.0);
 
   // Exact batched best and second-best cells of each query (see
   // bmu_search.h: one blocked float GEMM, memory bounded at any size,
@@ -228,6 +232,7 @@ class GrowingCellStructures {
   std::vector<int> unsynced_slots_;  // norm + Node::prototype out of date
   std::vector<int> moved_slots_;     // mean distances not yet marked dirty
   FrameGram frame_gram_;
+  double position_weight_ = 1.0;  // of the frame being trained
 };
 
 // Checks the live graph: symmetric edges, no self-loops, no duplicate
