@@ -186,6 +186,85 @@ TEST_F(MapEngineTest, RevisitsLocaliseAndCorrectOdometry) {
             MapOptions().place_distance_m + tolerance);
 }
 
+// A frame the camera sees nothing in: an even grey floor with sensor noise
+// (a sand flat at night, a silt cloud).
+FrameInput Blind(FrameInput f, int64_t seq) {
+  cv::Mat image(240, 320, CV_8UC1, cv::Scalar(128));
+  cv::Mat noise(image.size(), CV_16S);
+  cv::RNG rng(static_cast<uint64_t>(seq) * 104729);
+  rng.fill(noise, cv::RNG::NORMAL, 0, 3.0);
+  cv::Mat noisy;
+  image.convertTo(noisy, CV_16S);
+  noisy += noise;
+  noisy.convertTo(image, CV_8U);
+  f.observations[0].image = testing::EncodeJpeg(image, 92);
+  return f;
+}
+
+// A short drop-out coasts on the motion model (the pose keeps moving, it
+// does not stand still) and tracking resumes; a long one loses the vehicle,
+// which then teaches the map nothing and is found again, over the whole
+// map, within a few frames of seeing mapped seabed again.
+TEST_F(MapEngineTest, CoastsThroughADropOutAndRelocalisesWhenLost) {
+  MapEngine engine;
+  const MapId map("dropout");
+  CreateMap(engine, map);
+  const int per_loop = 100;
+  const std::vector<Pose2d> truth = Loop(per_loop, 2);
+  auto ingest = [&](FrameInput f) {
+    auto r = engine.Ingest(f);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? *r : IngestResult{};
+  };
+  int i = 0;
+  for (; i < 40; ++i) {
+    FrameInput f = Frame(map, "auv", i, truth[i]);
+    if (i == 0) f.pose_prior = truth[0];
+    EXPECT_EQ(ingest(f).tracking, TrackingState::kTracking) << i;
+  }
+  // Three blind frames: coasting, and the pose follows the vehicle.
+  for (; i < 43; ++i) {
+    IngestResult r = ingest(Blind(Frame(map, "auv", i, truth[i]), i));
+    EXPECT_FALSE(r.odometry_ok);
+    EXPECT_EQ(r.tracking, TrackingState::kCoasting) << i;
+    EXPECT_LT(Distance(r.corrected_pose, truth[i]),
+              0.5 * Distance(truth[39], truth[i]))
+        << "frame " << i << " stood still";
+  }
+  for (; i < per_loop + 10; ++i) {
+    IngestResult r = ingest(Frame(map, "auv", i, truth[i]));
+    if (i >= 46) EXPECT_EQ(r.tracking, TrackingState::kTracking) << i;
+  }
+  // Twenty blind frames: lost, and the map does not grow from them.
+  bool lost = false;
+  for (; i < per_loop + 30; ++i) {
+    IngestResult r = ingest(Blind(Frame(map, "auv", i, truth[i]), i));
+    if (r.tracking == TrackingState::kLost) {
+      lost = true;
+      EXPECT_EQ(r.nodes_added, 0) << i;
+      EXPECT_FALSE(r.place.has_value()) << i;
+    }
+  }
+  ASSERT_TRUE(lost);
+  auto info = engine.Describe(map);
+  ASSERT_TRUE(info.ok());
+  ASSERT_EQ(info->vehicles.size(), 1u);
+  EXPECT_EQ(info->vehicles[0].tracking, TrackingState::kLost);
+  // Back over mapped seabed: relocalised within 5 frames, where it really is.
+  int found = -1;
+  for (int k = 0; k < 5 && found < 0; ++k, ++i) {
+    IngestResult r = ingest(Frame(map, "auv", i, truth[i]));
+    if (r.tracking == TrackingState::kRelocalized) {
+      found = k;
+      EXPECT_LT(Distance(r.corrected_pose, truth[i]), 0.03);
+    }
+  }
+  ASSERT_GE(found, 0) << "not relocalised within 5 frames";
+  IngestResult next = ingest(Frame(map, "auv", i, truth[i]));
+  EXPECT_EQ(next.tracking, TrackingState::kTracking);
+  EXPECT_LT(Distance(next.corrected_pose, truth[i]), 0.03);
+}
+
 TEST_F(MapEngineTest, DuplicateSequenceReturnsStoredResult) {
   MapEngine engine;
   const MapId map("m");
