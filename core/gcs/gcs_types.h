@@ -19,10 +19,15 @@ struct Node {
   // Fritzke's local signal counter tau: +1 per win, decayed by (1 - beta)
   // per signal. Exact between Train() calls.
   double signal_counter = 0.0;
-  double error = 0.0;       // sum of squared distances of the inputs it won
+  // Sum of squared distances of the inputs it won, saturating at
+  // kMaxCellError (so it stays finite whatever the inputs).
+  double error = 0.0;
   int64_t last_update = 0;  // timestamp of the last frame that changed it
   std::vector<NodeId> neighbours;  // topological edges, ascending, no dups
 };
+
+// Where Node::error saturates.
+inline constexpr double kMaxCellError = 1e300;
 
 // Best and second-best cell of one query, squared Euclidean distance (eq. 1).
 // `second` is NodeId(-1) with +inf distance when the network has < 2 cells

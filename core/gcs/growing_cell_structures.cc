@@ -284,7 +284,12 @@ void GrowingCellStructures::RecordWin(int slot, float distance2,
                                       int64_t timestamp) {
   Node& n = nodes_[slot];
   ++n.win_count;
-  n.error += distance2;
+  // Saturating: one input far from everything (a value of 1e20 squares to
+  // inf in float) must not make the cell's error inf, which no checkpoint
+  // could store and load again. `!(d < cap)` also catches NaN.
+  const double d = distance2;
+  n.error = !(d < kMaxCellError) ? kMaxCellError
+                                 : std::min(n.error + d, kMaxCellError);
   n.signal_counter += 1.0 / counter_scale_;
   if (options_.position_update == PositionUpdate::kRunningMean) {
     n.position += (position - n.position) / static_cast<double>(n.win_count);
@@ -667,9 +672,11 @@ absl::StatusOr<GrowingCellStructures> GrowingCellStructures::FromState(
       return absl::InvalidArgumentError(absl::StrCat(
           "FromState: cell ", n.id.value(), " >= next_id ", state.next_id));
     }
+    // An error of +inf is what a binary without the saturation wrote; read
+    // it as the cap (FromState's loop below saturates it).
     if ((n.prototype.size() == options.dimension && !n.prototype.allFinite()) ||
         !n.position.allFinite() || !std::isfinite(n.signal_counter) ||
-        !std::isfinite(n.error) || n.signal_counter < 0 || n.error < 0 ||
+        std::isnan(n.error) || n.signal_counter < 0 || n.error < 0 ||
         n.win_count < 0) {
       return absl::InvalidArgumentError(
           absl::StrCat("FromState: cell ", n.id.value(), " has a bad value"));
@@ -683,6 +690,7 @@ absl::StatusOr<GrowingCellStructures> GrowingCellStructures::FromState(
     // own.
     gcs.next_id_ = n.id.value();
     const int slot = gcs.CreateCell(n.prototype.data(), n.position, 0);
+    n.error = std::min(n.error, kMaxCellError);
     gcs.nodes_[slot] = std::move(n);
   }
   gcs.next_id_ = state.next_id;

@@ -110,6 +110,35 @@ TEST(GrowingCellStructuresTest, RejectsBadInputsAndChangesNothing) {
             absl::StatusCode::kInvalidArgument);
 }
 
+// Issue 14 item 2: one finite but huge input (1e20 squares to inf in float)
+// made a cell's error inf, the checkpoint stored it and FromState then
+// refused the map. The error saturates instead, and an inf error written
+// before the fix loads as the cap.
+TEST(GrowingCellStructuresTest, HugeInputsLeaveErrorsFiniteAndLoadable) {
+  GcsOptions o = SmallOptions(4);
+  o.insertion_distance = 0.0;  // the huge row must win, not become a cell
+  GrowingCellStructures gcs(o);
+  std::mt19937 rng(2);
+  Frame f = RandomFrame(5, 4, rng);
+  ASSERT_TRUE(gcs.Train(f.inputs, f.positions, 1).ok());
+  Frame huge = RandomFrame(3, 4, rng);
+  huge.inputs.row(1).setConstant(1e20f);
+  ASSERT_TRUE(gcs.Train(huge.inputs, huge.positions, 2).ok());
+  GcsState state = gcs.ExportState();
+  for (const Node& n : state.nodes) {
+    EXPECT_TRUE(std::isfinite(n.error)) << "cell " << n.id.value();
+    EXPECT_LE(n.error, kMaxCellError);
+  }
+  EXPECT_TRUE(GrowingCellStructures::FromState(o, state).ok());
+
+  state.nodes[0].error = std::numeric_limits<double>::infinity();
+  auto loaded = GrowingCellStructures::FromState(o, state);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_EQ(loaded->ExportState().nodes[0].error, kMaxCellError);
+  state.nodes[0].error = std::nan("");
+  EXPECT_FALSE(GrowingCellStructures::FromState(o, state).ok());
+}
+
 TEST(GrowingCellStructuresTest, FirstThreeInputsEverFormTheTriangle) {
   GrowingCellStructures gcs(SmallOptions(2));
   DescriptorMatrix two(2, 2);
