@@ -328,11 +328,11 @@ absl::Status TopomapClient::Watch(
   return FromGrpc(s);
 }
 
-absl::StatusOr<int64_t> TopomapClient::BackupToServerPath(
-    const std::string& map_id, const std::string& server_path) {
+absl::StatusOr<int64_t> TopomapClient::BackupOnServer(const std::string& map_id,
+                                                      const std::string& name) {
   v1::BackupMapRequest req;
   req.set_map_id(map_id);
-  req.set_path(server_path);
+  req.set_name(name);
   v1::BackupMapResponse resp;
   absl::Status s = WithRetries([&](grpc::ClientContext* c) {
     return backup_->BackupMap(c, req, &resp);

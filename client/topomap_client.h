@@ -134,9 +134,10 @@ class TopomapClient {
                      WatchCancellation* cancel = nullptr);
 
   // -- backup
-  // A snapshot written on the server's disk at `server_path`; its size.
-  absl::StatusOr<int64_t> BackupToServerPath(const std::string& map_id,
-                                             const std::string& server_path);
+  // A snapshot written as file `name` in the server's --backup-dir; its
+  // size.
+  absl::StatusOr<int64_t> BackupOnServer(const std::string& map_id,
+                                         const std::string& name);
   // A snapshot streamed into the local file `local_path`; its size.
   absl::StatusOr<int64_t> DownloadBackup(const std::string& map_id,
                                          const std::string& local_path);

@@ -21,6 +21,7 @@ add_library(topomap_server_lib STATIC
     health_service.cc
     ingest_queue.cc
     inspection_service.cc
+    log_safe.cc
     map_service.cc
     mapping_service.cc
     navigation_service.cc
@@ -29,6 +30,7 @@ add_library(topomap_server_lib STATIC
     proto_conversion.cc
     server_options.cc
     status_conversion.cc
+    stream_limiter.cc
     tls_files.cc
     token_authorizer.cc
     topomap_server.cc
@@ -51,5 +53,6 @@ topomap_add_test(NAME server_test
     SOURCES proto_conversion_test.cc server_options_test.cc
             status_conversion_test.cc token_authorizer_test.cc
             watch_hub_test.cc observed_store_test.cc health_service_test.cc
-            ingest_queue_test.cc
+            ingest_queue_test.cc log_safe_test.cc
+            stream_limiter_test.cc
     LIBS topomap_server_lib)

@@ -3,11 +3,16 @@
 
 #include <atomic>
 #include <string>
+#include <string_view>
 
 #include "server/service_context.h"
 #include "topomap/v1/topomap.grpc.pb.h"
 
 namespace topomap::server {
+
+// OK for a BackupMap file name: an id (CheckId) without '/' that does not
+// start with '.'; InvalidArgument "name: ..." otherwise.
+absl::Status CheckBackupName(absl::string_view name);
 
 // topomap.v1.BackupService over ServiceContext::backup_map (the store's
 // consistent per-map snapshot). DownloadBackup writes the snapshot to a
@@ -15,9 +20,14 @@ namespace topomap::server {
 // Thread-safe.
 class BackupService final : public v1::BackupService::Service {
  public:
-  // `scratch_dir` holds DownloadBackup's temporary files.
-  BackupService(const ServiceContext& ctx, std::string scratch_dir)
-      : ctx_(ctx), scratch_dir_(std::move(scratch_dir)) {}
+  // `scratch_dir` holds DownloadBackup's temporary files; BackupMap writes
+  // only into `backup_dir` (ServerOptions::backup_dir), and is
+  // FAILED_PRECONDITION when it is empty.
+  BackupService(const ServiceContext& ctx, std::string scratch_dir,
+                std::string backup_dir)
+      : ctx_(ctx),
+        scratch_dir_(std::move(scratch_dir)),
+        backup_dir_(std::move(backup_dir)) {}
 
   grpc::Status BackupMap(grpc::ServerContext* context,
                          const v1::BackupMapRequest* request,
@@ -31,7 +41,7 @@ class BackupService final : public v1::BackupService::Service {
 
   const ServiceContext& ctx_;
   const std::string scratch_dir_;
-  std::atomic<int64_t> downloads_{0};  // names DownloadBackup's temp files
+  const std::string backup_dir_;
 };
 
 }  // namespace topomap::server

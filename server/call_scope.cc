@@ -1,6 +1,9 @@
 #include "server/call_scope.h"
 
 #include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
+#include "server/log_safe.h"
+#include "server/proto_conversion.h"
 #include "server/status_conversion.h"
 
 namespace topomap::server {
@@ -26,7 +29,19 @@ CallScope::~CallScope() {
       level, "{} map={} vehicle={} status={}{}{} {:.1f}ms", method_,
       map_.empty() ? "-" : map_, vehicle_.empty() ? "-" : vehicle_,
       absl::StatusCodeToString(status_.code()), status_.ok() ? "" : ": ",
-      std::string(status_.message()), ms);
+      LogSafe(status_.message(), 512), ms);
+}
+
+void CallScope::set_map(std::string_view map) {
+  const absl::string_view id(map.data(), map.size());
+  map_ = LogSafe(id);
+  if (ids_.ok()) ids_ = CheckId("map_id", id);
+}
+
+void CallScope::set_vehicle(std::string_view vehicle) {
+  const absl::string_view id(vehicle.data(), vehicle.size());
+  vehicle_ = LogSafe(id);
+  if (ids_.ok()) ids_ = CheckId("frame.vehicle_id", id);
 }
 
 absl::Status CallScope::Begin() {
@@ -38,7 +53,23 @@ absl::Status CallScope::Begin() {
   if (absl::Status s = ctx_.authorizer->Check(auth, access_); !s.ok()) {
     return s;
   }
+  TOPOMAP_RETURN_IF_ERROR(ids_);
   return Live();
+}
+
+absl::Status CallScope::OpenStream(std::unique_ptr<StreamLimiter::Slot>* slot) {
+  if (ctx_.stream_limiter == nullptr) return absl::OkStatus();
+  std::string token;
+  if (ctx_.authorizer->enabled()) {
+    const auto& md = context_->client_metadata();
+    if (auto it = md.find("authorization"); it != md.end()) {
+      token.assign(it->second.data(), it->second.size());
+    }
+  }
+  const std::string peer = context_->peer();
+  TOPOMAP_ASSIGN_OR_RETURN(
+      *slot, ctx_.stream_limiter->Acquire(absl::string_view(peer), token));
+  return absl::OkStatus();
 }
 
 absl::Status CallScope::Live() const {

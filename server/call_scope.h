@@ -31,11 +31,18 @@ class CallScope {
   // Logs the call (with UNKNOWN if Finish was never called).
   ~CallScope();
 
-  void set_map(std::string_view map) { map_ = map; }
-  void set_vehicle(std::string_view vehicle) { vehicle_ = vehicle; }
+  // The ids the call names, checked by Begin() (CheckId) and logged
+  // escaped and cut (LogSafe).
+  void set_map(std::string_view map);
+  void set_vehicle(std::string_view vehicle);
 
-  // The token check, then Live().
+  // The token check, then the ids given to set_map and set_vehicle
+  // (InvalidArgument), then Live().
   absl::Status Begin();
+  // For a long-lived call, after Begin(): a slot of ServiceContext's
+  // stream_limiter for this peer and token, kept in *slot for the call's
+  // life; ResourceExhausted when a cap is reached. OK without a limiter.
+  absl::Status OpenStream(std::unique_ptr<StreamLimiter::Slot>* slot);
   // Cancelled or DeadlineExceeded once the client gave up or the deadline
   // passed: the handler must then not call into the engine.
   absl::Status Live() const;
@@ -48,7 +55,8 @@ class CallScope {
   const std::string_view method_;
   const Access access_;
   const std::chrono::steady_clock::time_point start_;
-  std::string map_, vehicle_;
+  std::string map_, vehicle_;  // LogSafe'd
+  absl::Status ids_;           // the first bad id, if any
   absl::Status status_ = absl::UnknownError("handler did not finish");
 };
 

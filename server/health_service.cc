@@ -7,7 +7,9 @@ namespace topomap::server {
 using grpc::health::v1::HealthCheckRequest;
 using grpc::health::v1::HealthCheckResponse;
 
-HealthService::HealthService() { statuses_[""] = HealthCheckResponse::SERVING; }
+HealthService::HealthService(StreamLimiter* limiter) : limiter_(limiter) {
+  statuses_[""] = HealthCheckResponse::SERVING;
+}
 
 void HealthService::SetServingStatus(const std::string& service, bool serving) {
   {
@@ -25,9 +27,22 @@ void HealthService::SetServingStatus(bool serving) {
     std::lock_guard lock(mu_);
     if (shut_down_) return;
     for (auto& [name, status] : statuses_) {
+      if (pinned_.count(name) != 0) continue;
       status = serving ? HealthCheckResponse::SERVING
                        : HealthCheckResponse::NOT_SERVING;
     }
+    ++version_;
+  }
+  changed_.notify_all();
+}
+
+void HealthService::Pin(const std::string& service, bool serving) {
+  {
+    std::lock_guard lock(mu_);
+    if (shut_down_) return;
+    pinned_.insert(service);
+    statuses_[service] = serving ? HealthCheckResponse::SERVING
+                                 : HealthCheckResponse::NOT_SERVING;
     ++version_;
   }
   changed_.notify_all();
@@ -62,6 +77,18 @@ grpc::Status HealthService::Check(grpc::ServerContext* context,
 grpc::Status HealthService::Watch(
     grpc::ServerContext* context, const HealthCheckRequest* request,
     grpc::ServerWriter<HealthCheckResponse>* writer) {
+  // A Watch holds an rpc thread while open: counted against the stream
+  // caps, so watchers cannot take the threads Check needs.
+  std::unique_ptr<StreamLimiter::Slot> slot;
+  if (limiter_ != nullptr) {
+    const std::string peer = context->peer();
+    auto acquired = limiter_->Acquire(peer, "");
+    if (!acquired.ok()) {
+      return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                          std::string(acquired.status().message()));
+    }
+    slot = *std::move(acquired);
+  }
   std::unique_lock lock(mu_);
   uint64_t seen = version_ - 1;  // forces the first send
   int sent = -1;

@@ -7,11 +7,17 @@
 #include <cstdint>
 #include <map>
 #include <mutex>
+#include <set>
 #include <string>
 
 #include "grpc/health/v1/health.grpc.pb.h"
+#include "server/stream_limiter.h"
 
 namespace topomap::server {
+
+// The health name that is NOT_SERVING while a map of the database failed
+// to load (ListMaps lists them); the rest of the server serves meanwhile.
+inline constexpr char kMapLoadingHealth[] = "topomap.v1.MapLoading";
 
 // grpc.health.v1.Health (gRPC's doc/health-checking.md), in place of
 // gRPC's built-in service because that one keeps Watch streams open after
@@ -31,13 +37,19 @@ namespace topomap::server {
 class HealthService final : public grpc::health::v1::Health::Service,
                             public grpc::HealthCheckServiceInterface {
  public:
-  HealthService();
+  // `limiter` (may be null) caps the open Watch streams with the others;
+  // it must outlive the service.
+  explicit HealthService(StreamLimiter* limiter = nullptr);
 
   // HealthCheckServiceInterface. Registers `service` if new; ignored after
   // Shutdown().
   void SetServingStatus(const std::string& service, bool serving) override;
-  // Every registered name, "" included.
+  // Every registered name, "" included, except pinned ones.
   void SetServingStatus(bool serving) override;
+  // Sets `service` and keeps it out of SetServingStatus(bool): a status
+  // of its own (e.g. "topomap.v1.MapLoading"), changed only by Pin again
+  // or Shutdown().
+  void Pin(const std::string& service, bool serving);
   // Every name NOT_SERVING for good; Watch streams get that and end.
   void Shutdown() override;
 
@@ -52,9 +64,11 @@ class HealthService final : public grpc::health::v1::Health::Service,
  private:
   using Status = grpc::health::v1::HealthCheckResponse::ServingStatus;
 
+  StreamLimiter* const limiter_;
   std::mutex mu_;
   std::condition_variable changed_;
   std::map<std::string, Status> statuses_;  // guarded by mu_
+  std::set<std::string> pinned_;            // guarded by mu_
   uint64_t version_ = 0;                    // +1 per change, guarded by mu_
   bool shut_down_ = false;                  // guarded by mu_
 };

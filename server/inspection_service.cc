@@ -63,8 +63,10 @@ grpc::Status InspectionService::GetMapGraph(
     grpc::ServerWriter<v1::MapGraphPage>* writer) {
   CallScope call(ctx_, context, "GetMapGraph", Access::kRead);
   call.set_map(request->map_id());
+  std::unique_ptr<StreamLimiter::Slot> slot;  // a slow reader holds a thread
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
+    TOPOMAP_RETURN_IF_ERROR(call.OpenStream(&slot));
     if (request->page_size() < 0 || request->page_size() > 10000) {
       return absl::InvalidArgumentError("page_size: must be in [0, 10000]");
     }
@@ -123,8 +125,10 @@ grpc::Status InspectionService::WatchMap(
     grpc::ServerWriter<v1::MapChange>* writer) {
   CallScope call(ctx_, context, "WatchMap", Access::kRead);
   call.set_map(request->map_id());
+  std::unique_ptr<StreamLimiter::Slot> slot;
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
+    TOPOMAP_RETURN_IF_ERROR(call.OpenStream(&slot));
     const MapId id(request->map_id());
     // Subscribe before checking the map exists, so no change committed
     // after the check can be missed.

@@ -1,18 +1,10 @@
 #include "server/map_service.h"
 
+#include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
 #include "server/call_scope.h"
 
 namespace topomap::server {
-namespace {
-
-absl::Status CheckMapId(const std::string& id) {
-  if (id.empty()) return absl::InvalidArgumentError("map_id: is empty");
-  return absl::OkStatus();
-}
-
-}  // namespace
-
 grpc::Status MapService::CreateMap(grpc::ServerContext* context,
                                    const v1::CreateMapRequest* request,
                                    v1::CreateMapResponse* response) {
@@ -20,10 +12,16 @@ grpc::Status MapService::CreateMap(grpc::ServerContext* context,
   call.set_map(request->map_id());
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
-    TOPOMAP_RETURN_IF_ERROR(CheckMapId(request->map_id()));
     TOPOMAP_ASSIGN_OR_RETURN(
         engine::MapOptions options,
         MapOptionsFromProto(request->options(), ctx_.limits));
+    // Bounded before anything is converted.
+    const int max_sensors = ctx_.engine->options().max_sensors_per_map;
+    if (request->sensors_size() > max_sensors) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("sensors: ", request->sensors_size(),
+                       " given; a map has at most ", max_sensors));
+    }
     // Every sensor is checked before the map exists, so a bad one creates
     // nothing.
     std::vector<engine::SensorConfig> sensors;
@@ -38,14 +36,8 @@ grpc::Status MapService::CreateMap(grpc::ServerContext* context,
     }
     const MapId id(request->map_id());
     TOPOMAP_RETURN_IF_ERROR(call.Live());
-    TOPOMAP_RETURN_IF_ERROR(ctx_.engine->CreateMap(id, options));
-    for (const auto& c : sensors) {
-      if (absl::Status s = ctx_.engine->AddSensor(id, c); !s.ok()) {
-        // Leave no half-made map behind.
-        ctx_.engine->DeleteMap(id).IgnoreError();
-        return s;
-      }
-    }
+    // One transaction: a crash leaves all of the map or nothing.
+    TOPOMAP_RETURN_IF_ERROR(ctx_.engine->CreateMap(id, options, sensors));
     TOPOMAP_ASSIGN_OR_RETURN(engine::MapInfo info, ctx_.engine->Describe(id));
     MapInfoToProto(info, response->mutable_map());
     return absl::OkStatus();
@@ -62,6 +54,12 @@ grpc::Status MapService::ListMaps(grpc::ServerContext* context,
     for (const MapId& id : ctx_.engine->ListMaps()) {
       response->add_map_ids(id.value());
     }
+    for (const auto& [id, why] : ctx_.engine->UnavailableMaps()) {
+      v1::UnavailableMap* u = response->add_unavailable_maps();
+      u->set_map_id(id.value());
+      u->set_reason(absl::StrCat(absl::StatusCodeToString(why.code()), ": ",
+                                 why.message()));
+    }
     return absl::OkStatus();
   };
   return call.Finish(run());
@@ -74,7 +72,6 @@ grpc::Status MapService::DescribeMap(grpc::ServerContext* context,
   call.set_map(request->map_id());
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
-    TOPOMAP_RETURN_IF_ERROR(CheckMapId(request->map_id()));
     TOPOMAP_ASSIGN_OR_RETURN(engine::MapInfo info,
                              ctx_.engine->Describe(MapId(request->map_id())));
     MapInfoToProto(info, response);
@@ -90,10 +87,10 @@ grpc::Status MapService::DeleteMap(grpc::ServerContext* context,
   call.set_map(request->map_id());
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
-    TOPOMAP_RETURN_IF_ERROR(CheckMapId(request->map_id()));
     const MapId id(request->map_id());
     TOPOMAP_RETURN_IF_ERROR(ctx_.engine->DeleteMap(id));
     ctx_.hub->CloseMap(id);
+    if (ctx_.on_maps_changed) ctx_.on_maps_changed();
     return absl::OkStatus();
   };
   return call.Finish(run());
@@ -106,7 +103,6 @@ grpc::Status MapService::AddSensor(grpc::ServerContext* context,
   call.set_map(request->map_id());
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
-    TOPOMAP_RETURN_IF_ERROR(CheckMapId(request->map_id()));
     TOPOMAP_ASSIGN_OR_RETURN(engine::SensorConfig c,
                              SensorFromProto(request->sensor()));
     TOPOMAP_RETURN_IF_ERROR(call.Live());

@@ -4,6 +4,7 @@
 #include <thread>
 
 #include "core/common/status_macros.h"
+#include "server/call_scope.h"
 #include "server/status_conversion.h"
 
 namespace topomap::server {
@@ -86,6 +87,24 @@ grpc::Status MappingService::IngestFrame(grpc::ServerContext* context,
 }
 
 grpc::Status MappingService::IngestStream(
+    grpc::ServerContext* context,
+    grpc::ServerReaderWriter<v1::IngestAck, v1::IngestFrameRequest>* stream) {
+  // The token is checked before the first Read, and the stream counted
+  // against the caps: a client without a token, or one over its share,
+  // never holds an rpc thread waiting for frames (issue 14 item 1). Each
+  // frame is still checked on its own (its map and vehicle ids, the
+  // token's access).
+  CallScope open(ctx_, context, "IngestStream", Access::kWrite);
+  std::unique_ptr<StreamLimiter::Slot> slot;
+  if (absl::Status s = open.Begin(); !s.ok()) return open.Finish(s);
+  if (absl::Status s = open.OpenStream(&slot); !s.ok()) return open.Finish(s);
+  const grpc::Status done = RunStream(context, stream);
+  open.Finish(absl::Status(static_cast<absl::StatusCode>(done.error_code()),
+                           done.error_message()));
+  return done;
+}
+
+grpc::Status MappingService::RunStream(
     grpc::ServerContext* context,
     grpc::ServerReaderWriter<v1::IngestAck, v1::IngestFrameRequest>* stream) {
   // The vehicle resends what was not acknowledged once the server is back.

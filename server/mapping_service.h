@@ -34,6 +34,10 @@ class MappingService final : public v1::MappingService::Service {
       override;
 
  private:
+  // IngestStream once the token was checked and a stream slot taken.
+  grpc::Status RunStream(
+      grpc::ServerContext* context,
+      grpc::ServerReaderWriter<v1::IngestAck, v1::IngestFrameRequest>* stream);
   // Authorisation, conversion, `enter` (false: the frame is refused with
   // RESOURCE_EXHAUSTED; true: it is in flight, PendingFrame::entered) and
   // the engine's Prepare.

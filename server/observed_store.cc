@@ -65,6 +65,12 @@ absl::Status ObservedStore::CreateMap(const MapId& id,
   return Observe(store_->CreateMap(id, options));
 }
 
+absl::Status ObservedStore::CreateMapWithSensors(
+    const MapId& id, const engine::MapOptions& options,
+    const std::vector<engine::SensorConfig>& sensors) {
+  return Observe(store_->CreateMapWithSensors(id, options, sensors));
+}
+
 absl::Status ObservedStore::AddSensor(const MapId& id,
                                       const engine::SensorConfig& config) {
   return Observe(store_->AddSensor(id, config));

@@ -48,6 +48,9 @@ class ObservedStore final : public engine::MapStore {
                          const engine::MapOptions& options) override;
   absl::Status AddSensor(const MapId& id,
                          const engine::SensorConfig& config) override;
+  absl::Status CreateMapWithSensors(
+      const MapId& id, const engine::MapOptions& options,
+      const std::vector<engine::SensorConfig>& sensors) override;
   absl::Status DeleteMap(const MapId& id) override;
   absl::StatusOr<int64_t> CommitFrame(
       const MapId& id, const engine::FrameInput& frame,

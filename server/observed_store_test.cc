@@ -19,6 +19,11 @@ class ScriptedStore final : public engine::MapStore {
   absl::Status AddSensor(const MapId&, const engine::SensorConfig&) override {
     return Next();
   }
+  absl::Status CreateMapWithSensors(
+      const MapId&, const engine::MapOptions&,
+      const std::vector<engine::SensorConfig>&) override {
+    return Next();
+  }
   absl::Status DeleteMap(const MapId&) override { return Next(); }
   absl::StatusOr<int64_t> CommitFrame(const MapId&, const engine::FrameInput&,
                                       const std::vector<engine::Perception>&,

@@ -6,7 +6,7 @@ std::unique_ptr<OpenStreams::Handle> OpenStreams::Open(
     grpc::ServerContext* context) {
   std::lock_guard lock(mu_);
   if (stopping_) return nullptr;
-  busy_[context] = 0;
+  busy_[context] = State{0, std::chrono::steady_clock::now()};
   return std::unique_ptr<Handle>(new Handle(this, context));
 }
 
@@ -16,9 +16,23 @@ void OpenStreams::Shutdown() {
   stopping_ = true;
   // Under the lock: a handle unregisters (before its context dies) only
   // after taking it, so every context here is alive.
-  for (auto& [context, busy] : busy_) {
-    if (busy == 0) context->TryCancel();
+  for (auto& [context, state] : busy_) {
+    if (state.busy == 0) context->TryCancel();
   }
+}
+
+int OpenStreams::CancelIdle(std::chrono::steady_clock::duration idle) {
+  const auto now = std::chrono::steady_clock::now();
+  int cancelled = 0;
+  std::lock_guard lock(mu_);
+  for (auto& [context, state] : busy_) {
+    if (state.busy == 0 && now - state.since >= idle) {
+      context->TryCancel();
+      state.since = now;  // once per period, not on every call
+      ++cancelled;
+    }
+  }
+  return cancelled;
 }
 
 OpenStreams::Handle::~Handle() {
@@ -29,14 +43,17 @@ OpenStreams::Handle::~Handle() {
 bool OpenStreams::Handle::Busy() {
   std::lock_guard lock(owner_->mu_);
   if (owner_->stopping_) return false;
-  ++owner_->busy_[context_];
+  State& state = owner_->busy_[context_];
+  ++state.busy;
+  state.since = std::chrono::steady_clock::now();
   return true;
 }
 
 bool OpenStreams::Handle::Idle() {
   std::lock_guard lock(owner_->mu_);
-  int& busy = owner_->busy_[context_];
-  if (busy > 0) --busy;
+  State& state = owner_->busy_[context_];
+  if (state.busy > 0) --state.busy;
+  state.since = std::chrono::steady_clock::now();
   return !owner_->stopping_;
 }
 

@@ -3,6 +3,7 @@
 
 #include <grpcpp/server_context.h>
 
+#include <chrono>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -57,11 +58,19 @@ class OpenStreams {
   // From now on: cancels the idle streams, and makes every Busy()/Idle()
   // answer false. Idempotent.
   void Shutdown();
+  // Cancels every stream that has had no message in hand for `idle` (a
+  // vehicle that went quiet, or a client that opened a stream and sends
+  // nothing: each holds an rpc thread). Returns how many it cancelled.
+  int CancelIdle(std::chrono::steady_clock::duration idle);
 
  private:
+  struct State {
+    int busy = 0;                                 // messages in hand
+    std::chrono::steady_clock::time_point since;  // of the last Busy/Idle
+  };
   std::mutex mu_;
-  // Messages in hand per open stream; guarded by mu_.
-  std::map<grpc::ServerContext*, int> busy_;
+  // Per open stream; guarded by mu_.
+  std::map<grpc::ServerContext*, State> busy_;
   bool stopping_ = false;  // guarded by mu_
 };
 

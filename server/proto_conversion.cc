@@ -64,6 +64,15 @@ absl::Status DescriptorsFromProto(const v1::PackedDescriptors& d,
         return Invalid("descriptors.data",
                        absl::StrCat("value ", i, " is not finite"));
       }
+      // Squared distances of such values stay far from float's range in
+      // every GCS and matcher sum (4096 x (2e6)^2 = 1.6e16).
+      if (std::abs(dst[i]) > kMaxDescriptorMagnitude) {
+        return Invalid("descriptors.data",
+                       absl::StrCat("value ", i, " is ", dst[i],
+                                    ", outside the accepted range [-",
+                                    kMaxDescriptorMagnitude, ", ",
+                                    kMaxDescriptorMagnitude, "]"));
+      }
     }
   }
   if (!d.keypoints().empty()) {
@@ -123,6 +132,25 @@ void GcsToProto(const gcs::GcsOptions& gcs, v1::GcsSpec* out) {
 
 }  // namespace
 
+absl::Status CheckId(absl::string_view field, absl::string_view id) {
+  if (id.empty()) return Invalid(field, "is empty");
+  if (id.size() > kMaxIdBytes) {
+    return Invalid(field, absl::StrCat("is ", id.size(), " bytes; at most ",
+                                       kMaxIdBytes, " are allowed"));
+  }
+  for (size_t i = 0; i < id.size(); ++i) {
+    const auto b = static_cast<unsigned char>(id[i]);
+    if (b < 0x21 || b > 0x7e) {
+      return Invalid(
+          field,
+          absl::StrCat("byte ", i, " is 0x", absl::Hex(b, absl::kZeroPad2),
+                       "; ids are printable ASCII without spaces "
+                       "(0x21-0x7e)"));
+    }
+  }
+  return absl::OkStatus();
+}
+
 Pose2d PoseFromProto(const v1::Pose2d& p) {
   return Pose2d{p.x(), p.y(), p.heading()};
 }
@@ -134,7 +162,7 @@ void PoseToProto(const Pose2d& pose, v1::Pose2d* out) {
 }
 
 absl::StatusOr<engine::SensorConfig> SensorFromProto(const v1::SensorSpec& s) {
-  if (s.sensor_id().empty()) return Invalid("sensor_id", "is empty");
+  TOPOMAP_RETURN_IF_ERROR(CheckId("sensor_id", s.sensor_id()));
   CameraModel camera;
   if (s.has_camera()) {
     const v1::CameraModel& c = s.camera();
@@ -264,9 +292,7 @@ absl::StatusOr<engine::MapOptions> MapOptionsFromProto(
 
 absl::StatusOr<engine::SensorObservation> ObservationFromProto(
     const v1::Observation& obs, const RequestLimits& limits) {
-  if (obs.sensor_id().empty()) {
-    return Invalid("observation.sensor_id", "is empty");
-  }
+  TOPOMAP_RETURN_IF_ERROR(CheckId("observation.sensor_id", obs.sensor_id()));
   engine::SensorObservation out;
   out.sensor = SensorId(obs.sensor_id());
   if (obs.has_altitude_m()) {
@@ -317,9 +343,8 @@ absl::StatusOr<std::vector<engine::SensorObservation>> ObservationsFromProto(
 absl::StatusOr<engine::FrameInput> FrameFromProto(const std::string& map_id,
                                                   const v1::Frame& frame,
                                                   const RequestLimits& limits) {
-  if (map_id.empty()) return Invalid("map_id", "is empty");
-  if (frame.vehicle_id().empty())
-    return Invalid("frame.vehicle_id", "is empty");
+  TOPOMAP_RETURN_IF_ERROR(CheckId("map_id", map_id));
+  TOPOMAP_RETURN_IF_ERROR(CheckId("frame.vehicle_id", frame.vehicle_id()));
   if (frame.sequence() < 0) return Invalid("frame.sequence", "must be >= 0");
   engine::FrameInput in;
   in.map = MapId(map_id);
@@ -387,7 +412,7 @@ void MapInfoToProto(const engine::MapInfo& info, v1::MapDescription* out) {
 
 absl::StatusOr<engine::LocalizeRequest> LocalizeFromProto(
     const v1::LocalizeRequest& request, const RequestLimits& limits) {
-  if (request.map_id().empty()) return Invalid("map_id", "is empty");
+  TOPOMAP_RETURN_IF_ERROR(CheckId("map_id", request.map_id()));
   engine::LocalizeRequest out;
   out.map = MapId(request.map_id());
   TOPOMAP_ASSIGN_OR_RETURN(
@@ -430,7 +455,8 @@ absl::StatusOr<engine::PathEndpoint> EndpointFromProto(
       return engine::PathEndpoint::AtPosition(p);
     }
     case v1::PathEndpoint::kVehicleId:
-      if (e.vehicle_id().empty()) return Invalid(name, "vehicle_id is empty");
+      TOPOMAP_RETURN_IF_ERROR(
+          CheckId(absl::StrCat(name, ".vehicle_id"), e.vehicle_id()));
       return engine::PathEndpoint::AtVehicle(VehicleId(e.vehicle_id()));
     case v1::PathEndpoint::kVisual: {
       TOPOMAP_ASSIGN_OR_RETURN(
@@ -446,7 +472,7 @@ absl::StatusOr<engine::PathEndpoint> EndpointFromProto(
 
 absl::StatusOr<engine::PlanRequest> PlanFromProto(
     const v1::PlanPathRequest& request, const RequestLimits& limits) {
-  if (request.map_id().empty()) return Invalid("map_id", "is empty");
+  TOPOMAP_RETURN_IF_ERROR(CheckId("map_id", request.map_id()));
   engine::PlanRequest out;
   out.map = MapId(request.map_id());
   TOPOMAP_ASSIGN_OR_RETURN(out.from,

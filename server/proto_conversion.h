@@ -2,6 +2,7 @@
 #define TOPOMAP_SERVER_PROTO_CONVERSION_H_
 
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -12,6 +13,21 @@
 namespace topomap::server {
 
 namespace v1 = ::topomap::v1;
+
+// Every descriptor value must lie in [-kMaxDescriptorMagnitude,
+// kMaxDescriptorMagnitude], for every sensor kind (uint8 values always do;
+// SIFT's are 0..255). Beyond it a squared distance could leave float's
+// range and poison a map (issue 14 item 2).
+inline constexpr float kMaxDescriptorMagnitude = 1e6f;
+
+// Map, sensor and vehicle ids: 1 to kMaxIdBytes bytes, each printable
+// ASCII other than space (0x21-0x7e). Checked before anything else of a
+// call is looked at, so an id never reaches the engine, the database or
+// the log unchecked (issue 14 item 5).
+inline constexpr size_t kMaxIdBytes = 128;
+// OK, or InvalidArgument "FIELD: ..." saying what is wrong (never echoing
+// the id itself).
+absl::Status CheckId(absl::string_view field, absl::string_view id);
 
 // Server-wide limits on what one request may carry, from ServerOptions.
 // Every map's own limits are clamped to these.

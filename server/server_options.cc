@@ -53,6 +53,28 @@ absl::Status ServerOptions::Validate() const {
   if (max_inflight_ingests < 1)
     return Bad("max-inflight-ingests", "must be >= 1");
   if (watch_queue < 16) return Bad("watch-queue", "must be >= 16");
+  if (watch_queue_bytes < 65536 || watch_queue_bytes > (1LL << 32)) {
+    return Bad("watch-queue-bytes", "must be in [64 KiB, 4 GiB]");
+  }
+  if (max_streams < 0 || max_streams > threads - 2) {
+    return Bad("max-streams",
+               absl::StrCat("must be in [0, --threads - 2 = ", threads - 2,
+                            "] (0 = half of --threads), so that health and "
+                            "unary calls keep threads"));
+  }
+  if (max_streams_per_peer < 0) {
+    return Bad("max-streams-per-peer", "must be >= 0");
+  }
+  if (max_streams_per_token < 0) {
+    return Bad("max-streams-per-token", "must be >= 0");
+  }
+  if (!(stream_idle_seconds >= 0.0 && stream_idle_seconds <= 86400.0)) {
+    return Bad("stream-idle-seconds", "must be in [0, 86400]");
+  }
+  if (!(keepalive_seconds == 0.0 ||
+        (keepalive_seconds >= 1.0 && keepalive_seconds <= 86400.0))) {
+    return Bad("keepalive-seconds", "must be 0 or in [1, 86400]");
+  }
   if (!(drain_seconds >= 0.0 && drain_seconds <= 600.0)) {
     return Bad("drain-seconds", "must be in [0, 600]");
   }
@@ -65,6 +87,14 @@ absl::Status ServerOptions::Validate() const {
   }
   if (!tokens.empty() && !Readable(tokens)) {
     return Bad("tokens", absl::StrCat("cannot read ", tokens));
+  }
+  if (!backup_dir.empty()) {
+    if (!std::filesystem::is_directory(backup_dir)) {
+      return Bad("backup-dir", absl::StrCat(backup_dir, " is not a folder"));
+    }
+    if (access(backup_dir.c_str(), W_OK) != 0) {
+      return Bad("backup-dir", absl::StrCat("cannot write to ", backup_dir));
+    }
   }
   return CheckTlsFiles(tls_cert, tls_key, tls_client_ca);
 }
@@ -97,6 +127,24 @@ int ParseServerOptions(int argc, char** argv, ServerOptions* o) {
   app.add_option("--watch-queue", o->watch_queue,
                  "Changes buffered per WatchMap stream")
       ->capture_default_str();
+  app.add_option("--watch-queue-bytes", o->watch_queue_bytes,
+                 "Bytes of changes buffered per WatchMap stream")
+      ->capture_default_str();
+  app.add_option("--max-streams", o->max_streams,
+                 "Streams and watchers open at once; 0 = half of --threads")
+      ->capture_default_str();
+  app.add_option("--max-streams-per-peer", o->max_streams_per_peer,
+                 "Streams open at once per client address; 0 = no cap")
+      ->capture_default_str();
+  app.add_option("--max-streams-per-token", o->max_streams_per_token,
+                 "Streams open at once per token; 0 = no cap")
+      ->capture_default_str();
+  app.add_option("--stream-idle-seconds", o->stream_idle_seconds,
+                 "Cancel an IngestStream without a frame this long; 0 = never")
+      ->capture_default_str();
+  app.add_option("--keepalive-seconds", o->keepalive_seconds,
+                 "HTTP/2 keepalive ping interval; 0 = off")
+      ->capture_default_str();
   app.add_option("--drain-seconds", o->drain_seconds,
                  "Grace period for calls in flight at shutdown")
       ->capture_default_str();
@@ -105,6 +153,9 @@ int ParseServerOptions(int argc, char** argv, ServerOptions* o) {
       ->capture_default_str();
   app.add_option("--tokens", o->tokens,
                  "Tokens file, lines '<token> read|write'; enables auth");
+  app.add_option("--backup-dir", o->backup_dir,
+                 "Folder for BackupMap's files (plain names, mode 0600); "
+                 "unset = BackupMap off");
   app.add_option("--tls-cert", o->tls_cert, "Server certificate (PEM)");
   app.add_option("--tls-key", o->tls_key, "Server private key (PEM)");
   app.add_option("--tls-client-ca", o->tls_client_ca,

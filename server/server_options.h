@@ -1,6 +1,7 @@
 #ifndef TOPOMAP_SERVER_SERVER_OPTIONS_H_
 #define TOPOMAP_SERVER_SERVER_OPTIONS_H_
 
+#include <algorithm>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -19,18 +20,38 @@ struct ServerOptions {
   int64_t max_message_bytes = 16 << 20;    // per message, both ways
   int max_image_width = 4096;              // pixels, encoded frames
   int max_image_height = 4096;
-  int max_keypoints_per_frame = 4096;  // descriptors per observation
-  int threads = 64;                    // most rpc threads (sync server quota)
-  int max_inflight_ingests = 32;       // beyond: RESOURCE_EXHAUSTED
-  int watch_queue = 100000;            // buffered changes per watcher
-  double drain_seconds = 10.0;         // shutdown grace for calls in flight
-  std::string log_level = "info";      // spdlog level name
-  std::string tokens;                  // tokens file; empty = no auth
+  int max_keypoints_per_frame = 4096;   // descriptors per observation
+  int threads = 64;                     // most rpc threads (sync server quota)
+  int max_inflight_ingests = 32;        // beyond: RESOURCE_EXHAUSTED
+  int watch_queue = 100000;             // buffered changes per watcher
+  int64_t watch_queue_bytes = 8 << 20;  // and their bytes
+  // Long-lived calls open at once (streams and watchers, health Watch
+  // included): overall (0 = half of `threads`; at most threads - 2, so
+  // that other calls keep threads), per client address and per token
+  // (0 = no cap of that kind).
+  int max_streams = 0;
+  int max_streams_per_peer = 16;
+  int max_streams_per_token = 16;
+  // An IngestStream with no frame for this long is cancelled; 0 = never.
+  double stream_idle_seconds = 300.0;
+  // HTTP/2 keepalive pings to idle connections, so a vanished client's
+  // calls end; 0 = off.
+  double keepalive_seconds = 60.0;
+  double drain_seconds = 10.0;     // shutdown grace for calls in flight
+  std::string log_level = "info";  // spdlog level name
+  std::string tokens;              // tokens file; empty = no auth
+  // BackupMap writes its files here, by plain name, mode 0600; empty =
+  // BackupMap is off (FAILED_PRECONDITION; DownloadBackup still works).
+  std::string backup_dir;
   std::string tls_cert, tls_key, tls_client_ca;  // PEM files
   bool reflection = false;                       // gRPC server reflection
 
   // OK, or InvalidArgument naming the first bad option.
   absl::Status Validate() const;
+  // max_streams, or its automatic value.
+  int EffectiveMaxStreams() const {
+    return max_streams > 0 ? max_streams : std::max(1, threads / 2);
+  }
 };
 
 // Parses argv into options (CLI11). Returns the exit code to use when the

@@ -10,6 +10,7 @@
 #include "core/engine/map_engine.h"
 #include "server/open_streams.h"
 #include "server/proto_conversion.h"
+#include "server/stream_limiter.h"
 #include "server/token_authorizer.h"
 #include "server/watch_hub.h"
 #include "spdlog/logger.h"
@@ -48,9 +49,14 @@ struct ServiceContext {
   InflightLimiter* ingest_limiter = nullptr;
   // Open IngestStreams, ended at shutdown; null = not tracked (tests).
   OpenStreams* streams = nullptr;
+  // Caps on open long-lived calls; null = none (tests).
+  StreamLimiter* stream_limiter = nullptr;
   // Writes a consistent snapshot of one map to a file; null without a
   // database (BackupMap is then FAILED_PRECONDITION).
   std::function<absl::Status(const MapId&, const std::string&)> backup_map;
+  // Called after a map was deleted (health of the maps that failed to
+  // load); null = nothing to do.
+  std::function<void()> on_maps_changed;
 };
 
 }  // namespace topomap::server

@@ -20,6 +20,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
+#include "server/log_safe.h"
 
 #if TOPOMAP_HAVE_STORAGE
 #include "storage/sqlite_store.h"
@@ -105,7 +106,8 @@ absl::Status TopomapServer::Init() {
   logger_->warn("built without storage/: maps are kept in memory only");
 #endif
   engine_ = std::make_unique<engine::MapEngine>(store_.get());
-  hub_ = std::make_unique<WatchHub>(options_.watch_queue);
+  hub_ = std::make_unique<WatchHub>(
+      options_.watch_queue, static_cast<size_t>(options_.watch_queue_bytes));
   limiter_ = std::make_unique<InflightLimiter>(options_.max_inflight_ingests);
   WatchHub* hub = hub_.get();
   engine_->SetListener([hub](const MapId& map, const VehicleId& vehicle,
@@ -123,6 +125,11 @@ absl::Status TopomapServer::Init() {
         "loaded {} map(s) from {}, {} frame(s) replayed, {} mismatch(es)",
         opened.maps, options_.db, opened.frames_replayed,
         opened.replay_mismatches);
+    for (const auto& [id, why] : opened.unavailable) {
+      logger_->error(
+          "map {} failed to load and is not served (the others are): {}",
+          LogSafe(id.value()), LogSafe(why.ToString(), 1024));
+    }
   }
 
   ctx_.engine = engine_.get();
@@ -131,22 +138,37 @@ absl::Status TopomapServer::Init() {
   ctx_.logger = logger_;
   ctx_.ingest_limiter = limiter_.get();
   ctx_.streams = &streams_;
+  stream_limiter_ = std::make_unique<StreamLimiter>(
+      StreamLimits{.max_streams = options_.EffectiveMaxStreams(),
+                   .max_streams_per_peer = options_.max_streams_per_peer,
+                   .max_streams_per_token = options_.max_streams_per_token});
+  ctx_.stream_limiter = stream_limiter_.get();
   ctx_.limits.image_gate.max_width = options_.max_image_width;
   ctx_.limits.image_gate.max_height = options_.max_image_height;
   ctx_.limits.image_gate.max_bytes = options_.max_message_bytes;
   ctx_.limits.max_descriptors_per_frame = options_.max_keypoints_per_frame;
+
+  health_service_ = std::make_unique<HealthService>(stream_limiter_.get());
+  // NOT_SERVING while a stored map failed to load (ListMaps says which);
+  // SERVING again once it is deleted.
+  health_service_->Pin(kMapLoadingHealth, engine_->UnavailableMaps().empty());
+  ctx_.on_maps_changed = [h = health_service_.get(), e = engine_.get()] {
+    h->Pin(kMapLoadingHealth, e->UnavailableMaps().empty());
+  };
 
   map_service_ = std::make_unique<MapService>(ctx_);
   mapping_service_ = std::make_unique<MappingService>(ctx_);
   navigation_service_ = std::make_unique<NavigationService>(ctx_);
   inspection_service_ = std::make_unique<InspectionService>(ctx_);
   backup_service_ = std::make_unique<BackupService>(
-      ctx_, std::filesystem::absolute(options_.db).parent_path().string());
+      ctx_, std::filesystem::absolute(options_.db).parent_path().string(),
+      options_.backup_dir.empty()
+          ? std::string()
+          : std::filesystem::absolute(options_.backup_dir).string());
 
   // Our own grpc.health.v1 (see health_service.h), not gRPC's, probed
   // before the first call can arrive.
   grpc::EnableDefaultHealthCheckService(false);
-  health_service_ = std::make_unique<HealthService>();
   health_ = std::make_unique<HealthMonitor>(
       health_service_.get(),
       [db = options_.db, observed = observed_]() -> absl::Status {
@@ -172,6 +194,20 @@ absl::Status TopomapServer::Init() {
         std::make_unique<WithoutPlugin>("proto_server_reflection"));
   }
   builder.AddListeningPort(options_.listen, creds, &port_);
+  // gRPC sets SO_REUSEPORT by default on Linux: a second topomapd on the
+  // same port then binds too and takes part of the traffic to an empty
+  // server. Off, the second one fails to start (issue 14 item 10).
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  if (options_.keepalive_seconds > 0) {
+    // Pings idle connections; a client that does not answer within 20 s
+    // is gone, and its calls (and their threads) end.
+    builder.AddChannelArgument(
+        GRPC_ARG_KEEPALIVE_TIME_MS,
+        static_cast<int>(options_.keepalive_seconds * 1000));
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20000);
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+    builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PINGS_WITHOUT_DATA, 0);
+  }
   builder.SetMaxReceiveMessageSize(
       static_cast<int>(options_.max_message_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(options_.max_message_bytes));
@@ -197,8 +233,24 @@ absl::Status TopomapServer::Init() {
       grpc::ServerBuilder::SyncServerOption::CQ_TIMEOUT_MSEC, 200);
   server_ = builder.BuildAndStart();
   if (server_ == nullptr || port_ == 0) {
-    return absl::UnavailableError(
-        absl::StrCat("cannot listen on ", options_.listen));
+    return absl::UnavailableError(absl::StrCat(
+        "cannot listen on ", options_.listen,
+        ": the address is in use (is another topomapd running on this "
+        "port?) or not an address of this machine"));
+  }
+  if (options_.stream_idle_seconds > 0) {
+    const auto idle = std::chrono::milliseconds(
+        static_cast<int64_t>(options_.stream_idle_seconds * 1000));
+    idle_reaper_ = std::thread([this, idle] {
+      std::unique_lock lock(reaper_mu_);
+      while (!reaper_cv_.wait_for(lock, std::chrono::seconds(1),
+                                  [this] { return reaper_stop_; })) {
+        if (int n = streams_.CancelIdle(idle); n > 0) {
+          logger_->warn("cancelled {} IngestStream(s) idle for {} s", n,
+                        options_.stream_idle_seconds);
+        }
+      }
+    });
   }
   logger_->info("listening on {} (port {}){}{}", options_.listen, port_,
                 authorizer_.enabled() ? ", tokens required" : "",
@@ -209,6 +261,14 @@ absl::Status TopomapServer::Init() {
 void TopomapServer::Shutdown() {
   if (shut_down_) return;
   shut_down_ = true;
+  if (idle_reaper_.joinable()) {
+    {
+      std::lock_guard lock(reaper_mu_);
+      reaper_stop_ = true;
+    }
+    reaper_cv_.notify_all();
+    idle_reaper_.join();
+  }
   if (server_ != nullptr) {
     logger_->info("shutting down: draining calls (up to {} s)",
                   options_.drain_seconds);

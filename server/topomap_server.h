@@ -3,7 +3,10 @@
 
 #include <grpcpp/server.h>
 
+#include <condition_variable>
 #include <memory>
+#include <mutex>
+#include <thread>
 
 #include "absl/status/statusor.h"
 #include "core/engine/map_engine.h"
@@ -20,6 +23,7 @@
 #include "server/open_streams.h"
 #include "server/server_options.h"
 #include "server/service_context.h"
+#include "server/stream_limiter.h"
 #include "spdlog/logger.h"
 
 namespace topomap::server {
@@ -59,6 +63,12 @@ class TopomapServer {
   std::unique_ptr<WatchHub> hub_;
   std::unique_ptr<InflightLimiter> limiter_;
   OpenStreams streams_;
+  std::unique_ptr<StreamLimiter> stream_limiter_;
+  // Cancels idle IngestStreams every second (--stream-idle-seconds).
+  std::thread idle_reaper_;
+  std::mutex reaper_mu_;
+  std::condition_variable reaper_cv_;
+  bool reaper_stop_ = false;  // guarded by reaper_mu_
   CallCounter calls_;
   ServiceContext ctx_;
   std::unique_ptr<MapService> map_service_;

@@ -11,6 +11,8 @@ WatchHub::Watcher::Next WatchHub::Watcher::Wait(
   if (!queue.empty()) {
     *out = std::move(queue.front());
     queue.pop_front();
+    const size_t size = out->ByteSizeLong();
+    bytes = bytes > size ? bytes - size : 0;
     return Next::kChange;
   }
   return closed ? Next::kClosed : Next::kTimeout;
@@ -42,17 +44,20 @@ bool WatchHub::HasWatchers(const MapId& map) const {
 }
 
 void WatchHub::Publish(const MapId& map, const v1::MapChange& change) {
+  const size_t size = change.ByteSizeLong();
   std::lock_guard lock(mu_);
   auto it = watchers_.find(map);
   if (it == watchers_.end()) return;
   for (const auto& w : it->second) {
     std::lock_guard wl(w->mu);
     if (w->closed || w->overflow) continue;
-    if (w->queue.size() >= max_queue_) {
+    if (w->queue.size() >= max_queue_ || w->bytes + size > max_bytes_) {
       w->overflow = true;
-      w->queue.clear();
+      std::deque<v1::MapChange>().swap(w->queue);  // frees it now
+      w->bytes = 0;
     } else {
       w->queue.push_back(change);
+      w->bytes += size;
     }
     w->cv.notify_one();
   }

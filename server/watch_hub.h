@@ -17,8 +17,10 @@ namespace topomap::server {
 // Fans committed map changes out to WatchMap streams. The engine's change
 // listener publishes under the map's write lock, so Publish() only copies
 // the change into each watcher's queue and never blocks on a slow console:
-// a watcher whose queue is full is marked overflowed (its stream then ends
-// with RESOURCE_EXHAUSTED) rather than silently missing a change.
+// a watcher whose queue is full (in changes or in bytes) is marked
+// overflowed, its queue is freed at once, and its stream then ends with
+// RESOURCE_EXHAUSTED, rather than silently missing a change or holding
+// memory without bound for a client that does not read (issue 14 item 4).
 //
 // Thread-safe: every method may be called from any thread.
 class WatchHub {
@@ -36,12 +38,15 @@ class WatchHub {
     std::mutex mu;
     std::condition_variable cv;
     std::deque<v1::MapChange> queue;
+    size_t bytes = 0;  // serialized size of what `queue` holds
     bool closed = false;
     bool overflow = false;
   };
 
-  // `max_queue`: changes buffered per watcher before it overflows (> 0).
-  explicit WatchHub(size_t max_queue) : max_queue_(max_queue) {}
+  // `max_queue`: changes buffered per watcher before it overflows (> 0);
+  // `max_bytes`: their serialized bytes likewise.
+  explicit WatchHub(size_t max_queue, size_t max_bytes = 8 << 20)
+      : max_queue_(max_queue), max_bytes_(max_bytes) {}
 
   // A new watcher of `map`; Unsubscribe it when the stream ends.
   std::shared_ptr<Watcher> Subscribe(const MapId& map);
@@ -57,6 +62,7 @@ class WatchHub {
 
  private:
   const size_t max_queue_;
+  const size_t max_bytes_;
   mutable std::mutex mu_;  // guards watchers_, shut_down_
   std::map<MapId, std::set<std::shared_ptr<Watcher>>> watchers_;
   bool shut_down_ = false;

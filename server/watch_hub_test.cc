@@ -43,6 +43,25 @@ TEST(WatchHubTest, OverflowIsReportedNotDropped) {
   EXPECT_EQ(w->Wait(kShort, &c), Next::kOverflow);
 }
 
+// Issue 14 item 4: the queue was bounded in changes only (100,000 of up
+// to ~60 KB each), so watchers that never read grew the server by
+// gigabytes. Bounded in bytes too; a reader that keeps up never overflows.
+TEST(WatchHubTest, QueueIsBoundedInBytes) {
+  v1::MapChange big = Change(1);
+  big.set_vehicle_id(std::string(10000, 'v'));
+  const size_t size = big.ByteSizeLong();
+  WatchHub hub(100000, 5 * size);
+  auto slow = hub.Subscribe(MapId("m"));
+  auto quick = hub.Subscribe(MapId("m"));
+  v1::MapChange c;
+  for (int i = 0; i < 50; ++i) {
+    hub.Publish(MapId("m"), big);
+    ASSERT_EQ(quick->Wait(kShort, &c), Next::kChange) << i;
+  }
+  EXPECT_EQ(slow->Wait(kShort, &c), Next::kOverflow);
+  EXPECT_EQ(quick->Wait(kShort, &c), Next::kTimeout);
+}
+
 TEST(WatchHubTest, CloseMapSendsDeletionThenCloses) {
   WatchHub hub(4);
   auto w = hub.Subscribe(MapId("m"));

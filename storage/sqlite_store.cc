@@ -117,6 +117,12 @@ absl::Status SqliteStore::CheckMapExists(const MapId& id) {
 
 absl::Status SqliteStore::CreateMap(const MapId& id,
                                     const engine::MapOptions& options) {
+  return CreateMapWithSensors(id, options, {});
+}
+
+absl::Status SqliteStore::CreateMapWithSensors(
+    const MapId& id, const engine::MapOptions& options,
+    const std::vector<engine::SensorConfig>& sensors) {
   TOPOMAP_RETURN_IF_ERROR(CheckWritable());
   absl::MutexLock lock(&mu_);
   TOPOMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::Begin(db_));
@@ -130,7 +136,30 @@ absl::Status SqliteStore::CreateMap(const MapId& id,
         absl::StrCat("map ", id.value(), " already exists"));
   }
   TOPOMAP_RETURN_IF_ERROR(status);
+  for (size_t i = 0; i < sensors.size(); ++i) {
+    TOPOMAP_RETURN_IF_ERROR(InsertSensorLocked(id, sensors[i], i));
+  }
   return txn.Commit();
+}
+
+absl::Status SqliteStore::InsertSensorLocked(const MapId& id,
+                                             const engine::SensorConfig& config,
+                                             int64_t ordinal) {
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db_.Cached("INSERT INTO sensors(map, id, kind, dimension, trust, config, "
+                 "ordinal) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7)"));
+  s->Bind(1, id.value()).Bind(2, config.id.value());
+  s->Bind(3, static_cast<int64_t>(config.kind));
+  s->Bind(4, static_cast<int64_t>(config.descriptor_dimension));
+  s->Bind(5, config.trust).Bind(6, EncodeSensorConfig(config));
+  s->Bind(7, ordinal);
+  absl::Status status = s->Run();
+  if (absl::IsAlreadyExists(status)) {
+    return absl::AlreadyExistsError(absl::StrCat(
+        "sensor ", config.id.value(), " already exists in map ", id.value()));
+  }
+  return status;
 }
 
 absl::Status SqliteStore::AddSensor(const MapId& id,
@@ -139,21 +168,17 @@ absl::Status SqliteStore::AddSensor(const MapId& id,
   absl::MutexLock lock(&mu_);
   TOPOMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::Begin(db_));
   TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
-  TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement s,
-      db_.Cached("INSERT INTO sensors(map, id, kind, dimension, trust, config, "
-                 "ordinal) VALUES(?1, ?2, ?3, ?4, ?5, ?6, (SELECT count(*) "
-                 "FROM sensors WHERE map = ?1))"));
-  s->Bind(1, id.value()).Bind(2, config.id.value());
-  s->Bind(3, static_cast<int64_t>(config.kind));
-  s->Bind(4, static_cast<int64_t>(config.descriptor_dimension));
-  s->Bind(5, config.trust).Bind(6, EncodeSensorConfig(config));
-  absl::Status status = s->Run();
-  if (absl::IsAlreadyExists(status)) {
-    return absl::AlreadyExistsError(absl::StrCat(
-        "sensor ", config.id.value(), " already exists in map ", id.value()));
+  int64_t ordinal = 0;
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement count,
+        db_.Cached("SELECT count(*) FROM sensors WHERE map = ?"));
+    count->Bind(1, id.value());
+    TOPOMAP_ASSIGN_OR_RETURN(const bool row, count->Step());
+    if (!row) return absl::InternalError("count(*) returned no row");
+    ordinal = count->ColumnInt(0);
   }
-  TOPOMAP_RETURN_IF_ERROR(status);
+  TOPOMAP_RETURN_IF_ERROR(InsertSensorLocked(id, config, ordinal));
   return txn.Commit();
 }
 

@@ -89,6 +89,10 @@ class SqliteStore final : public engine::MapStore {
 
   absl::Status CreateMap(const MapId& id,
                          const engine::MapOptions& options) override;
+  // One transaction for the map and every sensor (ordinals 0, 1, ...).
+  absl::Status CreateMapWithSensors(
+      const MapId& id, const engine::MapOptions& options,
+      const std::vector<engine::SensorConfig>& sensors) override;
   // The sensor's ordinal (load order) is its position among the map's
   // sensors at the time it is added.
   absl::Status AddSensor(const MapId& id,
@@ -141,6 +145,11 @@ class SqliteStore final : public engine::MapStore {
 
   absl::Status CheckWritable() const;
   absl::Status CheckMapExists(const MapId& id)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // One sensors row, inside the caller's transaction.
+  absl::Status InsertSensorLocked(const MapId& id,
+                                  const engine::SensorConfig& config,
+                                  int64_t ordinal)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::StatusOr<engine::StoredMap> LoadMapLocked(const MapId& id)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);

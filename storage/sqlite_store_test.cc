@@ -254,6 +254,30 @@ TEST(SqliteStoreTest, MapsAndSensorsRoundTrip) {
   EXPECT_EQ(*store->ListMaps(), std::vector<MapId>{MapId("atoll")});
 }
 
+// Issue 14 item 8: CreateMap and its sensors in one transaction. A sensor
+// that cannot be stored (here a duplicate id) leaves no map behind.
+TEST(SqliteStoreTest, CreateMapWithSensorsIsAllOrNothing) {
+  TempDir dir;
+  auto store = OpenStore(dir.File("s.db"));
+  const auto sonar = engine::SensorConfig::Descriptors(SensorId("sonar"), 3, 1);
+  const auto laser = engine::SensorConfig::Descriptors(SensorId("laser"), 5, 1);
+  EXPECT_TRUE(absl::IsAlreadyExists(
+      store->CreateMapWithSensors(kMap, {}, {sonar, laser, sonar})));
+  EXPECT_TRUE(store->ListMaps()->empty());
+  ASSERT_TRUE(store->CreateMapWithSensors(kMap, {}, {sonar, laser}).ok());
+  absl::StatusOr<engine::StoredMap> m = store->LoadMap(kMap);
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->sensors.size(), 2u);
+  EXPECT_EQ(m->sensors[0].id, SensorId("sonar"));
+  EXPECT_EQ(m->sensors[1].id, SensorId("laser"));
+  // AddSensor still appends after them.
+  ASSERT_TRUE(store
+                  ->AddSensor(kMap, engine::SensorConfig::Descriptors(
+                                        SensorId("dvl"), 2, 1))
+                  .ok());
+  EXPECT_EQ(store->LoadMap(kMap)->sensors.back().id, SensorId("dvl"));
+}
+
 TEST(SqliteStoreTest, CheckpointRoundTripsEveryTableBitForBit) {
   TempDir dir;
   const std::string path = dir.File("s.db");

@@ -35,7 +35,7 @@ target_link_libraries(topomap_reflection_proto PUBLIC topomap_proto)
 target_compile_options(topomap_reflection_proto PRIVATE -w)
 
 foreach(t rpc bad_input auth concurrency restart tls reflection health
-          overload config shutdown gcs_options)
+          overload config shutdown gcs_options hardening)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}_test.cc)
     topomap_add_test(NAME ${t}_integration_test
         SOURCES ${t}_test.cc
@@ -45,6 +45,11 @@ foreach(t rpc bad_input auth concurrency restart tls reflection health
     add_dependencies(${t}_integration_test topomapd)
   endif()
 endforeach()
+if(TARGET hardening_integration_test)
+  # The tests corrupt a stopped server's database on purpose.
+  find_package(SQLite3 REQUIRED)
+  target_link_libraries(hardening_integration_test PRIVATE SQLite::SQLite3)
+endif()
 if(TARGET reflection_integration_test)
   target_link_libraries(reflection_integration_test PRIVATE
       topomap_reflection_proto)

@@ -78,7 +78,7 @@ class AuthTest : public ::testing::Test {
     codes.push_back(stream->Finish().error_code());
     v1::BackupMapRequest b;
     b.set_map_id("reef");
-    b.set_path(dir_ + "/b.db");
+    b.set_name("b.db");
     v1::BackupMapResponse br;
     codes.push_back(backup_->BackupMap(Ctx(token).get(), b, &br).error_code());
     return codes;

@@ -269,14 +269,16 @@ TEST_F(RpcTest, StreamAcksEveryFrameInOrderAndWatchSeesThem) {
 
 TEST_F(RpcTest, Backup) {
   ASSERT_NO_FATAL_FAILURE(BuildMap("reef"));
+  // Server-side backups are off without --backup-dir (hardening_test's
+  // BackupTest covers them); DownloadBackup works.
   v1::BackupMapRequest b;
   b.set_map_id("reef");
-  b.set_path(server_->dir() + "/reef-backup.db");
+  b.set_name("reef-backup.db");
   v1::BackupMapResponse written;
   grpc::Status s = backup_->BackupMap(Ctx().get(), b, &written);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_NE(s.error_message().find("--backup-dir"), std::string::npos);
 #if TOPOMAP_TESTS_HAVE_STORAGE
-  ASSERT_TRUE(s.ok()) << s.error_message();
-  EXPECT_GT(written.bytes(), 0);
   v1::DownloadBackupRequest dl;
   dl.set_map_id("reef");
   dl.set_chunk_bytes(4096);
@@ -295,17 +297,7 @@ TEST_F(RpcTest, Backup) {
   EXPECT_TRUE(last);
   EXPECT_EQ(got, total);
   EXPECT_GT(got, 4096);
-#else
-  // Built without storage/: the server says why there is nothing to save.
-  EXPECT_EQ(s.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
 #endif
-  b.set_map_id("nope");
-  EXPECT_EQ(backup_->BackupMap(Ctx().get(), b, &written).error_code(),
-            grpc::StatusCode::NOT_FOUND);
-  b.set_map_id("reef");
-  b.set_path("relative.db");
-  EXPECT_EQ(backup_->BackupMap(Ctx().get(), b, &written).error_code(),
-            grpc::StatusCode::INVALID_ARGUMENT);
 }
 
 }  // namespace

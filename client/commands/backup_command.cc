@@ -1,4 +1,4 @@
-// `topomap backup --map M (--out FILE | --server-path PATH)`.
+// `topomap backup --map M (--out FILE | --server-name NAME)`.
 #include <iostream>
 #include <memory>
 
@@ -15,24 +15,24 @@ void AddBackupCommand(CLI::App& app, Console* console) {
       app.add_subcommand("backup", "A consistent SQLite snapshot of one map");
   cmd->add_option("--map", f->map, "Map id")->required();
   cmd->footer(
-      "Give --out or --server-path. The snapshot is an SQLite database\n"
+      "Give --out or --server-name. The snapshot is an SQLite database\n"
       "holding only this map.");
   auto* out = cmd->add_option("--out", f->out,
                               "Download the snapshot to this local file");
   auto* sp = cmd->add_option(
-      "--server-path", f->server_path,
-      "Have the server write it at this absolute path on its own disk");
+      "--server-name", f->server_path,
+      "Have the server write it as this file in its --backup-dir");
   out->excludes(sp);
   cmd->callback([console, f] {
     if (f->out.empty() == f->server_path.empty()) {
       console->exit_code = console->Fail(
-          absl::InvalidArgumentError("give one of --out or --server-path"));
+          absl::InvalidArgumentError("give one of --out or --server-name"));
       return;
     }
     auto client = console->Connect();
     if (!client) return;
     absl::StatusOr<int64_t> bytes =
-        f->out.empty() ? client->BackupToServerPath(f->map, f->server_path)
+        f->out.empty() ? client->BackupOnServer(f->map, f->server_path)
                        : client->DownloadBackup(f->map, f->out);
     if (!bytes.ok()) {
       console->exit_code = console->Fail(bytes.status());

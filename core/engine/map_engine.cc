@@ -9,6 +9,9 @@ absl::Status EngineOptions::Validate() const {
   if (checkpoint_every_frames < 1) {
     return absl::InvalidArgumentError("checkpoint_every_frames must be >= 1");
   }
+  if (max_sensors_per_map < 1) {
+    return absl::InvalidArgumentError("max_sensors_per_map must be >= 1");
+  }
   return absl::OkStatus();
 }
 
@@ -23,8 +26,20 @@ absl::StatusOr<std::shared_ptr<MapEngine::Slot>> MapEngine::Find(
     const MapId& id) const {
   std::lock_guard lock(mu_);
   auto it = maps_.find(id);
-  if (it == maps_.end()) return NoMap(id);
+  if (it == maps_.end()) {
+    if (auto bad = unavailable_.find(id); bad != unavailable_.end()) {
+      return Unloadable(id, bad->second);
+    }
+    return NoMap(id);
+  }
   return it->second;
+}
+
+absl::Status MapEngine::Unloadable(const MapId& id, const absl::Status& why) {
+  return absl::FailedPreconditionError(
+      absl::StrCat("map '", id.value(), "' failed to load at start-up (",
+                   absl::StatusCodeToString(why.code()), ": ", why.message(),
+                   "); restore it from a backup or delete it"));
 }
 
 void MapEngine::PublishPipelines(Slot& slot) {
@@ -39,15 +54,35 @@ void MapEngine::PublishPipelines(Slot& slot) {
   slot.live = slot.state != nullptr;
 }
 
-absl::Status MapEngine::CreateMap(const MapId& id, const MapOptions& options) {
+absl::Status MapEngine::CreateMap(const MapId& id, const MapOptions& options,
+                                  const std::vector<SensorConfig>& sensors) {
+  if (static_cast<int>(sensors.size()) > options_.max_sensors_per_map) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(sensors.size(), " sensors; a map has at most ",
+                     options_.max_sensors_per_map));
+  }
   TOPOMAP_ASSIGN_OR_RETURN(auto state, MapState::Create(id, options));
+  // Every sensor is checked (MapState::AddSensor refuses a duplicate id)
+  // before anything is stored.
+  for (const SensorConfig& c : sensors) {
+    TOPOMAP_RETURN_IF_ERROR(c.Validate());
+    if (state->sensor(c.id) != nullptr) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("sensor '", c.id.value(), "' is given twice"));
+    }
+    TOPOMAP_RETURN_IF_ERROR(state->AddSensor(c));
+  }
   std::lock_guard lock(mu_);
   if (maps_.count(id) != 0) {
     return absl::AlreadyExistsError(
         absl::StrCat("map '", id.value(), "' already exists"));
   }
-  if (store_ != nullptr)
-    TOPOMAP_RETURN_IF_ERROR(store_->CreateMap(id, options));
+  if (auto bad = unavailable_.find(id); bad != unavailable_.end()) {
+    return absl::AlreadyExistsError(Unloadable(id, bad->second).message());
+  }
+  if (store_ != nullptr) {
+    TOPOMAP_RETURN_IF_ERROR(store_->CreateMapWithSensors(id, options, sensors));
+  }
   auto slot = std::make_shared<Slot>();
   slot->state = std::move(state);
   PublishPipelines(*slot);
@@ -58,7 +93,13 @@ absl::Status MapEngine::CreateMap(const MapId& id, const MapOptions& options) {
 absl::Status MapEngine::DeleteMap(const MapId& id) {
   std::lock_guard lock(mu_);
   auto it = maps_.find(id);
-  if (it == maps_.end()) return NoMap(id);
+  if (it == maps_.end()) {
+    // A map that failed to load is only in the store: delete it there.
+    if (unavailable_.count(id) == 0) return NoMap(id);
+    if (store_ != nullptr) TOPOMAP_RETURN_IF_ERROR(store_->DeleteMap(id));
+    unavailable_.erase(id);
+    return absl::OkStatus();
+  }
   // A reference of our own: erase() below drops the registry's, and the
   // slot's mutex must outlive map_lock (declared after, so unlocked first).
   const std::shared_ptr<Slot> slot = it->second;
@@ -82,6 +123,12 @@ absl::Status MapEngine::AddSensor(const MapId& id, const SensorConfig& config) {
   if (slot->state->sensor(config.id) != nullptr) {
     return absl::AlreadyExistsError(absl::StrCat(
         "map '", id.value(), "' already has sensor '", config.id.value(), "'"));
+  }
+  if (static_cast<int>(slot->state->sensors().size()) >=
+      options_.max_sensors_per_map) {
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "map '", id.value(), "' has ", options_.max_sensors_per_map,
+        " sensors, the most a map may have"));
   }
   if (store_ != nullptr) TOPOMAP_RETURN_IF_ERROR(store_->AddSensor(id, config));
   absl::Status added = slot->state->AddSensor(config);

@@ -42,6 +42,8 @@ struct EngineOptions {
   // frame log is replayed from the last checkpoint on open). Larger: less
   // write work per frame, longer replay after a crash.
   int checkpoint_every_frames = 500;
+  // Most sensors one map may have (CreateMap and AddSensor refuse more).
+  int max_sensors_per_map = 32;
 
   absl::Status Validate() const;
 };
@@ -54,6 +56,11 @@ struct OpenSummary {
   // the binary that wrote the log replays it: GCS updates are
   // deterministic).
   int64_t replay_mismatches = 0;
+  // Maps of the store that could not be loaded (a checkpoint or logged
+  // frame that does not decode or validate), with the reason. The others
+  // are loaded and served; these stay in the store, untouched, until
+  // DeleteMap removes them.
+  std::vector<std::pair<MapId, absl::Status>> unavailable;
 };
 
 class MapEngine {
@@ -73,8 +80,15 @@ class MapEngine {
   // Loads every map of the store: its last checkpoint, then the frames
   // logged after it, replayed through the same code as Ingest. Call once,
   // before anything else. FailedPrecondition without a store; the store's
-  // status (e.g. DataLoss) if a map cannot be read.
+  // status if it cannot list its maps. A map that fails to load does not
+  // fail Open: it is listed in OpenSummary::unavailable and by
+  // UnavailableMaps(), every call naming it is FailedPrecondition with the
+  // reason (CreateMap AlreadyExists), and DeleteMap removes it from the
+  // store.
   absl::StatusOr<OpenSummary> Open();
+
+  // The maps Open() could not load, with the reason, in id order.
+  std::vector<std::pair<MapId, absl::Status>> UnavailableMaps() const;
 
   // Writes a checkpoint of every map (e.g. at shutdown, so the next Open
   // replays nothing). Returns the first error but tries every map.
@@ -83,11 +97,18 @@ class MapEngine {
   // Set before serving; not synchronised with calls in flight.
   void SetListener(ChangeListener listener) { listener_ = std::move(listener); }
 
-  // InvalidArgument for a bad id or options, AlreadyExists for a taken id.
-  absl::Status CreateMap(const MapId& id, const MapOptions& options);
+  const EngineOptions& options() const { return options_; }
+
+  // A map with its first sensors, stored in one transaction (all or
+  // nothing). InvalidArgument for a bad id, options or sensor, a duplicate
+  // sensor id or more than EngineOptions::max_sensors_per_map sensors;
+  // AlreadyExists for a taken id.
+  absl::Status CreateMap(const MapId& id, const MapOptions& options,
+                         const std::vector<SensorConfig>& sensors = {});
   // NotFound for an unknown map.
   absl::Status DeleteMap(const MapId& id);
-  // NotFound, AlreadyExists, InvalidArgument.
+  // NotFound, AlreadyExists, InvalidArgument; ResourceExhausted when the
+  // map has max_sensors_per_map sensors already.
   absl::Status AddSensor(const MapId& id, const SensorConfig& config);
   std::vector<MapId> ListMaps() const;
   absl::StatusOr<MapInfo> Describe(const MapId& id) const;
@@ -171,6 +192,8 @@ class MapEngine {
     bool diverged = false;
   };
   static absl::Status NoMap(const MapId& id);  // NotFound, naming the map
+  // FailedPrecondition for a map that failed to load, with `why`.
+  static absl::Status Unloadable(const MapId& id, const absl::Status& why);
   // A map rebuilt from what the store holds (checkpoint + replay).
   absl::StatusOr<std::unique_ptr<MapState>> Rebuild(const StoredMap& stored,
                                                     OpenSummary* summary,
@@ -201,6 +224,8 @@ class MapEngine {
   ChangeListener listener_;
   mutable std::mutex mu_;  // guards maps_ (the registry, not the maps)
   std::map<MapId, std::shared_ptr<Slot>> maps_;
+  // Maps of the store that failed to load, and why; guarded by mu_.
+  std::map<MapId, absl::Status> unavailable_;
 };
 
 // A frame that went through MapEngine::Prepare: its perceptions, or the

@@ -73,17 +73,35 @@ absl::StatusOr<OpenSummary> MapEngine::Open() {
   TOPOMAP_ASSIGN_OR_RETURN(std::vector<MapId> ids, store_->ListMaps());
   OpenSummary summary;
   for (const MapId& id : ids) {
-    TOPOMAP_ASSIGN_OR_RETURN(StoredMap stored, store_->LoadMap(id));
-    auto slot = std::make_shared<Slot>();
-    TOPOMAP_ASSIGN_OR_RETURN(slot->state,
-                             Rebuild(stored, &summary, &slot->last_log_id));
-    slot->frames_since_checkpoint = static_cast<int>(stored.replay.size());
-    PublishPipelines(*slot);
+    // One bad map must not keep the others (or the server) down.
+    auto load = [&]() -> absl::StatusOr<std::shared_ptr<Slot>> {
+      TOPOMAP_ASSIGN_OR_RETURN(StoredMap stored, store_->LoadMap(id));
+      auto slot = std::make_shared<Slot>();
+      OpenSummary counts;
+      TOPOMAP_ASSIGN_OR_RETURN(slot->state,
+                               Rebuild(stored, &counts, &slot->last_log_id));
+      slot->frames_since_checkpoint = static_cast<int>(stored.replay.size());
+      summary.frames_replayed += counts.frames_replayed;
+      summary.replay_mismatches += counts.replay_mismatches;
+      return slot;
+    };
+    absl::StatusOr<std::shared_ptr<Slot>> slot = load();
     std::lock_guard lock(mu_);
-    maps_[id] = std::move(slot);
+    if (!slot.ok()) {
+      unavailable_[id] = slot.status();
+      summary.unavailable.emplace_back(id, slot.status());
+      continue;
+    }
+    PublishPipelines(**slot);
+    maps_[id] = *std::move(slot);
     ++summary.maps;
   }
   return summary;
+}
+
+std::vector<std::pair<MapId, absl::Status>> MapEngine::UnavailableMaps() const {
+  std::lock_guard lock(mu_);
+  return {unavailable_.begin(), unavailable_.end()};
 }
 
 absl::Status MapEngine::CheckpointLocked(Slot& slot) {

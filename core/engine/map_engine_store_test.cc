@@ -61,6 +61,15 @@ class GatedStore : public MapStore {
     maps_[id].sensors.push_back(c);
     return absl::OkStatus();
   }
+  absl::Status CreateMapWithSensors(
+      const MapId& id, const MapOptions& options,
+      const std::vector<SensorConfig>& sensors) override {
+    std::lock_guard lock(mu_);
+    maps_[id].id = id;
+    maps_[id].options = options;
+    maps_[id].sensors = sensors;
+    return absl::OkStatus();
+  }
   absl::Status DeleteMap(const MapId& id) override {
     std::lock_guard lock(mu_);
     maps_.erase(id);

@@ -55,6 +55,12 @@ class MapStore {
                                  const MapOptions& options) = 0;
   virtual absl::Status AddSensor(const MapId& id,
                                  const SensorConfig& config) = 0;
+  // A map with its first sensors (in this order), in one transaction: a
+  // crash or an error leaves either all of it or nothing. AlreadyExists
+  // for a taken id.
+  virtual absl::Status CreateMapWithSensors(
+      const MapId& id, const MapOptions& options,
+      const std::vector<SensorConfig>& sensors) = 0;
   virtual absl::Status DeleteMap(const MapId& id) = 0;
 
   // Durable when it returns OK; returns the frame's log id. `perceptions`
