@@ -287,27 +287,43 @@ class CutStreamTest : public BadInputTest {
     return TestScene::SonarFrame("reef", vehicle, seq,
                                  Pose2d{0.5 + 0.001 * seq, 2.0, 0.0}, rng);
   }
+  // Frames the writer must be ahead of the acks read when the cancel is
+  // sent: far more than the server can apply while the cancel reaches it
+  // (~0.4 ms a frame here), and fewer than flow control lets it run ahead
+  // (64 KiB of ~420-byte frames).
+  static constexpr int kAheadAtCancel = 100;
   // Streams frames 0.. of `vehicle` (at most `count`) until a write fails;
-  // with `cancel`, cancels the call once the first ack arrived.
+  // with `cancel`, cancels the call at the first ack after which the
+  // writer is kAheadAtCancel frames ahead. That is waited for as an event,
+  // not a time: cancelling at the first ack let a loaded machine's server
+  // catch up with a starved writer first, so nothing was left to stop
+  // (the test failed once in two `ctest -j2` runs).
   Run Stream(grpc::ClientContext* ctx, const std::string& vehicle, int count,
              bool cancel) {
     Run run;
     auto stream = mapping_->IngestStream(ctx);
     std::atomic<int> written{0};
+    std::atomic<bool> writer_done{false};
     std::thread writer([&] {
       for (int i = 0; i < count; ++i) {
         if (!stream->Write(Frame(vehicle, i))) break;
         ++written;
       }
+      writer_done = true;
       stream->WritesDone();
     });
     v1::IngestAck ack;
+    bool cancelled = false;
     while (stream->Read(&ack)) {
       EXPECT_EQ(ack.code(), 0) << ack.message();
       EXPECT_EQ(ack.sequence(), run.acked);
       ++run.acked;
       if (ack.result().duplicate()) ++run.duplicates;
-      if (cancel && run.acked == 1) ctx->TryCancel();
+      if (cancel && !cancelled &&
+          (writer_done || written >= run.acked + kAheadAtCancel)) {
+        cancelled = true;
+        ctx->TryCancel();
+      }
     }
     writer.join();
     run.written = written;
