@@ -79,4 +79,19 @@ absl::StatusOr<v1::PathEndpoint> ParseEndpoint(const std::string& text,
   return e;
 }
 
+const char* TrackingStateName(v1::TrackingState state) {
+  switch (state) {
+    case v1::TRACKING_STATE_TRACKING:
+      return "tracking";
+    case v1::TRACKING_STATE_COASTING:
+      return "coasting";
+    case v1::TRACKING_STATE_LOST:
+      return "lost";
+    case v1::TRACKING_STATE_RELOCALIZED:
+      return "relocalised";
+    default:
+      return "unknown";
+  }
+}
+
 }  // namespace topomap::client

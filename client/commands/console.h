@@ -47,6 +47,10 @@ absl::StatusOr<std::string> ReadFileBytes(const std::string& path);
 absl::StatusOr<v1::PathEndpoint> ParseEndpoint(const std::string& text,
                                                const std::string& sensor_id);
 
+// A vehicle's tracking state as the console prints it ("tracking",
+// "coasting", "lost", "relocalised").
+const char* TrackingStateName(v1::TrackingState state);
+
 }  // namespace topomap::client
 
 #endif  // TOPOMAP_CLIENT_COMMANDS_CONSOLE_H_

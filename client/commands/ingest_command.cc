@@ -230,6 +230,8 @@ int RunIngest(Console* console, const IngestFlags& f) {
   (*src)->Skip(first - f.first_sequence);
   int64_t seq = first;
   int64_t sent = 0, duplicates = 0, placed = 0, localized = 0, places = 0;
+  int64_t lost = 0, relocalized = 0;
+  std::string state = "tracking";
   const auto start = std::chrono::steady_clock::now();
   const auto period = f.rate_hz > 0
                           ? std::chrono::duration<double>(1.0 / f.rate_hz)
@@ -262,6 +264,9 @@ int RunIngest(Console* console, const IngestFlags& f) {
     placed += r->placed();
     localized += r->localized();
     places += r->place_id() != 0;
+    lost += r->tracking_state() == v1::TRACKING_STATE_LOST;
+    relocalized += r->tracking_state() == v1::TRACKING_STATE_RELOCALIZED;
+    state = TrackingStateName(r->tracking_state());
     nodes = r->node_count();
     if (!f.quiet) {
       const int64_t index = seq - f.first_sequence;  // in the source
@@ -275,9 +280,9 @@ int RunIngest(Console* console, const IngestFlags& f) {
                               std::max<double>(0, total - index - 1) / fps);
       }
       std::cerr << absl::StrFormat(
-          "\rframe %d/%s  %.1f frames/s  nodes %d  places +%d  ETA %s   ",
+          "\rframe %d/%s  %.1f frames/s  nodes %d  places +%d  %-11s  ETA %s ",
           index, total > 0 ? absl::StrCat(total) : "?", fps, nodes, places,
-          eta);
+          state, eta);
     }
   }
   if (!f.quiet && sent > 0) std::cerr << "\n";
@@ -285,9 +290,10 @@ int RunIngest(Console* console, const IngestFlags& f) {
     std::cout << absl::StrFormat(
         "{\"map_id\":\"%s\",\"vehicle_id\":\"%s\",\"first_sequence\":%d,"
         "\"last_sequence\":%d,\"sent\":%d,\"duplicates\":%d,\"placed\":%d,"
-        "\"localized\":%d,\"places_added\":%d,\"node_count\":%d}\n",
+        "\"localized\":%d,\"lost\":%d,\"relocalized\":%d,"
+        "\"places_added\":%d,\"node_count\":%d}\n",
         f.map, f.vehicle, first, seq - 1, sent, duplicates, placed, localized,
-        places, nodes);
+        lost, relocalized, places, nodes);
   } else {
     std::string what;
     if (sent > 0) {

@@ -124,9 +124,11 @@ void PrintDescription(const v1::MapDescription& d) {
   }
   for (const auto& v : d.vehicles()) {
     std::cout << absl::StrFormat(
-        "  vehicle %-10s %s pose (%.3f, %.3f, %.3f) frames %d last seq %d\n",
-        v.vehicle_id(), v.placed() ? "placed  " : "unplaced", v.pose().x(),
-        v.pose().y(), v.pose().heading(), v.frames(), v.last_sequence());
+        "  vehicle %-10s %s %-11s pose (%.3f, %.3f, %.3f) frames %d last seq "
+        "%d\n",
+        v.vehicle_id(), v.placed() ? "placed  " : "unplaced",
+        TrackingStateName(v.tracking_state()), v.pose().x(), v.pose().y(),
+        v.pose().heading(), v.frames(), v.last_sequence());
   }
 }
 

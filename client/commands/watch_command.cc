@@ -18,7 +18,7 @@ void AddWatchCommand(CLI::App& app, Console* console) {
   cmd->footer(
       "One line per committed frame, until Ctrl-C, --count or the map's\n"
       "deletion:\n"
-      "  VEHICLE seq N placed|unplaced pose (X, Y, HEADING) nodes +ADDED "
+      "  VEHICLE seq N placed|unplaced STATE pose (X, Y, HEADING) nodes +ADDED "
       "-REMOVED [place ID]\n"
       "With --json, one MapChange (proto/topomap/v1/topomap.proto) per line.");
   cmd->add_option("--map", f->map, "Map id")->required();
@@ -36,8 +36,9 @@ void AddWatchCommand(CLI::App& app, Console* console) {
         std::cout << "map " << c.map_id() << " deleted\n";
       } else {
         std::cout << absl::StrFormat(
-            "%s seq %d %s pose (%.3f, %.3f, %.3f) nodes +%d -%d%s\n",
+            "%s seq %d %s %s pose (%.3f, %.3f, %.3f) nodes +%d -%d%s\n",
             c.vehicle_id(), c.sequence(), c.placed() ? "placed" : "unplaced",
+            TrackingStateName(c.tracking_state()),
             c.vehicle_pose().x(), c.vehicle_pose().y(),
             c.vehicle_pose().heading(), c.nodes_added_size(),
             c.nodes_removed_size(),
