@@ -155,6 +155,70 @@ class Paster {
   cv::Mat feather_;
 };
 
+// The grey of bare sand, and the ripple's correlation length in mosaic
+// pixels: smooth enough that the difference of Gaussians rarely passes
+// SIFT's contrast threshold.
+constexpr float kSandGrey = 120.0f;
+constexpr double kRippleSigmaPx = 3.0;
+constexpr double kRegionFeather = 0.2;  // share of the radius
+
+// Lays `region` over the float canvas.
+void DrawRegion(const SeabedRegion& region, const SeabedOptions& options,
+                int index, cv::Mat* canvas) {
+  const double m = options.metres_per_pixel;
+  const double cx = region.centre_m.x() / m, cy = region.centre_m.y() / m;
+  const double radius = region.radius_m / m;
+  const cv::Rect box = cv::Rect(static_cast<int>(std::floor(cx - radius)),
+                                static_cast<int>(std::floor(cy - radius)),
+                                static_cast<int>(2 * radius) + 2,
+                                static_cast<int>(2 * radius) + 2) &
+                       cv::Rect(0, 0, canvas->cols, canvas->rows);
+  if (box.empty()) return;
+  cv::Mat alpha(box.size(), CV_32F);
+  for (int y = 0; y < box.height; ++y) {
+    float* row = alpha.ptr<float>(y);
+    for (int x = 0; x < box.width; ++x) {
+      const double d = std::hypot(box.x + x - cx, box.y + y - cy) / radius;
+      row[x] =
+          static_cast<float>(std::clamp((1.0 - d) / kRegionFeather, 0.0, 1.0));
+    }
+  }
+  cv::Mat dst = (*canvas)(box);
+  if (region.kind == SeabedRegion::Kind::kDark) {
+    cv::Mat factor = 1.0f - alpha * static_cast<float>(1.0 - options.dark_gain);
+    cv::multiply(dst, factor, dst);  // in place: the canvas's own pixels
+    return;
+  }
+  cv::Mat ripple(box.size(), CV_32F);
+  cv::RNG rng(static_cast<uint64_t>(options.seed) * 7919ULL + index + 1);
+  rng.fill(ripple, cv::RNG::NORMAL, 0.0, 1.0);
+  cv::GaussianBlur(ripple, ripple, cv::Size(), kRippleSigmaPx);
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(ripple, mean, stddev);
+  const double k = stddev[0] > 0 ? options.sand_texture / stddev[0] : 0.0;
+  cv::Mat sand = ripple * static_cast<float>(k) + kSandGrey;
+  // Scattered shells and pebbles: the few features a sandy floor offers,
+  // each a small ellipse of its own size, shape and shade.
+  cv::Mat pebbles(box.size(), CV_32F, cv::Scalar(0));
+  const int count = static_cast<int>(std::lround(
+      options.sand_pebbles_per_m2 * M_PI * region.radius_m * region.radius_m));
+  for (int i = 0; i < count; ++i) {
+    const double a = rng.uniform(0.0, 2 * M_PI);
+    const double d = radius * std::sqrt(rng.uniform(0.0, 1.0));
+    const cv::Point2d at(cx - box.x + d * std::cos(a),
+                         cy - box.y + d * std::sin(a));
+    const cv::Size2d axes(rng.uniform(0.03, 0.08) / m,
+                          rng.uniform(0.02, 0.05) / m);
+    const double shade =
+        (rng.uniform(0, 2) ? 1.0 : -1.0) * rng.uniform(25.0, 60.0);
+    cv::ellipse(pebbles, cv::RotatedRect(at, axes, rng.uniform(0.0, 180.0)),
+                cv::Scalar(shade), cv::FILLED, cv::LINE_AA);
+  }
+  cv::GaussianBlur(pebbles, pebbles, cv::Size(), 1.0);
+  sand += pebbles;
+  dst += (sand - dst).mul(alpha);
+}
+
 }  // namespace
 
 absl::Status SeabedOptions::Validate() const {
@@ -169,6 +233,18 @@ absl::Status SeabedOptions::Validate() const {
   }
   if (data_dir.empty()) {
     return absl::InvalidArgumentError("seabed data_dir is required");
+  }
+  if (!(sand_texture >= 0.0) || !(sand_pebbles_per_m2 >= 0.0) ||
+      !(dark_gain > 0.0 && dark_gain <= 1.0)) {
+    return absl::InvalidArgumentError(
+        "seabed sand_texture and sand_pebbles_per_m2 must be >= 0, dark_gain "
+        "in (0, 1]");
+  }
+  for (const SeabedRegion& r : regions) {
+    if (!(r.radius_m > 0.0) || !r.centre_m.allFinite()) {
+      return absl::InvalidArgumentError(
+          "seabed region needs a finite centre and radius_m > 0");
+    }
   }
   return absl::OkStatus();
 }
@@ -222,6 +298,10 @@ absl::StatusOr<SyntheticSeabed> SyntheticSeabed::Create(
   cv::findNonZero(coverage < 0.999f, holes);
   for (const cv::Point& p : holes) {
     if (coverage.at<float>(p) < 0.999f) paster.Paste(cv::Point2d(p));
+  }
+
+  for (size_t i = 0; i < options.regions.size(); ++i) {
+    DrawRegion(options.regions[i], options, static_cast<int>(i), &canvas);
   }
 
   cv::Mat mosaic;

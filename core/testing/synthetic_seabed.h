@@ -14,6 +14,24 @@
 
 namespace topomap::testing {
 
+// An area of the floor that replaces or dims the photographs under it,
+// with a soft edge (the outer fifth of the radius blends into the mosaic).
+struct SeabedRegion {
+  enum class Kind {
+    // Sand: a smooth, faint ripple (SeabedOptions::sand_texture grey levels)
+    // around a mid grey with a few scattered pebbles and shells
+    // (SeabedOptions::sand_pebbles_per_m2), where SIFT finds only a few key
+    // points.
+    kSand,
+    // A darker patch (mud, weed, shadow): the photographs scaled by
+    // SeabedOptions::dark_gain, so their contrast drops with them.
+    kDark,
+  };
+  Kind kind = Kind::kSand;
+  Eigen::Vector2d centre_m{0.0, 0.0};  // world frame, metres
+  double radius_m = 1.0;               // > 0
+};
+
 struct SeabedOptions {
   // Mosaic size in pixels, each in [64, 16384].
   int width_px = 4096;
@@ -30,6 +48,16 @@ struct SeabedOptions {
   // repetitive texture would alias matching). Missing files are skipped;
   // at least 4 must load.
   std::vector<std::string> photos;
+  // Drawn over the photographs in order, after them; none by default (the
+  // mosaic is then exactly what it was before regions existed). Each
+  // region's texture is seeded from `seed` and its index.
+  std::vector<SeabedRegion> regions;
+  // Standard deviation of the sand's ripple, grey levels (>= 0), the
+  // pebbles and shells on it per square metre, and the dark patches'
+  // brightness factor, (0, 1].
+  double sand_texture = 1.5;
+  double sand_pebbles_per_m2 = 2.5;  // >= 0
+  double dark_gain = 0.3;
 
   absl::Status Validate() const;
 };
@@ -39,7 +67,8 @@ struct SeabedOptions {
 // photographs (chosen in proportion to their area, crops that are mostly
 // flat redrawn), each pasted at a random scale (0.6-1.5), rotation, mirror
 // and gain with feathered edges, in random order, plus extra patches wherever
-// the floor would otherwise be left bare. No photograph is tiled.
+// the floor would otherwise be left bare. No photograph is tiled. Optional
+// regions (SeabedRegion) then lay sand or darker patches over it.
 //
 // World frame (core/common/pose2d.h): mosaic pixel (u, v) covers the world
 // point (u, v) * metres_per_pixel; the mosaic's top-left corner is the world

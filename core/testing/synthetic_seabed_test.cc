@@ -128,3 +128,53 @@ TEST(SyntheticSeabedTest, Contains) {
 
 }  // namespace
 }  // namespace topomap::testing
+
+namespace topomap::testing {
+namespace {
+
+// A sand region replaces the photographs with a faint ripple around mid
+// grey; a dark one scales them down; outside both the mosaic is untouched.
+TEST(SyntheticSeabedRegionsTest, SandIsFaintDarkIsDimOutsideUntouched) {
+  auto plain = SyntheticSeabed::Create(SmallOptions());
+  SeabedOptions o = SmallOptions();
+  o.regions = {{SeabedRegion::Kind::kSand, {1.0, 1.0}, 0.6},
+               {SeabedRegion::Kind::kDark, {3.5, 2.5}, 0.5}};
+  auto regions = SyntheticSeabed::Create(o);
+  ASSERT_TRUE(plain.ok()) << plain.status();
+  ASSERT_TRUE(regions.ok()) << regions.status();
+  const cv::Mat& a = plain->mosaic();
+  const cv::Mat& b = regions->mosaic();
+  // The sand's core (inside the feathered edge): 120 px of radius * 0.8.
+  const cv::Rect sand(200 - 60, 200 - 60, 120, 120);
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(b(sand), mean, stddev);
+  EXPECT_NEAR(mean[0], 120.0, 2.0);
+  EXPECT_GT(stddev[0], 0.5);
+  EXPECT_LT(stddev[0], 3.0);
+  cv::meanStdDev(a(sand), mean, stddev);
+  EXPECT_GT(stddev[0], 20.0);  // the photographs it replaced
+  // The dark patch's core: 0.3 of the brightness.
+  const cv::Rect dark(700 - 50, 500 - 50, 100, 100);
+  EXPECT_NEAR(cv::mean(b(dark))[0], 0.3 * cv::mean(a(dark))[0], 2.0);
+  // Far from both: byte for byte the plain mosaic.
+  const cv::Rect away(0, 620, 500, 148);
+  EXPECT_EQ(cv::norm(a(away), b(away), cv::NORM_INF), 0.0);
+  // Regions are part of the seed's mosaic: built again, the same bytes.
+  auto again = SyntheticSeabed::Create(o);
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(cv::norm(b, again->mosaic(), cv::NORM_INF), 0.0);
+}
+
+TEST(SyntheticSeabedRegionsTest, RejectsBadRegions) {
+  SeabedOptions o = SmallOptions();
+  o.regions = {{SeabedRegion::Kind::kSand, {1.0, 1.0}, 0.0}};
+  EXPECT_EQ(SyntheticSeabed::Create(o).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  o = SmallOptions();
+  o.dark_gain = 0.0;
+  EXPECT_EQ(SyntheticSeabed::Create(o).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace topomap::testing

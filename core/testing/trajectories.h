@@ -30,6 +30,27 @@ std::vector<Pose2d> LawnmowerTrajectory(const Eigen::Vector2d& origin,
                                         double lane_spacing_m, int lanes,
                                         double step_m);
 
+// `loops` laps of a rounded rectangle centred on `centre`: `width_m` x
+// `height_m` overall, corners of `corner_radius_m` (clamped to half the
+// shorter side; 0 = sharp corners, half the side = a stadium or circle),
+// flown counter-clockwise as LoopTrajectory (from the middle of the right
+// side, heading +y), `frames_per_loop` poses per lap evenly spaced by arc
+// length, every lap the same poses. The heading is the path's tangent, so
+// on a corner consecutive poses turn by step / corner_radius_m radians.
+// Empty if frames_per_loop or loops <= 0 or a side is not > 0.
+std::vector<Pose2d> RoundedRectangleTrajectory(const Eigen::Vector2d& centre,
+                                               double width_m, double height_m,
+                                               double corner_radius_m,
+                                               int frames_per_loop, int loops);
+
+// Perimeter of that rounded rectangle, metres.
+double RoundedRectanglePerimeter(double width_m, double height_m,
+                                 double corner_radius_m);
+
+// The largest heading change between consecutive poses, radians (wrapped to
+// [0, pi]); 0 for fewer than two poses.
+double MaxHeadingChange(const std::vector<Pose2d>& poses);
+
 // Length of the polyline through the poses' positions, metres.
 double PathLength(const std::vector<Pose2d>& poses);
 
