@@ -24,11 +24,24 @@ void SetCamera(const CameraModel& c, v1::CameraModel* m) {
 Pose2d FromProto(const v1::Pose2d& p) { return {p.x(), p.y(), p.heading()}; }
 
 void AddObservation(const std::string& sensor, const SensorFrame& f,
-                    v1::Frame* frame) {
+                    bool altimeter, v1::Frame* frame) {
   v1::Observation* o = frame->add_observations();
   o->set_sensor_id(sensor);
   o->set_image(std::string(f.jpeg.begin(), f.jpeg.end()));
-  o->set_altitude_m(f.altimeter_m);
+  if (altimeter) o->set_altitude_m(f.altimeter_m);
+}
+
+// One camera's SensorSpec, as `setup` asks for it.
+void AddCamera(const std::string& id, const CameraModel& camera, double trust,
+               const SensorSetup& setup, v1::CreateMapRequest* create) {
+  v1::SensorSpec* s = create->add_sensors();
+  s->set_sensor_id(id);
+  s->set_kind(v1::SENSOR_KIND_CAMERA);
+  SetCamera(camera, s->mutable_camera());
+  if (setup.server_defaults) return;
+  s->set_trust(trust);
+  s->set_equalize_contrast(setup.equalize_contrast);
+  if (setup.gcs) *s->mutable_gcs() = *setup.gcs;
 }
 
 // Runs fn(i) for i in [0, n) on both cores.
@@ -52,9 +65,12 @@ v1::Frame MakeFrame(const Scenario& scenario, const SensorSetup& setup,
   f.set_sequence(index);
   f.set_timestamp_us(index * kFramePeriodUs);
   // The main camera first: the first camera drives the visual odometry.
-  if (setup.main) AddObservation("cam", scenario.MainFrame(vehicle, index), &f);
+  const bool altimeter = scenario.options().send_altimeter;
+  if (setup.main) {
+    AddObservation("cam", scenario.MainFrame(vehicle, index), altimeter, &f);
+  }
   if (setup.second) {
-    AddObservation("cam2", scenario.SecondFrame(vehicle, index), &f);
+    AddObservation("cam2", scenario.SecondFrame(vehicle, index), altimeter, &f);
   }
   return f;
 }
@@ -65,22 +81,11 @@ absl::StatusOr<std::vector<VehicleRun>> MapScenario(
   v1::CreateMapRequest create;
   create.set_map_id(map_id);
   if (setup.main) {
-    v1::SensorSpec* s = create.add_sensors();
-    s->set_sensor_id("cam");
-    s->set_kind(v1::SENSOR_KIND_CAMERA);
-    s->set_trust(setup.main_trust);
-    s->set_equalize_contrast(setup.equalize_contrast);
-    SetCamera(scenario.MainCamera(), s->mutable_camera());
-    if (setup.gcs) *s->mutable_gcs() = *setup.gcs;
+    AddCamera("cam", scenario.MainCamera(), setup.main_trust, setup, &create);
   }
   if (setup.second) {
-    v1::SensorSpec* s = create.add_sensors();
-    s->set_sensor_id("cam2");
-    s->set_kind(v1::SENSOR_KIND_CAMERA);
-    s->set_trust(setup.second_trust);
-    s->set_equalize_contrast(setup.equalize_contrast);
-    SetCamera(scenario.SecondCamera(), s->mutable_camera());
-    if (setup.gcs) *s->mutable_gcs() = *setup.gcs;
+    AddCamera("cam2", scenario.SecondCamera(), setup.second_trust, setup,
+              &create);
   }
   if (auto created = client.CreateMap(create); !created.ok()) {
     return created.status();

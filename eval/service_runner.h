@@ -22,6 +22,10 @@ struct SensorSetup {
   // SensorSpec.gcs of both cameras: the set fields override the server's
   // camera defaults (the "nodes" experiment); nullopt = the defaults.
   std::optional<v1::GcsSpec> gcs;
+  // CreateMap as a new user would call it: each camera's SensorSpec sets
+  // only sensor_id, kind and the camera model, so trust, equalize_contrast
+  // and gcs above are ignored and the server's defaults apply.
+  bool server_defaults = false;
 };
 
 // What the server answered for one frame, beside the truth.
@@ -60,7 +64,8 @@ absl::StatusOr<std::vector<std::optional<Pose2d>>> LocalizeFrames(
     client::TopomapClient& client, const Scenario& scenario,
     const std::string& map_id, const SensorSetup& which, int begin, int end);
 
-// The per-frame observations the server would get from `setup`'s cameras.
+// The per-frame observations the server would get from `setup`'s cameras;
+// Observation.altitude_m is set only when the scenario sends the altimeter.
 v1::Frame MakeFrame(const Scenario& scenario, const SensorSetup& setup,
                     int vehicle, int index);
 

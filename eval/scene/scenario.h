@@ -38,9 +38,10 @@ struct SensorFrame {
 };
 
 // A survey: a seabed, vehicles flying over it, the water they fly in, and
-// two cameras: the main one (320 x 240 or 640 x 480, 5 mm per pixel at the
-// nominal altitude) and an optional cheaper, noisier one (half the
-// resolution, the same footprint) for the fusion experiment.
+// two cameras: the main one (320 x 240 or 640 x 480, by default 5 mm per
+// pixel of the 320 px camera at the nominal altitude, a 1.6 x 1.2 m
+// footprint) and an optional cheaper, noisier one (half the resolution, the
+// same footprint) for the fusion experiment.
 //
 // Every frame is a pure function of (scenario, vehicle, index): the same
 // scenario renders the same bytes, so experiments repeat exactly.
@@ -51,6 +52,23 @@ class Scenario {
     kLoop3,      // the first paper's Figure 9: one circle flown three times
     kLawnmower,  // a survey of four parallel lanes, flown `loops` times
     kCrossing,   // `vehicles` loops whose centres ring the seabed's centre
+    // A rounded square of loop_length_m centred on the seabed, flown
+    // `loops` times over the same poses, frames step_fraction of the
+    // footprint's width apart, corners as tight as turn_rate_deg asks.
+    kCourse,
+  };
+
+  // What the floor is made of. Regions (sand, dark patches) are centred on
+  // vehicle 0's first pass, so its path crosses every one of them.
+  enum class SeabedKind {
+    kMixed,     // the built-in list of opencv-doc photographs
+    kTextures,  // other opencv-doc photographs, none of the built-in list
+    // kMixed with two sand areas (1.5 footprint widths in radius) at 30% and
+    // 75% of the first pass: stretches with only a few SIFT key points.
+    kSand,
+    // kMixed with three darker patches (one footprint width in radius, 0.3
+    // of the brightness) at 15%, 50% and 85% of the first pass.
+    kDark,
   };
 
   struct Options {
@@ -70,8 +88,38 @@ class Scenario {
     int image_width = 320;  // 320 x 240 or 640 x 480
     int level = 0;          // WaterConditions::Level
     uint32_t seed = 1;
-    int seabed_px = 2048;  // square mosaic side, 5 mm per pixel
+    int seabed_px = 2048;  // square mosaic side, pixels
     std::string data_dir;  // opencv-doc photographs
+
+    // Ground size of one pixel of the 320 px camera at the nominal
+    // altitude, metres (a 640 px camera has half of it over the same
+    // footprint, 320 x 240 of these pixels): 0.005 gives a 1.6 x 1.2 m
+    // footprint, 0.01 a 3.2 x 2.4 m one. In (0, 0.05].
+    double metres_per_pixel = 0.005;
+    // The mosaic's pixel, metres; 0 = metres_per_pixel (the camera then sees
+    // the mosaic about one to one). Coarser is allowed (the frames are
+    // upsampled, softer); finer aliases, as no low-pass is applied.
+    double seabed_metres_per_pixel = 0.0;
+    // The square seabed's side, metres; 0 = seabed_px mosaic pixels. At
+    // most 16384 mosaic pixels (25 m at 1 cm is a 2500 px mosaic).
+    double seabed_side_m = 0.0;
+    SeabedKind seabed = SeabedKind::kMixed;
+    // kCourse only: length of one lap, metres; the distance between
+    // consecutive frames as a fraction of the footprint's width, (0, 0.6];
+    // the largest heading change between consecutive frames wanted,
+    // degrees, (0, 45]: the corners get radius step / rate, or the largest
+    // that fits (then they turn faster: a lap of n frames turns at least
+    // 360 / n degrees a frame).
+    double loop_length_m = 46.0;
+    double step_fraction = 0.1;
+    double turn_rate_deg = 10.0;
+    // Whether frames carry the altimeter's reading (Observation.altitude_m).
+    // Without it the server knows only the camera model's nominal altitude
+    // while the true altitude swells.
+    bool send_altimeter = true;
+    // The altitude swell's relative amplitude; < 0 = the water level's
+    // WaterConditions::altitude_variation.
+    double altitude_variation = -1.0;
   };
 
   static absl::StatusOr<std::unique_ptr<Scenario>> Create(const Options& o);
@@ -88,12 +136,23 @@ class Scenario {
   // The second camera: half the pixels over the same footprint, twice the
   // sensor noise, JPEG quality 70, its own noise seed.
   SensorFrame SecondFrame(int vehicle, int index) const;
+  // A held-out view: the main camera at Compose(pose of `index`, offset)
+  // and that frame's altitude and water, with another sensor-noise seed
+  // (MainFrame's is 11). OutOfRange when its footprint leaves the seabed.
+  absl::StatusOr<SensorFrame> MainFrameAt(int vehicle, int index,
+                                          const Pose2d& offset,
+                                          uint64_t noise_seed) const;
+
+  // Width of the main camera's footprint at the nominal altitude, metres.
+  double FootprintWidthM() const;
+  const testing::SyntheticSeabed& seabed() const { return seabed_; }
 
  private:
-  Scenario(Options o, testing::SyntheticSeabed seabed);
-  SensorFrame Render(int vehicle, int index, const CameraModel& camera,
-                     const WaterConditions& water, int jpeg_quality,
-                     uint64_t seed) const;
+  Scenario(Options o, std::vector<VehicleTrack> vehicles,
+           testing::SyntheticSeabed seabed);
+  SensorFrame Render(int vehicle, int index, const Pose2d& pose,
+                     const CameraModel& camera, const WaterConditions& water,
+                     int jpeg_quality, uint64_t seed) const;
 
   Options options_;
   testing::SyntheticSeabed seabed_;

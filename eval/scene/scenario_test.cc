@@ -4,6 +4,11 @@
 
 #include <cmath>
 #include <map>
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "core/testing/trajectories.h"
+#include "eval/service_runner.h"
 
 namespace topomap::eval {
 namespace {
@@ -126,6 +131,187 @@ TEST(ScenarioTest, RejectsASurveyStepTheOdometryCannotFollow) {
   o.lane_length_m = 0.0;
   EXPECT_EQ(Scenario::Create(o).status().code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace topomap::eval
+
+namespace topomap::eval {
+namespace {
+
+// The outside tester's scene: 1 cm per pixel, 21 x 21 m, a 46 m lap.
+Scenario::Options Course(double step_fraction, double turn_rate_deg) {
+  Scenario::Options o;
+  o.path = Scenario::Path::kCourse;
+  o.metres_per_pixel = 0.01;
+  o.seabed_side_m = 21.0;
+  o.loop_length_m = 46.0;
+  o.step_fraction = step_fraction;
+  o.turn_rate_deg = turn_rate_deg;
+  o.loops = 3;
+  o.level = 2;  // the largest swell the grid's first levels fly
+  o.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+  return o;
+}
+
+int SiftKeypoints(const SensorFrame& f) {
+  const cv::Mat grey = cv::imdecode(f.jpeg, cv::IMREAD_GRAYSCALE);
+  std::vector<cv::KeyPoint> kp;
+  cv::SIFT::create(500)->detect(grey, kp);
+  return static_cast<int>(kp.size());
+}
+
+// Steps a tenth of the 3.2 m footprint apart, the same lap flown three
+// times, corners that turn at the requested 10 degrees a frame, and every
+// footprint (at the highest altitude) on the 21 m seabed.
+TEST(ScenarioCourseTest, StepTurnAndPassesAsRequested) {
+  for (auto [step, turn] :
+       {std::pair{0.1, 10.0}, std::pair{0.05, 3.0}, std::pair{0.3, 10.0}}) {
+    SCOPED_TRACE(::testing::Message() << step << " " << turn);
+    auto s = Scenario::Create(Course(step, turn));
+    ASSERT_TRUE(s.ok()) << s.status();
+    EXPECT_NEAR((*s)->FootprintWidthM(), 3.2, 1e-12);
+    EXPECT_NEAR((*s)->seabed().size_m().x(), 21.0, 1e-9);
+    EXPECT_EQ((*s)->MainCamera().MetresPerPixel(), 0.01);
+    const VehicleTrack& t = (*s)->vehicles()[0];
+    const int n = static_cast<int>(std::lround(46.0 / (step * 3.2)));
+    ASSERT_EQ(t.frames(), 3 * n);
+    double most_turn = 0, length = 0;
+    for (int i = 0; i < t.frames(); ++i) {
+      EXPECT_EQ(t.pass[i], i / n);
+      if (i >= n) {
+        EXPECT_NEAR(Distance(t.poses[i], t.poses[i - n]), 0.0, 1e-9);
+      }
+      if (i == 0) continue;
+      const double d = Distance(t.poses[i - 1], t.poses[i]);
+      if (i < n) length += d;
+      EXPECT_GT(d, 0.97 * step * 3.2) << i;
+      EXPECT_LT(d, 1.03 * step * 3.2) << i;
+      most_turn = std::max(
+          most_turn,
+          std::abs(WrapAngle(t.poses[i].heading - t.poses[i - 1].heading)));
+    }
+    EXPECT_NEAR(length, 46.0 * (n - 1) / n, 0.5);
+    EXPECT_NEAR(most_turn * 180 / M_PI, turn, 0.02 * turn);
+    for (int i = 0; i < t.frames(); ++i) {
+      CameraModel high = (*s)->MainCamera();
+      high.altitude_m = t.altitudes_m[i];
+      EXPECT_TRUE((*s)->seabed().Contains(t.poses[i], high)) << i;
+    }
+  }
+  // A lap of 29 frames turns 360 degrees: at least 12.4 a frame, more than
+  // the 10 asked; the corners are then as wide as the seabed allows.
+  auto wide = Scenario::Create(Course(0.5, 10.0));
+  ASSERT_TRUE(wide.ok()) << wide.status();
+  const double most =
+      topomap::testing::MaxHeadingChange((*wide)->vehicles()[0].poses);
+  EXPECT_GE(most * 180 / M_PI, 360.0 / 29);
+  EXPECT_LT(most * 180 / M_PI, 20.0);
+}
+
+TEST(ScenarioCourseTest, RejectsALoopThatDoesNotFit) {
+  Scenario::Options o = Course(0.1, 10.0);
+  o.loop_length_m = 100.0;  // 25 m of side on a 21 m seabed
+  EXPECT_EQ(Scenario::Create(o).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  o.seabed_side_m = 33.0;  // 3300 px: fits
+  auto s = Scenario::Create(o);
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_NEAR(topomap::testing::PathLength((*s)->vehicles()[0].poses) / 3,
+              100.0, 1.0);
+  for (double step : {0.0, 0.7}) {
+    EXPECT_EQ(Scenario::Create(Course(step, 10)).status().code(),
+              absl::StatusCode::kInvalidArgument);
+  }
+  EXPECT_EQ(Scenario::Create(Course(0.1, 0.0)).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+// Over the sand areas' middle a dozen frames in a row see only 10-40 SIFT
+// key points in clear water (the outside tester's 12-25), where the same
+// frames of the mixed seabed have hundreds; the dark patches dim the floor
+// and cost key points too.
+TEST(ScenarioCourseTest, SandAndDarkPatchesStarveSift) {
+  Scenario::Options o = Course(0.1, 10.0);
+  o.level = 0;
+  o.loops = 1;
+  auto mixed = Scenario::Create(o);
+  o.seabed = Scenario::SeabedKind::kSand;
+  auto sand = Scenario::Create(o);
+  o.seabed = Scenario::SeabedKind::kDark;
+  auto dark = Scenario::Create(o);
+  ASSERT_TRUE(mixed.ok()) << mixed.status();
+  ASSERT_TRUE(sand.ok()) << sand.status();
+  ASSERT_TRUE(dark.ok()) << dark.status();
+  const VehicleTrack& t = (*sand)->vehicles()[0];
+  const int n = t.frames();
+  for (double f : {0.30, 0.75}) {
+    const int i = static_cast<int>(f * n);
+    SCOPED_TRACE(i);
+    EXPECT_GT(SiftKeypoints((*mixed)->MainFrame(0, i)), 300);
+    int starved = 0;
+    for (int j = i - 6; j <= i + 6; ++j) {
+      const int k = SiftKeypoints((*sand)->MainFrame(0, j));
+      EXPECT_GE(k, 5) << j;
+      EXPECT_LE(k, 45) << j;
+      starved += k <= 30;
+    }
+    EXPECT_GE(starved, 8);
+  }
+  for (double f : {0.15, 0.50, 0.85}) {
+    const int i = static_cast<int>(f * n);
+    SCOPED_TRACE(i);
+    const cv::Mat a =
+        cv::imdecode((*dark)->MainFrame(0, i).jpeg, cv::IMREAD_GRAYSCALE);
+    const cv::Mat b =
+        cv::imdecode((*mixed)->MainFrame(0, i).jpeg, cv::IMREAD_GRAYSCALE);
+    EXPECT_LT(cv::mean(a)[0], 0.5 * cv::mean(b)[0]);
+    EXPECT_LT(SiftKeypoints((*dark)->MainFrame(0, i)),
+              SiftKeypoints((*mixed)->MainFrame(0, i)));
+  }
+  // Away from the regions the floor is the mixed seabed's.
+  EXPECT_EQ((*sand)->MainFrame(0, 0).jpeg, (*mixed)->MainFrame(0, 0).jpeg);
+}
+
+// Same options, same bytes; another seed or seabed kind, other bytes. A
+// held-out view at no offset with MainFrame's noise seed is MainFrame.
+TEST(ScenarioCourseTest, FramesRepeatExactly) {
+  Scenario::Options o = Course(0.2, 10.0);
+  o.seabed = Scenario::SeabedKind::kTextures;
+  o.loops = 1;
+  auto a = Scenario::Create(o);
+  auto b = Scenario::Create(o);
+  o.seed = 2;
+  auto c = Scenario::Create(o);
+  ASSERT_TRUE(a.ok() && b.ok() && c.ok());
+  for (int i : {0, 17, 40}) {
+    EXPECT_EQ((*a)->MainFrame(0, i).jpeg, (*b)->MainFrame(0, i).jpeg);
+    EXPECT_NE((*a)->MainFrame(0, i).jpeg, (*c)->MainFrame(0, i).jpeg);
+    auto same = (*a)->MainFrameAt(0, i, Pose2d{}, 11);
+    ASSERT_TRUE(same.ok()) << same.status();
+    EXPECT_EQ(same->jpeg, (*a)->MainFrame(0, i).jpeg);
+    auto other = (*a)->MainFrameAt(0, i, Pose2d{0, 0.3, 0.26}, 97);
+    ASSERT_TRUE(other.ok()) << other.status();
+    EXPECT_NE(other->jpeg, (*a)->MainFrame(0, i).jpeg);
+  }
+  EXPECT_EQ((*a)->MainFrameAt(0, 0, Pose2d{30.0, 0, 0}, 97).status().code(),
+            absl::StatusCode::kOutOfRange);
+}
+
+// Without the altimeter the server is sent no altitude; with it, the
+// reading. The camera model keeps the nominal altitude either way.
+TEST(ScenarioCourseTest, AltimeterReadingOnlyWhenSent) {
+  Scenario::Options o = Course(0.3, 10.0);
+  o.loops = 1;
+  for (bool altimeter : {true, false}) {
+    o.send_altimeter = altimeter;
+    auto s = Scenario::Create(o);
+    ASSERT_TRUE(s.ok()) << s.status();
+    const v1::Frame f = MakeFrame(**s, SensorSetup(), 0, 3);
+    ASSERT_EQ(f.observations_size(), 1);
+    EXPECT_EQ(f.observations(0).has_altitude_m(), altimeter);
+    EXPECT_EQ((*s)->MainCamera().altitude_m, kNominalAltitudeM);
+  }
 }
 
 }  // namespace
