@@ -13,17 +13,20 @@ target_include_directories(topomap_eval_scene PUBLIC ${CMAKE_SOURCE_DIR})
 
 add_library(topomap_eval_lib STATIC
     metrics.cc
+    reference_chain.cc
     service_runner.cc
     experiments.cc)
 target_link_libraries(topomap_eval_lib PUBLIC
     topomap_eval_scene topomap_client topomap_engine topomap_storage
+    opencv_features2d opencv_calib3d opencv_imgcodecs
     nlohmann_json::nlohmann_json)
 
 add_executable(topomap_eval topomap_eval_main.cc)
 target_link_libraries(topomap_eval PRIVATE topomap_eval_lib)
 
 topomap_add_test(NAME eval_test
-    SOURCES metrics_test.cc scene/scenario_test.cc scene/water_conditions_test.cc
+    SOURCES metrics_test.cc reference_chain_test.cc scene/scenario_test.cc
+        scene/water_conditions_test.cc
     LIBS topomap_eval_lib)
 
 # The small configuration of the whole evaluation against the real server,
