@@ -15,7 +15,8 @@ add_library(topomap_eval_lib STATIC
     metrics.cc
     reference_chain.cc
     service_runner.cc
-    experiments.cc)
+    experiments.cc
+    generalise_experiment.cc)
 target_link_libraries(topomap_eval_lib PUBLIC
     topomap_eval_scene topomap_client topomap_engine topomap_storage
     opencv_features2d opencv_calib3d opencv_imgcodecs

@@ -3,7 +3,8 @@
 
     /usr/bin/python3 eval/plot_results.py RESULTS_DIR OUT_DIR
 
-writes OUT_DIR/{growth,loop,robustness,fusion,cost,quality,nodes,survey}.png for the
+writes OUT_DIR/{growth,loop,robustness,fusion,cost,quality,nodes,survey,
+generalise}.png for the
 experiments present in RESULTS_DIR and prints the report's tables as
 Markdown. Uses Debian's python3-matplotlib (no network, no pip).
 """
@@ -324,6 +325,83 @@ def survey(r, out):
           f"{r['corrected_rpe10_m']:.4f} m / "
           f"{math.degrees(r['corrected_rpe10_rad']):.2f} deg.")
 
+def spread(x, fmt="{:.2f}"):
+    """A summary cell {min, median, max} as 'median (min-max)'."""
+    if x is None:
+        return "-"
+    return (fmt.format(x["median"]) + " (" + fmt.format(x["min"]) + "-" +
+            fmt.format(x["max"]) + ")")
+
+
+# The generalise summary's columns: (header, summary field, format). A new
+# metric (a tracking state share, say) is one more row here and one more
+# Column in eval/generalise_experiment.cc.
+GENERALISE_COLUMNS = [
+    ("service, last pass (m)", "pass{last}_service_error_m", "{:.2f}"),
+    ("service VO alone (m)", "pass{last}_odometry_error_m", "{:.2f}"),
+    ("plain chain (m)", "pass{last}_reference_error_m", "{:.2f}"),
+    ("revisits localised", "revisit_localized_share", "{:.0%}"),
+    ("Localize OK", "localize_ok_share", "{:.0%}"),
+    ("largest OK error (m)", "localize_max_ok_error_m", "{:.2f}"),
+    ("key points, min", "keypoints_min", "{:.0f}"),
+]
+
+
+def generalise(r, out):
+    scenes, summary = r["scenes"], r["summary"]
+    last = max(len(s["passes"]) for s in scenes)
+    steps = sorted({row["step_fraction"] for row in summary})
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k, step in enumerate(steps):
+        rows = [x for x in summary if x["step_fraction"] == step]
+        levels = [x["level"] + 0.08 * k for x in rows]
+        for field, style, label in (
+                (f"pass{last}_service_error_m", "o-", "topomap"),
+                (f"pass{last}_reference_error_m", "s--", "plain chain")):
+            med = [x[field]["median"] for x in rows]
+            lo = [x[field]["median"] - x[field]["min"] for x in rows]
+            hi = [x[field]["max"] - x[field]["median"] for x in rows]
+            ax.errorbar(levels, med, yerr=[lo, hi], fmt=style, capsize=3,
+                        label=f"{label}, step {step:.0%}")
+    ax.set_yscale("symlog", linthresh=0.1)
+    finish_error_axis(ax, sorted({x["level"] for x in summary}),
+                      "water level", f"Scene family: pass {last}, median "
+                      "and spread over seeds and seabeds")
+    save(fig, out, "generalise")
+
+    print(f"\n### Generalisation ({r['size']} size, {len(scenes)} scenes, "
+          f"{r['metres_per_pixel'] * 100:g} cm/px, {r['seabed_side_m']:g} m "
+          f"seabed, {r['loop_length_m']:g} m lap x {r['loops']}, altimeter "
+          f"{'sent' if r['send_altimeter'] else 'not sent'})\n")
+    print("Median (min-max) over seeds, seabeds and turn rates; pass "
+          f"{last} for the errors.\n")
+    print("| level | step | scenes | " +
+          " | ".join(h for h, _, _ in GENERALISE_COLUMNS) + " |")
+    print("|---|---|---|" + "---|" * len(GENERALISE_COLUMNS))
+    for x in summary:
+        cells = [spread(x.get(f.format(last=last)), fmt)
+                 for _, f, fmt in GENERALISE_COLUMNS]
+        print(f"| {x['level']} | {x['step_fraction']:.0%} | {x['scenes']} | "
+              + " | ".join(cells) + " |")
+    print("\nPer scene: mean position error per pass (m), service / its VO "
+          "alone / plain chain.\n")
+    print("| seabed | seed | level | step | turn (deg) | service | VO | plain "
+          "| revisits localised | Localize OK / NOT_FOUND | largest OK "
+          "error (m) | key points min / median |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for s in scenes:
+        def per_pass(field):
+            return " / ".join(f"{p[field]:.2f}" for p in s["passes"])
+        loc = s["localize"]
+        print(f"| {s['seabed']} | {s['seed']} | {s['level']} | "
+              f"{s['step_fraction']:.0%} | {s['max_turn_deg']:.1f} | "
+              f"{per_pass('service_error_m')} | "
+              f"{per_pass('odometry_error_m')} | "
+              f"{per_pass('reference_error_m')} | "
+              f"{s['revisit_localized_share']:.0%} | {loc['ok']} / "
+              f"{loc['not_found']} | {loc['max_ok_error_m']:.2f} | "
+              f"{s['keypoints_min']:.0f} / {s['keypoints_median']:.0f} |")
+
 
 def main():
     src, out = sys.argv[1], sys.argv[2]
@@ -334,7 +412,7 @@ def main():
         loop(loop_r, out)
     for name, fn in (("robustness", robustness), ("fusion", fusion),
                      ("cost", cost), ("quality", quality), ("nodes", nodes),
-                     ("survey", survey)):
+                     ("survey", survey), ("generalise", generalise)):
         r = load(src, name)
         if r:
             fn(r, out)

@@ -16,6 +16,7 @@
 
 #include "client/topomap_client.h"
 #include "eval/experiments.h"
+#include "eval/generalise_experiment.h"
 
 namespace {
 
@@ -29,6 +30,8 @@ int main(int argc, char** argv) {
   CLI::App app{"Runs topomap's evaluation against a running topomapd"};
   std::string server = "127.0.0.1:50051", size = "full", out = "eval-results";
   std::string data_dir = "/usr/share/doc/opencv-doc/examples/data";
+  // "generalise" (the scene family, hours at full size) runs only when
+  // asked for.
   std::vector<std::string> which = {"loop",    "robustness", "fusion", "cost",
                                     "quality", "nodes",      "survey"};
   int level = -1, width = 320;
@@ -38,9 +41,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--experiments", which,
                  "Any of loop, robustness, fusion, cost, quality, nodes, "
-                 "survey")
+                 "survey, generalise")
       ->check(CLI::IsMember({"loop", "robustness", "fusion", "cost", "quality",
-                             "nodes", "survey"}))
+                             "nodes", "survey", "generalise"}))
       ->capture_default_str();
   app.add_option("--out", out, "Folder for the JSON results")
       ->capture_default_str();
@@ -48,7 +51,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--level", level,
                  "Water level 0..4 for loop, fusion, cost, quality, nodes, "
-                 "survey "
+                 "survey; generalise's only level "
                  "(default: the size's)")
       ->check(CLI::Range(0, 4));
   app.add_option("--width", width, "Camera width: 320 (x 240) or 640 (x 480)")
@@ -78,7 +81,16 @@ int main(int argc, char** argv) {
       {"cost", topomap::eval::RunCost},
       {"quality", topomap::eval::RunQuality},
       {"nodes", topomap::eval::RunNodes},
-      {"survey", topomap::eval::RunSurvey}};
+      {"survey", topomap::eval::RunSurvey},
+      {"generalise",
+       [&](topomap::client::TopomapClient& c, const EvalConfig& e) {
+         topomap::eval::GeneraliseConfig g =
+             size == "small" ? topomap::eval::GeneraliseConfig::Small()
+                             : topomap::eval::GeneraliseConfig::Full();
+         g.data_dir = e.data_dir;
+         if (level >= 0) g.levels = {level};
+         return topomap::eval::RunGeneralise(c, g);
+       }}};
   std::filesystem::create_directories(out);
   for (const std::string& name : which) {
     const auto start = std::chrono::steady_clock::now();
