@@ -153,7 +153,7 @@ std::vector<testing::SeabedRegion> Regions(Scenario::SeabedKind kind,
       return {};
     case Scenario::SeabedKind::kSand:
       at = {0.30, 0.75};
-      radius = 1.5 * footprint_m;
+      radius = 1.25 * footprint_m;
       break;
     case Scenario::SeabedKind::kDark:
       at = {0.15, 0.50, 0.85};

@@ -63,7 +63,7 @@ class Scenario {
   enum class SeabedKind {
     kMixed,     // the built-in list of opencv-doc photographs
     kTextures,  // other opencv-doc photographs, none of the built-in list
-    // kMixed with two sand areas (1.5 footprint widths in radius) at 30% and
+    // kMixed with two sand areas (1.25 footprint widths in radius) at 30% and
     // 75% of the first pass: stretches with only a few SIFT key points.
     kSand,
     // kMixed with three darker patches (one footprint width in radius, 0.3
