@@ -6,6 +6,7 @@
 
 #include "client/topomap_client.h"
 #include "eval/experiments.h"
+#include "eval/generalise_experiment.h"
 #include "tests/server_process.h"
 
 namespace topomap::eval {
@@ -196,6 +197,46 @@ TEST_F(EvalSmallTest, ResurveyLocalisesAgainstTheSurvey) {
             0.5 * (*r)["odometry_ate_rmse_m"].get<double>());
   EXPECT_LT(resurvey["nodes_added"].get<int>(),
             passes[0]["nodes_added"].get<int>() / 2);
+}
+
+// Two scenes of the generalise grid (docs/EVALUATION.md, 9) in clear water,
+// 30% steps: the run reports every pass beside the plain chain, which
+// follows the held-out photographs' lap closely; the sandy seabed has its
+// low-texture stretch. No bound on the service yet (issue 13 is to meet
+// them); the numbers are in the report.
+TEST_F(EvalSmallTest, GeneraliseScoresServiceBesideThePlainChain) {
+  GeneraliseConfig config = GeneraliseConfig::Small();
+  config.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+  config.seabeds = {Scenario::SeabedKind::kTextures,
+                    Scenario::SeabedKind::kSand};
+  config.levels = {0};
+  config.step_fractions = {0.3};
+  auto r = RunGeneralise(*client_, config);
+  ASSERT_TRUE(r.ok()) << r.status();
+  const auto& scenes = (*r)["scenes"];
+  ASSERT_EQ(scenes.size(), 2u);
+  for (const auto& s : scenes) {
+    SCOPED_TRACE(s["seabed"].get<std::string>());
+    EXPECT_EQ(s["frames"].get<int>(), 3 * 48);
+    ASSERT_EQ(s["passes"].size(), 3u);
+    const auto& l = s["localize"];
+    EXPECT_EQ(l["frames"].get<int>(),
+              l["ok"].get<int>() + l["not_found"].get<int>());
+    EXPECT_GT(l["frames"].get<int>(), 5);
+    EXPECT_GE(s["max_turn_deg"].get<double>(), 10.0);
+  }
+  const auto& textures = scenes[0];
+  for (const auto& p : textures["passes"]) {
+    EXPECT_LT(p["reference_error_m"].get<double>(), 0.5);
+    EXPECT_GT(p["reference_ok_share"].get<double>(), 0.95);
+  }
+  EXPECT_GT(textures["keypoints_min"].get<double>(), 100);
+  EXPECT_LE(scenes[1]["keypoints_min"].get<double>(), 30);
+  const auto& summary = (*r)["summary"];
+  ASSERT_EQ(summary.size(), 1u);
+  EXPECT_EQ(summary[0]["scenes"].get<int>(), 2);
+  EXPECT_LE(summary[0]["pass3_reference_error_m"]["min"].get<double>(),
+            summary[0]["pass3_reference_error_m"]["max"].get<double>());
 }
 
 }  // namespace
