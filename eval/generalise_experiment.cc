@@ -253,6 +253,16 @@ std::string SeabedKindName(Scenario::SeabedKind kind) {
   return "unknown";
 }
 
+std::optional<Scenario::SeabedKind> SeabedKindFromName(
+    const std::string& name) {
+  for (Scenario::SeabedKind k :
+       {Scenario::SeabedKind::kMixed, Scenario::SeabedKind::kTextures,
+        Scenario::SeabedKind::kSand, Scenario::SeabedKind::kDark}) {
+    if (SeabedKindName(k) == name) return k;
+  }
+  return std::nullopt;
+}
+
 GeneraliseConfig GeneraliseConfig::Full() { return GeneraliseConfig(); }
 
 GeneraliseConfig GeneraliseConfig::Small() {

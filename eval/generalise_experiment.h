@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -50,8 +51,10 @@ struct GeneraliseConfig {
   static GeneraliseConfig Small();
 };
 
-// The name the report gives a seabed kind: mixed, textures, sand, dark.
+// The name the report gives a seabed kind: mixed, textures, sand, dark;
+// and back (nullopt for another name).
 std::string SeabedKindName(Scenario::SeabedKind kind);
+std::optional<Scenario::SeabedKind> SeabedKindFromName(const std::string& name);
 
 // Maps every scene of the grid through the real topomapd behind `client`
 // with the server's default options (CreateMap with only the camera model;

@@ -57,6 +57,23 @@ int main(int argc, char** argv) {
   app.add_option("--width", width, "Camera width: 320 (x 240) or 640 (x 480)")
       ->check(CLI::IsMember({320, 640}))
       ->capture_default_str();
+  std::vector<double> steps;
+  std::vector<std::string> seabeds;
+  std::vector<uint32_t> seeds;
+  app.add_option("--steps", steps,
+                 "generalise: frame steps, fractions of the footprint's "
+                 "width, comma-separated (default: the size's)")
+      ->delimiter(',')
+      ->check(CLI::Range(0.01, 0.6));
+  app.add_option("--seabeds", seabeds,
+                 "generalise: seabed kinds, comma-separated, of mixed, "
+                 "textures, sand, dark (default: the size's)")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"mixed", "textures", "sand", "dark"}));
+  app.add_option("--seeds", seeds,
+                 "generalise: seabed seeds, comma-separated (default: the "
+                 "size's)")
+      ->delimiter(',');
   CLI11_PARSE(app, argc, argv);
 
   cv::setNumThreads(1);
@@ -89,6 +106,14 @@ int main(int argc, char** argv) {
                              : topomap::eval::GeneraliseConfig::Full();
          g.data_dir = e.data_dir;
          if (level >= 0) g.levels = {level};
+         if (!steps.empty()) g.step_fractions = steps;
+         if (!seeds.empty()) g.seeds = seeds;
+         if (!seabeds.empty()) {
+           g.seabeds.clear();
+           for (const std::string& name : seabeds) {
+             g.seabeds.push_back(*topomap::eval::SeabedKindFromName(name));
+           }
+         }
          return topomap::eval::RunGeneralise(c, g);
        }}};
   std::filesystem::create_directories(out);
