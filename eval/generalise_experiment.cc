@@ -305,6 +305,9 @@ json SummariseGeneralise(const json& scenes) {
 
 absl::StatusOr<json> RunGeneralise(client::TopomapClient& client,
                                    const GeneraliseConfig& config) {
+  if (config.heldout_every < 1) {
+    return absl::InvalidArgumentError("heldout_every must be >= 1");
+  }
   json scenes = json::array();
   int counter = 0;
   const size_t total = config.seeds.size() * config.seabeds.size() *

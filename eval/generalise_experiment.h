@@ -17,7 +17,7 @@ namespace topomap::eval {
 // (seeds x seabed kinds x water levels x frame steps x turn rates), every
 // scene the same size and camera. Full() is the whole grid (600 scenes,
 // many hours); Small() is every level at 20% steps over a sandy seabed and
-// a held-out kind (10 scenes, about ten minutes on two busy cores).
+// a held-out kind (10 scenes, 3.5 minutes on two busy cores).
 struct GeneraliseConfig {
   std::string data_dir;  // opencv-doc photographs
   std::vector<uint32_t> seeds = {1, 2, 3};
@@ -61,9 +61,9 @@ std::optional<Scenario::SeabedKind> SeabedKindFromName(const std::string& name);
 // a map of its own per scene, removed afterwards), and scores it against
 // the truth beside the plain reference chain (ReferenceChain) over the same
 // frames. Returns {"experiment": "generalise", "scenes": [...],
-// "summary": [...]}, documented in docs/EVALUATION.md. Scene errors
-// (InvalidArgument for a grid that does not fit) and RPC errors other than
-// a Localize NOT_FOUND end the run.
+// "summary": [...]}, documented in docs/EVALUATION.md. InvalidArgument for
+// heldout_every < 1 or a grid whose scenes do not fit; scene errors and RPC
+// errors other than a Localize NOT_FOUND end the run.
 absl::StatusOr<nlohmann::json> RunGeneralise(client::TopomapClient& client,
                                              const GeneraliseConfig& config);
 

@@ -128,7 +128,8 @@ class Scenario {
   const std::vector<VehicleTrack>& vehicles() const { return vehicles_; }
   const WaterConditions& water() const { return water_; }
   // The camera models the server is told about (altitude from the
-  // altimeter, per frame). Nominal altitude 1.6 m, fx = width.
+  // altimeter, per frame, when the scenario sends it). Nominal altitude
+  // 1.6 m, fx = 1.6 / metres_per_pixel * width / 320 (fx = width at 5 mm).
   CameraModel MainCamera() const;
   CameraModel SecondCamera() const;
 
