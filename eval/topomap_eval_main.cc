@@ -16,6 +16,7 @@
 
 #include "client/topomap_client.h"
 #include "eval/experiments.h"
+#include "eval/generalise_experiment.h"
 
 namespace {
 
@@ -29,6 +30,8 @@ int main(int argc, char** argv) {
   CLI::App app{"Runs topomap's evaluation against a running topomapd"};
   std::string server = "127.0.0.1:50051", size = "full", out = "eval-results";
   std::string data_dir = "/usr/share/doc/opencv-doc/examples/data";
+  // "generalise" (the scene family, hours at full size) runs only when
+  // asked for.
   std::vector<std::string> which = {"loop",    "robustness", "fusion", "cost",
                                     "quality", "nodes",      "survey"};
   int level = -1, width = 320;
@@ -38,9 +41,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--experiments", which,
                  "Any of loop, robustness, fusion, cost, quality, nodes, "
-                 "survey")
+                 "survey, generalise")
       ->check(CLI::IsMember({"loop", "robustness", "fusion", "cost", "quality",
-                             "nodes", "survey"}))
+                             "nodes", "survey", "generalise"}))
       ->capture_default_str();
   app.add_option("--out", out, "Folder for the JSON results")
       ->capture_default_str();
@@ -48,12 +51,29 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--level", level,
                  "Water level 0..4 for loop, fusion, cost, quality, nodes, "
-                 "survey "
+                 "survey; generalise's only level "
                  "(default: the size's)")
       ->check(CLI::Range(0, 4));
   app.add_option("--width", width, "Camera width: 320 (x 240) or 640 (x 480)")
       ->check(CLI::IsMember({320, 640}))
       ->capture_default_str();
+  std::vector<double> steps;
+  std::vector<std::string> seabeds;
+  std::vector<uint32_t> seeds;
+  app.add_option("--steps", steps,
+                 "generalise: frame steps, fractions of the footprint's "
+                 "width, comma-separated (default: the size's)")
+      ->delimiter(',')
+      ->check(CLI::Range(0.01, 0.6));
+  app.add_option("--seabeds", seabeds,
+                 "generalise: seabed kinds, comma-separated, of mixed, "
+                 "textures, sand, dark (default: the size's)")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"mixed", "textures", "sand", "dark"}));
+  app.add_option("--seeds", seeds,
+                 "generalise: seabed seeds, comma-separated (default: the "
+                 "size's)")
+      ->delimiter(',');
   CLI11_PARSE(app, argc, argv);
 
   cv::setNumThreads(1);
@@ -78,7 +98,24 @@ int main(int argc, char** argv) {
       {"cost", topomap::eval::RunCost},
       {"quality", topomap::eval::RunQuality},
       {"nodes", topomap::eval::RunNodes},
-      {"survey", topomap::eval::RunSurvey}};
+      {"survey", topomap::eval::RunSurvey},
+      {"generalise",
+       [&](topomap::client::TopomapClient& c, const EvalConfig& e) {
+         topomap::eval::GeneraliseConfig g =
+             size == "small" ? topomap::eval::GeneraliseConfig::Small()
+                             : topomap::eval::GeneraliseConfig::Full();
+         g.data_dir = e.data_dir;
+         if (level >= 0) g.levels = {level};
+         if (!steps.empty()) g.step_fractions = steps;
+         if (!seeds.empty()) g.seeds = seeds;
+         if (!seabeds.empty()) {
+           g.seabeds.clear();
+           for (const std::string& name : seabeds) {
+             g.seabeds.push_back(*topomap::eval::SeabedKindFromName(name));
+           }
+         }
+         return topomap::eval::RunGeneralise(c, g);
+       }}};
   std::filesystem::create_directories(out);
   for (const std::string& name : which) {
     const auto start = std::chrono::steady_clock::now();
