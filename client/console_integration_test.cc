@@ -221,7 +221,7 @@ TEST_F(ConsoleTest, MapsCreateListInfoDelete) {
   EXPECT_EQ(Run({"maps", "info", "reef"}), 1);
   EXPECT_NE(err_.find("NOT_FOUND"), std::string::npos) << err_;
   ASSERT_EQ(Run({"--json", "maps", "list"}), 0);
-  EXPECT_EQ(out_, "{\"map_ids\":[\"wreck\"]}\n");
+  EXPECT_EQ(out_, "{\"map_ids\":[\"wreck\"],\"unavailable_maps\":[]}\n");
   // Usage errors are CLI11's exit code, not a crash.
   EXPECT_NE(Run({"maps", "frobnicate"}), 0);
 }

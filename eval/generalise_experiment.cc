@@ -144,7 +144,11 @@ absl::StatusOr<json> RunScene(client::TopomapClient& client,
   const std::vector<Pose2d> odometry = ChainOdometry(predicted, corrected);
 
   json passes = json::array();
-  int revisits = 0, revisits_localized = 0;
+  int revisits = 0, revisits_localized = 0, lost = 0, relocalized = 0;
+  for (const FrameRecord& f : run.frames) {
+    lost += f.tracking == v1::TRACKING_STATE_LOST;
+    relocalized += f.tracking == v1::TRACKING_STATE_RELOCALIZED;
+  }
   for (int p = 0; p <= t.pass.back(); ++p) {
     int begin = t.frames(), end = 0, localized = 0, odometry_ok = 0,
         reference_ok = 0;
@@ -187,6 +191,8 @@ absl::StatusOr<json> RunScene(client::TopomapClient& client,
       {"passes", passes},
       {"revisit_localized_share",
        revisits > 0 ? double(revisits_localized) / revisits : 0.0},
+      {"lost_share", double(lost) / std::max(1, t.frames())},
+      {"relocalized", relocalized},
       {"keypoints_min", *std::min_element(keypoints.begin(), keypoints.end())},
       {"keypoints_median", Median(keypoints)},
       {"reference_keypoints_min", *std::min_element(reference_keypoints.begin(),
@@ -228,6 +234,8 @@ std::vector<Column> Columns(int passes) {
   };
   columns.push_back(
       field("revisit_localized_share", "revisit_localized_share"));
+  columns.push_back(field("lost_share", "lost_share"));
+  columns.push_back(field("relocalized", "relocalized"));
   columns.push_back(field("localize_ok_share", "localize", "ok_share"));
   columns.push_back(
       field("localize_max_ok_error_m", "localize", "max_ok_error_m"));

@@ -341,6 +341,8 @@ GENERALISE_COLUMNS = [
     ("service VO alone (m)", "pass{last}_odometry_error_m", "{:.2f}"),
     ("plain chain (m)", "pass{last}_reference_error_m", "{:.2f}"),
     ("revisits localised", "revisit_localized_share", "{:.0%}"),
+    ("frames lost", "lost_share", "{:.0%}"),
+    ("relocalised", "relocalized", "{:.0f}"),
     ("Localize OK", "localize_ok_share", "{:.0%}"),
     ("largest OK error (m)", "localize_max_ok_error_m", "{:.2f}"),
     ("key points, min", "keypoints_min", "{:.0f}"),

@@ -132,6 +132,7 @@ absl::StatusOr<std::vector<VehicleRun>> MapScenario(
         rec.corrected = FromProto(r->corrected_pose());
         rec.localized = r->localized();
         rec.odometry_ok = r->odometry_ok();
+        rec.tracking = r->tracking_state();
         rec.keypoints = r->keypoints();
         rec.node_count = r->node_count();
         rec.confidence = r->localization_confidence();

@@ -36,6 +36,7 @@ struct FrameRecord {
   Pose2d corrected;  // IngestResult.corrected_pose
   bool localized = false;
   bool odometry_ok = false;
+  v1::TrackingState tracking = v1::TRACKING_STATE_TRACKING;
   int keypoints = 0;
   int node_count = 0;  // all sensors, after the frame
   double confidence = 0.0;

@@ -45,7 +45,11 @@ TEST(ConcurrencyTest, EightVehiclesOneMapWatchedAndPlanned) {
   std::atomic<int> plans_ok{0};
   std::thread planner([&] {
     auto nav = v1::NavigationService::NewStub(server->NewChannel());
-    while (!mapping_done) {
+    // Until mapping is done and at least one plan succeeded: on a loaded
+    // machine the vehicles may finish before the first place exists for
+    // the planner, and the test waits on that event rather than on time.
+    for (int tries = 0; (!mapping_done || plans_ok == 0) && tries < 3000;
+         ++tries) {
       v1::PlanPathRequest p;
       p.set_map_id("reef");
       p.mutable_from()->set_place_id(1);

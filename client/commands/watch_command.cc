@@ -38,10 +38,9 @@ void AddWatchCommand(CLI::App& app, Console* console) {
         std::cout << absl::StrFormat(
             "%s seq %d %s %s pose (%.3f, %.3f, %.3f) nodes +%d -%d%s\n",
             c.vehicle_id(), c.sequence(), c.placed() ? "placed" : "unplaced",
-            TrackingStateName(c.tracking_state()),
-            c.vehicle_pose().x(), c.vehicle_pose().y(),
-            c.vehicle_pose().heading(), c.nodes_added_size(),
-            c.nodes_removed_size(),
+            TrackingStateName(c.tracking_state()), c.vehicle_pose().x(),
+            c.vehicle_pose().y(), c.vehicle_pose().heading(),
+            c.nodes_added_size(), c.nodes_removed_size(),
             c.has_place_added()
                 ? absl::StrCat(" place ", c.place_added().place_id())
                 : "");
