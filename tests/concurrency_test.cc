@@ -40,7 +40,7 @@ TEST(ConcurrencyTest, EightVehiclesOneMapWatchedAndPlanned) {
     while (watch->Read(&c) && !c.map_deleted()) seen.push_back(c);
   });
 
-  // The planner: paths between the first and newest places while mapping.
+  // The planner: paths along a vehicle's lane while mapping.
   std::atomic<bool> mapping_done{false};
   std::atomic<int> plans_ok{0};
   std::thread planner([&] {
@@ -52,11 +52,14 @@ TEST(ConcurrencyTest, EightVehiclesOneMapWatchedAndPlanned) {
          ++tries) {
       v1::PlanPathRequest p;
       p.set_map_id("reef");
-      p.mutable_from()->set_place_id(1);
+      // Along the first vehicle's own lane: the lanes are 0.3 m apart and
+      // the sonar's random signatures localise nowhere, so only odometry
+      // edges join places, and a path between lanes does not exist.
+      p.mutable_from()->set_vehicle_id("auv0");
       p.mutable_to()->mutable_position()->set_x(2.0);
-      p.mutable_to()->mutable_position()->set_y(2.0);
+      p.mutable_to()->mutable_position()->set_y(0.5);
       v1::PlanPathResponse r;
-      if (nav->PlanPath(Ctx().get(), p, &r).ok() && r.place_ids(0) == 1) {
+      if (nav->PlanPath(Ctx().get(), p, &r).ok() && r.place_ids_size() > 0) {
         ++plans_ok;
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(20));

@@ -22,6 +22,18 @@ namespace {
 constexpr double kMpp = 0.005;       // camera and mosaic: 5 mm per pixel
 constexpr double kNoiseSigma = 8.0;  // grey levels
 
+// `image` with Gaussian sensor noise of `sigma` grey levels.
+cv::Mat WithNoise(cv::Mat image, uint64_t seed, double sigma) {
+  cv::Mat noise(image.size(), CV_16S);
+  cv::RNG rng(seed);
+  rng.fill(noise, cv::RNG::NORMAL, 0, sigma);
+  cv::Mat noisy;
+  image.convertTo(noisy, CV_16S);
+  noisy += noise;
+  noisy.convertTo(image, CV_8U);
+  return image;
+}
+
 class MapEngineTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -59,15 +71,11 @@ class MapEngineTest : public ::testing::Test {
     obs.sensor = SensorId("cam");
     // Sensor noise, different in every frame, as a real camera has: without
     // it visual odometry on rendered frames is unrealistically exact.
-    cv::Mat image = seabed_->Render(truth, Camera());
-    cv::Mat noise(image.size(), CV_16S);
-    cv::RNG rng(static_cast<uint64_t>(seq) * 7919 + vehicle.size());
-    rng.fill(noise, cv::RNG::NORMAL, 0, kNoiseSigma);
-    cv::Mat noisy;
-    image.convertTo(noisy, CV_16S);
-    noisy += noise;
-    noisy.convertTo(image, CV_8U);
-    obs.image = testing::EncodeJpeg(image, 92);
+    obs.image = testing::EncodeJpeg(
+        WithNoise(seabed_->Render(truth, Camera()),
+                  static_cast<uint64_t>(seq) * 7919 + vehicle.size(),
+                  kNoiseSigma),
+        92);
     f.observations.push_back(std::move(obs));
     return f;
   }
@@ -189,15 +197,10 @@ TEST_F(MapEngineTest, RevisitsLocaliseAndCorrectOdometry) {
 // A frame the camera sees nothing in: an even grey floor with sensor noise
 // (a sand flat at night, a silt cloud).
 FrameInput Blind(FrameInput f, int64_t seq) {
-  cv::Mat image(240, 320, CV_8UC1, cv::Scalar(128));
-  cv::Mat noise(image.size(), CV_16S);
-  cv::RNG rng(static_cast<uint64_t>(seq) * 104729);
-  rng.fill(noise, cv::RNG::NORMAL, 0, 3.0);
-  cv::Mat noisy;
-  image.convertTo(noisy, CV_16S);
-  noisy += noise;
-  noisy.convertTo(image, CV_8U);
-  f.observations[0].image = testing::EncodeJpeg(image, 92);
+  f.observations[0].image =
+      testing::EncodeJpeg(WithNoise(cv::Mat(240, 320, CV_8UC1, cv::Scalar(128)),
+                                    static_cast<uint64_t>(seq) * 104729, 3.0),
+                          92);
   return f;
 }
 
