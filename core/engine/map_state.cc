@@ -107,7 +107,6 @@ absl::StatusOr<Pose2d> MapState::Predict(
   Pose2d predicted = vehicle.pose;
   TrackingMemory& memory = vehicle.tracking;
   *coasted = false;
-  bool odometry_ran = false;
   for (const Perception& p : perceptions) {
     const SensorMap* s = sensor(p.sensor);
     if (s->config.kind != SensorKind::kCamera || !p.has_keypoints) continue;
@@ -117,7 +116,6 @@ absl::StatusOr<Pose2d> MapState::Predict(
       vehicle.odometry_sensor = s->config.id;
     }
     if (vehicle.odometry_sensor != s->config.id) continue;
-    odometry_ran = true;
     auto step = vehicle.odometry->AddFrame(p.features, p.altitude_m);
     if (step.ok()) {
       result->odometry_ok = !step->first_frame;
@@ -146,9 +144,6 @@ absl::StatusOr<Pose2d> MapState::Predict(
       vehicle.heading_variance += sh * sh;
     }
     break;  // the first camera drives the odometry
-  }
-  if (odometry_ran) {
-    memory.metres_per_pixel = vehicle.odometry->metres_per_pixel();
   }
   if (frame.timestamp_us > 0) memory.last_timestamp_us = frame.timestamp_us;
   // Offsets at the tracked ground scale: a camera frame without its own

@@ -33,6 +33,10 @@ MapSnapshot MapState::Export() const {
     vs.position_variance = v.position_variance;
     vs.heading_variance = v.heading_variance;
     vs.tracking = v.tracking;
+    // The odometry owns the tracked ground scale; the snapshot carries it.
+    if (v.odometry) {
+      vs.tracking.metres_per_pixel = v.odometry->metres_per_pixel();
+    }
     vs.last_sequence = v.last_sequence;
     vs.last_place = v.last_place;
     vs.recent_places.assign(v.recent_places.begin(), v.recent_places.end());
