@@ -20,6 +20,7 @@ build_packages=(
   libgtest-dev libgmock-dev
   libbenchmark-dev
   libboost-graph-dev
+  libceres-dev
   opencv-doc
   python3 python3-grpcio python3-protobuf python3-numpy python3-opencv
   python3-matplotlib

@@ -1,0 +1,11 @@
+# core/optimization: the place graph as a 2D pose graph (SE(2)), optimised
+# with Ceres Solver, and the anchoring that moves cells with their places.
+find_package(Ceres 2.1 REQUIRED)
+
+add_library(topomap_optimization STATIC pose_graph_options.cc)
+target_link_libraries(topomap_optimization
+    PUBLIC topomap_common absl::flat_hash_map absl::span
+    PRIVATE Ceres::ceres)
+
+topomap_add_test(NAME se2_residual_test SOURCES se2_residual_test.cc
+    LIBS topomap_optimization Ceres::ceres)
