@@ -2,10 +2,14 @@
 # with Ceres Solver, and the anchoring that moves cells with their places.
 find_package(Ceres 2.1 REQUIRED)
 
-add_library(topomap_optimization STATIC pose_graph_options.cc)
+add_library(topomap_optimization STATIC
+    pose_graph_options.cc pose_graph_2d.cc)
 target_link_libraries(topomap_optimization
     PUBLIC topomap_common absl::flat_hash_map absl::span
     PRIVATE Ceres::ceres)
 
 topomap_add_test(NAME se2_residual_test SOURCES se2_residual_test.cc
     LIBS topomap_optimization Ceres::ceres)
+topomap_add_test(NAME pose_graph_2d_test
+    SOURCES pose_graph_2d_test.cc pose_graph_test_util.cc
+    LIBS topomap_optimization)
