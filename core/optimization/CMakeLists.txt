@@ -3,7 +3,8 @@
 find_package(Ceres 2.1 REQUIRED)
 
 add_library(topomap_optimization STATIC
-    pose_graph_options.cc pose_graph_2d.cc)
+    pose_graph_options.cc pose_graph_2d.cc place_corrections.cc
+    cell_anchors.cc)
 target_link_libraries(topomap_optimization
     PUBLIC topomap_common absl::flat_hash_map absl::span
     PRIVATE Ceres::ceres)
@@ -12,4 +13,8 @@ topomap_add_test(NAME se2_residual_test SOURCES se2_residual_test.cc
     LIBS topomap_optimization Ceres::ceres)
 topomap_add_test(NAME pose_graph_2d_test
     SOURCES pose_graph_2d_test.cc pose_graph_test_util.cc
+    LIBS topomap_optimization)
+topomap_add_test(NAME place_corrections_test
+    SOURCES place_corrections_test.cc LIBS topomap_optimization)
+topomap_add_test(NAME cell_anchors_test SOURCES cell_anchors_test.cc
     LIBS topomap_optimization)
