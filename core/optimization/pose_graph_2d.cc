@@ -13,6 +13,7 @@
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
+#include "core/optimization/odometry_chain_check.h"
 #include "core/optimization/se2_residual.h"
 
 namespace topomap::optimization {
@@ -265,6 +266,64 @@ double Chi2(const Graph& g, const std::vector<PoseConstraint>& edges, int i,
   return e.dot(edges[i].information * e);
 }
 
+// The odometry chain's verdict on each loop (in g.loops order): chi^2 of
+// the loop against the chain joining its places, or -1 when no chain of
+// forward odometry edges (from -> to, the first out of each place) joins
+// them. O(nodes) to find the chains, then O(places between) per loop.
+std::vector<double> OdometryChi2(const Graph& g,
+                                 const std::vector<PoseConstraint>& edges) {
+  const int n = static_cast<int>(g.initial.size());
+  std::vector<int> next_edge(n, -1);
+  std::vector<char> has_incoming(n, 0);
+  for (size_t i = 0; i < edges.size(); ++i) {
+    if (edges[i].kind != ConstraintKind::kOdometry) continue;
+    if (next_edge[g.from[i]] >= 0) continue;
+    next_edge[g.from[i]] = static_cast<int>(i);
+    has_incoming[g.to[i]] = 1;
+  }
+  // Chains from their heads; a node on none (or on a cycle) keeps -1.
+  std::vector<int> chain(n, -1), position(n, -1);
+  for (int head = 0; head < n; ++head) {
+    if (has_incoming[head] || next_edge[head] < 0) continue;
+    int at = head;
+    for (int k = 0; at >= 0 && chain[at] < 0; ++k) {
+      chain[at] = head;
+      position[at] = k;
+      at = next_edge[at] >= 0 ? g.to[next_edge[at]] : -1;
+    }
+  }
+  std::vector<internal::ChainStep> steps;
+  const auto collect = [&](int a, int b) {
+    steps.clear();
+    for (int at = a; at != b;) {
+      const int e = next_edge[at];
+      steps.push_back({edges[e].measurement, edges[e].information.inverse()});
+      at = g.to[e];
+    }
+  };
+  std::vector<double> out;
+  out.reserve(g.loops.size());
+  for (int l : g.loops) {
+    const int a = g.from[l], b = g.to[l];
+    if (chain[a] < 0 || chain[a] != chain[b]) {
+      out.push_back(-1.0);
+      continue;
+    }
+    const Eigen::Matrix3d loop_cov = edges[l].information.inverse();
+    internal::ChainPrediction predicted;
+    if (position[a] < position[b]) {
+      collect(a, b);
+      predicted = internal::ComposeChain(steps);
+    } else {
+      collect(b, a);
+      predicted = internal::InvertPrediction(internal::ComposeChain(steps));
+    }
+    out.push_back(
+        internal::LoopChi2(predicted, edges[l].measurement, loop_cov));
+  }
+  return out;
+}
+
 }  // namespace
 
 absl::StatusOr<PoseGraphResult> OptimizePoseGraph(
@@ -291,7 +350,17 @@ absl::StatusOr<PoseGraphResult> OptimizePoseGraph(
     return absl::OkStatus();
   };
 
-  const bool has_loops = !g.loops.empty();
+  // The odometry check first: a loop the chain between its places rules out
+  // takes no part in any solve.
+  const std::vector<double> odometry_chi2 = OdometryChi2(g, constraints);
+  std::vector<bool> ruled_out(g.loops.size(), false);
+  int candidates = 0;
+  for (size_t k = 0; k < g.loops.size(); ++k) {
+    ruled_out[k] = odometry_chi2[k] > options.odometry_chi2_gate;
+    use[g.loops[k]] = !ruled_out[k];
+    candidates += ruled_out[k] ? 0 : 1;
+  }
+  const bool has_loops = candidates > 0;
   if (has_loops && options.switchable_loops && options.cauchy_warm_start) {
     // Graduated: each scale a third of the one before, down to
     // warm_start_loss_scale, each solve starting from the last.
@@ -310,20 +379,22 @@ absl::StatusOr<PoseGraphResult> OptimizePoseGraph(
   for (size_t k = 0; k < g.loops.size(); ++k) {
     LoopClosureReport report;
     report.constraint_index = g.loops[k];
-    report.switch_value = switches[k];
+    report.odometry_chi2 = odometry_chi2[k];
+    report.switch_value = ruled_out[k] ? 0.0 : switches[k];
     report.chi2_judged = Chi2(g, constraints, g.loops[k], poses);
     report.chi2_final = report.chi2_judged;
-    report.accepted = switches[k] >= options.min_switch_to_accept &&
+    report.accepted = !ruled_out[k] &&
+                      switches[k] >= options.min_switch_to_accept &&
                       report.chi2_judged <= options.loop_chi2_gate;
     use[g.loops[k]] = report.accepted;
     result.loops.push_back(report);
   }
 
-  // The refinement starts again from the input poses, not from the solution
-  // so far: the returned map is then the optimum of the graph without the
-  // rejected loops, with nothing of them left even in its starting point.
+  // The refinement starts from the switched solution: a rejected loop
+  // weighed only s^2 there (about 1e-12 for the tests' false loops), so it
+  // is already near the optimum without them and takes a few iterations (2
+  // at 10k places in bench/optimization_bench).
   if (options.refine_without_rejected && has_loops) {
-    poses = g.initial;
     TOPOMAP_RETURN_IF_ERROR(run(LoopMode::kPlain, 0.0));
     for (LoopClosureReport& report : result.loops) {
       report.chi2_final = Chi2(g, constraints, report.constraint_index, poses);

@@ -17,10 +17,10 @@ namespace topomap::optimization {
 // pose graph: every place is an SE(2) pose, every edge a relative-pose
 // measurement with its information matrix. OptimizePoseGraph finds the poses
 // that best agree with all measurements (maximum likelihood under Gaussian
-// noise, Kümmerle et al., "g2o", ICRA 2011), with Ceres Solver, while a
-// switch per loop edge (Suenderhauf and Protzel, "Switchable Constraints for
-// Robust Pose Graph SLAM", IROS 2012) and a robust loss keep one wrong loop
-// closure from folding the map.
+// noise, Kümmerle et al., "g2o", ICRA 2011), with Ceres Solver, while an
+// odometry consistency check, a switch per loop edge (Suenderhauf and
+// Protzel, "Switchable Constraints for Robust Pose Graph SLAM", IROS 2012)
+// and a robust loss keep one wrong loop closure from folding the map.
 
 // A place to optimise. `fixed` poses are held constant; see OptimizePoseGraph
 // for the gauge.
@@ -50,8 +50,12 @@ struct PoseConstraint {
 // What became of one loop edge.
 struct LoopClosureReport {
   int constraint_index = -1;  // into the input's constraints
+  // chi^2 of the loop against the odometry chain joining its two places
+  // (odometry_chain_check.h), before any solve; -1 when no chain of one
+  // vehicle's forward odometry edges joins them (e.g. two vehicles).
+  double odometry_chi2 = -1.0;
   // The switch where the loop was judged (the switched solve's solution),
-  // in [0, 1]; 1 when switches are off.
+  // in [0, 1]; 1 when switches are off, 0 when the odometry ruled it out.
   double switch_value = 1.0;
   // e^T information e of the loop's own (unswitched) error, where it was
   // judged and at the returned poses.
@@ -90,13 +94,15 @@ struct PoseGraphResult {
 // to the others.
 //
 // False loops (see PoseGraphOptions for each knob and why):
+//  0. each loop between places of one vehicle is checked against the
+//     odometry chain between them; one it makes impossible is left out;
 //  1. a graduated warm start: solves with a Cauchy loss on the loops, its
 //     scale shrinking from 81 to 3 sigma, from the input poses;
 //  2. the switched solve from there (a switch per loop, Suenderhauf and
 //     Protzel 2012), where each loop is judged: accepted when its switch
 //     stayed on and its error is within the chi^2 gate;
 //  3. with refine_without_rejected (default), the graph without the rejected
-//     loops solved again from the input poses: that is what is returned.
+//     loops solved again from there: that is what is returned.
 // Without switchable_loops, only one solve with the loop loss.
 //
 // Determinism: the same input and options give the same result bit for bit

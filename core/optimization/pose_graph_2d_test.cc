@@ -167,6 +167,61 @@ TEST(PoseGraph2dTest, GuardHoldsOverSeedsAndFalseLoops) {
   }
 }
 
+// A longer loop (100 places, 200 m) with more drift (0.006 rad a step, the
+// loop 6 sigma out by the odometry's stated covariance), and a false loop
+// between places 22 m apart. Switches alone keep the map from folding but
+// lose the true loop with it; the odometry check rules the false one out
+// before any solve (chi^2 264 against the chain), and the map is corrected.
+TEST(PoseGraph2dTest, OdometryCheckRulesOutAFalseLoopOnALongChain) {
+  const std::vector<Pose2d> truth = SquareLoop(25, 50.0);
+  OdometryNoise noise;
+  noise.seed = 5;
+  noise.heading_bias = 0.006;
+  const Chain chain = DriftedChain(truth, 1, noise);
+  std::vector<PoseConstraint> clean_edges = chain.odometry;
+  clean_edges.push_back(LoopEdge(100, 1, truth.back(), truth.front()));
+  std::vector<PoseConstraint> edges = clean_edges;
+  edges.push_back(LoopEdge(100, 12, truth[99], truth[99]));
+
+  auto clean = OptimizePoseGraph(chain.nodes, clean_edges);
+  auto fooled = OptimizePoseGraph(chain.nodes, edges);
+  ASSERT_TRUE(clean.ok() && fooled.ok());
+  const double drift = MeanError(chain.nodes, truth);
+  const double clean_error = MeanError(clean->nodes, truth);
+  EXPECT_LT(clean_error, 0.1 * drift) << "drift " << drift;
+  EXPECT_TRUE(fooled->loops[0].accepted);
+  EXPECT_LT(fooled->loops[0].odometry_chi2, 100.0);
+  EXPECT_FALSE(fooled->loops[1].accepted);
+  EXPECT_GT(fooled->loops[1].odometry_chi2, 100.0);
+  EXPECT_EQ(fooled->loops[1].switch_value, 0.0);
+  EXPECT_LT(std::abs(MeanError(fooled->nodes, truth) - clean_error),
+            0.1 * clean_error);
+
+  PoseGraphOptions switches_only;
+  switches_only.odometry_chi2_gate = std::numeric_limits<double>::infinity();
+  auto unchecked = OptimizePoseGraph(chain.nodes, edges, switches_only);
+  ASSERT_TRUE(unchecked.ok());
+  EXPECT_FALSE(unchecked->loops[1].accepted);
+  EXPECT_FALSE(unchecked->loops[0].accepted)
+      << "without the check, the true loop went with the false one";
+  EXPECT_GT(MeanError(unchecked->nodes, truth), 0.5 * drift);
+}
+
+// Switches judged at the dead-reckoned poses: the true loop, 50 sigma out
+// there, is switched off and the drift stays.
+TEST(PoseGraph2dTest, WithoutTheWarmStartTheTrueLoopIsSwitchedOff) {
+  SquareScene scene;
+  PoseGraphOptions cold;
+  cold.cauchy_warm_start = false;
+  auto result = OptimizePoseGraph(scene.chain.nodes,
+                                  scene.with({scene.closing_loop()}), cold);
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_FALSE(result->loops[0].accepted);
+  EXPECT_LT(result->loops[0].switch_value, 0.01);
+  EXPECT_GT(MeanError(result->nodes, scene.truth),
+            0.9 * MeanError(scene.chain.nodes, scene.truth));
+}
+
 // The guard is what saves the map: without switches and with a plain
 // quadratic loss, the same false loop folds the square.
 TEST(PoseGraph2dTest, WithoutTheGuardTheFalseLoopFoldsTheMap) {
@@ -175,6 +230,7 @@ TEST(PoseGraph2dTest, WithoutTheGuardTheFalseLoopFoldsTheMap) {
   unguarded.switchable_loops = false;
   unguarded.loop_loss = RobustLoss::kNone;
   unguarded.loop_chi2_gate = std::numeric_limits<double>::infinity();
+  unguarded.odometry_chi2_gate = std::numeric_limits<double>::infinity();
   auto clean = OptimizePoseGraph(scene.chain.nodes,
                                  scene.with({scene.closing_loop()}), unguarded);
   auto fooled = OptimizePoseGraph(

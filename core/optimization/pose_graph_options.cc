@@ -34,6 +34,7 @@ absl::Status PoseGraphOptions::Validate() const {
                      min_switch_to_accept));
   }
   TOPOMAP_RETURN_IF_ERROR(Positive("loop_chi2_gate", loop_chi2_gate));
+  TOPOMAP_RETURN_IF_ERROR(Positive("odometry_chi2_gate", odometry_chi2_gate));
   TOPOMAP_RETURN_IF_ERROR(
       Positive("warm_start_loss_scale", warm_start_loss_scale));
   if (!std::isfinite(warm_start_loss_scale)) {
