@@ -245,47 +245,89 @@ TEST(PoseGraph2dTest, WithoutTheGuardTheFalseLoopFoldsTheMap) {
 // Two vehicles: A flies the square from the origin, B a smaller square inside
 // it, placed by a global relocalisation 0.8 m and 0.1 rad off. Three revisits
 // of A's places by B join the chains.
-TEST(PoseGraph2dTest, InterVehicleLoopsJoinTwoChains) {
+struct TwoVehicles {
+  static constexpr int64_t kBFirst = 1001;
   SquareScene a;
-  const std::vector<Pose2d> b_truth = SquareLoop(6, 12.0, {4.0, 4.0, 0.0});
-  const Pose2d b_start{b_truth[0].x + 0.8, b_truth[0].y - 0.5, 0.1};
-  OdometryNoise b_noise;
-  b_noise.seed = 2;
-  b_noise.heading_bias = -0.003;
-  const int64_t b_first = 1001;
-  Chain b = DriftedChain(b_truth, b_first, b_noise, b_start);
+  std::vector<Pose2d> b_truth = SquareLoop(6, 12.0, {4.0, 4.0, 0.0});
+  Pose2d b_start{b_truth[0].x + 0.8, b_truth[0].y - 0.5, 0.1};
+  Chain b;
+  std::vector<PoseGraphNode> nodes;
+  std::vector<PoseConstraint> edges;
 
-  std::vector<PoseGraphNode> nodes = a.chain.nodes;
-  nodes.insert(nodes.end(), b.nodes.begin(), b.nodes.end());
-  std::vector<PoseConstraint> edges = a.with({a.closing_loop()});
-  edges.insert(edges.end(), b.odometry.begin(), b.odometry.end());
-  // B's places 1001, 1009 and 1017 revisit A's 3, 13 and 23, 4 m to 6 m
-  // away (within a camera footprint at a few metres' altitude): loop edges
-  // measured from the truth.
-  const int pairs[][2] = {{0, 2}, {8, 12}, {16, 22}};
-  for (const auto& p : pairs) {
-    edges.push_back(LoopEdge(b_first + p[0], 1 + p[1], b_truth[p[0]],
-                             a.truth[p[1]], 0.05, 0.01));
+  TwoVehicles() {
+    OdometryNoise b_noise;
+    b_noise.seed = 2;
+    b_noise.heading_bias = -0.003;
+    b = DriftedChain(b_truth, kBFirst, b_noise, b_start);
+    nodes = a.chain.nodes;
+    nodes.insert(nodes.end(), b.nodes.begin(), b.nodes.end());
+    edges = a.with({a.closing_loop()});
+    edges.insert(edges.end(), b.odometry.begin(), b.odometry.end());
+    // B's places 1001, 1009 and 1017 revisit A's 3, 13 and 23, 4 m to 6 m
+    // away (within a camera footprint at a few metres' altitude): loop edges
+    // measured from the truth.
+    const int pairs[][2] = {{0, 2}, {8, 12}, {16, 22}};
+    for (const auto& p : pairs) {
+      edges.push_back(LoopEdge(kBFirst + p[0], 1 + p[1], b_truth[p[0]],
+                               a.truth[p[1]], 0.05, 0.01));
+    }
   }
-  const double b_before = MeanError(b.nodes, b_truth, b_first);
+  std::vector<PoseGraphNode> a_part(const PoseGraphResult& r) const {
+    return {r.nodes.begin(), r.nodes.begin() + a.last()};
+  }
+  std::vector<PoseGraphNode> b_part(const PoseGraphResult& r) const {
+    return {r.nodes.begin() + a.last(), r.nodes.end()};
+  }
+  double error(const PoseGraphResult& r) const {
+    return (MeanError(a_part(r), a.truth) * a.last() +
+            MeanError(b_part(r), b_truth, kBFirst) * b_truth.size()) /
+           nodes.size();
+  }
+};
+
+TEST(PoseGraph2dTest, InterVehicleLoopsJoinTwoChains) {
+  TwoVehicles scene;
+  const double b_before =
+      MeanError(scene.b.nodes, scene.b_truth, TwoVehicles::kBFirst);
   ASSERT_GT(b_before, 0.5);
 
-  auto result = OptimizePoseGraph(nodes, edges);
+  auto result = OptimizePoseGraph(scene.nodes, scene.edges);
   ASSERT_TRUE(result.ok()) << result.status();
-  std::vector<PoseGraphNode> a_after(result->nodes.begin(),
-                                     result->nodes.begin() + a.last());
-  std::vector<PoseGraphNode> b_after(result->nodes.begin() + a.last(),
-                                     result->nodes.end());
-  EXPECT_LT(MeanError(a_after, a.truth), 0.2);
+  EXPECT_LT(MeanError(scene.a_part(*result), scene.a.truth), 0.2);
   // B has no loop of its own: its bias is corrected only where it revisits
   // A, but its misplaced start is.
-  const double b_after_error = MeanError(b_after, b_truth, b_first);
+  const std::vector<PoseGraphNode> b_after = scene.b_part(*result);
+  const double b_after_error =
+      MeanError(b_after, scene.b_truth, TwoVehicles::kBFirst);
   EXPECT_LT(b_after_error, 0.25);
   EXPECT_LT(b_after_error, 0.4 * b_before) << "before " << b_before;
-  EXPECT_LT(Distance(b_after[0].pose, b_truth[0]),
-            0.25 * Distance(b_start, b_truth[0]));
+  EXPECT_LT(Distance(b_after[0].pose, scene.b_truth[0]),
+            0.25 * Distance(scene.b_start, scene.b_truth[0]));
   EXPECT_EQ(result->summary.loops_accepted, 4);
   EXPECT_EQ(result->summary.loops_rejected, 0);
+  // Between vehicles there is no odometry chain to check against.
+  EXPECT_EQ(result->loops[1].odometry_chi2, -1.0);
+  EXPECT_GE(result->loops[0].odometry_chi2, 0.0);
+}
+
+// A false loop between the vehicles (B's place 1005 taken for A's place 30,
+// 10 m away): no odometry chain judges it, the switches must.
+TEST(PoseGraph2dTest, AFalseLoopBetweenVehiclesIsRejected) {
+  TwoVehicles scene;
+  auto clean = OptimizePoseGraph(scene.nodes, scene.edges);
+  std::vector<PoseConstraint> edges = scene.edges;
+  edges.push_back(LoopEdge(TwoVehicles::kBFirst + 4, 30, scene.b_truth[4],
+                           scene.b_truth[4], 0.05, 0.01));
+  auto fooled = OptimizePoseGraph(scene.nodes, edges);
+  ASSERT_TRUE(clean.ok() && fooled.ok());
+  ASSERT_EQ(fooled->loops.size(), 5u);
+  EXPECT_FALSE(fooled->loops[4].accepted);
+  EXPECT_EQ(fooled->loops[4].odometry_chi2, -1.0);
+  EXPECT_LT(fooled->loops[4].switch_value, 0.5);
+  EXPECT_EQ(fooled->summary.loops_accepted, 4);
+  const double clean_error = scene.error(*clean);
+  EXPECT_LT(std::abs(scene.error(*fooled) - clean_error), 0.1 * clean_error)
+      << "clean " << clean_error;
 }
 
 // A second vehicle that no loop joins keeps its own frame: its first place is
