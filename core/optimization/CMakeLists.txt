@@ -23,4 +23,4 @@ topomap_add_test(NAME pose_graph_2d_test
 topomap_add_test(NAME place_corrections_test
     SOURCES place_corrections_test.cc LIBS topomap_optimization)
 topomap_add_test(NAME cell_anchors_test SOURCES cell_anchors_test.cc
-    LIBS topomap_optimization)
+    LIBS topomap_optimization_testing)

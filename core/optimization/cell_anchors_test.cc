@@ -6,6 +6,8 @@
 #include <random>
 #include <vector>
 
+#include "core/optimization/pose_graph_test_util.h"
+
 namespace topomap::optimization {
 namespace {
 
@@ -129,6 +131,47 @@ TEST(CellAnchorsTest, UnknownAnchorsAreNotFound) {
   repeated[1].id = PlaceId(1);
   EXPECT_EQ(AnchoredPositions(repeated, {}).status().code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+// The whole of issue 15's first part on the drifted square: cells laid down
+// 1-2 m around each place at its dead-reckoned pose carry the drift; after
+// the loop is closed and they are re-anchored, they are as good as the
+// places.
+TEST(CellAnchorsTest, CellsFollowALoopClosure) {
+  const std::vector<Pose2d> truth = testing::SquareLoop(10, 20.0);
+  const testing::Chain chain =
+      testing::DriftedChain(truth, 1, testing::OdometryNoise{});
+  std::vector<PoseConstraint> edges = chain.odometry;
+  edges.push_back(testing::LoopEdge(40, 1, truth.back(), truth.front()));
+  auto result = OptimizePoseGraph(chain.nodes, edges);
+  ASSERT_TRUE(result.ok()) << result.status();
+
+  std::mt19937 rng(8);
+  std::uniform_real_distribution<double> u(-2.0, 2.0);
+  std::vector<PlaceId> anchors;
+  std::vector<Eigen::Vector2d> laid, true_positions;
+  for (size_t i = 0; i < truth.size(); ++i) {
+    for (int k = 0; k < 5; ++k) {
+      const CellAnchor offset{chain.nodes[i].id, {u(rng), u(rng)}};
+      anchors.push_back(offset.place);
+      laid.push_back(AnchoredPosition(chain.nodes[i].pose, offset));
+      true_positions.push_back(AnchoredPosition(truth[i], offset));
+    }
+  }
+  auto moved = ReanchorCells(chain.nodes, result->nodes, anchors, laid);
+  ASSERT_TRUE(moved.ok()) << moved.status();
+  double before = 0.0, after = 0.0;
+  for (size_t c = 0; c < laid.size(); ++c) {
+    before += (laid[c] - true_positions[c]).norm() / laid.size();
+    after += ((*moved)[c] - true_positions[c]).norm() / laid.size();
+  }
+  const double places_after = testing::MeanError(result->nodes, truth);
+  EXPECT_GT(before, 0.5);
+  EXPECT_LT(after, 0.2 * before) << "before " << before;
+  // As good as the places themselves (1.11 m -> 0.146 m, the places'
+  // 0.146 m): an offset adds its anchor's heading error times at most 2.8 m,
+  // which averages out over the cells around a place.
+  EXPECT_NEAR(after, places_after, 0.01);
 }
 
 }  // namespace
