@@ -24,12 +24,13 @@ struct PoseGraphOptions {
   // --- False-loop guard ---------------------------------------------------
   // Switchable constraints (Suenderhauf and Protzel, "Switchable Constraints
   // for Robust Pose Graph SLAM", IROS 2012): every loop edge gets a switch
-  // variable s in [0, 1] that scales its whitened residual, psi(s) = s (their
-  // linear switch function, eq. 5, with box bounds instead of a sigmoid),
-  // and a prior residual sqrt(Xi) * (1 - s) (eq. 4's switch prior, gamma =
-  // 1). A loop that disagrees with the rest of the graph costs less switched
-  // off than kept, so the optimiser turns it off instead of folding the map.
-  // Off means every loop edge counts with s = 1 (no guard but the loss).
+  // variable s that scales its whitened residual, psi(s) = s (the linear
+  // switch function, s bounded to [0, 1]), and a switch prior residual
+  // sqrt(Xi) * (1 - s) (prior value gamma = 1). A loop that disagrees with
+  // the rest of the graph costs less switched off than kept, so the
+  // optimiser turns it off instead of folding the map. When false, every
+  // loop counts in full, guarded by the odometry check, the chi^2 gate and
+  // the loss only.
   bool switchable_loops = true;
   // Xi, the information of the switch prior. A loop costs Xi / 2 switched
   // off, and about chi^2 / 2 kept on, chi^2 being its disagreement with the
@@ -38,10 +39,11 @@ struct PoseGraphOptions {
   // 10, so that a loop 3.8 sigma out (a 40-place square whose heading
   // drifted 0.24 rad against a stated 0.06) is kept. Measured with every
   // other default, on 960 scenes of a 40-place square (30 seeds, drift 0 to
-  // 0.24 rad, one true loop, false loops 6 to 28 m off) and 270 of a
-  // 100-place one (drift to 0.6 rad): Xi = 1 lost 64 and 30 true loops,
-  // Xi = 10 none; neither accepted a false loop (pose_graph_2d_test's sweep
-  // is a part of that). Must be finite and > 0.
+  // 0.24 rad, one true loop and one false loop between places at least 3
+  // apart) and 270 of a 100-place one (drift to 0.6 rad): Xi = 1 lost 64
+  // and 30 true loops, Xi = 10 none; neither accepted a false loop
+  // (pose_graph_2d_test's GuardHoldsOverSeedsAndFalseLoops is a smaller set
+  // of the same kind). Must be finite and > 0.
   double switch_prior_information = 10.0;
   // Before the switched solve, solves with a Cauchy loss on the loops and
   // no switches, from the input poses; the switches then start from their

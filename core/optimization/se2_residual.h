@@ -31,8 +31,8 @@ T NormalizeAngle(const T& angle) {
 // The error of a relative-pose measurement z_ab = (p_ab, theta_ab) between
 // poses a and b, whitened by the square root of its information matrix
 // (the least-squares form F(x) = sum e^T Omega e of Kümmerle et al.,
-// "g2o: A General Framework for Graph Optimization", ICRA 2011; Ceres'
-// examples/slam/ pose_graph_2d/pose_graph_2d_error_term.h):
+// "g2o: A General Framework for Graph Optimization", ICRA 2011; and Ceres'
+// examples/slam/pose_graph_2d/pose_graph_2d_error_term.h):
 //
 //   e = [ R(theta_a)^T (p_b - p_a) - p_ab ;
 //         wrap(theta_b - theta_a - theta_ab) ]
@@ -76,8 +76,8 @@ class Se2Residual {
   Eigen::Matrix3d sqrt_information_;
 };
 
-// A loop edge with a switch (Suenderhauf and Protzel 2012, eq. 4's switched
-// loop-closure term with the linear switch function psi(s) = s):
+// A loop edge with a switch (Suenderhauf and Protzel 2012: the switched
+// loop-closure term, with the linear switch function psi(s) = s):
 //   r = s * L^T e(a, b),  s in [0, 1] a parameter block of its own.
 class SwitchedSe2Residual {
  public:
@@ -103,7 +103,7 @@ class SwitchedSe2Residual {
   Se2Residual edge_;
 };
 
-// The switch prior of the same paper (eq. 4, gamma = 1):
+// The switch prior of the same paper (prior value gamma = 1):
 //   r = sqrt(Xi) * (1 - s).
 class SwitchPrior {
  public:
