@@ -174,6 +174,29 @@ absl::StatusOr<json> RunScene(client::TopomapClient& client,
          {"odometry_ok_share", odometry_ok / n},
          {"reference_ok_share", reference_ok / n}});
   }
+  // The per-frame trace: what the server said about each frame, beside
+  // the truth and the plain chain, for reading a scene's failures.
+  json trace = json::array();
+  for (int i = 0; i < t.frames(); ++i) {
+    const FrameRecord& f = run.frames[i];
+    trace.push_back(
+        {{"i", i},
+         {"pass", t.pass[i] + 1},
+         {"error_m", Distance(f.corrected, t.poses[i])},
+         {"predicted_error_m", Distance(f.predicted, t.poses[i])},
+         {"reference_error_m", Distance((*reference)[i].pose, t.poses[i])},
+         {"heading_error_deg",
+          std::abs(WrapAngle(f.corrected.heading - t.poses[i].heading)) /
+              kDegree},
+         {"state", v1::TrackingState_Name(f.tracking)},
+         {"localized", f.localized},
+         {"odometry_ok", f.odometry_ok},
+         {"odometry_inliers", f.odometry_inliers},
+         {"keypoints", f.keypoints},
+         {"matches", f.localization_matches},
+         {"support", f.localization_support},
+         {"confidence", f.confidence}});
+  }
   auto heldout = LocalizeHeldOut(client, s, map, c);
   (void)client.DeleteMap(map);
   if (!heldout.ok()) return heldout.status();
@@ -199,6 +222,7 @@ absl::StatusOr<json> RunScene(client::TopomapClient& client,
                                                     reference_keypoints.end())},
       {"reference_keypoints_median", Median(reference_keypoints)},
       {"localize", *heldout},
+      {"trace", trace},
       {"seconds",
        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
            .count()}};

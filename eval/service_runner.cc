@@ -136,6 +136,9 @@ absl::StatusOr<std::vector<VehicleRun>> MapScenario(
         rec.keypoints = r->keypoints();
         rec.node_count = r->node_count();
         rec.confidence = r->localization_confidence();
+        rec.odometry_inliers = r->odometry_inliers();
+        rec.localization_matches = r->localization_matches();
+        rec.localization_support = r->localization_support();
         rec.latency_ms =
             std::chrono::duration<double, std::milli>(end - start).count();
         runs[v].frames.push_back(rec);

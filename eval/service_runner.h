@@ -40,6 +40,9 @@ struct FrameRecord {
   int keypoints = 0;
   int node_count = 0;  // all sensors, after the frame
   double confidence = 0.0;
+  int odometry_inliers = 0;
+  int localization_matches = 0;  // candidates, all sensors
+  int localization_support = 0;  // agreeing, all sensors
   double latency_ms = 0.0;  // the IngestFrame call, as the client saw it
 };
 

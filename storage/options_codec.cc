@@ -55,6 +55,7 @@ void VisitMapOptions(engine::MapOptions& o, V& v) {
   v("lost_sigma_footprints", o.lost_sigma_footprints);
   v("max_rejected_fixes", o.max_rejected_fixes);
   v("untrusted_position_sigma_m", o.untrusted_position_sigma_m);
+  v("trail_footprints", o.trail_footprints);
   v("revisit_radius_m", o.revisit_radius_m);
   v("revisit_skip_recent", o.revisit_skip_recent);
   v("max_descriptors_per_frame", o.max_descriptors_per_frame);

@@ -7,6 +7,6 @@ target_link_libraries(topomap_engine PUBLIC
     topomap_localization topomap_fusion topomap_common)
 
 topomap_add_test(NAME engine_test
-    SOURCES map_engine_test.cc map_engine_store_test.cc
+    SOURCES map_engine_test.cc map_engine_store_test.cc tracking_test.cc
     LIBS topomap_engine topomap_testing
     TIMEOUT 600)

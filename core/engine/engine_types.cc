@@ -102,12 +102,13 @@ absl::Status MapOptions::Validate() const {
     return absl::InvalidArgumentError("localization sigma floors must be > 0");
   }
   if (!(correction_gate_footprints > 0.0) || !(lost_sigma_footprints > 0.0) ||
-      !(untrusted_position_sigma_m > 0.0) ||
+      !(untrusted_position_sigma_m > 0.0) || !(trail_footprints >= 0.0) ||
       !std::isfinite(correction_gate_footprints + lost_sigma_footprints +
-                     untrusted_position_sigma_m)) {
+                     untrusted_position_sigma_m + trail_footprints)) {
     return absl::InvalidArgumentError(
         "correction_gate_footprints, lost_sigma_footprints and "
-        "untrusted_position_sigma_m must be finite and > 0");
+        "untrusted_position_sigma_m must be finite and > 0, "
+        "trail_footprints finite and >= 0");
   }
   if (strong_fix_support < 2 || max_coast_frames < 0 ||
       max_rejected_fixes < 1) {

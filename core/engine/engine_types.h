@@ -104,9 +104,15 @@ struct MapOptions {
   // - When a step's odometry fails the pose coasts on the motion model and
   //   its sigma grows by lost_step_sigma_m (+ half the modelled step).
   // - The vehicle is lost after more than max_coast_frames coasted frames in
-  //   a row, when its position sigma passes lost_sigma_footprints x
-  //   footprint, or after max_rejected_fixes frames in a row whose
-  //   localisations the gate refused.
+  //   a row, or after max_rejected_fixes frames in a row whose localisations
+  //   the gate refused. Once its position sigma passes lost_sigma_footprints
+  //   x footprint it is searched for over the whole map like a lost one,
+  //   but it keeps mapping: long odometry over new ground is uncertain, not
+  //   lost.
+  // - A vehicle localises only against cells laid down before the last
+  //   trail_footprints x footprint of its own travel (one to two of those
+  //   lengths back): its recent trail was placed by the very odometry it
+  //   would check, so a match there is no fix.
   // - A frame not backed by a localisation moves the cells it trains by a
   //   weight min(1, untrusted_position_sigma_m^2 / variance of the pose), and
   //   a lost vehicle's frames do not train the map at all.
@@ -117,6 +123,7 @@ struct MapOptions {
   double lost_sigma_footprints = 0.5;
   int max_rejected_fixes = 3;
   double untrusted_position_sigma_m = 0.02;
+  double trail_footprints = 2.0;
   // A new place is joined to an earlier place within this distance when
   // localisation succeeded (a revisit), unless that place is one of the
   // vehicle's last `revisit_skip_recent` places.

@@ -107,7 +107,7 @@ TEST_F(MapEngineTest, RevisitsLocaliseAndCorrectOdometry) {
                                          truth[0]);
 
   double odo_error = 0.0, corrected_error = 0.0;
-  int revisit_frames = 0, revisit_good = 0;
+  int revisit_frames = 0, revisit_good = 0, trail_fixes = 0;
   const double tolerance = 0.05 * 320 * kMpp;  // 5% of the image width
   for (int i = 0; i < static_cast<int>(truth.size()); ++i) {
     FrameInput f = Frame(map, "auv-1", i, truth[i]);
@@ -120,6 +120,9 @@ TEST_F(MapEngineTest, RevisitsLocaliseAndCorrectOdometry) {
     auto frame_features = sift->Extract(*grey);
     ASSERT_TRUE(frame_features.ok());
     (void)odometry_only.AddFrame(*std::move(frame_features));
+    // The first 3 m (under two footprints) see only the vehicle's own
+    // trail, laid down by the odometry itself: no fix there.
+    if (i > 0 && i < 30 && r->localized) ++trail_fixes;
     if (i >= per_loop) {
       ++revisit_frames;
       const double e = Distance(r->corrected_pose, truth[i]);
@@ -136,6 +139,7 @@ TEST_F(MapEngineTest, RevisitsLocaliseAndCorrectOdometry) {
       odo_error / revisit_frames, corrected_error / revisit_frames);
   EXPECT_GE(share, 0.9);
   EXPECT_LT(corrected_error, odo_error);
+  EXPECT_EQ(trail_fixes, 0);
 
   auto info = engine.Describe(map);
   ASSERT_TRUE(info.ok());

@@ -171,6 +171,31 @@ absl::StatusOr<Pose2d> MapState::Predict(
   return predicted;
 }
 
+void MapState::RescaleFromFix(
+    VehicleState& vehicle, const std::vector<Perception>& perceptions,
+    const localization::Localization& fix,
+    std::vector<localization::OffsetMatrix>* offsets) {
+  if (!vehicle.odometry || !fix.heading_observed) return;
+  // The map knows the ground's scale, the images without an altimeter only
+  // roughly: half the measured factor each fix filters its noise (about
+  // 1% at 50 agreeing matches) while a swell of a few percent is followed.
+  const double factor = std::sqrt(fix.scale);
+  bool measured = true;
+  for (size_t i = 0; i < perceptions.size(); ++i) {
+    const Perception& p = perceptions[i];
+    if (p.sensor == vehicle.odometry_sensor) measured = p.altitude_m.has_value();
+  }
+  if (measured || factor == 1.0) return;
+  vehicle.odometry->RescaleGround(factor);
+  for (size_t i = 0; i < perceptions.size(); ++i) {
+    const Perception& p = perceptions[i];
+    if (!p.altitude_m && p.has_keypoints &&
+        sensor(p.sensor)->config.kind == SensorKind::kCamera) {
+      (*offsets)[i] *= factor;
+    }
+  }
+}
+
 double MapState::FootprintWidth(const VehicleState& vehicle) const {
   if (vehicle.odometry) {
     const SensorMap* s = sensor(vehicle.odometry_sensor);
@@ -198,13 +223,30 @@ absl::StatusOr<IngestResult> MapState::Apply(
     result.keypoints += p.features.size();
   }
 
-  // 1. Predict.
+  // 1. Predict, and move the vehicle's trail along.
   std::vector<localization::OffsetMatrix> offsets;
   bool coasted = false;
+  const Pose2d previous = vehicle.pose;
   TOPOMAP_ASSIGN_OR_RETURN(
       const Pose2d predicted,
       Predict(vehicle, frame, perceptions, &offsets, &coasted, &result));
   result.odometry_pose = predicted;
+  const double footprint = FootprintWidth(vehicle);
+  {
+    std::vector<int64_t> next_ids;
+    for (const auto& s : sensors_) next_ids.push_back(s->gcs.next_id().value());
+    const double step =
+        frame.pose_prior ? 0.0 : Distance(predicted, previous);
+    AdvanceTrail(next_ids, step, options_.trail_footprints * footprint,
+                 &memory);
+  }
+  // Cells of sensor i laid down before the trail: the map to localise in.
+  auto map_before = [&](const SensorMap* s) {
+    for (size_t i = 0; i < sensors_.size(); ++i) {
+      if (sensors_[i].get() == s) return NodeId(memory.trail_start[i]);
+    }
+    return gcs::kAnyNode;
+  };
 
   // 2. Localise against each sensor's map (never changes the maps). A
   // tracked vehicle is searched for around its predicted heading, within a
@@ -212,9 +254,10 @@ absl::StatusOr<IngestResult> MapState::Apply(
   // the whole map, with no prior.
   // A pose prior places a vehicle where another system says it is.
   if (frame.pose_prior) vehicle.placed = true;
-  const bool searching =
-      !vehicle.placed || memory.state == TrackingState::kLost;
-  const double footprint = FootprintWidth(vehicle);
+  const double sigma_limit = options_.lost_sigma_footprints * footprint;
+  const bool searching = !vehicle.placed ||
+                         memory.state == TrackingState::kLost ||
+                         vehicle.position_variance > sigma_limit * sigma_limit;
   const double gate =
       std::max(options_.correction_gate_footprints * footprint,
                3.0 * std::sqrt(2.0 * vehicle.position_variance));
@@ -225,52 +268,68 @@ absl::StatusOr<IngestResult> MapState::Apply(
   };
   std::vector<SensorFix> fixes;
   bool refused = false, large = false;
+  // Whether a placement counts: kNo (too weak), kRefused (found, but too
+  // far for its support), kNear or kLarge (accepted; kLarge replaces the
+  // prediction whole).
+  enum class Verdict { kNo, kRefused, kNear, kLarge };
+  auto judge = [&](const localization::Localization& fix) {
+    if (fix.confidence < options_.min_localization_confidence) {
+      return Verdict::kNo;
+    }
+    const bool strong = fix.supporting_matches >= options_.strong_fix_support &&
+                        fix.confidence >= options_.strong_fix_confidence;
+    const double correction = Distance(fix.pose, predicted);
+    if (options_.max_correction_m > 0 && !searching &&
+        correction > options_.max_correction_m) {
+      return Verdict::kNo;
+    }
+    // A new or lost vehicle, and any placement far from the prediction, is
+    // taken only where the map says so clearly.
+    if (searching || correction > gate) {
+      return strong ? Verdict::kLarge : Verdict::kRefused;
+    }
+    return Verdict::kNear;
+  };
   for (size_t i = 0; i < perceptions.size(); ++i) {
     const Perception& p = perceptions[i];
     SensorMap* s = mutable_sensor(p.sensor);
     if (s->gcs.size() == 0) continue;
-    localization::LocalizerOptions lo = s->config.localizer;
+    const localization::LocalizerOptions& lo = s->config.localizer;
+    auto matched = localization::FindCandidates(
+        s->gcs, p.features.descriptors, offsets[i], lo, map_before(s));
+    if (!matched.ok()) continue;
+    // A tracked vehicle is looked for around its predicted heading, within
+    // a gate that widens with the heading's uncertainty. It is not looked
+    // for elsewhere: where the seabed repeats itself (the textures seabed
+    // found one 10 m away and 93 degrees round, on 49 agreeing matches)
+    // only the vehicle's own belief can tell the places apart.
+    localization::LocalizerOptions near = lo;
     std::optional<double> prior;
     if (!searching) {
-      lo.max_heading_deviation =
-          std::max(lo.max_heading_deviation, 3.0 * heading_sigma);
-      if (lo.max_heading_deviation < std::numbers::pi) {
+      near.max_heading_deviation =
+          std::max(near.max_heading_deviation, 3.0 * heading_sigma);
+      if (near.max_heading_deviation < std::numbers::pi) {
         prior = predicted.heading;
       }
     }
-    auto fix = localization::Localize(s->gcs, p.features.descriptors,
-                                      offsets[i], prior, lo);
-    if (!fix.ok()) continue;
-    result.localization_matches += fix->candidate_matches;
-    if (fix->confidence < options_.min_localization_confidence) continue;
-    const bool strong =
-        fix->supporting_matches >= options_.strong_fix_support &&
-        fix->confidence >= options_.strong_fix_confidence;
-    const double correction = Distance(fix->pose, predicted);
-    if (searching) {
-      // The first vehicle's frames on an empty map never get here; a new
-      // or lost vehicle is placed only where the map says so clearly.
-      if (!strong) {
-        refused = true;
-        continue;
-      }
-    } else {
-      if (options_.max_correction_m > 0 &&
-          correction > options_.max_correction_m) {
-        continue;
-      }
-      if (correction > gate) {
-        if (!strong) {
-          refused = true;
-          continue;
-        }
-        large = true;
+    std::optional<localization::Localization> taken;
+    Verdict verdict = Verdict::kNo;
+    if (auto fix = localization::Place(*matched, prior, near); fix.ok()) {
+      verdict = judge(*fix);
+      if (verdict == Verdict::kNear || verdict == Verdict::kLarge) {
+        taken = *std::move(fix);
       }
     }
-    result.localization_support += fix->supporting_matches;
+    result.localization_matches += static_cast<int>(matched->votes.size());
+    if (!taken) {
+      refused = refused || verdict == Verdict::kRefused;
+      continue;
+    }
+    large = large || verdict == Verdict::kLarge;
+    result.localization_support += taken->supporting_matches;
     result.localization_confidence =
-        std::max(result.localization_confidence, fix->confidence);
-    fixes.push_back({s, *std::move(fix)});
+        std::max(result.localization_confidence, taken->confidence);
+    fixes.push_back({s, *std::move(taken)});
   }
 
   // 3. Fuse (second paper, II.C): centroid, then each sensor's presented
@@ -336,6 +395,11 @@ absl::StatusOr<IngestResult> MapState::Apply(
           take_whole ? heading_var : (1.0 - kh) * vehicle.heading_variance;
     }
     result.localized = true;
+    for (const SensorFix& f : fixes) {
+      if (f.sensor->config.id == vehicle.odometry_sensor) {
+        RescaleFromFix(vehicle, perceptions, f.fix, &offsets);
+      }
+    }
   }
 
   // The tracking state.
@@ -350,10 +414,8 @@ absl::StatusOr<IngestResult> MapState::Apply(
     if (memory.state != TrackingState::kLost) {
       memory.state =
           coasted ? TrackingState::kCoasting : TrackingState::kTracking;
-      const double limit = options_.lost_sigma_footprints * footprint;
       if (vehicle.placed &&
           (memory.coasted > options_.max_coast_frames ||
-           vehicle.position_variance > limit * limit ||
            memory.rejected_fixes >= options_.max_rejected_fixes)) {
         memory.state = TrackingState::kLost;
       }
@@ -389,9 +451,10 @@ absl::StatusOr<IngestResult> MapState::Apply(
       SensorMap* s = mutable_sensor(p.sensor);
       TOPOMAP_ASSIGN_OR_RETURN(
           gcs::TrainSummary summary,
-          s->gcs.Train(
-              p.features.descriptors, WorldPositions(offsets[i], corrected),
-              frame.timestamp_us, gcs::TrainMode::kGrow, position_weight));
+          s->gcs.Train(p.features.descriptors,
+                       WorldPositions(offsets[i], corrected),
+                       frame.timestamp_us, gcs::TrainMode::kGrow,
+                       position_weight, map_before(s)));
       result.nodes_added += summary.inserted.size();
       result.nodes_removed += summary.removed.size();
       if (changes != nullptr) {

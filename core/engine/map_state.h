@@ -14,6 +14,7 @@
 #include "core/engine/tracking.h"
 #include "core/features/visual_odometry.h"
 #include "core/gcs/growing_cell_structures.h"
+#include "core/localization/localizer.h"
 #include "core/map/place_graph.h"
 
 namespace topomap::engine {
@@ -133,6 +134,13 @@ class MapState {
   // The camera footprint's width that the tracking lengths are fractions
   // of (MapOptions), metres.
   double FootprintWidth(const VehicleState& vehicle) const;
+  // A fix of the odometry's camera measured the ground scale (its
+  // Localization::scale): the odometry's tracked scale, and this frame's
+  // camera offsets, move toward it when the frame had no altimeter.
+  void RescaleFromFix(VehicleState& vehicle,
+                      const std::vector<Perception>& perceptions,
+                      const localization::Localization& fix,
+                      std::vector<localization::OffsetMatrix>* offsets);
   absl::StatusOr<PlaceId> ResolveEndpoint(const PathEndpoint& endpoint) const;
   void UpdatePlaces(
       VehicleState& vehicle, const IngestResult& result, int64_t timestamp_us,

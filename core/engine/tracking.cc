@@ -7,7 +7,7 @@
 
 namespace topomap::engine {
 namespace {
-constexpr int kEncodedSize = 10;
+constexpr size_t kEncodedSize = 10;
 }  // namespace
 
 const char* TrackingStateName(TrackingState state) {
@@ -25,7 +25,7 @@ const char* TrackingStateName(TrackingState state) {
 }
 
 std::vector<double> TrackingMemory::Encode() const {
-  return {static_cast<double>(state),
+  std::vector<double> v = {static_cast<double>(state),
           has_velocity ? 1.0 : 0.0,
           velocity.x,
           velocity.y,
@@ -35,13 +35,27 @@ std::vector<double> TrackingMemory::Encode() const {
           static_cast<double>(coasted),
           static_cast<double>(rejected_fixes),
           metres_per_pixel};
+  // Then the trail: travelled, the sensor count, starts, nexts (ids are
+  // far below 2^53, so doubles hold them exactly).
+  v.push_back(trail_travelled_m);
+  v.push_back(static_cast<double>(trail_start.size()));
+  for (int64_t id : trail_start) v.push_back(static_cast<double>(id));
+  for (int64_t id : trail_next) v.push_back(static_cast<double>(id));
+  return v;
 }
 
 absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
     absl::Span<const double> v) {
-  if (v.size() != kEncodedSize) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "tracking state has ", v.size(), " values, not ", kEncodedSize));
+  // Maps written before the trail existed have the first kEncodedSize.
+  const size_t sensors =
+      v.size() >= kEncodedSize + 2 && v[kEncodedSize + 1] >= 0 &&
+              v[kEncodedSize + 1] <= 1e6
+          ? static_cast<size_t>(v[kEncodedSize + 1])
+          : 0;
+  if (v.size() != kEncodedSize && v.size() != kEncodedSize + 2 + 2 * sensors) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("tracking state has ", v.size(), " values, not ",
+                     kEncodedSize, " or ", kEncodedSize + 2 + 2 * sensors));
   }
   for (double x : v) {
     if (!std::isfinite(x)) {
@@ -60,7 +74,32 @@ absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
   m.coasted = static_cast<int>(v[7]);
   m.rejected_fixes = static_cast<int>(v[8]);
   m.metres_per_pixel = v[9];
+  if (v.size() > kEncodedSize) {
+    m.trail_travelled_m = v[kEncodedSize];
+    for (size_t i = 0; i < sensors; ++i) {
+      const double start = v[kEncodedSize + 2 + i];
+      const double next = v[kEncodedSize + 2 + sensors + i];
+      if (start < 0 || next < start || m.trail_travelled_m < 0) {
+        return absl::InvalidArgumentError("tracking trail out of range");
+      }
+      m.trail_start.push_back(static_cast<int64_t>(start));
+      m.trail_next.push_back(static_cast<int64_t>(next));
+    }
+  }
   return m;
+}
+
+void AdvanceTrail(const std::vector<int64_t>& next_ids, double step_m,
+                  double trail_m, TrackingMemory* m) {
+  while (m->trail_start.size() < next_ids.size()) {
+    m->trail_start.push_back(next_ids[m->trail_start.size()]);
+    m->trail_next.push_back(next_ids[m->trail_next.size()]);
+  }
+  m->trail_travelled_m += std::max(0.0, step_m);
+  if (m->trail_travelled_m < trail_m) return;
+  m->trail_start = m->trail_next;
+  m->trail_next = next_ids;
+  m->trail_travelled_m = 0.0;
 }
 
 void RecordStep(const Pose2d& delta, int64_t timestamp_us, TrackingMemory* m) {

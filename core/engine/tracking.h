@@ -26,12 +26,31 @@ struct TrackingMemory {
   int rejected_fixes = 0;  // consecutive frames whose fixes the gate refused
   // The odometry's ground scale, metres per pixel (0 = the camera's).
   double metres_per_pixel = 0.0;
+  // The vehicle's own recent trail, per sensor of the map (in sensor
+  // order): cells with an id at or above trail_start[i] were laid down
+  // within the last one to two `trail` lengths of the vehicle's travel, at
+  // poses that share its present drift, so a fix against them says nothing
+  // about where the vehicle is. trail_next[i] is where the start moves to
+  // once trail_travelled_m reaches a trail length (AdvanceTrail). Empty
+  // until the vehicle's first frame.
+  std::vector<int64_t> trail_start;
+  std::vector<int64_t> trail_next;
+  double trail_travelled_m = 0.0;
 
   // A flat array for the store, and back (InvalidArgument for a wrong
   // length or a value out of range).
   std::vector<double> Encode() const;
   static absl::StatusOr<TrackingMemory> Decode(absl::Span<const double> v);
 };
+
+// Moves the trail window (TrackingMemory::trail_start) along by one frame
+// that travelled `step_m`; `next_ids[i]` is sensor i's next cell id now.
+// Every `trail_m` of travel the window's start moves to where its middle
+// was, so cells older than one to two trail lengths count as the map. The
+// first call (or a map that gained sensors) starts the window at
+// `next_ids`: everything laid down before the vehicle came is the map.
+void AdvanceTrail(const std::vector<int64_t>& next_ids, double step_m,
+                  double trail_m, TrackingMemory* m);
 
 // Folds one odometry step into the motion model: velocity <- (velocity +
 // delta) / 2 (the first step is taken whole).

@@ -77,6 +77,12 @@ class VisualOdometry {
     return metres_per_pixel_ / camera_.MetresPerPixel();
   }
 
+  // Multiplies the ground scale by `factor` (> 0): the map measured it
+  // (a localisation's scale, MapState::Apply).
+  void RescaleGround(double factor) {
+    if (factor > 0.0) metres_per_pixel_ *= factor;
+  }
+
   int frames() const { return static_cast<int>(inlier_history_.size()); }
   int failures() const { return failures_; }
 

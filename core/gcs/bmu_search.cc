@@ -230,7 +230,8 @@ float SquaredNorm(const float* a, int dimension) {
 std::vector<BmuMatch> FindBestMatchesBatched(const DescriptorMatrix& queries,
                                              const PrototypeStore& store,
                                              int block_nodes,
-                                             int block_queries) {
+                                             int block_queries,
+                                             NodeId before) {
   const int m = static_cast<int>(queries.rows());
   std::vector<BmuMatch> out(m);
   for (int i = 0; i < m; ++i) out[i].query = i;
@@ -244,7 +245,18 @@ std::vector<BmuMatch> FindBestMatchesBatched(const DescriptorMatrix& queries,
   // per query and cannot change the ranking).
   std::vector<TopTwo> top(m);
   const DescriptorMatrix& protos = store.matrix();
-  const Eigen::VectorXf& norms = store.squared_norms();
+  // Cells at or after `before` get +inf keys, as free slots have.
+  Eigen::VectorXf masked;
+  if (before.value() != kAnyNode.value()) {
+    masked = store.squared_norms();
+    for (int slot = 0; slot < limit; ++slot) {
+      if (store.id(slot).value() >= before.value()) {
+        masked[slot] = std::numeric_limits<float>::infinity();
+      }
+    }
+  }
+  const Eigen::VectorXf& norms =
+      masked.size() > 0 ? masked : store.squared_norms();
   DescriptorMatrix tile;  // one allocation reused by every block
   for (int q0 = 0; q0 < m; q0 += block_queries) {
     const int qn = std::min(block_queries, m - q0);
@@ -260,7 +272,8 @@ std::vector<BmuMatch> FindBestMatchesBatched(const DescriptorMatrix& queries,
       }
     }
   }
-  // Free slots have +inf keys, so a candidate slot is always live.
+  // Free (and masked) slots have +inf keys, so a candidate slot is always
+  // live and allowed.
   for (int i = 0; i < m; ++i) {
     const float* x = queries.data() + static_cast<Eigen::Index>(i) * dim;
     const int slots[2] = {top[i].first_slot, top[i].second_slot};

@@ -37,12 +37,15 @@ inline constexpr int kBmuBlockQueries = 512;
 // then re-scored with SquaredDistance, so the reported distances are exact
 // and ties are broken by the lower NodeId; the ranking itself can only
 // differ from an exhaustive exact search when distances agree to float
-// rounding. `queries.cols()` must equal store.dimension(); otherwise every
-// match is invalid (NodeId(-1), +inf). Pure function of its arguments; safe
-// to call concurrently on the same store.
+// rounding. Only cells with an id below `before` take part (cells are
+// numbered in creation order, so this is "the cells that existed then").
+// `queries.cols()` must equal store.dimension(); otherwise every match is
+// invalid (NodeId(-1), +inf). Pure function of its arguments; safe to call
+// concurrently on the same store.
 std::vector<BmuMatch> FindBestMatchesBatched(
     const DescriptorMatrix& queries, const PrototypeStore& store,
-    int block_nodes = kBmuBlockNodes, int block_queries = kBmuBlockQueries);
+    int block_nodes = kBmuBlockNodes, int block_queries = kBmuBlockQueries,
+    NodeId before = kAnyNode);
 
 // Exhaustive exact search of one query (store.dimension() floats), one
 // SquaredDistance per live slot. The reference the batched search is

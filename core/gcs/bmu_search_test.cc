@@ -114,6 +114,31 @@ TEST(BmuSearchTest, SkipsFreedSlotsAndReusesThem) {
   ExpectSameAsNaive(queries, store, 64, 8);
 }
 
+// Only cells below the id bound take part: the same answers as a store that
+// holds only them.
+TEST(BmuSearchTest, IdBoundSearchesOnlyTheEarlierCells) {
+  std::mt19937 rng(13);
+  PrototypeStore all = RandomStore(500, 32, rng);  // ids 100..599
+  PrototypeStore early(32);
+  for (int slot = 0; slot < all.slot_limit(); ++slot) {
+    if (all.id(slot).value() < 350) early.Add(all.id(slot), all.row(slot));
+  }
+  const DescriptorMatrix queries = RandomMatrix(60, 32, rng);
+  const auto got = FindBestMatchesBatched(queries, all, 64, 16, NodeId(350));
+  for (int i = 0; i < queries.rows(); ++i) {
+    const BmuMatch want = Naive(queries, i, early);
+    EXPECT_EQ(got[i].best, want.best) << i;
+    EXPECT_EQ(got[i].second, want.second) << i;
+    EXPECT_FLOAT_EQ(got[i].best_distance2, want.best_distance2) << i;
+    EXPECT_LT(got[i].best.value(), 350);
+  }
+  // A bound below every id leaves nothing to match.
+  for (const BmuMatch& m :
+       FindBestMatchesBatched(queries, all, 64, 16, NodeId(100))) {
+    EXPECT_EQ(m.best, NodeId(-1));
+  }
+}
+
 TEST(BmuSearchTest, InvalidMatchesForEmptyStoreAndWrongDimension) {
   std::mt19937 rng(5);
   PrototypeStore empty(8);

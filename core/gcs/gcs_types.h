@@ -26,6 +26,10 @@ struct Node {
   std::vector<NodeId> neighbours;  // topological edges, ascending, no dups
 };
 
+// An id above every cell's: no bound on which cells a search or a weight
+// applies to.
+inline constexpr NodeId kAnyNode{std::numeric_limits<int64_t>::max()};
+
 // Where Node::error saturates.
 inline constexpr double kMaxCellError = 1e300;
 

@@ -76,8 +76,9 @@ void GrowingCellStructures::ForEachNode(
 }
 
 std::vector<BmuMatch> GrowingCellStructures::FindBestMatches(
-    const DescriptorMatrix& queries) const {
-  return FindBestMatchesBatched(queries, store_);
+    const DescriptorMatrix& queries, NodeId before) const {
+  return FindBestMatchesBatched(queries, store_, kBmuBlockNodes,
+                                kBmuBlockQueries, before);
 }
 
 absl::Status GrowingCellStructures::MoveNodePosition(
@@ -291,12 +292,13 @@ void GrowingCellStructures::RecordWin(int slot, float distance2,
   n.error = !(d < kMaxCellError) ? kMaxCellError
                                  : std::min(n.error + d, kMaxCellError);
   n.signal_counter += 1.0 / counter_scale_;
+  const double weight =
+      n.id.value() < weigh_before_.value() ? position_weight_ : 1.0;
   if (options_.position_update == PositionUpdate::kRunningMean) {
-    n.position += position_weight_ * (position - n.position) /
-                  static_cast<double>(n.win_count);
-  } else {
     n.position +=
-        position_weight_ * options_.position_rate * (position - n.position);
+        weight * (position - n.position) / static_cast<double>(n.win_count);
+  } else {
+    n.position += weight * options_.position_rate * (position - n.position);
   }
   n.last_update = timestamp;
 }
@@ -388,13 +390,14 @@ int GrowingCellStructures::ChooseWinner(const DescriptorMatrix& inputs, int row,
 absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
     const DescriptorMatrix& inputs,
     const std::vector<Eigen::Vector2d>& positions, int64_t timestamp,
-    TrainMode mode, double position_weight) {
+    TrainMode mode, double position_weight, NodeId weigh_before) {
   const int rows = static_cast<int>(inputs.rows());
   if (!(position_weight >= 0.0 && position_weight <= 1.0)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "Train: position_weight ", position_weight, " is outside [0, 1]"));
   }
   position_weight_ = position_weight;
+  weigh_before_ = weigh_before;
   const int dim = options_.dimension;
   if (inputs.cols() != dim) {
     return absl::InvalidArgumentError(absl::StrCat(

@@ -96,17 +96,26 @@ class GrowingCellStructures {
   // `position_weight` in [0, 1] scales how far a winner's position moves
   // toward the observation's (PositionUpdate), for a frame whose pose is
   // uncertain; new cells take the observation's position whatever it is.
-  // InvalidArgument outside [0, 1].
+  // It applies to cells with an id below `weigh_before`; later cells (the
+  // ones laid down along with the uncertain pose, which share its error)
+  // move at full weight. InvalidArgument outside [0, 1].
   absl::StatusOr<TrainSummary> Train(
       const DescriptorMatrix& inputs,
       const std::vector<Eigen::Vector2d>& positions, int64_t timestamp,
-      TrainMode mode = TrainMode::kGrow, double position_weight = 1.0);
+      TrainMode mode = TrainMode::kGrow, double position_weight = 1.0,
+      NodeId weigh_before = kAnyNode);
 
   // Exact batched best and second-best cells of each query (see
   // bmu_search.h: one blocked float GEMM, memory bounded at any size,
-  // distances re-scored exactly). queries.cols() must be
-  // options().dimension, otherwise every match is invalid.
-  std::vector<BmuMatch> FindBestMatches(const DescriptorMatrix& queries) const;
+  // distances re-scored exactly), among the cells with an id below
+  // `before`. queries.cols() must be options().dimension, otherwise every
+  // match is invalid.
+  std::vector<BmuMatch> FindBestMatches(const DescriptorMatrix& queries,
+                                        NodeId before = kAnyNode) const;
+
+  // The id the next cell created will get: every cell that exists now has
+  // a lower one.
+  NodeId next_id() const { return NodeId(next_id_); }
 
   int size() const { return store_.size(); }
   const Node* node(NodeId id) const;     // nullptr if absent
@@ -233,6 +242,7 @@ class GrowingCellStructures {
   std::vector<int> moved_slots_;     // mean distances not yet marked dirty
   FrameGram frame_gram_;
   double position_weight_ = 1.0;  // of the frame being trained
+  NodeId weigh_before_ = kAnyNode;  // cells it applies to
 };
 
 // Checks the live graph: symmetric edges, no self-loops, no duplicate

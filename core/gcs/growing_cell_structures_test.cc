@@ -247,6 +247,29 @@ TEST(GrowingCellStructuresTest, PositionsFollowTheWonObservations) {
   EXPECT_EQ(adaptive.node(NodeId(2))->position, Eigen::Vector2d(1.5, -2));
 }
 
+// An uncertain frame moves the cells laid down before the bound by its
+// weight, and the later ones (laid down with the same uncertain pose) whole.
+TEST(GrowingCellStructuresTest, PositionWeightAppliesBelowItsBound) {
+  GcsOptions o = SmallOptions(2);
+  o.lambda = 0;
+  const GcsState st =
+      MakeState(2, {MakeNode(0, {0, 0}, {1, 2}, {2, 0}),
+                    MakeNode(1, {4, 0}, {0, 2}), MakeNode(2, {0, 4}, {0, 1})});
+  const DescriptorMatrix at_cell0 = DescriptorMatrix::Zero(1, 2);
+  const std::vector<Eigen::Vector2d> where = {{4, 2}};
+  // Running mean of 2 wins: whole weight moves (2,0) halfway to (4,2).
+  auto weighted = FromStateOrDie(o, st);
+  ASSERT_TRUE(weighted
+                  .Train(at_cell0, where, 1, TrainMode::kGrow, 0.5, NodeId(1))
+                  .ok());
+  EXPECT_TRUE(
+      weighted.node(NodeId(0))->position.isApprox(Eigen::Vector2d(2.5, 0.5)));
+  auto whole = FromStateOrDie(o, st);
+  ASSERT_TRUE(
+      whole.Train(at_cell0, where, 1, TrainMode::kGrow, 0.5, NodeId(0)).ok());
+  EXPECT_TRUE(whole.node(NodeId(0))->position.isApprox(Eigen::Vector2d(3, 1)));
+}
+
 TEST(GrowingCellStructuresTest, AdaptOnlyMovesPrototypesAndNothingElse) {
   GcsOptions o = SmallOptions(6);
   o.lambda = 1;

@@ -5,19 +5,16 @@
 #include <random>
 
 #include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
 
 namespace topomap::localization {
 namespace {
 
-struct Vote {
-  int row;
-  NodeId node;
-  Eigen::Vector2d world;   // node position
-  Eigen::Vector2d offset;  // body-frame offset of the observation
-};
-
+// W = t + scale R(heading) o: a similarity, the scale being the ratio of
+// the true ground scale to the one the offsets were measured at.
 struct Hypothesis {
   double heading = 0.0;
+  double scale = 1.0;
   Eigen::Vector2d t = Eigen::Vector2d::Zero();
 };
 
@@ -29,7 +26,7 @@ Eigen::Matrix2d Rotation(double a) {
 
 std::vector<int> Inliers(const std::vector<Vote>& votes, const Hypothesis& h,
                          double radius) {
-  const Eigen::Matrix2d r = Rotation(h.heading);
+  const Eigen::Matrix2d r = h.scale * Rotation(h.heading);
   const double r2 = radius * radius;
   std::vector<int> inliers;
   for (int i = 0; i < static_cast<int>(votes.size()); ++i) {
@@ -39,11 +36,12 @@ std::vector<int> Inliers(const std::vector<Vote>& votes, const Hypothesis& h,
   return inliers;
 }
 
-// Least-squares rigid placement W = t + R o over the inliers (2-D Kabsch:
-// the rotation angle is the argument of the summed cross-covariance). With
-// `fixed_heading` only the translation is solved.
+// Least-squares similarity W = t + s R o over the inliers (Umeyama 1991 in
+// 2-D: the rotation angle is the argument of the summed cross-covariance,
+// the scale its magnitude over the offsets' spread), the scale clamped to
+// 1 +- max_scale. With `fixed_heading` only the translation is solved.
 Hypothesis Refine(const std::vector<Vote>& votes, const std::vector<int>& idx,
-                  std::optional<double> fixed_heading) {
+                  std::optional<double> fixed_heading, double max_scale) {
   Eigen::Vector2d mean_w = Eigen::Vector2d::Zero();
   Eigen::Vector2d mean_o = Eigen::Vector2d::Zero();
   for (int i : idx) {
@@ -56,16 +54,21 @@ Hypothesis Refine(const std::vector<Vote>& votes, const std::vector<int>& idx,
   if (fixed_heading) {
     h.heading = *fixed_heading;
   } else {
-    double s_cos = 0.0, s_sin = 0.0;
+    double s_cos = 0.0, s_sin = 0.0, spread = 0.0;
     for (int i : idx) {
       const Eigen::Vector2d o = votes[i].offset - mean_o;
       const Eigen::Vector2d w = votes[i].world - mean_w;
       s_cos += o.x() * w.x() + o.y() * w.y();
       s_sin += o.x() * w.y() - o.y() * w.x();
+      spread += o.squaredNorm();
     }
     h.heading = std::atan2(s_sin, s_cos);
+    if (spread > 0.0) {
+      h.scale = std::clamp(std::hypot(s_cos, s_sin) / spread, 1.0 - max_scale,
+                           1.0 + max_scale);
+    }
   }
-  h.t = mean_w - Rotation(h.heading) * mean_o;
+  h.t = mean_w - h.scale * Rotation(h.heading) * mean_o;
   return h;
 }
 
@@ -94,11 +97,10 @@ absl::Status LocalizerOptions::Validate() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
-                                      const DescriptorMatrix& descriptors,
-                                      const OffsetMatrix& offsets,
-                                      std::optional<double> heading_prior,
-                                      const LocalizerOptions& options) {
+absl::StatusOr<Candidates> FindCandidates(
+    const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
+    const OffsetMatrix& offsets, const LocalizerOptions& options,
+    NodeId before) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   if (descriptors.rows() != offsets.rows()) {
     return absl::InvalidArgumentError(
@@ -119,8 +121,10 @@ absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
   const double max_d2 =
       options.max_descriptor_distance * options.max_descriptor_distance;
   const double ratio2 = options.ratio * options.ratio;
-  std::vector<Vote> votes;
-  for (const gcs::BmuMatch& m : map.FindBestMatches(descriptors)) {
+  Candidates out;
+  out.descriptors = static_cast<int>(descriptors.rows());
+  std::vector<Vote>& votes = out.votes;
+  for (const gcs::BmuMatch& m : map.FindBestMatches(descriptors, before)) {
     if (m.best.value() < 0 || m.best_distance2 > max_d2) continue;
     if (options.ratio < 1 && std::isfinite(m.second_distance2) &&
         m.best_distance2 > ratio2 * m.second_distance2) {
@@ -130,10 +134,18 @@ absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
     votes.push_back(
         {m.query, m.best, node->position, offsets.row(m.query).transpose()});
   }
+  return out;
+}
+
+absl::StatusOr<Localization> Place(const Candidates& matched,
+                                   std::optional<double> heading_prior,
+                                   const LocalizerOptions& options) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  const std::vector<Vote>& votes = matched.votes;
   const int candidates = static_cast<int>(votes.size());
   if (candidates < options.min_matches) {
     return absl::NotFoundError(absl::StrCat(
-        "only ", candidates, " of ", descriptors.rows(),
+        "only ", candidates, " of ", matched.descriptors,
         " descriptors matched a map node (need ", options.min_matches, ")"));
   }
 
@@ -160,14 +172,15 @@ absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
       const Eigen::Vector2d doff = b.offset - a.offset;
       const double lo = doff.norm();
       if (lo < 4 * options.inlier_radius_m) continue;  // too short a baseline
-      if (std::abs(dw.norm() / lo - 1.0) > options.max_scale_mismatch) continue;
+      h.scale = dw.norm() / lo;
+      if (std::abs(h.scale - 1.0) > options.max_scale_mismatch) continue;
       h.heading = WrapAngle(std::atan2(dw.y(), dw.x()) -
                             std::atan2(doff.y(), doff.x()));
       if (heading_prior && std::abs(WrapAngle(h.heading - *heading_prior)) >
                                options.max_heading_deviation) {
         continue;
       }
-      h.t = a.world - Rotation(h.heading) * a.offset;
+      h.t = a.world - h.scale * Rotation(h.heading) * a.offset;
     }
     std::vector<int> inliers = Inliers(votes, h, options.inlier_radius_m);
     if (inliers.size() > best_inliers.size()) {
@@ -186,7 +199,8 @@ absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
       heading_observed ? std::nullopt
                        : std::optional<double>(heading_prior.value_or(0.0));
   for (int round = 0; round < 2; ++round) {
-    const Hypothesis refined = Refine(votes, best_inliers, fixed);
+    const Hypothesis refined =
+        Refine(votes, best_inliers, fixed, options.max_scale_mismatch);
     std::vector<int> inliers = Inliers(votes, refined, options.inlier_radius_m);
     if (inliers.size() < best_inliers.size()) break;
     best = refined;
@@ -201,6 +215,7 @@ absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
   result.candidate_matches = candidates;
   result.supporting_matches = static_cast<int>(best_inliers.size());
   result.heading_observed = heading_observed;
+  result.scale = best.scale;
   for (int i : best_inliers) {
     result.support.emplace_back(votes[i].row, votes[i].node);
     result.support_nodes.push_back(votes[i].node);
@@ -210,7 +225,7 @@ absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
       std::unique(result.support_nodes.begin(), result.support_nodes.end()),
       result.support_nodes.end());
   {
-    const Eigen::Matrix2d r = Rotation(best.heading);
+    const Eigen::Matrix2d r = best.scale * Rotation(best.heading);
     double residual2 = 0.0, spread2 = 0.0;
     Eigen::Vector2d mean_o = Eigen::Vector2d::Zero();
     for (int i : best_inliers) mean_o += votes[i].offset;
@@ -231,6 +246,18 @@ absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
   result.confidence =
       (inliers / candidates) * (1.0 - std::exp(-inliers / options.min_inliers));
   return result;
+}
+
+absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
+                                      const DescriptorMatrix& descriptors,
+                                      const OffsetMatrix& offsets,
+                                      std::optional<double> heading_prior,
+                                      const LocalizerOptions& options,
+                                      NodeId before) {
+  TOPOMAP_ASSIGN_OR_RETURN(
+      const Candidates matched,
+      FindCandidates(map, descriptors, offsets, options, before));
+  return Place(matched, heading_prior, options);
 }
 
 }  // namespace topomap::localization

@@ -45,8 +45,9 @@ struct LocalizerOptions {
   // With a heading prior, hypotheses whose heading differs from it by more
   // than this are discarded, radians.
   double max_heading_deviation = 0.35;
-  // A pair of matches whose world distance and body distance differ by more
-  // than this fraction cannot come from one rigid placement.
+  // The placement is a similarity whose scale (the true ground scale over
+  // the one the offsets were measured at: a camera without an altimeter
+  // knows its height only roughly) is within 1 +- this.
   double max_scale_mismatch = 0.15;
 
   absl::Status Validate() const;
@@ -66,6 +67,9 @@ struct Localization {
   // fusion moves exactly these nodes (second paper, II.C step c).
   std::vector<std::pair<int, NodeId>> support;
   bool heading_observed = true;  // false when all offsets were zero
+  // World distance over body distance of the agreeing observations: the
+  // offsets were this much too short (1 when the heading is unobserved).
+  double scale = 1.0;
   // Standard errors of the estimate from the agreeing votes' residuals:
   // rms / sqrt(n) for the position, and that over the spread of the offsets
   // for the heading (0 when the heading was not observed). They assume
@@ -74,18 +78,40 @@ struct Localization {
   double heading_sigma_rad = 0.0;
 };
 
+// One candidate match: the observation in row `row` of the frame matched
+// cell `node`, which lies at `world`; the observation lies at `offset` in
+// the vehicle's body frame.
+struct Vote {
+  int row;
+  NodeId node;
+  Eigen::Vector2d world;
+  Eigen::Vector2d offset;
+};
+
+// A frame's candidate matches against a map: the expensive half of
+// Localize (the best-matching-unit search), which Place can use for
+// several hypotheses' priors.
+struct Candidates {
+  int descriptors = 0;  // rows of the frame
+  std::vector<Vote> votes;
+};
+
 // Localises one perception against a sensor's map (first paper, section 3
 // and Table II: matching a new frame against the SOM). Each descriptor is
 // matched to its best and second-best node; each match says "the vehicle is
 // where this node's world position W puts the observation":
-//     t = W - R(heading) * offset                     (core/common/pose2d.h)
-// A rigid placement (heading and t) is found by RANSAC over pairs of matches
-// and refined by least squares on the agreeing votes. With zero offsets the
-// heading is the prior (or 0) and t is the consensus of the votes.
+//     t = W - s R(heading) * offset                   (core/common/pose2d.h)
+// A placement (heading, t and a ground-scale factor s near 1) is found by
+// RANSAC over pairs of matches and refined by least squares on the
+// agreeing votes. With zero offsets the heading is the prior (or 0), s is
+// 1 and t is the consensus of the votes.
 //
 // Errors: InvalidArgument for mismatched sizes or options; NotFound when the
 // map is empty, too few descriptors match, or too few votes agree; the
 // message gives the counts. Never returns a made-up pose.
+//
+// Only cells with an id below `before` are matched: a vehicle's own recent
+// trail shares its drift and would only confirm it (MapState::Apply).
 //
 // Never changes `map`. Safe to call concurrently with other const calls on
 // `map` (it only calls FindBestMatches and node()).
@@ -93,7 +119,19 @@ absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
                                       const DescriptorMatrix& descriptors,
                                       const OffsetMatrix& offsets,
                                       std::optional<double> heading_prior,
-                                      const LocalizerOptions& options);
+                                      const LocalizerOptions& options,
+                                      NodeId before = gcs::kAnyNode);
+
+// Localize in two halves: the candidate matches (distance and ratio test),
+// with Localize's InvalidArgument errors, and the placement from them with
+// its NotFound errors. Localize(...) is Place(FindCandidates(...)).
+absl::StatusOr<Candidates> FindCandidates(
+    const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
+    const OffsetMatrix& offsets, const LocalizerOptions& options,
+    NodeId before = gcs::kAnyNode);
+absl::StatusOr<Localization> Place(const Candidates& matched,
+                                   std::optional<double> heading_prior,
+                                   const LocalizerOptions& options);
 
 }  // namespace topomap::localization
 

@@ -62,6 +62,51 @@ LocalizerOptions Options() {
   return options;
 }
 
+// A camera 6% higher than its model says sees offsets 6% short: the
+// placement measures that factor instead of losing the frame's edges.
+TEST(LocalizerTest, MeasuresTheGroundScaleOfTheOffsets) {
+  std::mt19937 rng(4);
+  auto map = MakeMap(200, rng);
+  const Pose2d truth{0.9, 1.2, -0.4};
+  std::vector<int> ids;
+  for (int i = 0; i < 80; ++i) ids.push_back(i * 2);
+  DescriptorMatrix d;
+  OffsetMatrix o;
+  Observe(map, ids, truth, rng, &d, &o);
+  o /= 1.06;
+  auto result = Localize(map, d, o, std::nullopt, Options());
+  ASSERT_TRUE(result.ok()) << result.status();
+  EXPECT_NEAR(result->scale, 1.06, 1e-6);
+  EXPECT_NEAR(result->pose.x, truth.x, 1e-6);
+  EXPECT_NEAR(result->pose.y, truth.y, 1e-6);
+  EXPECT_NEAR(result->pose.heading, truth.heading, 1e-6);
+  EXPECT_EQ(result->supporting_matches, 80);
+  // Beyond max_scale_mismatch it is no placement at all.
+  o /= 1.2;
+  EXPECT_FALSE(Localize(map, d, o, std::nullopt, Options()).ok());
+}
+
+// Cells at or above the id bound (a vehicle's own recent trail) are not
+// matched, even when they are the best.
+TEST(LocalizerTest, MatchesOnlyCellsBelowTheIdBound) {
+  std::mt19937 rng(6);
+  auto map = MakeMap(200, rng);
+  const Pose2d truth{1.0, 1.0, 0.3};
+  std::vector<int> ids;
+  for (int i = 0; i < 60; ++i) ids.push_back(i * 3);  // 0..177
+  DescriptorMatrix d;
+  OffsetMatrix o;
+  Observe(map, ids, truth, rng, &d, &o);
+  auto all = Localize(map, d, o, std::nullopt, Options(), NodeId(200));
+  ASSERT_TRUE(all.ok()) << all.status();
+  EXPECT_EQ(all->supporting_matches, 60);
+  auto early = Localize(map, d, o, std::nullopt, Options(), NodeId(90));
+  ASSERT_TRUE(early.ok()) << early.status();
+  EXPECT_EQ(early->supporting_matches, 30);  // ids 0, 3, ..., 87
+  for (NodeId n : early->support_nodes) EXPECT_LT(n.value(), 90);
+  EXPECT_FALSE(Localize(map, d, o, std::nullopt, Options(), NodeId(0)).ok());
+}
+
 TEST(LocalizerTest, RecoversPoseWithoutPrior) {
   std::mt19937 rng(1);
   auto map = MakeMap(200, rng);

@@ -1,0 +1,76 @@
+#include "core/engine/tracking.h"
+
+#include <gtest/gtest.h>
+
+#include <vector>
+
+namespace topomap::engine {
+namespace {
+
+TEST(TrackingMemoryTest, EncodeDecodeRoundTripsTheTrail) {
+  TrackingMemory m;
+  m.state = TrackingState::kCoasting;
+  m.has_velocity = true;
+  m.velocity = {0.1, -0.2, 0.03};
+  m.velocity_dt_us = 33'000;
+  m.last_timestamp_us = 1'000'000;
+  m.coasted = 2;
+  m.rejected_fixes = 1;
+  m.metres_per_pixel = 0.0101;
+  m.trail_start = {12, 7};
+  m.trail_next = {40, 9};
+  m.trail_travelled_m = 1.25;
+  auto back = TrackingMemory::Decode(m.Encode());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->state, m.state);
+  EXPECT_EQ(back->velocity.heading, m.velocity.heading);
+  EXPECT_EQ(back->coasted, 2);
+  EXPECT_EQ(back->trail_start, m.trail_start);
+  EXPECT_EQ(back->trail_next, m.trail_next);
+  EXPECT_EQ(back->trail_travelled_m, 1.25);
+  EXPECT_EQ(back->Encode(), m.Encode());
+}
+
+TEST(TrackingMemoryTest, DecodesStatesWrittenBeforeTheTrailAndRejectsBadOnes) {
+  std::vector<double> old = TrackingMemory().Encode();
+  old.resize(10);  // schema v2 stored ten values
+  auto m = TrackingMemory::Decode(old);
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_TRUE(m->trail_start.empty());
+
+  TrackingMemory t;
+  t.trail_start = {5};
+  t.trail_next = {9};
+  std::vector<double> v = t.Encode();
+  v.pop_back();
+  EXPECT_FALSE(TrackingMemory::Decode(v).ok());  // one id short
+  v = t.Encode();
+  v[12] = 10;  // the start past the next
+  EXPECT_FALSE(TrackingMemory::Decode(v).ok());
+}
+
+// The window's start trails the vehicle by one to two trail lengths: cells
+// born before the vehicle came, and then those born more than a trail
+// length before the last move, count as the map.
+TEST(TrackingMemoryTest, TrailStartLagsOneToTwoTrailLengths) {
+  TrackingMemory m;
+  AdvanceTrail({100}, 0.0, 2.0, &m);  // first frame: everything is the map
+  EXPECT_EQ(m.trail_start, std::vector<int64_t>{100});
+  AdvanceTrail({110}, 1.5, 2.0, &m);
+  EXPECT_EQ(m.trail_start, std::vector<int64_t>{100});
+  AdvanceTrail({120}, 1.0, 2.0, &m);  // 2.5 m: the window moves
+  EXPECT_EQ(m.trail_start, std::vector<int64_t>{100});
+  EXPECT_EQ(m.trail_next, std::vector<int64_t>{120});
+  AdvanceTrail({150}, 2.0, 2.0, &m);  // cells 100..119 are 2-4.5 m back now
+  EXPECT_EQ(m.trail_start, std::vector<int64_t>{120});
+  EXPECT_EQ(m.trail_next, std::vector<int64_t>{150});
+  // Standing still moves nothing, however many frames.
+  for (int i = 0; i < 100; ++i) AdvanceTrail({150 + i}, 0.0, 2.0, &m);
+  EXPECT_EQ(m.trail_start, std::vector<int64_t>{120});
+  // A sensor added later starts at its present cells.
+  AdvanceTrail({300, 4}, 0.0, 2.0, &m);
+  EXPECT_EQ(m.trail_start, (std::vector<int64_t>{120, 4}));
+}
+
+}  // namespace
+}  // namespace topomap::engine
