@@ -1,6 +1,7 @@
 // SIGKILLs a child that commits frames at random moments and checks that
 // every acknowledged frame survived, exactly once, in an intact database.
 #include <gtest/gtest.h>
+#include <poll.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -58,13 +59,37 @@ void ParseAcks(const std::string& text, std::set<int64_t>& acked) {
   }
 }
 
+// Reads the child's output into `text` until it holds a complete ACK line;
+// false if none came within `limit_ms` (a child that cannot commit at all).
+bool ReadUntilFirstAck(int fd, std::string& text, int limit_ms) {
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::milliseconds(limit_ms);
+  char buf[4096];
+  while (true) {
+    std::set<int64_t> acks;
+    ParseAcks(text, acks);
+    if (!acks.empty()) return true;
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        deadline - std::chrono::steady_clock::now());
+    if (left.count() <= 0) return false;
+    pollfd p{fd, POLLIN, 0};
+    if (poll(&p, 1, static_cast<int>(left.count())) <= 0) return false;
+    const ssize_t n = read(fd, buf, sizeof(buf));
+    if (n <= 0) return false;
+    text.append(buf, n);
+  }
+}
+
 TEST(CrashSafetyTest, AcknowledgedFramesSurviveSigkill) {
   TempDir dir;
   const std::string path = dir.File("crash.db");
   std::mt19937 rng(20240611);
-  // The child needs ~0.2 s to start (dynamic loading of OpenCV and friends)
-  // and then commits a frame every few ms: kills land in start-up, schema
-  // creation, commits and checkpoints alike.
+  // The child needs ~0.2 s to start (dynamic loading of OpenCV and friends,
+  // much longer on a loaded machine) and then commits a frame every few ms.
+  // Even rounds kill it at a random moment after the spawn, so kills land
+  // in start-up and schema creation; odd rounds only after its first
+  // acknowledgement, so kills land in commits and checkpoints however slow
+  // the machine is.
   std::uniform_int_distribution<int> delay_ms(50, 450);
   std::set<int64_t> acked;
   int64_t next = 0;
@@ -72,6 +97,11 @@ TEST(CrashSafetyTest, AcknowledgedFramesSurviveSigkill) {
   for (int round = 0; round < kKills; ++round) {
     Child c = Spawn(path, next);
     ASSERT_GT(c.pid, 0);
+    std::string text;
+    if (round % 2 == 1) {
+      ASSERT_TRUE(ReadUntilFirstAck(c.out, text, 60'000))
+          << "the child acknowledged nothing within 60 s";
+    }
     std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms(rng)));
     ASSERT_EQ(kill(c.pid, SIGKILL), 0);
     int wstatus = 0;
@@ -79,7 +109,6 @@ TEST(CrashSafetyTest, AcknowledgedFramesSurviveSigkill) {
     // It died of the kill, not of an error of its own.
     ASSERT_TRUE(WIFSIGNALED(wstatus))
         << "child exited " << WEXITSTATUS(wstatus);
-    std::string text;
     char buf[4096];
     ssize_t n;
     while ((n = read(c.out, buf, sizeof(buf))) > 0) text.append(buf, n);
@@ -115,7 +144,8 @@ TEST(CrashSafetyTest, AcknowledgedFramesSurviveSigkill) {
           << "acknowledged frame " << seq << " lost in round " << round;
     }
   }
-  EXPECT_GT(acked.size(), 20u)
+  // At least one acknowledgement per odd round.
+  EXPECT_GE(acked.size(), static_cast<size_t>(kKills / 2))
       << "the child barely ran; the test proved little";
 }
 

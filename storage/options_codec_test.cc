@@ -51,6 +51,7 @@ engine::MapOptions OddMapOptions() {
   o.lost_sigma_footprints = 0.51;
   o.max_rejected_fixes = 4;
   o.untrusted_position_sigma_m = 0.021;
+  o.trail_footprints = 2.5;
   o.revisit_radius_m = 0.27;
   o.revisit_skip_recent = 9;
   o.max_descriptors_per_frame = 4097;
@@ -100,8 +101,8 @@ TEST(OptionsCodecTest, MapOptionsRoundTripEveryField) {
   const std::vector<std::string> lines = Lines(text);
   const std::vector<std::string> defaults = Lines(EncodeMapOptions({}));
   // 5 gate + 2 matcher + 8 motion + 1 altitude + 1 place graph + 15 map
-  // fields + 7 tracking fields.
-  ASSERT_EQ(lines.size(), 39u);
+  // fields + 8 tracking fields.
+  ASSERT_EQ(lines.size(), 40u);
   ASSERT_EQ(defaults.size(), lines.size());
   for (size_t i = 0; i < lines.size(); ++i) {
     EXPECT_NE(lines[i], defaults[i])
