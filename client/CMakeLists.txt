@@ -21,8 +21,11 @@ add_library(topomap_console_lib STATIC
 target_link_libraries(topomap_console_lib PUBLIC
     topomap_client opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
 
+set_source_files_properties(console_main.cc PROPERTIES
+    COMPILE_DEFINITIONS "TOPOMAP_VERSION=\"${PROJECT_VERSION}\"")
 add_executable(topomap console_main.cc)
 target_link_libraries(topomap PRIVATE topomap_console_lib)
+install(TARGETS topomap RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 if(TOPOMAP_BUILD_TESTS)
   # Unit tests of the pieces that need no server.

@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
       "Exit code: 0 on success, 1 when a call failed (the error and its "
       "gRPC code on stderr),\nother values for usage errors.");
   app.require_subcommand(1);
+  app.set_version_flag("--version", "topomap " TOPOMAP_VERSION);
   app.add_option("--server", console.options.server, "topomapd HOST:PORT")
       ->envname("TOPOMAP_SERVER")
       ->capture_default_str();
@@ -24,7 +25,13 @@ int main(int argc, char** argv) {
   auto* ca = app.add_option("--tls-ca", console.options.tls_ca_file,
                             "PEM CA certificate that signed the server's "
                             "certificate: connect with TLS; unset = plaintext")
+                 ->envname("TOPOMAP_TLS_CA")
                  ->check(CLI::ExistingFile);
+  app.add_option("--tls-server-name", console.options.tls_server_name,
+                 "Name the server's certificate must carry, when it is not "
+                 "the host of --server (e.g. 127.0.0.1 vs `server`)")
+      ->envname("TOPOMAP_TLS_SERVER_NAME")
+      ->needs(ca);
   auto* cert =
       app.add_option("--tls-cert", console.options.tls_cert_file,
                      "PEM client certificate (chain) for mutual TLS, when "

@@ -21,6 +21,7 @@ add_library(topomap_server_lib STATIC
     health_service.cc
     ingest_queue.cc
     inspection_service.cc
+    listen_policy.cc
     log_safe.cc
     map_service.cc
     mapping_service.cc
@@ -46,13 +47,18 @@ else()
   target_compile_definitions(topomap_server_lib PRIVATE TOPOMAP_HAVE_STORAGE=0)
 endif()
 
+# --version: only the file that prints it sees the version.
+set_source_files_properties(server_options.cc PROPERTIES
+    COMPILE_DEFINITIONS "TOPOMAP_VERSION=\"${PROJECT_VERSION}\"")
+
 add_executable(topomapd main.cc)
 target_link_libraries(topomapd PRIVATE topomap_server_lib ${OpenCV_LIBS})
+install(TARGETS topomapd RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 topomap_add_test(NAME server_test
     SOURCES proto_conversion_test.cc server_options_test.cc
             status_conversion_test.cc token_authorizer_test.cc
             watch_hub_test.cc observed_store_test.cc health_service_test.cc
             ingest_queue_test.cc log_safe_test.cc
-            stream_limiter_test.cc
+            stream_limiter_test.cc listen_policy_test.cc
     LIBS topomap_server_lib)

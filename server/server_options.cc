@@ -8,6 +8,7 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "server/listen_policy.h"
 #include "server/tls_files.h"
 
 namespace topomap::server {
@@ -96,6 +97,11 @@ absl::Status ServerOptions::Validate() const {
       return Bad("backup-dir", absl::StrCat("cannot write to ", backup_dir));
     }
   }
+  if (absl::Status s =
+          CheckListenPolicy(listen, !tokens.empty(), allow_insecure);
+      !s.ok()) {
+    return s;
+  }
   return CheckTlsFiles(tls_cert, tls_key, tls_client_ca);
 }
 
@@ -161,10 +167,17 @@ int ParseServerOptions(int argc, char** argv, ServerOptions* o) {
   app.add_option("--tls-client-ca", o->tls_client_ca,
                  "CA of client certificates (PEM): requires mutual TLS");
   app.add_flag("--reflection", o->reflection, "Enable gRPC server reflection");
+  app.add_flag("--allow-insecure", o->allow_insecure,
+               "Serve without --tokens on an address other than loopback "
+               "(refused otherwise)");
+  app.set_version_flag("--version", "topomapd " TOPOMAP_VERSION);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
     std::cout << app.help();
+    return 0;
+  } catch (const CLI::CallForVersion& e) {
+    std::cout << e.what() << "\n";
     return 0;
   } catch (const CLI::ParseError& e) {
     std::cerr << "topomapd: " << e.what() << "\n";

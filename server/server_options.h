@@ -45,6 +45,9 @@ struct ServerOptions {
   std::string backup_dir;
   std::string tls_cert, tls_key, tls_client_ca;  // PEM files
   bool reflection = false;                       // gRPC server reflection
+  // Serve without tokens on an address reachable from the network
+  // (listen_policy.h); off = such a start is refused.
+  bool allow_insecure = false;
 
   // OK, or InvalidArgument naming the first bad option.
   absl::Status Validate() const;
@@ -56,7 +59,7 @@ struct ServerOptions {
 
 // Parses argv into options (CLI11). Returns the exit code to use when the
 // program must stop now: 0 after --help, 2 for a bad flag or option value
-// (the message is on stderr). Otherwise fills *options and returns -1.
+// (the message is on stderr); 0 after --version too. Otherwise fills *options and returns -1.
 int ParseServerOptions(int argc, char** argv, ServerOptions* options);
 
 }  // namespace topomap::server

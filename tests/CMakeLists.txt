@@ -35,7 +35,7 @@ target_link_libraries(topomap_reflection_proto PUBLIC topomap_proto)
 target_compile_options(topomap_reflection_proto PRIVATE -w)
 
 foreach(t rpc bad_input auth concurrency restart tls reflection health
-          overload config shutdown gcs_options hardening)
+          overload config shutdown gcs_options hardening deployment)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}_test.cc)
     topomap_add_test(NAME ${t}_integration_test
         SOURCES ${t}_test.cc
@@ -50,6 +50,10 @@ if(TARGET hardening_integration_test)
   find_package(SQLite3 REQUIRED)
   target_link_libraries(hardening_integration_test PRIVATE SQLite::SQLite3)
 endif()
+if(TARGET deployment_integration_test)
+  target_compile_definitions(deployment_integration_test PRIVATE
+      TOPOMAP_VERSION="${PROJECT_VERSION}")
+endif()
 if(TARGET reflection_integration_test)
   target_link_libraries(reflection_integration_test PRIVATE
       topomap_reflection_proto)
@@ -57,6 +61,13 @@ endif()
 
 # The README's demo line, end to end against the real server and console.
 if(TARGET topomap)
+  # cmake --install, --version of both binaries, and the container scripts
+  # (entrypoint refusal, the TLS health check) outside a container.
+  add_test(NAME deployment_scripts
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/deployment_test.sh
+                   ${CMAKE_BINARY_DIR} ${PROJECT_VERSION})
+  set_tests_properties(deployment_scripts PROPERTIES
+      TIMEOUT 120 LABELS integration)
   add_test(NAME demo_line
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/demo_test.sh
                    $<TARGET_FILE:topomapd> ${CMAKE_BINARY_DIR})
