@@ -48,6 +48,11 @@ absl::Status ClientOptions::Validate() const {
     return absl::InvalidArgumentError(
         "tls_cert_file and tls_key_file: give both or neither");
   }
+  if (!tls_server_name.empty() && tls_ca_file.empty()) {
+    return absl::InvalidArgumentError(
+        "tls_server_name: only means something with TLS; give tls_ca_file "
+        "too");
+  }
   if (!tls_cert_file.empty() && tls_ca_file.empty()) {
     return absl::InvalidArgumentError(
         "tls_cert_file: a client certificate needs TLS; give tls_ca_file "
@@ -107,6 +112,9 @@ absl::StatusOr<std::unique_ptr<TopomapClient>> TopomapClient::Create(
   // Map graphs and backups can be large; the server bounds what it sends.
   args.SetMaxReceiveMessageSize(64 << 20);
   args.SetMaxSendMessageSize(64 << 20);
+  if (!options.tls_server_name.empty()) {
+    args.SetSslTargetNameOverride(options.tls_server_name);
+  }
   return std::unique_ptr<TopomapClient>(new TopomapClient(
       options, grpc::CreateCustomChannel(options.server, creds, args)));
 }

@@ -33,6 +33,11 @@ struct ClientOptions {
   // --tls-client-ca). Both or neither; they need tls_ca_file.
   std::string tls_cert_file;
   std::string tls_key_file;
+  // The name the server's certificate must carry when it differs from
+  // the host part of `server` (e.g. a health check on 127.0.0.1 of a
+  // server whose certificate names `server`); empty = that host. Needs
+  // tls_ca_file.
+  std::string tls_server_name;
   // Deadline of each attempt of a unary call (and of a whole GetMapGraph or
   // DownloadBackup stream). > 0.
   std::chrono::milliseconds deadline{30000};

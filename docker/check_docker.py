@@ -78,7 +78,26 @@ def check_dockerfile(dockerfile, test_sh):
     for binary in ("topomapd", "topomap"):
         if not re.search(r"COPY\s+--from=\S+.*\b%s\b" % binary, dockerfile):
             problems.append("the runtime stage does not copy %s" % binary)
+    # The package layer is cached apart from the sources: install-deps.sh
+    # runs before the first COPY of the whole tree.
+    copy_all = next((i for i, l in enumerate(lines)
+                     if re.match(r"\s*COPY\s+\.\s", l)), None)
+    deps = next((i for i, l in enumerate(lines)
+                 if re.match(r"\s*RUN\s", l) and "install-deps.sh" in l), None)
+    if copy_all is None or deps is None or deps > copy_all:
+        problems.append("install-deps.sh must run before `COPY . ...` so "
+                        "that source changes keep the package layer cached")
     return problems
+
+
+def check_dockerignore(root):
+    path = os.path.join(root, ".dockerignore")
+    if not os.path.exists(path):
+        return [".dockerignore is missing"]
+    with open(path) as f:
+        patterns = {l.strip() for l in f if l.strip() and not l.startswith("#")}
+    return ["%s is not in .dockerignore" % p
+            for p in (".git", "build", "**/*.db") if p not in patterns]
 
 
 def check_compose(config):
@@ -89,8 +108,20 @@ def check_compose(config):
             problems.append("no %s service" % name)
     server = services.get("server", {})
     test = server.get("healthcheck", {}).get("test", [])
-    if "topomap" not in test or "health" not in test:
-        problems.append("the server health check must run `topomap health`")
+    # topomap-console: `topomap` with the TLS secrets, so that the check
+    # still passes when TLS is on (issue 17 item 5).
+    if "topomap-console" not in test or "health" not in test:
+        problems.append(
+            "the server health check must run `topomap-console health`")
+    for name in ("vehicle", "console"):
+        svc = services.get(name, {})
+        words = " ".join(svc.get("entrypoint", []) + svc.get("command", []))
+        if "topomap-console" not in words:
+            problems.append("%s must call topomap-console (TLS)" % name)
+        got = {x if isinstance(x, str) else x.get("source")
+               for x in svc.get("secrets", [])}
+        if "topomap_tls_cert" not in got:
+            problems.append("%s lacks the topomap_tls_cert secret" % name)
     if "OPENCV_IO_MAX_IMAGE_PIXELS" not in server.get("environment", {}):
         problems.append("the server lacks OPENCV_IO_MAX_IMAGE_PIXELS")
     named = set(config.get("volumes", {}) or {})
@@ -123,10 +154,11 @@ def main():
     with open(os.path.join(root, "scripts", "test.sh")) as f:
         test_sh = f.read()
     problems += check_dockerfile(dockerfile, test_sh)
+    problems += check_dockerignore(root)
     # The checks must be able to fail: a Dockerfile built another way
     # (another build type, no install script) is caught.
     broken = dockerfile.replace("RelWithDebInfo", "Debug").replace(
-        "RUN scripts/install-deps.sh", "RUN apt-get install -y cmake")
+        "RUN /src/scripts/install-deps.sh", "RUN apt-get install -y cmake")
     if len(check_dockerfile(broken, test_sh)) < 2:
         problems.append("self-check: a broken Dockerfile was not caught")
     for p in problems:
