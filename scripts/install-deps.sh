@@ -17,6 +17,7 @@ build_packages=(
   libsqlite3-dev sqlite3 zlib1g-dev
   libspdlog-dev libfmt-dev
   libcli11-dev nlohmann-json3-dev
+  prometheus-cpp-dev libcpp-httplib-dev
   libgtest-dev libgmock-dev
   libbenchmark-dev
   libboost-graph-dev
@@ -32,7 +33,7 @@ runtime_packages=(
   libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406
   libopencv-features2d406 libopencv-calib3d406 libopencv-videoio406
   libgrpc++1.51 libprotobuf32 libabsl20220623 libsqlite3-0 libspdlog1.10 libfmt9
-  libssl3
+  libssl3 libprometheus-cpp-core1.0 libprometheus-cpp-pull1.0
 )
 
 if [[ "${1:-}" == "--runtime" ]]; then

@@ -2,6 +2,7 @@
 find_package(spdlog REQUIRED)
 find_package(gRPC CONFIG QUIET)
 find_package(OpenSSL REQUIRED)  # TLS file checks; gRPC links it anyway
+find_package(prometheus-cpp CONFIG REQUIRED)  # --metrics-listen
 
 # The SQLite store comes from storage/ (another part of the tree); without
 # it the server keeps maps in memory (BackupMap is FAILED_PRECONDITION).
@@ -20,7 +21,9 @@ add_library(topomap_server_lib STATIC
     health_monitor.cc
     health_service.cc
     ingest_queue.cc
+    ingest_summary.cc
     inspection_service.cc
+    json_log_format.cc
     listen_policy.cc
     log_safe.cc
     map_service.cc
@@ -29,9 +32,12 @@ add_library(topomap_server_lib STATIC
     observed_store.cc
     open_streams.cc
     proto_conversion.cc
+    rpc_metrics_interceptor.cc
+    server_metrics.cc
     server_options.cc
     status_conversion.cc
     stream_limiter.cc
+    timed_store.cc
     tls_files.cc
     token_authorizer.cc
     topomap_server.cc
@@ -39,6 +45,7 @@ add_library(topomap_server_lib STATIC
 target_link_libraries(topomap_server_lib PUBLIC
     topomap_engine topomap_proto topomap_health_proto topomap_common
     gRPC::grpc++ gRPC::grpc++_reflection spdlog::spdlog OpenSSL::Crypto
+    prometheus-cpp::pull
     absl::status absl::statusor absl::strings)
 if(TOPOMAP_SERVER_WITH_STORAGE)
   target_link_libraries(topomap_server_lib PUBLIC topomap_storage)
@@ -61,4 +68,6 @@ topomap_add_test(NAME server_test
             watch_hub_test.cc observed_store_test.cc health_service_test.cc
             ingest_queue_test.cc log_safe_test.cc
             stream_limiter_test.cc listen_policy_test.cc
+            server_metrics_test.cc json_log_format_test.cc
+            ingest_summary_test.cc
     LIBS topomap_server_lib)

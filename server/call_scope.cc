@@ -20,7 +20,8 @@ CallScope::~CallScope() {
   const double ms = std::chrono::duration<double, std::milli>(
                         std::chrono::steady_clock::now() - start_)
                         .count();
-  const auto level = status_.ok() ? spdlog::level::info
+  const auto level = status_.ok() ? (quiet_success_ ? spdlog::level::debug
+                                                    : spdlog::level::info)
                      : (status_.code() == absl::StatusCode::kInternal ||
                         status_.code() == absl::StatusCode::kUnknown)
                          ? spdlog::level::err

@@ -46,6 +46,9 @@ class CallScope {
   // Cancelled or DeadlineExceeded once the client gave up or the deadline
   // passed: the handler must then not call into the engine.
   absl::Status Live() const;
+  // A call that succeeds is logged at debug, not info (one frame of an
+  // ingest: IngestSummary says how ingest goes at info).
+  void set_quiet_success() { quiet_success_ = true; }
   // Records `status` for the log line and converts it for gRPC.
   grpc::Status Finish(const absl::Status& status);
 
@@ -58,6 +61,7 @@ class CallScope {
   std::string map_, vehicle_;  // LogSafe'd
   absl::Status ids_;           // the first bad id, if any
   absl::Status status_ = absl::UnknownError("handler did not finish");
+  bool quiet_success_ = false;
 };
 
 }  // namespace topomap::server

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "core/features/allocator_tuning.h"
+#include "server/json_log_format.h"
 #include "server/server_options.h"
 #include "server/topomap_server.h"
 #include "spdlog/sinks/stdout_color_sinks.h"
@@ -53,6 +54,7 @@ int main(int argc, char** argv) {
   cv::setNumThreads(1);
 
   auto logger = spdlog::stderr_color_mt("topomapd");
+  if (options.log_format == "json") topomap::server::UseJsonLogFormat(*logger);
   logger->set_level(spdlog::level::from_str(options.log_level));
   logger->flush_on(spdlog::level::info);
 

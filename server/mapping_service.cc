@@ -1,11 +1,14 @@
 #include "server/mapping_service.h"
 
+#include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <thread>
 
 #include "core/common/status_macros.h"
 #include "server/call_scope.h"
 #include "server/status_conversion.h"
+#include "server/timed_store.h"
 
 namespace topomap::server {
 namespace {
@@ -20,6 +23,11 @@ bool EndsStream(const absl::Status& s) {
          s.code() == absl::StatusCode::kPermissionDenied ||
          s.code() == absl::StatusCode::kCancelled ||
          s.code() == absl::StatusCode::kDeadlineExceeded;
+}
+
+double SecondsSince(std::chrono::steady_clock::time_point t) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t)
+      .count();
 }
 
 absl::Status Busy() {
@@ -37,6 +45,7 @@ std::unique_ptr<PendingFrame> MappingService::Prepare(
       std::make_unique<CallScope>(ctx_, context, method, Access::kWrite);
   frame->call->set_map(request.map_id());
   frame->call->set_vehicle(request.frame().vehicle_id());
+  frame->call->set_quiet_success();
   frame->sequence = request.frame().sequence();
   frame->status = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(frame->call->Begin());
@@ -45,8 +54,13 @@ std::unique_ptr<PendingFrame> MappingService::Prepare(
         FrameFromProto(request.map_id(), request.frame(), ctx_.limits));
     if (!enter()) return Busy();
     frame->entered = true;
+    const auto start = std::chrono::steady_clock::now();
     TOPOMAP_ASSIGN_OR_RETURN(engine::MapEngine::PreparedFrame prepared,
                              ctx_.engine->Prepare(std::move(input)));
+    if (ctx_.metrics != nullptr) {
+      ctx_.metrics->ObserveStage(MapId(request.map_id()), "perception",
+                                 SecondsSince(start));
+    }
     frame->prepared.emplace(std::move(prepared));
     return absl::OkStatus();
   }();
@@ -62,10 +76,19 @@ absl::Status MappingService::Commit(PendingFrame& frame,
     // Asked again under the map's lock: a frame that waited there past its
     // deadline is not applied. Watchers hear of the change from the
     // engine's listener (TopomapServer).
+    const MapId map = frame.prepared->frame().map;
+    TimedStore::TakeThreadCommitSeconds();  // this frame's only
+    const auto start = std::chrono::steady_clock::now();
     TOPOMAP_ASSIGN_OR_RETURN(
         engine::IngestResult result,
         ctx_.engine->Commit(*std::move(frame.prepared), nullptr,
                             [&call] { return call.Live(); }));
+    if (ctx_.metrics != nullptr && !result.duplicate) {
+      const double total = SecondsSince(start);
+      const double store = TimedStore::TakeThreadCommitSeconds();
+      ctx_.metrics->ObserveStage(map, "apply", std::max(0.0, total - store));
+      ctx_.metrics->ObserveStage(map, "store", store);
+    }
     IngestResultToProto(result, out);
     return absl::OkStatus();
   };

@@ -86,6 +86,22 @@ absl::Status ServerOptions::Validate() const {
     return Bad("log-level",
                "must be trace, debug, info, warn, error, critical or off");
   }
+  if (log_format != "text" && log_format != "json") {
+    return Bad("log-format", "must be text or json");
+  }
+  if (!(log_summary_seconds >= 0.0 && log_summary_seconds <= 86400.0)) {
+    return Bad("log-summary-seconds", "must be in [0, 86400]");
+  }
+  if (!metrics_listen.empty()) {
+    const size_t c = metrics_listen.rfind(':');
+    int p = -1;
+    if (c == std::string::npos || c == 0 ||
+        !absl::SimpleAtoi(metrics_listen.substr(c + 1), &p) || p < 0 ||
+        p > 65535) {
+      return Bad("metrics-listen",
+                 absl::StrCat("'", metrics_listen, "' is not HOST:PORT"));
+    }
+  }
   if (!tokens.empty() && !Readable(tokens)) {
     return Bad("tokens", absl::StrCat("cannot read ", tokens));
   }
@@ -157,6 +173,16 @@ int ParseServerOptions(int argc, char** argv, ServerOptions* o) {
   app.add_option("--log-level", o->log_level,
                  "trace|debug|info|warn|error|critical|off")
       ->capture_default_str();
+  app.add_option("--log-format", o->log_format,
+                 "text, or json: one JSON object per line")
+      ->capture_default_str();
+  app.add_option("--log-summary-seconds", o->log_summary_seconds,
+                 "A per-map ingest summary at info this often (frames are "
+                 "logged at debug); 0 = never")
+      ->capture_default_str();
+  app.add_option("--metrics-listen", o->metrics_listen,
+                 "HOST:PORT for Prometheus metrics at /metrics (plain HTTP, "
+                 "no tokens); unset = off");
   app.add_option("--tokens", o->tokens,
                  "Tokens file, lines '<token> read|write'; enables auth");
   app.add_option("--backup-dir", o->backup_dir,

@@ -37,9 +37,16 @@ struct ServerOptions {
   // HTTP/2 keepalive pings to idle connections, so a vanished client's
   // calls end; 0 = off.
   double keepalive_seconds = 60.0;
-  double drain_seconds = 10.0;     // shutdown grace for calls in flight
-  std::string log_level = "info";  // spdlog level name
-  std::string tokens;              // tokens file; empty = no auth
+  double drain_seconds = 10.0;      // shutdown grace for calls in flight
+  std::string log_level = "info";   // spdlog level name
+  std::string log_format = "text";  // text | json (json_log_format.h)
+  // The per-map ingest line at info (frames themselves are at debug)
+  // every this many seconds; 0 = never.
+  double log_summary_seconds = 60.0;
+  // HOST:PORT of the Prometheus endpoint (/metrics, plain HTTP, no
+  // tokens); empty = off.
+  std::string metrics_listen;
+  std::string tokens;  // tokens file; empty = no auth
   // BackupMap writes its files here, by plain name, mode 0600; empty =
   // BackupMap is off (FAILED_PRECONDITION; DownloadBackup still works).
   std::string backup_dir;
@@ -59,7 +66,8 @@ struct ServerOptions {
 
 // Parses argv into options (CLI11). Returns the exit code to use when the
 // program must stop now: 0 after --help, 2 for a bad flag or option value
-// (the message is on stderr); 0 after --version too. Otherwise fills *options and returns -1.
+// (the message is on stderr); 0 after --version too. Otherwise fills *options
+// and returns -1.
 int ParseServerOptions(int argc, char** argv, ServerOptions* options);
 
 }  // namespace topomap::server

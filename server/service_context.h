@@ -10,6 +10,7 @@
 #include "core/engine/map_engine.h"
 #include "server/open_streams.h"
 #include "server/proto_conversion.h"
+#include "server/server_metrics.h"
 #include "server/stream_limiter.h"
 #include "server/token_authorizer.h"
 #include "server/watch_hub.h"
@@ -57,6 +58,8 @@ struct ServiceContext {
   // Called after a map was deleted (health of the maps that failed to
   // load); null = nothing to do.
   std::function<void()> on_maps_changed;
+  // Prometheus metrics (--metrics-listen); null = off.
+  ServerMetrics* metrics = nullptr;
 };
 
 }  // namespace topomap::server

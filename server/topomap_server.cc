@@ -21,6 +21,8 @@
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
 #include "server/log_safe.h"
+#include "server/rpc_metrics_interceptor.h"
+#include "server/timed_store.h"
 
 #if TOPOMAP_HAVE_STORAGE
 #include "storage/sqlite_store.h"
@@ -99,26 +101,40 @@ absl::Status TopomapServer::Init() {
   auto observed = std::make_unique<ObservedStore>(std::move(store));
   observed_ = observed.get();
   store_ = std::move(observed);
+  MakeMetrics();
+  if (metrics_ != nullptr) {
+    store_ = std::make_unique<TimedStore>(std::move(store_), metrics_.get());
+  }
   ctx_.backup_map = [sqlite](const MapId& id, const std::string& path) {
     return sqlite->BackupMap(id, path);
   };
 #else
   logger_->warn("built without storage/: maps are kept in memory only");
 #endif
+  if (store_ == nullptr) MakeMetrics();
+  if (options_.log_summary_seconds > 0) {
+    summary_ = std::make_unique<IngestSummary>(
+        logger_, std::chrono::milliseconds(static_cast<int64_t>(
+                     options_.log_summary_seconds * 1000)));
+  }
   engine_ = std::make_unique<engine::MapEngine>(store_.get());
   hub_ = std::make_unique<WatchHub>(
       options_.watch_queue, static_cast<size_t>(options_.watch_queue_bytes));
   limiter_ = std::make_unique<InflightLimiter>(options_.max_inflight_ingests);
   WatchHub* hub = hub_.get();
-  engine_->SetListener([hub](const MapId& map, const VehicleId& vehicle,
-                             const engine::IngestResult& result,
-                             const engine::FrameChanges& changes) {
-    // In commit order, holding up the map's next write: only copy into the
-    // queues.
-    if (!result.duplicate && hub->HasWatchers(map)) {
-      hub->Publish(map, ChangeToProto(map, vehicle, result, changes));
-    }
-  });
+  engine_->SetListener(
+      [hub, metrics = metrics_.get(), summary = summary_.get()](
+          const MapId& map, const VehicleId& vehicle,
+          const engine::IngestResult& result,
+          const engine::FrameChanges& changes) {
+        if (metrics != nullptr) metrics->ObserveFrame(map, result);
+        if (summary != nullptr) summary->Record(map, vehicle, result);
+        // In commit order, holding up the map's next write: only copy into the
+        // queues.
+        if (!result.duplicate && hub->HasWatchers(map)) {
+          hub->Publish(map, ChangeToProto(map, vehicle, result, changes));
+        }
+      });
   if (store_ != nullptr) {
     TOPOMAP_ASSIGN_OR_RETURN(engine::OpenSummary opened, engine_->Open());
     logger_->info(
@@ -138,6 +154,7 @@ absl::Status TopomapServer::Init() {
   ctx_.logger = logger_;
   ctx_.ingest_limiter = limiter_.get();
   ctx_.streams = &streams_;
+  ctx_.metrics = metrics_.get();
   stream_limiter_ = std::make_unique<StreamLimiter>(
       StreamLimits{.max_streams = options_.EffectiveMaxStreams(),
                    .max_streams_per_peer = options_.max_streams_per_peer,
@@ -185,6 +202,13 @@ absl::Status TopomapServer::Init() {
     // A failed write turns health NOT_SERVING at once, not a period later.
     observed_->set_on_change([h = health_.get()] { h->Poke(); });
   }
+  if (metrics_ != nullptr) {
+    TOPOMAP_RETURN_IF_ERROR(metrics_->Listen(options_.metrics_listen));
+    // Not "(port N)": that names the gRPC port in the log.
+    const std::string& m = options_.metrics_listen;
+    logger_->info("metrics at http://{}:{}/metrics", m.substr(0, m.rfind(':')),
+                  metrics_->port());
+  }
   if (options_.reflection)
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   TOPOMAP_ASSIGN_OR_RETURN(auto creds, Credentials(options_));
@@ -218,6 +242,9 @@ absl::Status TopomapServer::Init() {
       std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
       interceptors;
   interceptors.push_back(calls_.InterceptorFactory());
+  if (metrics_ != nullptr) {
+    interceptors.push_back(RpcMetricsInterceptorFactory(metrics_.get()));
+  }
   builder.experimental().SetInterceptorCreators(std::move(interceptors));
   builder.RegisterService(map_service_.get());
   builder.RegisterService(mapping_service_.get());
@@ -256,6 +283,17 @@ absl::Status TopomapServer::Init() {
                 authorizer_.enabled() ? ", tokens required" : "",
                 options_.tls_cert.empty() ? "" : ", TLS");
   return absl::OkStatus();
+}
+
+void TopomapServer::MakeMetrics() {
+  if (options_.metrics_listen.empty()) return;
+  MetricsSources sources;
+  // Read only by scrapes, which begin with Listen, once all of these exist.
+  sources.engine = [this] { return engine_.get(); };
+  sources.open_streams = [this] { return stream_limiter_->open(); };
+  sources.watchers = [this] { return hub_->WatcherCount(); };
+  if (store_ != nullptr) sources.db_path = options_.db;
+  metrics_ = std::make_unique<ServerMetrics>(std::move(sources));
 }
 
 void TopomapServer::Shutdown() {
@@ -321,6 +359,9 @@ void TopomapServer::Shutdown() {
       logger_->error("checkpoint at shutdown failed: {}", s.ToString());
     }
   }
+  // The metrics' scrapes and the summary read the engine: both go first.
+  metrics_.reset();
+  summary_.reset();
   engine_.reset();
   observed_ = nullptr;
   store_.reset();  // closes the database

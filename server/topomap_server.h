@@ -15,12 +15,14 @@
 #include "server/call_counter.h"
 #include "server/health_monitor.h"
 #include "server/health_service.h"
+#include "server/ingest_summary.h"
 #include "server/inspection_service.h"
 #include "server/map_service.h"
 #include "server/mapping_service.h"
 #include "server/navigation_service.h"
 #include "server/observed_store.h"
 #include "server/open_streams.h"
+#include "server/server_metrics.h"
 #include "server/server_options.h"
 #include "server/service_context.h"
 #include "server/stream_limiter.h"
@@ -53,11 +55,18 @@ class TopomapServer {
   TopomapServer(const ServerOptions& options,
                 std::shared_ptr<spdlog::logger> logger);
   absl::Status Init();
+  // metrics_, with --metrics-listen; its endpoint starts later (Listen).
+  void MakeMetrics();
 
   const ServerOptions options_;
   const std::shared_ptr<spdlog::logger> logger_;
   std::unique_ptr<engine::MapStore> store_;  // null: maps in memory only
   ObservedStore* observed_ = nullptr;        // store_ itself, or null
+  // --metrics-listen (null = off) and the periodic ingest line (null with
+  // --log-summary-seconds 0); both are fed by the engine's listener and
+  // go before the engine at shutdown.
+  std::unique_ptr<ServerMetrics> metrics_;
+  std::unique_ptr<IngestSummary> summary_;
   std::unique_ptr<engine::MapEngine> engine_;
   TokenAuthorizer authorizer_;
   std::unique_ptr<WatchHub> hub_;

@@ -94,4 +94,11 @@ void WatchHub::Shutdown() {
   watchers_.clear();
 }
 
+int WatchHub::WatcherCount() const {
+  std::lock_guard lock(mu_);
+  size_t n = 0;
+  for (const auto& [map, set] : watchers_) n += set.size();
+  return static_cast<int>(n);
+}
+
 }  // namespace topomap::server

@@ -54,6 +54,8 @@ class WatchHub {
 
   // True when someone watches `map` (lets the listener skip converting).
   bool HasWatchers(const MapId& map) const;
+  // Watchers of every map together (metrics).
+  int WatcherCount() const;
   void Publish(const MapId& map, const v1::MapChange& change);
   // Delivers a map_deleted change and closes the map's watchers.
   void CloseMap(const MapId& map);

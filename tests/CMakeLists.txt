@@ -50,6 +50,17 @@ if(TARGET hardening_integration_test)
   find_package(SQLite3 REQUIRED)
   target_link_libraries(hardening_integration_test PRIVATE SQLite::SQLite3)
 endif()
+# --metrics-listen scraped over HTTP (Debian's cpp-httplib) while the real
+# client library ingests.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+topomap_add_test(NAME metrics_integration_test
+    SOURCES metrics_test.cc
+    LIBS topomap_test_support topomap_client PkgConfig::HTTPLIB
+    LABELS integration
+    TIMEOUT 240)
+add_dependencies(metrics_integration_test topomapd)
+
 if(TARGET deployment_integration_test)
   target_compile_definitions(deployment_integration_test PRIVATE
       TOPOMAP_VERSION="${PROJECT_VERSION}")
