@@ -7,6 +7,7 @@ target_link_libraries(topomap_client PUBLIC
 target_include_directories(topomap_client PUBLIC ${CMAKE_SOURCE_DIR})
 
 add_library(topomap_console_lib STATIC
+    map_export.cc
     map_renderer.cc
     descriptor_file.cc
     commands/console.cc
@@ -17,7 +18,8 @@ add_library(topomap_console_lib STATIC
     commands/render_command.cc
     commands/watch_command.cc
     commands/backup_command.cc
-    commands/health_command.cc)
+    commands/health_command.cc
+    commands/export_command.cc)
 target_link_libraries(topomap_console_lib PUBLIC
     topomap_client opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
 
@@ -30,7 +32,7 @@ install(TARGETS topomap RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 if(TOPOMAP_BUILD_TESTS)
   # Unit tests of the pieces that need no server.
   topomap_add_test(NAME client_test
-      SOURCES map_renderer_test.cc descriptor_file_test.cc
+      SOURCES map_renderer_test.cc descriptor_file_test.cc map_export_test.cc
               commands/console_test.cc
       LIBS topomap_console_lib)
   # The console binary against a real topomapd.

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <opencv2/core/persistence.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <regex>
@@ -17,6 +18,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
 #include "client/topomap_client.h"
 #include "core/features/sift_extractor.h"
 #include "tests/server_process.h"
@@ -711,6 +713,74 @@ TEST_F(ConsoleTlsTest, MutualTlsAndTokens) {
             std::string::npos)
       << err_;
   EXPECT_NE(err_.find("is not a PEM file"), std::string::npos) << err_;
+}
+
+// `topomap export`: the trajectory the server stored for each frame, as CSV
+// and KITTI, and the place graph as GeoJSON, against the real server.
+TEST_F(ConsoleTest, ExportTrajectoryAndGeoJson) {
+  ASSERT_NO_FATAL_FAILURE(CreateAndIngest());
+  ASSERT_EQ(
+      Run({"export", "--map", "reef", "--vehicle", "auv1", "--format", "csv"}),
+      0)
+      << err_;
+  std::istringstream csv(out_);
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_EQ(line.rfind("sequence,placed,x,y,heading", 0), 0u) << line;
+  int rows = 0;
+  double last_x = 0;
+  while (std::getline(csv, line)) {
+    std::vector<std::string> cells = absl::StrSplit(line, ',');
+    ASSERT_EQ(cells.size(), 8u) << line;
+    EXPECT_EQ(std::stoi(cells[0]), rows) << line;  // sequences in order
+    last_x = std::stod(cells[2]);
+    ++rows;
+  }
+  EXPECT_EQ(rows, kFrames);
+  // The strip runs 6 cm a frame along +x from the first frame.
+  EXPECT_NEAR(last_x, 0.06 * (kFrames - 1), 0.05) << out_;
+
+  const std::string kitti = dir_ + "/auv1.kitti";
+  ASSERT_EQ(Run({"export", "--map", "reef", "--vehicle", "auv1", "--format",
+                 "kitti", "--out", kitti}),
+            0)
+      << err_;
+  EXPECT_NE(out_.find("wrote kitti of reef / auv1"), std::string::npos);
+  std::ifstream kin(kitti);
+  int poses = 0;
+  while (std::getline(kin, line)) {
+    std::istringstream l(line);
+    int n = 0;
+    double v;
+    while (l >> v) ++n;
+    EXPECT_EQ(n, 12) << line;
+    ++poses;
+  }
+  EXPECT_EQ(poses, kFrames);  // one vehicle on an empty map: all placed
+
+  ASSERT_EQ(Run({"--json", "maps", "info", "reef"}), 0);
+  const int places = static_cast<int>(Field(out_, "places"));
+  ASSERT_EQ(Run({"export", "--map", "reef", "--format", "geojson"}), 0) << err_;
+  const nlohmann::json geo = nlohmann::json::parse(out_);
+  EXPECT_EQ(geo["type"], "FeatureCollection");
+  int points = 0, lines = 0;
+  for (const auto& feature : geo["features"]) {
+    (feature["geometry"]["type"] == "Point" ? points : lines)++;
+  }
+  EXPECT_EQ(points, places);
+  EXPECT_GE(lines, places - 1);  // consecutive places are joined
+
+  // Bad input: a readable message and a non-zero exit.
+  EXPECT_NE(Run({"export", "--map", "reef", "--format", "csv"}), 0);
+  EXPECT_NE(err_.find("give --vehicle"), std::string::npos) << err_;
+  EXPECT_EQ(Run({"export", "--map", "reef", "--vehicle", "auv9", "--format",
+                 "kitti"}),
+            1);
+  EXPECT_NE(err_.find("has no vehicle auv9 (it has auv1)"), std::string::npos)
+      << err_;
+  EXPECT_NE(Run({"export", "--map", "reef", "--format", "tum"}), 0);
+  EXPECT_EQ(Run({"export", "--map", "nope", "--format", "geojson"}), 1);
+  EXPECT_NE(err_.find("NOT_FOUND"), std::string::npos) << err_;
 }
 
 }  // namespace

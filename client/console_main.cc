@@ -58,6 +58,7 @@ int main(int argc, char** argv) {
   topomap::client::AddLocalizeCommand(app, &console);
   topomap::client::AddPathCommand(app, &console);
   topomap::client::AddRenderCommand(app, &console);
+  topomap::client::AddExportCommand(app, &console);
   topomap::client::AddWatchCommand(app, &console);
   topomap::client::AddBackupCommand(app, &console);
   topomap::client::AddHealthCommand(app, &console);

@@ -38,6 +38,7 @@ void AddRenderCommand(CLI::App& app, Console* console);
 void AddWatchCommand(CLI::App& app, Console* console);
 void AddBackupCommand(CLI::App& app, Console* console);
 void AddHealthCommand(CLI::App& app, Console* console);
+void AddExportCommand(CLI::App& app, Console* console);
 
 // The whole file, or NotFound.
 absl::StatusOr<std::string> ReadFileBytes(const std::string& path);

@@ -1,0 +1,81 @@
+// `topomap export --map M [--vehicle V] --format csv|kitti|geojson [--out F]`:
+// a vehicle's trajectory or the map's place graph in standard formats
+// (client/map_export.h), from GetMapGraph.
+#include <fstream>
+#include <iostream>
+#include <memory>
+
+#include "absl/strings/str_cat.h"
+#include "client/commands/console.h"
+#include "client/map_export.h"
+
+namespace topomap::client {
+
+void AddExportCommand(CLI::App& app, Console* console) {
+  struct Flags {
+    std::string map, vehicle, format, out;
+  };
+  auto f = std::make_shared<Flags>();
+  CLI::App* cmd = app.add_subcommand(
+      "export",
+      "Write a vehicle's trajectory (csv, kitti) or the map's places and "
+      "edges (geojson), in map metres");
+  cmd->add_option("--map", f->map, "Map id")->required();
+  cmd->add_option("--vehicle", f->vehicle,
+                  "Vehicle whose trajectory to write (csv, kitti)");
+  cmd->add_option("--format", f->format,
+                  "csv: every frame's corrected and odometry pose; kitti: "
+                  "3x4 pose matrices of the placed frames; geojson: places "
+                  "and edges")
+      ->required()
+      ->check(CLI::IsMember({"csv", "kitti", "geojson"}));
+  cmd->add_option("--out", f->out, "File to write; unset = stdout");
+  cmd->callback([console, f] {
+    const bool trajectory = f->format != "geojson";
+    if (trajectory && f->vehicle.empty()) {
+      console->exit_code = console->Fail(absl::InvalidArgumentError(
+          absl::StrCat("--vehicle: --format ", f->format,
+                       " writes one vehicle's trajectory; give --vehicle")));
+      return;
+    }
+    auto client = console->Connect();
+    if (!client) return;
+    auto graph =
+        client->GetMapGraph(f->map, /*include_trajectories=*/trajectory);
+    if (!graph.ok()) {
+      console->exit_code = console->Fail(graph.status());
+      return;
+    }
+    std::string text;
+    if (trajectory) {
+      auto track = FindTrack(*graph, f->map, f->vehicle);
+      if (!track.ok()) {
+        console->exit_code = console->Fail(track.status());
+        return;
+      }
+      text = f->format == "csv" ? TrajectoryCsv(**track)
+                                : TrajectoryKitti(**track);
+    } else {
+      text = MapGeoJson(f->map, *graph);
+    }
+    if (f->out.empty()) {
+      std::cout << text;
+      return;
+    }
+    std::ofstream file(f->out, std::ios::binary);
+    file << text;
+    file.close();
+    if (!file) {
+      console->exit_code = console->Fail(
+          absl::UnavailableError(absl::StrCat("cannot write ", f->out)));
+      return;
+    }
+    if (!console->json) {
+      std::cout << "wrote " << f->format << " of " << f->map
+                << (trajectory ? " / " + f->vehicle : std::string()) << " to "
+                << f->out << "\n";
+    }
+  });
+}
+
+}  // namespace topomap::client

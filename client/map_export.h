@@ -1,0 +1,44 @@
+#ifndef TOPOMAP_CLIENT_MAP_EXPORT_H_
+#define TOPOMAP_CLIENT_MAP_EXPORT_H_
+
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "client/topomap_client.h"
+
+namespace topomap::client {
+
+// Standard file formats of what GetMapGraph returns, for tools outside
+// topomap (evo, QGIS, spreadsheets). Poses are in the map's world frame
+// (metres; x right, y down, heading from +x towards +y, as the API says).
+// Pure functions; thread-safe.
+
+// One vehicle's trajectory as CSV: a header line, then one line per frame
+// in sequence order,
+//   sequence,placed,x,y,heading,odometry_x,odometry_y,odometry_heading
+// (the corrected pose, then the odometry's prediction). Frames of a vehicle
+// not yet placed on the map are included with placed = 0.
+std::string TrajectoryCsv(const v1::VehicleTrack& track);
+
+// The placed frames of one vehicle's trajectory in the KITTI odometry
+// format: per frame one line of 12 numbers, the row-major 3 x 4 matrix
+// [R | t] of the corrected pose as a rotation by `heading` about z and a
+// translation (x, y, 0). KITTI has no timestamps: line i is the i-th
+// placed frame.
+std::string TrajectoryKitti(const v1::VehicleTrack& track);
+
+// The map's places (Point features: place_id, vehicle_id, heading,
+// timestamp_us) and place edges (LineString features: a, b, weight_m,
+// edge_kind "odometry" or "revisit") as one GeoJSON FeatureCollection.
+// Coordinates are map metres, not WGS84 longitude/latitude: the collection
+// says so in its "topomap" member (frame, units, map id).
+std::string MapGeoJson(const std::string& map_id, const MapGraph& graph);
+
+// The track of `vehicle` in `graph`; NotFound naming the vehicles there.
+absl::StatusOr<const v1::VehicleTrack*> FindTrack(const MapGraph& graph,
+                                                  const std::string& map_id,
+                                                  const std::string& vehicle);
+
+}  // namespace topomap::client
+
+#endif  // TOPOMAP_CLIENT_MAP_EXPORT_H_

@@ -1,0 +1,107 @@
+#include "client/map_export.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+namespace topomap::client {
+namespace {
+
+v1::VehicleTrack Track() {
+  v1::VehicleTrack t;
+  t.mutable_vehicle()->set_vehicle_id("auv1");
+  for (int i = 0; i < 3; ++i) {
+    v1::TrajectoryPoint* p = t.add_trajectory();
+    p->set_sequence(10 + i);
+    p->set_placed(i > 0);
+    p->mutable_corrected_pose()->set_x(1.0 + i);
+    p->mutable_corrected_pose()->set_y(-2.0);
+    p->mutable_corrected_pose()->set_heading(i == 2 ? M_PI / 2 : 0.0);
+    p->mutable_odometry_pose()->set_x(1.5 + i);
+  }
+  return t;
+}
+
+TEST(MapExportTest, CsvHasEveryFrame) {
+  const std::string csv = TrajectoryCsv(Track());
+  std::istringstream in(csv);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line,
+            "sequence,placed,x,y,heading,odometry_x,odometry_y,odometry_"
+            "heading");
+  std::getline(in, line);
+  EXPECT_EQ(line,
+            "10,0,1.000000,-2.000000,0.000000,1.500000,0.000000,0.000000");
+  int rows = 1;
+  while (std::getline(in, line)) ++rows;
+  EXPECT_EQ(rows, 3);
+}
+
+TEST(MapExportTest, KittiHasThePlacedFramesAsMatrices) {
+  const std::string kitti = TrajectoryKitti(Track());
+  std::istringstream in(kitti);
+  std::vector<std::vector<double>> rows;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream l(line);
+    std::vector<double> v;
+    double x;
+    while (l >> x) v.push_back(x);
+    rows.push_back(v);
+  }
+  ASSERT_EQ(rows.size(), 2u);  // sequence 10 is not placed
+  ASSERT_EQ(rows[0].size(), 12u);
+  // Identity rotation, t = (2, -2, 0).
+  EXPECT_EQ(rows[0],
+            (std::vector<double>{1, -0., 0, 2, 0, 1, 0, -2, 0, 0, 1, 0}));
+  // 90 degrees about z: R = [[0,-1],[1,0]].
+  EXPECT_NEAR(rows[1][0], 0.0, 1e-9);
+  EXPECT_NEAR(rows[1][1], -1.0, 1e-9);
+  EXPECT_NEAR(rows[1][4], 1.0, 1e-9);
+  EXPECT_NEAR(rows[1][3], 3.0, 1e-9);
+}
+
+TEST(MapExportTest, GeoJsonPlacesAndEdges) {
+  MapGraph g;
+  for (int i = 1; i <= 2; ++i) {
+    v1::PlaceMsg& p = g.places.emplace_back();
+    p.set_place_id(i);
+    p.set_vehicle_id("auv1");
+    p.mutable_pose()->set_x(i * 0.5);
+    p.mutable_pose()->set_y(0.25);
+    p.set_timestamp_us(1000 * i);
+  }
+  v1::PlaceEdgeMsg& e = g.edges.emplace_back();
+  e.set_a(1);
+  e.set_b(2);
+  e.set_weight(0.5);
+  e.set_kind(v1::EDGE_KIND_REVISIT);
+  const nlohmann::json j = nlohmann::json::parse(MapGeoJson("re\"ef", g));
+  EXPECT_EQ(j["type"], "FeatureCollection");
+  EXPECT_EQ(j["topomap"]["map_id"], "re\"ef");
+  ASSERT_EQ(j["features"].size(), 3u);
+  EXPECT_EQ(j["features"][0]["geometry"]["type"], "Point");
+  EXPECT_EQ(j["features"][0]["geometry"]["coordinates"][0], 0.5);
+  EXPECT_EQ(j["features"][1]["properties"]["timestamp_us"], 2000);
+  const auto& edge = j["features"][2];
+  EXPECT_EQ(edge["geometry"]["type"], "LineString");
+  EXPECT_EQ(edge["geometry"]["coordinates"][1][0], 1.0);
+  EXPECT_EQ(edge["properties"]["edge_kind"], "revisit");
+  EXPECT_EQ(edge["properties"]["weight_m"], 0.5);
+}
+
+TEST(MapExportTest, UnknownVehicleNamesTheOthers) {
+  MapGraph g;
+  g.vehicles.push_back(Track());
+  EXPECT_TRUE(FindTrack(g, "reef", "auv1").ok());
+  const auto missing = FindTrack(g, "reef", "auv9");
+  EXPECT_EQ(missing.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(missing.status().message().find("(it has auv1)"), std::string::npos)
+      << missing.status();
+}
+
+}  // namespace
+}  // namespace topomap::client
