@@ -35,7 +35,7 @@ target_link_libraries(topomap_reflection_proto PUBLIC topomap_proto)
 target_compile_options(topomap_reflection_proto PRIVATE -w)
 
 foreach(t rpc bad_input auth concurrency restart tls reflection health
-          overload config shutdown gcs_options hardening)
+          overload config shutdown gcs_options hardening deployment)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}_test.cc)
     topomap_add_test(NAME ${t}_integration_test
         SOURCES ${t}_test.cc
@@ -50,6 +50,21 @@ if(TARGET hardening_integration_test)
   find_package(SQLite3 REQUIRED)
   target_link_libraries(hardening_integration_test PRIVATE SQLite::SQLite3)
 endif()
+# --metrics-listen scraped over HTTP (Debian's cpp-httplib) while the real
+# client library ingests.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+topomap_add_test(NAME metrics_integration_test
+    SOURCES metrics_test.cc
+    LIBS topomap_test_support topomap_client PkgConfig::HTTPLIB
+    LABELS integration
+    TIMEOUT 240)
+add_dependencies(metrics_integration_test topomapd)
+
+if(TARGET deployment_integration_test)
+  target_compile_definitions(deployment_integration_test PRIVATE
+      TOPOMAP_VERSION="${PROJECT_VERSION}")
+endif()
 if(TARGET reflection_integration_test)
   target_link_libraries(reflection_integration_test PRIVATE
       topomap_reflection_proto)
@@ -57,6 +72,13 @@ endif()
 
 # The README's demo line, end to end against the real server and console.
 if(TARGET topomap)
+  # cmake --install, --version of both binaries, and the container scripts
+  # (entrypoint refusal, the TLS health check) outside a container.
+  add_test(NAME deployment_scripts
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/deployment_test.sh
+                   ${CMAKE_BINARY_DIR} ${PROJECT_VERSION})
+  set_tests_properties(deployment_scripts PROPERTIES
+      TIMEOUT 120 LABELS integration)
   add_test(NAME demo_line
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/demo_test.sh
                    $<TARGET_FILE:topomapd> ${CMAKE_BINARY_DIR})
