@@ -43,7 +43,7 @@ struct FrameRecord {
   int odometry_inliers = 0;
   int localization_matches = 0;  // candidates, all sensors
   int localization_support = 0;  // agreeing, all sensors
-  double latency_ms = 0.0;  // the IngestFrame call, as the client saw it
+  double latency_ms = 0.0;       // the IngestFrame call, as the client saw it
 };
 
 // One vehicle's run: its records in frame order.

@@ -183,7 +183,8 @@ void MapState::RescaleFromFix(
   bool measured = true;
   for (size_t i = 0; i < perceptions.size(); ++i) {
     const Perception& p = perceptions[i];
-    if (p.sensor == vehicle.odometry_sensor) measured = p.altitude_m.has_value();
+    if (p.sensor == vehicle.odometry_sensor)
+      measured = p.altitude_m.has_value();
   }
   if (measured || factor == 1.0) return;
   vehicle.odometry->RescaleGround(factor);
@@ -235,8 +236,7 @@ absl::StatusOr<IngestResult> MapState::Apply(
   {
     std::vector<int64_t> next_ids;
     for (const auto& s : sensors_) next_ids.push_back(s->gcs.next_id().value());
-    const double step =
-        frame.pose_prior ? 0.0 : Distance(predicted, previous);
+    const double step = frame.pose_prior ? 0.0 : Distance(predicted, previous);
     AdvanceTrail(next_ids, step, options_.trail_footprints * footprint,
                  &memory);
   }
@@ -295,8 +295,8 @@ absl::StatusOr<IngestResult> MapState::Apply(
     SensorMap* s = mutable_sensor(p.sensor);
     if (s->gcs.size() == 0) continue;
     const localization::LocalizerOptions& lo = s->config.localizer;
-    auto matched = localization::FindCandidates(
-        s->gcs, p.features.descriptors, offsets[i], lo, map_before(s));
+    auto matched = localization::FindCandidates(s->gcs, p.features.descriptors,
+                                                offsets[i], lo, map_before(s));
     if (!matched.ok()) continue;
     // A tracked vehicle is looked for around its predicted heading, within
     // a gate that widens with the heading's uncertainty. It is not looked

@@ -26,15 +26,15 @@ const char* TrackingStateName(TrackingState state) {
 
 std::vector<double> TrackingMemory::Encode() const {
   std::vector<double> v = {static_cast<double>(state),
-          has_velocity ? 1.0 : 0.0,
-          velocity.x,
-          velocity.y,
-          velocity.heading,
-          static_cast<double>(velocity_dt_us),
-          static_cast<double>(last_timestamp_us),
-          static_cast<double>(coasted),
-          static_cast<double>(rejected_fixes),
-          metres_per_pixel};
+                           has_velocity ? 1.0 : 0.0,
+                           velocity.x,
+                           velocity.y,
+                           velocity.heading,
+                           static_cast<double>(velocity_dt_us),
+                           static_cast<double>(last_timestamp_us),
+                           static_cast<double>(coasted),
+                           static_cast<double>(rejected_fixes),
+                           metres_per_pixel};
   // Then the trail: travelled, the sensor count, starts, nexts (ids are
   // far below 2^53, so doubles hold them exactly).
   v.push_back(trail_travelled_m);
@@ -47,11 +47,11 @@ std::vector<double> TrackingMemory::Encode() const {
 absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
     absl::Span<const double> v) {
   // Maps written before the trail existed have the first kEncodedSize.
-  const size_t sensors =
-      v.size() >= kEncodedSize + 2 && v[kEncodedSize + 1] >= 0 &&
-              v[kEncodedSize + 1] <= 1e6
-          ? static_cast<size_t>(v[kEncodedSize + 1])
-          : 0;
+  const size_t sensors = v.size() >= kEncodedSize + 2 &&
+                                 v[kEncodedSize + 1] >= 0 &&
+                                 v[kEncodedSize + 1] <= 1e6
+                             ? static_cast<size_t>(v[kEncodedSize + 1])
+                             : 0;
   if (v.size() != kEncodedSize && v.size() != kEncodedSize + 2 + 2 * sensors) {
     return absl::InvalidArgumentError(
         absl::StrCat("tracking state has ", v.size(), " values, not ",

@@ -229,8 +229,7 @@ float SquaredNorm(const float* a, int dimension) {
 
 std::vector<BmuMatch> FindBestMatchesBatched(const DescriptorMatrix& queries,
                                              const PrototypeStore& store,
-                                             int block_nodes,
-                                             int block_queries,
+                                             int block_nodes, int block_queries,
                                              NodeId before) {
   const int m = static_cast<int>(queries.rows());
   std::vector<BmuMatch> out(m);

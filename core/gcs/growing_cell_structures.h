@@ -241,7 +241,7 @@ class GrowingCellStructures {
   std::vector<int> unsynced_slots_;  // norm + Node::prototype out of date
   std::vector<int> moved_slots_;     // mean distances not yet marked dirty
   FrameGram frame_gram_;
-  double position_weight_ = 1.0;  // of the frame being trained
+  double position_weight_ = 1.0;    // of the frame being trained
   NodeId weigh_before_ = kAnyNode;  // cells it applies to
 };
 

@@ -259,9 +259,9 @@ TEST(GrowingCellStructuresTest, PositionWeightAppliesBelowItsBound) {
   const std::vector<Eigen::Vector2d> where = {{4, 2}};
   // Running mean of 2 wins: whole weight moves (2,0) halfway to (4,2).
   auto weighted = FromStateOrDie(o, st);
-  ASSERT_TRUE(weighted
-                  .Train(at_cell0, where, 1, TrainMode::kGrow, 0.5, NodeId(1))
-                  .ok());
+  ASSERT_TRUE(
+      weighted.Train(at_cell0, where, 1, TrainMode::kGrow, 0.5, NodeId(1))
+          .ok());
   EXPECT_TRUE(
       weighted.node(NodeId(0))->position.isApprox(Eigen::Vector2d(2.5, 0.5)));
   auto whole = FromStateOrDie(o, st);

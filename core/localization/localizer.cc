@@ -97,10 +97,11 @@ absl::Status LocalizerOptions::Validate() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<Candidates> FindCandidates(
-    const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
-    const OffsetMatrix& offsets, const LocalizerOptions& options,
-    NodeId before) {
+absl::StatusOr<Candidates> FindCandidates(const gcs::GrowingCellStructures& map,
+                                          const DescriptorMatrix& descriptors,
+                                          const OffsetMatrix& offsets,
+                                          const LocalizerOptions& options,
+                                          NodeId before) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   if (descriptors.rows() != offsets.rows()) {
     return absl::InvalidArgumentError(

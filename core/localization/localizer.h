@@ -125,10 +125,11 @@ absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
 // Localize in two halves: the candidate matches (distance and ratio test),
 // with Localize's InvalidArgument errors, and the placement from them with
 // its NotFound errors. Localize(...) is Place(FindCandidates(...)).
-absl::StatusOr<Candidates> FindCandidates(
-    const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
-    const OffsetMatrix& offsets, const LocalizerOptions& options,
-    NodeId before = gcs::kAnyNode);
+absl::StatusOr<Candidates> FindCandidates(const gcs::GrowingCellStructures& map,
+                                          const DescriptorMatrix& descriptors,
+                                          const OffsetMatrix& offsets,
+                                          const LocalizerOptions& options,
+                                          NodeId before = gcs::kAnyNode);
 absl::StatusOr<Localization> Place(const Candidates& matched,
                                    std::optional<double> heading_prior,
                                    const LocalizerOptions& options);
