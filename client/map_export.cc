@@ -67,8 +67,9 @@ std::string MapGeoJson(const std::string& map_id, const MapGraph& graph) {
            {"a", e.a()},
            {"b", e.b()},
            {"weight_m", e.weight()},
-           {"edge_kind",
-            e.kind() == v1::EDGE_KIND_REVISIT ? "revisit" : "odometry"}}}});
+           {"edge_kind", e.kind() == v1::EDGE_KIND_REVISIT ? "revisit"
+                         : e.kind() == v1::EDGE_KIND_LOOP  ? "loop"
+                                                           : "odometry"}}}});
   }
   json doc = {{"type", "FeatureCollection"},
               {"topomap",

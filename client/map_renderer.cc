@@ -118,9 +118,12 @@ void Draw(const MapGraph& g, const v1::PlanPathResponse* path, const Frame& f,
   for (const auto& e : g.edges) {
     auto a = place_at.find(e.a()), b = place_at.find(e.b());
     if (a == place_at.end() || b == place_at.end()) continue;
-    out.Line(a->second, b->second,
-             e.kind() == v1::EDGE_KIND_REVISIT ? cv::Scalar(200, 0, 200) : dark,
-             1);
+    // Revisits magenta, loop constraints orange, odometry dark.
+    const cv::Scalar colour =
+        e.kind() == v1::EDGE_KIND_REVISIT ? cv::Scalar(200, 0, 200)
+        : e.kind() == v1::EDGE_KIND_LOOP  ? cv::Scalar(0, 140, 255)
+                                          : dark;
+    out.Line(a->second, b->second, colour, 1);
   }
   if (path != nullptr) {
     for (int k = 1; k < path->positions_size(); ++k) {

@@ -198,8 +198,41 @@ absl::StatusOr<json> RunScene(client::TopomapClient& client,
          {"confidence", f.confidence}});
   }
   auto heldout = LocalizeHeldOut(client, s, map, c);
+  // The map as it ends: each pass's places where they are now (moved by
+  // every loop closure since), against the truth of the frame that laid
+  // them.
+  auto graph = client.GetMapGraph(map, /*include_trajectories=*/false);
+  auto description = client.DescribeMap(map);
   (void)client.DeleteMap(map);
   if (!heldout.ok()) return heldout.status();
+  if (!graph.ok()) return graph.status();
+  if (!description.ok()) return description.status();
+  std::map<int64_t, Pose2d> place_at;
+  for (const v1::PlaceMsg& pm : graph->places) {
+    place_at[pm.place_id()] = {pm.pose().x(), pm.pose().y(),
+                               pm.pose().heading()};
+  }
+  std::vector<double> place_error_sum(passes.size(), 0.0);
+  std::vector<int> place_count(passes.size(), 0);
+  int optimized_frames = 0;
+  for (int i = 0; i < t.frames(); ++i) {
+    const FrameRecord& f = run.frames[i];
+    optimized_frames += f.map_optimized;
+    auto it = place_at.find(f.place_id);
+    if (f.place_id == 0 || it == place_at.end()) continue;
+    place_error_sum[t.pass[i]] += Distance(it->second, t.poses[i]);
+    ++place_count[t.pass[i]];
+  }
+  for (size_t p = 0; p < passes.size(); ++p) {
+    passes[p]["map_place_error_m"] =
+        place_count[p] > 0 ? place_error_sum[p] / place_count[p] : 0.0;
+  }
+  const v1::LoopClosureDescription& lc = description->loop_closure();
+  const json loop_closure = {{"optimizations", lc.optimizations()},
+                             {"loop_constraints", lc.loop_constraints()},
+                             {"loops_accepted", lc.loops_accepted()},
+                             {"loops_rejected", lc.loops_rejected()},
+                             {"optimized_frames", optimized_frames}};
   return json{
       {"seed", o.seed},
       {"seabed", SeabedKindName(o.seabed)},
@@ -222,6 +255,7 @@ absl::StatusOr<json> RunScene(client::TopomapClient& client,
                                                     reference_keypoints.end())},
       {"reference_keypoints_median", Median(reference_keypoints)},
       {"localize", *heldout},
+      {"loop_closure", loop_closure},
       {"trace", trace},
       {"seconds",
        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
@@ -239,8 +273,9 @@ struct Column {
 std::vector<Column> Columns(int passes) {
   std::vector<Column> columns;
   for (int p = 0; p < passes; ++p) {
-    for (const char* field : {"service_error_m", "odometry_error_m",
-                              "reference_error_m", "localized_share"}) {
+    for (const char* field :
+         {"service_error_m", "odometry_error_m", "reference_error_m",
+          "localized_share", "map_place_error_m"}) {
       columns.push_back({absl::StrCat("pass", p + 1, "_", field),
                          [p, field](const json& s) -> std::optional<double> {
                            if (p >= static_cast<int>(s["passes"].size()))
@@ -260,6 +295,8 @@ std::vector<Column> Columns(int passes) {
       field("revisit_localized_share", "revisit_localized_share"));
   columns.push_back(field("lost_share", "lost_share"));
   columns.push_back(field("relocalized", "relocalized"));
+  columns.push_back(
+      field("loop_optimizations", "loop_closure", "optimizations"));
   columns.push_back(field("localize_ok_share", "localize", "ok_share"));
   columns.push_back(
       field("localize_max_ok_error_m", "localize", "max_ok_error_m"));

@@ -139,6 +139,8 @@ absl::StatusOr<std::vector<VehicleRun>> MapScenario(
         rec.odometry_inliers = r->odometry_inliers();
         rec.localization_matches = r->localization_matches();
         rec.localization_support = r->localization_support();
+        rec.place_id = r->place_id();
+        rec.map_optimized = r->map_optimized();
         rec.latency_ms =
             std::chrono::duration<double, std::milli>(end - start).count();
         runs[v].frames.push_back(rec);

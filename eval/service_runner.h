@@ -44,6 +44,8 @@ struct FrameRecord {
   int localization_matches = 0;  // candidates, all sensors
   int localization_support = 0;  // agreeing, all sensors
   double latency_ms = 0.0;       // the IngestFrame call, as the client saw it
+  int64_t place_id = 0;          // the place the frame created, 0 for none
+  bool map_optimized = false;    // a loop closed after this frame
 };
 
 // One vehicle's run: its records in frame order.

@@ -28,6 +28,18 @@ void CopyGraph(const engine::MapState& state, bool trajectories,
   for (const map::PlaceEdge& e : g.edges()) {
     EdgeToProto(e, &out->edges.emplace_back());
   }
+  // The pose graph's loop constraints, as edges of their own kind.
+  for (const auto& c : state.loops().state().constraints) {
+    if (c.kind != optimization::ConstraintKind::kLoop) continue;
+    const map::Place* a = g.place(c.from);
+    const map::Place* b = g.place(c.to);
+    if (a == nullptr || b == nullptr) continue;
+    v1::PlaceEdgeMsg& m = out->edges.emplace_back();
+    m.set_a(c.from.value());
+    m.set_b(c.to.value());
+    m.set_weight(Distance(a->pose, b->pose));
+    m.set_kind(v1::EDGE_KIND_LOOP);
+  }
   for (const auto& sensor : state.sensors()) {
     // ForEachNode, not ExportState: prototypes are not copied.
     sensor->gcs.ForEachNode([&](const gcs::Node& n) {

@@ -430,6 +430,7 @@ void IngestResultToProto(const engine::IngestResult& r, v1::IngestResult* out) {
   out->set_place_id(r.place ? r.place->value() : 0);
   out->set_revisit(r.revisit);
   out->set_tracking_state(TrackingStateToProto(r.tracking));
+  out->set_map_optimized(r.map_optimized);
 }
 
 void VehicleToProto(const engine::VehicleInfo& v, v1::VehicleDescription* out) {
@@ -457,6 +458,16 @@ void MapInfoToProto(const engine::MapInfo& info, v1::MapDescription* out) {
     VehicleToProto(v, out->add_vehicles());
   }
   out->set_frames(info.frames);
+  const engine::LoopClosureStats& lc = info.loop_closure;
+  v1::LoopClosureDescription* l = out->mutable_loop_closure();
+  l->set_optimizations(lc.optimizations);
+  l->set_loop_constraints(lc.loop_constraints);
+  l->set_loops_accepted(lc.loops_accepted);
+  l->set_loops_rejected(lc.loops_rejected);
+  l->set_final_cost(lc.final_cost);
+  l->set_places_optimized(lc.places_optimized);
+  l->set_last_frame(lc.frame);
+  l->set_solve_seconds(lc.solve_seconds);
 }
 
 absl::StatusOr<engine::LocalizeRequest> LocalizeFromProto(
@@ -586,6 +597,7 @@ v1::MapChange ChangeToProto(const MapId& map, const VehicleId& vehicle,
   c.set_placed(result.placed);
   PoseToProto(result.corrected_pose, c.mutable_vehicle_pose());
   c.set_tracking_state(TrackingStateToProto(result.tracking));
+  c.set_map_optimized(changes.map_optimized);
   for (const auto& [sensor, node] : changes.nodes_added) {
     v1::NodeRef* n = c.add_nodes_added();
     n->set_sensor_id(sensor.value());

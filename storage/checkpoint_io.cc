@@ -342,6 +342,25 @@ absl::Status ReadVehicles(Database& db, engine::MapSnapshot& snap) {
   return absl::OkStatus();
 }
 
+// The pose graph (schema version 3; NULL before it: no constraints yet).
+absl::Status ReadLoopClosure(Database& db, engine::MapSnapshot& snap) {
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db.Cached("SELECT loop_closure FROM checkpoints WHERE map = ?"));
+  s->Bind(1, snap.id.value());
+  TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+  if (!row || s->IsNull(0)) return absl::OkStatus();
+  TOPOMAP_ASSIGN_OR_RETURN(const std::vector<double> values,
+                           DecodeDoubles(s->ColumnBlob(0)));
+  auto state = engine::DecodeLoopClosureState(values);
+  if (!state.ok()) {
+    return absl::DataLossError(
+        absl::StrCat("map ", snap.id.value(), ": ", state.status().message()));
+  }
+  snap.loop_closure = *std::move(state);
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status WriteSnapshotRows(Database& db, const engine::MapSnapshot& snap,
@@ -360,9 +379,12 @@ absl::Status WriteSnapshotRows(Database& db, const engine::MapSnapshot& snap,
   TOPOMAP_ASSIGN_OR_RETURN(
       ScopedStatement s,
       db.Cached("INSERT OR REPLACE INTO checkpoints(map, through_log_id, "
-                "frames, next_place_id, written_at) VALUES(?,?,?,?,?)"));
+                "frames, next_place_id, written_at, loop_closure) "
+                "VALUES(?,?,?,?,?,?)"));
   s->Bind(1, map).Bind(2, through_log_id).Bind(3, snap.frames);
   s->Bind(4, snap.next_place_id).Bind(5, written_at_us);
+  s->BindBlob(6,
+              EncodeDoubles(engine::EncodeLoopClosureState(snap.loop_closure)));
   return s->Run();
 }
 
@@ -413,6 +435,7 @@ absl::StatusOr<engine::MapSnapshot> ReadSnapshotRows(
   TOPOMAP_RETURN_IF_ERROR(ReadGcs(db, map, snap.sensors));
   TOPOMAP_RETURN_IF_ERROR(ReadPlaces(db, snap));
   TOPOMAP_RETURN_IF_ERROR(ReadVehicles(db, snap));
+  TOPOMAP_RETURN_IF_ERROR(ReadLoopClosure(db, snap));
   return snap;
 }
 

@@ -29,9 +29,10 @@ std::vector<engine::FrameInput> MakeFrames() {
   EXPECT_TRUE(seabed.ok()) << seabed.status();
   std::vector<engine::FrameInput> frames;
   if (!seabed.ok()) return frames;
+  // A lap and a fifth: the loop closes near frame 28.
   const std::vector<Pose2d> truth =
-      topomap::testing::LoopTrajectory({5.0, 5.0}, 1.5, 30, 1);
-  for (int i = 0; i < static_cast<int>(truth.size()); ++i) {
+      topomap::testing::LoopTrajectory({5.0, 5.0}, 1.5, 30, 2);
+  for (int i = 0; i < 36; ++i) {
     engine::FrameInput f;
     f.map = kMap;
     f.vehicle = VehicleId("auv");
@@ -72,13 +73,16 @@ void ExpectSame(const engine::IngestResult& a, const engine::IngestResult& b,
   EXPECT_EQ(a.node_count, b.node_count);
   EXPECT_EQ(a.place, b.place);
   EXPECT_EQ(a.revisit, b.revisit);
+  EXPECT_EQ(a.map_optimized, b.map_optimized);
 }
 
 TEST(EnginePersistenceTest, ReloadedMapContinuesBitForBit) {
   cv::setNumThreads(1);
   const std::vector<engine::FrameInput> frames = MakeFrames();
-  ASSERT_EQ(frames.size(), 30u);
-  constexpr int kStop = 18;  // checkpoints at 7 and 14, then 4 to replay
+  ASSERT_EQ(frames.size(), 36u);
+  // Checkpoints after 7, 14, 21 and 28 frames, then 4 to replay (the loop
+  // closes in them), then 4 more after the restart.
+  constexpr int kStop = 32;
 
   // Reference: one engine, never stopped, no store.
   std::vector<engine::IngestResult> want;
@@ -95,6 +99,11 @@ TEST(EnginePersistenceTest, ReloadedMapContinuesBitForBit) {
       want.push_back(*r);
     }
   }
+  // The lap closes its loop among the frames to replay: the replay must
+  // optimise exactly as the first run did.
+  int optimized = 0;
+  for (int i = 28; i < kStop; ++i) optimized += want[i].map_optimized;
+  EXPECT_GT(optimized, 0);
 
   storage::testing::TempDir dir;
   StoreOptions options;

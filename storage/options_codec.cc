@@ -59,6 +59,10 @@ void VisitMapOptions(engine::MapOptions& o, V& v) {
   v("revisit_radius_m", o.revisit_radius_m);
   v("revisit_skip_recent", o.revisit_skip_recent);
   v("max_descriptors_per_frame", o.max_descriptors_per_frame);
+  v("loop_closure.enabled", o.loop_closure.enabled);
+  v("loop_closure.trigger_chi2", o.loop_closure.trigger_chi2);
+  v("loop_closure.min_new_place_fraction",
+    o.loop_closure.min_new_place_fraction);
 }
 
 template <typename V>

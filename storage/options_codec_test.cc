@@ -55,6 +55,9 @@ engine::MapOptions OddMapOptions() {
   o.revisit_radius_m = 0.27;
   o.revisit_skip_recent = 9;
   o.max_descriptors_per_frame = 4097;
+  o.loop_closure.enabled = false;
+  o.loop_closure.trigger_chi2 = 26.5;
+  o.loop_closure.min_new_place_fraction = 0.125;
   return o;
 }
 
@@ -101,8 +104,8 @@ TEST(OptionsCodecTest, MapOptionsRoundTripEveryField) {
   const std::vector<std::string> lines = Lines(text);
   const std::vector<std::string> defaults = Lines(EncodeMapOptions({}));
   // 5 gate + 2 matcher + 8 motion + 1 altitude + 1 place graph + 15 map
-  // fields + 8 tracking fields.
-  ASSERT_EQ(lines.size(), 40u);
+  // fields + 8 tracking fields + 3 loop closure.
+  ASSERT_EQ(lines.size(), 43u);
   ASSERT_EQ(defaults.size(), lines.size());
   for (size_t i = 0; i < lines.size(); ++i) {
     EXPECT_NE(lines[i], defaults[i])
@@ -121,6 +124,9 @@ TEST(OptionsCodecTest, MapOptionsRoundTripEveryField) {
   EXPECT_EQ(back->pose_prior_sigma_m, std::numeric_limits<double>::max());
   EXPECT_EQ(back->place_graph.grid_cell_size_m, M_PI);
   EXPECT_EQ(back->max_descriptors_per_frame, 4097);
+  EXPECT_FALSE(back->loop_closure.enabled);
+  EXPECT_EQ(back->loop_closure.trigger_chi2, 26.5);
+  EXPECT_EQ(back->loop_closure.min_new_place_fraction, 0.125);
 }
 
 TEST(OptionsCodecTest, SensorConfigRoundTripEveryField) {

@@ -147,9 +147,15 @@ ALTER TABLE vehicles ADD COLUMN tracking BLOB;
 ALTER TABLE frames ADD COLUMN tracking_state INTEGER NOT NULL DEFAULT 0;
 )sql";
 
+// Version 3: loop closure (docs/STORAGE.md). The pose graph of a map's
+// checkpoint (engine::LoopClosureState, float64 array; NULL = none yet).
+constexpr const char* kMigration3 = R"sql(
+ALTER TABLE checkpoints ADD COLUMN loop_closure BLOB;
+)sql";
+
 const std::vector<const char*>& Migrations() {
-  static const std::vector<const char*> kMigrations = {kMigration1,
-                                                       kMigration2};
+  static const std::vector<const char*> kMigrations = {kMigration1, kMigration2,
+                                                       kMigration3};
   return kMigrations;
 }
 
@@ -165,7 +171,7 @@ absl::StatusOr<int64_t> ReadSchemaVersion(Database& db) {
 }
 
 absl::Status Migrate(Database& db) {
-  static_assert(kSchemaVersion == 2, "add the migration to Migrations()");
+  static_assert(kSchemaVersion == 3, "add the migration to Migrations()");
   TOPOMAP_ASSIGN_OR_RETURN(int64_t version, ReadSchemaVersion(db));
   if (version > kSchemaVersion) {
     return absl::FailedPreconditionError(absl::StrCat(

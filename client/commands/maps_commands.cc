@@ -110,6 +110,15 @@ void PrintDescription(const v1::MapDescription& d) {
   std::cout << absl::StrFormat(
       "map %s: %d nodes, %d places, %d place edges, %d frames\n", d.map_id(),
       d.nodes(), d.places(), d.place_edges(), d.frames());
+  const v1::LoopClosureDescription& l = d.loop_closure();
+  if (l.loop_constraints() > 0) {
+    std::cout << absl::StrFormat(
+        "  loops: %d loop edges, %d optimisations; the last at frame %d over "
+        "%d places kept %d loops and rejected %d (cost %.3g, %.0f ms)\n",
+        l.loop_constraints(), l.optimizations(), l.last_frame(),
+        l.places_optimized(), l.loops_accepted(), l.loops_rejected(),
+        l.final_cost(), 1e3 * l.solve_seconds());
+  }
   for (const auto& s : d.sensors()) {
     std::cout << absl::StrFormat(
         "  sensor %-10s %-11s dim %-4d trust %.2f nodes %d\n",

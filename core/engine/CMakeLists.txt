@@ -1,12 +1,13 @@
 # The map engine: the one entry point the server drives.
 add_library(topomap_engine
     engine_types.cc perception.cc map_state.cc map_state_snapshot.cc tracking.cc
-    map_engine.cc map_engine_store.cc)
+    loop_closer.cc map_engine.cc map_engine_store.cc)
 target_link_libraries(topomap_engine PUBLIC
     topomap_features topomap_gcs topomap_map topomap_planning
-    topomap_localization topomap_fusion topomap_common)
+    topomap_localization topomap_fusion topomap_optimization topomap_common)
 
 topomap_add_test(NAME engine_test
     SOURCES map_engine_test.cc map_engine_store_test.cc tracking_test.cc
+    loop_closer_test.cc
     LIBS topomap_engine topomap_testing
     TIMEOUT 600)

@@ -126,6 +126,18 @@ absl::Status MapOptions::Validate() const {
   if (max_descriptors_per_frame < 1) {
     return absl::InvalidArgumentError("max_descriptors_per_frame must be >= 1");
   }
+  return loop_closure.Validate();
+}
+
+absl::Status LoopClosureOptions::Validate() const {
+  if (!(trigger_chi2 >= 0.0) || !std::isfinite(trigger_chi2)) {
+    return absl::InvalidArgumentError(
+        "loop_closure.trigger_chi2 must be finite and >= 0");
+  }
+  if (!(min_new_place_fraction >= 0.0 && min_new_place_fraction <= 1.0)) {
+    return absl::InvalidArgumentError(
+        "loop_closure.min_new_place_fraction must be in [0, 1]");
+  }
   return absl::OkStatus();
 }
 

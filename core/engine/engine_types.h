@@ -56,6 +56,24 @@ struct SensorConfig {
   absl::Status Validate() const;
 };
 
+// When the place graph is optimised as a pose graph (LoopCloser). Every
+// place gets an odometry edge from its vehicle's previous place and, when its
+// frame localised against the map, a loop edge to the place the matched
+// cells are anchored to.
+struct LoopClosureOptions {
+  bool enabled = true;
+  // An optimisation runs once the edges added since the last one disagree
+  // with the graph by a chi^2 of at least this (e.g. one loop correction of
+  // 5 sigma), after at least one loop edge ...
+  double trigger_chi2 = 25.0;
+  // ... and once at least this fraction of the map's places are new since
+  // the last one: the solves then cost about the same per place however
+  // large the map grows.
+  double min_new_place_fraction = 0.05;
+
+  absl::Status Validate() const;
+};
+
 // Options of one map. Plain value, validated once at CreateMap.
 struct MapOptions {
   features::ImageGateOptions image_gate;
@@ -131,6 +149,7 @@ struct MapOptions {
   int revisit_skip_recent = 8;
   // Most keypoints or descriptors accepted in one perception.
   int max_descriptors_per_frame = 4096;
+  LoopClosureOptions loop_closure;
 
   absl::Status Validate() const;
 };
@@ -198,6 +217,9 @@ struct IngestResult {
   int node_count = 0;            // all sensors, after the frame
   std::optional<PlaceId> place;  // place created by this frame
   bool revisit = false;          // that place was joined to an earlier one
+  // After this frame the place graph was optimised (a loop closed): places,
+  // cells and every vehicle's pose moved; corrected_pose is the pose after.
+  bool map_optimized = false;
 };
 
 // What one frame changed, for watchers (not stored).
@@ -205,6 +227,9 @@ struct FrameChanges {
   std::vector<std::pair<SensorId, NodeId>> nodes_added;
   std::vector<std::pair<SensorId, NodeId>> nodes_removed;
   std::vector<map::PlaceEdge> edges_added;
+  // The place graph was optimised: every place, cell and vehicle may have
+  // moved (re-read the map).
+  bool map_optimized = false;
 };
 
 // Where a path starts or ends.
@@ -281,6 +306,22 @@ struct VehicleInfo {
   int frames = 0;
 };
 
+// What the map's loop closures have done so far (MapInfo, DescribeMap).
+struct LoopClosureStats {
+  int64_t optimizations = 0;
+  int64_t loop_constraints = 0;  // loop edges added, ever
+  // The last optimisation's verdicts on every loop edge it saw, and its
+  // final cost (half the sum of squared whitened residuals).
+  int64_t loops_accepted = 0;
+  int64_t loops_rejected = 0;
+  double final_cost = 0.0;
+  int64_t places_optimized = 0;
+  int64_t frame = 0;  // MapState::frames() when it ran
+  // Wall time of the last solve: the one field a replay does not reproduce,
+  // so it is not part of the snapshot.
+  double solve_seconds = 0.0;
+};
+
 struct MapInfo {
   MapId id;
   MapOptions options;
@@ -290,6 +331,7 @@ struct MapInfo {
   int place_edges = 0;
   std::vector<VehicleInfo> vehicles;
   int64_t frames = 0;
+  LoopClosureStats loop_closure;
 };
 
 }  // namespace topomap::engine

@@ -632,5 +632,117 @@ TEST_F(MapEngineTest, SnapshotContinuesBitForBit) {
   EXPECT_EQ(x.frames, y.frames);
 }
 
+// A drop-out while the vehicle speeds up leaves the rest of the first pass
+// behind and turned (the motion model coasts at the old speed): every place
+// laid after it is off. Coming back over the start closes the loop; the
+// optimised place graph moves the places and the cells back where they
+// were seen, and a copy restored from a snapshot after the loop closed
+// continues bit for bit (issue 15, items 2, 3 and 5).
+TEST_F(MapEngineTest, ClosingTheLoopMovesTheDriftedFirstPassBack) {
+  auto original = MapState::Create(MapId("m"), MapOptions());
+  ASSERT_TRUE(original.ok());
+  ASSERT_TRUE((*original)
+                  ->AddSensor(SensorConfig::Camera(SensorId("cam"), Camera()))
+                  .ok());
+  const std::vector<Pose2d> loop = Loop(100, 2);
+  std::vector<Pose2d> truth;
+  std::vector<bool> blind;
+  for (int k = 0; k < static_cast<int>(loop.size()); ++k) {
+    if (k > 40 && k < 52 && k % 2 == 0) continue;  // twice as fast ...
+    truth.push_back(loop[k]);
+    blind.push_back(k > 40 && k < 52);  // ... and blind
+  }
+  const int drifted_begin = 47, second_pass = 94;  // loop[52], loop[100]
+  auto perceive = [&](const MapState& state, const FrameInput& f) {
+    std::vector<Perception> out;
+    for (const SensorObservation& obs : f.observations) {
+      out.push_back(*state.sensor(obs.sensor)->pipeline->Perceive(obs));
+    }
+    return out;
+  };
+  std::unique_ptr<MapState> copy;
+  std::vector<std::optional<PlaceId>> place_of(truth.size());
+  double ingest_error = 0.0;
+  int optimized_at = -1;
+  for (int i = 0; i < static_cast<int>(truth.size()); ++i) {
+    FrameInput f = Frame(MapId("m"), "v", i, truth[i]);
+    if (blind[i]) f = Blind(std::move(f), i);
+    if (i == 0) f.pose_prior = truth[0];
+    auto a = (*original)->Apply(f, perceive(**original, f), nullptr);
+    ASSERT_TRUE(a.ok()) << a.status();
+    place_of[i] = a->place;
+    if (i >= drifted_begin && i < second_pass) {
+      ingest_error += Distance(a->corrected_pose, truth[i]);
+    }
+    if (copy) {
+      auto b = copy->Apply(f, perceive(*copy, f), nullptr);
+      ASSERT_TRUE(b.ok()) << b.status();
+      ASSERT_EQ(a->corrected_pose.x, b->corrected_pose.x) << "frame " << i;
+      ASSERT_EQ(a->corrected_pose.y, b->corrected_pose.y) << "frame " << i;
+      ASSERT_EQ(a->corrected_pose.heading, b->corrected_pose.heading);
+      ASSERT_EQ(a->map_optimized, b->map_optimized) << "frame " << i;
+      ASSERT_EQ(a->place, b->place);
+    }
+    if (a->map_optimized && optimized_at < 0) {
+      optimized_at = i;
+      auto restored = MapState::FromSnapshot((*original)->Export());
+      ASSERT_TRUE(restored.ok()) << restored.status();
+      copy = *std::move(restored);
+    }
+  }
+  ingest_error /= second_pass - drifted_begin;
+  // The loop closes once the footprint (1.6 m wide) reaches the first
+  // frames' cells again, some frames before the start itself.
+  ASSERT_GE(optimized_at, second_pass - 20) << "optimised before the loop";
+  ASSERT_NE(copy, nullptr) << "the loop never closed";
+
+  double place_error = 0.0;
+  int places = 0;
+  const map::PlaceGraph& graph = (*original)->places();
+  for (int i = drifted_begin; i < second_pass; ++i) {
+    if (!place_of[i]) continue;
+    place_error += Distance(graph.place(*place_of[i])->pose, truth[i]);
+    ++places;
+  }
+  ASSERT_GT(places, 10);
+  place_error /= places;
+  const LoopClosureStats& stats = (*original)->loops().state().stats;
+  std::printf(
+      "drifted stretch of pass 1: %.3f m when ingested, places %.3f m at the "
+      "end; first optimisation at frame %d, %lld in all, last kept %lld "
+      "loops and rejected %lld\n",
+      ingest_error, place_error, optimized_at,
+      static_cast<long long>(stats.optimizations),
+      static_cast<long long>(stats.loops_accepted),
+      static_cast<long long>(stats.loops_rejected));
+  EXPECT_GT(ingest_error, 0.2);  // the drop-out did leave the pass off
+  EXPECT_LT(place_error, 0.25 * ingest_error);
+  EXPECT_GT(stats.loops_accepted, 0);
+
+  // The cells moved with their places: a view of the drifted stretch
+  // localises where it was taken.
+  const FrameInput look = Frame(MapId("m"), "x", 1000, truth[70]);
+  auto fix = (*original)->Localize(perceive(**original, look), std::nullopt);
+  ASSERT_TRUE(fix.ok()) << fix.status();
+  EXPECT_LT(Distance(fix->pose, truth[70]), 0.25 * ingest_error);
+
+  // The copy restored after the first optimisation ends identical.
+  const MapSnapshot x = (*original)->Export();
+  const MapSnapshot y = copy->Export();
+  ASSERT_EQ(x.places.size(), y.places.size());
+  for (size_t k = 0; k < x.places.size(); ++k) {
+    ASSERT_EQ(x.places[k].pose.x, y.places[k].pose.x);
+    ASSERT_EQ(x.places[k].pose.y, y.places[k].pose.y);
+    ASSERT_EQ(x.places[k].pose.heading, y.places[k].pose.heading);
+  }
+  ASSERT_EQ(x.sensors[0].gcs.nodes.size(), y.sensors[0].gcs.nodes.size());
+  for (size_t k = 0; k < x.sensors[0].gcs.nodes.size(); ++k) {
+    ASSERT_EQ(x.sensors[0].gcs.nodes[k].position,
+              y.sensors[0].gcs.nodes[k].position);
+  }
+  EXPECT_EQ(EncodeLoopClosureState(x.loop_closure),
+            EncodeLoopClosureState(y.loop_closure));
+}
+
 }  // namespace
 }  // namespace topomap::engine

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "core/engine/engine_types.h"
+#include "core/engine/loop_closer.h"
 #include "core/engine/tracking.h"
 #include "core/features/frame_features.h"
 #include "core/gcs/gcs_types.h"
@@ -50,6 +51,9 @@ struct MapSnapshot {
   int64_t next_place_id = 1;
   std::vector<VehicleSnapshot> vehicles;  // ascending id
   int64_t frames = 0;                     // frames applied so far
+  // The pose graph's constraints and trigger (its stats' solve_seconds is
+  // always 0 here: wall time is not state).
+  LoopClosureState loop_closure;
 };
 
 }  // namespace topomap::engine

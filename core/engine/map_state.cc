@@ -54,7 +54,10 @@ VehicleInfo VehicleState::Info() const {
 }
 
 MapState::MapState(const MapId& id, const MapOptions& options)
-    : id_(id), options_(options), places_(options.place_graph) {}
+    : id_(id),
+      options_(options),
+      places_(options.place_graph),
+      loops_(options.loop_closure) {}
 
 absl::StatusOr<std::unique_ptr<MapState>> MapState::Create(
     const MapId& id, const MapOptions& options) {
@@ -228,10 +231,22 @@ absl::StatusOr<IngestResult> MapState::Apply(
   std::vector<localization::OffsetMatrix> offsets;
   bool coasted = false;
   const Pose2d previous = vehicle.pose;
+  const double variance_before = vehicle.position_variance;
+  const double heading_variance_before = vehicle.heading_variance;
   TOPOMAP_ASSIGN_OR_RETURN(
       const Pose2d predicted,
       Predict(vehicle, frame, perceptions, &offsets, &coasted, &result));
   result.odometry_pose = predicted;
+  // The step as the next odometry edge measures it; a prior is no odometry.
+  if (frame.pose_prior) {
+    memory.since_place_broken = true;
+  } else {
+    RecordSincePlace(
+        Between(previous, predicted),
+        std::max(0.0, vehicle.position_variance - variance_before),
+        std::max(0.0, vehicle.heading_variance - heading_variance_before),
+        &memory);
+  }
   const double footprint = FootprintWidth(vehicle);
   {
     std::vector<int64_t> next_ids;
@@ -335,6 +350,7 @@ absl::StatusOr<IngestResult> MapState::Apply(
   // 3. Fuse (second paper, II.C): centroid, then each sensor's presented
   // points moved by the displacement times (1 - z).
   Pose2d corrected = predicted;
+  std::optional<LoopFix> loop_fix;
   // A search's find, or a large correction, replaces the prediction whole:
   // the prediction was wrong, so blending with it would only drag the pose.
   const bool take_whole = searching || large;
@@ -364,6 +380,20 @@ absl::StatusOr<IngestResult> MapState::Apply(
     position_var /= trust_sum * trust_sum;
     TOPOMAP_ASSIGN_OR_RETURN(fusion::Integration fused,
                              fusion::Integrate(estimates));
+    loop_fix.emplace();
+    loop_fix->pose = {fused.fused.x(), fused.fused.y(), predicted.heading};
+    loop_fix->position_variance = position_var;
+    if (heading_trust_sum > 0.0) {
+      loop_fix->pose.heading = std::atan2(sin_sum, cos_sum);
+      loop_fix->heading_variance =
+          heading_var / (heading_trust_sum * heading_trust_sum);
+    }
+    for (const SensorFix& f : fixes) {
+      const int index = SensorIndex(f.sensor);
+      for (NodeId n : f.fix.support_nodes) {
+        loop_fix->support.emplace_back(index, n);
+      }
+    }
     // A search's find moves no cells: the map is right, the vehicle was
     // wrong.
     for (size_t i = 0; i < fixes.size() && !take_whole; ++i) {
@@ -465,6 +495,7 @@ absl::StatusOr<IngestResult> MapState::Apply(
           changes->nodes_removed.emplace_back(p.sensor, n);
         }
       }
+      for (NodeId n : summary.removed) loops_.Forget(SensorIndex(s), n);
       std::vector<NodeId> winners;
       for (NodeId n : summary.winners) {
         if (s->gcs.node(n) != nullptr) winners.push_back(n);
@@ -476,9 +507,13 @@ absl::StatusOr<IngestResult> MapState::Apply(
 
   // 5. The place graph (second paper's localisation space).
   if (trains) {
-    UpdatePlaces(vehicle, result, frame.timestamp_us, observed, &result,
-                 changes);
+    UpdatePlaces(vehicle, result, frame.timestamp_us, observed, loop_fix,
+                 &result, changes);
   }
+
+  // 6. Close loops: optimise the place graph when its new edges disagree
+  // with it.
+  if (loops_.Due(places_.size())) CloseLoops(vehicle, &result, changes);
 
   vehicle.last_sequence = frame.sequence;
   ++frames_;
@@ -489,7 +524,8 @@ absl::StatusOr<IngestResult> MapState::Apply(
 void MapState::UpdatePlaces(
     VehicleState& vehicle, const IngestResult& now, int64_t timestamp_us,
     const std::vector<std::pair<SensorId, std::vector<NodeId>>>& observed,
-    IngestResult* out, FrameChanges* changes) {
+    const std::optional<LoopFix>& fix, IngestResult* out,
+    FrameChanges* changes) {
   const Pose2d& pose = now.corrected_pose;
   if (vehicle.last_place) {
     const map::Place* last = places_.place(*vehicle.last_place);
@@ -516,7 +552,30 @@ void MapState::UpdatePlaces(
   for (const auto& [sensor, nodes] : observed) {
     // The place was just created, so linking cannot fail.
     places_.LinkNodes(id, sensor, nodes).IgnoreError();
+    const int index = SensorIndex(this->sensor(sensor));
+    for (NodeId n : nodes) loops_.Anchor(index, n, id);
   }
+  // The pose graph's edges into the new place: odometry from the vehicle's
+  // last place, and a loop edge from this frame's localisation.
+  TrackingMemory& memory = vehicle.tracking;
+  if (vehicle.last_place && !memory.since_place_broken &&
+      places_.place(*vehicle.last_place) != nullptr) {
+    optimization::PoseConstraint odometry;
+    odometry.from = *vehicle.last_place;
+    odometry.to = id;
+    odometry.measurement = memory.since_place;
+    const double pv = std::max(memory.since_place_position_variance, 1e-8);
+    const double hv = std::max(memory.since_place_heading_variance, 1e-10);
+    odometry.information =
+        Eigen::Vector3d(1.0 / pv, 1.0 / pv, 1.0 / hv).asDiagonal();
+    odometry.kind = optimization::ConstraintKind::kOdometry;
+    loops_.Add(odometry, places_);
+  }
+  ResetSincePlace(&memory);
+  if (fix) {
+    if (auto loop = LoopEdge(id, *fix)) loops_.Add(*loop, places_);
+  }
+  loops_.PlaceAdded();
   auto add_edge = [&](PlaceId other, map::EdgeKind kind) {
     if (places_.AddEdge(id, other, kind).ok() && changes != nullptr) {
       const map::Place* a = places_.place(id);
@@ -539,6 +598,94 @@ void MapState::UpdatePlaces(
          options_.revisit_skip_recent) {
     vehicle.recent_places.pop_front();
   }
+}
+
+int MapState::SensorIndex(const SensorMap* s) const {
+  for (size_t i = 0; i < sensors_.size(); ++i) {
+    if (sensors_[i].get() == s) return static_cast<int>(i);
+  }
+  return -1;
+}
+
+std::optional<optimization::PoseConstraint> MapState::LoopEdge(
+    PlaceId id, const LoopFix& fix) const {
+  // The localisation is relative to the matched cells, which are rigid in
+  // their anchors' frames: the edge goes to the anchor most of them share
+  // (ties to the older place).
+  std::map<int64_t, int> votes;
+  for (const auto& [sensor, node] : fix.support) {
+    if (auto anchor = loops_.AnchorOf(sensor, node)) ++votes[anchor->value()];
+  }
+  int64_t best = 0;
+  int most = 0;
+  for (const auto& [place, n] : votes) {
+    if (n > most && place != id.value()) best = place, most = n;
+  }
+  const map::Place* anchor = places_.place(PlaceId(best));
+  if (most == 0 || anchor == nullptr) return std::nullopt;
+  optimization::PoseConstraint loop;
+  loop.from = anchor->id;
+  loop.to = id;
+  loop.measurement = Between(anchor->pose, fix.pose);
+  const double pv = std::max(fix.position_variance, 1e-8);
+  // An unobserved heading is all but free.
+  const double hv =
+      fix.heading_variance > 0.0 ? std::max(fix.heading_variance, 1e-10) : 1e6;
+  loop.information = Eigen::Vector3d(1.0 / pv, 1.0 / pv, 1.0 / hv).asDiagonal();
+  loop.kind = optimization::ConstraintKind::kLoop;
+  return loop;
+}
+
+void MapState::CloseLoops(VehicleState& vehicle, IngestResult* result,
+                          FrameChanges* changes) {
+  // A graph that does not solve leaves the map as it is: the frame itself
+  // is fine, and the next trigger tries again with more edges.
+  auto outcome = loops_.Optimize(places_, frames_);
+  if (!outcome.ok() || !outcome->has_value()) return;
+  const optimization::PlaceCorrections& corrections = (*outcome)->corrections;
+  // Cells move with their anchors (the place nearest a cell that no place
+  // observed), before the places move.
+  for (size_t i = 0; i < sensors_.size(); ++i) {
+    gcs::GrowingCellStructures& network = sensors_[i]->gcs;
+    std::vector<NodeId> ids;
+    std::vector<PlaceId> anchors;
+    std::vector<Eigen::Vector2d> positions;
+    network.ForEachNode([&](const gcs::Node& n) {
+      std::optional<PlaceId> anchor = loops_.AnchorOf(i, n.id);
+      if (!anchor || places_.place(*anchor) == nullptr) {
+        auto near = places_.NearestPlace(n.position);
+        if (!near.ok()) return;
+        anchor = *near;
+      }
+      ids.push_back(n.id);
+      anchors.push_back(*anchor);
+      positions.push_back(n.position);
+    });
+    std::vector<Eigen::Vector2d> moved = positions;
+    if (!corrections.ApplyInPlace(anchors, absl::MakeSpan(moved)).ok()) {
+      continue;  // every place was optimised, so this cannot happen
+    }
+    for (size_t k = 0; k < ids.size(); ++k) {
+      network.MoveNodePosition(ids[k], moved[k] - positions[k]).IgnoreError();
+    }
+  }
+  std::vector<PlaceId> place_ids;
+  std::vector<Pose2d> poses;
+  for (const auto& node : (*outcome)->after) {
+    place_ids.push_back(node.id);
+    poses.push_back(node.pose);
+  }
+  places_.SetPoses(place_ids, poses).IgnoreError();  // all exist, finite
+  for (auto& [unused, v] : vehicles_) {
+    if (!v.last_place) continue;
+    auto moved = corrections.ApplyToPose(*v.last_place, v.pose);
+    if (!moved.ok()) continue;
+    v.pose = *moved;
+    if (v.odometry) v.odometry->ResetPose(v.pose);
+  }
+  result->corrected_pose = vehicle.pose;
+  result->map_optimized = true;
+  if (changes != nullptr) changes->map_optimized = true;
 }
 
 absl::StatusOr<LocalizeResult> MapState::Localize(
@@ -656,6 +803,7 @@ MapInfo MapState::Describe() const {
     info.vehicles.push_back(v.Info());
   }
   info.frames = frames_;
+  info.loop_closure = loops_.state().stats;
   return info;
 }
 

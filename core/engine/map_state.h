@@ -9,6 +9,7 @@
 
 #include "absl/status/statusor.h"
 #include "core/engine/engine_types.h"
+#include "core/engine/loop_closer.h"
 #include "core/engine/map_snapshot.h"
 #include "core/engine/perception.h"
 #include "core/engine/tracking.h"
@@ -104,6 +105,7 @@ class MapState {
                                      FrameChanges* changes);
 
   const map::PlaceGraph& places() const { return places_; }
+  const LoopCloser& loops() const { return loops_; }
   const std::map<VehicleId, VehicleState>& vehicles() const {
     return vehicles_;
   }
@@ -142,15 +144,35 @@ class MapState {
                       const localization::Localization& fix,
                       std::vector<localization::OffsetMatrix>* offsets);
   absl::StatusOr<PlaceId> ResolveEndpoint(const PathEndpoint& endpoint) const;
+  // Index of `s` in sensors_, or -1.
+  int SensorIndex(const SensorMap* s) const;
+  // A frame's fused localisation, as a loop edge will measure it.
+  struct LoopFix {
+    Pose2d pose;
+    double position_variance = 0.0;
+    double heading_variance = 0.0;  // 0 when no sensor observed the heading
+    std::vector<std::pair<int, NodeId>> support;  // (sensor index, cell)
+  };
   void UpdatePlaces(
       VehicleState& vehicle, const IngestResult& result, int64_t timestamp_us,
       const std::vector<std::pair<SensorId, std::vector<NodeId>>>& observed,
-      IngestResult* out, FrameChanges* changes);
+      const std::optional<LoopFix>& fix, IngestResult* out,
+      FrameChanges* changes);
+  // The loop edge of a new place `id` from `fix`: to the place that most of
+  // the matched cells are anchored to. nullopt when none is.
+  std::optional<optimization::PoseConstraint> LoopEdge(
+      PlaceId id, const LoopFix& fix) const;
+  // Optimises the place graph and moves every place, cell and vehicle pose
+  // with it (LoopCloser). `vehicle` is the frame's, whose `result` gets the
+  // moved pose.
+  void CloseLoops(VehicleState& vehicle, IngestResult* result,
+                  FrameChanges* changes);
 
   MapId id_;
   MapOptions options_;
   std::vector<std::unique_ptr<SensorMap>> sensors_;
   map::PlaceGraph places_;
+  LoopCloser loops_;
   std::map<VehicleId, VehicleState> vehicles_;
   int64_t frames_ = 0;
 };

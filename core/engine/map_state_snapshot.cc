@@ -51,6 +51,8 @@ MapSnapshot MapState::Export() const {
     snap.vehicles.push_back(std::move(vs));
   }
   snap.frames = frames_;
+  snap.loop_closure = loops_.state();
+  snap.loop_closure.stats.solve_seconds = 0.0;
   return snap;
 }
 
@@ -99,6 +101,21 @@ absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
     }
   }
   state->frames_ = snap.frames;
+  for (const auto& c : snap.loop_closure.constraints) {
+    if (state->places_.place(c.from) == nullptr ||
+        state->places_.place(c.to) == nullptr) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "snapshot of map '", snap.id.value(), "': a constraint joins place ",
+          c.from.value(), " and ", c.to.value(), ", which it does not have"));
+    }
+  }
+  state->loops_.Restore(snap.loop_closure);
+  std::vector<SensorId> sensor_ids;
+  for (const auto& s : state->sensors_) sensor_ids.push_back(s->config.id);
+  state->loops_.RestoreAnchors(
+      state->places_, sensor_ids, [&](size_t sensor, NodeId node) {
+        return state->sensors_[sensor]->gcs.node(node) != nullptr;
+      });
   return state;
 }
 

@@ -8,6 +8,7 @@
 namespace topomap::engine {
 namespace {
 constexpr size_t kEncodedSize = 10;
+constexpr size_t kSincePlaceSize = 6;
 }  // namespace
 
 const char* TrackingStateName(TrackingState state) {
@@ -41,6 +42,11 @@ std::vector<double> TrackingMemory::Encode() const {
   v.push_back(static_cast<double>(trail_start.size()));
   for (int64_t id : trail_start) v.push_back(static_cast<double>(id));
   for (int64_t id : trail_next) v.push_back(static_cast<double>(id));
+  // Then the odometry since the last place.
+  v.insert(v.end(),
+           {since_place.x, since_place.y, since_place.heading,
+            since_place_position_variance, since_place_heading_variance,
+            since_place_broken ? 1.0 : 0.0});
   return v;
 }
 
@@ -52,10 +58,14 @@ absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
                                  v[kEncodedSize + 1] <= 1e6
                              ? static_cast<size_t>(v[kEncodedSize + 1])
                              : 0;
-  if (v.size() != kEncodedSize && v.size() != kEncodedSize + 2 + 2 * sensors) {
+  // ... and before loop closure the trail without the odometry since the
+  // last place.
+  const size_t trail_end = kEncodedSize + 2 + 2 * sensors;
+  const size_t full = trail_end + kSincePlaceSize;
+  if (v.size() != kEncodedSize && v.size() != trail_end && v.size() != full) {
     return absl::InvalidArgumentError(
         absl::StrCat("tracking state has ", v.size(), " values, not ",
-                     kEncodedSize, " or ", kEncodedSize + 2 + 2 * sensors));
+                     kEncodedSize, ", ", trail_end, " or ", full));
   }
   for (double x : v) {
     if (!std::isfinite(x)) {
@@ -86,6 +96,17 @@ absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
       m.trail_next.push_back(static_cast<int64_t>(next));
     }
   }
+  if (v.size() == full) {
+    const double* p = v.data() + trail_end;
+    if (p[3] < 0 || p[4] < 0) {
+      return absl::InvalidArgumentError(
+          "tracking odometry since the last place out of range");
+    }
+    m.since_place = {p[0], p[1], p[2]};
+    m.since_place_position_variance = p[3];
+    m.since_place_heading_variance = p[4];
+    m.since_place_broken = p[5] != 0.0;
+  }
   return m;
 }
 
@@ -115,6 +136,22 @@ void RecordStep(const Pose2d& delta, int64_t timestamp_us, TrackingMemory* m) {
                           ? timestamp_us - m->last_timestamp_us
                           : 0;
   if (m->velocity_dt_us <= 0) m->velocity_dt_us = 0;
+}
+
+void RecordSincePlace(const Pose2d& step, double position_variance,
+                      double heading_variance, TrackingMemory* m) {
+  const double lever = step.translation().squaredNorm();
+  m->since_place_position_variance +=
+      position_variance + m->since_place_heading_variance * lever;
+  m->since_place_heading_variance += heading_variance;
+  m->since_place = Compose(m->since_place, step);
+}
+
+void ResetSincePlace(TrackingMemory* m) {
+  m->since_place = Pose2d();
+  m->since_place_position_variance = 0.0;
+  m->since_place_heading_variance = 0.0;
+  m->since_place_broken = false;
 }
 
 Pose2d Coast(const TrackingMemory& m, const Pose2d& pose,

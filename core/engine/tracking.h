@@ -36,6 +36,14 @@ struct TrackingMemory {
   std::vector<int64_t> trail_start;
   std::vector<int64_t> trail_next;
   double trail_travelled_m = 0.0;
+  // The odometry since the vehicle's last place, which measures the next
+  // place's odometry edge (LoopCloser): the frames' predicted steps
+  // composed, the variance they added (position per axis, m^2; heading,
+  // rad^2), and whether a pose prior broke the chain.
+  Pose2d since_place;
+  double since_place_position_variance = 0.0;
+  double since_place_heading_variance = 0.0;
+  bool since_place_broken = false;
 
   // A flat array for the store, and back (InvalidArgument for a wrong
   // length or a value out of range).
@@ -55,6 +63,14 @@ void AdvanceTrail(const std::vector<int64_t>& next_ids, double step_m,
 // Folds one odometry step into the motion model: velocity <- (velocity +
 // delta) / 2 (the first step is taken whole).
 void RecordStep(const Pose2d& delta, int64_t timestamp_us, TrackingMemory* m);
+
+// Folds one frame's predicted step (in the earlier pose's frame) and the
+// variance it added into the odometry since the last place. The heading's
+// uncertainty so far turns into position uncertainty over the step.
+void RecordSincePlace(const Pose2d& step, double position_variance,
+                      double heading_variance, TrackingMemory* m);
+// A place was laid: the next edge starts from it.
+void ResetSincePlace(TrackingMemory* m);
 
 // Constant-velocity prediction from `pose` for a frame at `timestamp_us`:
 // the model's step, scaled by this frame's interval over the model's when

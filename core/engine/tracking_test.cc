@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <vector>
 
 namespace topomap::engine {
@@ -47,6 +48,38 @@ TEST(TrackingMemoryTest, DecodesStatesWrittenBeforeTheTrailAndRejectsBadOnes) {
   v = t.Encode();
   v[12] = 10;  // the start past the next
   EXPECT_FALSE(TrackingMemory::Decode(v).ok());
+}
+
+TEST(TrackingMemoryTest, OdometrySincePlaceRoundTripsAndOldStatesDecode) {
+  TrackingMemory m;
+  m.trail_start = {3};
+  m.trail_next = {4};
+  RecordSincePlace({1.0, 0.0, 0.1}, 0.01, 0.001, &m);
+  RecordSincePlace({1.0, 0.0, 0.0}, 0.01, 0.001, &m);
+  // The second step's position picks up the first step's heading variance
+  // over its 1 m lever.
+  EXPECT_DOUBLE_EQ(m.since_place_position_variance, 0.02 + 0.001);
+  EXPECT_DOUBLE_EQ(m.since_place_heading_variance, 0.002);
+  EXPECT_NEAR(m.since_place.x, 1.0 + std::cos(0.1), 1e-12);
+  EXPECT_NEAR(m.since_place.y, std::sin(0.1), 1e-12);
+  m.since_place_broken = true;
+  auto back = TrackingMemory::Decode(m.Encode());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->Encode(), m.Encode());
+  EXPECT_TRUE(back->since_place_broken);
+
+  // A state written before loop closure: the trail without these six.
+  std::vector<double> old = m.Encode();
+  old.resize(old.size() - 6);
+  auto before = TrackingMemory::Decode(old);
+  ASSERT_TRUE(before.ok()) << before.status();
+  EXPECT_EQ(before->since_place_position_variance, 0.0);
+  EXPECT_FALSE(before->since_place_broken);
+
+  ResetSincePlace(&m);
+  EXPECT_EQ(m.since_place.x, 0.0);
+  EXPECT_EQ(m.since_place_heading_variance, 0.0);
+  EXPECT_FALSE(m.since_place_broken);
 }
 
 // The window's start trails the vehicle by one to two trail lengths: cells

@@ -179,6 +179,43 @@ absl::Status PlaceGraph::LinkNodes(PlaceId id, const SensorId& sensor,
   return absl::OkStatus();
 }
 
+absl::Status PlaceGraph::SetPoses(absl::Span<const PlaceId> ids,
+                                  absl::Span<const Pose2d> poses) {
+  if (ids.size() != poses.size()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(ids.size(), " place ids but ", poses.size(), " poses"));
+  }
+  std::vector<int> slots(ids.size());
+  for (size_t i = 0; i < ids.size(); ++i) {
+    slots[i] = SlotOf(ids[i]);
+    if (slots[i] < 0) {
+      return absl::NotFoundError(absl::StrCat("no place ", ids[i].value()));
+    }
+    if (!IsFinite(poses[i].translation()) || !std::isfinite(poses[i].heading)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "place ", ids[i].value(), " would get a non-finite pose"));
+    }
+  }
+  for (size_t i = 0; i < ids.size(); ++i) {
+    const int s = slots[i];
+    GridErase(s);
+    places_[s].pose = poses[i];
+    positions_[s] = poses[i].translation();
+    GridInsert(s);
+  }
+  // Weights as AddEdge computes them, on both arcs of every moved edge.
+  for (const int s : slots) {
+    for (Arc& arc : adjacency_[s]) {
+      arc.weight = (positions_[s] - positions_[arc.target]).norm();
+      for (Arc& back : adjacency_[arc.target]) {
+        if (back.target == s) back.weight = arc.weight;
+      }
+    }
+  }
+  Invalidate();
+  return absl::OkStatus();
+}
+
 absl::Status PlaceGraph::RemovePlace(PlaceId id) {
   const int s = SlotOf(id);
   if (s < 0) return absl::NotFoundError(absl::StrCat("no place ", id.value()));

@@ -107,6 +107,13 @@ class PlaceGraph {
   absl::Status LinkNodes(PlaceId place, const SensorId& sensor,
                          const std::vector<NodeId>& nodes);
 
+  // Moves places to new poses (a pose-graph optimisation's result):
+  // `poses[i]` for `ids[i]`. Edge weights follow. All or nothing: NotFound
+  // for an unknown place, InvalidArgument for spans of different lengths or
+  // a non-finite position, before anything moves.
+  absl::Status SetPoses(absl::Span<const PlaceId> ids,
+                        absl::Span<const Pose2d> poses);
+
   // Removes the place and all its edges. NotFound for an unknown place.
   // Dense slots of other places may change.
   absl::Status RemovePlace(PlaceId place);

@@ -118,6 +118,36 @@ TEST(PlaceGraphTest, EdgesWeighTheDistanceAndRejectBadEnds) {
   EXPECT_EQ(g.edge_count(), 2);
 }
 
+TEST(PlaceGraphTest, SetPosesMovesPlacesTheirEdgesAndTheSearch) {
+  PlaceGraph g;
+  const PlaceId a = g.AddPlace({0, 0, 0}, VehicleId("v"), 0);
+  const PlaceId b = g.AddPlace({1, 0, 0}, VehicleId("v"), 0);
+  ASSERT_TRUE(g.AddEdge(a, b, EdgeKind::kOdometry).ok());
+  const std::vector<PlaceId> ids = {b};
+  const std::vector<Pose2d> poses = {{4, 3, 0.5}};
+  ASSERT_TRUE(g.SetPoses(ids, poses).ok());
+  EXPECT_EQ(g.place(b)->pose.heading, 0.5);
+  EXPECT_EQ(g.PositionAt(g.SlotOf(b)), Eigen::Vector2d(4, 3));
+  EXPECT_DOUBLE_EQ(g.edges()[0].weight, 5.0);
+  auto back = g.Neighbours(b);
+  ASSERT_TRUE(back.ok());
+  EXPECT_DOUBLE_EQ((*back)[0].weight, 5.0);
+  EXPECT_EQ(*g.NearestPlace({4.1, 3.0}), b);
+  EXPECT_EQ(*g.NearestPlace({1.0, 0.0}), a);
+  EXPECT_DOUBLE_EQ(g.csr().weights[0], 5.0);
+
+  // All or nothing.
+  const std::vector<PlaceId> bad_ids = {a, PlaceId(99)};
+  const std::vector<Pose2d> two = {{7, 7, 0}, {8, 8, 0}};
+  EXPECT_EQ(g.SetPoses(bad_ids, two).code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(g.place(a)->pose.x, 0.0);
+  const std::vector<Pose2d> nan = {
+      {std::numeric_limits<double>::quiet_NaN(), 0, 0}};
+  EXPECT_EQ(g.SetPoses(ids, nan).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(g.SetPoses(ids, two).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(g.place(b)->pose.x, 4.0);
+}
+
 TEST(PlaceGraphTest, LinkNodesAppends) {
   PlaceGraph g;
   const PlaceId a = g.AddPlace(At(0, 0), kAuv, 0);
