@@ -16,6 +16,7 @@
 // the matcher's single pass: 24.0 - 26.2 vs 19.5 - 19.9 ms, 0.76 - 0.81x.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <opencv2/core.hpp>
 #include <optional>
 
@@ -196,18 +197,38 @@ void BM_FrontEndPlusGcs(benchmark::State& state) {
 }
 BENCHMARK(BM_FrontEndPlusGcs)->Unit(benchmark::kMillisecond);
 
-// MapEngine::Ingest of JPEG frames of one vehicle flying a loop: decode,
-// SIFT, odometry, localisation, GCS, places. The map grows as it runs.
+// A whole lap of 100 frames, encoded once: flown again and again, every lap
+// after the first revisits the map and closes its loop.
+const std::vector<std::vector<uint8_t>>& LapJpegs() {
+  static const auto* jpegs = [] {
+    auto* out = new std::vector<std::vector<uint8_t>>;
+    for (const Pose2d& p : testing::LoopTrajectory({5, 5}, 1.5, 100, 1)) {
+      out->push_back(testing::EncodeJpeg(Seabed().Render(p, Camera()), 90));
+    }
+    return out;
+  }();
+  return *jpegs;
+}
+
+// MapEngine::Ingest of JPEG frames of one vehicle flying laps: decode,
+// SIFT, odometry, localisation, GCS, places, and with loop closure on
+// (range(0) = 1, the default) the pose-graph optimisations, which run
+// inside Ingest under the map's write lock. The map grows as it runs.
+// Counters: optimisations run, the longest solve (ms: the longest extra
+// write-lock hold) and the places in the graph at the end.
 void BM_EngineIngestJpeg(benchmark::State& state) {
   cv::setNumThreads(1);
-  std::vector<std::vector<uint8_t>> jpegs;
-  for (const cv::Mat& f : Frames()) jpegs.push_back(testing::EncodeJpeg(f, 90));
+  const std::vector<std::vector<uint8_t>>& jpegs = LapJpegs();
   engine::MapEngine engine;
   const MapId map("bench");
-  (void)engine.CreateMap(map, engine::MapOptions());
+  engine::MapOptions options;
+  options.loop_closure.enabled = state.range(0) != 0;
+  (void)engine.CreateMap(map, options);
   (void)engine.AddSensor(
       map, engine::SensorConfig::Camera(SensorId("cam"), Camera()));
   int64_t seq = 0;
+  double longest_solve = 0.0;
+  int64_t optimizations = 0;
   for (auto _ : state) {
     engine::FrameInput frame;
     frame.map = map;
@@ -219,12 +240,28 @@ void BM_EngineIngestJpeg(benchmark::State& state) {
     frame.observations.push_back(std::move(obs));
     auto r = engine.Ingest(frame);
     if (!r.ok()) state.SkipWithError(std::string(r.status().message()).c_str());
+    if (r.ok() && r->map_optimized) {
+      state.PauseTiming();
+      const engine::LoopClosureStats lc = engine.Describe(map)->loop_closure;
+      longest_solve = std::max(longest_solve, lc.solve_seconds);
+      optimizations = lc.optimizations;
+      state.ResumeTiming();
+    }
     ++seq;
   }
-  state.counters["nodes"] = engine.Describe(map)->nodes;
+  const auto info = engine.Describe(map);
+  state.counters["nodes"] = info->nodes;
+  state.counters["places"] = info->places;
+  state.counters["optimizations"] = optimizations;
+  state.counters["longest_solve_ms"] = 1e3 * longest_solve;
   state.SetItemsProcessed(state.iterations());
 }
-BENCHMARK(BM_EngineIngestJpeg)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_EngineIngestJpeg)
+    ->ArgName("loop_closure")
+    ->Arg(0)
+    ->Arg(1)
+    ->Iterations(300)
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace topomap

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
 
 namespace topomap::engine {
 
@@ -20,7 +21,7 @@ double ConstraintChi2(const optimization::PoseConstraint& c, const Pose2d& from,
 
 namespace {
 constexpr double kFormat = 1.0;
-constexpr size_t kHeader = 12;         // format, counters, stats, count
+constexpr size_t kHeader = 17;  // format, counters, stats, pending, count
 constexpr size_t kPerConstraint = 12;  // ids, kind, measurement, upper info
 }  // namespace
 
@@ -36,8 +37,14 @@ std::vector<double> EncodeLoopClosureState(const LoopClosureState& state) {
                            static_cast<double>(st.loops_rejected),
                            st.final_cost,
                            static_cast<double>(st.places_optimized),
-                           static_cast<double>(st.frame),
-                           static_cast<double>(state.constraints.size())};
+                           static_cast<double>(st.frame)};
+  const PendingSolve pending = state.pending.value_or(PendingSolve{});
+  v.insert(v.end(), {state.pending ? 1.0 : 0.0,
+                     static_cast<double>(pending.started_frame),
+                     static_cast<double>(pending.apply_frame),
+                     static_cast<double>(pending.place_bound),
+                     static_cast<double>(pending.constraints),
+                     static_cast<double>(state.constraints.size())});
   v.reserve(kHeader + kPerConstraint * state.constraints.size());
   for (const auto& c : state.constraints) {
     const Eigen::Matrix3d& i = c.information;
@@ -84,6 +91,17 @@ absl::StatusOr<LoopClosureState> DecodeLoopClosureState(
   st.final_cost = v[8];
   st.places_optimized = static_cast<int64_t>(v[9]);
   st.frame = static_cast<int64_t>(v[10]);
+  if (v[11] != 0.0) {
+    PendingSolve& p = state.pending.emplace();
+    p.started_frame = static_cast<int64_t>(v[12]);
+    p.apply_frame = static_cast<int64_t>(v[13]);
+    p.place_bound = static_cast<int64_t>(v[14]);
+    p.constraints = static_cast<int64_t>(v[15]);
+    if (p.apply_frame <= p.started_frame || p.constraints > count) {
+      return absl::InvalidArgumentError(
+          "loop closure state: a pending solve out of range");
+    }
+  }
   for (size_t at = kHeader; at < v.size(); at += kPerConstraint) {
     const double* p = v.data() + at;
     if (p[0] < 1 || p[1] < 1 || p[0] == p[1] || (p[2] != 0 && p[2] != 1)) {
@@ -129,50 +147,90 @@ bool LoopCloser::Due(int places) const {
   return static_cast<double>(state_.places_since) >= needed;
 }
 
-absl::StatusOr<std::optional<LoopCloser::Outcome>> LoopCloser::Optimize(
-    const map::PlaceGraph& places, int64_t frame) {
+LoopCloser::~LoopCloser() {
+  if (job_.valid()) job_.wait();
+}
+
+void LoopCloser::Start(const map::PlaceGraph& places, int64_t frame) {
+  if (state_.pending) return;
   state_.chi2_since = 0.0;
   state_.loops_since = 0;
   state_.places_since = 0;
-  // Places in ascending id: the problem is built in one order, so the solve
-  // is the same on replay.
+  PendingSolve solve;
+  solve.started_frame = frame;
+  solve.apply_frame = frame + 1 + places.size() / kPlacesPerDelayFrame;
+  solve.place_bound = places.next_id();
+  solve.constraints = static_cast<int64_t>(state_.constraints.size());
+  state_.pending = solve;
+  Launch(places);
+}
+
+void LoopCloser::Launch(const map::PlaceGraph& places) {
+  const PendingSolve& solve = *state_.pending;
+  // Places in ascending id and constraints in added order: the problem is
+  // built in one order, so the solve is the same on replay.
   std::vector<PlaceId> ids;
   ids.reserve(places.size());
-  for (int s = 0; s < places.size(); ++s) ids.push_back(places.IdAt(s));
+  for (int s = 0; s < places.size(); ++s) {
+    if (places.IdAt(s).value() < solve.place_bound) {
+      ids.push_back(places.IdAt(s));
+    }
+  }
   std::sort(ids.begin(), ids.end(),
             [](PlaceId a, PlaceId b) { return a.value() < b.value(); });
   std::vector<optimization::PoseGraphNode> nodes;
   nodes.reserve(ids.size());
   for (PlaceId id : ids) nodes.push_back({id, places.place(id)->pose, false});
   std::vector<optimization::PoseConstraint> constraints;
-  constraints.reserve(state_.constraints.size());
-  for (const auto& c : state_.constraints) {
-    if (places.place(c.from) != nullptr && places.place(c.to) != nullptr) {
+  constraints.reserve(solve.constraints);
+  for (int64_t k = 0; k < solve.constraints; ++k) {
+    const auto& c = state_.constraints[k];
+    if (c.from.value() < solve.place_bound &&
+        c.to.value() < solve.place_bound && places.place(c.from) != nullptr &&
+        places.place(c.to) != nullptr) {
       constraints.push_back(c);
     }
   }
-  if (nodes.size() < 2 || constraints.empty()) return std::nullopt;
+  job_ = std::async(
+      std::launch::async,
+      [nodes = std::move(nodes),
+       constraints = std::move(constraints)]() -> absl::StatusOr<Solved> {
+        if (nodes.size() < 2 || constraints.empty()) {
+          return absl::FailedPreconditionError("nothing to optimise");
+        }
+        TOPOMAP_ASSIGN_OR_RETURN(
+            optimization::PoseGraphResult solved,
+            optimization::OptimizePoseGraph(nodes, constraints));
+        auto corrections =
+            optimization::PlaceCorrections::Create(nodes, solved.nodes);
+        return Solved{std::move(solved.nodes), std::move(corrections),
+                      solved.summary};
+      });
+}
 
-  auto solved = optimization::OptimizePoseGraph(nodes, constraints);
-  if (!solved.ok()) {
-    return absl::InternalError(absl::StrCat(
-        "loop closure: the pose graph of ", nodes.size(), " places and ",
-        constraints.size(),
-        " constraints did not solve: ", solved.status().message()));
-  }
+std::optional<LoopCloser::Outcome> LoopCloser::Finish() {
+  if (!state_.pending) return std::nullopt;
+  const PendingSolve solve = *state_.pending;
+  state_.pending.reset();
+  absl::StatusOr<Solved> solved = job_.get();
+  if (!solved.ok() || !solved->corrections.ok()) return std::nullopt;
   LoopClosureStats& stats = state_.stats;
   ++stats.optimizations;
   stats.loops_accepted = solved->summary.loops_accepted;
   stats.loops_rejected = solved->summary.loops_rejected;
   stats.final_cost = solved->summary.final_cost;
-  stats.places_optimized = static_cast<int64_t>(nodes.size());
-  stats.frame = frame;
+  stats.places_optimized = static_cast<int64_t>(solved->after.size());
+  stats.frame = solve.started_frame;
   stats.solve_seconds = solved->summary.solve_seconds;
-  auto corrections =
-      optimization::PlaceCorrections::Create(nodes, solved->nodes);
-  if (!corrections.ok()) return corrections.status();
-  return Outcome{std::move(nodes), std::move(solved->nodes),
-                 *std::move(corrections)};
+  return Outcome{solve, std::move(solved->after),
+                 *std::move(solved->corrections)};
+}
+
+void LoopCloser::Restore(LoopClosureState state,
+                         const map::PlaceGraph& places) {
+  if (job_.valid()) job_.wait();
+  state_ = std::move(state);
+  if (state_.pending) Launch(places);
 }
 
 void LoopCloser::Anchor(size_t sensor, NodeId node, PlaceId place) {

@@ -4,6 +4,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cstdint>
+#include <future>
 #include <optional>
 #include <vector>
 
@@ -22,6 +23,20 @@ namespace topomap::engine {
 // Everything of the loop closer that the next frame depends on: part of the
 // map's snapshot. The cell anchors are not here: they follow from the
 // places' node links (LoopCloser::RestoreAnchors).
+// A solve running in the background (LoopCloser::Start): what it copied,
+// and when its result is applied. Everything it solves is fixed by these
+// numbers and the map's state (places do not move until it is applied, and
+// constraints are only appended), so a restored map starts it again and
+// gets the same result.
+struct PendingSolve {
+  int64_t started_frame = 0;  // MapState::frames() when it was copied
+  // Applied at the start of the frame that finds this many frames applied
+  // before it (the same frame on replay, whatever the solve's wall time).
+  int64_t apply_frame = 0;
+  int64_t place_bound = 0;  // the places below this id were copied ...
+  int64_t constraints = 0;  // ... and the first this many constraints
+};
+
 struct LoopClosureState {
   std::vector<optimization::PoseConstraint> constraints;  // in added order
   // Since the last optimisation: the chi^2 of the edges added, against the
@@ -30,6 +45,7 @@ struct LoopClosureState {
   int64_t loops_since = 0;
   int64_t places_since = 0;
   LoopClosureStats stats;
+  std::optional<PendingSolve> pending;
 };
 
 // The place graph as a pose graph (issue 15): the relative-pose constraints
@@ -37,14 +53,28 @@ struct LoopClosureState {
 // from each localisation against the map), when to optimise them, and which
 // place each cell is tied to so that the cells move with the places.
 //
-// Optimising is a plain function of the state, so replaying the same frames
-// gives the same map bit for bit. MapState owns one per map and applies the
-// corrections it returns (MapState::CloseLoops).
+// The solve runs off the map's lock: Start copies the graph (under the
+// caller's lock, O(places + constraints)) and solves it on a thread of its
+// own while frames keep flowing; the frame `apply_frame` collects it
+// (Finish, waiting if it is not done yet) and MapState moves the map then.
+// Both points are frame counts, so replaying the same frames gives the same
+// map bit for bit. MapState owns one per map and applies the corrections
+// (MapState::CloseLoops).
 //
-// Thread-compatible, like MapState.
+// Thread-compatible, like MapState (the background solve shares nothing).
+// Move-only; destroying it waits for a running solve.
 class LoopCloser {
  public:
   explicit LoopCloser(const LoopClosureOptions& options) : options_(options) {}
+  LoopCloser(LoopCloser&&) = default;
+  LoopCloser& operator=(LoopCloser&&) = default;
+  ~LoopCloser();
+
+  // Frames between a solve's start and its application: one, plus one per
+  // this many places, so that a solve (about 60 us per place on this
+  // project's 2-core machine) is done before the frame that applies it at
+  // 20 frames a second with room to spare.
+  static constexpr int64_t kPlacesPerDelayFrame = 250;
 
   // Records a constraint whose places exist in `places`; its chi^2 at the
   // present poses counts towards the next optimisation (Due).
@@ -60,18 +90,27 @@ class LoopCloser {
   // stays flat as the map grows).
   bool Due(int places) const;
 
-  // The corrections an optimisation of every place in `places` against the
-  // constraints gives, or nullopt when there is nothing to optimise (fewer
-  // than two places, or no constraint between existing places). Resets the
-  // counters of Due and updates stats() whatever the outcome; Internal when
-  // the solver failed.
+  // Starts optimising every place of `places` against the constraints in
+  // the background, `frame` frames into the map (MapState::frames()), and
+  // resets the counters of Due. No-op while a solve is pending.
+  void Start(const map::PlaceGraph& places, int64_t frame);
+  bool pending() const { return state_.pending.has_value(); }
+  // Whether the frame that finds `frames` applied before it collects the
+  // pending solve.
+  bool DueToApply(int64_t frames) const {
+    return state_.pending && frames >= state_.pending->apply_frame;
+  }
+  // Waits for the pending solve and returns the corrections it gives, or
+  // nullopt when there was nothing to optimise (fewer than two places, no
+  // constraint between copied places) or the solver failed (the map stays
+  // as it is; the next trigger tries again). Clears the pending solve and
+  // updates stats().
   struct Outcome {
-    std::vector<optimization::PoseGraphNode> before;
+    PendingSolve solve;
     std::vector<optimization::PoseGraphNode> after;
     optimization::PlaceCorrections corrections;
   };
-  absl::StatusOr<std::optional<Outcome>> Optimize(const map::PlaceGraph& places,
-                                                  int64_t frame);
+  std::optional<Outcome> Finish();
 
   // Cell anchors, per sensor index: the first place that observed the cell
   // (it shares the drift of the poses it was laid from). Anchor keeps an
@@ -86,12 +125,24 @@ class LoopCloser {
                       const std::vector<SensorId>& sensor_ids, Exists exists);
 
   const LoopClosureState& state() const { return state_; }
-  void Restore(LoopClosureState state) { state_ = std::move(state); }
+  // The state of a snapshot; a pending solve in it starts again from
+  // `places` (the restored map's, with the same places and poses as when
+  // it was first started).
+  void Restore(LoopClosureState state, const map::PlaceGraph& places);
   const LoopClosureOptions& options() const { return options_; }
 
  private:
+  struct Solved {
+    std::vector<optimization::PoseGraphNode> after;
+    absl::StatusOr<optimization::PlaceCorrections> corrections;
+    optimization::PoseGraphSummary summary;
+  };
+  // Copies what `state_.pending` names and solves it on its own thread.
+  void Launch(const map::PlaceGraph& places);
+
   LoopClosureOptions options_;
   LoopClosureState state_;
+  std::future<absl::StatusOr<Solved>> job_;  // valid while pending
   std::vector<absl::flat_hash_map<int64_t, PlaceId>> anchors_;  // by sensor
 };
 

@@ -78,7 +78,7 @@ TEST(LoopCloserTest, DueWaitsForALoopEnoughDisagreementAndNewPlaces) {
   LoopClosureOptions off = options;
   off.enabled = false;
   LoopCloser disabled(off);
-  disabled.Restore(closer.state());
+  disabled.Restore(closer.state(), sq.places);
   EXPECT_FALSE(disabled.Due(40));
 }
 
@@ -90,11 +90,21 @@ TEST(LoopCloserTest, OptimizeClosesTheSquare) {
                   ConstraintKind::kLoop),
              sq.places);
   const double before = sq.MeanError();
-  auto outcome = closer.Optimize(sq.places, 123);
-  ASSERT_TRUE(outcome.ok()) << outcome.status();
-  ASSERT_TRUE(outcome->has_value());
-  const auto& o = **outcome;
+  closer.Start(sq.places, 123);
+  ASSERT_TRUE(closer.pending());
+  // Applied one frame later (+ one per 250 places).
+  EXPECT_FALSE(closer.DueToApply(123));
+  EXPECT_TRUE(closer.DueToApply(124));
+  EXPECT_EQ(closer.state().loops_since, 0);
+  EXPECT_EQ(closer.state().chi2_since, 0.0);
+  auto outcome = closer.Finish();
+  ASSERT_TRUE(outcome.has_value());
+  EXPECT_FALSE(closer.pending());
+  const auto& o = *outcome;
   ASSERT_EQ(o.after.size(), 40u);
+  EXPECT_EQ(o.solve.place_bound, 41);
+  EXPECT_EQ(o.solve.constraints, 40);
+  const Pose2d place20 = sq.places.place(PlaceId(20))->pose;
   std::vector<PlaceId> ids;
   std::vector<Pose2d> poses;
   for (const auto& n : o.after) {
@@ -108,8 +118,7 @@ TEST(LoopCloserTest, OptimizeClosesTheSquare) {
   EXPECT_GT(before, 0.5);
   EXPECT_LT(after, 0.5 * before);
   // A point in place 20's frame moves as the place did.
-  auto moved =
-      o.corrections.Apply(PlaceId(20), o.before[19].pose.translation());
+  auto moved = o.corrections.Apply(PlaceId(20), place20.translation());
   ASSERT_TRUE(moved.ok());
   EXPECT_LT((*moved - o.after[19].pose.translation()).norm(), 1e-9);
 
@@ -119,17 +128,16 @@ TEST(LoopCloserTest, OptimizeClosesTheSquare) {
   EXPECT_EQ(st.loops_rejected, 0);
   EXPECT_EQ(st.places_optimized, 40);
   EXPECT_EQ(st.frame, 123);
-  EXPECT_EQ(closer.state().loops_since, 0);
-  EXPECT_EQ(closer.state().chi2_since, 0.0);
 }
 
 TEST(LoopCloserTest, NothingToOptimizeWithoutConstraints) {
   map::PlaceGraph places;
   places.AddPlace({0, 0, 0}, VehicleId("v"), 0);
   LoopCloser closer(LoopClosureOptions{});
-  auto outcome = closer.Optimize(places, 0);
-  ASSERT_TRUE(outcome.ok());
-  EXPECT_FALSE(outcome->has_value());
+  closer.Start(places, 0);
+  EXPECT_FALSE(closer.Finish().has_value());
+  EXPECT_FALSE(closer.pending());
+  EXPECT_EQ(closer.state().stats.optimizations, 0);
 }
 
 TEST(LoopCloserTest, StateRoundTripsAndBadArraysAreRejected) {
@@ -138,10 +146,12 @@ TEST(LoopCloserTest, StateRoundTripsAndBadArraysAreRejected) {
   for (const auto& c : sq.odometry) closer.Add(c, sq.places);
   closer.Add(Edge(1, 40, {0.5, 0.25, 0.1}, 0.02, 0.03, ConstraintKind::kLoop),
              sq.places);
-  ASSERT_TRUE(closer.Optimize(sq.places, 7).ok());
+  closer.Start(sq.places, 7);
+  ASSERT_TRUE(closer.Finish().has_value());
   closer.Add(Edge(2, 39, {1, 2, 3}, 0.02, 0.03, ConstraintKind::kLoop),
              sq.places);
   closer.PlaceAdded();
+  closer.Start(sq.places, 9);  // pending while the state is stored
   const std::vector<double> v = EncodeLoopClosureState(closer.state());
   auto back = DecodeLoopClosureState(v);
   ASSERT_TRUE(back.ok()) << back.status();
@@ -150,10 +160,27 @@ TEST(LoopCloserTest, StateRoundTripsAndBadArraysAreRejected) {
   EXPECT_EQ(back->constraints.back().kind, ConstraintKind::kLoop);
   EXPECT_EQ(back->constraints.back().information,
             closer.state().constraints.back().information);
-  EXPECT_EQ(back->loops_since, 1);
-  EXPECT_EQ(back->places_since, 1);
+  EXPECT_EQ(back->loops_since, 0);  // Start counted them in
+  EXPECT_EQ(back->places_since, 0);
   EXPECT_EQ(back->stats.optimizations, 1);
   EXPECT_EQ(back->stats.loop_constraints, 2);
+  ASSERT_TRUE(back->pending.has_value());
+  EXPECT_EQ(back->pending->started_frame, 9);
+  EXPECT_EQ(back->pending->apply_frame, 10);
+  EXPECT_EQ(back->pending->constraints, 41);
+
+  // A restored closer solves the pending graph again, to the same poses.
+  LoopCloser restored(LoopClosureOptions{});
+  restored.Restore(*back, sq.places);
+  ASSERT_TRUE(restored.pending());
+  auto a = closer.Finish();
+  auto b = restored.Finish();
+  ASSERT_TRUE(a.has_value() && b.has_value());
+  ASSERT_EQ(a->after.size(), b->after.size());
+  for (size_t k = 0; k < a->after.size(); ++k) {
+    EXPECT_EQ(a->after[k].pose.x, b->after[k].pose.x);
+    EXPECT_EQ(a->after[k].pose.heading, b->after[k].pose.heading);
+  }
 
   std::vector<double> bad = v;
   bad.pop_back();
@@ -162,10 +189,10 @@ TEST(LoopCloserTest, StateRoundTripsAndBadArraysAreRejected) {
   bad[0] = 2;
   EXPECT_FALSE(DecodeLoopClosureState(bad).ok());  // unknown format
   bad = v;
-  bad[12] = bad[13];  // the first constraint from a place to itself
+  bad[17] = bad[18];  // the first constraint from a place to itself
   EXPECT_FALSE(DecodeLoopClosureState(bad).ok());
   bad = v;
-  bad[12 + 6] = -1;  // information not positive definite
+  bad[17 + 6] = -1;  // information not positive definite
   EXPECT_FALSE(DecodeLoopClosureState(bad).ok());
   bad = v;
   bad[1] = std::nan("");

@@ -636,8 +636,8 @@ TEST_F(MapEngineTest, SnapshotContinuesBitForBit) {
 // behind and turned (the motion model coasts at the old speed): every place
 // laid after it is off. Coming back over the start closes the loop; the
 // optimised place graph moves the places and the cells back where they
-// were seen, and a copy restored from a snapshot after the loop closed
-// continues bit for bit (issue 15, items 2, 3 and 5).
+// were seen, and a copy restored from a snapshot while the first solve ran
+// continues bit for bit (issue 15, items 2-5).
 TEST_F(MapEngineTest, ClosingTheLoopMovesTheDriftedFirstPassBack) {
   auto original = MapState::Create(MapId("m"), MapOptions());
   ASSERT_TRUE(original.ok());
@@ -683,8 +683,9 @@ TEST_F(MapEngineTest, ClosingTheLoopMovesTheDriftedFirstPassBack) {
       ASSERT_EQ(a->map_optimized, b->map_optimized) << "frame " << i;
       ASSERT_EQ(a->place, b->place);
     }
-    if (a->map_optimized && optimized_at < 0) {
-      optimized_at = i;
+    if (a->map_optimized && optimized_at < 0) optimized_at = i;
+    // Restored while the first solve runs: it starts again in the copy.
+    if (!copy && (*original)->loops().pending()) {
       auto restored = MapState::FromSnapshot((*original)->Export());
       ASSERT_TRUE(restored.ok()) << restored.status();
       copy = *std::move(restored);
@@ -726,7 +727,7 @@ TEST_F(MapEngineTest, ClosingTheLoopMovesTheDriftedFirstPassBack) {
   ASSERT_TRUE(fix.ok()) << fix.status();
   EXPECT_LT(Distance(fix->pose, truth[70]), 0.25 * ingest_error);
 
-  // The copy restored after the first optimisation ends identical.
+  // The copy restored during the first solve ends identical.
   const MapSnapshot x = (*original)->Export();
   const MapSnapshot y = copy->Export();
   ASSERT_EQ(x.places.size(), y.places.size());

@@ -227,6 +227,10 @@ absl::StatusOr<IngestResult> MapState::Apply(
     result.keypoints += p.features.size();
   }
 
+  // 0. A loop closure solved since an earlier frame moves the map, and
+  // every vehicle on it, first.
+  if (loops_.DueToApply(frames_)) CloseLoops(&result, changes);
+
   // 1. Predict, and move the vehicle's trail along.
   std::vector<localization::OffsetMatrix> offsets;
   bool coasted = false;
@@ -511,12 +515,11 @@ absl::StatusOr<IngestResult> MapState::Apply(
                  &result, changes);
   }
 
-  // 6. Close loops: optimise the place graph when its new edges disagree
-  // with it.
-  if (loops_.Due(places_.size())) CloseLoops(vehicle, &result, changes);
-
   vehicle.last_sequence = frame.sequence;
   ++frames_;
+  // 6. Close loops: when the graph's new edges disagree with it, optimise it
+  // in the background; a later frame applies the result (step 0).
+  if (loops_.Due(places_.size())) loops_.Start(places_, frames_);
   vehicle.frames.push_back(result);
   return result;
 }
@@ -636,20 +639,27 @@ std::optional<optimization::PoseConstraint> MapState::LoopEdge(
   return loop;
 }
 
-void MapState::CloseLoops(VehicleState& vehicle, IngestResult* result,
-                          FrameChanges* changes) {
-  // A graph that does not solve leaves the map as it is: the frame itself
-  // is fine, and the next trigger tries again with more edges.
-  auto outcome = loops_.Optimize(places_, frames_);
-  if (!outcome.ok() || !outcome->has_value()) return;
-  const optimization::PlaceCorrections& corrections = (*outcome)->corrections;
+void MapState::CloseLoops(IngestResult* result, FrameChanges* changes) {
+  // A graph that did not solve leaves the map as it is: the next trigger
+  // tries again with more edges.
+  std::optional<LoopCloser::Outcome> outcome = loops_.Finish();
+  if (!outcome) return;
+  optimization::PlaceCorrections& corrections = outcome->corrections;
+  // Places laid while it solved move as their vehicle's previous place did
+  // (in the order they were laid, so a chain of them follows its head).
+  const auto& constraints = loops_.state().constraints;
+  for (size_t k = outcome->solve.constraints; k < constraints.size(); ++k) {
+    const optimization::PoseConstraint& c = constraints[k];
+    if (c.kind == optimization::ConstraintKind::kOdometry &&
+        c.to.value() >= outcome->solve.place_bound) {
+      corrections.Follow(c.to, c.from).IgnoreError();  // unknown: stays
+    }
+  }
   // Cells move with their anchors (the place nearest a cell that no place
   // observed), before the places move.
   for (size_t i = 0; i < sensors_.size(); ++i) {
     gcs::GrowingCellStructures& network = sensors_[i]->gcs;
-    std::vector<NodeId> ids;
-    std::vector<PlaceId> anchors;
-    std::vector<Eigen::Vector2d> positions;
+    std::vector<std::pair<NodeId, Eigen::Vector2d>> moves;
     network.ForEachNode([&](const gcs::Node& n) {
       std::optional<PlaceId> anchor = loops_.AnchorOf(i, n.id);
       if (!anchor || places_.place(*anchor) == nullptr) {
@@ -657,23 +667,21 @@ void MapState::CloseLoops(VehicleState& vehicle, IngestResult* result,
         if (!near.ok()) return;
         anchor = *near;
       }
-      ids.push_back(n.id);
-      anchors.push_back(*anchor);
-      positions.push_back(n.position);
+      auto moved = corrections.Apply(*anchor, n.position);
+      if (moved.ok()) moves.emplace_back(n.id, *moved - n.position);
     });
-    std::vector<Eigen::Vector2d> moved = positions;
-    if (!corrections.ApplyInPlace(anchors, absl::MakeSpan(moved)).ok()) {
-      continue;  // every place was optimised, so this cannot happen
-    }
-    for (size_t k = 0; k < ids.size(); ++k) {
-      network.MoveNodePosition(ids[k], moved[k] - positions[k]).IgnoreError();
+    for (const auto& [id, delta] : moves) {
+      network.MoveNodePosition(id, delta).IgnoreError();  // it exists
     }
   }
   std::vector<PlaceId> place_ids;
   std::vector<Pose2d> poses;
-  for (const auto& node : (*outcome)->after) {
-    place_ids.push_back(node.id);
-    poses.push_back(node.pose);
+  for (int slot = 0; slot < places_.size(); ++slot) {
+    const map::Place* p = places_.place(places_.IdAt(slot));
+    auto moved = corrections.ApplyToPose(p->id, p->pose);
+    if (!moved.ok()) continue;
+    place_ids.push_back(p->id);
+    poses.push_back(*moved);
   }
   places_.SetPoses(place_ids, poses).IgnoreError();  // all exist, finite
   for (auto& [unused, v] : vehicles_) {
@@ -683,7 +691,6 @@ void MapState::CloseLoops(VehicleState& vehicle, IngestResult* result,
     v.pose = *moved;
     if (v.odometry) v.odometry->ResetPose(v.pose);
   }
-  result->corrected_pose = vehicle.pose;
   result->map_optimized = true;
   if (changes != nullptr) changes->map_optimized = true;
 }

@@ -162,11 +162,9 @@ class MapState {
   // the matched cells are anchored to. nullopt when none is.
   std::optional<optimization::PoseConstraint> LoopEdge(
       PlaceId id, const LoopFix& fix) const;
-  // Optimises the place graph and moves every place, cell and vehicle pose
-  // with it (LoopCloser). `vehicle` is the frame's, whose `result` gets the
-  // moved pose.
-  void CloseLoops(VehicleState& vehicle, IngestResult* result,
-                  FrameChanges* changes);
+  // Collects the pending pose-graph solve (LoopCloser::Finish) and moves
+  // every place, cell and vehicle pose with it.
+  void CloseLoops(IngestResult* result, FrameChanges* changes);
 
   MapId id_;
   MapOptions options_;

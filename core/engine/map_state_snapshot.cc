@@ -109,7 +109,7 @@ absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
           c.from.value(), " and ", c.to.value(), ", which it does not have"));
     }
   }
-  state->loops_.Restore(snap.loop_closure);
+  state->loops_.Restore(snap.loop_closure, state->places_);
   std::vector<SensorId> sensor_ids;
   for (const auto& s : state->sensors_) sensor_ids.push_back(s->config.id);
   state->loops_.RestoreAnchors(
