@@ -212,10 +212,10 @@ const std::vector<std::vector<uint8_t>>& LapJpegs() {
 
 // MapEngine::Ingest of JPEG frames of one vehicle flying laps: decode,
 // SIFT, odometry, localisation, GCS, places, and with loop closure on
-// (range(0) = 1, the default) the pose-graph optimisations, which run
-// inside Ingest under the map's write lock. The map grows as it runs.
-// Counters: optimisations run, the longest solve (ms: the longest extra
-// write-lock hold) and the places in the graph at the end.
+// (range(0) = 1, the default) the pose-graph optimisations, which solve on
+// a thread of their own and are applied by a later Ingest. The map grows as
+// it runs. Counters: optimisations run, the longest solve (ms; off the
+// lock) and the places in the graph at the end.
 void BM_EngineIngestJpeg(benchmark::State& state) {
   cv::setNumThreads(1);
   const std::vector<std::vector<uint8_t>>& jpegs = LapJpegs();

@@ -12,6 +12,11 @@
 namespace topomap::engine {
 namespace {
 
+// How far a jump's confirming fix may turn from the first one carried
+// through the odometry: a few degrees, far above the fixes' own noise
+// (about 0.1 degree) and far below what a look-alike place gives.
+constexpr double kConfirmHeadingRad = 0.1;
+
 // World positions of a perception's observations at `pose`: W = t + R o.
 std::vector<Eigen::Vector2d> WorldPositions(
     const localization::OffsetMatrix& offsets, const Pose2d& pose) {
@@ -137,7 +142,12 @@ absl::StatusOr<Pose2d> MapState::Predict(
     } else {
       // Coast: the motion model stands in for the failed step, and the
       // pose's uncertainty grows by a lost step plus half the modelled one.
-      predicted = Coast(memory, vehicle.pose, frame.timestamp_us);
+      // A lost vehicle holds its last pose instead: after that many blind
+      // frames the model's guess only carries the pose away (on murky
+      // seabeds, tens of metres).
+      predicted = memory.state == TrackingState::kLost
+                      ? vehicle.pose
+                      : Coast(memory, vehicle.pose, frame.timestamp_us);
       *coasted = true;
       const double sm = options_.lost_step_sigma_m +
                         0.5 * memory.velocity.translation().norm();
@@ -358,6 +368,31 @@ absl::StatusOr<IngestResult> MapState::Apply(
   // A search's find, or a large correction, replaces the prediction whole:
   // the prediction was wrong, so blending with it would only drag the pose.
   const bool take_whole = searching || large;
+  // A placed vehicle's jump is taken only when the next frame's fix agrees
+  // with it through the odometry in between: one frame alone can match a
+  // look-alike stretch of seabed (seen: 14 m and 53 degrees away, on 75 of
+  // 208 matches, confidence 0.36), a second one at the same place rarely.
+  const bool had_candidate = memory.has_candidate;
+  memory.has_candidate = false;
+  if (!fixes.empty() && take_whole && vehicle.placed && !frame.pose_prior) {
+    const Pose2d jump = fixes.front().fix.pose;
+    const Pose2d expected =
+        Compose(memory.candidate, Between(previous, predicted));
+    const bool confirmed =
+        had_candidate &&
+        Distance(expected, jump) <=
+            options_.correction_gate_footprints * footprint &&
+        std::abs(WrapAngle(expected.heading - jump.heading)) <=
+            kConfirmHeadingRad;
+    if (!confirmed) {
+      memory.has_candidate = true;
+      memory.candidate = jump;
+      fixes.clear();
+      refused = true;
+      result.localization_support = 0;
+      result.localization_confidence = 0.0;
+    }
+  }
   if (!fixes.empty()) {
     std::vector<fusion::SensorEstimate> estimates;
     double sin_sum = 0.0, cos_sum = 0.0;

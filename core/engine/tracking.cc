@@ -8,7 +8,7 @@
 namespace topomap::engine {
 namespace {
 constexpr size_t kEncodedSize = 10;
-constexpr size_t kSincePlaceSize = 6;
+constexpr size_t kSincePlaceSize = 10;  // and the candidate jump
 }  // namespace
 
 const char* TrackingStateName(TrackingState state) {
@@ -42,11 +42,12 @@ std::vector<double> TrackingMemory::Encode() const {
   v.push_back(static_cast<double>(trail_start.size()));
   for (int64_t id : trail_start) v.push_back(static_cast<double>(id));
   for (int64_t id : trail_next) v.push_back(static_cast<double>(id));
-  // Then the odometry since the last place.
+  // Then the odometry since the last place, and the candidate jump.
   v.insert(v.end(),
            {since_place.x, since_place.y, since_place.heading,
             since_place_position_variance, since_place_heading_variance,
-            since_place_broken ? 1.0 : 0.0});
+            since_place_broken ? 1.0 : 0.0, has_candidate ? 1.0 : 0.0,
+            candidate.x, candidate.y, candidate.heading});
   return v;
 }
 
@@ -106,6 +107,8 @@ absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
     m.since_place_position_variance = p[3];
     m.since_place_heading_variance = p[4];
     m.since_place_broken = p[5] != 0.0;
+    m.has_candidate = p[6] != 0.0;
+    m.candidate = {p[7], p[8], p[9]};
   }
   return m;
 }

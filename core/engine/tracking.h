@@ -44,6 +44,10 @@ struct TrackingMemory {
   double since_place_position_variance = 0.0;
   double since_place_heading_variance = 0.0;
   bool since_place_broken = false;
+  // A jump the last frame's fix asked for (a search's find or a large
+  // correction), waiting for this frame's fix to confirm it.
+  bool has_candidate = false;
+  Pose2d candidate;
 
   // A flat array for the store, and back (InvalidArgument for a wrong
   // length or a value out of range).

@@ -63,14 +63,18 @@ TEST(TrackingMemoryTest, OdometrySincePlaceRoundTripsAndOldStatesDecode) {
   EXPECT_NEAR(m.since_place.x, 1.0 + std::cos(0.1), 1e-12);
   EXPECT_NEAR(m.since_place.y, std::sin(0.1), 1e-12);
   m.since_place_broken = true;
+  m.has_candidate = true;
+  m.candidate = {1.5, -2.0, 0.25};
   auto back = TrackingMemory::Decode(m.Encode());
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->Encode(), m.Encode());
   EXPECT_TRUE(back->since_place_broken);
+  EXPECT_TRUE(back->has_candidate);
+  EXPECT_EQ(back->candidate.heading, 0.25);
 
-  // A state written before loop closure: the trail without these six.
+  // A state written before loop closure: the trail without these ten.
   std::vector<double> old = m.Encode();
-  old.resize(old.size() - 6);
+  old.resize(old.size() - 10);
   auto before = TrackingMemory::Decode(old);
   ASSERT_TRUE(before.ok()) << before.status();
   EXPECT_EQ(before->since_place_position_variance, 0.0);
