@@ -108,6 +108,7 @@ absl::Status TopomapServer::Init() {
   ctx_.backup_map = [sqlite](const MapId& id, const std::string& path) {
     return sqlite->BackupMap(id, path);
   };
+  check_files_ = [sqlite] { return sqlite->CheckFiles(); };
 #else
   logger_->warn("built without storage/: maps are kept in memory only");
 #endif
@@ -188,7 +189,11 @@ absl::Status TopomapServer::Init() {
   grpc::EnableDefaultHealthCheckService(false);
   health_ = std::make_unique<HealthMonitor>(
       health_service_.get(),
-      [db = options_.db, observed = observed_]() -> absl::Status {
+      [db = options_.db, observed = observed_,
+       check_files = check_files_]() -> absl::Status {
+        // The file open may no longer be the one at the path (unlinked,
+        // moved, replaced): NOT_SERVING, and writes are refused.
+        if (check_files) TOPOMAP_RETURN_IF_ERROR(check_files());
         TOPOMAP_RETURN_IF_ERROR(HealthMonitor::DatabaseWritable(db));
         return observed == nullptr ? absl::OkStatus()
                                    : observed->last_write_failure();
@@ -359,6 +364,9 @@ void TopomapServer::Shutdown() {
       logger_->error("checkpoint at shutdown failed: {}", s.ToString());
     }
   }
+  // The health probe reads the store: it stops before the store closes
+  // (also when Init failed before the server started).
+  if (health_ != nullptr) health_->Stop();
   // The metrics' scrapes and the summary read the engine: both go first.
   metrics_.reset();
   summary_.reset();

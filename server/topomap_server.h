@@ -4,6 +4,7 @@
 #include <grpcpp/server.h>
 
 #include <condition_variable>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <thread>
@@ -62,6 +63,9 @@ class TopomapServer {
   const std::shared_ptr<spdlog::logger> logger_;
   std::unique_ptr<engine::MapStore> store_;  // null: maps in memory only
   ObservedStore* observed_ = nullptr;        // store_ itself, or null
+  // The store's FileGuard check (SqliteStore::CheckFiles); empty without
+  // storage.
+  std::function<absl::Status()> check_files_;
   // --metrics-listen (null = off) and the periodic ingest line (null with
   // --log-summary-seconds 0); both are fed by the engine's listener and
   // go before the engine at shutdown.

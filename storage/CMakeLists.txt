@@ -3,7 +3,7 @@ find_package(SQLite3 REQUIRED)
 
 add_library(topomap_storage STATIC
     sqlite_db.cc schema.cc options_codec.cc blob_codec.cc frame_log.cc
-    checkpoint_io.cc sqlite_store.cc)
+    checkpoint_io.cc file_guard.cc sqlite_store.cc)
 target_link_libraries(topomap_storage
     PUBLIC topomap_engine SQLite::SQLite3 absl::status absl::statusor
            absl::strings absl::span absl::flat_hash_map absl::synchronization)
@@ -17,6 +17,7 @@ topomap_add_test(NAME storage_test
     SOURCES sqlite_db_test.cc schema_test.cc options_codec_test.cc
             blob_codec_test.cc sqlite_store_test.cc sqlite_store_fault_test.cc
             crash_safety_test.cc engine_persistence_test.cc
+            file_guard_test.cc
     LIBS topomap_storage topomap_testing)
 if(TARGET storage_test)
   add_dependencies(storage_test storage_crash_child)

@@ -94,8 +94,24 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(
                                         : "PRAGMA synchronous = NORMAL"));
   }
   TOPOMAP_RETURN_IF_ERROR(Migrate(db));
+  // The file SQLite resolved (a URI's too), now that WAL mode made the
+  // -wal and -shm files exist.
+  std::optional<FileGuard> guard;
+  const char* file = sqlite3_db_filename(db.raw(), "main");
+  if (file != nullptr && *file != '\0') {
+    TOPOMAP_ASSIGN_OR_RETURN(guard, FileGuard::Create(file));
+  }
   return std::unique_ptr<SqliteStore>(
-      new SqliteStore(options, std::move(db), read_only));
+      new SqliteStore(options, std::move(db), read_only, std::move(guard)));
+}
+
+absl::Status SqliteStore::CheckFiles() const {
+  return guard_.has_value() ? guard_->Check() : absl::OkStatus();
+}
+
+absl::Status SqliteStore::CheckedCommit(Transaction& txn) {
+  TOPOMAP_RETURN_IF_ERROR(CheckFiles());
+  return txn.Commit();
 }
 
 absl::Status SqliteStore::CheckWritable() const {
@@ -139,7 +155,7 @@ absl::Status SqliteStore::CreateMapWithSensors(
   for (size_t i = 0; i < sensors.size(); ++i) {
     TOPOMAP_RETURN_IF_ERROR(InsertSensorLocked(id, sensors[i], i));
   }
-  return txn.Commit();
+  return CheckedCommit(txn);
 }
 
 absl::Status SqliteStore::InsertSensorLocked(const MapId& id,
@@ -179,7 +195,7 @@ absl::Status SqliteStore::AddSensor(const MapId& id,
     ordinal = count->ColumnInt(0);
   }
   TOPOMAP_RETURN_IF_ERROR(InsertSensorLocked(id, config, ordinal));
-  return txn.Commit();
+  return CheckedCommit(txn);
 }
 
 absl::Status SqliteStore::DeleteMap(const MapId& id) {
@@ -199,7 +215,7 @@ absl::Status SqliteStore::DeleteMap(const MapId& id) {
     s->Bind(1, id.value());
     TOPOMAP_RETURN_IF_ERROR(s->Run());
   }
-  return txn.Commit();
+  return CheckedCommit(txn);
 }
 
 absl::StatusOr<int64_t> SqliteStore::CommitFrame(
@@ -216,7 +232,7 @@ absl::StatusOr<int64_t> SqliteStore::CommitFrame(
   TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
   TOPOMAP_ASSIGN_OR_RETURN(const int64_t log_id,
                            InsertFrame(db_, id, frame, perceptions, result));
-  TOPOMAP_RETURN_IF_ERROR(txn.Commit());
+  TOPOMAP_RETURN_IF_ERROR(CheckedCommit(txn));
   return log_id;
 }
 
@@ -252,7 +268,7 @@ absl::Status SqliteStore::WriteCheckpoint(const engine::MapSnapshot& snapshot,
       WriteSnapshotRows(db_, snapshot, through_log_id, NowMicros()));
   TOPOMAP_RETURN_IF_ERROR(
       DropPayloads(db_, snapshot.id, after, through_log_id));
-  return txn.Commit();
+  return CheckedCommit(txn);
 }
 
 absl::StatusOr<std::vector<MapId>> SqliteStore::ListMaps() {
@@ -329,6 +345,8 @@ absl::StatusOr<engine::StoredMap> SqliteStore::LoadMapLocked(const MapId& id) {
 }
 
 absl::Status SqliteStore::Backup(const std::string& destination_path) {
+  // A backup of whatever file now has the name would not be this store's.
+  TOPOMAP_RETURN_IF_ERROR(CheckFiles());
   if (FileExists(destination_path)) {
     return absl::AlreadyExistsError(
         absl::StrCat("backup destination ", destination_path, " exists"));
@@ -347,6 +365,7 @@ absl::Status SqliteStore::Backup(const std::string& destination_path) {
 
 absl::Status SqliteStore::BackupMap(const MapId& id,
                                     const std::string& destination_path) {
+  TOPOMAP_RETURN_IF_ERROR(CheckFiles());
   if (FileExists(destination_path)) {
     return absl::AlreadyExistsError(
         absl::StrCat("backup destination ", destination_path, " exists"));

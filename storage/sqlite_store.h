@@ -2,6 +2,7 @@
 #define TOPOMAP_STORAGE_SQLITE_STORE_H_
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -10,6 +11,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "core/engine/map_store.h"
+#include "storage/file_guard.h"
 #include "storage/sqlite_db.h"
 
 namespace topomap::storage {
@@ -61,7 +63,9 @@ struct StoreOptions {
 //
 // Errors (all methods; nothing of a failed call is stored):
 //   Unavailable: the database is locked by another connection beyond
-//     busy_timeout_ms;
+//     busy_timeout_ms; or (writes and backups) the database file, its WAL
+//     or its shared-memory file is no longer the file at its path
+//     (CheckFiles);
 //   FailedPrecondition: a write to a read-only store;
 //   ResourceExhausted: the disk is full (the transaction is rolled back and
 //     the database stays intact);
@@ -135,15 +139,30 @@ class SqliteStore final : public engine::MapStore {
   // the destination exists.
   absl::Status BackupMap(const MapId& id, const std::string& destination_path);
 
+  // OK while the database file and its -wal and -shm files are still the
+  // files at their paths (FileGuard); Unavailable, with what changed and
+  // "restart topomapd", once one was unlinked, renamed or replaced. Every
+  // write checks it just before its COMMIT, and backups before they start,
+  // so none goes to a file that is no longer there; reads keep working.
+  // A write that passed the check and then commits while the file is
+  // removed is not caught (the window between a stat and a commit's
+  // fsync, a few microseconds to milliseconds). Thread-safe; takes no lock.
+  absl::Status CheckFiles() const;
+
   const StoreOptions& options() const { return options_; }
 
  private:
-  SqliteStore(StoreOptions options, Database db, bool read_only)
+  SqliteStore(StoreOptions options, Database db, bool read_only,
+              std::optional<FileGuard> guard)
       : options_(std::move(options)),
         read_only_(read_only),
+        guard_(std::move(guard)),
         db_(std::move(db)) {}
 
   absl::Status CheckWritable() const;
+  // CheckFiles(), then txn.Commit(); the transaction rolls back on either
+  // failure.
+  absl::Status CheckedCommit(Transaction& txn);
   absl::Status CheckMapExists(const MapId& id)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // One sensors row, inside the caller's transaction.
@@ -156,6 +175,8 @@ class SqliteStore final : public engine::MapStore {
 
   const StoreOptions options_;
   const bool read_only_;
+  // The files opened; none for a database without a file (":memory:").
+  const std::optional<FileGuard> guard_;
   absl::Mutex mu_;
   Database db_ ABSL_GUARDED_BY(mu_);
 };

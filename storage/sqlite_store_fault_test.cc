@@ -89,6 +89,39 @@ TEST(SqliteStoreFaultTest, ReadOnlyRefusesWritesButReads) {
   EXPECT_FALSE(std::filesystem::exists(missing.path));
 }
 
+// The database deleted under a running store (issue 14 item 3): SQLite
+// would go on committing into the unlinked file, and a restart would lose
+// all of it. Every write is refused instead; reads keep working.
+TEST(SqliteStoreFaultTest, WritesAreRefusedOnceTheFileIsGone) {
+  TempDir dir;
+  StoreOptions options;
+  options.path = dir.File("s.db");
+  auto store = SqliteStore::Open(options);
+  ASSERT_TRUE(store.ok()) << store.status();
+  ASSERT_TRUE((*store)->CreateMap(kMap, {}).ok());
+  ASSERT_TRUE(Commit(**store, 0).ok());
+  EXPECT_TRUE((*store)->CheckFiles().ok());
+  for (const char* suffix : {"", "-wal", "-shm"}) {
+    ASSERT_TRUE(std::filesystem::remove(options.path + suffix)) << suffix;
+  }
+  const absl::Status gone = (*store)->CheckFiles();
+  EXPECT_TRUE(absl::IsUnavailable(gone)) << gone;
+  const absl::Status commit = Commit(**store, 1);
+  EXPECT_TRUE(absl::IsUnavailable(commit)) << commit;
+  EXPECT_NE(commit.message().find("removed or moved away"), std::string::npos)
+      << commit;
+  EXPECT_TRUE(absl::IsUnavailable((*store)->CreateMap(MapId("x"), {})));
+  EXPECT_TRUE(absl::IsUnavailable((*store)->DeleteMap(kMap)));
+  EXPECT_TRUE(absl::IsUnavailable((*store)->Backup(dir.File("b.db"))));
+  EXPECT_TRUE(absl::IsUnavailable((*store)->BackupMap(kMap, dir.File("c.db"))));
+  EXPECT_FALSE(std::filesystem::exists(dir.File("b.db")));
+  // The refused commit rolled back: the open file still has one frame.
+  absl::StatusOr<engine::StoredMap> m = (*store)->LoadMap(kMap);
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(m->replay.size(), 1u);
+  EXPECT_EQ(*(*store)->ListMaps(), std::vector<MapId>{kMap});
+}
+
 // Fills a 1 MiB tmpfs. Needs root (CI runs tests as root).
 TEST(SqliteStoreFaultTest, FullDiskIsResourceExhaustedAndTheDatabaseSurvives) {
   if (geteuid() != 0) GTEST_SKIP() << "needs root to mount a tmpfs";
