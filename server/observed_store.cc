@@ -22,6 +22,13 @@ bool IsDatabaseFailure(absl::StatusCode code) {
 
 }  // namespace
 
+const char ObservedStore::kNothingStored[] =
+    "database write failed, nothing of this call was stored: ";
+const char ObservedStore::kMaybeStored[] =
+    "database write failed; this call may or may not have been stored "
+    "(send it again: a frame stored already is answered with duplicate = "
+    "true, a map created already with ALREADY_EXISTS): ";
+
 ObservedStore::ObservedStore(std::unique_ptr<engine::MapStore> store)
     : store_(std::move(store)) {}
 
@@ -40,14 +47,23 @@ absl::Status ObservedStore::Observe(const absl::Status& status) {
   if (!status.ok() && !failed) return status;
   absl::Status out = status;
   if (failed) {
+    // Only a refusal before anything was written (a lock held elsewhere, a
+    // full disk, the file gone: SQLite rolls those back) is known to have
+    // stored nothing. After an I/O error the commit's pages may have
+    // reached the WAL before, say, its fsync failed, and a restart then
+    // recovers them (storage/fsync_fault_test.cc): say so, and that a
+    // resend is safe.
+    const bool io_error = status.code() == absl::StatusCode::kInternal ||
+                          status.code() == absl::StatusCode::kUnknown ||
+                          status.code() == absl::StatusCode::kDataLoss;
     const absl::StatusCode code =
         status.code() == absl::StatusCode::kInternal ||
                 status.code() == absl::StatusCode::kUnknown
             ? absl::StatusCode::kUnavailable
             : status.code();
-    out = absl::Status(code, absl::StrCat("database write failed, nothing of "
-                                          "this call was stored: ",
-                                          status.message()));
+    out = absl::Status(code,
+                       absl::StrCat(io_error ? kMaybeStored : kNothingStored,
+                                    status.message()));
   }
   std::function<void()> notify;
   {

@@ -20,10 +20,14 @@ namespace topomap::server {
 // A write is one of CreateMap, AddSensor, DeleteMap, CommitFrame and
 // WriteCheckpoint. Its outcome counts as:
 //   * a database failure: Unavailable, ResourceExhausted, DataLoss,
-//     Internal, Unknown. The status goes back with a message saying that
-//     nothing of the call was stored, and an Internal/Unknown one (SQLite's
-//     "disk I/O error") becomes Unavailable: the client may retry once the
-//     disk is fixed, which INTERNAL would tell it not to;
+//     Internal, Unknown. An Internal/Unknown one (SQLite's "disk I/O
+//     error") becomes Unavailable: the client may retry once the disk is
+//     fixed, which INTERNAL would tell it not to. The message starts with
+//     kNothingStored for Unavailable and ResourceExhausted (refused or
+//     rolled back before anything reached the disk) and with kMaybeStored
+//     for I/O errors and DataLoss, after which the commit may be on disk
+//     (an fsync that failed after the WAL was written): send it again,
+//     which frame sequences make safe;
 //   * a success: OK, which ends an earlier failure;
 //   * neither: every other code (NotFound, AlreadyExists, ...), which is
 //     about the request, not the database, and changes nothing here.
@@ -35,6 +39,10 @@ class ObservedStore final : public engine::MapStore {
   // `store` must not be null.
   explicit ObservedStore(std::unique_ptr<engine::MapStore> store);
   ~ObservedStore() override = default;
+
+  // The prefixes of a database failure's message (see above).
+  static const char kNothingStored[];
+  static const char kMaybeStored[];
 
   // OK when no write failed since the last successful one; otherwise the
   // newest failure.

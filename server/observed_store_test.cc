@@ -72,8 +72,14 @@ TEST(ObservedStoreTest, AnIoErrorIsRememberedUntilAWriteSucceeds) {
   EXPECT_EQ(failed.status().code(), absl::StatusCode::kUnavailable);
   EXPECT_NE(failed.status().message().find("disk I/O error"),
             std::string::npos);
-  EXPECT_NE(failed.status().message().find("nothing of this call was stored"),
-            std::string::npos);
+  // The commit may have reached the disk before the error: the client is
+  // told so, and to resend (storage/fsync_fault_test.cc shows it happen).
+  EXPECT_NE(failed.status().message().find("may or may not have been stored"),
+            std::string::npos)
+      << failed.status();
+  EXPECT_EQ(failed.status().message().find("nothing of this call"),
+            std::string::npos)
+      << failed.status();
   EXPECT_EQ(store.last_write_failure().code(), absl::StatusCode::kUnavailable);
   EXPECT_EQ(changes, 1);
 
@@ -93,6 +99,10 @@ TEST(ObservedStoreTest, ADiskFullKeepsItsCode) {
       absl::ResourceExhaustedError("database or disk is full")}));
   absl::Status s = store.WriteCheckpoint(engine::MapSnapshot{}, 1);
   EXPECT_EQ(s.code(), absl::StatusCode::kResourceExhausted);
+  // SQLite rolled the transaction back: nothing reached the database.
+  EXPECT_NE(s.message().find("nothing of this call was stored"),
+            std::string::npos)
+      << s;
   EXPECT_EQ(store.last_write_failure().code(),
             absl::StatusCode::kResourceExhausted);
 }
