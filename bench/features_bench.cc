@@ -13,8 +13,11 @@
 
 #include "core/features/feature_matcher.h"
 #include "core/features/homography_motion.h"
+#include "core/features/image_data_check.h"
+#include "core/features/image_gate.h"
 #include "core/features/sift_extractor.h"
 #include "core/features/visual_odometry.h"
+#include "core/testing/image_encoding.h"
 #include "core/testing/synthetic_seabed.h"
 #include "core/testing/trajectories.h"
 
@@ -191,6 +194,28 @@ void BM_OdometryStep(benchmark::State& state) {
   state.counters["failures"] = vo.failures();
 }
 BENCHMARK(BM_OdometryStep)->Unit(benchmark::kMillisecond);
+
+// What the image gate's scan of a JPEG's entropy-coded data (1/8 scale,
+// CheckImageData) costs next to the whole DecodeGrayscale that includes it.
+// Args: frame width, 0 = CheckImageData alone, 1 = DecodeGrayscale.
+void BM_JpegDataCheck(benchmark::State& state) {
+  const CameraModel cam = Camera(static_cast<int>(state.range(0)));
+  const std::vector<uint8_t> jpeg =
+      testing::EncodeJpeg(Seabed().Render({10.0, 10.0, 0.4}, cam), 90);
+  const ImageGateOptions gate;
+  const ImageInfo info = *InspectImage(jpeg, gate);
+  for (auto _ : state) {
+    if (state.range(1) == 0) {
+      benchmark::DoNotOptimize(CheckImageData(jpeg, info));
+    } else {
+      benchmark::DoNotOptimize(DecodeGrayscale(jpeg, gate));
+    }
+  }
+  state.counters["bytes"] = jpeg.size();
+}
+BENCHMARK(BM_JpegDataCheck)
+    ->ArgsProduct({{320, 1280, 4096}, {0, 1}})
+    ->Unit(benchmark::kMicrosecond);
 
 }  // namespace
 }  // namespace topomap::features

@@ -10,7 +10,7 @@ set -euo pipefail
 build_packages=(
   build-essential cmake pkg-config git ca-certificates openssl
   clang-format
-  libopencv-dev
+  libopencv-dev libjpeg62-turbo-dev
   libeigen3-dev libabsl-dev
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   libssl-dev
@@ -34,6 +34,7 @@ runtime_packages=(
   libopencv-features2d406 libopencv-calib3d406 libopencv-videoio406
   libgrpc++1.51 libprotobuf32 libabsl20220623 libsqlite3-0 libspdlog1.10 libfmt9
   libssl3 libprometheus-cpp-core1.0 libprometheus-cpp-pull1.0
+  libjpeg62-turbo
 )
 
 if [[ "${1:-}" == "--runtime" ]]; then

@@ -1,10 +1,14 @@
 # core/features: the vision front end. Encoded bytes -> gate -> grey image ->
 # preprocessing -> SIFT -> matching -> homography motion -> visual odometry.
+# libjpeg (libjpeg62-turbo, the one OpenCV decodes with) for the image
+# gate's scan of the entropy-coded data before a decode.
+find_package(JPEG REQUIRED)
 add_library(topomap_features STATIC
     allocator_tuning.cc
     feature_matcher.cc
     front_end.cc
     homography_motion.cc
+    image_data_check.cc
     image_gate.cc
     preprocessor.cc
     sift_extractor.cc
@@ -12,7 +16,8 @@ add_library(topomap_features STATIC
 target_link_libraries(topomap_features PUBLIC
     topomap_common absl::span absl::str_format
     opencv_core opencv_imgproc opencv_imgcodecs opencv_features2d
-    opencv_calib3d)
+    opencv_calib3d
+    PRIVATE JPEG::JPEG)
 
 # zlib only to build a real PNG decompression bomb in image_gate_test.
 find_package(ZLIB REQUIRED)

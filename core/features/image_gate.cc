@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/string_view.h"
+#include "core/features/image_data_check.h"
 
 namespace topomap::features {
 namespace {
@@ -230,6 +231,7 @@ absl::StatusOr<cv::Mat> DecodeGrayscale(absl::Span<const uint8_t> bytes,
                                         const ImageGateOptions& options) {
   absl::StatusOr<ImageInfo> info = InspectImage(bytes, options);
   if (!info.ok()) return info.status();
+  if (absl::Status s = CheckImageData(bytes, *info); !s.ok()) return s;
   // A header over the caller's bytes; imdecode only reads it.
   const cv::Mat buffer(1, static_cast<int>(bytes.size()), CV_8UC1,
                        const_cast<uint8_t*>(bytes.data()));

@@ -54,11 +54,13 @@ struct ImageInfo {
 absl::StatusOr<ImageInfo> InspectImage(absl::Span<const uint8_t> bytes,
                                        const ImageGateOptions& options);
 
-// InspectImage, then decodes to 8-bit grey (cv::IMREAD_GRAYSCALE). Only a
-// file that passed the gate reaches the decoder. Decoder failures (an OpenCV
-// exception, an empty result, a decoded size different from the header's)
-// are InvalidArgument starting with "image decode: ". The returned Mat owns
-// its pixels (CV_8UC1). Thread-safe.
+// InspectImage, then CheckImageData (image_data_check.h), then decodes to
+// 8-bit grey (cv::IMREAD_GRAYSCALE). Only a file that passed both reaches
+// the decoder.
+// Decoder failures (an OpenCV exception, an empty result, a decoded size
+// different from the header's) are InvalidArgument starting with
+// "image decode: ". The returned Mat owns its pixels (CV_8UC1).
+// Thread-safe.
 absl::StatusOr<cv::Mat> DecodeGrayscale(absl::Span<const uint8_t> bytes,
                                         const ImageGateOptions& options);
 

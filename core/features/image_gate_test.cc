@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "core/features/image_data_check.h"
 #include "core/testing/image_encoding.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -261,15 +262,88 @@ TEST(ImageGateTest, RejectsCorruptIhdr) {
 }
 
 TEST(ImageGateTest, DecoderFailureIsReportedAfterTheGate) {
-  // A valid header with no image data at all: the gate passes it, the
-  // decoder cannot produce pixels.
+  // A valid header and well-formed chunks whose IDAT is not zlib data: the
+  // gate and the chunk walk pass it, the decoder cannot produce pixels.
   std::vector<uint8_t> png = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
   AppendChunk(png, "IHDR", Ihdr(64, 64, 8, 0));
+  AppendChunk(png, "IDAT", std::vector<uint8_t>(40, 0xAB));
   AppendChunk(png, "IEND", {});
   ASSERT_TRUE(InspectImage(png, ImageGateOptions{}).ok());
   const absl::Status s = DecodeGrayscale(png, ImageGateOptions{}).status();
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(s.message()), StartsWith("image decode: "));
+}
+
+absl::Status Decode(const std::vector<uint8_t>& b) {
+  return DecodeGrayscale(b, ImageGateOptions{}).status();
+}
+
+// Issue 14 item 11: half a photo with its end-of-image marker put back has
+// a whole header and an EOI, so InspectImage passes it, and OpenCV decoded
+// it with a grey lower half. The scan of the entropy-coded data stops it.
+TEST(ImageGateTest, RejectsHalfAJpegWithItsEoiPutBack) {
+  for (const char* name : {"baboon.jpg", "aero1.jpg", "fruits.jpg"}) {
+    SCOPED_TRACE(name);
+    std::vector<uint8_t> jpg = ReadFile(name);
+    ASSERT_TRUE(Decode(jpg).ok()) << Decode(jpg);
+    jpg.resize(jpg.size() / 2);
+    jpg.push_back(0xFF);
+    jpg.push_back(0xD9);
+    absl::StatusOr<ImageInfo> info = InspectImage(jpg, ImageGateOptions{});
+    ASSERT_TRUE(info.ok()) << info.status();  // the header alone is fine
+    // What OpenCV made of it before: an image, no error.
+    const cv::Mat buffer(1, static_cast<int>(jpg.size()), CV_8UC1, jpg.data());
+    EXPECT_FALSE(cv::imdecode(buffer, cv::IMREAD_GRAYSCALE).empty());
+    const absl::Status s = Decode(jpg);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
+    EXPECT_THAT(std::string(s.message()),
+                StartsWith("image data: JPEG incomplete or corrupt: "));
+    EXPECT_EQ(CheckImageData(jpg, *info), s);
+  }
+  // Progressive files are read whole too.
+  const cv::Mat grey = Photo("baboon.jpg", cv::IMREAD_GRAYSCALE);
+  std::vector<uint8_t> progressive;
+  ASSERT_TRUE(cv::imencode(".jpg", grey, progressive,
+                           {cv::IMWRITE_JPEG_PROGRESSIVE, 1}));
+  ASSERT_TRUE(Decode(progressive).ok()) << Decode(progressive);
+  progressive.resize(progressive.size() / 3);
+  progressive.push_back(0xFF);
+  progressive.push_back(0xD9);
+  EXPECT_EQ(Decode(progressive).code(), absl::StatusCode::kInvalidArgument)
+      << Decode(progressive);
+}
+
+TEST(ImageGateTest, RejectsCorruptJpegEntropyData) {
+  std::vector<uint8_t> jpg = ReadFile("baboon.jpg");
+  // A marker (RST7 out of place) in the middle of the first scan.
+  const size_t mid = jpg.size() / 2;
+  jpg[mid] = 0xFF;
+  jpg[mid + 1] = 0xD7;
+  const absl::Status s = Decode(jpg);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
+  EXPECT_THAT(std::string(s.message()), StartsWith("image data: "));
+}
+
+TEST(ImageGateTest, RejectsAPngCutInsideAChunkWithIendAppended) {
+  const std::vector<uint8_t> whole = ReadFile("graf1.png");
+  ASSERT_TRUE(Decode(whole).ok()) << Decode(whole);
+  std::vector<uint8_t> png(whole.begin(), whole.begin() + whole.size() / 2);
+  AppendChunk(png, "IEND", {});
+  ASSERT_TRUE(InspectImage(png, ImageGateOptions{}).ok());
+  const absl::Status s = Decode(png);
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
+  EXPECT_THAT(std::string(s.message()), StartsWith("image data: PNG "));
+
+  // A flipped bit in the image data fails its chunk's CRC.
+  std::vector<uint8_t> flipped = whole;
+  flipped[whole.size() / 2] ^= 0x10;
+  EXPECT_THAT(std::string(Decode(flipped).message()), HasSubstr("CRC"));
+
+  // Header and IEND but no image data at all.
+  std::vector<uint8_t> empty = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'};
+  AppendChunk(empty, "IHDR", Ihdr(64, 64, 8, 0));
+  AppendChunk(empty, "IEND", {});
+  EXPECT_THAT(std::string(Decode(empty).message()), HasSubstr("no image data"));
 }
 
 }  // namespace
