@@ -46,6 +46,7 @@ void CopyGraph(const engine::MapState& state, bool trajectories,
     for (const engine::IngestResult& r : v.frames) {
       v1::TrajectoryPoint* p = t.add_trajectory();
       p->set_sequence(r.sequence);
+      p->set_run(r.run);
       PoseToProto(r.odometry_pose, p->mutable_odometry_pose());
       PoseToProto(r.corrected_pose, p->mutable_corrected_pose());
       p->set_placed(r.placed);

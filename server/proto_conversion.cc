@@ -378,9 +378,11 @@ absl::StatusOr<engine::FrameInput> FrameFromProto(const std::string& map_id,
   TOPOMAP_RETURN_IF_ERROR(CheckId("map_id", map_id));
   TOPOMAP_RETURN_IF_ERROR(CheckId("frame.vehicle_id", frame.vehicle_id()));
   if (frame.sequence() < 0) return Invalid("frame.sequence", "must be >= 0");
+  if (frame.run() < 0) return Invalid("frame.run", "must be >= 0");
   engine::FrameInput in;
   in.map = MapId(map_id);
   in.vehicle = VehicleId(frame.vehicle_id());
+  in.run = frame.run();
   in.sequence = frame.sequence();
   in.timestamp_us = frame.timestamp_us();
   if (frame.has_pose_prior()) {
@@ -412,6 +414,7 @@ v1::TrackingState TrackingStateToProto(engine::TrackingState state) {
 
 void IngestResultToProto(const engine::IngestResult& r, v1::IngestResult* out) {
   out->set_sequence(r.sequence);
+  out->set_run(r.run);
   out->set_duplicate(r.duplicate);
   out->set_placed(r.placed);
   PoseToProto(r.odometry_pose, out->mutable_odometry_pose());
@@ -437,6 +440,7 @@ void VehicleToProto(const engine::VehicleInfo& v, v1::VehicleDescription* out) {
   out->set_placed(v.placed);
   PoseToProto(v.pose, out->mutable_pose());
   out->set_last_sequence(v.last_sequence);
+  out->set_last_run(v.last_run);
   out->set_last_place_id(v.last_place ? v.last_place->value() : 0);
   out->set_frames(v.frames);
   out->set_tracking_state(TrackingStateToProto(v.tracking));

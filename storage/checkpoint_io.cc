@@ -120,8 +120,8 @@ absl::Status WriteVehicles(Database& db, const engine::MapSnapshot& snap) {
                 "position_variance, heading_variance, last_sequence, "
                 "last_place, recent_places, has_odometry, odometry_sensor, "
                 "odometry_x, odometry_y, odometry_heading, odometry_reference, "
-                "odometry_inliers, odometry_failures, tracking) "
-                "VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"));
+                "odometry_inliers, odometry_failures, tracking, last_run) "
+                "VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"));
   for (const engine::VehicleSnapshot& v : snap.vehicles) {
     std::vector<int64_t> recent;
     recent.reserve(v.recent_places.size());
@@ -150,6 +150,7 @@ absl::Status WriteVehicles(Database& db, const engine::MapSnapshot& snap) {
     s->BindBlob(18, EncodeInt32s(v.odometry_inliers));
     s->Bind(19, static_cast<int64_t>(v.odometry_failures));
     s->BindBlob(20, EncodeDoubles(v.tracking.Encode()));
+    s->Bind(21, v.last_run);
     TOPOMAP_RETURN_IF_ERROR(s->Run());
   }
   return absl::OkStatus();
@@ -298,7 +299,8 @@ absl::Status ReadVehicles(Database& db, engine::MapSnapshot& snap) {
                 "heading_variance, last_sequence, last_place, recent_places, "
                 "has_odometry, odometry_sensor, odometry_x, odometry_y, "
                 "odometry_heading, odometry_reference, odometry_inliers, "
-                "odometry_failures, tracking FROM vehicles WHERE map = ? "
+                "odometry_failures, tracking, last_run FROM vehicles "
+                "WHERE map = ? "
                 "ORDER BY id"));
   s->Bind(1, snap.id.value());
   while (true) {
@@ -338,6 +340,7 @@ absl::Status ReadVehicles(Database& db, engine::MapSnapshot& snap) {
       }
       v.tracking = *memory;
     }
+    v.last_run = s->ColumnInt(19);
   }
   return absl::OkStatus();
 }

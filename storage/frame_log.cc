@@ -13,8 +13,8 @@ namespace {
   "corrected_y, corrected_heading, odometry_ok, keypoints, odometry_matches, " \
   "odometry_inliers, localized, localization_matches, localization_support, "  \
   "localization_confidence, nodes_added, nodes_removed, node_count, place, "   \
-  "revisit, tracking_state"
-constexpr int kResultColumns = 21;
+  "revisit, tracking_state, run, digest"
+constexpr int kResultColumns = 23;
 
 void BindResult(Statement& s, int first, const engine::IngestResult& r) {
   int i = first;
@@ -43,6 +43,12 @@ void BindResult(Statement& s, int first, const engine::IngestResult& r) {
   }
   s.Bind(i++, static_cast<int64_t>(r.revisit));
   s.Bind(i++, static_cast<int64_t>(r.tracking));
+  s.Bind(i++, r.run);
+  if (r.content_digest.has_value()) {
+    s.Bind(i++, static_cast<int64_t>(*r.content_digest));  // the same bits
+  } else {
+    s.BindNull(i++);
+  }
 }
 
 engine::IngestResult ReadResult(const Statement& s, int first,
@@ -75,6 +81,9 @@ engine::IngestResult ReadResult(const Statement& s, int first,
   r.tracking = tracking >= 0 && tracking <= 3
                    ? static_cast<engine::TrackingState>(tracking)
                    : engine::TrackingState::kTracking;
+  r.run = s.ColumnInt(i++);
+  if (!s.IsNull(i)) r.content_digest = static_cast<uint64_t>(s.ColumnInt(i));
+  ++i;
   return r;
 }
 
@@ -92,8 +101,8 @@ absl::StatusOr<int64_t> InsertFrame(Database& db, const MapId& map,
           "INSERT INTO frames(map, vehicle, sequence, timestamp_us, "
           "prior_x, prior_y, prior_heading, payload, " TOPOMAP_RESULT_COLUMNS
           ") VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,"
-          "?,?)"));
-  static_assert(8 + kResultColumns == 29);
+          "?,?,?,?)"));
+  static_assert(8 + kResultColumns == 31);
   s->Bind(1, map.value()).Bind(2, frame.vehicle.value());
   s->Bind(3, frame.sequence).Bind(4, frame.timestamp_us);
   if (frame.pose_prior.has_value()) {
@@ -109,7 +118,7 @@ absl::StatusOr<int64_t> InsertFrame(Database& db, const MapId& map,
   if (absl::IsAlreadyExists(status)) {
     return absl::AlreadyExistsError(absl::StrCat(
         "frame ", frame.sequence, " of vehicle ", frame.vehicle.value(),
-        " is already logged for map ", map.value()));
+        " (run ", frame.run, ") is already logged for map ", map.value()));
   }
   TOPOMAP_RETURN_IF_ERROR(status);
   return db.LastInsertRowId();
@@ -168,6 +177,8 @@ absl::StatusOr<std::vector<engine::LoggedFrame>> ReadReplay(Database& db,
     }
     f.frame.observations = *std::move(obs);
     f.result = ReadResult(*s, 8, f.frame.sequence);
+    f.frame.run = f.result.run;
+    f.frame.content_digest = f.result.content_digest;
     out.push_back(std::move(f));
   }
   return out;

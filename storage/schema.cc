@@ -147,9 +147,55 @@ ALTER TABLE vehicles ADD COLUMN tracking BLOB;
 ALTER TABLE frames ADD COLUMN tracking_state INTEGER NOT NULL DEFAULT 0;
 )sql";
 
+// Version 3: runs and frame digests (issue 14 item 9). A frame's run
+// joins the unique key, which SQLite cannot alter in place: the table is
+// rebuilt (columns in the same order, then the new ones, so that
+// BackupMap's INSERT ... SELECT * matches a new database's), keeping every
+// log id and the AUTOINCREMENT counter, so no log id is ever reused.
+// Frames logged before have run 0 and no digest (a resend of one is still
+// answered as a duplicate); vehicles are in run 0.
+constexpr const char* kMigration3 = R"sql(
+CREATE TABLE frames_v3(
+  log_id INTEGER PRIMARY KEY AUTOINCREMENT,
+  map TEXT NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  vehicle TEXT NOT NULL,
+  sequence INTEGER NOT NULL,
+  timestamp_us INTEGER NOT NULL,
+  prior_x, prior_y, prior_heading,
+  placed INTEGER NOT NULL,
+  odometry_x, odometry_y, odometry_heading,
+  corrected_x, corrected_y, corrected_heading,
+  odometry_ok INTEGER NOT NULL,
+  keypoints INTEGER NOT NULL,
+  odometry_matches INTEGER NOT NULL,
+  odometry_inliers INTEGER NOT NULL,
+  localized INTEGER NOT NULL,
+  localization_matches INTEGER NOT NULL,
+  localization_support INTEGER NOT NULL,
+  localization_confidence,
+  nodes_added INTEGER NOT NULL,
+  nodes_removed INTEGER NOT NULL,
+  node_count INTEGER NOT NULL,
+  place INTEGER,
+  revisit INTEGER NOT NULL,
+  payload BLOB,
+  tracking_state INTEGER NOT NULL DEFAULT 0,
+  run INTEGER NOT NULL DEFAULT 0,
+  digest INTEGER,
+  UNIQUE(map, vehicle, run, sequence));
+INSERT INTO frames_v3 SELECT *, 0, NULL FROM frames;
+DELETE FROM sqlite_sequence WHERE name = 'frames_v3';
+INSERT INTO sqlite_sequence(name, seq)
+  SELECT 'frames_v3', seq FROM sqlite_sequence WHERE name = 'frames';
+DROP TABLE frames;
+ALTER TABLE frames_v3 RENAME TO frames;
+CREATE INDEX frames_map_log ON frames(map, log_id);
+ALTER TABLE vehicles ADD COLUMN last_run INTEGER NOT NULL DEFAULT 0;
+)sql";
+
 const std::vector<const char*>& Migrations() {
-  static const std::vector<const char*> kMigrations = {kMigration1,
-                                                       kMigration2};
+  static const std::vector<const char*> kMigrations = {kMigration1, kMigration2,
+                                                       kMigration3};
   return kMigrations;
 }
 
@@ -164,19 +210,25 @@ absl::StatusOr<int64_t> ReadSchemaVersion(Database& db) {
   return db.QueryInt("SELECT max(version) FROM schema_version");
 }
 
-absl::Status Migrate(Database& db) {
-  static_assert(kSchemaVersion == 2, "add the migration to Migrations()");
+absl::Status Migrate(Database& db) { return MigrateTo(db, kSchemaVersion); }
+
+absl::Status MigrateTo(Database& db, int64_t target) {
+  if (target < 1 || target > kSchemaVersion) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("no schema version ", target));
+  }
+  static_assert(kSchemaVersion == 3, "add the migration to Migrations()");
   TOPOMAP_ASSIGN_OR_RETURN(int64_t version, ReadSchemaVersion(db));
   if (version > kSchemaVersion) {
     return absl::FailedPreconditionError(absl::StrCat(
         "database ", db.path(), " has schema version ", version,
         ", newer than this build's ", kSchemaVersion, "; refusing to open it"));
   }
-  if (version == kSchemaVersion) return absl::OkStatus();
+  if (version >= target) return absl::OkStatus();
   if (db.IsReadOnly()) {
     return absl::FailedPreconditionError(absl::StrCat(
         "database ", db.path(), " has schema version ", version,
-        " and needs migrating to ", kSchemaVersion, ", but it is read-only"));
+        " and needs migrating to ", target, ", but it is read-only"));
   }
   TOPOMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::Begin(db));
   // Another process may have migrated between the read and the lock.
@@ -186,12 +238,13 @@ absl::Status Migrate(Database& db) {
         absl::StrCat("database ", db.path(), " has schema version ", version,
                      ", newer than this build's ", kSchemaVersion));
   }
-  for (int64_t v = version; v < kSchemaVersion; ++v) {
+  if (version >= target) return absl::OkStatus();
+  for (int64_t v = version; v < target; ++v) {
     TOPOMAP_RETURN_IF_ERROR(db.Exec(Migrations()[v]));
   }
   TOPOMAP_RETURN_IF_ERROR(db.Exec("DELETE FROM schema_version"));
-  TOPOMAP_RETURN_IF_ERROR(db.Exec(
-      absl::StrCat("INSERT INTO schema_version VALUES(", kSchemaVersion, ")")));
+  TOPOMAP_RETURN_IF_ERROR(
+      db.Exec(absl::StrCat("INSERT INTO schema_version VALUES(", target, ")")));
   return txn.Commit();
 }
 

@@ -11,7 +11,7 @@ namespace topomap::storage {
 
 // The schema version this build writes. Migration i (1-based) takes a
 // database from version i - 1 to i; version 0 is an empty file.
-inline constexpr int64_t kSchemaVersion = 2;
+inline constexpr int64_t kSchemaVersion = 3;
 
 // The version recorded in `db` (0 when there is no schema_version table).
 // Reads only. DataLoss when the file is not a database.
@@ -24,6 +24,10 @@ absl::StatusOr<int64_t> ReadSchemaVersion(Database& db);
 //     written), or it needs migrating but is read-only;
 //   the mapped SQLite status otherwise (Unavailable when locked).
 absl::Status Migrate(Database& db);
+// Migrate, but to `version` (1..kSchemaVersion) only: for tests that build
+// a database as an older build wrote it and upgrade it. Nothing happens to
+// a database at or past `version`.
+absl::Status MigrateTo(Database& db, int64_t version);
 
 // Table layout (see schema.cc for the DDL). Doubles that must come back bit
 // for bit (poses, positions, counters) live in columns declared without a
@@ -33,9 +37,11 @@ absl::Status Migrate(Database& db);
 //   schema_version(version)
 //   maps(id PK, options TEXT key=value)
 //   sensors(map, id, kind, dimension, trust, config TEXT, ordinal)
-//   frames(log_id AUTOINCREMENT, map, vehicle, sequence UNIQUE per map and
-//          vehicle, timestamp_us, prior_*, result columns incl. odometry and
-//          corrected pose, payload BLOB or NULL after a checkpoint)
+//   frames(log_id AUTOINCREMENT, map, vehicle, sequence, timestamp_us,
+//          prior_*, result columns incl. odometry and corrected pose,
+//          payload BLOB or NULL after a checkpoint, tracking_state, run,
+//          digest (FrameDigest as int64, NULL before version 3);
+//          (map, vehicle, run, sequence) UNIQUE)
 //   checkpoints(map PK, through_log_id, frames, next_place_id, written_at)
 //   gcs_state(map, sensor, dimension, next_id, signals, counter_scale)
 //   gcs_nodes(map, sensor, id, prototype BLOB f32 LE, x, y, win_count,

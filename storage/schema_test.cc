@@ -55,6 +55,80 @@ TEST(SchemaTest, ReopeningAStoreKeepsItsData) {
   EXPECT_EQ(*maps, std::vector<MapId>{MapId("m")});
 }
 
+// Version 2 -> 3 (runs and digests): the frames table is rebuilt with the
+// run in its unique key; every row, log id and the AUTOINCREMENT counter
+// survive, old frames are run 0 without a digest.
+TEST(SchemaTest, Version2IsUpgradedKeepingEveryFrame) {
+  TempDir dir;
+  const std::string path = dir.File("v2.db");
+  {
+    absl::StatusOr<Database> db = Database::Open(path, {});
+    ASSERT_TRUE(db.ok());
+    ASSERT_TRUE(MigrateTo(*db, 2).ok());
+    ASSERT_EQ(*ReadSchemaVersion(*db), 2);
+    ASSERT_TRUE(db->Exec("INSERT INTO maps VALUES('m', '')").ok());
+    for (int seq : {0, 1, 2}) {
+      ASSERT_TRUE(
+          db->Exec(absl::StrCat(
+                       "INSERT INTO frames(map, vehicle, sequence, "
+                       "timestamp_us, placed, odometry_ok, keypoints, "
+                       "odometry_matches, odometry_inliers, localized, "
+                       "localization_matches, localization_support, "
+                       "nodes_added, nodes_removed, node_count, revisit, "
+                       "tracking_state) VALUES('m', 'v', ",
+                       seq, ", ", 100 * seq, ", 1, 1, 7, 0, 0, 0, 0, 0, 0, 0, ",
+                       seq, ", 0, 1)"))
+              .ok());
+    }
+    // A frame logged and deleted again: its log id must not come back.
+    ASSERT_TRUE(db->Exec("INSERT INTO frames(map, vehicle, sequence, "
+                         "timestamp_us, placed, odometry_ok, keypoints, "
+                         "odometry_matches, odometry_inliers, localized, "
+                         "localization_matches, localization_support, "
+                         "nodes_added, nodes_removed, node_count, revisit) "
+                         "VALUES('m', 'w', 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, "
+                         "0, 0, 0)")
+                    .ok());
+    ASSERT_TRUE(db->Exec("DELETE FROM frames WHERE vehicle = 'w'").ok());
+  }
+  absl::StatusOr<Database> db = Database::Open(path, {});
+  ASSERT_TRUE(db.ok());
+  ASSERT_TRUE(db->Exec("PRAGMA foreign_keys = ON").ok());
+  ASSERT_TRUE(Migrate(*db).ok());
+  EXPECT_EQ(*ReadSchemaVersion(*db), kSchemaVersion);
+  EXPECT_EQ(*db->QueryTexts("SELECT group_concat(log_id || ':' || sequence || "
+                            "':' || run || ':' || ifnull(digest, 'null') || "
+                            "':' || tracking_state || ':' || timestamp_us) "
+                            "FROM frames ORDER BY log_id"),
+            std::vector<std::string>{
+                "1:0:0:null:1:0,2:1:0:null:1:100,3:2:0:null:1:200"});
+  EXPECT_EQ(*db->QueryInt("SELECT seq FROM sqlite_sequence WHERE name = "
+                          "'frames'"),
+            4);
+  EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM sqlite_sequence WHERE name "
+                          "= 'frames_v3'"),
+            0);
+  EXPECT_EQ(*db->QueryTexts("PRAGMA foreign_key_check"),
+            std::vector<std::string>{});
+  EXPECT_EQ(*db->QueryTexts("PRAGMA integrity_check"),
+            std::vector<std::string>{"ok"});
+  // The same sequence in another run is a new frame; in the same run not.
+  const std::string insert =
+      "INSERT INTO frames(map, vehicle, sequence, timestamp_us, placed, "
+      "odometry_ok, keypoints, odometry_matches, odometry_inliers, "
+      "localized, localization_matches, localization_support, nodes_added, "
+      "nodes_removed, node_count, revisit, run) VALUES('m', 'v', 1, 0, 0, 0, "
+      "0, 0, 0, 0, 0, 0, 0, 0, 0, 0, ";
+  EXPECT_TRUE(db->Exec(insert + "1)").ok());
+  EXPECT_EQ(*db->QueryInt("SELECT max(log_id) FROM frames"), 5);
+  EXPECT_TRUE(absl::IsAlreadyExists(db->Exec(insert + "1)")));
+  EXPECT_TRUE(absl::IsAlreadyExists(db->Exec(insert + "0)")));
+  // The index on (map, log_id) came back.
+  EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM sqlite_schema WHERE type = "
+                          "'index' AND name = 'frames_map_log'"),
+            1);
+}
+
 TEST(SchemaTest, NewerSchemaIsRefusedAndTheFileIsNotTouched) {
   TempDir dir;
   const std::string path = dir.File("newer.db");

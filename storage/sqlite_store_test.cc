@@ -113,6 +113,7 @@ engine::MapSnapshot MakeSnapshot(const engine::StoredMap& stored) {
   a.pose = {1.0, 2.0, -0.0};
   a.position_variance = 0.01;
   a.heading_variance = 0.002;
+  a.last_run = 2;
   a.last_sequence = 41;
   a.last_place = PlaceId(2);
   a.recent_places = {PlaceId(1), PlaceId(2)};
@@ -202,6 +203,7 @@ void ExpectSameSnapshot(const engine::MapSnapshot& want,
                 SameBits(g.pose.heading, w.pose.heading));
     EXPECT_EQ(g.position_variance, w.position_variance);
     EXPECT_EQ(g.heading_variance, w.heading_variance);
+    EXPECT_EQ(g.last_run, w.last_run);
     EXPECT_EQ(g.last_sequence, w.last_sequence);
     EXPECT_EQ(g.last_place, w.last_place);
     EXPECT_EQ(g.recent_places, w.recent_places);
@@ -475,6 +477,49 @@ TEST(SqliteStoreTest, RetryOfALoggedFrameIsAlreadyExistsAndNotDuplicated) {
   EXPECT_TRUE(absl::IsInvalidArgument(
       store->CommitFrame(kMap, f.frame, f.perceptions, f.result).status()));
   EXPECT_EQ(store->LoadMap(kMap)->replay.size(), 2u);
+}
+
+// Runs and digests (schema version 3): a sequence is unique per run, and
+// both come back with the result (history) and with the frame (replay).
+TEST(SqliteStoreTest, RunsAndDigestsAreLogged) {
+  TempDir dir;
+  auto store = OpenStore(dir.File("s.db"));
+  CreateTestMap(*store);
+  std::vector<int64_t> ids;
+  for (int64_t run : {0, 1}) {
+    TestFrame f = MakeFrame(kMap, VehicleId("a"), 0);
+    f.frame.run = run;
+    f.result.run = run;
+    f.frame.content_digest = f.result.content_digest =
+        0xF000000000000000ull + run;  // above INT64_MAX: all 64 bits kept
+    absl::StatusOr<int64_t> id =
+        store->CommitFrame(kMap, f.frame, f.perceptions, f.result);
+    ASSERT_TRUE(id.ok()) << id.status();
+    ids.push_back(*id);
+    absl::StatusOr<int64_t> again =
+        store->CommitFrame(kMap, f.frame, f.perceptions, f.result);
+    EXPECT_TRUE(absl::IsAlreadyExists(again.status())) << again.status();
+  }
+  TestFrame old = MakeFrame(kMap, VehicleId("a"), 1);  // no digest
+  ASSERT_TRUE(
+      store->CommitFrame(kMap, old.frame, old.perceptions, old.result).ok());
+  absl::StatusOr<engine::StoredMap> m = store->LoadMap(kMap);
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->replay.size(), 3u);
+  for (int64_t run : {0, 1}) {
+    const engine::LoggedFrame& f = m->replay[run];
+    EXPECT_EQ(f.frame.run, run);
+    EXPECT_EQ(f.result.run, run);
+    EXPECT_EQ(f.frame.content_digest, 0xF000000000000000ull + run);
+    EXPECT_EQ(f.result.content_digest, f.frame.content_digest);
+  }
+  EXPECT_FALSE(m->replay[2].frame.content_digest.has_value());
+  ASSERT_TRUE(store->WriteCheckpoint(MakeSnapshot(*m), ids[1]).ok());
+  m = store->LoadMap(kMap);
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->history.size(), 2u);
+  EXPECT_EQ(m->history[1].second.run, 1);
+  EXPECT_EQ(m->history[1].second.content_digest, 0xF000000000000001ull);
 }
 
 TEST(SqliteStoreTest, BackupDuringWritesIsConsistent) {

@@ -36,12 +36,8 @@ class BadInputTest : public ::testing::Test {
     // One good frame so that "nothing changed" is measurable.
     std::mt19937 rng(1);
     v1::IngestFrameResponse r;
-    ASSERT_TRUE(mapping_
-                    ->IngestFrame(Ctx().get(),
-                                  TestScene::SonarFrame("reef", "auv", 0,
-                                                        Pose2d{1, 1, 0}, rng),
-                                  &r)
-                    .ok());
+    first_ = TestScene::SonarFrame("reef", "auv", 0, Pose2d{1, 1, 0}, rng);
+    ASSERT_TRUE(mapping_->IngestFrame(Ctx().get(), first_, &r).ok());
     before_ = Describe();
   }
   void TearDown() override {
@@ -104,6 +100,7 @@ class BadInputTest : public ::testing::Test {
   std::unique_ptr<v1::MappingService::Stub> mapping_;
   std::unique_ptr<v1::NavigationService::Stub> nav_;
   v1::MapDescription before_;
+  v1::IngestFrameRequest first_;  // the one good frame
 };
 
 constexpr auto kInvalid = grpc::StatusCode::INVALID_ARGUMENT;
@@ -191,16 +188,23 @@ TEST_F(BadInputTest, BadFramesAndIds) {
   EXPECT_EQ(Ingest(unknown_sensor).error_code(), grpc::StatusCode::NOT_FOUND);
   ExpectUnchanged();
 
-  // A duplicate sequence is idempotent: the stored result, nothing new.
+  // A resent frame is idempotent: the stored result, nothing new.
   v1::IngestFrameResponse dup;
-  ASSERT_TRUE(mapping_
-                  ->IngestFrame(Ctx().get(),
-                                TestScene::SonarFrame("reef", "auv", 0,
-                                                      Pose2d{3, 3, 0}, rng),
-                                &dup)
-                  .ok());
+  ASSERT_TRUE(mapping_->IngestFrame(Ctx().get(), first_, &dup).ok());
   EXPECT_TRUE(dup.result().duplicate());
   EXPECT_NEAR(dup.result().corrected_pose().x(), 1.0, 1e-9);
+  ExpectUnchanged();
+  // The same sequence with other content is not a resend (issue 14 item
+  // 9): it used to be answered as a duplicate and its data dropped.
+  grpc::Status reused =
+      Ingest(TestScene::SonarFrame("reef", "auv", 0, Pose2d{3, 3, 0}, rng));
+  EXPECT_EQ(reused.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_NE(reused.error_message().find("already used for a different frame"),
+            std::string::npos)
+      << reused.error_message();
+  v1::IngestFrameRequest negative_run = first_;
+  negative_run.mutable_frame()->set_run(-1);
+  EXPECT_EQ(Ingest(negative_run).error_code(), kInvalid);
   ExpectUnchanged();
 }
 

@@ -27,6 +27,7 @@ struct IngestFlags {
   std::string sensor = "cam";
   bool sensor_given = false;  // --sensor was on the command line
   int64_t first_sequence = 0;
+  int64_t run = 0;
   double rate_hz = 0;
   bool resume = false;
   bool quiet = false;
@@ -220,7 +221,7 @@ int RunIngest(Console* console, const IngestFlags& f) {
     }
     if (f.resume) {
       for (const auto& v : d->vehicles()) {
-        if (v.vehicle_id() == f.vehicle) {
+        if (v.vehicle_id() == f.vehicle && v.last_run() == f.run) {
           first = std::max(first, v.last_sequence() + 1);
         }
       }
@@ -246,6 +247,7 @@ int RunIngest(Console* console, const IngestFlags& f) {
       return console->Fail(more.status());
     }
     frame.set_vehicle_id(f.vehicle);
+    frame.set_run(f.run);
     frame.set_sequence(seq);
     if (f.rate_hz > 0) {
       std::this_thread::sleep_until(
@@ -323,8 +325,10 @@ void AddIngestCommand(CLI::App& app, Console* console) {
       "Frame i of SOURCE is sent as sequence number --first-sequence + i\n"
       "and counts once it is acknowledged (committed). Rerunning the same\n"
       "source is harmless: the server answers known sequences as\n"
-      "duplicates. A vehicle's next source continues its numbering with\n"
-      "--first-sequence. A progress line goes to stderr, the summary (or\n"
+      "duplicates (the same sequence with another frame is refused). A\n"
+      "vehicle's next source continues its numbering with --first-sequence,\n"
+      "or starts it afresh with a higher --run. A progress line goes to\n"
+      "stderr, the summary (or\n"
       "--json) to stdout.\n"
       "A descriptor file holds frames of ready-made descriptors (N x D,\n"
       "uint8 or float) with optional keypoints (N x 2 pixels), timestamp,\n"
@@ -350,6 +354,12 @@ void AddIngestCommand(CLI::App& app, Console* console) {
   cmd->add_option("--first-sequence", f->first_sequence,
                   "Sequence number of the source's first frame, to continue "
                   "a vehicle's numbering from an earlier source")
+      ->check(CLI::Range(int64_t{0}, int64_t{1} << 53))
+      ->capture_default_str();
+  cmd->add_option("--run", f->run,
+                  "The vehicle's run: a higher one than before restarts its "
+                  "sequence numbers (after a reboot), keeping the earlier "
+                  "runs")
       ->check(CLI::Range(int64_t{0}, int64_t{1} << 53))
       ->capture_default_str();
   cmd->add_flag("--resume", f->resume,

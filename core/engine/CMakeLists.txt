@@ -1,6 +1,6 @@
 # The map engine: the one entry point the server drives.
 add_library(topomap_engine
-    engine_types.cc perception.cc map_state.cc map_state_snapshot.cc tracking.cc
+    engine_types.cc frame_digest.cc perception.cc map_state.cc map_state_snapshot.cc tracking.cc
     map_engine.cc map_engine_store.cc)
 target_link_libraries(topomap_engine PUBLIC
     topomap_features topomap_gcs topomap_map topomap_planning
@@ -8,5 +8,6 @@ target_link_libraries(topomap_engine PUBLIC
 
 topomap_add_test(NAME engine_test
     SOURCES map_engine_test.cc map_engine_store_test.cc tracking_test.cc
+            frame_digest_test.cc
     LIBS topomap_engine topomap_testing
     TIMEOUT 600)

@@ -167,17 +167,31 @@ const char* TrackingStateName(TrackingState state);
 struct FrameInput {
   MapId map;
   VehicleId vehicle;
-  int64_t sequence = 0;      // per vehicle, strictly increasing, >= 0
+  // The vehicle's run (a trajectory, as Cartographer's): >= 0, never lower
+  // than the vehicle's newest run. A vehicle that counts its sequences from
+  // 0 again (after a reboot) starts a new run; the earlier runs' frames
+  // and trajectories are kept.
+  int64_t run = 0;
+  int64_t sequence = 0;      // per vehicle and run, strictly increasing, >= 0
   int64_t timestamp_us = 0;  // capture time, microseconds
   std::vector<SensorObservation> observations;
   // An absolute pose from another system (USBL, INS): replaces the visual
   // odometry's prediction for this frame.
   std::optional<Pose2d> pose_prior;
+  // FrameDigest(observations): set by MapEngine::Prepare (whatever the
+  // caller put here is replaced) and by the store for a logged frame, whose
+  // image is not kept. Empty only for frames logged before digests existed.
+  std::optional<uint64_t> content_digest;
 };
 
 // What the engine did with a frame. This is what an acknowledgement carries.
 struct IngestResult {
+  int64_t run = 0;
   int64_t sequence = 0;
+  // The frame's FrameDigest; tells a resent frame (same digest: answered
+  // as a duplicate) from another frame under the same run and sequence
+  // (refused). Empty for frames logged before digests (schema version 3).
+  std::optional<uint64_t> content_digest;
   bool duplicate = false;  // already ingested: the stored result, unchanged
   // False while a new vehicle has not yet been located on a non-empty map:
   // its frames move its odometry but are not added to the map.
@@ -276,7 +290,8 @@ struct VehicleInfo {
   // Standard deviation of the position, metres (the pose filter's).
   double position_sigma_m = 0.0;
   Pose2d pose;
-  int64_t last_sequence = -1;
+  int64_t last_run = 0;
+  int64_t last_sequence = -1;  // in last_run
   std::optional<PlaceId> last_place;
   int frames = 0;
 };

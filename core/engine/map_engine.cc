@@ -2,6 +2,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
+#include "core/engine/frame_digest.h"
 
 namespace topomap::engine {
 
@@ -190,16 +191,26 @@ absl::StatusOr<std::vector<Perception>> MapEngine::Perceive(
 
 namespace {
 
-// The stored result of (vehicle, sequence), marked as a duplicate, if that
-// frame was already ingested.
-std::optional<IngestResult> StoredResult(const MapState& state,
-                                         const FrameInput& frame) {
+// The stored result of (vehicle, run, sequence), marked as a duplicate, if
+// that frame was already ingested; FailedPrecondition if another frame was
+// (its digest differs: a vehicle that counts from 0 again after a reboot).
+// A frame logged before digests existed has none and counts as the same.
+absl::StatusOr<std::optional<IngestResult>> StoredResult(
+    const MapState& state, const FrameInput& frame) {
   auto it = state.vehicles().find(frame.vehicle);
   if (it == state.vehicles().end()) return std::nullopt;
-  const IngestResult* r = it->second.FindFrame(frame.sequence);
+  const IngestResult* r = it->second.FindFrame(frame.run, frame.sequence);
   if (r == nullptr) return std::nullopt;
-  IngestResult copy = *r;
-  copy.duplicate = true;
+  if (r->content_digest.has_value() && frame.content_digest.has_value() &&
+      *r->content_digest != *frame.content_digest) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "sequence ", frame.sequence, " of ", frame.vehicle.value(),
+        frame.run != 0 ? absl::StrCat(" in run ", frame.run) : "",
+        " was already used for a different frame; start a new run (Frame.run ",
+        it->second.last_run + 1, ") if the vehicle counts from 0 again"));
+  }
+  std::optional<IngestResult> copy = *r;
+  copy->duplicate = true;
   return copy;
 }
 
@@ -219,6 +230,9 @@ absl::StatusOr<MapEngine::PreparedFrame> MapEngine::Prepare(
   if (frame.sequence < 0) {
     return absl::InvalidArgumentError("sequence number must be >= 0");
   }
+  if (frame.run < 0) return absl::InvalidArgumentError("run must be >= 0");
+  // What tells a resend from another frame under the same sequence.
+  frame.content_digest = FrameDigest(frame.observations);
   PreparedFrame prepared;
   TOPOMAP_ASSIGN_OR_RETURN(prepared.slot_, Find(frame.map));
   prepared.frame_ = std::move(frame);
@@ -230,14 +244,15 @@ absl::StatusOr<MapEngine::PreparedFrame> MapEngine::Prepare(
     std::shared_lock lock(prepared.slot_->mu, std::try_to_lock);
     if (lock.owns_lock()) {
       if (prepared.slot_->state == nullptr) return NoMap(f.map);
-      std::optional<IngestResult> stored =
+      absl::StatusOr<std::optional<IngestResult>> stored =
           StoredResult(*prepared.slot_->state, f);
-      if (stored) {
+      if (!stored.ok() || stored->has_value()) {
         // Answered only once durable: its write may be in flight. If that
         // failed, Commit recovers and decides.
         std::lock_guard store_lock(prepared.slot_->store_mu);
         if (!prepared.slot_->store_failed) {
-          prepared.stored_ = std::move(stored);
+          if (!stored.ok()) return stored.status();
+          prepared.stored_ = *std::move(stored);
           return prepared;
         }
       }
@@ -265,16 +280,32 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
   if (slot->store_failed) SettleLocked(*slot);
   // Sent twice while the first was being applied or written: answered once
   // that write is done (and if it failed, applied afresh).
-  if (StoredResult(*slot->state, frame)) {
-    SettleLocked(*slot);
-    if (auto r = StoredResult(*slot->state, frame)) return *r;
+  {
+    absl::StatusOr<std::optional<IngestResult>> stored =
+        StoredResult(*slot->state, frame);
+    if (!stored.ok() || stored->has_value()) {
+      SettleLocked(*slot);
+      TOPOMAP_ASSIGN_OR_RETURN(std::optional<IngestResult> again,
+                               StoredResult(*slot->state, frame));
+      if (again) return *again;
+    }
   }
   auto it = slot->state->vehicles().find(frame.vehicle);
-  if (it != slot->state->vehicles().end() &&
-      frame.sequence <= it->second.last_sequence) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "vehicle '", frame.vehicle.value(), "' sent sequence ", frame.sequence,
-        " after ", it->second.last_sequence, "; frames must arrive in order"));
+  if (it != slot->state->vehicles().end()) {
+    const VehicleState& v = it->second;
+    if (frame.run < v.last_run) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "vehicle '", frame.vehicle.value(), "' sent a frame of run ",
+          frame.run, " after run ", v.last_run, "; runs must not go back"));
+    }
+    if (frame.run == v.last_run && frame.sequence <= v.last_sequence) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "vehicle '", frame.vehicle.value(), "' sent sequence ",
+          frame.sequence, " after ", v.last_sequence,
+          frame.run != 0 ? absl::StrCat(" in run ", frame.run) : "",
+          "; frames must arrive in order (start a new run, Frame.run ",
+          v.last_run + 1, ", if the vehicle counts from 0 again)"));
+    }
   }
   if (still_wanted) TOPOMAP_RETURN_IF_ERROR(still_wanted());
   if (slot->diverged) {

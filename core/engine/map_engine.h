@@ -34,9 +34,9 @@ namespace topomap::engine {
 //    they wait at most for the one update in progress and its store write,
 //    never see half of an update, and never see a frame that is not
 //    durable.
-//  * Frames of one vehicle must arrive in sequence order; a vehicle's
-//    frames sent concurrently are applied in whatever order they take the
-//    lock, and an older one than the last applied is refused.
+//  * Frames of one vehicle must arrive in (run, sequence) order; a
+//    vehicle's frames sent concurrently are applied in whatever order they
+//    take the lock, and an older one than the last applied is refused.
 struct EngineOptions {
   // A map's state is checkpointed to the store every this many frames (the
   // frame log is replayed from the last checkpoint on open). Larger: less
@@ -114,12 +114,16 @@ class MapEngine {
   absl::StatusOr<MapInfo> Describe(const MapId& id) const;
 
   // Ingests one frame and returns what happened, after the store committed
-  // it. The same (map, vehicle, sequence) again returns the stored result
-  // with duplicate = true and changes nothing. Errors: NotFound (map,
-  // sensor), InvalidArgument (bad observation, missing vehicle id, negative
-  // sequence), FailedPrecondition (a sequence older than the vehicle's last
-  // that was never ingested), and the store's status when it could not
-  // commit (the frame is then not applied). Same as Commit(Prepare(frame)).
+  // it. The same (map, vehicle, run, sequence) again with the same
+  // observations (FrameDigest) returns the stored result with duplicate =
+  // true and changes nothing. Errors: NotFound (map, sensor),
+  // InvalidArgument (bad observation, missing vehicle id, negative sequence
+  // or run), FailedPrecondition (the same run and sequence with other
+  // observations: "... was already used for a different frame; start a new
+  // run"; a sequence older than the vehicle's last in its run that was
+  // never ingested; a run older than the vehicle's newest), and the store's
+  // status when it could not commit (the frame is then not applied). Same
+  // as Commit(Prepare(frame)).
   absl::StatusOr<IngestResult> Ingest(const FrameInput& frame,
                                       FrameChanges* changes = nullptr);
 

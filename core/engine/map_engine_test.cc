@@ -289,6 +289,73 @@ TEST_F(MapEngineTest, DuplicateSequenceReturnsStoredResult) {
   EXPECT_EQ(engine.Describe(map)->frames, 3);
 }
 
+// Issue 14 item 9: a vehicle that counts from 0 again (a reboot) used to
+// get duplicate = true and the old result for every new frame, its images
+// dropped. The frame's digest tells a resend from a reused sequence, and a
+// new run restarts the sequences while keeping the old run.
+TEST_F(MapEngineTest, AReusedSequenceIsRefusedAndANewRunStartsAfresh) {
+  MapEngine engine;
+  const MapId map("m");
+  CreateMap(engine, map);
+  const std::vector<Pose2d> truth = Loop(100, 1);
+  std::vector<FrameInput> sent;
+  for (int i = 0; i < 3; ++i) {
+    sent.push_back(Frame(map, "v", i, truth[i]));
+    ASSERT_TRUE(engine.Ingest(sent.back()).ok());
+  }
+  const int nodes = engine.Describe(map)->nodes;
+
+  // Sequence 1 again, but another image: refused, nothing changes.
+  absl::StatusOr<IngestResult> reused =
+      engine.Ingest(Frame(map, "v", 1, truth[4]));
+  EXPECT_EQ(reused.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(reused.status().message(),
+            "sequence 1 of v was already used for a different frame; start "
+            "a new run (Frame.run 1) if the vehicle counts from 0 again");
+  EXPECT_EQ(engine.Describe(map)->frames, 3);
+  EXPECT_EQ(engine.Describe(map)->nodes, nodes);
+  // The very frame again is a resend, even stamped anew (the timestamp is
+  // not part of the digest).
+  FrameInput resend = sent[1];
+  resend.timestamp_us += 1;
+  absl::StatusOr<IngestResult> dup = engine.Ingest(resend);
+  ASSERT_TRUE(dup.ok()) << dup.status();
+  EXPECT_TRUE(dup->duplicate);
+  // The digest the caller set is not trusted: Prepare computes its own.
+  FrameInput forged = Frame(map, "v", 2, truth[5]);
+  forged.content_digest = sent[2].content_digest;
+  EXPECT_EQ(engine.Ingest(forged).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+
+  // Run 1 starts at sequence 0 again.
+  FrameInput next = Frame(map, "v", 0, truth[3]);
+  next.run = 1;
+  absl::StatusOr<IngestResult> r = engine.Ingest(next);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_FALSE(r->duplicate);
+  EXPECT_EQ(r->run, 1);
+  EXPECT_EQ(r->sequence, 0);
+  const MapInfo info = *engine.Describe(map);
+  EXPECT_EQ(info.frames, 4);
+  ASSERT_EQ(info.vehicles.size(), 1u);
+  EXPECT_EQ(info.vehicles[0].last_run, 1);
+  EXPECT_EQ(info.vehicles[0].last_sequence, 0);
+  EXPECT_EQ(info.vehicles[0].frames, 4);  // the old run's trajectory kept
+  // The old run's frames are still answered, as resends.
+  absl::StatusOr<IngestResult> old = engine.Ingest(sent[2]);
+  ASSERT_TRUE(old.ok()) << old.status();
+  EXPECT_TRUE(old->duplicate);
+  EXPECT_EQ(old->run, 0);
+  // A frame of an older run that was never sent is refused.
+  FrameInput back = Frame(map, "v", 3, truth[3]);
+  EXPECT_EQ(engine.Ingest(back).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+  FrameInput negative = Frame(map, "v", 1, truth[4]);
+  negative.run = -1;
+  EXPECT_EQ(engine.Ingest(negative).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 TEST_F(MapEngineTest, PrepareThenCommitIsIngest) {
   MapEngine split, whole;
   const MapId map("m");

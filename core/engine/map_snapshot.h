@@ -21,7 +21,8 @@ struct VehicleSnapshot {
   double position_variance = 0.0;
   double heading_variance = 0.0;
   TrackingMemory tracking;
-  int64_t last_sequence = -1;
+  int64_t last_run = 0;
+  int64_t last_sequence = -1;  // in last_run
   std::optional<PlaceId> last_place;
   std::vector<PlaceId> recent_places;  // oldest first
   // Visual odometry, present once the vehicle sent a camera frame.

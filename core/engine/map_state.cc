@@ -32,11 +32,16 @@ std::vector<NodeId> Unique(std::vector<NodeId> ids) {
 
 }  // namespace
 
-const IngestResult* VehicleState::FindFrame(int64_t sequence) const {
-  auto it = std::lower_bound(
-      frames.begin(), frames.end(), sequence,
-      [](const IngestResult& r, int64_t s) { return r.sequence < s; });
-  if (it == frames.end() || it->sequence != sequence) return nullptr;
+const IngestResult* VehicleState::FindFrame(int64_t run,
+                                            int64_t sequence) const {
+  const std::pair<int64_t, int64_t> key(run, sequence);
+  auto it = std::lower_bound(frames.begin(), frames.end(), key,
+                             [](const IngestResult& r, const auto& k) {
+                               return std::make_pair(r.run, r.sequence) < k;
+                             });
+  if (it == frames.end() || it->run != run || it->sequence != sequence) {
+    return nullptr;
+  }
   return &*it;
 }
 
@@ -47,6 +52,7 @@ VehicleInfo VehicleState::Info() const {
   info.tracking = tracking.state;
   info.position_sigma_m = std::sqrt(position_variance);
   info.pose = pose;
+  info.last_run = last_run;
   info.last_sequence = last_sequence;
   info.last_place = last_place;
   info.frames = static_cast<int>(frames.size());
@@ -219,7 +225,9 @@ absl::StatusOr<IngestResult> MapState::Apply(
   vehicle.id = frame.vehicle;
   TrackingMemory& memory = vehicle.tracking;
   IngestResult result;
+  result.run = frame.run;
   result.sequence = frame.sequence;
+  result.content_digest = frame.content_digest;
   for (const Perception& p : perceptions) {
     result.keypoints += p.features.size();
   }
@@ -480,6 +488,7 @@ absl::StatusOr<IngestResult> MapState::Apply(
                  changes);
   }
 
+  vehicle.last_run = frame.run;
   vehicle.last_sequence = frame.sequence;
   ++frames_;
   vehicle.frames.push_back(result);

@@ -36,18 +36,19 @@ struct VehicleState {
   double position_variance = 0.0;
   double heading_variance = 0.0;
   TrackingMemory tracking;
-  int64_t last_sequence = -1;
+  int64_t last_run = 0;
+  int64_t last_sequence = -1;  // in last_run
   std::optional<PlaceId> last_place;
   std::deque<PlaceId> recent_places;  // newest last, revisit_skip_recent long
   // Visual odometry of the vehicle's first camera sensor, created on its
   // first camera frame.
   std::unique_ptr<features::VisualOdometry> odometry;
   SensorId odometry_sensor;
-  // Every frame's result, ascending sequence (the trajectory: odometry and
-  // corrected pose per frame).
+  // Every frame's result, ascending (run, sequence) (the trajectory:
+  // odometry and corrected pose per frame, every run).
   std::vector<IngestResult> frames;
 
-  const IngestResult* FindFrame(int64_t sequence) const;
+  const IngestResult* FindFrame(int64_t run, int64_t sequence) const;
   // What DescribeMap says of it.
   VehicleInfo Info() const;
 };

@@ -37,6 +37,7 @@ MapSnapshot MapState::Export() const {
     if (v.odometry) {
       vs.tracking.metres_per_pixel = v.odometry->metres_per_pixel();
     }
+    vs.last_run = v.last_run;
     vs.last_sequence = v.last_sequence;
     vs.last_place = v.last_place;
     vs.recent_places.assign(v.recent_places.begin(), v.recent_places.end());
@@ -79,6 +80,7 @@ absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
     v.position_variance = vs.position_variance;
     v.heading_variance = vs.heading_variance;
     v.tracking = vs.tracking;
+    v.last_run = vs.last_run;
     v.last_sequence = vs.last_sequence;
     v.last_place = vs.last_place;
     v.recent_places.assign(vs.recent_places.begin(), vs.recent_places.end());
