@@ -1,9 +1,11 @@
 #include "storage/file_guard.h"
 
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
+#include <filesystem>
 
 #include "absl/strings/str_cat.h"
 
@@ -22,6 +24,20 @@ absl::StatusOr<FileGuard> FileGuard::Create(const std::string& db_path) {
     entries.push_back({path, st.st_dev, st.st_ino});
   }
   return FileGuard(db_path, std::move(entries));
+}
+
+absl::Status FileGuard::CheckWritable() const {
+  const std::filesystem::path file = std::filesystem::absolute(db_path_);
+  for (const std::filesystem::path& p : {file.parent_path(), file}) {
+    if (::access(p.c_str(), W_OK) != 0) {
+      return absl::UnavailableError(absl::StrCat(
+          p == file ? "the database file " : "the database folder ", p.string(),
+          " cannot be written now (", std::strerror(errno),
+          "); writes are refused until it is writable again (remount it "
+          "read-write or fix its permissions)"));
+    }
+  }
+  return absl::OkStatus();
 }
 
 absl::Status FileGuard::Check() const {

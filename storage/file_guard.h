@@ -39,6 +39,14 @@ class FileGuard {
   // be restarted. A file moved away and back again passes again.
   absl::Status Check() const;
 
+  // OK while the database file and its folder can be written (access(2)
+  // W_OK: permissions, and a read-only mount, which stops root too), as
+  // the health probe requires. Otherwise Unavailable: the file or folder
+  // became read-only while topomapd ran, say by a read-only remount, which
+  // leaves the files topomapd has open writable; writes are refused until
+  // it is writable again, so that health and writes agree.
+  absl::Status CheckWritable() const;
+
   const std::string& db_path() const { return db_path_; }
 
  private:

@@ -6,7 +6,9 @@
 
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "core/common/status_macros.h"
@@ -64,6 +66,28 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(
                                                  .create = true,
                                                  .busy_timeout_ms =
                                                      options.busy_timeout_ms}));
+  std::string open_path = options.path;
+  // SQLite fell back to read-only (the OS refused writing the file), or
+  // the folder cannot be written (a user other than root on a read-only
+  // folder). A WAL database then needs its -shm file, which cannot be
+  // created here: without a -wal there is nothing beyond the main file, and
+  // "immutable" reads it without one. With a -wal left by a crash, SQLite
+  // reads both if it can.
+  const std::string folder =
+      std::filesystem::absolute(options.path).parent_path().string();
+  if (!options.read_only &&
+      (db.IsReadOnly() || ::access(folder.c_str(), W_OK) != 0) &&
+      !absl::StartsWith(options.path, "file:") && FileExists(options.path) &&
+      !FileExists(options.path + "-wal")) {
+    open_path =
+        absl::StrCat("file:", std::filesystem::absolute(options.path).string(),
+                     "?immutable=1");
+    TOPOMAP_ASSIGN_OR_RETURN(
+        db, Database::Open(open_path,
+                           {.read_only = true,
+                            .create = false,
+                            .busy_timeout_ms = options.busy_timeout_ms}));
+  }
   // Read-only checks first: nothing below may alter a file we refuse (even
   // journal_mode=WAL rewrites the header).
   TOPOMAP_ASSIGN_OR_RETURN(const int64_t version, ReadSchemaVersion(db));
@@ -102,11 +126,14 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(
     TOPOMAP_ASSIGN_OR_RETURN(guard, FileGuard::Create(file));
   }
   return std::unique_ptr<SqliteStore>(
-      new SqliteStore(options, std::move(db), read_only, std::move(guard)));
+      new SqliteStore(options, std::move(open_path), std::move(db), read_only,
+                      std::move(guard)));
 }
 
 absl::Status SqliteStore::CheckFiles() const {
-  return guard_.has_value() ? guard_->Check() : absl::OkStatus();
+  if (!guard_.has_value()) return absl::OkStatus();
+  TOPOMAP_RETURN_IF_ERROR(guard_->Check());
+  return read_only_ ? absl::OkStatus() : guard_->CheckWritable();
 }
 
 absl::Status SqliteStore::CheckedCommit(Transaction& txn) {
@@ -116,8 +143,10 @@ absl::Status SqliteStore::CheckedCommit(Transaction& txn) {
 
 absl::Status SqliteStore::CheckWritable() const {
   if (read_only_) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("store ", options_.path, " is read-only"));
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the database ", options_.path,
+        " is open read-only (its file or folder could not be written when "
+        "topomapd started); writes are refused, reads work"));
   }
   return absl::OkStatus();
 }
@@ -352,11 +381,10 @@ absl::Status SqliteStore::Backup(const std::string& destination_path) {
         absl::StrCat("backup destination ", destination_path, " exists"));
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      Database src,
-      Database::Open(options_.path,
-                     {.read_only = read_only_,
-                      .create = false,
-                      .busy_timeout_ms = options_.busy_timeout_ms}));
+      Database src, Database::Open(open_path_, {.read_only = read_only_,
+                                                .create = false,
+                                                .busy_timeout_ms =
+                                                    options_.busy_timeout_ms}));
   TOPOMAP_ASSIGN_OR_RETURN(Statement s, src.Prepare("VACUUM INTO ?"));
   s.Bind(1, destination_path);
   TOPOMAP_RETURN_IF_ERROR(s.Run());
@@ -382,7 +410,7 @@ absl::Status SqliteStore::BackupMap(const MapId& id,
     {
       TOPOMAP_ASSIGN_OR_RETURN(Statement attach,
                                dst.Prepare("ATTACH DATABASE ? AS src"));
-      attach.Bind(1, options_.path);
+      attach.Bind(1, open_path_);
       TOPOMAP_RETURN_IF_ERROR(attach.Run());
     }
     {

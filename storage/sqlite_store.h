@@ -80,7 +80,13 @@ struct StoreOptions {
 // they copy (WAL keeps their read snapshot consistent).
 class SqliteStore final : public engine::MapStore {
  public:
-  // Opens (creating if needed) and checks the database, then migrates it:
+  // Opens (creating if needed) and checks the database, then migrates it.
+  // A database the operating system will not let us write (a read-only
+  // mount or folder, a read-only file) is opened read-only, as if
+  // options.read_only were set: reads work and writes are
+  // FailedPrecondition. If it has no -wal file (it was closed cleanly) it
+  // is opened immutable, since SQLite cannot create the -shm file a WAL
+  // database needs there. Errors:
   //   DataLoss: not a database, or PRAGMA quick_check fails (its output is
   //     in the message);
   //   FailedPrecondition: the schema is newer than this build (the file is
@@ -141,9 +147,13 @@ class SqliteStore final : public engine::MapStore {
 
   // OK while the database file and its -wal and -shm files are still the
   // files at their paths (FileGuard); Unavailable, with what changed and
-  // "restart topomapd", once one was unlinked, renamed or replaced. Every
-  // write checks it just before its COMMIT, and backups before they start,
-  // so none goes to a file that is no longer there; reads keep working.
+  // "restart topomapd", once one was unlinked, renamed or replaced. For a
+  // store opened for writing, Unavailable too while the file or its folder
+  // cannot be written (FileGuard::CheckWritable: a read-only remount, a
+  // chmod for a user other than root). Every write checks it just before
+  // its COMMIT, and backups before they start, so none goes to a file that
+  // is no longer there or that health reports as not writable; reads keep
+  // working.
   // A write that passed the check and then commits while the file is
   // removed is not caught (the window between a stat and a commit's
   // fsync, a few microseconds to milliseconds). Thread-safe; takes no lock.
@@ -152,9 +162,10 @@ class SqliteStore final : public engine::MapStore {
   const StoreOptions& options() const { return options_; }
 
  private:
-  SqliteStore(StoreOptions options, Database db, bool read_only,
-              std::optional<FileGuard> guard)
+  SqliteStore(StoreOptions options, std::string open_path, Database db,
+              bool read_only, std::optional<FileGuard> guard)
       : options_(std::move(options)),
+        open_path_(std::move(open_path)),
         read_only_(read_only),
         guard_(std::move(guard)),
         db_(std::move(db)) {}
@@ -174,6 +185,8 @@ class SqliteStore final : public engine::MapStore {
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const StoreOptions options_;
+  // What SQLite opened: options_.path, or an "immutable" URI of it.
+  std::string open_path_;
   const bool read_only_;
   // The files opened; none for a database without a file (":memory:").
   const std::optional<FileGuard> guard_;

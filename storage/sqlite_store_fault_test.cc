@@ -122,6 +122,65 @@ TEST(SqliteStoreFaultTest, WritesAreRefusedOnceTheFileIsGone) {
   EXPECT_EQ(*(*store)->ListMaps(), std::vector<MapId>{kMap});
 }
 
+// A read-only mount (what stops root too; issue 14 item 11). At open the
+// store falls back to read-only and serves reads; a folder that becomes
+// read-only under an open store (a read-only bind mount, which leaves the
+// open files writable) stops its writes until it is writable again, as
+// health says. Needs root (CI runs tests as root).
+TEST(SqliteStoreFaultTest, AReadOnlyMountIsReadOnlyForWritesToo) {
+  if (geteuid() != 0) GTEST_SKIP() << "needs root to mount a tmpfs";
+  TempDir dir;
+  const std::string mnt = dir.File("mnt");
+  std::filesystem::create_directory(mnt);
+  if (mount("tmpfs", mnt.c_str(), "tmpfs", 0, "size=4m") != 0) {
+    GTEST_SKIP() << "cannot mount a tmpfs: " << std::strerror(errno);
+  }
+  struct Unmount {
+    std::string path;
+    ~Unmount() {
+      while (umount2(path.c_str(), MNT_DETACH) == 0) {
+      }
+    }
+  } unmount{mnt};
+  StoreOptions options;
+  options.path = mnt + "/s.db";
+  {
+    auto store = SqliteStore::Open(options);
+    ASSERT_TRUE(store.ok()) << store.status();
+    ASSERT_TRUE((*store)->CreateMap(kMap, {}).ok());
+    ASSERT_TRUE(Commit(**store, 0).ok());
+    ASSERT_EQ(mount(mnt.c_str(), mnt.c_str(), nullptr, MS_BIND, nullptr), 0)
+        << std::strerror(errno);
+    ASSERT_EQ(mount(nullptr, mnt.c_str(), nullptr,
+                    MS_REMOUNT | MS_BIND | MS_RDONLY, nullptr),
+              0)
+        << std::strerror(errno);
+    const absl::Status refused = Commit(**store, 1);
+    EXPECT_TRUE(absl::IsUnavailable(refused)) << refused;
+    EXPECT_NE(refused.message().find("cannot be written now"),
+              std::string::npos)
+        << refused;
+    EXPECT_TRUE(absl::IsUnavailable((*store)->CheckFiles()));
+    EXPECT_EQ((*store)->LoadMap(kMap)->replay.size(), 1u);
+    ASSERT_EQ(umount2(mnt.c_str(), 0), 0) << std::strerror(errno);
+    EXPECT_TRUE((*store)->CheckFiles().ok());
+    EXPECT_TRUE(Commit(**store, 1).ok());
+  }
+  // Closed cleanly (no -wal left), then the whole mount read-only.
+  ASSERT_EQ(
+      mount(nullptr, mnt.c_str(), nullptr, MS_REMOUNT | MS_RDONLY, nullptr), 0)
+      << std::strerror(errno);
+  auto store = SqliteStore::Open(options);
+  ASSERT_TRUE(store.ok()) << store.status();
+  absl::StatusOr<engine::StoredMap> m = (*store)->LoadMap(kMap);
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ(m->replay.size(), 2u);
+  const absl::Status write = Commit(**store, 2);
+  EXPECT_TRUE(absl::IsFailedPrecondition(write)) << write;
+  EXPECT_NE(write.message().find("read-only"), std::string::npos) << write;
+  EXPECT_TRUE((*store)->Backup(dir.File("b.db")).ok());
+}
+
 // Fills a 1 MiB tmpfs. Needs root (CI runs tests as root).
 TEST(SqliteStoreFaultTest, FullDiskIsResourceExhaustedAndTheDatabaseSurvives) {
   if (geteuid() != 0) GTEST_SKIP() << "needs root to mount a tmpfs";

@@ -165,7 +165,8 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
     // backoff (seconds) before trying again.
     p->channel_ = p->NewChannel();
     absl::StatusOr<int> h = CheckHealth(p->channel_);
-    if (h.ok() && *h == grpc::health::v1::HealthCheckResponse::SERVING) {
+    if (h.ok() && (*h == grpc::health::v1::HealthCheckResponse::SERVING ||
+                   !options.wait_for_serving)) {
       return p;
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));

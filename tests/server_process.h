@@ -42,6 +42,9 @@ class ServerProcess {
     // beyond it fail (with EFBIG when the server ignores SIGXFSZ). The hard
     // limit stays unlimited: prlimit() may raise it again.
     int64_t file_size_limit = 0;
+    // Start() waits for health SERVING; false: for any health answer (a
+    // server on a read-only database is up but NOT_SERVING).
+    bool wait_for_serving = true;
   };
 
   static absl::StatusOr<std::unique_ptr<ServerProcess>> Start(
