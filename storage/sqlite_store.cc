@@ -6,7 +6,9 @@
 
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "core/common/status_macros.h"
@@ -64,6 +66,28 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(
                                                  .create = true,
                                                  .busy_timeout_ms =
                                                      options.busy_timeout_ms}));
+  std::string open_path = options.path;
+  // SQLite fell back to read-only (the OS refused writing the file), or
+  // the folder cannot be written (a user other than root on a read-only
+  // folder). A WAL database then needs its -shm file, which cannot be
+  // created here: without a -wal there is nothing beyond the main file, and
+  // "immutable" reads it without one. With a -wal left by a crash, SQLite
+  // reads both if it can.
+  const std::string folder =
+      std::filesystem::absolute(options.path).parent_path().string();
+  if (!options.read_only &&
+      (db.IsReadOnly() || ::access(folder.c_str(), W_OK) != 0) &&
+      !absl::StartsWith(options.path, "file:") && FileExists(options.path) &&
+      !FileExists(options.path + "-wal")) {
+    open_path =
+        absl::StrCat("file:", std::filesystem::absolute(options.path).string(),
+                     "?immutable=1");
+    TOPOMAP_ASSIGN_OR_RETURN(
+        db, Database::Open(open_path,
+                           {.read_only = true,
+                            .create = false,
+                            .busy_timeout_ms = options.busy_timeout_ms}));
+  }
   // Read-only checks first: nothing below may alter a file we refuse (even
   // journal_mode=WAL rewrites the header).
   TOPOMAP_ASSIGN_OR_RETURN(const int64_t version, ReadSchemaVersion(db));
@@ -94,14 +118,35 @@ absl::StatusOr<std::unique_ptr<SqliteStore>> SqliteStore::Open(
                                         : "PRAGMA synchronous = NORMAL"));
   }
   TOPOMAP_RETURN_IF_ERROR(Migrate(db));
+  // The file SQLite resolved (a URI's too), now that WAL mode made the
+  // -wal and -shm files exist.
+  std::optional<FileGuard> guard;
+  const char* file = sqlite3_db_filename(db.raw(), "main");
+  if (file != nullptr && *file != '\0') {
+    TOPOMAP_ASSIGN_OR_RETURN(guard, FileGuard::Create(file));
+  }
   return std::unique_ptr<SqliteStore>(
-      new SqliteStore(options, std::move(db), read_only));
+      new SqliteStore(options, std::move(open_path), std::move(db), read_only,
+                      std::move(guard)));
+}
+
+absl::Status SqliteStore::CheckFiles() const {
+  if (!guard_.has_value()) return absl::OkStatus();
+  TOPOMAP_RETURN_IF_ERROR(guard_->Check());
+  return read_only_ ? absl::OkStatus() : guard_->CheckWritable();
+}
+
+absl::Status SqliteStore::CheckedCommit(Transaction& txn) {
+  TOPOMAP_RETURN_IF_ERROR(CheckFiles());
+  return txn.Commit();
 }
 
 absl::Status SqliteStore::CheckWritable() const {
   if (read_only_) {
-    return absl::FailedPreconditionError(
-        absl::StrCat("store ", options_.path, " is read-only"));
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the database ", options_.path,
+        " is open read-only (its file or folder could not be written when "
+        "topomapd started); writes are refused, reads work"));
   }
   return absl::OkStatus();
 }
@@ -139,7 +184,7 @@ absl::Status SqliteStore::CreateMapWithSensors(
   for (size_t i = 0; i < sensors.size(); ++i) {
     TOPOMAP_RETURN_IF_ERROR(InsertSensorLocked(id, sensors[i], i));
   }
-  return txn.Commit();
+  return CheckedCommit(txn);
 }
 
 absl::Status SqliteStore::InsertSensorLocked(const MapId& id,
@@ -179,7 +224,7 @@ absl::Status SqliteStore::AddSensor(const MapId& id,
     ordinal = count->ColumnInt(0);
   }
   TOPOMAP_RETURN_IF_ERROR(InsertSensorLocked(id, config, ordinal));
-  return txn.Commit();
+  return CheckedCommit(txn);
 }
 
 absl::Status SqliteStore::DeleteMap(const MapId& id) {
@@ -199,7 +244,7 @@ absl::Status SqliteStore::DeleteMap(const MapId& id) {
     s->Bind(1, id.value());
     TOPOMAP_RETURN_IF_ERROR(s->Run());
   }
-  return txn.Commit();
+  return CheckedCommit(txn);
 }
 
 absl::StatusOr<int64_t> SqliteStore::CommitFrame(
@@ -216,7 +261,7 @@ absl::StatusOr<int64_t> SqliteStore::CommitFrame(
   TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
   TOPOMAP_ASSIGN_OR_RETURN(const int64_t log_id,
                            InsertFrame(db_, id, frame, perceptions, result));
-  TOPOMAP_RETURN_IF_ERROR(txn.Commit());
+  TOPOMAP_RETURN_IF_ERROR(CheckedCommit(txn));
   return log_id;
 }
 
@@ -252,7 +297,7 @@ absl::Status SqliteStore::WriteCheckpoint(const engine::MapSnapshot& snapshot,
       WriteSnapshotRows(db_, snapshot, through_log_id, NowMicros()));
   TOPOMAP_RETURN_IF_ERROR(
       DropPayloads(db_, snapshot.id, after, through_log_id));
-  return txn.Commit();
+  return CheckedCommit(txn);
 }
 
 absl::StatusOr<std::vector<MapId>> SqliteStore::ListMaps() {
@@ -329,16 +374,17 @@ absl::StatusOr<engine::StoredMap> SqliteStore::LoadMapLocked(const MapId& id) {
 }
 
 absl::Status SqliteStore::Backup(const std::string& destination_path) {
+  // A backup of whatever file now has the name would not be this store's.
+  TOPOMAP_RETURN_IF_ERROR(CheckFiles());
   if (FileExists(destination_path)) {
     return absl::AlreadyExistsError(
         absl::StrCat("backup destination ", destination_path, " exists"));
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      Database src,
-      Database::Open(options_.path,
-                     {.read_only = read_only_,
-                      .create = false,
-                      .busy_timeout_ms = options_.busy_timeout_ms}));
+      Database src, Database::Open(open_path_, {.read_only = read_only_,
+                                                .create = false,
+                                                .busy_timeout_ms =
+                                                    options_.busy_timeout_ms}));
   TOPOMAP_ASSIGN_OR_RETURN(Statement s, src.Prepare("VACUUM INTO ?"));
   s.Bind(1, destination_path);
   TOPOMAP_RETURN_IF_ERROR(s.Run());
@@ -347,6 +393,7 @@ absl::Status SqliteStore::Backup(const std::string& destination_path) {
 
 absl::Status SqliteStore::BackupMap(const MapId& id,
                                     const std::string& destination_path) {
+  TOPOMAP_RETURN_IF_ERROR(CheckFiles());
   if (FileExists(destination_path)) {
     return absl::AlreadyExistsError(
         absl::StrCat("backup destination ", destination_path, " exists"));
@@ -363,7 +410,7 @@ absl::Status SqliteStore::BackupMap(const MapId& id,
     {
       TOPOMAP_ASSIGN_OR_RETURN(Statement attach,
                                dst.Prepare("ATTACH DATABASE ? AS src"));
-      attach.Bind(1, options_.path);
+      attach.Bind(1, open_path_);
       TOPOMAP_RETURN_IF_ERROR(attach.Run());
     }
     {

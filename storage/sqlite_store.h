@@ -2,6 +2,7 @@
 #define TOPOMAP_STORAGE_SQLITE_STORE_H_
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -10,6 +11,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "core/engine/map_store.h"
+#include "storage/file_guard.h"
 #include "storage/sqlite_db.h"
 
 namespace topomap::storage {
@@ -61,7 +63,9 @@ struct StoreOptions {
 //
 // Errors (all methods; nothing of a failed call is stored):
 //   Unavailable: the database is locked by another connection beyond
-//     busy_timeout_ms;
+//     busy_timeout_ms; or (writes and backups) the database file, its WAL
+//     or its shared-memory file is no longer the file at its path
+//     (CheckFiles);
 //   FailedPrecondition: a write to a read-only store;
 //   ResourceExhausted: the disk is full (the transaction is rolled back and
 //     the database stays intact);
@@ -76,7 +80,13 @@ struct StoreOptions {
 // they copy (WAL keeps their read snapshot consistent).
 class SqliteStore final : public engine::MapStore {
  public:
-  // Opens (creating if needed) and checks the database, then migrates it:
+  // Opens (creating if needed) and checks the database, then migrates it.
+  // A database the operating system will not let us write (a read-only
+  // mount or folder, a read-only file) is opened read-only, as if
+  // options.read_only were set: reads work and writes are
+  // FailedPrecondition. If it has no -wal file (it was closed cleanly) it
+  // is opened immutable, since SQLite cannot create the -shm file a WAL
+  // database needs there. Errors:
   //   DataLoss: not a database, or PRAGMA quick_check fails (its output is
   //     in the message);
   //   FailedPrecondition: the schema is newer than this build (the file is
@@ -135,15 +145,35 @@ class SqliteStore final : public engine::MapStore {
   // the destination exists.
   absl::Status BackupMap(const MapId& id, const std::string& destination_path);
 
+  // OK while the database file and its -wal and -shm files are still the
+  // files at their paths (FileGuard); Unavailable, with what changed and
+  // "restart topomapd", once one was unlinked, renamed or replaced. For a
+  // store opened for writing, Unavailable too while the file or its folder
+  // cannot be written (FileGuard::CheckWritable: a read-only remount, a
+  // chmod for a user other than root). Every write checks it just before
+  // its COMMIT, and backups before they start, so none goes to a file that
+  // is no longer there or that health reports as not writable; reads keep
+  // working.
+  // A write that passed the check and then commits while the file is
+  // removed is not caught (the window between a stat and a commit's
+  // fsync, a few microseconds to milliseconds). Thread-safe; takes no lock.
+  absl::Status CheckFiles() const;
+
   const StoreOptions& options() const { return options_; }
 
  private:
-  SqliteStore(StoreOptions options, Database db, bool read_only)
+  SqliteStore(StoreOptions options, std::string open_path, Database db,
+              bool read_only, std::optional<FileGuard> guard)
       : options_(std::move(options)),
+        open_path_(std::move(open_path)),
         read_only_(read_only),
+        guard_(std::move(guard)),
         db_(std::move(db)) {}
 
   absl::Status CheckWritable() const;
+  // CheckFiles(), then txn.Commit(); the transaction rolls back on either
+  // failure.
+  absl::Status CheckedCommit(Transaction& txn);
   absl::Status CheckMapExists(const MapId& id)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // One sensors row, inside the caller's transaction.
@@ -155,7 +185,11 @@ class SqliteStore final : public engine::MapStore {
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const StoreOptions options_;
+  // What SQLite opened: options_.path, or an "immutable" URI of it.
+  std::string open_path_;
   const bool read_only_;
+  // The files opened; none for a database without a file (":memory:").
+  const std::optional<FileGuard> guard_;
   absl::Mutex mu_;
   Database db_ ABSL_GUARDED_BY(mu_);
 };
