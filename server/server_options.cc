@@ -53,6 +53,9 @@ absl::Status ServerOptions::Validate() const {
     return Bad("threads", "must be in [2, 1024]");
   if (max_inflight_ingests < 1)
     return Bad("max-inflight-ingests", "must be >= 1");
+  if (perception_memory_mb < 16 || perception_memory_mb > (1LL << 30)) {
+    return Bad("perception-memory-mb", "must be in [16, 2^30]");
+  }
   if (watch_queue < 16) return Bad("watch-queue", "must be >= 16");
   if (watch_queue_bytes < 65536 || watch_queue_bytes > (1LL << 32)) {
     return Bad("watch-queue-bytes", "must be in [64 KiB, 4 GiB]");
@@ -145,6 +148,11 @@ int ParseServerOptions(int argc, char** argv, ServerOptions* o) {
       ->capture_default_str();
   app.add_option("--max-inflight-ingests", o->max_inflight_ingests,
                  "Ingests processed at once; more get RESOURCE_EXHAUSTED")
+      ->capture_default_str();
+  app.add_option("--perception-memory-mb", o->perception_memory_mb,
+                 "MiB that image decoding and SIFT may take at once, over "
+                 "all calls; a frame reserves 274 B per pixel, one that does "
+                 "not fit gets RESOURCE_EXHAUSTED")
       ->capture_default_str();
   app.add_option("--watch-queue", o->watch_queue,
                  "Changes buffered per WatchMap stream")

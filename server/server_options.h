@@ -20,9 +20,14 @@ struct ServerOptions {
   int64_t max_message_bytes = 16 << 20;    // per message, both ways
   int max_image_width = 4096;              // pixels, encoded frames
   int max_image_height = 4096;
-  int max_keypoints_per_frame = 4096;   // descriptors per observation
-  int threads = 64;                     // most rpc threads (sync server quota)
-  int max_inflight_ingests = 32;        // beyond: RESOURCE_EXHAUSTED
+  int max_keypoints_per_frame = 4096;  // descriptors per observation
+  int threads = 64;                    // most rpc threads (sync server quota)
+  int max_inflight_ingests = 32;       // beyond: RESOURCE_EXHAUSTED
+  // MiB that decoding and SIFT may take at once, shared by every call that
+  // perceives (ingest, Localize, PlanPath's visual ends); a frame reserves
+  // 274 B per pixel its header declares, and one that does not fit is
+  // RESOURCE_EXHAUSTED (engine::EngineOptions::perception_memory_bytes).
+  int64_t perception_memory_mb = 2048;
   int watch_queue = 100000;             // buffered changes per watcher
   int64_t watch_queue_bytes = 8 << 20;  // and their bytes
   // Long-lived calls open at once (streams and watchers, health Watch

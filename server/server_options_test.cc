@@ -47,6 +47,15 @@ TEST(ServerOptionsTest, BadValuesExitWithTwo) {
   EXPECT_EQ(Parse({"--db", "/nonexistent/dir/x.db"}, &o5), 2);
   ServerOptions o6;
   EXPECT_EQ(Parse({"--log-level", "loud"}, &o6), 2);
+  ServerOptions o7;
+  EXPECT_EQ(Parse({"--perception-memory-mb", "8"}, &o7), 2);
+}
+
+TEST(ServerOptionsTest, PerceptionMemoryBudget) {
+  ServerOptions o;
+  EXPECT_EQ(o.perception_memory_mb, 2048);
+  EXPECT_EQ(Parse({"--perception-memory-mb", "512"}, &o), -1);
+  EXPECT_EQ(o.perception_memory_mb, 512);
 }
 
 }  // namespace

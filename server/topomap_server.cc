@@ -117,7 +117,9 @@ absl::Status TopomapServer::Init() {
         logger_, std::chrono::milliseconds(static_cast<int64_t>(
                      options_.log_summary_seconds * 1000)));
   }
-  engine_ = std::make_unique<engine::MapEngine>(store_.get());
+  engine::EngineOptions engine_options;
+  engine_options.perception_memory_bytes = options_.perception_memory_mb << 20;
+  engine_ = std::make_unique<engine::MapEngine>(store_.get(), engine_options);
   hub_ = std::make_unique<WatchHub>(
       options_.watch_queue, static_cast<size_t>(options_.watch_queue_bytes));
   limiter_ = std::make_unique<InflightLimiter>(options_.max_inflight_ingests);

@@ -35,7 +35,8 @@ target_link_libraries(topomap_reflection_proto PUBLIC topomap_proto)
 target_compile_options(topomap_reflection_proto PRIVATE -w)
 
 foreach(t rpc bad_input auth concurrency restart tls reflection health
-          overload config shutdown gcs_options hardening deployment)
+          overload config shutdown gcs_options hardening deployment
+          perception_budget)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}_test.cc)
     topomap_add_test(NAME ${t}_integration_test
         SOURCES ${t}_test.cc

@@ -12,11 +12,17 @@ absl::Status EngineOptions::Validate() const {
   if (max_sensors_per_map < 1) {
     return absl::InvalidArgumentError("max_sensors_per_map must be >= 1");
   }
+  if (perception_memory_bytes < 1) {
+    return absl::InvalidArgumentError("perception_memory_bytes must be >= 1");
+  }
   return absl::OkStatus();
 }
 
 MapEngine::MapEngine(MapStore* store, const EngineOptions& options)
-    : store_(store), options_(options) {}
+    : store_(store),
+      options_(options),
+      perception_budget_(options.perception_memory_bytes,
+                         "the perception memory budget") {}
 
 absl::Status MapEngine::NoMap(const MapId& id) {
   return absl::NotFoundError(absl::StrCat("no map '", id.value(), "'"));
@@ -175,8 +181,9 @@ absl::StatusOr<std::vector<Perception>> MapEngine::Perceive(
   // vehicles of one map extract features in parallel.
   std::vector<Perception> perceptions;
   for (size_t i = 0; i < observations.size(); ++i) {
-    TOPOMAP_ASSIGN_OR_RETURN(Perception p,
-                             pipelines[i]->Perceive(observations[i]));
+    TOPOMAP_ASSIGN_OR_RETURN(
+        Perception p,
+        pipelines[i]->Perceive(observations[i], &perception_budget_));
     for (const Perception& q : perceptions) {
       if (q.sensor == p.sensor) {
         return absl::InvalidArgumentError(absl::StrCat(

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "core/common/memory_budget.h"
 #include "core/engine/engine_types.h"
 #include "core/engine/map_state.h"
 #include "core/engine/map_store.h"
@@ -44,6 +45,14 @@ struct EngineOptions {
   int checkpoint_every_frames = 500;
   // Most sensors one map may have (CreateMap and AddSensor refuse more).
   int max_sensors_per_map = 32;
+  // Bytes that decoding and SIFT of encoded frames may take at once, over
+  // every map and every call that perceives (Ingest, Prepare, Localize,
+  // Plan's visual ends): each frame reserves kPerceptionBytesPerPixel x
+  // its declared pixels (perception.h) before it is decoded, and a frame
+  // that does not fit is ResourceExhausted at once. > 0. The default lets
+  // one 2048 x 2048 frame or 102 of 320 x 240 run at once, and refuses a
+  // 4096 x 4096 one (4.3 GiB).
+  int64_t perception_memory_bytes = int64_t{2048} << 20;
 
   absl::Status Validate() const;
 };
@@ -98,6 +107,8 @@ class MapEngine {
   void SetListener(ChangeListener listener) { listener_ = std::move(listener); }
 
   const EngineOptions& options() const { return options_; }
+  // The perception memory budget (EngineOptions::perception_memory_bytes).
+  const MemoryBudget& perception_budget() const { return perception_budget_; }
 
   // A map with its first sensors, stored in one transaction (all or
   // nothing). InvalidArgument for a bad id, options or sensor, a duplicate
@@ -118,8 +129,10 @@ class MapEngine {
   // with duplicate = true and changes nothing. Errors: NotFound (map,
   // sensor), InvalidArgument (bad observation, missing vehicle id, negative
   // sequence), FailedPrecondition (a sequence older than the vehicle's last
-  // that was never ingested), and the store's status when it could not
-  // commit (the frame is then not applied). Same as Commit(Prepare(frame)).
+  // that was never ingested), ResourceExhausted (its images do not fit in
+  // the perception memory budget now: nothing was decoded; retry later),
+  // and the store's status when it could not commit (the frame is then not
+  // applied). Same as Commit(Prepare(frame)).
   absl::StatusOr<IngestResult> Ingest(const FrameInput& frame,
                                       FrameChanges* changes = nullptr);
 
@@ -151,7 +164,7 @@ class MapEngine {
                                       const StillWanted& still_wanted = {});
 
   // Localises observations against a map without changing it. NotFound when
-  // nothing matches (the message says why).
+  // nothing matches (the message says why); ResourceExhausted as for Ingest.
   absl::StatusOr<LocalizeResult> Localize(const LocalizeRequest& request) const;
 
   // A path over the place graph (Dijkstra or A*).
@@ -221,6 +234,7 @@ class MapEngine {
 
   MapStore* const store_;
   const EngineOptions options_;
+  mutable MemoryBudget perception_budget_;
   ChangeListener listener_;
   mutable std::mutex mu_;  // guards maps_ (the registry, not the maps)
   std::map<MapId, std::shared_ptr<Slot>> maps_;

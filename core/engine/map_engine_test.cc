@@ -428,6 +428,68 @@ TEST_F(MapEngineTest, BadInputGivesClearStatuses) {
   EXPECT_EQ(engine.Describe(map).status().code(), absl::StatusCode::kNotFound);
 }
 
+// Issue 14 item 6: an image's declared size is checked against the camera
+// and priced from its header before anything decodes it; what does not fit
+// in the perception budget is ResourceExhausted and changes nothing, and
+// every reservation is given back.
+TEST_F(MapEngineTest, PerceptionBudgetRefusesFramesThatDoNotFit) {
+  const int64_t frame_bytes = kPerceptionBytesPerPixel * 320 * 240;
+  EngineOptions roomy;
+  roomy.perception_memory_bytes = frame_bytes;  // exactly one frame
+  MapEngine engine(nullptr, roomy);
+  const MapId map("m");
+  CreateMap(engine, map);
+  const Pose2d pose{5, 5, 0};
+  ASSERT_TRUE(engine.Ingest(Frame(map, "v", 0, pose)).ok());
+  EXPECT_EQ(engine.perception_budget().used(), 0);
+
+  FrameInput wrong_size = Frame(map, "v", 1, pose);
+  wrong_size.observations[0].image =
+      testing::EncodeJpeg(cv::Mat(480, 640, CV_8UC1, cv::Scalar(128)));
+  auto r = engine.Ingest(wrong_size);
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(r.status().message().find("image is 640x480 but the camera is "
+                                      "320x240"),
+            std::string::npos)
+      << r.status();
+
+  // A camera no frame could fit: refused when it is added, before its
+  // undistortion tables (6 B/px) are made.
+  CameraModel huge = CameraModel::FromMetresPerPixel(50000, 50000, kMpp);
+  huge.distortion = {0.1, 0, 0, 0, 0};
+  const absl::Status added =
+      engine.AddSensor(map, SensorConfig::Camera(SensorId("huge"), huge));
+  EXPECT_EQ(added.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(added.message().find("camera of 50000x50000 is outside"),
+            std::string::npos)
+      << added;
+
+  EngineOptions tight;
+  tight.perception_memory_bytes = frame_bytes - 1;
+  MapEngine small(nullptr, tight);
+  CreateMap(small, map);
+  r = small.Ingest(Frame(map, "v", 0, pose));
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kResourceExhausted);
+  EXPECT_NE(r.status().message().find("decoding and SIFT of a 320x240 frame"),
+            std::string::npos)
+      << r.status();
+  EXPECT_NE(r.status().message().find("more than all of the perception "
+                                      "memory budget"),
+            std::string::npos)
+      << r.status();
+  LocalizeRequest look;
+  look.map = map;
+  look.observations = Frame(map, "v", 0, pose).observations;
+  EXPECT_EQ(small.Localize(look).status().code(),
+            absl::StatusCode::kResourceExhausted);
+  EXPECT_EQ(small.Describe(map)->frames, 0);
+  EXPECT_EQ(small.perception_budget().used(), 0);
+
+  EngineOptions none;
+  none.perception_memory_bytes = 0;
+  EXPECT_FALSE(none.Validate().ok());
+}
+
 // Two vehicles map one area from two threads while a reader localises and
 // plans: the graph stays valid, both trajectories are complete, and every
 // path the reader sees is a real path of the graph at that moment.

@@ -12,6 +12,18 @@ absl::StatusOr<std::shared_ptr<const SensorPipeline>> SensorPipeline::Create(
   std::shared_ptr<SensorPipeline> p(
       new SensorPipeline(config, gate, max_descriptors));
   if (config.kind == SensorKind::kCamera) {
+    // Frames must be the camera's size and pass the gate, so a camera
+    // outside the gate could never see a frame; and its undistortion
+    // tables (6 B/px, made now) would be as large as it claims.
+    const CameraModel& c = config.camera;
+    if (c.width < gate.min_width || c.width > gate.max_width ||
+        c.height < gate.min_height || c.height > gate.max_height) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "sensor '", config.id.value(), "': camera of ", c.width, "x",
+          c.height, " is outside the map's frame sizes [", gate.min_width,
+          "..", gate.max_width, "] x [", gate.min_height, "..",
+          gate.max_height, "]"));
+    }
     features::SiftOptions sift = config.sift;
     sift.max_keypoints = std::min(sift.max_keypoints, max_descriptors);
     sift.min_keypoints = std::min(sift.min_keypoints, sift.max_keypoints);
@@ -24,7 +36,7 @@ absl::StatusOr<std::shared_ptr<const SensorPipeline>> SensorPipeline::Create(
 }
 
 absl::StatusOr<Perception> SensorPipeline::Perceive(
-    const SensorObservation& obs) const {
+    const SensorObservation& obs, MemoryBudget* budget) const {
   const std::string who = absl::StrCat("sensor '", config_.id.value(), "': ");
   Perception out;
   out.sensor = config_.id;
@@ -37,16 +49,34 @@ absl::StatusOr<Perception> SensorPipeline::Perceive(
       return absl::InvalidArgumentError(
           absl::StrCat(who, "send an image or descriptors, not both"));
     }
+    // The header alone first: what decoding and SIFT would cost follows
+    // from the size it declares, so a frame that is refused costs nothing.
+    auto info = features::InspectImage(obs.image, gate_);
+    if (!info.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(who, info.status().message()));
+    }
+    if (info->width != config_.camera.width ||
+        info->height != config_.camera.height) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(who, "image is ", info->width, "x", info->height,
+                       " but the camera is ", config_.camera.width, "x",
+                       config_.camera.height));
+    }
+    MemoryBudget::Reservation reserved;
+    if (budget != nullptr) {
+      auto r = budget->TryReserve(
+          kPerceptionBytesPerPixel * info->width * int64_t{info->height},
+          absl::StrCat(who, "decoding and SIFT of a ", info->width, "x",
+                       info->height, " frame (", kPerceptionBytesPerPixel,
+                       " B/px)"));
+      if (!r.ok()) return r.status();
+      reserved = *std::move(r);
+    }
     auto grey = features::DecodeGrayscale(obs.image, gate_);
     if (!grey.ok()) {
       return absl::InvalidArgumentError(
           absl::StrCat(who, grey.status().message()));
-    }
-    if (grey->cols != config_.camera.width ||
-        grey->rows != config_.camera.height) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          who, "image is ", grey->cols, "x", grey->rows, " but the camera is ",
-          config_.camera.width, "x", config_.camera.height));
     }
     TOPOMAP_ASSIGN_OR_RETURN(features::FrontEndResult extracted,
                              front_end_->Extract(*grey));

@@ -5,6 +5,7 @@
 #include <optional>
 
 #include "absl/status/statusor.h"
+#include "core/common/memory_budget.h"
 #include "core/engine/engine_types.h"
 #include "core/features/frame_features.h"
 #include "core/features/front_end.h"
@@ -27,6 +28,15 @@ struct Perception {
   std::optional<double> altitude_m;
 };
 
+// Bytes one encoded frame may take while it is decoded and run through the
+// front end, per pixel its header declares: the 8-bit frame, its CLAHE and
+// undistorted copies, and SIFT's float scale space (OpenCV 4.6 doubles the
+// image first, then keeps 6 Gaussian and 5 difference-of-Gaussian images
+// per octave: 11 x 4 B x 4 x 4/3 = 235 B/px). Measured peaks were 234-240
+// B/px for 512^2 to 2048^2 frames (bench/perception_memory_bench, VmHWM;
+// docs/SECURITY.md), so this leaves about 15% to spare.
+inline constexpr int64_t kPerceptionBytesPerPixel = 274;
+
 // Turns one sensor's raw observations into Perceptions: the image gate, the
 // pre-processing of the first paper's Figure 1 and SIFT for encoded frames;
 // validation (dimension, count, finiteness) for ready-made descriptors.
@@ -36,15 +46,25 @@ struct Perception {
 // vehicles at once, outside any map lock.
 class SensorPipeline {
  public:
+  // InvalidArgument for a bad config, or a camera whose size is outside
+  // the gate's [min, max] (no frame of it could pass).
   static absl::StatusOr<std::shared_ptr<const SensorPipeline>> Create(
       const SensorConfig& config, const features::ImageGateOptions& gate,
       int max_descriptors);
 
   // InvalidArgument with a readable reason for any bad input: a rejected
-  // image, descriptors of the wrong dimension, NaN/Inf, more than the
-  // per-frame limit, keypoints not matching descriptors, an image for a
-  // sensor that takes descriptors, or nothing at all.
-  absl::StatusOr<Perception> Perceive(const SensorObservation& obs) const;
+  // image (the gate, or a header whose size is not the camera's: both are
+  // checked before anything is decoded), descriptors of the wrong
+  // dimension, NaN/Inf, more than the per-frame limit, keypoints not
+  // matching descriptors, an image for a sensor that takes descriptors, or
+  // nothing at all.
+  //
+  // An image reserves kPerceptionBytesPerPixel x its declared pixels from
+  // `budget` (when not null) before it is decoded, and gives them back
+  // before returning; ResourceExhausted, with the numbers, when they do not
+  // fit.
+  absl::StatusOr<Perception> Perceive(const SensorObservation& obs,
+                                      MemoryBudget* budget = nullptr) const;
 
   const SensorConfig& config() const { return config_; }
 
