@@ -129,7 +129,7 @@ grpc::Status InspectionService::WatchMap(
     const MapId id(request->map_id());
     // Subscribe before checking the map exists, so no change committed
     // after the check can be missed.
-    auto watcher = ctx_.hub->Subscribe(id);
+    auto watcher = ctx_.hub->Subscribe(id, request->resync_on_gap());
     struct Unsub {
       WatchHub* hub;
       const MapId& id;

@@ -6,8 +6,15 @@ WatchHub::Watcher::Next WatchHub::Watcher::Wait(
     std::chrono::milliseconds timeout, v1::MapChange* out) {
   std::unique_lock lock(mu);
   cv.wait_for(lock, timeout,
-              [&] { return !queue.empty() || closed || overflow; });
+              [&] { return !queue.empty() || closed || overflow || gap; });
   if (overflow) return Next::kOverflow;
+  if (gap) {
+    gap = false;
+    out->Clear();
+    out->set_map_id(map.value());
+    out->set_gap(true);
+    return Next::kChange;
+  }
   if (!queue.empty()) {
     *out = std::move(queue.front());
     queue.pop_front();
@@ -18,8 +25,11 @@ WatchHub::Watcher::Next WatchHub::Watcher::Wait(
   return closed ? Next::kClosed : Next::kTimeout;
 }
 
-std::shared_ptr<WatchHub::Watcher> WatchHub::Subscribe(const MapId& map) {
+std::shared_ptr<WatchHub::Watcher> WatchHub::Subscribe(const MapId& map,
+                                                       bool resync_on_gap) {
   auto w = std::make_shared<Watcher>();
+  w->map = map;
+  w->resync_on_gap = resync_on_gap;
   std::lock_guard lock(mu_);
   if (shut_down_) {
     w->closed = true;
@@ -52,7 +62,9 @@ void WatchHub::Publish(const MapId& map, const v1::MapChange& change) {
     std::lock_guard wl(w->mu);
     if (w->closed || w->overflow) continue;
     if (w->queue.size() >= max_queue_ || w->bytes + size > max_bytes_) {
-      w->overflow = true;
+      // This change is dropped with the queue: a watcher that resyncs
+      // re-reads the map, which has it.
+      (w->resync_on_gap ? w->gap : w->overflow) = true;
       std::deque<v1::MapChange>().swap(w->queue);  // frees it now
       w->bytes = 0;
     } else {

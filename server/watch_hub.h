@@ -16,11 +16,16 @@ namespace topomap::server {
 
 // Fans committed map changes out to WatchMap streams. The engine's change
 // listener publishes under the map's write lock, so Publish() only copies
-// the change into each watcher's queue and never blocks on a slow console:
-// a watcher whose queue is full (in changes or in bytes) is marked
-// overflowed, its queue is freed at once, and its stream then ends with
-// RESOURCE_EXHAUSTED, rather than silently missing a change or holding
-// memory without bound for a client that does not read (issue 14 item 4).
+// the change into each watcher's queue and never blocks on a slow console.
+// A watcher whose queue is full (in changes or in bytes) has its queue
+// freed at once, rather than silently missing a change or holding memory
+// without bound for a client that does not read (issue 14 item 4); then
+//  * by default it is marked overflowed and its stream ends with
+//    RESOURCE_EXHAUSTED;
+//  * if it subscribed with `resync_on_gap`, its next change is a gap
+//    marker (MapChange.gap, map_id set, nothing else) and it goes on
+//    with the changes published after the drop; if it falls behind again
+//    before reading the marker, one marker still covers both drops.
 //
 // Thread-safe: every method may be called from any thread.
 class WatchHub {
@@ -28,9 +33,11 @@ class WatchHub {
   class Watcher {
    public:
     enum class Next { kChange, kTimeout, kClosed, kOverflow };
-    // Waits up to `timeout` for the next change (moved into *out).
-    // kClosed once the map was deleted (after its map_deleted change was
-    // delivered) or the hub shut down.
+    // Waits up to `timeout` for the next change (moved into *out; a gap
+    // marker is a kChange too). kClosed once the map was deleted (after
+    // its map_deleted change was delivered) or the hub shut down;
+    // kOverflow, for good, once a watcher without resync_on_gap fell
+    // behind.
     Next Wait(std::chrono::milliseconds timeout, v1::MapChange* out);
 
    private:
@@ -39,8 +46,11 @@ class WatchHub {
     std::condition_variable cv;
     std::deque<v1::MapChange> queue;
     size_t bytes = 0;  // serialized size of what `queue` holds
+    MapId map;
+    bool resync_on_gap = false;  // set at Subscribe
     bool closed = false;
-    bool overflow = false;
+    bool overflow = false;  // without resync_on_gap: the stream must end
+    bool gap = false;       // with it: the marker is due before `queue`
   };
 
   // `max_queue`: changes buffered per watcher before it overflows (> 0);
@@ -48,8 +58,11 @@ class WatchHub {
   explicit WatchHub(size_t max_queue, size_t max_bytes = 8 << 20)
       : max_queue_(max_queue), max_bytes_(max_bytes) {}
 
-  // A new watcher of `map`; Unsubscribe it when the stream ends.
-  std::shared_ptr<Watcher> Subscribe(const MapId& map);
+  // A new watcher of `map`; Unsubscribe it when the stream ends. With
+  // `resync_on_gap` it gets a gap marker instead of an overflow when it
+  // falls behind.
+  std::shared_ptr<Watcher> Subscribe(const MapId& map,
+                                     bool resync_on_gap = false);
   void Unsubscribe(const MapId& map, const std::shared_ptr<Watcher>& w);
 
   // True when someone watches `map` (lets the listener skip converting).

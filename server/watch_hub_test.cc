@@ -62,6 +62,59 @@ TEST(WatchHubTest, QueueIsBoundedInBytes) {
   EXPECT_EQ(quick->Wait(kShort, &c), Next::kTimeout);
 }
 
+// Issue 14 item 4, opt-in: a watcher that asked to resync is not ended
+// when it falls behind. Its queue is freed, it reads one gap marker, then
+// the changes published after the drop, and it can fall behind again.
+TEST(WatchHubTest, ResyncOnGapDropsTheQueueAndMarksTheGap) {
+  WatchHub hub(2);
+  auto resync = hub.Subscribe(MapId("m"), /*resync_on_gap=*/true);
+  auto plain = hub.Subscribe(MapId("m"));
+  // The third overflows the queue of 2: changes 0-2 are dropped.
+  for (int i = 0; i < 3; ++i) hub.Publish(MapId("m"), Change(i));
+  hub.Publish(MapId("m"), Change(3));
+  hub.Publish(MapId("m"), Change(4));
+  v1::MapChange c;
+  ASSERT_EQ(resync->Wait(kShort, &c), Next::kChange);
+  EXPECT_TRUE(c.gap());
+  EXPECT_EQ(c.map_id(), "m");
+  EXPECT_EQ(c.sequence(), 0);
+  for (int seq : {3, 4}) {
+    ASSERT_EQ(resync->Wait(kShort, &c), Next::kChange);
+    EXPECT_FALSE(c.gap());
+    EXPECT_EQ(c.sequence(), seq);
+  }
+  EXPECT_EQ(resync->Wait(kShort, &c), Next::kTimeout);
+  EXPECT_EQ(plain->Wait(kShort, &c), Next::kOverflow);  // as before
+
+  // Behind twice before reading: one marker covers both drops.
+  for (int i = 5; i < 12; ++i) hub.Publish(MapId("m"), Change(i));
+  ASSERT_EQ(resync->Wait(kShort, &c), Next::kChange);
+  EXPECT_TRUE(c.gap());
+  ASSERT_EQ(resync->Wait(kShort, &c), Next::kChange);
+  EXPECT_FALSE(c.gap());
+  EXPECT_GT(c.sequence(), 5);
+}
+
+// The gap frees the bytes too: a resyncing watcher that never reads holds
+// at most one queue's worth, however much is published.
+TEST(WatchHubTest, ResyncingWatcherStaysWithinItsBytes) {
+  v1::MapChange big = Change(1);
+  big.set_vehicle_id(std::string(10000, 'v'));
+  const size_t size = big.ByteSizeLong();
+  WatchHub hub(100000, 5 * size);
+  auto slow = hub.Subscribe(MapId("m"), /*resync_on_gap=*/true);
+  for (int i = 0; i < 1000; ++i) hub.Publish(MapId("m"), big);
+  v1::MapChange c;
+  ASSERT_EQ(slow->Wait(kShort, &c), Next::kChange);
+  EXPECT_TRUE(c.gap());
+  int queued = 0;
+  while (slow->Wait(kShort, &c) == Next::kChange) {
+    EXPECT_FALSE(c.gap());
+    ++queued;
+  }
+  EXPECT_LE(queued, 5);
+}
+
 TEST(WatchHubTest, CloseMapSendsDeletionThenCloses) {
   WatchHub hub(4);
   auto w = hub.Subscribe(MapId("m"));
