@@ -18,6 +18,12 @@ option(TOPOMAP_BUILD_BENCHMARKS "Build the Google Benchmark binaries" ON)
 # is bit-exact for one binary; a map moved between builds keeps every
 # acknowledged frame but may replay its unsnapshotted tail differently.
 option(TOPOMAP_NATIVE_ARCH "Optimise for the build machine's CPU" ON)
+# libFuzzer targets in fuzz/ (clang only; scripts/fuzz.sh builds and runs
+# them in a build folder of their own). Instruments the whole tree.
+option(TOPOMAP_BUILD_FUZZERS "Build the libFuzzer targets (clang)" OFF)
+# AddressSanitizer + UndefinedBehaviorSanitizer, or ThreadSanitizer, over
+# the whole tree (scripts/sanitize.sh); empty = none.
+set(TOPOMAP_SANITIZE "" CACHE STRING "address (ASan+UBSan), thread or empty")
 
 # -O2 with debug info by default; the hot loops (BMU search, GCS adaptation)
 # are Eigen code that needs the optimiser to be useful at all.
@@ -25,6 +31,26 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 if(TOPOMAP_NATIVE_ARCH)
   # GCC 12 flags AVX-512 intrinsics inside Eigen as maybe-uninitialized.
   add_compile_options(-march=native -Wno-maybe-uninitialized)
+endif()
+
+if(TOPOMAP_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "TOPOMAP_BUILD_FUZZERS needs clang (libFuzzer): "
+                        "-DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  # Errors abort, so libFuzzer keeps the input that found them.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined
+                      -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+elseif(TOPOMAP_SANITIZE STREQUAL "address")
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+elseif(TOPOMAP_SANITIZE STREQUAL "thread")
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+elseif(NOT TOPOMAP_SANITIZE STREQUAL "")
+  message(FATAL_ERROR "TOPOMAP_SANITIZE must be address, thread or empty")
 endif()
 
 find_package(OpenCV 4.6 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d videoio)
@@ -57,4 +83,7 @@ if(TOPOMAP_BUILD_TESTS)
 endif()
 if(TOPOMAP_BUILD_BENCHMARKS)
   add_subdirectory(bench)
+endif()
+if(TOPOMAP_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
 endif()
