@@ -93,6 +93,14 @@ class Reader {
     pos_ += n;
     return absl::OkStatus();
   }
+  // Bytes not read yet.
+  size_t remaining() const { return in_.size() - pos_; }
+  // Truncated unless `count` items of at least `bytes_each` bytes can
+  // still follow: checked before allocating what a header declares, so a
+  // blob never costs more memory than a small multiple of its size.
+  absl::Status CanHold(uint64_t count, size_t bytes_each) const {
+    return count <= remaining() / bytes_each ? absl::OkStatus() : Truncated();
+  }
   absl::Status ExpectEnd() const {
     if (pos_ != in_.size()) {
       return absl::DataLossError(absl::StrCat("blob has ", in_.size() - pos_,
@@ -154,11 +162,11 @@ absl::Status GetDescriptors(Reader& r, DescriptorMatrix& d) {
   TOPOMAP_RETURN_IF_ERROR(r.Get(rows));
   TOPOMAP_RETURN_IF_ERROR(r.Get(cols));
   const uint64_t n = static_cast<uint64_t>(rows) * cols;
+  // The length before allocating what the header claims (a 23-byte blob
+  // declaring 2^28 rows took 2 GB: fuzz/blob_codec_fuzzer).
   if (format == kUint8) {
-    std::vector<uint8_t> bytes(0);
-    // Check the length before allocating what the header claims.
-    if (n > (1u << 30)) return absl::DataLossError("descriptor blob too big");
-    bytes.resize(n);
+    TOPOMAP_RETURN_IF_ERROR(r.CanHold(n, 1));
+    std::vector<uint8_t> bytes(n);
     TOPOMAP_RETURN_IF_ERROR(r.GetArray(bytes.data(), n));
     d.resize(rows, cols);
     float* dst = d.data();
@@ -169,7 +177,7 @@ absl::Status GetDescriptors(Reader& r, DescriptorMatrix& d) {
     return absl::DataLossError(
         absl::StrCat("unknown descriptor format ", format));
   }
-  if (n > (1u << 28)) return absl::DataLossError("descriptor blob too big");
+  TOPOMAP_RETURN_IF_ERROR(r.CanHold(n, sizeof(float)));
   DescriptorMatrix m(rows, cols);
   TOPOMAP_RETURN_IF_ERROR(r.GetArray(m.data(), n));
   d = std::move(m);
@@ -184,7 +192,7 @@ void PutKeypoints(Writer& w, const KeypointMatrix& k) {
 absl::Status GetKeypoints(Reader& r, KeypointMatrix& k) {
   uint32_t rows = 0;
   TOPOMAP_RETURN_IF_ERROR(r.Get(rows));
-  if (rows > (1u << 28)) return absl::DataLossError("keypoint blob too big");
+  TOPOMAP_RETURN_IF_ERROR(r.CanHold(rows, 2 * sizeof(float)));
   KeypointMatrix m(rows, 2);
   TOPOMAP_RETURN_IF_ERROR(r.GetArray(m.data(), m.size()));
   k = std::move(m);
@@ -293,7 +301,7 @@ absl::StatusOr<features::FrameFeatures> DecodeFrameFeatures(
   TOPOMAP_RETURN_IF_ERROR(GetDescriptors(r, f.descriptors));
   uint32_t scales = 0;
   TOPOMAP_RETURN_IF_ERROR(r.Get(scales));
-  if (scales > blob.size()) return absl::DataLossError("scales truncated");
+  TOPOMAP_RETURN_IF_ERROR(r.CanHold(scales, sizeof(float)));
   f.scales.resize(scales);
   TOPOMAP_RETURN_IF_ERROR(r.GetArray(f.scales.data(), scales));
   TOPOMAP_RETURN_IF_ERROR(r.ExpectEnd());
@@ -333,7 +341,9 @@ absl::StatusOr<std::vector<engine::SensorObservation>> DecodeFramePayload(
   TOPOMAP_RETURN_IF_ERROR(CheckVersion(r));
   uint32_t count = 0;
   TOPOMAP_RETURN_IF_ERROR(r.Get(count));
-  if (count > blob.size()) return absl::DataLossError("payload truncated");
+  // An observation takes at least its fixed fields: sensor length (4),
+  // altitude (1 + 8), descriptor header (9), keypoint rows (4).
+  TOPOMAP_RETURN_IF_ERROR(r.CanHold(count, 26));
   std::vector<engine::SensorObservation> out(count);
   for (engine::SensorObservation& obs : out) {
     std::string sensor;

@@ -1,9 +1,13 @@
 #include "storage/blob_codec.h"
 
 #include <gtest/gtest.h>
+#include <sys/resource.h>
+#include <unistd.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <fstream>
 #include <limits>
 
 namespace topomap::storage {
@@ -60,6 +64,72 @@ TEST(BlobCodecTest, FrameFeaturesRoundTrip) {
   EXPECT_EQ(std::memcmp(back->keypoints.data(), f.keypoints.data(), 24), 0);
   EXPECT_EQ(back->descriptors, f.descriptors);
   EXPECT_EQ(back->scales, f.scales);
+}
+
+// Little-endian bytes of `v`, appended to `b`.
+template <typename T>
+void Append(Blob& b, T v) {
+  const auto* p = reinterpret_cast<const uint8_t*>(&v);
+  b.insert(b.end(), p, p + sizeof(T));
+}
+
+// Decodes with an address space that may grow by at most 256 MiB more
+// than it has, then exits: 0 when the decoder returned DataLoss. Run in a
+// death-test child: a decoder that allocates what a header declares before
+// checking the blob holds it dies of std::bad_alloc there instead.
+template <typename Decode>
+[[noreturn]] void DecodeWithin256MiB(const Blob& blob, Decode decode) {
+  long pages = 0;
+  std::ifstream("/proc/self/statm") >> pages;
+  const rlim_t limit =
+      static_cast<rlim_t>(pages) * sysconf(_SC_PAGESIZE) + (256 << 20);
+  rlimit rl;
+  rl.rlim_cur = rl.rlim_max = limit;
+  setrlimit(RLIMIT_AS, &rl);
+  const absl::Status s = decode(blob);
+  std::_Exit(s.code() == absl::StatusCode::kDataLoss ? 0 : 1);
+}
+
+template <typename Decode>
+void ExpectDataLossWithinMemory(const Blob& blob, Decode decode) {
+  EXPECT_EXIT(DecodeWithin256MiB(blob, decode), ::testing::ExitedWithCode(0),
+              "");
+}
+
+// fuzz/blob_codec_fuzzer: a 23-byte frame-features blob declaring 2^28 - 1
+// keypoints took 2 GB before the decoder noticed it was truncated; so did
+// descriptor headers (up to 1 GB) and a payload's observation count.
+TEST(BlobCodecTest, HostileHeadersAllocateNothingTheBlobCannotHold) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  GTEST_SKIP() << "address-space limits do not mix with sanitizers";
+#endif
+  ::testing::FLAGS_gtest_death_test_style = "threadsafe";
+  auto features = [](const Blob& b) { return DecodeFrameFeatures(b).status(); };
+  Blob keypoints = {1};  // version
+  Append<int32_t>(keypoints, 320);
+  Append<int32_t>(keypoints, 240);
+  Append<uint32_t>(keypoints, (1u << 28) - 1);  // keypoint rows
+  keypoints.resize(keypoints.size() + 10, 0);
+  ExpectDataLossWithinMemory(keypoints, features);
+
+  for (uint8_t format : {0, 1}) {  // uint8, float32
+    Blob descriptors = {1};
+    Append<int32_t>(descriptors, 320);
+    Append<int32_t>(descriptors, 240);
+    Append<uint32_t>(descriptors, 0);  // no keypoints
+    Append<uint8_t>(descriptors, format);
+    Append<uint32_t>(descriptors, 1u << 15);  // rows
+    Append<uint32_t>(descriptors, format == 0 ? 1u << 15 : 1u << 13);
+    descriptors.resize(descriptors.size() + 64, 7);
+    ExpectDataLossWithinMemory(descriptors, features);
+  }
+
+  // As many observations as the blob has bytes (4 MiB), each ~150 B.
+  Blob payload = {1};
+  Append<uint32_t>(payload, 4u << 20);
+  payload.resize(4u << 20, 0);
+  ExpectDataLossWithinMemory(
+      payload, [](const Blob& b) { return DecodeFramePayload(b).status(); });
 }
 
 TEST(BlobCodecTest, PayloadUsesUint8WhenLosslessAndRoundTrips) {
