@@ -20,8 +20,10 @@ add_library(topomap_console_lib STATIC
     commands/backup_command.cc
     commands/health_command.cc
     commands/export_command.cc)
+find_package(ZLIB REQUIRED)  # descriptor files may be gzipped
 target_link_libraries(topomap_console_lib PUBLIC
-    topomap_client opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
+    topomap_client opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio
+    ZLIB::ZLIB)
 
 set_source_files_properties(console_main.cc PROPERTIES
     COMPILE_DEFINITIONS "TOPOMAP_VERSION=\"${PROJECT_VERSION}\"")

@@ -1,5 +1,7 @@
 #include "client/descriptor_file.h"
 
+#include <zlib.h>
+
 #include <bit>
 #include <cmath>
 #include <cstring>
@@ -99,6 +101,33 @@ absl::StatusOr<cv::Mat> ReadMatrix(const cv::FileNode& node,
         absl::StrCat(where,
                      "is not an opencv-matrix (a map with rows, cols, "
                      "dt and data)"));
+  }
+  // OpenCV allocates rows x cols x channels before it reads `data`: a
+  // small file declaring 10^9 rows took gigabytes (found by
+  // fuzz/descriptor_file_fuzzer). So the declared size must match the
+  // values the file holds, which bounds the matrix by the file's size.
+  const cv::FileNode rows = node["rows"], cols = node["cols"], dt = node["dt"],
+                     data = node["data"];
+  if (!rows.isInt() || !cols.isInt() || !dt.isString() || !data.isSeq()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        where,
+        "is not a valid opencv-matrix (rows and cols must be integers, dt a "
+        "string, data a sequence)"));
+  }
+  const std::string type = dt.string();
+  int channels = 1;
+  if (!type.empty() && type[0] >= '1' && type[0] <= '4') {
+    channels = type[0] - '0';
+  }
+  const int64_t declared =
+      int64_t{static_cast<int>(rows)} * static_cast<int>(cols) * channels;
+  if (static_cast<int>(rows) < 0 || static_cast<int>(cols) < 0 ||
+      declared != static_cast<int64_t>(data.size())) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        where, "is not a valid opencv-matrix (", static_cast<int>(rows),
+        " rows x ", static_cast<int>(cols), " cols x ", channels,
+        " channel(s) declared, data has ", data.size(),
+        " values; is data rows x cols x channels values long?)"));
   }
   cv::Mat m;
   try {
@@ -289,6 +318,86 @@ absl::StatusOr<DescriptorFile::Frame> ReadFrame(
   return frame;
 }
 
+// What makes OpenCV 4.6's parsers dereference a null pointer, found by
+// fuzz/descriptor_file_fuzzer, or "" when the file's text (gunzipped when
+// compressed: zlib reads plain files as they are) has none of it:
+//  * a NUL byte anywhere (no YAML, JSON or XML text holds one);
+//  * in XML (whatever the file's name), an attribute's `=` followed by
+//    the end of the line or of the file (`<a b=` then a newline), which the
+//    XML parser reads past;
+// and what makes its YAML parser loop for ever:
+//  * a line that starts with `---` and holds more than blanks (`---- x`
+//    twice, or `--- ] s:e` and a later `10---`, were enough); OpenCV
+//    writes the document marker `---` on a line of its own.
+absl::StatusOr<std::string> ParserHazard(const std::string& path) {
+  gzFile in = gzopen(path.c_str(), "rb");
+  if (in == nullptr) {
+    return absl::NotFoundError(absl::StrCat("cannot read ", path));
+  }
+  std::vector<char> buffer(1 << 16);
+  int64_t offset = 0;
+  // cv::FileStorage reads by content, whatever the name: XML is text
+  // whose first non-blank character is '<'.
+  bool xml = false, yaml = false, started = false;
+  bool in_tag = false, after_equals = false;
+  int64_t line = 1, column = 0;  // of `c`, 0-based column
+  std::string line_start;        // the first 3 bytes of the line
+  int64_t equals_at = 0;
+  std::string hazard;
+  while (hazard.empty()) {
+    const int n = gzread(in, buffer.data(), buffer.size());
+    if (n <= 0) break;  // the end, or a corrupt stream OpenCV will report
+    for (int i = 0; i < n && hazard.empty(); ++i) {
+      const char c = buffer[i];
+      if (!started && c != ' ' && c != '\t' && c != '\n' && c != '\r') {
+        started = true;
+        xml = c == '<';
+        yaml = c != '<' && c != '{';
+      }
+      if (c == '\n') {
+        ++line;
+        column = 0;
+        line_start.clear();
+      } else if (column++ < 3) {
+        line_start.push_back(c);
+      } else if (yaml && line_start == "---" && c != ' ' && c != '\t' &&
+                 c != '\r') {
+        hazard = absl::StrCat("line ", line,
+                              " starts with `---` and goes on (the YAML "
+                              "document marker `---` stands alone)");
+      }
+      if (!hazard.empty()) {
+        break;
+      } else if (c == '\0') {
+        hazard = absl::StrCat("a NUL byte at offset ", offset + i);
+      } else if (!xml) {
+        continue;
+      } else if (after_equals) {
+        if (c == '\n' || c == '\r') {
+          hazard = absl::StrCat("an XML attribute without a value at offset ",
+                                equals_at);
+        } else if (c != ' ' && c != '\t') {
+          after_equals = false;
+        }
+      } else if (c == '<') {
+        in_tag = true;
+      } else if (c == '>') {
+        in_tag = false;
+      } else if (c == '=' && in_tag) {
+        after_equals = true;
+        equals_at = offset + i;
+      }
+    }
+    offset += n;
+  }
+  gzclose(in);
+  if (hazard.empty() && after_equals) {
+    hazard =
+        absl::StrCat("an XML attribute without a value at offset ", equals_at);
+  }
+  return hazard;
+}
+
 }  // namespace
 
 bool DescriptorFile::HasDescriptorFileName(const std::string& path) {
@@ -314,6 +423,12 @@ absl::StatusOr<DescriptorFile> DescriptorFile::Open(
     return absl::InvalidArgumentError(absl::StrCat(where, "the file is empty"));
   }
   in.close();
+  absl::StatusOr<std::string> hazard = ParserHazard(path);
+  if (!hazard.ok()) return hazard.status();
+  if (!hazard->empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(where, "not a valid OpenCV FileStorage file: ", *hazard));
+  }
   DescriptorFile file;
   file.path_ = path;
   file.storage_ = std::make_unique<cv::FileStorage>();
@@ -370,6 +485,11 @@ absl::StatusOr<DescriptorFile> DescriptorFile::Open(
     // Syntax errors surface here (cv::FileStorage throws while parsing).
     return absl::InvalidArgumentError(absl::StrCat(
         where, "not a valid OpenCV FileStorage file: ", OpenCvReason(e, path)));
+  } catch (const std::exception& e) {
+    // OpenCV's parsers also let standard exceptions out (std::length_error,
+    // std::bad_alloc) for some malformed files.
+    return absl::InvalidArgumentError(
+        absl::StrCat(where, "not a valid OpenCV FileStorage file: ", e.what()));
   }
   return file;
 }
@@ -385,6 +505,9 @@ absl::StatusOr<DescriptorFile::Frame> DescriptorFile::Read(
   } catch (const cv::Exception& e) {
     return absl::InvalidArgumentError(
         absl::StrCat(path_, ": frame ", index, ": ", OpenCvReason(e, path_)));
+  } catch (const std::exception& e) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(path_, ": frame ", index, ": ", e.what()));
   }
 }
 

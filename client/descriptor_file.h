@@ -68,7 +68,11 @@ class DescriptorFile {
   // the key for anything else (not FileStorage syntax, no `frames`
   // sequence, a missing or non-matrix `descriptors`, more than 4096
   // columns, multi-channel descriptors, an unsupported element type, NaN
-  // or Inf, keypoints not N x 2 or not one per descriptor, an unknown key).
+  // or Inf, keypoints not N x 2 or not one per descriptor, an unknown key,
+  // a matrix whose rows x cols x channels is not the number of its data
+  // values, or text that OpenCV 4.6's parsers are known to crash or hang
+  // on: a NUL byte, an XML attribute without a value, a YAML line that
+  // starts with `---` and holds more than blanks).
   static absl::StatusOr<DescriptorFile> Open(const std::string& path,
                                              const std::string& default_sensor);
 

@@ -2,6 +2,7 @@
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <zlib.h>
 
 #include <cmath>
 #include <cstring>
@@ -297,6 +298,19 @@ const std::vector<BadFile>& BadFiles() {
        "      rows: 2\n      cols: 4\n      dt: u\n"
        "      data: [ 1, 2, 3, 4, 5, 6, 7 ]\n",
        "frame 0: descriptors is not a valid opencv-matrix"},
+      // fuzz/descriptor_file_fuzzer: OpenCV allocated the declared size
+      // (here 4 GB) before reading data; now refused for not matching it.
+      {"huge_rows.yml",
+       "%YAML:1.0\n---\nframes:\n  - descriptors: !!opencv-matrix\n"
+       "      rows: 33554432\n      cols: 128\n      dt: u\n"
+       "      data: [ 1, 2, 3, 4 ]\n",
+       "frame 0: descriptors is not a valid opencv-matrix (33554432 rows x "
+       "128 cols x 1 channel(s) declared, data has 4 values"},
+      {"huge_rows.json",
+       "{ \"frames\": [ { \"descriptors\": { \"type_id\": "
+       "\"opencv-matrix\", \"rows\": 2000000000, \"cols\": 2000000000, "
+       "\"dt\": \"u\", \"data\": [ 1 ] } } ] }",
+       "frame 0: descriptors is not a valid opencv-matrix"},
       {"int32.yml",
        "%YAML:1.0\n---\nframes:\n  - descriptors: !!opencv-matrix\n"
        "      rows: 1\n      cols: 2\n      dt: i\n      data: [ 1, 2 ]\n",
@@ -372,6 +386,72 @@ INSTANTIATE_TEST_SUITE_P(Malformed, DescriptorFileErrorTest,
                            }
                            return name;
                          });
+
+// fuzz/descriptor_file_fuzzer: a NUL byte made OpenCV 4.6's XML parser
+// dereference a null pointer (the console crashed); refused before any
+// parser sees the file, compressed or not.
+TEST(DescriptorFileTest, RefusesNulBytesBeforeParsing) {
+  const std::string xml =
+      std::string("<?xml version=") + std::string(35, '\0') +
+      "\"1.0\"?>\n<opencv_storage>\n<frames></frames>\n</opencv_storage>\n";
+  const std::string path = TempPath("nul.xml");
+  std::ofstream(path, std::ios::binary) << xml;
+  absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(path, "cam");
+  ASSERT_FALSE(f.ok());
+  EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(f.status().message()),
+              HasSubstr("not a valid OpenCV FileStorage file: a NUL byte at "
+                        "offset 14"));
+
+  const std::string gz = TempPath("nul.yml.gz");
+  gzFile out = gzopen(gz.c_str(), "wb");
+  ASSERT_NE(out, nullptr);
+  const std::string yml = std::string("%YAML:1.0\n---\nsensor: a") + '\0';
+  gzwrite(out, yml.data(), yml.size());
+  gzclose(out);
+  f = DescriptorFile::Open(gz, "cam");
+  ASSERT_FALSE(f.ok());
+  EXPECT_THAT(std::string(f.status().message()),
+              HasSubstr("a NUL byte at offset 23"));
+}
+
+// fuzz/descriptor_file_fuzzer: OpenCV 4.6's XML parser dereferenced a null
+// pointer when an attribute's `=` ended a line or the file.
+TEST(DescriptorFileTest, RefusesXmlAttributesWithoutAValue) {
+  for (const std::string& text :
+       {std::string("<?xml version="),
+        std::string("<?xml version=\r\r\r\r\r\",sion=<seneos-s\"?>"),
+        std::string("<?xml version=\"1.0\"?>\n<opencv_storage>\n<a b= \n")}) {
+    // OpenCV reads XML by its content, even from a .yml file.
+    const std::string path = WriteText("attribute.yml", text);
+    absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(path, "cam");
+    ASSERT_FALSE(f.ok()) << text;
+    EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(f.status().message()),
+                HasSubstr("an XML attribute without a value at offset"));
+  }
+  // `=` at the end of a line is fine in YAML, and outside XML tags.
+  const std::string yml =
+      WriteText("equals.yml",
+                "%YAML:1.0\n---\nsensor: \"a=\"\nframes:\n  - descriptors: "
+                "!!opencv-matrix\n      rows: 1\n      cols: 1\n      dt: u\n"
+                "      data: [ 1 ]\n");
+  EXPECT_TRUE(DescriptorFile::Open(yml, "cam").ok());
+}
+
+// fuzz/descriptor_file_fuzzer: OpenCV 4.6's YAML parser looped for ever
+// on these (a line starting with `---` that goes on).
+TEST(DescriptorFileTest, RefusesWhatMakesTheYamlParserLoop) {
+  for (const char* text :
+       {"%YAML:1.0\n---- x\n---- x\n", "%YAML:1.0\n--- ] s:e\n10---\nx"}) {
+    const std::string path = WriteText("dashes.yml", text);
+    absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(path, "cam");
+    ASSERT_FALSE(f.ok()) << text;
+    EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(f.status().message()),
+                HasSubstr("line 2 starts with `---` and goes on"));
+  }
+}
 
 TEST(DescriptorFileTest, RejectsDescriptorsLongerThanTheServerTakes) {
   const std::string path = TempPath("wide.yml");
