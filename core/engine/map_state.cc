@@ -17,6 +17,10 @@ namespace {
 // (about 0.1 degree) and far below what a look-alike place gives.
 constexpr double kConfirmHeadingRad = 0.1;
 
+// Per frame, how much of its speed a lost vehicle's motion model keeps: it
+// goes on about four more steps in all, then rests.
+constexpr double kLostVelocityDecay = 0.8;
+
 // World positions of a perception's observations at `pose`: W = t + R o.
 std::vector<Eigen::Vector2d> WorldPositions(
     const localization::OffsetMatrix& offsets, const Pose2d& pose) {
@@ -148,12 +152,15 @@ absl::StatusOr<Pose2d> MapState::Predict(
     } else {
       // Coast: the motion model stands in for the failed step, and the
       // pose's uncertainty grows by a lost step plus half the modelled one.
-      // A lost vehicle holds its last pose instead: after that many blind
-      // frames the model's guess only carries the pose away (on murky
-      // seabeds, tens of metres).
-      predicted = memory.state == TrackingState::kLost
-                      ? vehicle.pose
-                      : Coast(memory, vehicle.pose, frame.timestamp_us);
+      // A lost vehicle's model slows down frame by frame: after that many
+      // blind frames its guess would only carry the pose away (on murky
+      // seabeds, tens of metres), so the pose comes to rest.
+      if (memory.state == TrackingState::kLost) {
+        memory.velocity = {kLostVelocityDecay * memory.velocity.x,
+                           kLostVelocityDecay * memory.velocity.y,
+                           kLostVelocityDecay * memory.velocity.heading};
+      }
+      predicted = Coast(memory, vehicle.pose, frame.timestamp_us);
       *coasted = true;
       const double sm = options_.lost_step_sigma_m +
                         0.5 * memory.velocity.translation().norm();
