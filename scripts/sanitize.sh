@@ -1,0 +1,62 @@
+#!/usr/bin/env bash
+# Builds the tests with sanitizers in build folders of their own and runs
+# them with CTest:
+#
+#   scripts/sanitize.sh address [ctest -R regex]   ASan + UBSan: unit and
+#       integration tests (the integration tests start an instrumented
+#       topomapd), in build-asan
+#   scripts/sanitize.sh thread [ctest -R regex]    TSan: the unit tests of
+#       core/ and storage/, in build-tsan
+#   scripts/sanitize.sh all                        both
+#
+# Slow: about 3x the time of the normal tests under ASan, 5-15x under TSan.
+# Environment: JOBS (default: nproc). Exit code: CTest's.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+jobs="${JOBS:-$(nproc)}"
+mode="${1:-address}"
+regex="${2:-}"
+
+core_storage_tests=(se2_residual_test odometry_chain_check_test
+  pose_graph_2d_test place_corrections_test cell_anchors_test gcs_test
+  planner_test engine_test fusion_test features_test visual_odometry_test
+  common_test localization_test place_graph_test testing_test storage_test
+  storage_crash_child)
+
+run() {
+  local sanitizer="$1" dir="$2" regex="$3"
+  shift 3
+  cmake -S "$root" -B "$dir" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DTOPOMAP_SANITIZE="$sanitizer" -DTOPOMAP_BUILD_TESTS=ON \
+    -DTOPOMAP_BUILD_BENCHMARKS=OFF -DTOPOMAP_NATIVE_ARCH=ON >/dev/null
+  if [[ $# -gt 0 ]]; then
+    cmake --build "$dir" -j "$jobs" --target "$@"
+  else
+    cmake --build "$dir" -j "$jobs"
+  fi
+  # Tests of targets not built (thread mode) show up as *_NOT_BUILT.
+  local args=(--test-dir "$dir" --output-on-failure -j "$jobs" -E NOT_BUILT)
+  if [[ -n "$regex" ]]; then args+=(-R "$regex"); fi
+  ctest "${args[@]}"
+}
+
+# Leak reports: gRPC, protobuf and OpenCV keep static singletons to exit;
+# only errors fail a test.
+export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=0:abort_on_error=1:detect_stack_use_after_return=0}"
+export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
+export TSAN_OPTIONS="${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1}"
+
+case "$mode" in
+  address) run address "$root/build-asan" "$regex" ;;
+  thread)
+    run thread "$root/build-tsan" "$regex" "${core_storage_tests[@]}"
+    ;;
+  all)
+    run address "$root/build-asan" "$regex"
+    run thread "$root/build-tsan" "" "${core_storage_tests[@]}"
+    ;;
+  *)
+    echo "usage: scripts/sanitize.sh address|thread|all [ctest -R regex]" >&2
+    exit 2
+    ;;
+esac
