@@ -16,6 +16,9 @@ namespace {
 // 48 MiB block is always mmap'd (and unmapped on free); tuned, it comes from
 // the heap.
 TEST(AllocatorTuningTest, LargeBlocksComeFromTheHeap) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  GTEST_SKIP() << "the sanitizer's allocator replaces glibc's malloc";
+#endif
   ASSERT_TRUE(TuneAllocatorForFrames());
   const size_t mmapped_before = mallinfo2().hblks;
   // volatile: the compiler may not elide the allocation.
