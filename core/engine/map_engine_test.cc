@@ -208,6 +208,16 @@ FrameInput Blind(FrameInput f, int64_t seq) {
   return f;
 }
 
+// What MapEngine::Prepare perceives of `f` on `state`'s sensors, for tests
+// that drive MapState directly.
+std::vector<Perception> Perceive(const MapState& state, const FrameInput& f) {
+  std::vector<Perception> out;
+  for (const SensorObservation& obs : f.observations) {
+    out.push_back(*state.sensor(obs.sensor)->pipeline->Perceive(obs));
+  }
+  return out;
+}
+
 // A short drop-out coasts on the motion model (the pose keeps moving, it
 // does not stand still) and tracking resumes; a long one loses the vehicle,
 // which then teaches the map nothing and is found again, over the whole
@@ -717,13 +727,6 @@ TEST_F(MapEngineTest, SnapshotContinuesBitForBit) {
                   ->AddSensor(SensorConfig::Camera(SensorId("cam"), Camera()))
                   .ok());
   const std::vector<Pose2d> truth = Loop(40, 1);
-  auto perceive = [&](const MapState& state, const FrameInput& f) {
-    std::vector<Perception> out;
-    for (const SensorObservation& obs : f.observations) {
-      out.push_back(*state.sensor(obs.sensor)->pipeline->Perceive(obs));
-    }
-    return out;
-  };
   std::unique_ptr<MapState> copy;
   for (int i = 0; i < static_cast<int>(truth.size()); ++i) {
     const FrameInput f = Frame(MapId("m"), "v", i, truth[i]);
@@ -732,10 +735,10 @@ TEST_F(MapEngineTest, SnapshotContinuesBitForBit) {
       ASSERT_TRUE(restored.ok()) << restored.status();
       copy = *std::move(restored);
     }
-    auto a = (*original)->Apply(f, perceive(**original, f), nullptr);
+    auto a = (*original)->Apply(f, Perceive(**original, f), nullptr);
     ASSERT_TRUE(a.ok()) << a.status();
     if (copy) {
-      auto b = copy->Apply(f, perceive(*copy, f), nullptr);
+      auto b = copy->Apply(f, Perceive(*copy, f), nullptr);
       ASSERT_TRUE(b.ok()) << b.status();
       EXPECT_EQ(a->corrected_pose.x, b->corrected_pose.x) << "frame " << i;
       EXPECT_EQ(a->corrected_pose.y, b->corrected_pose.y) << "frame " << i;
@@ -782,13 +785,6 @@ TEST_F(MapEngineTest, ClosingTheLoopMovesTheDriftedFirstPassBack) {
     blind.push_back(k > 40 && k < 52);  // ... and blind
   }
   const int drifted_begin = 47, second_pass = 94;  // loop[52], loop[100]
-  auto perceive = [&](const MapState& state, const FrameInput& f) {
-    std::vector<Perception> out;
-    for (const SensorObservation& obs : f.observations) {
-      out.push_back(*state.sensor(obs.sensor)->pipeline->Perceive(obs));
-    }
-    return out;
-  };
   std::unique_ptr<MapState> copy;
   std::vector<std::optional<PlaceId>> place_of(truth.size());
   double ingest_error = 0.0;
@@ -797,14 +793,14 @@ TEST_F(MapEngineTest, ClosingTheLoopMovesTheDriftedFirstPassBack) {
     FrameInput f = Frame(MapId("m"), "v", i, truth[i]);
     if (blind[i]) f = Blind(std::move(f), i);
     if (i == 0) f.pose_prior = truth[0];
-    auto a = (*original)->Apply(f, perceive(**original, f), nullptr);
+    auto a = (*original)->Apply(f, Perceive(**original, f), nullptr);
     ASSERT_TRUE(a.ok()) << a.status();
     place_of[i] = a->place;
     if (i >= drifted_begin && i < second_pass) {
       ingest_error += Distance(a->corrected_pose, truth[i]);
     }
     if (copy) {
-      auto b = copy->Apply(f, perceive(*copy, f), nullptr);
+      auto b = copy->Apply(f, Perceive(*copy, f), nullptr);
       ASSERT_TRUE(b.ok()) << b.status();
       ASSERT_EQ(a->corrected_pose.x, b->corrected_pose.x) << "frame " << i;
       ASSERT_EQ(a->corrected_pose.y, b->corrected_pose.y) << "frame " << i;
@@ -852,7 +848,7 @@ TEST_F(MapEngineTest, ClosingTheLoopMovesTheDriftedFirstPassBack) {
   // The cells moved with their places: a view of the drifted stretch
   // localises where it was taken.
   const FrameInput look = Frame(MapId("m"), "x", 1000, truth[70]);
-  auto fix = (*original)->Localize(perceive(**original, look), std::nullopt);
+  auto fix = (*original)->Localize(Perceive(**original, look), std::nullopt);
   ASSERT_TRUE(fix.ok()) << fix.status();
   EXPECT_LT(Distance(fix->pose, truth[70]), 0.25 * ingest_error);
 

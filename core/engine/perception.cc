@@ -18,11 +18,11 @@ absl::StatusOr<std::shared_ptr<const SensorPipeline>> SensorPipeline::Create(
     const CameraModel& c = config.camera;
     if (c.width < gate.min_width || c.width > gate.max_width ||
         c.height < gate.min_height || c.height > gate.max_height) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "sensor '", config.id.value(), "': camera of ", c.width, "x",
-          c.height, " is outside the map's frame sizes [", gate.min_width,
-          "..", gate.max_width, "] x [", gate.min_height, "..",
-          gate.max_height, "]"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("sensor '", config.id.value(), "': camera of ", c.width,
+                       "x", c.height, " is outside the map's frame sizes [",
+                       gate.min_width, "..", gate.max_width, "] x [",
+                       gate.min_height, "..", gate.max_height, "]"));
     }
     features::SiftOptions sift = config.sift;
     sift.max_keypoints = std::min(sift.max_keypoints, max_descriptors);

@@ -22,22 +22,6 @@ uint32_t Be32(const uint8_t* p) {
          (uint32_t{p[2]} << 8) | p[3];
 }
 
-// CRC-32 as PNG defines it (ISO 3309 / ITU-T V.42, reflected 0xEDB88320).
-uint32_t Crc32(const uint8_t* data, size_t n) {
-  static constexpr auto kTable = [] {
-    std::array<uint32_t, 256> t{};
-    for (uint32_t i = 0; i < 256; ++i) {
-      uint32_t c = i;
-      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-      t[i] = c;
-    }
-    return t;
-  }();
-  uint32_t c = 0xFFFFFFFFu;
-  for (size_t i = 0; i < n; ++i) c = kTable[(c ^ data[i]) & 0xFF] ^ (c >> 8);
-  return c ^ 0xFFFFFFFFu;
-}
-
 absl::Status DataError(absl::string_view what) {
   return absl::InvalidArgumentError(absl::StrCat("image data: ", what));
 }
@@ -147,7 +131,7 @@ absl::Status CheckPngChunks(absl::Span<const uint8_t> b) {
                                     b.size() - pos - 12, " are left"));
     }
     const uint8_t* type = &b[pos + 4];
-    if (Crc32(type, 4 + length) != Be32(type + 4 + length)) {
+    if (PngCrc32(type, 4 + length) != Be32(type + 4 + length)) {
       return DataError(absl::StrCat(
           "PNG corrupt: CRC mismatch in the ",
           absl::string_view(reinterpret_cast<const char*>(type), 4),
@@ -174,6 +158,21 @@ absl::Status CheckImageData(absl::Span<const uint8_t> bytes,
         errors.message));
   }
   return absl::OkStatus();
+}
+
+uint32_t PngCrc32(const uint8_t* data, size_t n) {
+  static constexpr auto kTable = [] {
+    std::array<uint32_t, 256> t{};
+    for (uint32_t i = 0; i < 256; ++i) {
+      uint32_t c = i;
+      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+      t[i] = c;
+    }
+    return t;
+  }();
+  uint32_t c = 0xFFFFFFFFu;
+  for (size_t i = 0; i < n; ++i) c = kTable[(c ^ data[i]) & 0xFF] ^ (c >> 8);
+  return c ^ 0xFFFFFFFFu;
 }
 
 }  // namespace topomap::features

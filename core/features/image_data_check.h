@@ -1,6 +1,7 @@
 #ifndef TOPOMAP_CORE_FEATURES_IMAGE_DATA_CHECK_H_
 #define TOPOMAP_CORE_FEATURES_IMAGE_DATA_CHECK_H_
 
+#include <cstddef>
 #include <cstdint>
 
 #include "absl/status/status.h"
@@ -32,6 +33,10 @@ namespace topomap::features {
 // InvalidArgument starting with "image data: ". Thread-safe.
 absl::Status CheckImageData(absl::Span<const uint8_t> bytes,
                             const ImageInfo& info);
+
+// CRC-32 as PNG defines it (ISO 3309 / ITU-T V.42, reflected 0xEDB88320),
+// for the gate's IHDR check and the chunk walk above.
+uint32_t PngCrc32(const uint8_t* data, size_t n);
 
 }  // namespace topomap::features
 

@@ -34,22 +34,6 @@ bool StartsWith(absl::Span<const uint8_t> b, absl::string_view magic,
   return true;
 }
 
-// CRC-32 as PNG defines it (ISO 3309 / ITU-T V.42, reflected 0xEDB88320).
-uint32_t Crc32(const uint8_t* data, size_t n) {
-  static constexpr auto kTable = [] {
-    std::array<uint32_t, 256> t{};
-    for (uint32_t i = 0; i < 256; ++i) {
-      uint32_t c = i;
-      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-      t[i] = c;
-    }
-    return t;
-  }();
-  uint32_t c = 0xFFFFFFFFu;
-  for (size_t i = 0; i < n; ++i) c = kTable[(c ^ data[i]) & 0xFF] ^ (c >> 8);
-  return c ^ 0xFFFFFFFFu;
-}
-
 // Names formats we refuse, so the caller's error says what it sent.
 std::string DescribeUnsupported(absl::Span<const uint8_t> b) {
   if (StartsWith(b, "II*\0") || StartsWith(b, absl::string_view("MM\0*", 4))) {
@@ -81,7 +65,7 @@ absl::StatusOr<ImageInfo> InspectPng(absl::Span<const uint8_t> b) {
   }
   const uint8_t* ihdr = chunk + 8;
   const uint32_t crc = Be32(ihdr + 13);
-  if (Crc32(chunk + 4, 17) != crc)
+  if (PngCrc32(chunk + 4, 17) != crc)
     return GateError("PNG corrupt: IHDR CRC mismatch");
   const uint32_t width = Be32(ihdr), height = Be32(ihdr + 4);
   const int depth = ihdr[8], colour = ihdr[9];
