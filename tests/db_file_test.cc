@@ -24,20 +24,6 @@ namespace {
 namespace fs = std::filesystem;
 using Health = grpc::health::v1::HealthCheckResponse;
 
-// Polls health until it is `want` (the probe runs every second); false
-// after `timeout_s`.
-bool WaitForHealth(const std::shared_ptr<grpc::Channel>& channel, int want,
-                   double timeout_s = 10.0) {
-  const auto deadline = std::chrono::steady_clock::now() +
-                        std::chrono::milliseconds(int64_t(timeout_s * 1000));
-  while (std::chrono::steady_clock::now() < deadline) {
-    absl::StatusOr<int> h = CheckHealth(channel);
-    if (h.ok() && *h == want) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return false;
-}
-
 enum class Fault { kUnlinked, kMoved, kReplaced };
 
 class DbFileTest : public ::testing::TestWithParam<Fault> {};

@@ -25,19 +25,6 @@ namespace {
 
 using Health = grpc::health::v1::HealthCheckResponse;
 
-// Polls health until it is `want`; false after `timeout_s`.
-bool WaitForHealth(const std::shared_ptr<grpc::Channel>& channel, int want,
-                   double timeout_s = 15.0) {
-  const auto deadline = std::chrono::steady_clock::now() +
-                        std::chrono::milliseconds(int64_t(timeout_s * 1000));
-  while (std::chrono::steady_clock::now() < deadline) {
-    absl::StatusOr<int> h = CheckHealth(channel);
-    if (h.ok() && *h == want) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return false;
-}
-
 // A 256-descriptor sonar frame: ~4 KB of payload, so the limit is reached
 // after a few hundred frames.
 v1::IngestFrameRequest Frame(int64_t seq, std::mt19937& rng) {

@@ -33,18 +33,6 @@ namespace {
 namespace fs = std::filesystem;
 using Health = grpc::health::v1::HealthCheckResponse;
 
-bool WaitForHealth(const std::shared_ptr<grpc::Channel>& channel, int want,
-                   double timeout_s = 10.0) {
-  const auto deadline = std::chrono::steady_clock::now() +
-                        std::chrono::milliseconds(int64_t(timeout_s * 1000));
-  while (std::chrono::steady_clock::now() < deadline) {
-    absl::StatusOr<int> h = CheckHealth(channel);
-    if (h.ok() && *h == want) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return false;
-}
-
 // A folder with a tmpfs of its own mounted at `mnt`, unmounted (with
 // anything mounted over it) and removed at the end.
 class ReadOnlyDbTest : public ::testing::Test {

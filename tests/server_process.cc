@@ -91,6 +91,18 @@ absl::StatusOr<int> CheckHealth(const std::shared_ptr<grpc::Channel>& channel) {
   return static_cast<int>(resp.status());
 }
 
+bool WaitForHealth(const std::shared_ptr<grpc::Channel>& channel, int want,
+                   double timeout_s) {
+  const auto deadline = std::chrono::steady_clock::now() +
+                        std::chrono::milliseconds(int64_t(timeout_s * 1000));
+  while (std::chrono::steady_clock::now() < deadline) {
+    absl::StatusOr<int> h = CheckHealth(channel);
+    if (h.ok() && *h == want) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
 absl::StatusOr<std::unique_ptr<ServerProcess>> ServerProcess::Start(
     const std::string& dir, const std::vector<std::string>& extra_args) {
   Options o;

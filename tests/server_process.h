@@ -109,6 +109,11 @@ int FreePort();
 // error status when it does not answer.
 absl::StatusOr<int> CheckHealth(const std::shared_ptr<grpc::Channel>& channel);
 
+// Polls CheckHealth until it answers `want` (the server's probe runs every
+// second); false after `timeout_s`.
+bool WaitForHealth(const std::shared_ptr<grpc::Channel>& channel, int want,
+                   double timeout_s = 15.0);
+
 }  // namespace topomap::tests
 
 #endif  // TOPOMAP_TESTS_SERVER_PROCESS_H_
