@@ -72,6 +72,7 @@ absl::StatusOr<json> LocalizeHeldOut(client::TopomapClient& client,
   const Pose2d offset{0.0, side, c.heldout_turn_deg * kDegree};
   int asked = 0, ok = 0, not_found = 0, k = 0;
   std::vector<double> errors;
+  json answers = json::array();
   for (int i = 0; i < t.frames(); ++i) {
     if (t.pass[i] != last || k++ % c.heldout_every != 0) continue;
     auto frame = scenario.MainFrameAt(0, i, offset, c.heldout_noise_seed);
@@ -90,8 +91,14 @@ absl::StatusOr<json> LocalizeHeldOut(client::TopomapClient& client,
       ++ok;
       const Pose2d got{r->pose().x(), r->pose().y(), r->pose().heading()};
       errors.push_back(Distance(got, Compose(t.poses[i], offset)));
+      answers.push_back({{"i", i},
+                         {"error_m", errors.back()},
+                         {"confidence", r->confidence()},
+                         {"support", r->supporting_matches()},
+                         {"candidates", r->candidate_matches()}});
     } else if (r.status().code() == absl::StatusCode::kNotFound) {
       ++not_found;
+      answers.push_back({{"i", i}, {"not_found", true}});
     } else {
       return r.status();
     }
@@ -103,7 +110,8 @@ absl::StatusOr<json> LocalizeHeldOut(client::TopomapClient& client,
       {"ok_share", asked > 0 ? double(ok) / asked : 0.0},
       {"max_ok_error_m",
        errors.empty() ? 0.0 : *std::max_element(errors.begin(), errors.end())},
-      {"median_ok_error_m", Median(errors)}};
+      {"median_ok_error_m", Median(errors)},
+      {"answers", answers}};
 }
 
 // One scene through the server and the reference chain.

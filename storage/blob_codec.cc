@@ -122,6 +122,9 @@ class Reader {
 };
 
 constexpr uint8_t kFormatVersion = 1;
+// Frame features and frame payloads: version 2 appends each frame's dense
+// texture; version 1 blobs (without one) still decode.
+constexpr uint8_t kTextureFormatVersion = 2;
 constexpr uint8_t kUint8 = 0;
 constexpr uint8_t kFloat32 = 1;
 
@@ -197,6 +200,54 @@ absl::Status GetKeypoints(Reader& r, KeypointMatrix& k) {
   TOPOMAP_RETURN_IF_ERROR(r.GetArray(m.data(), m.size()));
   k = std::move(m);
   return absl::OkStatus();
+}
+
+// A texture: factor (u8, 0 = none), width and height (u16), then the int8
+// pixels row by row.
+void PutTexture(Writer& w, const features::DenseTexture& t) {
+  if (t.empty()) {
+    w.Put<uint8_t>(0);
+    return;
+  }
+  w.Put<uint8_t>(static_cast<uint8_t>(t.factor));
+  w.Put<uint16_t>(static_cast<uint16_t>(t.image.cols));
+  w.Put<uint16_t>(static_cast<uint16_t>(t.image.rows));
+  for (int y = 0; y < t.image.rows; ++y) {
+    w.PutArray(t.image.ptr<int8_t>(y), static_cast<size_t>(t.image.cols));
+  }
+}
+
+absl::Status GetTexture(Reader& r, features::DenseTexture& t) {
+  uint8_t factor = 0;
+  TOPOMAP_RETURN_IF_ERROR(r.Get(factor));
+  t = features::DenseTexture();
+  if (factor == 0) return absl::OkStatus();
+  uint16_t width = 0, height = 0;
+  TOPOMAP_RETURN_IF_ERROR(r.Get(width));
+  TOPOMAP_RETURN_IF_ERROR(r.Get(height));
+  if (width == 0 || height == 0) {
+    return absl::DataLossError(
+        absl::StrCat("texture of ", width, "x", height, " pixels"));
+  }
+  TOPOMAP_RETURN_IF_ERROR(r.CanHold(uint64_t{width} * height, 1));
+  cv::Mat image(height, width, CV_8SC1);
+  for (int y = 0; y < height; ++y) {
+    TOPOMAP_RETURN_IF_ERROR(r.GetArray(image.ptr<int8_t>(y), width));
+  }
+  t.factor = factor;
+  t.image = std::move(image);
+  return absl::OkStatus();
+}
+
+// The version of a blob that may be 1 or kTextureFormatVersion.
+absl::StatusOr<uint8_t> GetTextureVersion(Reader& r) {
+  uint8_t version = 0;
+  TOPOMAP_RETURN_IF_ERROR(r.Get(version));
+  if (version != kFormatVersion && version != kTextureFormatVersion) {
+    return absl::DataLossError(
+        absl::StrCat("unknown blob format version ", version));
+  }
+  return version;
 }
 
 absl::Status CheckVersion(Reader& r) {
@@ -277,13 +328,14 @@ bool FitsUint8(const DescriptorMatrix& descriptors) {
 
 Blob EncodeFrameFeatures(const features::FrameFeatures& f) {
   Writer w;
-  w.Put(kFormatVersion);
+  w.Put(kTextureFormatVersion);
   w.Put<int32_t>(f.image_width);
   w.Put<int32_t>(f.image_height);
   PutKeypoints(w, f.keypoints);
   PutDescriptors(w, f.descriptors);
   w.Put<uint32_t>(static_cast<uint32_t>(f.scales.size()));
   w.PutArray(f.scales.data(), f.scales.size());
+  PutTexture(w, f.texture);
   return std::move(w.out);
 }
 
@@ -291,7 +343,7 @@ absl::StatusOr<features::FrameFeatures> DecodeFrameFeatures(
     absl::Span<const uint8_t> blob) {
   Reader r(blob);
   features::FrameFeatures f;
-  TOPOMAP_RETURN_IF_ERROR(CheckVersion(r));
+  TOPOMAP_ASSIGN_OR_RETURN(const uint8_t version, GetTextureVersion(r));
   int32_t width = 0, height = 0;
   TOPOMAP_RETURN_IF_ERROR(r.Get(width));
   TOPOMAP_RETURN_IF_ERROR(r.Get(height));
@@ -304,6 +356,9 @@ absl::StatusOr<features::FrameFeatures> DecodeFrameFeatures(
   TOPOMAP_RETURN_IF_ERROR(r.CanHold(scales, sizeof(float)));
   f.scales.resize(scales);
   TOPOMAP_RETURN_IF_ERROR(r.GetArray(f.scales.data(), scales));
+  if (version == kTextureFormatVersion) {
+    TOPOMAP_RETURN_IF_ERROR(GetTexture(r, f.texture));
+  }
   TOPOMAP_RETURN_IF_ERROR(r.ExpectEnd());
   return f;
 }
@@ -317,7 +372,7 @@ absl::StatusOr<Blob> EncodeFramePayload(
                      perceptions.size(), " perceptions"));
   }
   Writer w;
-  w.Put(kFormatVersion);
+  w.Put(kTextureFormatVersion);
   w.Put<uint32_t>(static_cast<uint32_t>(perceptions.size()));
   for (size_t i = 0; i < perceptions.size(); ++i) {
     const engine::Perception& p = perceptions[i];
@@ -331,6 +386,7 @@ absl::StatusOr<Blob> EncodeFramePayload(
     } else {
       PutKeypoints(w, KeypointMatrix());
     }
+    PutTexture(w, p.features.texture);
   }
   return std::move(w.out);
 }
@@ -338,7 +394,7 @@ absl::StatusOr<Blob> EncodeFramePayload(
 absl::StatusOr<std::vector<engine::SensorObservation>> DecodeFramePayload(
     absl::Span<const uint8_t> blob) {
   Reader r(blob);
-  TOPOMAP_RETURN_IF_ERROR(CheckVersion(r));
+  TOPOMAP_ASSIGN_OR_RETURN(const uint8_t version, GetTextureVersion(r));
   uint32_t count = 0;
   TOPOMAP_RETURN_IF_ERROR(r.Get(count));
   // An observation takes at least its fixed fields: sensor length (4),
@@ -356,6 +412,9 @@ absl::StatusOr<std::vector<engine::SensorObservation>> DecodeFramePayload(
     if (has_altitude != 0) obs.altitude_m = altitude;
     TOPOMAP_RETURN_IF_ERROR(GetDescriptors(r, obs.descriptors));
     TOPOMAP_RETURN_IF_ERROR(GetKeypoints(r, obs.keypoints));
+    if (version == kTextureFormatVersion) {
+      TOPOMAP_RETURN_IF_ERROR(GetTexture(r, obs.texture));
+    }
   }
   TOPOMAP_RETURN_IF_ERROR(r.ExpectEnd());
   return out;

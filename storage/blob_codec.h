@@ -45,21 +45,24 @@ absl::StatusOr<std::vector<double>> DecodeDoubles(
 bool FitsUint8(const DescriptorMatrix& descriptors);
 
 // A visual-odometry reference frame: keypoints, descriptors (uint8 when
-// FitsUint8, else float32), scales and image size.
+// FitsUint8, else float32), scales, image size and dense texture (format
+// version 2; version 1 blobs, without a texture, still decode).
 Blob EncodeFrameFeatures(const features::FrameFeatures& features);
 absl::StatusOr<features::FrameFeatures> DecodeFrameFeatures(
     absl::Span<const uint8_t> blob);
 
 // The payload of a logged frame: per observation, the sensor id, its
-// altitude, the perceived descriptors (uint8 when FitsUint8, else float32)
-// and keypoints (float32, 0 rows when the perception has none).
+// altitude, the perceived descriptors (uint8 when FitsUint8, else float32),
+// keypoints (float32, 0 rows when the perception has none) and dense texture
+// (int8, about 19 KB for a 320 x 240 camera; none for descriptor frames).
+// Format version 2; version 1 payloads (without textures) still decode.
 // `observations` and `perceptions` are parallel (same size, same order);
 // InvalidArgument otherwise.
 absl::StatusOr<Blob> EncodeFramePayload(
     absl::Span<const engine::SensorObservation> observations,
     absl::Span<const engine::Perception> perceptions);
-// Observations with sensor, descriptors, keypoints and altitude_m set and an
-// empty image, ready to be replayed as ready-made descriptors.
+// Observations with sensor, descriptors, keypoints, altitude_m and texture
+// set and an empty image, ready to be replayed as ready-made descriptors.
 absl::StatusOr<std::vector<engine::SensorObservation>> DecodeFramePayload(
     absl::Span<const uint8_t> blob);
 

@@ -9,6 +9,7 @@
 #include <cstring>
 #include <fstream>
 #include <limits>
+#include <opencv2/core.hpp>
 
 namespace topomap::storage {
 namespace {
@@ -64,6 +65,7 @@ TEST(BlobCodecTest, FrameFeaturesRoundTrip) {
   EXPECT_EQ(std::memcmp(back->keypoints.data(), f.keypoints.data(), 24), 0);
   EXPECT_EQ(back->descriptors, f.descriptors);
   EXPECT_EQ(back->scales, f.scales);
+  EXPECT_TRUE(back->texture.empty());
 }
 
 // Little-endian bytes of `v`, appended to `b`.
@@ -71,6 +73,66 @@ template <typename T>
 void Append(Blob& b, T v) {
   const auto* p = reinterpret_cast<const uint8_t*>(&v);
   b.insert(b.end(), p, p + sizeof(T));
+}
+
+// A 7 x 5 texture of distinct values, -127..127.
+features::DenseTexture SmallTexture() {
+  features::DenseTexture t;
+  t.factor = 2;
+  t.image = cv::Mat(5, 7, CV_8SC1);
+  for (int i = 0; i < 35; ++i) t.image.at<int8_t>(i / 7, i % 7) = 7 * i - 120;
+  return t;
+}
+
+bool SameTexture(const features::DenseTexture& a,
+                 const features::DenseTexture& b) {
+  return a.factor == b.factor && a.image.size() == b.image.size() &&
+         a.image.type() == b.image.type() &&
+         cv::countNonZero(a.image != b.image) == 0;
+}
+
+TEST(BlobCodecTest, TexturesRoundTripAndVersionOneBlobsStillDecode) {
+  features::FrameFeatures f;
+  f.image_width = 14;
+  f.image_height = 10;
+  f.texture = SmallTexture();
+  auto back = DecodeFrameFeatures(EncodeFrameFeatures(f));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_TRUE(SameTexture(back->texture, f.texture));
+
+  engine::SensorObservation obs;
+  engine::Perception p;
+  p.sensor = SensorId("cam");
+  p.has_keypoints = true;
+  p.features.descriptors = DescriptorMatrix::Constant(2, 128, 9.0f);
+  p.features.keypoints = KeypointMatrix::Constant(2, 2, 3.0f);
+  p.features.texture = SmallTexture();
+  auto payload = EncodeFramePayload(std::vector<engine::SensorObservation>{obs},
+                                    std::vector<engine::Perception>{p});
+  ASSERT_TRUE(payload.ok());
+  auto replayed = DecodeFramePayload(*payload);
+  ASSERT_TRUE(replayed.ok()) << replayed.status();
+  ASSERT_EQ(replayed->size(), 1u);
+  EXPECT_TRUE(SameTexture((*replayed)[0].texture, p.features.texture));
+
+  // What a version-1 server wrote: no texture byte at the end.
+  Blob v1 = {1};
+  Append<uint32_t>(v1, 1);  // one observation
+  Append<uint32_t>(v1, 3);  // sensor id length
+  v1.insert(v1.end(), {'c', 'a', 'm'});
+  Append<uint8_t>(v1, 0);  // no altitude
+  Append<double>(v1, 0.0);
+  Append<uint8_t>(v1, 0);   // uint8 descriptors
+  Append<uint32_t>(v1, 1);  // rows
+  Append<uint32_t>(v1, 2);  // cols
+  v1.insert(v1.end(), {4, 5});
+  Append<uint32_t>(v1, 0);  // no keypoints
+  auto old = DecodeFramePayload(v1);
+  ASSERT_TRUE(old.ok()) << old.status();
+  EXPECT_TRUE((*old)[0].texture.empty());
+  EXPECT_EQ((*old)[0].descriptors(0, 1), 5.0f);
+  v1[0] = 3;  // no such version
+  EXPECT_TRUE(absl::IsDataLoss(DecodeFramePayload(v1).status()));
 }
 
 // Decodes with an address space that may grow by at most 256 MiB more

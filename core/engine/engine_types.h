@@ -11,6 +11,7 @@
 #include "core/common/descriptors.h"
 #include "core/common/ids.h"
 #include "core/common/pose2d.h"
+#include "core/features/dense_registration.h"
 #include "core/features/image_gate.h"
 #include "core/features/preprocessor.h"
 #include "core/features/sift_extractor.h"
@@ -163,6 +164,9 @@ struct SensorObservation {
   KeypointMatrix keypoints;  // 0 rows, or one per descriptor
   // Altitude of the camera for this frame, metres (overrides the model's).
   std::optional<double> altitude_m;
+  // With descriptors only: the frame's dense texture, as the frame log
+  // stored it from the image (empty for frames sent as descriptors).
+  features::DenseTexture texture;
 };
 
 // Where a vehicle's pose comes from (IngestResult, VehicleInfo).

@@ -114,6 +114,7 @@ absl::StatusOr<Perception> SensorPipeline::Perceive(
     }
     out.features.descriptors = d;
     out.features.keypoints = obs.keypoints;
+    out.features.texture = obs.texture;
     out.features.scales.assign(d.rows(), 0.0f);
     out.features.image_width = config_.camera.width;
     out.features.image_height = config_.camera.height;

@@ -1,10 +1,12 @@
 # core/features: the vision front end. Encoded bytes -> gate -> grey image ->
-# preprocessing -> SIFT -> matching -> homography motion -> visual odometry.
+# preprocessing -> SIFT (and the dense texture) -> matching -> homography
+# motion (or dense registration) -> visual odometry.
 # libjpeg (libjpeg62-turbo, the one OpenCV decodes with) for the image
 # gate's scan of the entropy-coded data before a decode.
 find_package(JPEG REQUIRED)
 add_library(topomap_features STATIC
     allocator_tuning.cc
+    dense_registration.cc
     feature_matcher.cc
     front_end.cc
     homography_motion.cc
@@ -16,7 +18,7 @@ add_library(topomap_features STATIC
 target_link_libraries(topomap_features PUBLIC
     topomap_common absl::span absl::str_format
     opencv_core opencv_imgproc opencv_imgcodecs opencv_features2d
-    opencv_calib3d
+    opencv_calib3d opencv_video
     PRIVATE JPEG::JPEG)
 
 # zlib only to build a real PNG decompression bomb in image_gate_test.
@@ -24,6 +26,7 @@ find_package(ZLIB REQUIRED)
 topomap_add_test(NAME features_test
     SOURCES
       allocator_tuning_test.cc
+      dense_registration_test.cc
       feature_matcher_test.cc
       front_end_test.cc
       homography_motion_test.cc

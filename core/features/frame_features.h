@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "core/common/descriptors.h"
+#include "core/features/dense_registration.h"
 
 namespace topomap::features {
 
@@ -17,6 +18,9 @@ struct FrameFeatures {
       scales;           // N keypoint diameters, pixels (cv::KeyPoint::size)
   int image_width = 0;  // size of the frame they came from, pixels
   int image_height = 0;
+  // The frame's fine texture, what odometry registers when the key points
+  // do not match (empty for frames given as descriptors).
+  DenseTexture texture;
 
   int size() const { return static_cast<int>(keypoints.rows()); }
 };

@@ -21,6 +21,7 @@ absl::StatusOr<FrontEndResult> FrontEnd::Extract(const cv::Mat& grey) const {
   TOPOMAP_ASSIGN_OR_RETURN(cv::Mat ready, preprocessor_.Apply(grey));
   FrontEndResult out;
   TOPOMAP_ASSIGN_OR_RETURN(out.features, sift_.Extract(ready));
+  out.features.texture = MakeDenseTexture(ready);
   out.equalized = preprocessor_.options().contrast == ContrastMode::kOn;
   return out;
 }
@@ -29,7 +30,11 @@ absl::StatusOr<FrontEndResult> FrontEnd::ExtractAuto(
     const cv::Mat& grey) const {
   TOPOMAP_ASSIGN_OR_RETURN(cv::Mat raw, preprocessor_.Undistort(grey));
   FrontEndResult out;
+  // The texture of the undistorted frame as it is: its band-pass and unit
+  // scaling make it independent of the contrast treatment.
+  DenseTexture texture = MakeDenseTexture(raw);
   TOPOMAP_ASSIGN_OR_RETURN(out.features, sift_.ExtractAt(raw, 0));
+  out.features.texture = texture;
   if (out.features.size() >= sift_.options().max_keypoints) return out;
 
   TOPOMAP_ASSIGN_OR_RETURN(cv::Mat equalized, preprocessor_.Equalize(raw));
@@ -39,6 +44,7 @@ absl::StatusOr<FrontEndResult> FrontEnd::ExtractAuto(
   const cv::Mat* kept = &raw;
   if (eq.size() >= out.features.size()) {
     out.features = std::move(eq);
+    out.features.texture = texture;
     out.equalized = true;
     kept = &equalized;
   }
@@ -49,6 +55,7 @@ absl::StatusOr<FrontEndResult> FrontEnd::ExtractAuto(
   TOPOMAP_ASSIGN_OR_RETURN(FrameFeatures floor, sift_.ExtractFrom(*kept, 1));
   if (floor.size() > out.features.size()) {
     out.features = std::move(floor);
+    out.features.texture = texture;
     out.lowered_threshold = true;
   }
   return out;

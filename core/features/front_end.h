@@ -20,7 +20,9 @@ struct FrontEndResult {
 };
 
 // The first paper's Figure 1 front end for one camera: undistortion, the
-// contrast treatment, and SIFT with its keypoint floor.
+// contrast treatment, and SIFT with its keypoint floor; plus the frame's
+// dense texture (MakeDenseTexture of the undistorted frame), which the
+// odometry registers when the key points do not match.
 //
 // ContrastMode::kAuto decides per frame from the frame itself: SIFT on the
 // raw frame first; a frame that fills the keypoint budget (max_keypoints)

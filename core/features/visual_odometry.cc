@@ -1,8 +1,14 @@
 #include "core/features/visual_odometry.h"
 
 #include "absl/strings/str_cat.h"
+#include "core/features/dense_registration.h"
 
 namespace topomap::features {
+namespace {
+
+constexpr int kDenseBelowInliers = 30;
+
+}  // namespace
 
 absl::Status VisualOdometryOptions::Validate() const {
   if (absl::Status s = matcher.Validate(); !s.ok()) return s;
@@ -51,6 +57,22 @@ absl::StatusOr<OdometryStep> VisualOdometry::AddFrame(
   absl::StatusOr<PlanarMotion> motion =
       EstimatePlanarMotion(reference_->keypoints, frame.keypoints, matches,
                            at_reference, options_.motion);
+  // Few inliers fit a motion loosely (over sand, 8-13 inliers were off by
+  // up to 1.4 degrees and 1.3% in scale a step, where the textures register
+  // to 0.05 degrees): below kDenseBelowInliers the textures are tried too,
+  // and win when they register.
+  const bool weak = !motion.ok() || motion->inliers < kDenseBelowInliers;
+  if (weak && !reference_->texture.empty() && !frame.texture.empty()) {
+    absl::StatusOr<DenseMotion> dense =
+        RegisterDense(reference_->texture, frame.texture);
+    if (dense.ok()) {
+      const int match_count = static_cast<int>(matches.size());
+      motion = MotionFromHomography(dense->homography, at_reference);
+      motion->matches = match_count;
+      step.dense = true;
+      step.dense_correlation = dense->correlation;
+    }
+  }
   reference_ = std::move(frame);
   // This frame's ground scale: measured, or carried over (and scaled by the
   // motion when there is one), then pulled toward the model's.

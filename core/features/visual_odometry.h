@@ -35,6 +35,10 @@ struct OdometryStep {
   int matches = 0;
   int inliers = 0;
   double metres_per_pixel = 0.0;  // this frame's ground scale
+  // The key points did not give the motion and the frames' dense textures
+  // did (RegisterDense); `motion.inliers` is then 0.
+  bool dense = false;
+  double dense_correlation = 0.0;  // ECC's coefficient when `dense`
 };
 
 // Frame-to-frame visual odometry for one vehicle: each frame is matched to
@@ -45,6 +49,12 @@ struct OdometryStep {
 // focal length when it has one (`altitude_m`), otherwise the previous
 // frame's times the motion's scale change (the camera rose by that factor),
 // pulled toward the camera model's by `altitude_reversion`.
+//
+// When the key points give no motion, or one on fewer than 30 inliers
+// (sand, silt, murky water), and both frames carry a dense texture, the
+// frames are registered densely (RegisterDense: a rigid motion, scale 1);
+// when that succeeds it is the step's motion, and the step says so
+// (`dense`).
 //
 // The first frame sets the reference; its step has first_frame = true and
 // the start pose. When a later frame's motion cannot be estimated, AddFrame

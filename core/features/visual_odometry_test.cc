@@ -1,6 +1,7 @@
 #include "core/features/visual_odometry.h"
 
 #include <iostream>
+#include <opencv2/imgproc.hpp>
 
 #include "core/features/sift_extractor.h"
 #include "core/testing/synthetic_seabed.h"
@@ -131,6 +132,63 @@ TEST_F(VisualOdometryTest, LoopDriftStaysBounded) {
   EXPECT_LT(heading_error, 1.0);
   EXPECT_LT(max_error, 0.1);
   EXPECT_GE(min_inliers, 100);
+}
+
+// A straight run and a turn of 5 degrees a frame across sand seen through
+// murky water (contrast halved, blur, noise of 3 grey levels), steps of
+// 10% of the footprint: SIFT gives a few noise key points there and the
+// key-point motion fails, the dense textures carry the odometry.
+TEST(VisualOdometrySandTest, DenseTexturesCarryTheOdometryAcrossSand) {
+  testing::SeabedOptions o;
+  o.width_px = 1536;
+  o.height_px = 1536;
+  o.metres_per_pixel = 0.005;  // 7.68 m square, sand in the middle 6 m
+  o.seed = 21;
+  o.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+  o.regions.push_back({testing::SeabedRegion::Kind::kSand, {3.84, 3.84}, 3.6});
+  auto seabed = testing::SyntheticSeabed::Create(o);
+  ASSERT_TRUE(seabed.ok()) << seabed.status();
+  const CameraModel camera = CameraModel::FromMetresPerPixel(320, 240, 0.005);
+  const SiftExtractor sift = *SiftExtractor::Create({});
+  auto murky = [&](const Pose2d& pose, int seed) {
+    cv::Mat f;
+    seabed->Render(pose, camera).convertTo(f, CV_32F, 0.5, 60.0);
+    cv::GaussianBlur(f, f, cv::Size(), 1.0);
+    cv::Mat noise(f.size(), CV_32F);
+    cv::RNG rng(seed);
+    rng.fill(noise, cv::RNG::NORMAL, 0.0, 3.0);
+    cv::Mat out;
+    cv::Mat(f + noise).convertTo(out, CV_8U);
+    return out;
+  };
+  std::vector<Pose2d> truth = {{2.2, 3.84, 0.0}};
+  for (int i = 1; i < 30; ++i) {
+    const double turn = i < 15 ? 0.0 : 5.0 * kDeg;
+    truth.push_back(Compose(truth.back(), {0.16, 0.0, turn}));
+  }
+  for (bool with_texture : {true, false}) {
+    VisualOdometry vo(camera, {}, truth[0]);
+    int dense = 0;
+    for (size_t i = 0; i < truth.size(); ++i) {
+      const cv::Mat frame = murky(truth[i], static_cast<int>(i));
+      FrameFeatures f = *sift.Extract(frame);
+      if (with_texture) f.texture = MakeDenseTexture(frame);
+      auto step = vo.AddFrame(std::move(f));
+      if (step.ok() && step->dense) ++dense;
+    }
+    const double error = Distance(vo.pose(), truth.back());
+    std::cout << (with_texture ? "with" : "without") << " textures: " << dense
+              << " dense steps, " << vo.failures() << " failed, final error "
+              << error << " m over 4.6 m\n";
+    if (with_texture) {
+      EXPECT_GE(dense, 10);
+      EXPECT_EQ(vo.failures(), 0);
+      EXPECT_LT(error, 0.05);
+    } else {
+      EXPECT_EQ(dense, 0);
+      EXPECT_GE(vo.failures(), 10);  // the scene does starve the key points
+    }
+  }
 }
 
 }  // namespace

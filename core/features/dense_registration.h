@@ -1,0 +1,69 @@
+#ifndef TOPOMAP_CORE_FEATURES_DENSE_REGISTRATION_H_
+#define TOPOMAP_CORE_FEATURES_DENSE_REGISTRATION_H_
+
+#include <Eigen/Core>
+#include <opencv2/core/mat.hpp>
+
+#include "absl/status/statusor.h"
+
+namespace topomap::features {
+
+// A frame's fine texture at reduced resolution, what visual odometry falls
+// back on when the frame has too few SIFT key points to match (sand, silt,
+// murky water): every pixel takes part, so faint ripples and a few pebbles
+// that give SIFT only noise still register.
+//
+// `image` is the band-pass of the undistorted grey frame, downsampled by
+// `factor` (INTER_AREA) to about 160 px wide, then a difference of
+// Gaussians (sigma 1 and 8 texture pixels: the lamp's fall-off and the
+// backscatter's veil are gone, sensor noise is smoothed), scaled to unit
+// standard deviation and stored as int8 at kTextureUnit per sigma (clamped
+// at +-127, about 4 sigma). About 19 KB for a 320 x 240 camera.
+struct DenseTexture {
+  int factor = 0;  // full-resolution pixels per texture pixel; 0 = none
+  cv::Mat image;   // CV_8SC1
+
+  bool empty() const { return factor <= 0 || image.empty(); }
+};
+
+inline constexpr double kTextureUnit = 32.0;  // int8 steps per sigma
+inline constexpr int kTextureTargetWidth = 160;
+
+// The texture of a CV_8UC1 frame. An empty texture for an empty or
+// too-small frame (under 32 x 24 texture pixels). Deterministic.
+DenseTexture MakeDenseTexture(const cv::Mat& grey);
+
+struct DenseMotion {
+  // Current-frame pixels -> previous-frame pixels, full resolution, a
+  // rigid motion (rotation and translation): the same convention as
+  // PlanarMotion::homography, so MotionFromHomography reads it.
+  Eigen::Matrix3d homography = Eigen::Matrix3d::Identity();
+  double correlation = 0.0;  // ECC's correlation coefficient, [-1, 1]
+  double peak = 0.0;         // the phase correlation's response at its start
+};
+
+// Registers `current` to `previous` (textures of two frames of one camera)
+// as a rigid image motion: phase correlation of the previous texture with
+// the current one rotated by each of -10, -5, 0, 5 and 10 degrees gives
+// candidate starts (the vehicle's turn rate is at most 10 degrees a frame,
+// and ECC converges from a few degrees off), the two strongest are refined
+// by ECC (Evangelidis and Psarakis 2008, cv::findTransformECC, Euclidean),
+// and the refinement with the larger correlation wins.
+//
+// It is accepted only when ECC's correlation coefficient reaches 0.35 and
+// the start's phase-correlation peak 0.12: measured over 420 frame pairs of
+// six held-out scenes (sand, dark patches, photographs; water levels 2-4;
+// steps of 10-50% of the footprint), every registration that was wrong by
+// more than 3 px or 1.5 degrees had a correlation of at most 0.25 and a
+// peak of at most 0.11, and the accepted ones were within 0.3 px and 0.2
+// degrees (medians 0.1 px and 0.05 degrees at texture resolution).
+//
+// NotFound when no candidate reaches both bounds (the frames do not
+// overlap, or have no texture in common); InvalidArgument for empty or
+// mismatched textures. Pure function of its arguments.
+absl::StatusOr<DenseMotion> RegisterDense(const DenseTexture& previous,
+                                          const DenseTexture& current);
+
+}  // namespace topomap::features
+
+#endif  // TOPOMAP_CORE_FEATURES_DENSE_REGISTRATION_H_
