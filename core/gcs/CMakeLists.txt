@@ -4,10 +4,11 @@ add_library(topomap_gcs STATIC
     gcs_options.cc
     gcs_validator.cc
     growing_cell_structures.cc
-    prototype_store.cc)
+    prototype_store.cc
+    spatial_grid.cc)
 target_link_libraries(topomap_gcs PUBLIC topomap_common absl::btree absl::flat_hash_map absl::strings)
 
 topomap_add_test(NAME gcs_test
     SOURCES growing_cell_structures_test.cc bmu_search_test.cc gcs_validator_test.cc
-        gcs_quality_test.cc
+        gcs_quality_test.cc spatial_grid_test.cc local_search_test.cc
     LIBS topomap_gcs)

@@ -227,23 +227,85 @@ float SquaredNorm(const float* a, int dimension) {
   return static_cast<float>(sum);
 }
 
+namespace {
+
+// The approximate two best of every query among rows [0, limit) of `rows`
+// whose key norms[r] - 2 x.w_r is finite (free and masked rows carry +inf
+// norms), by row index: one Eigen float GEMM per (query block, row block),
+// reusing one tile buffer.
+std::vector<TopTwo> RankRows(const DescriptorMatrix& queries,
+                             const DescriptorMatrix& rows,
+                             const Eigen::VectorXf& norms, int limit,
+                             int block_nodes, int block_queries) {
+  const int m = static_cast<int>(queries.rows());
+  std::vector<TopTwo> top(m);
+  block_nodes = std::max(1, block_nodes);
+  block_queries = std::max(1, block_queries);
+  DescriptorMatrix tile;  // one allocation reused by every block
+  for (int q0 = 0; q0 < m; q0 += block_queries) {
+    const int qn = std::min(block_queries, m - q0);
+    for (int s0 = 0; s0 < limit; s0 += block_nodes) {
+      const int sn = std::min(block_nodes, limit - s0);
+      tile.resize(qn, sn);
+      tile.noalias() =
+          queries.middleRows(q0, qn) * rows.middleRows(s0, sn).transpose();
+      for (int i = 0; i < qn; ++i) {
+        ScanKeys(norms.data() + s0,
+                 tile.data() + static_cast<Eigen::Index>(i) * sn, sn, s0,
+                 top[q0 + i]);
+      }
+    }
+  }
+  return top;
+}
+
+// Re-scores the two candidates of each query exactly (SquaredDistance) and
+// orders them by (distance, NodeId). `slot_of(index)` maps a row index of
+// the ranking to its store slot.
+template <typename SlotOf>
+std::vector<BmuMatch> Rescore(const DescriptorMatrix& queries,
+                              const PrototypeStore& store,
+                              const std::vector<TopTwo>& top, SlotOf slot_of) {
+  const int m = static_cast<int>(queries.rows());
+  const int dim = store.dimension();
+  std::vector<BmuMatch> out(m);
+  for (int i = 0; i < m; ++i) {
+    out[i].query = i;
+    const float* x = queries.data() + static_cast<Eigen::Index>(i) * dim;
+    const int index[2] = {top[i].first_slot, top[i].second_slot};
+    const int count = index[1] >= 0 ? 2 : (index[0] >= 0 ? 1 : 0);
+    int slots[2];
+    const float* rows[2];
+    float d2[2];
+    for (int k = 0; k < count; ++k) {
+      slots[k] = slot_of(index[k]);
+      rows[k] = store.row(slots[k]);
+    }
+    SquaredDistances(x, rows, count, dim, d2);
+    for (int k = 0; k < count; ++k) Offer(d2[k], store.id(slots[k]), out[i]);
+  }
+  return out;
+}
+
+std::vector<BmuMatch> NoMatches(int m) {
+  std::vector<BmuMatch> out(m);
+  for (int i = 0; i < m; ++i) out[i].query = i;
+  return out;
+}
+
+}  // namespace
+
 std::vector<BmuMatch> FindBestMatchesBatched(const DescriptorMatrix& queries,
                                              const PrototypeStore& store,
                                              int block_nodes, int block_queries,
                                              NodeId before) {
   const int m = static_cast<int>(queries.rows());
-  std::vector<BmuMatch> out(m);
-  for (int i = 0; i < m; ++i) out[i].query = i;
-  const int dim = store.dimension();
   const int limit = store.slot_limit();
-  if (queries.cols() != dim || store.size() == 0 || m == 0) return out;
-  block_nodes = std::max(1, block_nodes);
-  block_queries = std::max(1, block_queries);
-
+  if (queries.cols() != store.dimension() || store.size() == 0 || m == 0) {
+    return NoMatches(m);
+  }
   // Candidate slots by approximate key ||w||^2 - 2 x.w (||x||^2 is constant
   // per query and cannot change the ranking).
-  std::vector<TopTwo> top(m);
-  const DescriptorMatrix& protos = store.matrix();
   // Cells at or after `before` get +inf keys, as free slots have.
   Eigen::VectorXf masked;
   if (before.value() != kAnyNode.value()) {
@@ -256,34 +318,47 @@ std::vector<BmuMatch> FindBestMatchesBatched(const DescriptorMatrix& queries,
   }
   const Eigen::VectorXf& norms =
       masked.size() > 0 ? masked : store.squared_norms();
-  DescriptorMatrix tile;  // one allocation reused by every block
-  for (int q0 = 0; q0 < m; q0 += block_queries) {
-    const int qn = std::min(block_queries, m - q0);
-    for (int s0 = 0; s0 < limit; s0 += block_nodes) {
-      const int sn = std::min(block_nodes, limit - s0);
-      tile.resize(qn, sn);
-      tile.noalias() =
-          queries.middleRows(q0, qn) * protos.middleRows(s0, sn).transpose();
-      for (int i = 0; i < qn; ++i) {
-        ScanKeys(norms.data() + s0,
-                 tile.data() + static_cast<Eigen::Index>(i) * sn, sn, s0,
-                 top[q0 + i]);
-      }
-    }
-  }
   // Free (and masked) slots have +inf keys, so a candidate slot is always
   // live and allowed.
-  for (int i = 0; i < m; ++i) {
-    const float* x = queries.data() + static_cast<Eigen::Index>(i) * dim;
-    const int slots[2] = {top[i].first_slot, top[i].second_slot};
-    const int count = slots[1] >= 0 ? 2 : (slots[0] >= 0 ? 1 : 0);
-    const float* rows[2];
-    float d2[2];
-    for (int k = 0; k < count; ++k) rows[k] = store.row(slots[k]);
-    SquaredDistances(x, rows, count, dim, d2);
-    for (int k = 0; k < count; ++k) Offer(d2[k], store.id(slots[k]), out[i]);
+  return Rescore(queries, store,
+                 RankRows(queries, store.matrix(), norms, limit, block_nodes,
+                          block_queries),
+                 [](int slot) { return slot; });
+}
+
+std::vector<BmuMatch> FindBestMatchesAmong(const DescriptorMatrix& queries,
+                                           const PrototypeStore& store,
+                                           std::vector<int> slots,
+                                           NodeId before, int block_nodes,
+                                           int block_queries) {
+  const int m = static_cast<int>(queries.rows());
+  const int dim = store.dimension();
+  if (queries.cols() != dim || m == 0) return NoMatches(m);
+  // Only live allowed slots, in NodeId order: the ranking's ties then go
+  // to the lower id whatever order the caller listed them in, and the
+  // gathered rows are the same wherever the cells sit in the store.
+  slots.erase(std::remove_if(slots.begin(), slots.end(),
+                             [&](int s) {
+                               return s < 0 || s >= store.slot_limit() ||
+                                      !store.live(s) ||
+                                      store.id(s).value() >= before.value();
+                             }),
+              slots.end());
+  std::sort(slots.begin(), slots.end(),
+            [&](int a, int b) { return store.id(a) < store.id(b); });
+  slots.erase(std::unique(slots.begin(), slots.end()), slots.end());
+  const int n = static_cast<int>(slots.size());
+  if (n == 0) return NoMatches(m);
+  DescriptorMatrix rows(n, dim);
+  Eigen::VectorXf norms(n);
+  for (int k = 0; k < n; ++k) {
+    rows.row(k) =
+        Eigen::Map<const Eigen::RowVectorXf>(store.row(slots[k]), dim);
+    norms[k] = store.squared_norms()[slots[k]];
   }
-  return out;
+  return Rescore(queries, store,
+                 RankRows(queries, rows, norms, n, block_nodes, block_queries),
+                 [&](int index) { return slots[index]; });
 }
 
 BmuMatch FindBestMatchExact(const float* query, const PrototypeStore& store) {
@@ -291,6 +366,18 @@ BmuMatch FindBestMatchExact(const float* query, const PrototypeStore& store) {
   const int dim = store.dimension();
   for (int slot = 0; slot < store.slot_limit(); ++slot) {
     if (!store.live(slot)) continue;
+    Offer(SquaredDistance(query, store.row(slot), dim), store.id(slot), m);
+  }
+  return m;
+}
+
+BmuMatch FindBestMatchExactAmong(const float* query,
+                                 const PrototypeStore& store,
+                                 const std::vector<int>& slots) {
+  BmuMatch m;
+  const int dim = store.dimension();
+  for (int slot : slots) {
+    if (slot < 0 || slot >= store.slot_limit() || !store.live(slot)) continue;
     Offer(SquaredDistance(query, store.row(slot), dim), store.id(slot), m);
   }
   return m;

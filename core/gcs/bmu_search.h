@@ -47,11 +47,32 @@ std::vector<BmuMatch> FindBestMatchesBatched(
     int block_nodes = kBmuBlockNodes, int block_queries = kBmuBlockQueries,
     NodeId before = kAnyNode);
 
+// The same search as FindBestMatchesBatched, over the cells in `slots`
+// only (local search: the cells near where a tracked vehicle is, see
+// GrowingCellStructures::FindBestMatches). Slots that are free, out of
+// range, listed twice or hold a cell with an id at or after `before` are
+// ignored; the listed order does not matter. The rows are gathered in
+// NodeId order and ranked exactly as the global search ranks them, so when
+// the global winner (or runner-up) is among `slots` this search reports it
+// too, with the same exact distance; the ranking keys are float
+// expansions, so, as for the global search, the two can only disagree when
+// distances agree to float rounding. Every match is invalid when no slot
+// is left or the column count is wrong. Cost: O(|slots| x queries), never
+// O(store). Pure function of its arguments.
+std::vector<BmuMatch> FindBestMatchesAmong(
+    const DescriptorMatrix& queries, const PrototypeStore& store,
+    std::vector<int> slots, NodeId before = kAnyNode,
+    int block_nodes = kBmuBlockNodes, int block_queries = kBmuBlockQueries);
+
 // Exhaustive exact search of one query (store.dimension() floats), one
 // SquaredDistance per live slot. The reference the batched search is
 // tested against, and the fallback of training when a frame-start winner
 // was deleted.
 BmuMatch FindBestMatchExact(const float* query, const PrototypeStore& store);
+// The same over the live slots of `slots` (free ones are skipped).
+BmuMatch FindBestMatchExactAmong(const float* query,
+                                 const PrototypeStore& store,
+                                 const std::vector<int>& slots);
 
 }  // namespace topomap::gcs
 

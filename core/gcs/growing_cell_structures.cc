@@ -76,9 +76,41 @@ void GrowingCellStructures::ForEachNode(
 }
 
 std::vector<BmuMatch> GrowingCellStructures::FindBestMatches(
-    const DescriptorMatrix& queries, NodeId before) const {
+    const DescriptorMatrix& queries, NodeId before,
+    const std::optional<WorldBox>& region) const {
+  if (std::optional<std::vector<int>> local = LocalSlots(region)) {
+    return FindBestMatchesAmong(queries, store_, *std::move(local), before);
+  }
   return FindBestMatchesBatched(queries, store_, kBmuBlockNodes,
                                 kBmuBlockQueries, before);
+}
+
+std::optional<std::vector<int>> GrowingCellStructures::LocalSlots(
+    const std::optional<WorldBox>& region) const {
+  if (!region) return std::nullopt;
+  std::vector<int> slots;
+  grid_.Query(*region, slots);
+  // An empty box has no winner to offer; one holding most of the map
+  // saves little over the global search, which is then the exact answer.
+  if (slots.empty() || static_cast<double>(slots.size()) >
+                           kLocalSearchMaxShare * static_cast<double>(size())) {
+    return std::nullopt;
+  }
+  return slots;
+}
+
+std::vector<NodeId> GrowingCellStructures::CellsIn(const WorldBox& box) const {
+  std::vector<int> slots;
+  grid_.Query(box, slots);
+  std::vector<NodeId> ids;
+  ids.reserve(slots.size());
+  for (int slot : slots) ids.push_back(nodes_[slot].id);
+  std::sort(ids.begin(), ids.end());
+  return ids;
+}
+
+void GrowingCellStructures::SetIndexBucket(double metres) {
+  if (metres > 0.0 && std::isfinite(metres)) grid_.Rebucket(metres);
 }
 
 absl::Status GrowingCellStructures::MoveNodePosition(
@@ -92,6 +124,7 @@ absl::Status GrowingCellStructures::MoveNodePosition(
         absl::StrCat("MoveNodePosition: no cell ", id.value()));
   }
   nodes_[slot].position += delta;
+  grid_.Move(slot, nodes_[slot].position);
   return absl::OkStatus();
 }
 
@@ -123,6 +156,7 @@ int GrowingCellStructures::CreateCell(const float* prototype,
   slot_of_.emplace(id, slot);
   slot_by_id_[id.value()] = slot;
   mean_dirty_[slot] = 1;
+  grid_.Insert(slot, position);
   return slot;
 }
 
@@ -136,6 +170,7 @@ void GrowingCellStructures::RemoveCell(int slot) {
   slot_of_.erase(n.id);
   slot_by_id_.erase(n.id.value());
   store_.Remove(slot);
+  grid_.Remove(slot);
   n = Node();
   n.id = NodeId(-1);
 }
@@ -300,6 +335,7 @@ void GrowingCellStructures::RecordWin(int slot, float distance2,
   } else {
     n.position += weight * options_.position_rate * (position - n.position);
   }
+  grid_.Move(slot, n.position);
   n.last_update = timestamp;
 }
 
@@ -354,7 +390,7 @@ int GrowingCellStructures::ChooseWinner(const DescriptorMatrix& inputs, int row,
   const float* x = inputs.row(row).data();
   int slot = SlotOf(frame_start.best);
   if (slot < 0) slot = SlotOf(frame_start.second);
-  if (slot < 0) slot = SlotOf(FindBestMatchExact(x, store_).best);
+  if (slot < 0) slot = ExactWinnerSlot(x);
   float best = SquaredDistance(x, store_.row(slot), options_.dimension);
   // Cells made from an input of this frame are screened by their distance
   // to that input (the cell as created: the same frame-start view as the
@@ -385,12 +421,35 @@ int GrowingCellStructures::ChooseWinner(const DescriptorMatrix& inputs, int row,
   return slot;
 }
 
+int GrowingCellStructures::ExactWinnerSlot(const float* x) const {
+  if (frame_local_) {
+    // Frame-start cells only: a candidate's slot may have been freed and
+    // given to a cell of this frame, which ChooseWinner checks anyway;
+    // skipping it keeps the answer independent of the slot layout.
+    BmuMatch m;
+    for (int slot : frame_slots_) {
+      if (!store_.live(slot) || !(store_.id(slot) < frame_first_new_)) {
+        continue;
+      }
+      const float d = SquaredDistance(x, store_.row(slot), options_.dimension);
+      if (m.best.value() < 0 || d < m.best_distance2 ||
+          (d == m.best_distance2 && store_.id(slot) < m.best)) {
+        m.best = store_.id(slot);
+        m.best_distance2 = d;
+      }
+    }
+    if (m.best.value() >= 0) return SlotOf(m.best);
+  }
+  return SlotOf(FindBestMatchExact(x, store_).best);
+}
+
 // --------------------------------------------------------------- training
 
 absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
     const DescriptorMatrix& inputs,
     const std::vector<Eigen::Vector2d>& positions, int64_t timestamp,
-    TrainMode mode, double position_weight, NodeId weigh_before) {
+    TrainMode mode, double position_weight, NodeId weigh_before,
+    const std::optional<WorldBox>& region) {
   const int rows = static_cast<int>(inputs.rows());
   if (!(position_weight >= 0.0 && position_weight <= 1.0)) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -441,11 +500,19 @@ absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
   }
   if (row == rows) return summary;
 
-  // One batched search against the network as it is now.
+  // One batched search against the network as it is now: over the cells
+  // in `region`, or all of them.
+  std::optional<std::vector<int>> local = LocalSlots(region);
+  frame_local_ = local.has_value();
+  frame_slots_ = local ? *std::move(local) : std::vector<int>();
+  frame_first_new_ = NodeId(next_id_);
+  const auto search = [&](const DescriptorMatrix& q) {
+    return frame_local_ ? FindBestMatchesAmong(q, store_, frame_slots_)
+                        : FindBestMatchesBatched(q, store_);
+  };
   const std::vector<BmuMatch> matches =
-      row == 0 ? FindBestMatchesBatched(inputs, store_)
-               : FindBestMatchesBatched(
-                     DescriptorMatrix(inputs.bottomRows(rows - row)), store_);
+      row == 0 ? search(inputs)
+               : search(DescriptorMatrix(inputs.bottomRows(rows - row)));
   std::vector<Created> created;  // cells made during this frame
   frame_gram_.ready = false;
   double error_sum = 0.0;
@@ -468,7 +535,7 @@ absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
     if (far && !MakeRoom(summary)) far = false;
     if (far && !store_.live(winner)) {
       // Making room deleted the winner: the exact winner of what is left.
-      winner = SlotOf(FindBestMatchExact(x, store_).best);
+      winner = ExactWinnerSlot(x);
       d2 = SquaredDistance(x, store_.row(winner), dim);
       far = std::sqrt(static_cast<double>(d2)) > limit;
     }

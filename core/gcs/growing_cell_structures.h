@@ -4,6 +4,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <vector>
 
 #include "absl/container/btree_map.h"
@@ -15,6 +16,7 @@
 #include "core/gcs/gcs_options.h"
 #include "core/gcs/gcs_types.h"
 #include "core/gcs/prototype_store.h"
+#include "core/gcs/spatial_grid.h"
 
 namespace topomap::gcs {
 
@@ -67,6 +69,20 @@ namespace topomap::gcs {
 // distances independent of memory layout), so replaying logged frames on a
 // restored state reproduces the network bit for bit.
 //
+// Local search (docs/ARCHITECTURE.md, "Local search"): the cells' world
+// positions are indexed in a SpatialGrid, derived state kept up to date on
+// every create, delete and position change (RecordWin's position update,
+// MoveNodePosition, restore) and never stored. Train and FindBestMatches
+// take an optional world box; with one, the winners (eq. 1) are searched
+// for among the cells positioned inside it only, an exact search of the
+// same kind (FindBestMatchesAmong), so a winner found in the box is the
+// global winner whenever the global winner lies in the box. The search is
+// global instead when the box holds no cell, or more than
+// kLocalSearchMaxShare of all cells (it would cost as much). Which cells a
+// box holds depends only on the cells' positions, so results do not depend
+// on the grid's bucket size or on the slot layout, and replay after a
+// restore stays bit-identical.
+//
 // Signal-counter decay is lazy: counters are kept relative to one global
 // scale, so a signal costs O(degree * dimension), not O(cells); Train folds
 // the scale back into the counters (O(cells)) before it returns, so every
@@ -82,6 +98,9 @@ namespace topomap::gcs {
 // references to nodes stay valid until the next non-const call.
 class GrowingCellStructures {
  public:
+  // A box holding more than this share of the cells is searched globally.
+  static constexpr double kLocalSearchMaxShare = 0.5;
+
   // Aborts the process if `options` is invalid; use Create to get a status.
   explicit GrowingCellStructures(const GcsOptions& options);
   // InvalidArgument if options.Validate() fails.
@@ -99,19 +118,33 @@ class GrowingCellStructures {
   // It applies to cells with an id below `weigh_before`; later cells (the
   // ones laid down along with the uncertain pose, which share its error)
   // move at full weight. InvalidArgument outside [0, 1].
+  // With `region`, the frame-start winners are the best cells among those
+  // positioned inside it (see "Local search" above); the cells created
+  // during the frame are checked wherever they lie, as without one.
   absl::StatusOr<TrainSummary> Train(
       const DescriptorMatrix& inputs,
       const std::vector<Eigen::Vector2d>& positions, int64_t timestamp,
       TrainMode mode = TrainMode::kGrow, double position_weight = 1.0,
-      NodeId weigh_before = kAnyNode);
+      NodeId weigh_before = kAnyNode,
+      const std::optional<WorldBox>& region = std::nullopt);
 
   // Exact batched best and second-best cells of each query (see
   // bmu_search.h: one blocked float GEMM, memory bounded at any size,
   // distances re-scored exactly), among the cells with an id below
-  // `before`. queries.cols() must be options().dimension, otherwise every
-  // match is invalid.
-  std::vector<BmuMatch> FindBestMatches(const DescriptorMatrix& queries,
-                                        NodeId before = kAnyNode) const;
+  // `before`, and with `region` among those positioned inside it (see
+  // "Local search" above). queries.cols() must be options().dimension,
+  // otherwise every match is invalid.
+  std::vector<BmuMatch> FindBestMatches(
+      const DescriptorMatrix& queries, NodeId before = kAnyNode,
+      const std::optional<WorldBox>& region = std::nullopt) const;
+
+  // The cells whose world position lies inside `box`, ascending (the
+  // spatial index, exact).
+  std::vector<NodeId> CellsIn(const WorldBox& box) const;
+  // Buckets of the spatial index, metres (default 1; a camera map uses its
+  // footprint width). Only speed depends on it. Ignored unless > 0, finite.
+  void SetIndexBucket(double metres);
+  double index_bucket() const { return grid_.bucket_m(); }
 
   // The id the next cell created will get: every cell that exists now has
   // a lower one.
@@ -144,6 +177,15 @@ class GrowingCellStructures {
 
  private:
   int SlotOf(NodeId id) const;
+  // The slots of the cells inside `region`, or nullopt for a global search
+  // (no region, an empty one, or one holding more than
+  // kLocalSearchMaxShare of the cells).
+  std::optional<std::vector<int>> LocalSlots(
+      const std::optional<WorldBox>& region) const;
+  // The exact best cell of `x` among the current frame's candidates that
+  // still exist (cells of the frame's start only), or of every cell when
+  // the frame searches globally or none is left.
+  int ExactWinnerSlot(const float* x) const;
   int CreateCell(const float* prototype, const Eigen::Vector2d& position,
                  int64_t timestamp);
   void RemoveCell(int slot);
@@ -241,8 +283,13 @@ class GrowingCellStructures {
   std::vector<int> unsynced_slots_;  // norm + Node::prototype out of date
   std::vector<int> moved_slots_;     // mean distances not yet marked dirty
   FrameGram frame_gram_;
-  double position_weight_ = 1.0;    // of the frame being trained
-  NodeId weigh_before_ = kAnyNode;  // cells it applies to
+  SpatialGrid grid_;  // world positions by slot (derived, never stored)
+  // The current frame's local candidates (frame_local_ false: global).
+  bool frame_local_ = false;
+  std::vector<int> frame_slots_;
+  NodeId frame_first_new_ = kAnyNode;  // next_id at the frame's start
+  double position_weight_ = 1.0;       // of the frame being trained
+  NodeId weigh_before_ = kAnyNode;     // cells it applies to
 };
 
 // Checks the live graph: symmetric edges, no self-loops, no duplicate
