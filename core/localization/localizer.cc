@@ -97,11 +97,10 @@ absl::Status LocalizerOptions::Validate() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<Candidates> FindCandidates(const gcs::GrowingCellStructures& map,
-                                          const DescriptorMatrix& descriptors,
-                                          const OffsetMatrix& offsets,
-                                          const LocalizerOptions& options,
-                                          NodeId before) {
+absl::StatusOr<Candidates> FindCandidates(
+    const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
+    const OffsetMatrix& offsets, const LocalizerOptions& options, NodeId before,
+    const std::optional<gcs::WorldBox>& region) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   if (descriptors.rows() != offsets.rows()) {
     return absl::InvalidArgumentError(
@@ -125,7 +124,8 @@ absl::StatusOr<Candidates> FindCandidates(const gcs::GrowingCellStructures& map,
   Candidates out;
   out.descriptors = static_cast<int>(descriptors.rows());
   std::vector<Vote>& votes = out.votes;
-  for (const gcs::BmuMatch& m : map.FindBestMatches(descriptors, before)) {
+  for (const gcs::BmuMatch& m :
+       map.FindBestMatches(descriptors, before, region)) {
     if (m.best.value() < 0 || m.best_distance2 > max_d2) continue;
     if (options.ratio < 1 && std::isfinite(m.second_distance2) &&
         m.best_distance2 > ratio2 * m.second_distance2) {
@@ -136,6 +136,15 @@ absl::StatusOr<Candidates> FindCandidates(const gcs::GrowingCellStructures& map,
         {m.query, m.best, node->position, offsets.row(m.query).transpose()});
   }
   return out;
+}
+
+gcs::WorldBox LocalSearchBox(const Eigen::Vector2d& position,
+                             const OffsetMatrix& offsets, double margin,
+                             const LocalizerOptions& options) {
+  const double reach =
+      offsets.rows() > 0 ? offsets.rowwise().norm().maxCoeff() : 0.0;
+  return gcs::WorldBox::Around(
+      position, reach * (1.0 + options.max_scale_mismatch) + margin);
 }
 
 absl::StatusOr<Localization> Place(const Candidates& matched,

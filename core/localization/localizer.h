@@ -125,11 +125,24 @@ absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
 // Localize in two halves: the candidate matches (distance and ratio test),
 // with Localize's InvalidArgument errors, and the placement from them with
 // its NotFound errors. Localize(...) is Place(FindCandidates(...)).
-absl::StatusOr<Candidates> FindCandidates(const gcs::GrowingCellStructures& map,
-                                          const DescriptorMatrix& descriptors,
-                                          const OffsetMatrix& offsets,
-                                          const LocalizerOptions& options,
-                                          NodeId before = gcs::kAnyNode);
+// With `region` (local search while tracking, see LocalSearchBox), each
+// descriptor's best and second-best cells are those among the cells
+// positioned in the region (GrowingCellStructures::FindBestMatches), so the
+// ratio test compares cells of the region only.
+absl::StatusOr<Candidates> FindCandidates(
+    const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
+    const OffsetMatrix& offsets, const LocalizerOptions& options,
+    NodeId before = gcs::kAnyNode,
+    const std::optional<gcs::WorldBox>& region = std::nullopt);
+
+// The world box holding every cell that a frame taken within `margin`
+// metres of `position` can see: the vehicle's position plus the longest
+// offset at the largest ground scale Place accepts (1 +
+// max_scale_mismatch), whatever the heading, plus `margin` (the pose's
+// uncertainty and the correction gate, MapState::Apply).
+gcs::WorldBox LocalSearchBox(const Eigen::Vector2d& position,
+                             const OffsetMatrix& offsets, double margin,
+                             const LocalizerOptions& options);
 absl::StatusOr<Localization> Place(const Candidates& matched,
                                    std::optional<double> heading_prior,
                                    const LocalizerOptions& options);
