@@ -33,6 +33,13 @@ std::vector<Eigen::Vector2d> WorldPositions(
   return out;
 }
 
+// Buckets of a sensor map's spatial index: a camera's footprint width (a
+// local search's box spans a few of them), 1 m for other sensors.
+double IndexBucket(const SensorConfig& config) {
+  if (config.kind != SensorKind::kCamera) return 1.0;
+  return config.camera.width * config.camera.MetresPerPixel();
+}
+
 std::vector<NodeId> Unique(std::vector<NodeId> ids) {
   std::sort(ids.begin(), ids.end());
   ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
@@ -95,6 +102,7 @@ absl::Status MapState::AddSensor(const SensorConfig& config) {
                              options_.max_descriptors_per_frame));
   TOPOMAP_ASSIGN_OR_RETURN(auto network,
                            gcs::GrowingCellStructures::Create(config.gcs));
+  network.SetIndexBucket(IndexBucket(config));
   sensors_.push_back(std::make_unique<SensorMap>(
       SensorMap{config, std::move(pipeline), std::move(network)}));
   return absl::OkStatus();
@@ -306,6 +314,20 @@ absl::StatusOr<IngestResult> MapState::Apply(
       std::max(options_.correction_gate_footprints * footprint,
                3.0 * std::sqrt(2.0 * vehicle.position_variance));
   const double heading_sigma = std::sqrt(vehicle.heading_variance);
+  // Local search (docs/ARCHITECTURE.md): a tracked vehicle's frame is
+  // matched, for localisation and for training, only against the cells it
+  // can see from where it may be: its footprint (the longest offset) around
+  // the pose, widened by 3 sigma of the pose and the correction gate, so
+  // every fix the gate would take is still found. A vehicle being searched
+  // for (new, lost, or too uncertain) is matched against the whole map.
+  const double local_margin =
+      gate + 3.0 * std::sqrt(2.0 * vehicle.position_variance);
+  auto local_box = [&](const Pose2d& at, size_t i,
+                       const SensorMap* s) -> std::optional<gcs::WorldBox> {
+    if (searching) return std::nullopt;
+    return localization::LocalSearchBox(at.translation(), offsets[i],
+                                        local_margin, s->config.localizer);
+  };
   struct SensorFix {
     SensorMap* sensor;
     localization::Localization fix;
@@ -340,7 +362,8 @@ absl::StatusOr<IngestResult> MapState::Apply(
     if (s->gcs.size() == 0) continue;
     const localization::LocalizerOptions& lo = s->config.localizer;
     auto matched = localization::FindCandidates(s->gcs, p.features.descriptors,
-                                                offsets[i], lo, map_before(s));
+                                                offsets[i], lo, map_before(s),
+                                                local_box(predicted, i, s));
     if (!matched.ok()) continue;
     // A tracked vehicle is looked for around its predicted heading, within
     // a gate that widens with the heading's uncertainty. It is not looked
@@ -535,10 +558,10 @@ absl::StatusOr<IngestResult> MapState::Apply(
       SensorMap* s = mutable_sensor(p.sensor);
       TOPOMAP_ASSIGN_OR_RETURN(
           gcs::TrainSummary summary,
-          s->gcs.Train(p.features.descriptors,
-                       WorldPositions(offsets[i], corrected),
-                       frame.timestamp_us, gcs::TrainMode::kGrow,
-                       position_weight, map_before(s)));
+          s->gcs.Train(
+              p.features.descriptors, WorldPositions(offsets[i], corrected),
+              frame.timestamp_us, gcs::TrainMode::kGrow, position_weight,
+              map_before(s), local_box(corrected, i, s)));
       result.nodes_added += summary.inserted.size();
       result.nodes_removed += summary.removed.size();
       if (changes != nullptr) {

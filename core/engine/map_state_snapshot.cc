@@ -63,9 +63,13 @@ absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
                            Create(snap.id, snap.options));
   for (const SensorSnapshot& s : snap.sensors) {
     TOPOMAP_RETURN_IF_ERROR(state->AddSensor(s.config));
+    // The spatial index is derived state: rebuilt from the cells' positions
+    // (FromState), in the buckets AddSensor chose.
+    const double bucket = state->sensors_.back()->gcs.index_bucket();
     TOPOMAP_ASSIGN_OR_RETURN(
         state->sensors_.back()->gcs,
         gcs::GrowingCellStructures::FromState(s.config.gcs, s.gcs));
+    state->sensors_.back()->gcs.SetIndexBucket(bucket);
   }
   for (const map::Place& p : snap.places) {
     TOPOMAP_RETURN_IF_ERROR(state->places_.RestorePlace(p));

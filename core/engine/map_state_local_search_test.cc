@@ -1,0 +1,115 @@
+// Local search while tracking (docs/ARCHITECTURE.md, "Local search"): a
+// tracked vehicle's frames are matched against the cells near it only.
+#include <gtest/gtest.h>
+
+#include <map>
+#include <opencv2/core.hpp>
+
+#include "core/engine/map_state.h"
+#include "core/gcs/gcs_validator.h"
+#include "core/testing/image_encoding.h"
+#include "core/testing/synthetic_seabed.h"
+#include "core/testing/trajectories.h"
+
+namespace topomap::engine {
+namespace {
+
+constexpr double kMpp = 0.005;
+
+CameraModel Camera() { return CameraModel::FromMetresPerPixel(320, 240, kMpp); }
+
+FrameInput Frame(const std::string& vehicle, int64_t seq) {
+  FrameInput f;
+  f.map = MapId("local");
+  f.vehicle = VehicleId(vehicle);
+  f.sequence = seq;
+  f.timestamp_us = (seq + 1) * 33'366;
+  return f;
+}
+
+// Every cell of `state` again, `shift` away, under new ids: a stretch of
+// seabed that looks exactly like the mapped one (a repeating seabed).
+void AddLookAlike(gcs::GcsState& state, const Eigen::Vector2d& shift) {
+  const int64_t offset = state.next_id;
+  const std::vector<gcs::Node> originals = state.nodes;
+  for (gcs::Node n : originals) {
+    n.id = NodeId(n.id.value() + offset);
+    n.position += shift;
+    for (NodeId& nb : n.neighbours) nb = NodeId(nb.value() + offset);
+    state.nodes.push_back(std::move(n));
+  }
+  state.next_id = 2 * offset;
+}
+
+// With an exact copy of the map 60 m away, a global search finds every
+// descriptor's cell twice at the same distance, and the ratio test throws
+// all the matches away (so the old search never localised here). The local
+// search only sees the cells around the vehicle, which still localise it.
+TEST(MapStateLocalSearchTest, ALookAlikeFarAwayDoesNotHideTheCellsNearby) {
+  cv::setNumThreads(1);
+  testing::SeabedOptions options;
+  options.width_px = 2048;
+  options.height_px = 2048;
+  options.metres_per_pixel = kMpp;
+  options.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+  auto seabed = testing::SyntheticSeabed::Create(options);
+  ASSERT_TRUE(seabed.ok()) << seabed.status();
+  auto state = MapState::Create(MapId("local"), MapOptions());
+  ASSERT_TRUE(state.ok()) << state.status();
+  ASSERT_TRUE((*state)
+                  ->AddSensor(SensorConfig::Camera(SensorId("cam"), Camera()))
+                  .ok());
+  const std::vector<Pose2d> truth =
+      testing::LoopTrajectory({5.0, 5.0}, 1.5, 100, 1);
+  constexpr int kFrames = 6;
+  std::vector<Perception> seen;
+  for (int k = 0; k < kFrames; ++k) {
+    SensorObservation obs;
+    obs.sensor = SensorId("cam");
+    obs.image = testing::EncodePng(seabed->Render(truth[k], Camera()));
+    auto p = (*state)->sensor(SensorId("cam"))->pipeline->Perceive(obs);
+    ASSERT_TRUE(p.ok()) << p.status();
+    seen.push_back(*std::move(p));
+  }
+  for (int k = 0; k < kFrames; ++k) {
+    FrameInput f = Frame("surveyor", k);
+    if (k == 0) f.pose_prior = truth[0];
+    ASSERT_TRUE((*state)->Apply(f, {seen[k]}, nullptr).ok());
+  }
+  MapSnapshot snapshot = (*state)->Export();
+  AddLookAlike(snapshot.sensors[0].gcs, {60.0, 0.0});
+  auto copied = MapState::FromSnapshot(snapshot);
+  ASSERT_TRUE(copied.ok()) << copied.status();
+  const gcs::GrowingCellStructures& network =
+      (*copied)->sensor(SensorId("cam"))->gcs;
+  ASSERT_TRUE(gcs::ValidateGraph(network).ok());
+
+  std::map<int64_t, int64_t> copy_wins;  // the look-alike's win counts
+  network.ForEachNode([&](const gcs::Node& n) {
+    if (n.position.x() > 30.0) copy_wins[n.id.value()] = n.win_count;
+  });
+  ASSERT_FALSE(copy_wins.empty());
+
+  // A second vehicle over the same stretch, placed by a prior, tracked.
+  int localized = 0;
+  for (int k = 0; k < kFrames; ++k) {
+    FrameInput f = Frame("tracker", k);
+    if (k == 0) f.pose_prior = truth[0];
+    auto r = (*copied)->Apply(f, {seen[k]}, nullptr);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(r->tracking, TrackingState::kTracking) << k;
+    if (!r->localized) continue;
+    ++localized;
+    EXPECT_LT(Distance(r->corrected_pose, truth[k]), 0.02) << k;
+  }
+  EXPECT_GE(localized, kFrames / 2);
+  // And no cell of the look-alike won an observation made 60 m away.
+  network.ForEachNode([&](const gcs::Node& n) {
+    if (n.position.x() > 30.0) {
+      EXPECT_EQ(n.win_count, copy_wins[n.id.value()]) << n.id;
+    }
+  });
+}
+
+}  // namespace
+}  // namespace topomap::engine
