@@ -42,9 +42,10 @@ void AddLookAlike(gcs::GcsState& state, const Eigen::Vector2d& shift) {
 }
 
 // With an exact copy of the map 60 m away, a global search finds every
-// descriptor's cell twice at the same distance, and the ratio test throws
-// all the matches away (so the old search never localised here). The local
-// search only sees the cells around the vehicle, which still localise it.
+// descriptor's cell twice, and the old search took the copy: the tracked
+// vehicle was relocalised 60 m away (kRelocalized) and trained the copy.
+// The local search only sees the cells around the vehicle, which keep it
+// where it is.
 TEST(MapStateLocalSearchTest, ALookAlikeFarAwayDoesNotHideTheCellsNearby) {
   cv::setNumThreads(1);
   testing::SeabedOptions options;
