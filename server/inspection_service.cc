@@ -59,6 +59,7 @@ void CopyGraph(const engine::MapState& state, bool trajectories,
       v1::TrajectoryPoint* p = t.add_trajectory();
       p->set_sequence(r.sequence);
       p->set_run(r.run);
+      p->set_timestamp_us(r.timestamp_us);
       PoseToProto(r.odometry_pose, p->mutable_odometry_pose());
       PoseToProto(r.corrected_pose, p->mutable_corrected_pose());
       p->set_placed(r.placed);

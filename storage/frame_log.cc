@@ -128,15 +128,17 @@ absl::StatusOr<std::vector<std::pair<VehicleId, engine::IngestResult>>>
 ReadHistory(Database& db, const MapId& map, int64_t through) {
   TOPOMAP_ASSIGN_OR_RETURN(
       ScopedStatement s,
-      db.Cached("SELECT vehicle, sequence, " TOPOMAP_RESULT_COLUMNS
-                " FROM frames WHERE map = ? AND log_id <= ? ORDER BY log_id"));
+      db.Cached(
+          "SELECT vehicle, sequence, timestamp_us, " TOPOMAP_RESULT_COLUMNS
+          " FROM frames WHERE map = ? AND log_id <= ? ORDER BY log_id"));
   s->Bind(1, map.value()).Bind(2, through);
   std::vector<std::pair<VehicleId, engine::IngestResult>> out;
   while (true) {
     TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
     if (!row) break;
-    out.emplace_back(VehicleId(s->ColumnText(0)),
-                     ReadResult(*s, 2, s->ColumnInt(1)));
+    engine::IngestResult r = ReadResult(*s, 3, s->ColumnInt(1));
+    r.timestamp_us = s->ColumnInt(2);
+    out.emplace_back(VehicleId(s->ColumnText(0)), std::move(r));
   }
   return out;
 }
@@ -177,6 +179,7 @@ absl::StatusOr<std::vector<engine::LoggedFrame>> ReadReplay(Database& db,
     }
     f.frame.observations = *std::move(obs);
     f.result = ReadResult(*s, 8, f.frame.sequence);
+    f.result.timestamp_us = f.frame.timestamp_us;
     f.frame.run = f.result.run;
     f.frame.content_digest = f.result.content_digest;
     out.push_back(std::move(f));

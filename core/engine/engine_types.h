@@ -207,6 +207,7 @@ struct FrameInput {
 struct IngestResult {
   int64_t run = 0;
   int64_t sequence = 0;
+  int64_t timestamp_us = 0;  // the frame's capture time, as it was sent
   // The frame's FrameDigest; tells a resent frame (same digest: answered
   // as a duplicate) from another frame under the same run and sequence
   // (refused). Empty for frames logged before digests (schema version 3).

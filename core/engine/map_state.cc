@@ -247,6 +247,7 @@ absl::StatusOr<IngestResult> MapState::Apply(
   IngestResult result;
   result.run = frame.run;
   result.sequence = frame.sequence;
+  result.timestamp_us = frame.timestamp_us;
   result.content_digest = frame.content_digest;
   for (const Perception& p : perceptions) {
     result.keypoints += p.features.size();
