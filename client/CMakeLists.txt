@@ -1,6 +1,6 @@
 # The typed C++ client library and the `topomap` operator console.
 find_package(gRPC CONFIG QUIET)  # imported targets are per directory
-add_library(topomap_client STATIC topomap_client.cc)
+add_library(topomap_client STATIC topomap_client.cc ingest_stream.cc)
 target_link_libraries(topomap_client PUBLIC
     topomap_proto topomap_health_proto gRPC::grpc++
     absl::status absl::statusor absl::strings)
@@ -43,6 +43,7 @@ if(TOPOMAP_BUILD_TESTS)
   if(EXISTS ${CMAKE_SOURCE_DIR}/tests/server_process.cc)
     topomap_add_test(NAME console_integration_test
         SOURCES console_integration_test.cc topomap_client_test.cc
+                ingest_stream_test.cc
         LIBS topomap_client topomap_test_support topomap_testing
              topomap_features
         LABELS integration

@@ -244,6 +244,19 @@ absl::StatusOr<v1::IngestResult> TopomapClient::IngestDescriptors(
   return IngestFrame(map_id, f);
 }
 
+absl::StatusOr<std::unique_ptr<IngestStream>> TopomapClient::OpenIngestStream(
+    const std::string& map_id, const IngestStreamOptions& options,
+    IngestStream::AckCallback on_ack) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  std::vector<std::pair<std::string, std::string>> metadata;
+  if (!options_.token.empty()) {
+    metadata.emplace_back("authorization",
+                          absl::StrCat("Bearer ", options_.token));
+  }
+  return std::make_unique<IngestStream>(channel_, map_id, std::move(metadata),
+                                        options, std::move(on_ack));
+}
+
 absl::StatusOr<v1::LocalizeResponse> TopomapClient::LocalizeImage(
     const std::string& map_id, const std::string& sensor_id,
     std::string image_bytes) {

@@ -13,6 +13,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "client/ingest_stream.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "topomap/v1/topomap.grpc.pb.h"
 
@@ -115,6 +116,15 @@ class TopomapClient {
       const std::string& map_id, const std::string& vehicle_id,
       int64_t sequence, const std::string& sensor_id,
       const v1::PackedDescriptors& descriptors, int64_t timestamp_us = 0);
+  // A MappingService.IngestStream into `map_id` with per-frame acks, a
+  // bounded window of frames in flight, and reconnection with resending of
+  // what was not acknowledged (client/ingest_stream.h has the contract).
+  // Carries this client's token; its deadline and retries are `options`'
+  // own, not ClientOptions'. InvalidArgument for bad options. The stream
+  // shares this client's channel and may outlive the client.
+  absl::StatusOr<std::unique_ptr<IngestStream>> OpenIngestStream(
+      const std::string& map_id, const IngestStreamOptions& options,
+      IngestStream::AckCallback on_ack);
 
   // -- navigation
   absl::StatusOr<v1::LocalizeResponse> LocalizeImage(
