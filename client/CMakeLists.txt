@@ -9,6 +9,7 @@ target_include_directories(topomap_client PUBLIC ${CMAKE_SOURCE_DIR})
 add_library(topomap_console_lib STATIC
     map_export.cc
     map_renderer.cc
+    timestamps_file.cc
     descriptor_file.cc
     commands/console.cc
     commands/maps_commands.cc
@@ -35,7 +36,7 @@ if(TOPOMAP_BUILD_TESTS)
   # Unit tests of the pieces that need no server.
   topomap_add_test(NAME client_test
       SOURCES map_renderer_test.cc descriptor_file_test.cc map_export_test.cc
-              commands/console_test.cc
+              timestamps_file_test.cc commands/console_test.cc
       LIBS topomap_console_lib)
   # The console binary against a real topomapd.
   # tests/ defines topomap_test_support (the topomapd launcher) later in

@@ -1,19 +1,25 @@
-// `topomap ingest SOURCE`: a folder of images (in name order), a video file
-// or a descriptor file (client/descriptor_file.h) into one map as one
-// vehicle, with a progress line on stderr.
+// `topomap ingest SOURCE`: a folder of images (in name order, or as a
+// timestamps file lists them), a video file or a descriptor file
+// (client/descriptor_file.h) into one map as one vehicle, over one
+// IngestStream (client/ingest_stream.h), with a progress line on stderr.
+#include <sys/stat.h>
+
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
+#include <optional>
 #include <thread>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_format.h"
 #include "client/commands/console.h"
 #include "client/descriptor_file.h"
+#include "client/timestamps_file.h"
 
 namespace topomap::client {
 namespace {
@@ -29,6 +35,8 @@ struct IngestFlags {
   int64_t first_sequence = 0;
   int64_t run = 0;
   double rate_hz = 0;
+  std::string timestamps;  // a TUM-style list for a folder of images
+  int window = 8;
   bool resume = false;
   bool quiet = false;
 };
@@ -50,14 +58,31 @@ class FrameSource {
   virtual absl::StatusOr<bool> Next(v1::Frame* frame) = 0;
 };
 
-// A folder of .jpg/.jpeg/.png (name order) or a video, for one camera.
+// A folder of .jpg/.jpeg/.png (name order, or the order of a timestamps
+// file) or a video, for one camera. Capture times: a listed image's from
+// the list, another image's its file's modification time, a video frame's
+// its position in the video; with --rate, sequence / rate instead for
+// images not listed.
 class ImageSource : public FrameSource {
  public:
   static absl::StatusOr<std::unique_ptr<FrameSource>> Open(
-      const std::string& path, const std::string& sensor) {
-    std::unique_ptr<ImageSource> s(new ImageSource(sensor));
+      const IngestFlags& f) {
+    const std::string& path = f.source;
+    std::unique_ptr<ImageSource> s(new ImageSource(f.sensor));
+    s->rate_hz_ = f.rate_hz;
+    s->first_sequence_ = f.first_sequence;
     std::error_code ec;
     if (fs::is_directory(path, ec)) {
+      if (!f.timestamps.empty()) {
+        auto listed = ReadTimestampsFile(f.timestamps, path);
+        if (!listed.ok()) return listed.status();
+        for (const TimestampedImage& t : *listed) {
+          s->files_.push_back(t.path);
+          s->times_.push_back(t.timestamp_us);
+        }
+        s->count_ = s->files_.size();
+        return s;
+      }
       for (const auto& e : fs::directory_iterator(path, ec)) {
         std::string ext = absl::AsciiStrToLower(e.path().extension().string());
         if (e.is_regular_file() &&
@@ -72,6 +97,11 @@ class ImageSource : public FrameSource {
       s->count_ = s->files_.size();
       return s;
     }
+    if (!f.timestamps.empty()) {
+      return absl::InvalidArgumentError(
+          "--timestamps: lists the images of a folder; " + path +
+          " is not a folder");
+    }
     if (!fs::exists(path, ec)) return absl::NotFoundError("no such " + path);
     s->video_ = std::make_unique<cv::VideoCapture>(path);
     if (!s->video_->isOpened()) {
@@ -81,6 +111,7 @@ class ImageSource : public FrameSource {
           "optionally .gz)");
     }
     s->count_ = static_cast<int64_t>(s->video_->get(cv::CAP_PROP_FRAME_COUNT));
+    s->fps_ = s->video_->get(cv::CAP_PROP_FPS);
     return s;
   }
 
@@ -92,20 +123,40 @@ class ImageSource : public FrameSource {
       return;
     }
     cv::Mat frame;
-    for (int64_t i = 0; i < n && video_->read(frame); ++i) {
-    }
+    for (int64_t i = 0; i < n && video_->read(frame); ++i) ++next_;
   }
 
   absl::StatusOr<bool> Next(v1::Frame* frame) override {
     std::string bytes;
     if (video_ == nullptr) {
       if (next_ >= files_.size()) return false;
-      absl::StatusOr<std::string> b = ReadFileBytes(files_[next_++]);
+      const std::string& file = files_[next_];
+      absl::StatusOr<std::string> b = ReadFileBytes(file);
       if (!b.ok()) return b.status();
       bytes = *std::move(b);
+      if (!times_.empty()) {
+        frame->set_timestamp_us(times_[next_]);
+      } else if (rate_hz_ > 0) {
+        frame->set_timestamp_us(std::llround(
+            static_cast<double>(first_sequence_ + next_) * 1e6 / rate_hz_));
+      } else {
+        absl::StatusOr<int64_t> t = ModificationTimeUs(file);
+        if (!t.ok()) return t.status();
+        frame->set_timestamp_us(*t);
+      }
+      ++next_;
     } else {
       cv::Mat image;
       if (!video_->read(image) || image.empty()) return false;
+      // The frame's presentation time; a backend that does not know it
+      // says 0 or less past the first frame, then the frame rate decides.
+      const double ms = video_->get(cv::CAP_PROP_POS_MSEC);
+      if (ms > 0 || next_ == 0) {
+        frame->set_timestamp_us(std::llround(std::max(0.0, ms) * 1000));
+      } else if (fps_ > 0) {
+        frame->set_timestamp_us(std::llround(next_ * 1e6 / fps_));
+      }
+      ++next_;
       std::vector<uint8_t> buf;
       cv::imencode(".jpg", image, buf, {cv::IMWRITE_JPEG_QUALITY, 90});
       bytes.assign(buf.begin(), buf.end());
@@ -118,9 +169,24 @@ class ImageSource : public FrameSource {
 
  private:
   explicit ImageSource(std::string sensor) : sensor_(std::move(sensor)) {}
+
+  // The file's modification time, microseconds since the Unix epoch.
+  static absl::StatusOr<int64_t> ModificationTimeUs(const std::string& file) {
+    struct stat st;
+    if (stat(file.c_str(), &st) != 0) {
+      return absl::NotFoundError(
+          absl::StrCat("cannot read the modification time of ", file));
+    }
+    return int64_t{st.st_mtim.tv_sec} * 1000000 + st.st_mtim.tv_nsec / 1000;
+  }
+
   std::string sensor_;
   std::vector<std::string> files_;
+  std::vector<int64_t> times_;  // of files_, from a timestamps file
+  double rate_hz_ = 0;          // > 0: unlisted images at sequence / rate
+  int64_t first_sequence_ = 0;  // of files_[0]
   std::unique_ptr<cv::VideoCapture> video_;
+  double fps_ = 0;
   size_t next_ = 0;
   int64_t count_ = 0;
 };
@@ -197,9 +263,14 @@ absl::StatusOr<std::unique_ptr<FrameSource>> OpenSource(const IngestFlags& f) {
   std::error_code ec;
   if (!fs::is_directory(f.source, ec) &&
       DescriptorFile::HasDescriptorFileName(f.source)) {
+    if (!f.timestamps.empty()) {
+      return absl::InvalidArgumentError(
+          "--timestamps: a descriptor file carries its own timestamps; "
+          "--timestamps lists the images of a folder");
+    }
     return DescriptorSource::Open(f.source, f.sensor, f.sensor_given);
   }
-  return ImageSource::Open(f.source, f.sensor);
+  return ImageSource::Open(f);
 }
 
 int RunIngest(Console* console, const IngestFlags& f) {
@@ -229,23 +300,69 @@ int RunIngest(Console* console, const IngestFlags& f) {
   }
   const int64_t total = (*src)->count();
   (*src)->Skip(first - f.first_sequence);
-  int64_t seq = first;
+  // Acknowledged frames, OK ones only.
   int64_t sent = 0, duplicates = 0, placed = 0, localized = 0, places = 0;
-  int64_t lost = 0, relocalized = 0;
+  int64_t lost = 0, relocalized = 0, last_acked = first - 1;
   std::string state = "tracking";
+  std::optional<FrameAck> refused;  // the first frame the server refused
+  int64_t acked_after_refused = 0;
   const auto start = std::chrono::steady_clock::now();
+  auto on_ack = [&](const FrameAck& a) {
+    if (refused.has_value()) {
+      acked_after_refused += a.status.ok();
+      return;
+    }
+    if (!a.status.ok()) {
+      refused = a;
+      return;
+    }
+    const v1::IngestResult& r = a.result;
+    ++sent;
+    last_acked = a.sequence;
+    duplicates += r.duplicate();
+    placed += r.placed();
+    localized += r.localized();
+    places += r.place_id() != 0;
+    lost += r.tracking_state() == v1::TRACKING_STATE_LOST;
+    relocalized += r.tracking_state() == v1::TRACKING_STATE_RELOCALIZED;
+    state = TrackingStateName(r.tracking_state());
+    nodes = r.node_count();
+    if (f.quiet) return;
+    const int64_t index = a.sequence - f.first_sequence;  // in the source
+    const double secs =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+            .count();
+    const double fps = secs > 0 ? sent / secs : 0;
+    std::string eta = "?";
+    if (total > 0 && fps > 0) {
+      eta = absl::StrFormat("%.0fs",
+                            std::max<double>(0, total - index - 1) / fps);
+    }
+    std::cerr << absl::StrFormat(
+        "\rframe %d/%s  %.1f frames/s  nodes %d  places +%d  %-11s  ETA %s ",
+        index, total > 0 ? absl::StrCat(total) : "?", fps, nodes, places, state,
+        eta);
+  };
+  IngestStreamOptions so;
+  so.window = f.window;
+  // No frame waits longer for its ack than a unary call would.
+  so.ack_timeout = console->options.deadline;
+  so.initial_backoff = console->options.initial_backoff;
+  auto stream = client->OpenIngestStream(f.map, so, on_ack);
+  if (!stream.ok()) return console->Fail(stream.status());
   const auto period = f.rate_hz > 0
                           ? std::chrono::duration<double>(1.0 / f.rate_hz)
                           : std::chrono::duration<double>(0);
-  for (;; ++seq) {
+  absl::Status read_error;  // the source's
+  int64_t seq = first;
+  for (int64_t written = 0; !refused.has_value(); ++seq, ++written) {
     v1::Frame frame;
     absl::StatusOr<bool> more = (*src)->Next(&frame);
-    if (!more.ok() || !*more) {
-      if (more.ok()) break;
-      if (!f.quiet && sent > 0) std::cerr << "\n";
-      std::cerr << "frame " << seq << ": ";
-      return console->Fail(more.status());
+    if (!more.ok()) {
+      read_error = more.status();
+      break;
     }
+    if (!*more) break;
     frame.set_vehicle_id(f.vehicle);
     frame.set_run(f.run);
     frame.set_sequence(seq);
@@ -253,41 +370,36 @@ int RunIngest(Console* console, const IngestFlags& f) {
       std::this_thread::sleep_until(
           start +
           std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-              period * sent));
+              period * written));
     }
-    auto r = client->IngestFrame(f.map, frame);
-    if (!r.ok()) {
-      if (!f.quiet && sent > 0) std::cerr << "\n";
-      std::cerr << "frame " << seq << ": ";
-      return console->Fail(r.status());
-    }
-    ++sent;
-    duplicates += r->duplicate();
-    placed += r->placed();
-    localized += r->localized();
-    places += r->place_id() != 0;
-    lost += r->tracking_state() == v1::TRACKING_STATE_LOST;
-    relocalized += r->tracking_state() == v1::TRACKING_STATE_RELOCALIZED;
-    state = TrackingStateName(r->tracking_state());
-    nodes = r->node_count();
-    if (!f.quiet) {
-      const int64_t index = seq - f.first_sequence;  // in the source
-      const double secs = std::chrono::duration<double>(
-                              std::chrono::steady_clock::now() - start)
-                              .count();
-      const double fps = secs > 0 ? sent / secs : 0;
-      std::string eta = "?";
-      if (total > 0 && fps > 0) {
-        eta = absl::StrFormat("%.0fs",
-                              std::max<double>(0, total - index - 1) / fps);
-      }
-      std::cerr << absl::StrFormat(
-          "\rframe %d/%s  %.1f frames/s  nodes %d  places +%d  %-11s  ETA %s ",
-          index, total > 0 ? absl::StrCat(total) : "?", fps, nodes, places,
-          state, eta);
-    }
+    if (!(*stream)->Write(std::move(frame)).ok()) break;  // Finish says why
   }
-  if (!f.quiet && sent > 0) std::cerr << "\n";
+  IngestStreamSummary summary;
+  const absl::Status finished = (*stream)->Finish(&summary);
+  const bool failed = refused.has_value() || !finished.ok() || !read_error.ok();
+  if (!f.quiet && sent > 0 && failed) std::cerr << "\n";
+  if (refused.has_value()) {
+    std::cerr << "frame " << refused->sequence << ": ";
+    console->Fail(refused->status);
+    if (acked_after_refused > 0) {
+      std::cerr << absl::StrFormat(
+          "(%d later frames already in flight were ingested)\n",
+          acked_after_refused);
+    }
+    return 1;
+  }
+  if (!finished.ok()) {
+    const int64_t at = summary.unacknowledged.empty()
+                           ? last_acked + 1
+                           : summary.unacknowledged.front().sequence();
+    std::cerr << "frame " << at << ": ";
+    return console->Fail(finished);
+  }
+  if (!read_error.ok()) {
+    std::cerr << "frame " << seq << ": ";
+    return console->Fail(read_error);
+  }
+  seq = last_acked + 1;
   if (console->json) {
     std::cout << absl::StrFormat(
         "{\"map_id\":\"%s\",\"vehicle_id\":\"%s\",\"first_sequence\":%d,"
@@ -330,6 +442,11 @@ void AddIngestCommand(CLI::App& app, Console* console) {
       "or starts it afresh with a higher --run. A progress line goes to\n"
       "stderr, the summary (or\n"
       "--json) to stdout.\n"
+      "Frames go over one stream with --window frames in flight; when the\n"
+      "server restarts the stream reconnects and resends what was not\n"
+      "acknowledged. Capture times: an image's file modification time (or\n"
+      "sequence / --rate, or its --timestamps line), a video frame's\n"
+      "position in the video, a descriptor file's own.\n"
       "A descriptor file holds frames of ready-made descriptors (N x D,\n"
       "uint8 or float) with optional keypoints (N x 2 pixels), timestamp,\n"
       "sensor, altitude and pose prior; every frame is checked, and its\n"
@@ -348,8 +465,20 @@ void AddIngestCommand(CLI::App& app, Console* console) {
                       "descriptor file, the sensor of frames that name none")
           ->capture_default_str();
   cmd->add_option("--rate", f->rate_hz,
-                  "Frames per second; 0 = as fast as the server takes them")
+                  "Frames per second, paced; 0 = as fast as the server "
+                  "takes them. Also the images' capture times: sequence / "
+                  "rate seconds instead of each file's modification time")
       ->check(CLI::Range(0.0, 1000.0))
+      ->capture_default_str();
+  cmd->add_option("--timestamps", f->timestamps,
+                  "For a folder of images: a TUM-style list, one `TIMESTAMP "
+                  "FILENAME` per line (seconds with decimals; # comments); "
+                  "exactly the listed images are sent, in that order, with "
+                  "those capture times")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--window", f->window,
+                  "Frames sent ahead of their acknowledgement")
+      ->check(CLI::Range(1, 256))
       ->capture_default_str();
   cmd->add_option("--first-sequence", f->first_sequence,
                   "Sequence number of the source's first frame, to continue "
