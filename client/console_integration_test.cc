@@ -2,6 +2,7 @@
 // topomapd: every command's exit code and output.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -727,13 +728,22 @@ TEST_F(ConsoleTest, ExportTrajectoryAndGeoJson) {
   std::string line;
   std::getline(csv, line);
   EXPECT_EQ(line.rfind("sequence,placed,x,y,heading", 0), 0u) << line;
+  EXPECT_NE(line.find(",timestamp_us,run"), std::string::npos) << line;
   int rows = 0;
   double last_x = 0;
   while (std::getline(csv, line)) {
     std::vector<std::string> cells = absl::StrSplit(line, ',');
-    ASSERT_EQ(cells.size(), 8u) << line;
+    ASSERT_EQ(cells.size(), 10u) << line;
     EXPECT_EQ(std::stoi(cells[0]), rows) << line;  // sequences in order
     last_x = std::stod(cells[2]);
+    // An image's capture time is its file's modification time.
+    struct stat st;
+    ASSERT_EQ(
+        stat(absl::StrFormat("%s/frame_%03d.jpg", frames_, rows).c_str(), &st),
+        0);
+    EXPECT_EQ(std::stoll(cells[8]),
+              int64_t{st.st_mtim.tv_sec} * 1000000 + st.st_mtim.tv_nsec / 1000)
+        << line;
     ++rows;
   }
   EXPECT_EQ(rows, kFrames);
@@ -778,9 +788,160 @@ TEST_F(ConsoleTest, ExportTrajectoryAndGeoJson) {
             1);
   EXPECT_NE(err_.find("has no vehicle auv9 (it has auv1)"), std::string::npos)
       << err_;
-  EXPECT_NE(Run({"export", "--map", "reef", "--format", "tum"}), 0);
+  EXPECT_NE(
+      Run({"export", "--map", "reef", "--vehicle", "auv1", "--format", "g2o"}),
+      0);
+  EXPECT_NE(err_.find("g2o"), std::string::npos) << err_;
   EXPECT_EQ(Run({"export", "--map", "nope", "--format", "geojson"}), 1);
   EXPECT_NE(err_.find("NOT_FOUND"), std::string::npos) << err_;
+}
+
+// `ingest --timestamps LIST`: exactly the listed images, in the list's
+// order, with its capture times; `export` gives those times back in every
+// format, one pose per frame.
+TEST_F(ConsoleTest, IngestTimestampsFileAndExportEveryFormat) {
+  WriteFrames();
+  ASSERT_EQ(Run({"maps", "create", "reef"}), 0) << err_;
+  // The first 12 of the 20 images, at irregular times, named relative to
+  // the list's folder as TUM's rgb.txt does; the other 8 must not be sent.
+  constexpr int kListed = 12;
+  std::vector<int64_t> us;
+  std::vector<std::string> seconds;
+  std::string list = "# color images\n# timestamp filename\n";
+  for (int i = 0; i < kListed; ++i) {
+    us.push_back(1305031102175304 + 33367 * i + (i % 3) * 11);
+    seconds.push_back(
+        absl::StrFormat("%d.%06d", us.back() / 1000000, us.back() % 1000000));
+    absl::StrAppendFormat(&list, "%s%sframes/frame_%03d.jpg\n", seconds.back(),
+                          i == 4 ? "\t" : " ", i);
+  }
+  std::ofstream(dir_ + "/rgb.txt") << list;
+  ASSERT_EQ(Run({"--json", "ingest", frames_, "--map", "reef", "--timestamps",
+                 dir_ + "/rgb.txt", "--window", "3"}),
+            0)
+      << err_;
+  EXPECT_EQ(Field(out_, "sent"), kListed) << out_;
+  EXPECT_EQ(Field(out_, "last_sequence"), kListed - 1) << out_;
+
+  // TUM: the times exactly as listed, z = 0, a unit yaw quaternion.
+  ASSERT_EQ(
+      Run({"export", "--map", "reef", "--vehicle", "auv1", "--format", "tum"}),
+      0)
+      << err_;
+  {
+    std::istringstream in(out_);
+    std::string line;
+    int n = 0;
+    while (std::getline(in, line)) {
+      if (line.empty() || line[0] == '#') continue;
+      std::istringstream l(line);
+      std::string t;
+      double tx, ty, tz, qx, qy, qz, qw;
+      ASSERT_TRUE(l >> t >> tx >> ty >> tz >> qx >> qy >> qz >> qw) << line;
+      ASSERT_LT(n, kListed) << line;
+      EXPECT_EQ(t, seconds[n]) << line;
+      EXPECT_EQ(tz, 0.0);
+      EXPECT_EQ(qx, 0.0);
+      EXPECT_EQ(qy, 0.0);
+      EXPECT_NEAR(qz * qz + qw * qw, 1.0, 1e-6) << line;
+      EXPECT_NEAR(tx, 0.06 * n, 0.05) << line;
+      ++n;
+    }
+    EXPECT_EQ(n, kListed);
+  }
+  // CSV: every frame with its time in microseconds.
+  ASSERT_EQ(
+      Run({"export", "--map", "reef", "--vehicle", "auv1", "--format", "csv"}),
+      0)
+      << err_;
+  {
+    std::istringstream in(out_);
+    std::string line;
+    std::getline(in, line);  // the header
+    int n = 0;
+    while (std::getline(in, line)) {
+      std::vector<std::string> cells = absl::StrSplit(line, ',');
+      ASSERT_EQ(cells.size(), 10u) << line;
+      ASSERT_LT(n, kListed) << line;
+      EXPECT_EQ(std::stoll(cells[0]), n) << line;
+      EXPECT_EQ(std::stoll(cells[8]), us[n]) << line;
+      ++n;
+    }
+    EXPECT_EQ(n, kListed);
+  }
+  // KITTI: one 3x4 matrix per frame, to a file.
+  const std::string kitti = dir_ + "/poses.txt";
+  ASSERT_EQ(Run({"export", "--map", "reef", "--vehicle", "auv1", "--format",
+                 "kitti", "--out", kitti}),
+            0)
+      << err_;
+  {
+    std::ifstream in(kitti);
+    std::string line;
+    int n = 0;
+    while (std::getline(in, line)) {
+      std::istringstream l(line);
+      std::vector<double> v;
+      double x;
+      while (l >> x) v.push_back(x);
+      ASSERT_EQ(v.size(), 12u) << line;
+      EXPECT_EQ(v[11], 0.0);  // tz
+      ++n;
+    }
+    EXPECT_EQ(n, kListed);
+  }
+  // GeoJSON: every place carries the time of the frame that made it.
+  ASSERT_EQ(Run({"--json", "maps", "info", "reef"}), 0);
+  const int places = static_cast<int>(Field(out_, "places"));
+  ASSERT_EQ(Run({"export", "--map", "reef", "--format", "geojson"}), 0) << err_;
+  const nlohmann::json geo = nlohmann::json::parse(out_);
+  int points = 0;
+  for (const auto& feature : geo["features"]) {
+    if (feature["geometry"]["type"] != "Point") continue;
+    ++points;
+    const int64_t t = feature["properties"]["timestamp_us"];
+    EXPECT_NE(std::find(us.begin(), us.end(), t), us.end()) << t;
+  }
+  EXPECT_EQ(points, places);
+  EXPECT_GE(points, 2);
+
+  // A broken list is refused before any frame is sent, naming the line and
+  // the rule.
+  std::ofstream(dir_ + "/bad.txt")
+      << "# t f\n2.0 frames/frame_000.jpg\n1.5 frames/frame_001.jpg\n";
+  EXPECT_EQ(Run({"ingest", frames_, "--map", "reef", "--vehicle", "auv2",
+                 "--timestamps", dir_ + "/bad.txt"}),
+            1);
+  EXPECT_NE(err_.find("bad.txt:3: timestamps must increase: 1.5 is not after "
+                      "2.0"),
+            std::string::npos)
+      << err_;
+  auto d = client_->DescribeMap("reef");
+  ASSERT_TRUE(d.ok());
+  EXPECT_EQ(d->frames(), kListed);
+
+  // --rate: an image's capture time is sequence / rate.
+  ASSERT_EQ(Run({"maps", "create", "dock"}), 0) << err_;
+  ASSERT_EQ(
+      Run({"ingest", frames_, "--map", "dock", "--rate", "400", "--quiet"}), 0)
+      << err_;
+  ASSERT_EQ(
+      Run({"export", "--map", "dock", "--vehicle", "auv1", "--format", "csv"}),
+      0)
+      << err_;
+  {
+    std::istringstream in(out_);
+    std::string line;
+    std::getline(in, line);
+    int n = 0;
+    while (std::getline(in, line)) {
+      std::vector<std::string> cells = absl::StrSplit(line, ',');
+      ASSERT_EQ(cells.size(), 10u) << line;
+      EXPECT_EQ(std::stoll(cells[8]), 2500 * n) << line;
+      ++n;
+    }
+    EXPECT_EQ(n, kFrames);
+  }
 }
 
 }  // namespace

@@ -7,18 +7,33 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "client/timestamps_file.h"
 
 namespace topomap::client {
 
 std::string TrajectoryCsv(const v1::VehicleTrack& track) {
   std::string out =
-      "sequence,placed,x,y,heading,odometry_x,odometry_y,odometry_heading\n";
+      "sequence,placed,x,y,heading,odometry_x,odometry_y,odometry_heading,"
+      "timestamp_us,run\n";
   for (const v1::TrajectoryPoint& p : track.trajectory()) {
     const v1::Pose2d& c = p.corrected_pose();
     const v1::Pose2d& o = p.odometry_pose();
-    absl::StrAppendFormat(&out, "%d,%d,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f\n",
+    absl::StrAppendFormat(&out, "%d,%d,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%d,%d\n",
                           p.sequence(), p.placed() ? 1 : 0, c.x(), c.y(),
-                          c.heading(), o.x(), o.y(), o.heading());
+                          c.heading(), o.x(), o.y(), o.heading(),
+                          p.timestamp_us(), p.run());
+  }
+  return out;
+}
+
+std::string TrajectoryTum(const v1::VehicleTrack& track) {
+  std::string out = "# timestamp tx ty tz qx qy qz qw\n";
+  for (const v1::TrajectoryPoint& p : track.trajectory()) {
+    if (!p.placed()) continue;
+    const v1::Pose2d& c = p.corrected_pose();
+    absl::StrAppendFormat(&out, "%s %.9g %.9g 0 0 0 %.9g %.9g\n",
+                          MicrosToSeconds(p.timestamp_us()), c.x(), c.y(),
+                          std::sin(c.heading() / 2), std::cos(c.heading() / 2));
   }
   return out;
 }

@@ -14,17 +14,28 @@ namespace topomap::client {
 // Pure functions; thread-safe.
 
 // One vehicle's trajectory as CSV: a header line, then one line per frame
-// in sequence order,
-//   sequence,placed,x,y,heading,odometry_x,odometry_y,odometry_heading
-// (the corrected pose, then the odometry's prediction). Frames of a vehicle
-// not yet placed on the map are included with placed = 0.
+// in (run, sequence) order,
+//   sequence,placed,x,y,heading,odometry_x,odometry_y,odometry_heading,
+//   timestamp_us,run
+// (the corrected pose, then the odometry's prediction, then the frame's
+// capture time as it was sent, microseconds). Frames of a vehicle not yet
+// placed on the map are included with placed = 0.
 std::string TrajectoryCsv(const v1::VehicleTrack& track);
+
+// The placed frames of one vehicle's trajectory in the TUM RGB-D format
+// (as evo and the TUM benchmark tools read it): per frame one line
+//   timestamp tx ty tz qx qy qz qw
+// with the capture time in seconds (six decimals, exact), the corrected
+// pose's position (tz = 0) and its heading as a rotation about z, the
+// unit quaternion (0, 0, sin(heading / 2), cos(heading / 2)). A first
+// line starting with '#' names the columns.
+std::string TrajectoryTum(const v1::VehicleTrack& track);
 
 // The placed frames of one vehicle's trajectory in the KITTI odometry
 // format: per frame one line of 12 numbers, the row-major 3 x 4 matrix
 // [R | t] of the corrected pose as a rotation by `heading` about z and a
-// translation (x, y, 0). KITTI has no timestamps: line i is the i-th
-// placed frame.
+// translation (x, y, 0). KITTI poses have no timestamps: line i is the
+// i-th placed frame (TrajectoryTum and TrajectoryCsv carry the times).
 std::string TrajectoryKitti(const v1::VehicleTrack& track);
 
 // The map's places (Point features: place_id, vehicle_id, heading,

@@ -15,6 +15,8 @@ v1::VehicleTrack Track() {
   for (int i = 0; i < 3; ++i) {
     v1::TrajectoryPoint* p = t.add_trajectory();
     p->set_sequence(10 + i);
+    p->set_timestamp_us(1305031102175304 + 33333 * i);
+    p->set_run(1);
     p->set_placed(i > 0);
     p->mutable_corrected_pose()->set_x(1.0 + i);
     p->mutable_corrected_pose()->set_y(-2.0);
@@ -31,10 +33,11 @@ TEST(MapExportTest, CsvHasEveryFrame) {
   std::getline(in, line);
   EXPECT_EQ(line,
             "sequence,placed,x,y,heading,odometry_x,odometry_y,odometry_"
-            "heading");
+            "heading,timestamp_us,run");
   std::getline(in, line);
   EXPECT_EQ(line,
-            "10,0,1.000000,-2.000000,0.000000,1.500000,0.000000,0.000000");
+            "10,0,1.000000,-2.000000,0.000000,1.500000,0.000000,0.000000,"
+            "1305031102175304,1");
   int rows = 1;
   while (std::getline(in, line)) ++rows;
   EXPECT_EQ(rows, 3);
@@ -62,6 +65,30 @@ TEST(MapExportTest, KittiHasThePlacedFramesAsMatrices) {
   EXPECT_NEAR(rows[1][1], -1.0, 1e-9);
   EXPECT_NEAR(rows[1][4], 1.0, 1e-9);
   EXPECT_NEAR(rows[1][3], 3.0, 1e-9);
+}
+
+TEST(MapExportTest, TumHasThePlacedFramesWithTheirTimes) {
+  const std::string tum = TrajectoryTum(Track());
+  std::istringstream in(tum);
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "# timestamp tx ty tz qx qy qz qw");
+  std::vector<std::string> lines;
+  while (std::getline(in, line)) lines.push_back(line);
+  ASSERT_EQ(lines.size(), 2u);  // sequence 10 is not placed
+  // The time exactly as sent; identity rotation.
+  EXPECT_EQ(lines[0], "1305031102.208637 2 -2 0 0 0 0 1");
+  std::istringstream l(lines[1]);
+  std::string t;
+  double v[7];
+  l >> t;
+  for (double& x : v) l >> x;
+  EXPECT_EQ(t, "1305031102.241970");
+  EXPECT_EQ(v[0], 3.0);
+  EXPECT_EQ(v[2], 0.0);
+  // 90 degrees about z.
+  EXPECT_NEAR(v[5], std::sqrt(0.5), 1e-9);
+  EXPECT_NEAR(v[6], std::sqrt(0.5), 1e-9);
 }
 
 TEST(MapExportTest, GeoJsonPlacesAndEdges) {

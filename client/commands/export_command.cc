@@ -1,4 +1,5 @@
-// `topomap export --map M [--vehicle V] --format csv|kitti|geojson [--out F]`:
+// `topomap export --map M [--vehicle V] --format tum|kitti|csv|geojson
+// [--out F]`:
 // a vehicle's trajectory or the map's place graph in standard formats
 // (client/map_export.h), from GetMapGraph.
 #include <fstream>
@@ -18,17 +19,19 @@ void AddExportCommand(CLI::App& app, Console* console) {
   auto f = std::make_shared<Flags>();
   CLI::App* cmd = app.add_subcommand(
       "export",
-      "Write a vehicle's trajectory (csv, kitti) or the map's places and "
-      "edges (geojson), in map metres");
+      "Write a vehicle's trajectory (tum, kitti, csv) or the map's places "
+      "and edges (geojson), in map metres");
   cmd->add_option("--map", f->map, "Map id")->required();
   cmd->add_option("--vehicle", f->vehicle,
-                  "Vehicle whose trajectory to write (csv, kitti)");
+                  "Vehicle whose trajectory to write (tum, kitti, csv)");
   cmd->add_option("--format", f->format,
-                  "csv: every frame's corrected and odometry pose; kitti: "
-                  "3x4 pose matrices of the placed frames; geojson: places "
-                  "and edges")
+                  "tum: `timestamp tx ty tz qx qy qz qw` of the placed "
+                  "frames, with their capture times; kitti: 3x4 pose "
+                  "matrices of the placed frames; csv: every frame's "
+                  "corrected and odometry pose, capture time and run; "
+                  "geojson: places and edges")
       ->required()
-      ->check(CLI::IsMember({"csv", "kitti", "geojson"}));
+      ->check(CLI::IsMember({"tum", "kitti", "csv", "geojson"}));
   cmd->add_option("--out", f->out, "File to write; unset = stdout");
   cmd->callback([console, f] {
     const bool trajectory = f->format != "geojson";
@@ -53,8 +56,9 @@ void AddExportCommand(CLI::App& app, Console* console) {
         console->exit_code = console->Fail(track.status());
         return;
       }
-      text = f->format == "csv" ? TrajectoryCsv(**track)
-                                : TrajectoryKitti(**track);
+      text = f->format == "csv"   ? TrajectoryCsv(**track)
+             : f->format == "tum" ? TrajectoryTum(**track)
+                                  : TrajectoryKitti(**track);
     } else {
       text = MapGeoJson(f->map, *graph);
     }
