@@ -20,6 +20,7 @@ add_library(topomap_server_lib STATIC
     call_scope.cc
     health_monitor.cc
     health_service.cc
+    heap_releaser.cc
     ingest_queue.cc
     ingest_summary.cc
     inspection_service.cc
@@ -69,5 +70,5 @@ topomap_add_test(NAME server_test
             ingest_queue_test.cc log_safe_test.cc
             stream_limiter_test.cc listen_policy_test.cc
             server_metrics_test.cc json_log_format_test.cc
-            ingest_summary_test.cc
+            ingest_summary_test.cc heap_releaser_test.cc
     LIBS topomap_server_lib)

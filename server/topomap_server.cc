@@ -121,8 +121,23 @@ absl::Status TopomapServer::Init() {
   engine::EngineOptions engine_options;
   engine_options.perception_memory_bytes = options_.perception_memory_mb << 20;
   engine_ = std::make_unique<engine::MapEngine>(store_.get(), engine_options);
+  // At most one release a second: malloc_trim walks every arena.
+  releaser_ = std::make_unique<HeapReleaser>(
+      std::chrono::seconds(1), [logger = logger_] {
+        const int64_t before = HeapReleaser::ResidentBytes();
+        const auto start = std::chrono::steady_clock::now();
+        HeapReleaser::TrimHeap();
+        const double ms = std::chrono::duration<double, std::milli>(
+                              std::chrono::steady_clock::now() - start)
+                              .count();
+        logger->info(
+            "watch queues freed: heap returned to the system, resident {} -> "
+            "{} MiB in {:.1f}ms",
+            before >> 20, HeapReleaser::ResidentBytes() >> 20, ms);
+      });
   hub_ = std::make_unique<WatchHub>(
-      options_.watch_queue, static_cast<size_t>(options_.watch_queue_bytes));
+      options_.watch_queue, static_cast<size_t>(options_.watch_queue_bytes),
+      [releaser = releaser_.get()] { releaser->Request(); });
   limiter_ = std::make_unique<InflightLimiter>(options_.max_inflight_ingests);
   WatchHub* hub = hub_.get();
   engine_->SetListener(

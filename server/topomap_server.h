@@ -16,6 +16,7 @@
 #include "server/call_counter.h"
 #include "server/health_monitor.h"
 #include "server/health_service.h"
+#include "server/heap_releaser.h"
 #include "server/ingest_summary.h"
 #include "server/inspection_service.h"
 #include "server/map_service.h"
@@ -73,6 +74,9 @@ class TopomapServer {
   std::unique_ptr<IngestSummary> summary_;
   std::unique_ptr<engine::MapEngine> engine_;
   TokenAuthorizer authorizer_;
+  // Gives the freed queues of watchers that left or fell behind back to
+  // the system; outlives hub_, which calls it.
+  std::unique_ptr<HeapReleaser> releaser_;
   std::unique_ptr<WatchHub> hub_;
   std::unique_ptr<InflightLimiter> limiter_;
   OpenStreams streams_;

@@ -41,11 +41,35 @@ std::shared_ptr<WatchHub::Watcher> WatchHub::Subscribe(const MapId& map,
 
 void WatchHub::Unsubscribe(const MapId& map,
                            const std::shared_ptr<Watcher>& w) {
-  std::lock_guard lock(mu_);
-  auto it = watchers_.find(map);
-  if (it == watchers_.end()) return;
-  it->second.erase(w);
-  if (it->second.empty()) watchers_.erase(it);
+  bool last = false;
+  {
+    std::lock_guard lock(mu_);
+    auto it = watchers_.find(map);
+    if (it != watchers_.end()) {
+      it->second.erase(w);
+      if (it->second.empty()) watchers_.erase(it);
+    }
+    last = watchers_.empty();
+  }
+  // Free what it never read now, not whenever its last reference goes,
+  // so that on_freed_ comes after the memory is back with the allocator.
+  size_t bytes = 0;
+  {
+    std::deque<v1::MapChange> queue;
+    std::lock_guard wl(w->mu);
+    queue.swap(w->queue);
+    bytes = w->bytes;
+    w->bytes = 0;
+  }
+  NoteFreed(bytes, last);
+}
+
+void WatchHub::NoteFreed(size_t bytes, bool flush) {
+  if (!on_freed_) return;
+  size_t total = freed_.fetch_add(bytes) + bytes;
+  if (total == 0 || (total < release_bytes_ && !flush)) return;
+  // One caller of those that cross the threshold together resets it.
+  if (freed_.compare_exchange_strong(total, 0)) on_freed_();
 }
 
 bool WatchHub::HasWatchers(const MapId& map) const {
@@ -55,24 +79,29 @@ bool WatchHub::HasWatchers(const MapId& map) const {
 
 void WatchHub::Publish(const MapId& map, const v1::MapChange& change) {
   const size_t size = change.ByteSizeLong();
-  std::lock_guard lock(mu_);
-  auto it = watchers_.find(map);
-  if (it == watchers_.end()) return;
-  for (const auto& w : it->second) {
-    std::lock_guard wl(w->mu);
-    if (w->closed || w->overflow) continue;
-    if (w->queue.size() >= max_queue_ || w->bytes + size > max_bytes_) {
-      // This change is dropped with the queue: a watcher that resyncs
-      // re-reads the map, which has it.
-      (w->resync_on_gap ? w->gap : w->overflow) = true;
-      std::deque<v1::MapChange>().swap(w->queue);  // frees it now
-      w->bytes = 0;
-    } else {
-      w->queue.push_back(change);
-      w->bytes += size;
+  size_t freed = 0;
+  {
+    std::lock_guard lock(mu_);
+    auto it = watchers_.find(map);
+    if (it == watchers_.end()) return;
+    for (const auto& w : it->second) {
+      std::lock_guard wl(w->mu);
+      if (w->closed || w->overflow) continue;
+      if (w->queue.size() >= max_queue_ || w->bytes + size > max_bytes_) {
+        // This change is dropped with the queue: a watcher that resyncs
+        // re-reads the map, which has it.
+        (w->resync_on_gap ? w->gap : w->overflow) = true;
+        std::deque<v1::MapChange>().swap(w->queue);  // frees it now
+        freed += w->bytes;
+        w->bytes = 0;
+      } else {
+        w->queue.push_back(change);
+        w->bytes += size;
+      }
+      w->cv.notify_one();
     }
-    w->cv.notify_one();
   }
+  NoteFreed(freed, /*flush=*/false);
 }
 
 void WatchHub::CloseMap(const MapId& map) {

@@ -1,9 +1,11 @@
 #ifndef TOPOMAP_SERVER_WATCH_HUB_H_
 #define TOPOMAP_SERVER_WATCH_HUB_H_
 
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -26,6 +28,12 @@ namespace topomap::server {
 //    marker (MapChange.gap, map_id set, nothing else) and it goes on
 //    with the changes published after the drop; if it falls behind again
 //    before reading the marker, one marker still covers both drops.
+// A watcher's queue is freed too when it leaves (Unsubscribe). Freed
+// memory stays with the allocator, so the hub reports what it freed: each
+// time the queues freed since the last report reach `release_bytes`, and
+// when the last watcher of all leaves having freed anything since, it
+// calls `on_freed` (the server's HeapReleaser::Request, which gives it
+// back to the system; "memory returns after they leave").
 //
 // Thread-safe: every method may be called from any thread.
 class WatchHub {
@@ -54,13 +62,20 @@ class WatchHub {
   };
 
   // `max_queue`: changes buffered per watcher before it overflows (> 0);
-  // `max_bytes`: their serialized bytes likewise.
-  explicit WatchHub(size_t max_queue, size_t max_bytes = 8 << 20)
-      : max_queue_(max_queue), max_bytes_(max_bytes) {}
+  // `max_bytes`: their serialized bytes likewise. `on_freed` (may be
+  // empty) is called from the thread that freed the queues, perhaps
+  // under the map's write lock, so it must return at once.
+  explicit WatchHub(size_t max_queue, size_t max_bytes = 8 << 20,
+                    std::function<void()> on_freed = nullptr,
+                    size_t release_bytes = 1 << 20)
+      : max_queue_(max_queue),
+        max_bytes_(max_bytes),
+        on_freed_(std::move(on_freed)),
+        release_bytes_(release_bytes) {}
 
-  // A new watcher of `map`; Unsubscribe it when the stream ends. With
-  // `resync_on_gap` it gets a gap marker instead of an overflow when it
-  // falls behind.
+  // A new watcher of `map`; Unsubscribe it when the stream ends (that
+  // frees its queue; it must not Wait after). With `resync_on_gap` it gets
+  // a gap marker instead of an overflow when it falls behind.
   std::shared_ptr<Watcher> Subscribe(const MapId& map,
                                      bool resync_on_gap = false);
   void Unsubscribe(const MapId& map, const std::shared_ptr<Watcher>& w);
@@ -76,9 +91,17 @@ class WatchHub {
   void Shutdown();
 
  private:
+  // Adds to freed_ the serialized bytes of a queue just freed, and calls
+  // on_freed_ once they reach release_bytes_, or with `flush` (no watcher
+  // is left) once they are more than 0.
+  void NoteFreed(size_t bytes, bool flush);
+
   const size_t max_queue_;
   const size_t max_bytes_;
-  mutable std::mutex mu_;  // guards watchers_, shut_down_
+  const std::function<void()> on_freed_;
+  const size_t release_bytes_;
+  std::atomic<size_t> freed_{0};  // since on_freed_ was last called
+  mutable std::mutex mu_;         // guards watchers_, shut_down_
   std::map<MapId, std::set<std::shared_ptr<Watcher>>> watchers_;
   bool shut_down_ = false;
 };

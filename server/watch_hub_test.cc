@@ -115,6 +115,53 @@ TEST(WatchHubTest, ResyncingWatcherStaysWithinItsBytes) {
   EXPECT_LE(queued, 5);
 }
 
+// Issue 14 item 4, "memory returns after they leave": the queue of a
+// watcher that leaves is freed then (not when its last reference goes),
+// and so is an overflowed one; each time what was freed reaches
+// `release_bytes` the hub says so, for the server to give it back.
+TEST(WatchHubTest, FreedQueuesAreReportedOncePerReleaseBytes) {
+  v1::MapChange big = Change(1);
+  big.set_vehicle_id(std::string(1000, 'v'));
+  const size_t size = big.ByteSizeLong();
+  int reports = 0;
+  WatchHub hub(
+      10, 100 * size, [&] { ++reports; }, 15 * size);
+  // Another map's watcher stays throughout, so only the threshold counts.
+  auto stays = hub.Subscribe(MapId("n"));
+  auto a = hub.Subscribe(MapId("m"));
+  auto b = hub.Subscribe(MapId("m"));
+  for (int i = 0; i < 8; ++i) hub.Publish(MapId("m"), big);
+  hub.Unsubscribe(MapId("m"), a);  // 8 freed: not yet
+  EXPECT_EQ(reports, 0);
+  v1::MapChange c;
+  EXPECT_EQ(a->Wait(kShort, &c), Next::kTimeout);  // its queue is empty
+  hub.Unsubscribe(MapId("m"), b);                  // 16 >= 15
+  EXPECT_EQ(reports, 1);
+
+  // The count starts again at 0 with each report. An overflow frees the
+  // 10 queued.
+  auto slow = hub.Subscribe(MapId("m"));
+  for (int i = 0; i < 11; ++i) hub.Publish(MapId("m"), big);
+  EXPECT_EQ(slow->Wait(kShort, &c), Next::kOverflow);
+  EXPECT_EQ(reports, 1);              // 10 < 15
+  hub.Unsubscribe(MapId("m"), slow);  // nothing more to free
+  auto d = hub.Subscribe(MapId("m"));
+  for (int i = 0; i < 5; ++i) hub.Publish(MapId("m"), big);
+  hub.Unsubscribe(MapId("m"), d);  // 10 + 5
+  EXPECT_EQ(reports, 2);
+
+  // The last watcher of all leaving reports whatever was freed since.
+  auto e = hub.Subscribe(MapId("m"));
+  hub.Publish(MapId("m"), big);
+  hub.Unsubscribe(MapId("m"), e);  // 1 < 15, but "n" is still watched
+  EXPECT_EQ(reports, 2);
+  hub.Unsubscribe(MapId("n"), stays);  // none left
+  EXPECT_EQ(reports, 3);
+  auto f = hub.Subscribe(MapId("m"));
+  hub.Unsubscribe(MapId("m"), f);  // none left, but nothing was freed
+  EXPECT_EQ(reports, 3);
+}
+
 TEST(WatchHubTest, CloseMapSendsDeletionThenCloses) {
   WatchHub hub(4);
   auto w = hub.Subscribe(MapId("m"));
