@@ -10,7 +10,9 @@
 #   scripts/sanitize.sh all                        both
 #
 # Slow: about 3x the time of the normal tests under ASan, 5-15x under TSan.
-# Environment: JOBS (default: nproc). Exit code: CTest's.
+# Environment: JOBS (default: nproc); CMAKE_CXX_COMPILER_LAUNCHER=ccache
+# (CMake reads it at the first configure) caches the instrumented objects.
+# Exit code: CTest's.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 jobs="${JOBS:-$(nproc)}"
