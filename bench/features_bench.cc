@@ -11,6 +11,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/features2d.hpp>
 
+#include "core/features/dense_registration.h"
 #include "core/features/feature_matcher.h"
 #include "core/features/homography_motion.h"
 #include "core/features/image_data_check.h"
@@ -194,6 +195,35 @@ void BM_OdometryStep(benchmark::State& state) {
   state.counters["failures"] = vo.failures();
 }
 BENCHMARK(BM_OdometryStep)->Unit(benchmark::kMillisecond);
+
+// The dense texture every camera frame carries (MakeDenseTexture), and one
+// registration of two consecutive frames' textures (RegisterDense), the
+// odometry's fallback where the key points fail or are few. Args: width.
+void BM_MakeDenseTexture(benchmark::State& state) {
+  const CameraModel cam = Camera(static_cast<int>(state.range(0)));
+  const cv::Mat frame = Seabed().Render({10.24, 10.24, 0.3}, cam);
+  for (auto _ : state) {
+    DenseTexture t = MakeDenseTexture(frame);
+    benchmark::DoNotOptimize(t);
+  }
+}
+BENCHMARK(BM_MakeDenseTexture)
+    ->Arg(320)
+    ->Arg(640)
+    ->Unit(benchmark::kMillisecond);
+
+void BM_RegisterDense(benchmark::State& state) {
+  const CameraModel cam = Camera(320);
+  const Pose2d a{10.24, 10.24, 0.3};
+  const DenseTexture previous = MakeDenseTexture(Seabed().Render(a, cam));
+  const DenseTexture current =
+      MakeDenseTexture(Seabed().Render(Compose(a, {0.32, 0.02, 0.1}), cam));
+  for (auto _ : state) {
+    auto m = RegisterDense(previous, current);
+    benchmark::DoNotOptimize(m);
+  }
+}
+BENCHMARK(BM_RegisterDense)->Unit(benchmark::kMillisecond);
 
 // What the image gate's scan of a JPEG's entropy-coded data (1/8 scale,
 // CheckImageData) costs next to the whole DecodeGrayscale that includes it.
