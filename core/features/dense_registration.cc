@@ -25,6 +25,7 @@ constexpr double kMinCorrelation = 0.35;
 constexpr double kMinPeak = 0.12;
 constexpr int kEccIterations = 50;
 constexpr double kEccEpsilon = 1e-4;
+constexpr double kMaxAnisotropy = 1.02;
 
 struct Start {
   double peak = 0.0;
@@ -152,6 +153,28 @@ absl::StatusOr<DenseMotion> RegisterDense(const DenseTexture& previous,
       best.correlation = correlation;
       best.peak = starts[k].peak;
       best_warp = cv::Matx23f(warp);
+    }
+  }
+  if (found) {
+    // The altitude swells between frames, which a rigid motion cannot
+    // follow: ECC's affine motion, started from the rigid one, measures the
+    // scale change. It is kept when it correlates at least as well and is
+    // a similarity to within 2% (a flat floor seen straight down).
+    cv::Mat affine(best_warp);
+    try {
+      const double correlation = cv::findTransformECC(
+          a, b, affine, cv::MOTION_AFFINE, criteria, cv::noArray(), 1);
+      const cv::Matx22d m(affine.at<float>(0, 0), affine.at<float>(0, 1),
+                          affine.at<float>(1, 0), affine.at<float>(1, 1));
+      cv::Vec2d singular;
+      cv::SVD::compute(m, singular, cv::SVD::NO_UV);
+      if (std::isfinite(correlation) && correlation >= best.correlation &&
+          singular[1] > 0.0 && singular[0] / singular[1] <= kMaxAnisotropy) {
+        best.correlation = correlation;
+        best_warp = cv::Matx23f(affine);
+      }
+    } catch (const cv::Exception&) {
+      // The rigid motion stands.
     }
   }
   if (!found) {

@@ -35,8 +35,9 @@ DenseTexture MakeDenseTexture(const cv::Mat& grey);
 
 struct DenseMotion {
   // Current-frame pixels -> previous-frame pixels, full resolution, a
-  // rigid motion (rotation and translation): the same convention as
-  // PlanarMotion::homography, so MotionFromHomography reads it.
+  // rigid motion or a near-similarity (rotation, scale change,
+  // translation): the same convention as PlanarMotion::homography, so
+  // MotionFromHomography reads it.
   Eigen::Matrix3d homography = Eigen::Matrix3d::Identity();
   double correlation = 0.0;  // ECC's correlation coefficient, [-1, 1]
   double peak = 0.0;         // the phase correlation's response at its start
@@ -48,7 +49,10 @@ struct DenseMotion {
 // candidate starts (the vehicle's turn rate is at most 10 degrees a frame,
 // and ECC converges from a few degrees off), the two strongest are refined
 // by ECC (Evangelidis and Psarakis 2008, cv::findTransformECC, Euclidean),
-// and the refinement with the larger correlation wins.
+// and the refinement with the larger correlation wins. A last ECC pass with
+// an affine motion, from the rigid one, measures the scale change (the
+// altitude swells between frames); it is kept when it correlates at least
+// as well and is a similarity to within 2%.
 //
 // It is accepted only when ECC's correlation coefficient reaches 0.35 and
 // the start's phase-correlation peak 0.12: measured over 420 frame pairs of

@@ -94,8 +94,30 @@ TEST_F(DenseRegistrationTest, RegistersAStepAndATurnOverSand) {
     EXPECT_NEAR(m.delta.x, delta.x, 0.01);  // 2 px
     EXPECT_NEAR(m.delta.y, delta.y, 0.01);
     EXPECT_NEAR(m.delta.heading, delta.heading, 0.3 * kDeg);
-    EXPECT_NEAR(m.scale, 1.0, 1e-6);  // rigid, to float precision
+    EXPECT_NEAR(m.scale, 1.0, 0.003);
   }
+}
+
+TEST_F(DenseRegistrationTest, MeasuresTheScaleChangeOfAnAltitudeSwell) {
+  const Pose2d previous{2.4, 2.6, -0.2};
+  const Pose2d current = Compose(previous, {0.25, -0.02, 3.0 * kDeg});
+  // The camera 4% higher: every pixel covers 4% more floor.
+  const CameraModel higher =
+      CameraModel::FromMetresPerPixel(320, 240, 0.005 * 1.04);
+  const cv::Mat seen = seabed_->Render(current, higher);
+  cv::Mat f;
+  seen.convertTo(f, CV_32F, 0.5, 60.0);
+  cv::GaussianBlur(f, f, cv::Size(), 1.0);
+  cv::Mat frame;
+  f.convertTo(frame, CV_8U);
+  auto motion = RegisterDense(MakeDenseTexture(Murky(previous, 1)),
+                              MakeDenseTexture(frame));
+  ASSERT_TRUE(motion.ok()) << motion.status();
+  const PlanarMotion m = MotionFromHomography(motion->homography, camera_);
+  EXPECT_NEAR(m.scale, 1.04, 0.005);
+  EXPECT_NEAR(m.delta.x, 0.25, 0.01);
+  EXPECT_NEAR(m.delta.y, -0.02, 0.01);
+  EXPECT_NEAR(m.delta.heading, 3.0 * kDeg, 0.3 * kDeg);
 }
 
 TEST_F(DenseRegistrationTest, FramesThatDoNotOverlapAreNotFound) {

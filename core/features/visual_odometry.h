@@ -52,7 +52,8 @@ struct OdometryStep {
 //
 // When the key points give no motion, or one on fewer than 30 inliers
 // (sand, silt, murky water), and both frames carry a dense texture, the
-// frames are registered densely (RegisterDense: a rigid motion, scale 1);
+// frames are registered densely (RegisterDense: rotation, translation and
+// the scale change);
 // when that succeeds it is the step's motion, and the step says so
 // (`dense`).
 //
