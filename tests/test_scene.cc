@@ -2,7 +2,9 @@
 
 #include <cstdlib>
 #include <iostream>
+#include <thread>
 
+#include "absl/strings/str_cat.h"
 #include "core/testing/image_encoding.h"
 
 namespace topomap::tests {
@@ -108,6 +110,45 @@ std::unique_ptr<grpc::ClientContext> Ctx(const std::string& token) {
   c->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
   if (!token.empty()) c->AddMetadata("authorization", "Bearer " + token);
   return c;
+}
+
+absl::Status StreamSonarFrames(v1::MappingService::Stub& mapping,
+                               const std::string& map,
+                               const std::string& vehicle, int from, int to,
+                               std::mt19937& rng) {
+  auto ctx = Ctx();
+  auto stream = mapping.IngestStream(ctx.get());
+  std::thread writer([&] {
+    for (int i = from; i < to; ++i) {
+      if (!stream->Write(TestScene::SonarFrame(
+              map, vehicle, i, Pose2d{1.0 + 0.01 * i, 1.0, 0.0}, rng))) {
+        break;
+      }
+    }
+    stream->WritesDone();
+  });
+  absl::Status first = absl::OkStatus();
+  v1::IngestAck ack;
+  int acks = 0;
+  while (stream->Read(&ack)) {
+    if (ack.code() != 0 && first.ok()) {
+      first = absl::UnknownError(
+          absl::StrCat("frame ", ack.sequence(), ": ", ack.message()));
+    }
+    ++acks;
+  }
+  writer.join();
+  const grpc::Status s = stream->Finish();
+  if (!first.ok()) return first;
+  if (!s.ok()) {
+    return absl::UnknownError(
+        absl::StrCat("the stream ended with ", s.error_message()));
+  }
+  if (acks != to - from) {
+    return absl::UnknownError(
+        absl::StrCat(acks, " acks for ", to - from, " frames"));
+  }
+  return absl::OkStatus();
 }
 
 }  // namespace topomap::tests

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/status/status.h"
 #include "core/common/camera_model.h"
 #include "core/common/pose2d.h"
 #include "core/testing/synthetic_seabed.h"
@@ -58,6 +59,14 @@ class TestScene {
 
 // A context with a 60 s deadline and, if non-empty, a bearer token.
 std::unique_ptr<grpc::ClientContext> Ctx(const std::string& token = "");
+
+// Ingests sonar frames [from, to) of `vehicle` on one IngestStream, the
+// prior moving 1 cm a frame along x from (1, 1). OK when every frame was
+// acknowledged OK and the stream finished OK; otherwise the first problem.
+absl::Status StreamSonarFrames(v1::MappingService::Stub& mapping,
+                               const std::string& map,
+                               const std::string& vehicle, int from, int to,
+                               std::mt19937& rng);
 
 }  // namespace topomap::tests
 

@@ -39,32 +39,6 @@ std::shared_ptr<grpc::Channel> SmallWindowChannel(const ServerProcess& s,
                                    grpc::InsecureChannelCredentials(), args);
 }
 
-// Ingests frames [from, to) of the vehicle on one stream; all must be OK.
-void Ingest(v1::MappingService::Stub& mapping, int from, int to,
-            std::mt19937& rng) {
-  auto ctx = Ctx();
-  auto stream = mapping.IngestStream(ctx.get());
-  std::thread writer([&] {
-    for (int i = from; i < to; ++i) {
-      if (!stream->Write(TestScene::SonarFrame(
-              kMap, kVehicle, i, Pose2d{1.0 + 0.01 * i, 1.0, 0.0}, rng))) {
-        break;
-      }
-    }
-    stream->WritesDone();
-  });
-  v1::IngestAck ack;
-  int acks = 0;
-  while (stream->Read(&ack)) {
-    EXPECT_EQ(ack.code(), 0) << ack.message();
-    ++acks;
-  }
-  writer.join();
-  EXPECT_EQ(acks, to - from);
-  grpc::Status s = stream->Finish();
-  EXPECT_TRUE(s.ok()) << s.error_message();
-}
-
 TEST(WatchGapTest, ASlowWatcherGetsAGapMarkerAndKeepsWatching) {
   auto started = ServerProcess::Start("", {"--watch-queue", "16"});
   ASSERT_TRUE(started.ok()) << started.status();
@@ -90,7 +64,8 @@ TEST(WatchGapTest, ASlowWatcherGetsAGapMarkerAndKeepsWatching) {
 
   auto mapping = v1::MappingService::NewStub(server->channel());
   std::mt19937 rng(3);
-  Ingest(*mapping, 0, kFrames, rng);
+  ASSERT_EQ(StreamSonarFrames(*mapping, kMap, kVehicle, 0, kFrames, rng),
+            absl::OkStatus());
 
   // Every change was published before its ack. Deleting the map is the
   // fence: its notice is queued even behind a full queue, so it is the

@@ -53,32 +53,6 @@ int Count(const std::string& text, const std::string& what) {
   return n;
 }
 
-// Ingests frames [from, to) of the vehicle on one stream; all must be OK.
-void Ingest(v1::MappingService::Stub& mapping, int from, int to,
-            std::mt19937& rng) {
-  auto ctx = Ctx();
-  auto stream = mapping.IngestStream(ctx.get());
-  std::thread writer([&] {
-    for (int i = from; i < to; ++i) {
-      if (!stream->Write(TestScene::SonarFrame(
-              kMap, kVehicle, i, Pose2d{1.0 + 0.01 * i, 1.0, 0.0}, rng))) {
-        break;
-      }
-    }
-    stream->WritesDone();
-  });
-  v1::IngestAck ack;
-  int acks = 0;
-  while (stream->Read(&ack)) {
-    EXPECT_EQ(ack.code(), 0) << ack.message();
-    ++acks;
-  }
-  writer.join();
-  EXPECT_EQ(acks, to - from);
-  grpc::Status s = stream->Finish();
-  EXPECT_TRUE(s.ok()) << s.error_message();
-}
-
 TEST(WatchMemoryTest, MemoryReturnsAfterSlowWatchersLeave) {
 #if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
   // The topomapd beside it is instrumented too; its allocator keeps freed
@@ -95,7 +69,8 @@ TEST(WatchMemoryTest, MemoryReturnsAfterSlowWatchersLeave) {
       maps->CreateMap(Ctx().get(), TestScene::NewMap(kMap), &created).ok());
   auto mapping = v1::MappingService::NewStub(server->channel());
   std::mt19937 rng(5);
-  Ingest(*mapping, 0, kWarmUpFrames, rng);
+  ASSERT_EQ(StreamSonarFrames(*mapping, kMap, kVehicle, 0, kWarmUpFrames, rng),
+            absl::OkStatus());
   const int64_t before = RssKib(server->pid());
 
   // All the watchers on one connection of their own, none reading, whose
@@ -114,7 +89,9 @@ TEST(WatchMemoryTest, MemoryReturnsAfterSlowWatchersLeave) {
     watchers.push_back(inspect->WatchMap(contexts.back().get(), w));
   }
   for (auto& r : watchers) r->WaitForInitialMetadata();  // all subscribed
-  Ingest(*mapping, kWarmUpFrames, kWarmUpFrames + kWatchedFrames, rng);
+  ASSERT_EQ(StreamSonarFrames(*mapping, kMap, kVehicle, kWarmUpFrames,
+                              kWarmUpFrames + kWatchedFrames, rng),
+            absl::OkStatus());
   const int64_t peak = RssKib(server->pid());
   // Otherwise the test measures nothing.
   ASSERT_GT(peak - before, 24 << 10)
