@@ -32,6 +32,7 @@ runtime_packages=(
   ca-certificates
   libopencv-core406 libopencv-imgproc406 libopencv-imgcodecs406
   libopencv-features2d406 libopencv-calib3d406 libopencv-videoio406
+  libopencv-video406
   libgrpc++1.51 libprotobuf32 libabsl20220623 libsqlite3-0 libspdlog1.10 libfmt9
   libssl3 libprometheus-cpp-core1.0 libprometheus-cpp-pull1.0
   libceres3 libjpeg62-turbo
