@@ -67,4 +67,9 @@ if(TOPOMAP_BUILD_TESTS)
               ${TOPOMAP_OPENCV_DATA_DIR})
   set_tests_properties(python_client_test PROPERTIES
       TIMEOUT 240 LABELS integration)
+  # The Docker runtime stage installs only install-deps.sh --runtime: every
+  # library the binaries load must come with those packages.
+  add_test(NAME runtime_packages_test
+      COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/docker/check_runtime_packages.py
+              ${CMAKE_SOURCE_DIR} $<TARGET_FILE:topomapd> $<TARGET_FILE:topomap>)
 endif()
