@@ -72,4 +72,5 @@ if(TOPOMAP_BUILD_TESTS)
   add_test(NAME runtime_packages_test
       COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/docker/check_runtime_packages.py
               ${CMAKE_SOURCE_DIR} $<TARGET_FILE:topomapd> $<TARGET_FILE:topomap>)
+  set_tests_properties(runtime_packages_test PROPERTIES SKIP_RETURN_CODE 77)
 endif()

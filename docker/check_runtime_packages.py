@@ -8,7 +8,7 @@ dependency) makes topomapd fail to start in the container only. For each
 library `ldd` resolves for the given binaries, `dpkg -S` names its package,
 which must be a runtime package or in their dependency closure
 (`apt-cache depends --recurse`). Exit 0 when every one is, 1 with the
-missing ones listed.
+missing ones listed, 77 (skipped) without apt's package lists.
 
 usage: check_runtime_packages.py ROOT BINARY [BINARY ...]
 """
@@ -27,15 +27,21 @@ def runtime_packages(root):
 
 
 def closure(packages):
-    out = subprocess.run(
+    r = subprocess.run(
         ["apt-cache", "depends", "--recurse", "--no-recommends",
          "--no-suggests", "--no-conflicts", "--no-breaks", "--no-replaces",
          "--no-enhances"] + packages,
-        capture_output=True, text=True, check=True).stdout
+        capture_output=True, text=True)
     names = set()
-    for line in out.splitlines():
+    for line in r.stdout.splitlines():
         if not line.startswith(" "):
             names.add(line.strip().split(":")[0])
+    if r.returncode != 0 or not set(packages) <= names:
+        # No package lists (a machine that never ran apt-get update): the
+        # dependencies cannot be known here. 77 = skipped, for CTest.
+        print("skipped: apt-cache does not know the runtime packages "
+              f"(run apt-get update): {r.stderr.strip()[:200]}")
+        sys.exit(77)
     return names
 
 
