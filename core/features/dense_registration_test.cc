@@ -1,11 +1,11 @@
 #include "core/features/dense_registration.h"
 
 #include <cmath>
-#include <opencv2/imgproc.hpp>
 
 #include "core/common/camera_model.h"
 #include "core/common/pose2d.h"
 #include "core/features/homography_motion.h"
+#include "core/testing/murky_water.h"
 #include "core/testing/synthetic_seabed.h"
 #include "gtest/gtest.h"
 
@@ -36,20 +36,9 @@ class DenseRegistrationTest : public ::testing::Test {
     seabed_ = nullptr;
   }
 
-  // The view through murky water: the contrast halved, forward scatter,
-  // and sensor noise of 2 grey levels seeded by `seed`.
+  // The view through murky water, sensor noise of 2 grey levels.
   cv::Mat Murky(const Pose2d& pose, int seed) const {
-    cv::Mat frame = seabed_->Render(pose, camera_);
-    cv::Mat f;
-    frame.convertTo(f, CV_32F, 0.5, 60.0);
-    cv::GaussianBlur(f, f, cv::Size(), 1.0);
-    cv::Mat noise(f.size(), CV_32F);
-    cv::RNG rng(seed);
-    rng.fill(noise, cv::RNG::NORMAL, 0.0, 2.0);
-    f += noise;
-    cv::Mat out;
-    f.convertTo(out, CV_8U);
-    return out;
+    return testing::Murky(seabed_->Render(pose, camera_), 2.0, seed);
   }
 
   static testing::SyntheticSeabed* seabed_;
@@ -104,12 +93,8 @@ TEST_F(DenseRegistrationTest, MeasuresTheScaleChangeOfAnAltitudeSwell) {
   // The camera 4% higher: every pixel covers 4% more floor.
   const CameraModel higher =
       CameraModel::FromMetresPerPixel(320, 240, 0.005 * 1.04);
-  const cv::Mat seen = seabed_->Render(current, higher);
-  cv::Mat f;
-  seen.convertTo(f, CV_32F, 0.5, 60.0);
-  cv::GaussianBlur(f, f, cv::Size(), 1.0);
-  cv::Mat frame;
-  f.convertTo(frame, CV_8U);
+  const cv::Mat frame =
+      testing::Murky(seabed_->Render(current, higher), 0.0, 0);
   auto motion = RegisterDense(MakeDenseTexture(Murky(previous, 1)),
                               MakeDenseTexture(frame));
   ASSERT_TRUE(motion.ok()) << motion.status();

@@ -1,9 +1,9 @@
 #include "core/features/visual_odometry.h"
 
 #include <iostream>
-#include <opencv2/imgproc.hpp>
 
 #include "core/features/sift_extractor.h"
+#include "core/testing/murky_water.h"
 #include "core/testing/synthetic_seabed.h"
 #include "core/testing/trajectories.h"
 #include "gmock/gmock.h"
@@ -150,17 +150,6 @@ TEST(VisualOdometrySandTest, DenseTexturesCarryTheOdometryAcrossSand) {
   ASSERT_TRUE(seabed.ok()) << seabed.status();
   const CameraModel camera = CameraModel::FromMetresPerPixel(320, 240, 0.005);
   const SiftExtractor sift = *SiftExtractor::Create({});
-  auto murky = [&](const Pose2d& pose, int seed) {
-    cv::Mat f;
-    seabed->Render(pose, camera).convertTo(f, CV_32F, 0.5, 60.0);
-    cv::GaussianBlur(f, f, cv::Size(), 1.0);
-    cv::Mat noise(f.size(), CV_32F);
-    cv::RNG rng(seed);
-    rng.fill(noise, cv::RNG::NORMAL, 0.0, 3.0);
-    cv::Mat out;
-    cv::Mat(f + noise).convertTo(out, CV_8U);
-    return out;
-  };
   std::vector<Pose2d> truth = {{2.2, 3.84, 0.0}};
   for (int i = 1; i < 30; ++i) {
     const double turn = i < 15 ? 0.0 : 5.0 * kDeg;
@@ -170,7 +159,8 @@ TEST(VisualOdometrySandTest, DenseTexturesCarryTheOdometryAcrossSand) {
     VisualOdometry vo(camera, {}, truth[0]);
     int dense = 0;
     for (size_t i = 0; i < truth.size(); ++i) {
-      const cv::Mat frame = murky(truth[i], static_cast<int>(i));
+      const cv::Mat frame = testing::Murky(seabed->Render(truth[i], camera),
+                                           3.0, static_cast<int>(i));
       FrameFeatures f = *sift.Extract(frame);
       if (with_texture) f.texture = MakeDenseTexture(frame);
       auto step = vo.AddFrame(std::move(f));

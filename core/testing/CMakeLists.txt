@@ -2,6 +2,7 @@
 # Linked by tests and benchmarks only; never by the server.
 add_library(topomap_testing STATIC
     image_encoding.cc
+    murky_water.cc
     synthetic_seabed.cc
     trajectories.cc)
 target_link_libraries(topomap_testing PUBLIC
