@@ -57,7 +57,7 @@ int main(int argc, char** argv) {
   app.add_option("--width", width, "Camera width: 320 (x 240) or 640 (x 480)")
       ->check(CLI::IsMember({320, 640}))
       ->capture_default_str();
-  std::vector<double> steps;
+  std::vector<double> steps, turn_rates;
   std::vector<std::string> seabeds;
   std::vector<uint32_t> seeds;
   app.add_option("--steps", steps,
@@ -65,6 +65,11 @@ int main(int argc, char** argv) {
                  "width, comma-separated (default: the size's)")
       ->delimiter(',')
       ->check(CLI::Range(0.01, 0.6));
+  app.add_option("--turn-rates", turn_rates,
+                 "generalise: the course's sharpest turn, degrees per frame, "
+                 "comma-separated (default: the size's)")
+      ->delimiter(',')
+      ->check(CLI::Range(0.5, 45.0));
   app.add_option("--seabeds", seabeds,
                  "generalise: seabed kinds, comma-separated, of mixed, "
                  "textures, sand, dark (default: the size's)")
@@ -108,6 +113,7 @@ int main(int argc, char** argv) {
          if (level >= 0) g.levels = {level};
          if (!steps.empty()) g.step_fractions = steps;
          if (!seeds.empty()) g.seeds = seeds;
+         if (!turn_rates.empty()) g.turn_rates_deg = turn_rates;
          if (!seabeds.empty()) {
            g.seabeds.clear();
            for (const std::string& name : seabeds) {

@@ -363,6 +363,28 @@ absl::StatusOr<features::FrameFeatures> DecodeFrameFeatures(
   return f;
 }
 
+Blob EncodeTexture(const features::DenseTexture& texture) {
+  Writer w;
+  w.Put(kTextureFormatVersion);
+  PutTexture(w, texture);
+  return std::move(w.out);
+}
+
+absl::StatusOr<features::DenseTexture> DecodeTexture(
+    absl::Span<const uint8_t> blob) {
+  Reader r(blob);
+  uint8_t version = 0;
+  TOPOMAP_RETURN_IF_ERROR(r.Get(version));
+  if (version != kTextureFormatVersion) {
+    return absl::DataLossError(
+        absl::StrCat("unknown texture blob format version ", version));
+  }
+  features::DenseTexture t;
+  TOPOMAP_RETURN_IF_ERROR(GetTexture(r, t));
+  TOPOMAP_RETURN_IF_ERROR(r.ExpectEnd());
+  return t;
+}
+
 absl::StatusOr<Blob> EncodeFramePayload(
     absl::Span<const engine::SensorObservation> observations,
     absl::Span<const engine::Perception> perceptions) {

@@ -51,6 +51,13 @@ Blob EncodeFrameFeatures(const features::FrameFeatures& features);
 absl::StatusOr<features::FrameFeatures> DecodeFrameFeatures(
     absl::Span<const uint8_t> blob);
 
+// A place view's texture (place_views): format version, then the texture
+// as frame blobs hold it (factor, width, height, int8 pixels). An empty
+// texture encodes; DecodeTexture gives it back empty.
+Blob EncodeTexture(const features::DenseTexture& texture);
+absl::StatusOr<features::DenseTexture> DecodeTexture(
+    absl::Span<const uint8_t> blob);
+
 // The payload of a logged frame: per observation, the sensor id, its
 // altitude, the perceived descriptors (uint8 when FitsUint8, else float32),
 // keypoints (float32, 0 rows when the perception has none) and dense texture

@@ -135,6 +135,27 @@ TEST(BlobCodecTest, TexturesRoundTripAndVersionOneBlobsStillDecode) {
   EXPECT_TRUE(absl::IsDataLoss(DecodeFramePayload(v1).status()));
 }
 
+TEST(BlobCodecTest, PlaceViewTexturesRoundTripAndBadOnesAreDataLoss) {
+  const features::DenseTexture t = SmallTexture();
+  auto back = DecodeTexture(EncodeTexture(t));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_TRUE(SameTexture(*back, t));
+  auto none = DecodeTexture(EncodeTexture(features::DenseTexture()));
+  ASSERT_TRUE(none.ok()) << none.status();
+  EXPECT_TRUE(none->empty());
+
+  Blob blob = EncodeTexture(t);
+  blob.pop_back();  // a pixel short
+  EXPECT_TRUE(absl::IsDataLoss(DecodeTexture(blob).status()));
+  blob = EncodeTexture(t);
+  blob.push_back(0);  // a byte too many
+  EXPECT_TRUE(absl::IsDataLoss(DecodeTexture(blob).status()));
+  blob = EncodeTexture(t);
+  blob[0] = 1;  // a frame blob's version, not a texture's
+  EXPECT_TRUE(absl::IsDataLoss(DecodeTexture(blob).status()));
+  EXPECT_TRUE(absl::IsDataLoss(DecodeTexture(Blob{}).status()));
+}
+
 // Decodes with an address space that may grow by at most 256 MiB more
 // than it has, then exits: 0 when the decoder returned DataLoss. Run in a
 // death-test child: a decoder that allocates what a header declares before

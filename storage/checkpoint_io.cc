@@ -110,7 +110,24 @@ absl::Status WritePlaces(Database& db, const engine::MapSnapshot& snap) {
     edge->Bind(6, static_cast<int64_t>(e.kind));
     TOPOMAP_RETURN_IF_ERROR(edge->Run());
   }
-  return absl::OkStatus();
+  // Views never change: only the new ones are written, and those whose
+  // place is gone are dropped (schema.cc, migration 5).
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement view,
+      db.Cached("INSERT OR IGNORE INTO place_views(map, place, "
+                "metres_per_pixel, texture) VALUES(?,?,?,?)"));
+  for (const auto& [id, v] : snap.place_views) {
+    view->Reset();
+    view->Bind(1, map).Bind(2, id.value()).Bind(3, v.metres_per_pixel);
+    view->BindBlob(4, EncodeTexture(v.texture));
+    TOPOMAP_RETURN_IF_ERROR(view->Run());
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement prune,
+      db.Cached("DELETE FROM place_views WHERE map = ?1 AND place NOT IN "
+                "(SELECT id FROM places WHERE map = ?1)"));
+  prune->Bind(1, map);
+  return prune->Run();
 }
 
 absl::Status WriteVehicles(Database& db, const engine::MapSnapshot& snap) {
@@ -288,6 +305,25 @@ absl::Status ReadPlaces(Database& db, engine::MapSnapshot& snap) {
     e.b = PlaceId(s->ColumnInt(1));
     e.weight = s->ColumnDouble(2);
     e.kind = static_cast<map::EdgeKind>(s->ColumnInt(3));
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement v,
+      db.Cached("SELECT place, metres_per_pixel, texture FROM place_views "
+                "WHERE map = ? ORDER BY place"));
+  v->Bind(1, map);
+  while (true) {
+    TOPOMAP_ASSIGN_OR_RETURN(const bool row, v->Step());
+    if (!row) break;
+    const int64_t place = v->ColumnInt(0);
+    absl::StatusOr<features::DenseTexture> texture =
+        DecodeTexture(v->ColumnBlob(2));
+    if (!texture.ok()) {
+      return absl::DataLossError(absl::StrCat("view of place ", place, ": ",
+                                              texture.status().message()));
+    }
+    snap.place_views.emplace_back(
+        PlaceId(place),
+        engine::PlaceView{*std::move(texture), v->ColumnDouble(1)});
   }
   return absl::OkStatus();
 }

@@ -19,20 +19,26 @@ const MapId kMap("m");
 
 CameraModel Camera() { return CameraModel::FromMetresPerPixel(320, 240, kMpp); }
 
-std::vector<engine::FrameInput> MakeFrames() {
+// Laps of 30 frames round a 1.5 m circle: over the photographs, or over
+// sand (where the second lap localises against the first lap's place
+// views, not its cells).
+std::vector<engine::FrameInput> MakeFrames(int count, bool sand) {
   topomap::testing::SeabedOptions options;
   options.width_px = 2048;
   options.height_px = 2048;
   options.metres_per_pixel = kMpp;
   options.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+  if (sand) {
+    options.regions.push_back(
+        {topomap::testing::SeabedRegion::Kind::kSand, {5.12, 5.12}, 5.0});
+  }
   auto seabed = topomap::testing::SyntheticSeabed::Create(options);
   EXPECT_TRUE(seabed.ok()) << seabed.status();
   std::vector<engine::FrameInput> frames;
   if (!seabed.ok()) return frames;
-  // A lap and a fifth: the loop closes near frame 28.
   const std::vector<Pose2d> truth =
-      topomap::testing::LoopTrajectory({5.0, 5.0}, 1.5, 30, 2);
-  for (int i = 0; i < 36; ++i) {
+      topomap::testing::LoopTrajectory({5.0, 5.0}, 1.5, 30, 3);
+  for (int i = 0; i < count; ++i) {
     engine::FrameInput f;
     f.map = kMap;
     f.vehicle = VehicleId("auv");
@@ -76,34 +82,32 @@ void ExpectSame(const engine::IngestResult& a, const engine::IngestResult& b,
   EXPECT_EQ(a.map_optimized, b.map_optimized);
 }
 
-TEST(EnginePersistenceTest, ReloadedMapContinuesBitForBit) {
-  cv::setNumThreads(1);
-  const std::vector<engine::FrameInput> frames = MakeFrames();
-  ASSERT_EQ(frames.size(), 36u);
-  // Checkpoints after 7, 14, 21 and 28 frames, then 4 to replay (the loop
-  // closes in them), then 4 more after the restart.
-  constexpr int kStop = 32;
-
-  // Reference: one engine, never stopped, no store.
+// The results of `frames` through one engine, never stopped, no store.
+std::vector<engine::IngestResult> RunUninterrupted(
+    const std::vector<engine::FrameInput>& frames) {
   std::vector<engine::IngestResult> want;
-  {
-    engine::MapEngine engine;
-    ASSERT_TRUE(engine.CreateMap(kMap, {}).ok());
-    ASSERT_TRUE(engine
-                    .AddSensor(kMap, engine::SensorConfig::Camera(
-                                         SensorId("cam"), Camera()))
-                    .ok());
-    for (const engine::FrameInput& f : frames) {
-      auto r = engine.Ingest(f);
-      ASSERT_TRUE(r.ok()) << r.status();
-      want.push_back(*r);
-    }
+  engine::MapEngine engine;
+  EXPECT_TRUE(engine.CreateMap(kMap, {}).ok());
+  EXPECT_TRUE(engine
+                  .AddSensor(kMap, engine::SensorConfig::Camera(SensorId("cam"),
+                                                                Camera()))
+                  .ok());
+  for (const engine::FrameInput& f : frames) {
+    auto r = engine.Ingest(f);
+    EXPECT_TRUE(r.ok()) << r.status();
+    if (r.ok()) want.push_back(*r);
   }
-  // The lap closes its loop among the frames to replay: the replay must
-  // optimise exactly as the first run did.
-  int optimized = 0;
-  for (int i = 28; i < kStop; ++i) optimized += want[i].map_optimized;
-  EXPECT_GT(optimized, 0);
+  return want;
+}
+
+// Ingests frames[0, stop) into a stored engine that checkpoints every 7
+// frames, "crashes", reopens, and ingests the rest: every result the same
+// bits as `want`'s.
+void ExpectReloadContinuesBitForBit(
+    const std::vector<engine::FrameInput>& frames,
+    const std::vector<engine::IngestResult>& want, int stop) {
+  ASSERT_EQ(want.size(), frames.size());
+  const int kStop = stop;
 
   storage::testing::TempDir dir;
   StoreOptions options;
@@ -153,6 +157,43 @@ TEST(EnginePersistenceTest, ReloadedMapContinuesBitForBit) {
     ASSERT_TRUE(r.ok()) << r.status();
     ExpectSame(want[i], *r, i);
   }
+}
+
+TEST(EnginePersistenceTest, ReloadedMapContinuesBitForBit) {
+  cv::setNumThreads(1);
+  // A lap and a fifth: the loop closes near frame 28.
+  const std::vector<engine::FrameInput> frames = MakeFrames(36, false);
+  ASSERT_EQ(frames.size(), 36u);
+  const std::vector<engine::IngestResult> want = RunUninterrupted(frames);
+  ASSERT_EQ(want.size(), frames.size());
+  // Checkpoints after 7, 14, 21 and 28 frames, then 4 to replay (the loop
+  // closes in them), then 4 more after the restart.
+  constexpr int kStop = 32;
+  // The lap closes its loop among the frames to replay: the replay must
+  // optimise exactly as the first run did.
+  int optimized = 0;
+  for (int i = 28; i < kStop; ++i) optimized += want[i].map_optimized;
+  EXPECT_GT(optimized, 0);
+  ExpectReloadContinuesBitForBit(frames, want, kStop);
+}
+
+// Over sand the second lap localises against the first lap's place views;
+// the checkpoints carry the views, so a reloaded map goes on localising
+// against them exactly as before.
+TEST(EnginePersistenceTest, ReloadedSandMapLocalisesAgainstTheSameViews) {
+  cv::setNumThreads(1);
+  const std::vector<engine::FrameInput> frames = MakeFrames(75, true);
+  ASSERT_EQ(frames.size(), 75u);
+  const std::vector<engine::IngestResult> want = RunUninterrupted(frames);
+  ASSERT_EQ(want.size(), frames.size());
+  // Checkpoints every 7 frames, the last after 63; 4 to replay, 8 after.
+  constexpr int kStop = 67;
+  int by_views = 0;
+  for (int i = 56; i < 75; ++i) {
+    by_views += want[i].localized && want[i].localization_support == 0;
+  }
+  EXPECT_GT(by_views, 5);
+  ExpectReloadContinuesBitForBit(frames, want, kStop);
 }
 
 }  // namespace

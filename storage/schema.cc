@@ -199,9 +199,24 @@ constexpr const char* kMigration4 = R"sql(
 ALTER TABLE checkpoints ADD COLUMN loop_closure BLOB;
 )sql";
 
+// Version 5: place views (issue 13, docs/STORAGE.md). What the odometry
+// camera saw at a place: its dense texture (blob_codec's EncodeTexture) and
+// the ground scale it was seen at. A view never changes once its place is
+// laid down, so checkpoints add the new ones and drop those of removed
+// places instead of rewriting them; hence no foreign key to `places`,
+// whose rows every checkpoint rewrites.
+constexpr const char* kMigration5 = R"sql(
+CREATE TABLE place_views(
+  map TEXT NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  place INTEGER NOT NULL,
+  metres_per_pixel REAL NOT NULL,
+  texture BLOB NOT NULL,
+  PRIMARY KEY(map, place));
+)sql";
+
 const std::vector<const char*>& Migrations() {
   static const std::vector<const char*> kMigrations = {
-      kMigration1, kMigration2, kMigration3, kMigration4};
+      kMigration1, kMigration2, kMigration3, kMigration4, kMigration5};
   return kMigrations;
 }
 
@@ -223,7 +238,7 @@ absl::Status MigrateTo(Database& db, int64_t target) {
     return absl::InvalidArgumentError(
         absl::StrCat("no schema version ", target));
   }
-  static_assert(kSchemaVersion == 4, "add the migration to Migrations()");
+  static_assert(kSchemaVersion == 5, "add the migration to Migrations()");
   TOPOMAP_ASSIGN_OR_RETURN(int64_t version, ReadSchemaVersion(db));
   if (version > kSchemaVersion) {
     return absl::FailedPreconditionError(absl::StrCat(

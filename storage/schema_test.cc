@@ -25,10 +25,11 @@ TEST(SchemaTest, EmptyFileGetsTheSchemaAndReopeningIsANoOp) {
       "SELECT name FROM sqlite_schema WHERE type = 'table' AND name NOT LIKE "
       "'sqlite_%' ORDER BY name");
   ASSERT_TRUE(tables.ok());
-  EXPECT_EQ(*tables, (std::vector<std::string>{
-                         "checkpoints", "frames", "gcs_edges", "gcs_nodes",
-                         "gcs_state", "maps", "place_edges", "place_nodes",
-                         "places", "schema_version", "sensors", "vehicles"}));
+  EXPECT_EQ(*tables,
+            (std::vector<std::string>{
+                "checkpoints", "frames", "gcs_edges", "gcs_nodes", "gcs_state",
+                "maps", "place_edges", "place_nodes", "place_views", "places",
+                "schema_version", "sensors", "vehicles"}));
   // A second Migrate changes nothing: the data version (bumped by every
   // commit from any connection) stays put.
   const int64_t changes_before = *db->QueryInt("PRAGMA data_version");

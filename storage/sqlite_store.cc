@@ -45,7 +45,7 @@ absl::Status FsyncFile(const std::string& path) {
 constexpr const char* kMapTables[] = {
     "maps",        "sensors",     "frames",    "checkpoints",
     "gcs_state",   "gcs_nodes",   "gcs_edges", "places",
-    "place_edges", "place_nodes", "vehicles",
+    "place_edges", "place_nodes", "place_views", "vehicles",
 };
 
 }  // namespace

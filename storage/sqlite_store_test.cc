@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <opencv2/core.hpp>
 #include <thread>
 
 #include "storage/sqlite_db.h"
@@ -106,6 +107,14 @@ engine::MapSnapshot MakeSnapshot(const engine::StoredMap& stored) {
              {PlaceId(1), PlaceId(2), 0.5, map::EdgeKind::kOdometry}};
   s.next_place_id = 9;
   s.frames = 42;
+  for (int64_t id : {1, 4}) {
+    engine::PlaceView view;
+    view.texture.factor = 2;
+    view.texture.image = cv::Mat(3, 5, CV_8SC1, cv::Scalar(-7 * id));
+    view.texture.image.at<int8_t>(1, 2) = 127;
+    view.metres_per_pixel = 0.0101 * id;
+    s.place_views.emplace_back(PlaceId(id), view);
+  }
 
   engine::VehicleSnapshot a;
   a.id = VehicleId("a");
@@ -185,6 +194,16 @@ void ExpectSameSnapshot(const engine::MapSnapshot& want,
     EXPECT_EQ(g.vehicle, w.vehicle);
     EXPECT_EQ(g.timestamp, w.timestamp);
     EXPECT_EQ(g.observed_nodes, w.observed_nodes);
+  }
+  ASSERT_EQ(got.place_views.size(), want.place_views.size());
+  for (size_t i = 0; i < want.place_views.size(); ++i) {
+    const auto& [wid, w] = want.place_views[i];
+    const auto& [gid, g] = got.place_views[i];
+    EXPECT_EQ(gid, wid);
+    EXPECT_TRUE(SameBits(g.metres_per_pixel, w.metres_per_pixel));
+    EXPECT_EQ(g.texture.factor, w.texture.factor);
+    ASSERT_EQ(g.texture.image.size(), w.texture.image.size());
+    EXPECT_EQ(cv::countNonZero(g.texture.image != w.texture.image), 0);
   }
   ASSERT_EQ(got.edges.size(), want.edges.size());
   for (size_t i = 0; i < want.edges.size(); ++i) {
@@ -296,7 +315,8 @@ TEST(SqliteStoreTest, CheckpointRoundTripsEveryTableBitForBit) {
     // A second checkpoint replaces the first one's rows entirely.
     snap.sensors[1].gcs.nodes.pop_back();
     snap.sensors[1].gcs.nodes[0].neighbours.clear();
-    snap.places.pop_back();
+    snap.places.pop_back();  // place 4, and with it its view
+    snap.place_views.pop_back();
     snap.edges.erase(snap.edges.begin());
     ASSERT_TRUE(store->WriteCheckpoint(snap, *log_id).ok());
   }
@@ -312,6 +332,7 @@ TEST(SqliteStoreTest, CheckpointRoundTripsEveryTableBitForBit) {
   EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM gcs_edges"), 4);
   EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM gcs_edges WHERE a >= b"), 0);
   EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM place_nodes"), 3);
+  EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM place_views"), 1);
 }
 
 TEST(SqliteStoreTest, CheckpointOfUnknownSensorOrBackwardsIsRefused) {

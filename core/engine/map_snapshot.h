@@ -2,10 +2,12 @@
 #define TOPOMAP_CORE_ENGINE_MAP_SNAPSHOT_H_
 
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "core/engine/engine_types.h"
 #include "core/engine/loop_closer.h"
+#include "core/engine/place_views.h"
 #include "core/engine/tracking.h"
 #include "core/features/frame_features.h"
 #include "core/gcs/gcs_types.h"
@@ -50,6 +52,9 @@ struct MapSnapshot {
   std::vector<map::Place> places;       // ascending id, with node links
   std::vector<map::PlaceEdge> edges;
   int64_t next_place_id = 1;
+  // What the odometry camera saw at each place that has a view, ascending
+  // place id.
+  std::vector<std::pair<PlaceId, PlaceView>> place_views;
   std::vector<VehicleSnapshot> vehicles;  // ascending id
   int64_t frames = 0;                     // frames applied so far
   // The pose graph's constraints and trigger (its stats' solve_seconds is

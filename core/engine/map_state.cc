@@ -21,6 +21,21 @@ constexpr double kConfirmHeadingRad = 0.1;
 // goes on about four more steps in all, then rests.
 constexpr double kLostVelocityDecay = 0.8;
 
+// Place views (place_views.h): a frame the cells did not localise tries the
+// views of at most this many places near its prediction, nearest first,
+// within this share of the footprint's width (the registration's starts
+// reach about a third of the texture either way).
+constexpr int kPlaceViewTries = 2;
+constexpr double kPlaceViewRadiusFootprints = 0.2;
+// A view's registration, as a fix: the accepted ones were within 0.3
+// texture pixels and 0.2 degrees (dense_registration.h), so 2 full-size
+// pixels and 0.5 degrees are generous.
+constexpr double kPlaceViewSigmaPx = 2.0;
+constexpr double kPlaceViewSigmaRad = 0.5 * std::numbers::pi / 180.0;
+// How far the registered scale may be from the guessed one: the search
+// covers 8% either side of it, and the altitude does not jump.
+constexpr double kPlaceViewMaxScaleError = 0.12;
+
 // World positions of a perception's observations at `pose`: W = t + R o.
 std::vector<Eigen::Vector2d> WorldPositions(
     const localization::OffsetMatrix& offsets, const Pose2d& pose) {
@@ -205,15 +220,15 @@ absl::StatusOr<Pose2d> MapState::Predict(
   return predicted;
 }
 
-void MapState::RescaleFromFix(
-    VehicleState& vehicle, const std::vector<Perception>& perceptions,
-    const localization::Localization& fix,
-    std::vector<localization::OffsetMatrix>* offsets) {
-  if (!vehicle.odometry || !fix.heading_observed) return;
+void MapState::RescaleGround(VehicleState& vehicle,
+                             const std::vector<Perception>& perceptions,
+                             double ratio,
+                             std::vector<localization::OffsetMatrix>* offsets) {
+  if (!vehicle.odometry || !std::isfinite(ratio) || !(ratio > 0.0)) return;
   // The map knows the ground's scale, the images without an altimeter only
   // roughly: half the measured factor each fix filters its noise (about
   // 1% at 50 agreeing matches) while a swell of a few percent is followed.
-  const double factor = std::sqrt(fix.scale);
+  const double factor = std::sqrt(ratio);
   bool measured = true;
   for (size_t i = 0; i < perceptions.size(); ++i) {
     const Perception& p = perceptions[i];
@@ -229,6 +244,46 @@ void MapState::RescaleFromFix(
       (*offsets)[i] *= factor;
     }
   }
+}
+
+std::optional<PlaceMatch> MapState::MatchPlaces(const VehicleState& vehicle,
+                                                const Perception& perception,
+                                                const Pose2d& predicted,
+                                                double gate,
+                                                double heading_sigma,
+                                                double footprint) const {
+  const SensorMap* s = sensor(vehicle.odometry_sensor);
+  auto near = places_.PlacesWithin(predicted.translation(),
+                                   kPlaceViewRadiusFootprints * footprint);
+  if (s == nullptr || !near.ok()) return std::nullopt;
+  const TrackingMemory& memory = vehicle.tracking;
+  const double mpp = vehicle.odometry->metres_per_pixel();
+  const double max_turn = std::max(kConfirmHeadingRad, 3.0 * heading_sigma);
+  int tries = 0;
+  for (PlaceId id : *near) {
+    if (tries == kPlaceViewTries) break;
+    const map::Place* place = places_.place(id);
+    auto view = place_views_.find(id);
+    // The vehicle's own recent places share its drift: not the map.
+    if (view == place_views_.end() ||
+        (place->vehicle == vehicle.id &&
+         id.value() >= memory.place_trail_start)) {
+      continue;
+    }
+    ++tries;
+    auto match =
+        MatchPlaceView(*place, view->second, perception.features.texture, mpp,
+                       predicted, s->config.camera);
+    if (!match.ok()) continue;
+    const double guessed = mpp / view->second.metres_per_pixel;
+    if (Distance(match->pose, predicted) <= gate &&
+        std::abs(WrapAngle(match->pose.heading - predicted.heading)) <=
+            max_turn &&
+        std::abs(match->scale / guessed - 1.0) <= kPlaceViewMaxScaleError) {
+      return *match;
+    }
+  }
+  return std::nullopt;
 }
 
 double MapState::FootprintWidth(const VehicleState& vehicle) const {
@@ -290,8 +345,8 @@ absl::StatusOr<IngestResult> MapState::Apply(
     std::vector<int64_t> next_ids;
     for (const auto& s : sensors_) next_ids.push_back(s->gcs.next_id().value());
     const double step = frame.pose_prior ? 0.0 : Distance(predicted, previous);
-    AdvanceTrail(next_ids, step, options_.trail_footprints * footprint,
-                 &memory);
+    AdvanceTrail(next_ids, places_.next_id(), step,
+                 options_.trail_footprints * footprint, &memory);
   }
   // Cells of sensor i laid down before the trail: the map to localise in.
   auto map_before = [&](const SensorMap* s) {
@@ -400,6 +455,22 @@ absl::StatusOr<IngestResult> MapState::Apply(
     fixes.push_back({s, *std::move(taken)});
   }
 
+  // 2b. Where no cell matched (sand, silt, murky water), the views of the
+  // places near the prediction that are the map to this vehicle.
+  std::optional<PlaceMatch> place_match;
+  const Perception* odometry_view = nullptr;
+  for (const Perception& p : perceptions) {
+    if (vehicle.odometry && p.sensor == vehicle.odometry_sensor &&
+        !p.features.texture.empty()) {
+      odometry_view = &p;
+    }
+  }
+  if (fixes.empty() && !searching && vehicle.placed && !frame.pose_prior &&
+      odometry_view != nullptr) {
+    place_match = MatchPlaces(vehicle, *odometry_view, predicted, gate,
+                              heading_sigma, footprint);
+  }
+
   // 3. Fuse (second paper, II.C): centroid, then each sensor's presented
   // points moved by the displacement times (1 - z).
   Pose2d corrected = predicted;
@@ -504,10 +575,41 @@ absl::StatusOr<IngestResult> MapState::Apply(
     }
     result.localized = true;
     for (const SensorFix& f : fixes) {
-      if (f.sensor->config.id == vehicle.odometry_sensor) {
-        RescaleFromFix(vehicle, perceptions, f.fix, &offsets);
+      if (f.sensor->config.id == vehicle.odometry_sensor &&
+          f.fix.heading_observed) {
+        RescaleGround(vehicle, perceptions, f.fix.scale, &offsets);
       }
     }
+  } else if (place_match) {
+    // A view's fix is one more measurement of the pose, blended with the
+    // prediction by their variances; it moves no cells (none matched).
+    const double mpp = vehicle.odometry->metres_per_pixel();
+    const double sp =
+        std::max(options_.localization_sigma_floor_m, kPlaceViewSigmaPx * mpp);
+    const double sh =
+        std::max(options_.localization_sigma_floor_rad, kPlaceViewSigmaRad);
+    const double k =
+        vehicle.position_variance / (vehicle.position_variance + sp * sp);
+    const double kh =
+        vehicle.heading_variance / (vehicle.heading_variance + sh * sh);
+    corrected.x += k * (place_match->pose.x - predicted.x);
+    corrected.y += k * (place_match->pose.y - predicted.y);
+    corrected.heading =
+        WrapAngle(predicted.heading + kh * WrapAngle(place_match->pose.heading -
+                                                     predicted.heading));
+    vehicle.position_variance *= 1.0 - k;
+    vehicle.heading_variance *= 1.0 - kh;
+    loop_fix.emplace();
+    loop_fix->pose = place_match->pose;
+    loop_fix->position_variance = sp * sp;
+    loop_fix->heading_variance = sh * sh;
+    loop_fix->anchor = place_match->place;
+    result.localized = true;
+    result.localization_confidence = place_match->correlation;
+    // The view's ground scale times the registered ratio is this frame's.
+    const PlaceView& view = place_views_.at(place_match->place);
+    RescaleGround(vehicle, perceptions,
+                  view.metres_per_pixel * place_match->scale / mpp, &offsets);
   }
 
   // The tracking state.
@@ -585,7 +687,12 @@ absl::StatusOr<IngestResult> MapState::Apply(
 
   // 5. The place graph (second paper's localisation space).
   if (trains) {
-    UpdatePlaces(vehicle, result, frame.timestamp_us, observed, loop_fix,
+    std::optional<PlaceView> view;
+    if (odometry_view != nullptr) {
+      view = PlaceView{odometry_view->features.texture,
+                       vehicle.odometry->metres_per_pixel()};
+    }
+    UpdatePlaces(vehicle, result, frame.timestamp_us, observed, loop_fix, view,
                  &result, changes);
   }
 
@@ -602,8 +709,8 @@ absl::StatusOr<IngestResult> MapState::Apply(
 void MapState::UpdatePlaces(
     VehicleState& vehicle, const IngestResult& now, int64_t timestamp_us,
     const std::vector<std::pair<SensorId, std::vector<NodeId>>>& observed,
-    const std::optional<LoopFix>& fix, IngestResult* out,
-    FrameChanges* changes) {
+    const std::optional<LoopFix>& fix, const std::optional<PlaceView>& view,
+    IngestResult* out, FrameChanges* changes) {
   const Pose2d& pose = now.corrected_pose;
   if (vehicle.last_place) {
     const map::Place* last = places_.place(*vehicle.last_place);
@@ -627,6 +734,7 @@ void MapState::UpdatePlaces(
     }
   }
   const PlaceId id = places_.AddPlace(pose, vehicle.id, timestamp_us);
+  if (view) place_views_.emplace(id, *view);
   for (const auto& [sensor, nodes] : observed) {
     // The place was just created, so linking cannot fail.
     places_.LinkNodes(id, sensor, nodes).IgnoreError();
@@ -690,7 +798,9 @@ std::optional<optimization::PoseConstraint> MapState::LoopEdge(
   // The localisation is relative to the matched cells, which are rigid in
   // their anchors' frames: the edge goes to the anchor most of them share
   // (ties to the older place).
+  // A place view's fix is relative to that place.
   std::map<int64_t, int> votes;
+  if (fix.anchor) ++votes[fix.anchor->value()];
   for (const auto& [sensor, node] : fix.support) {
     if (auto anchor = loops_.AnchorOf(sensor, node)) ++votes[anchor->value()];
   }

@@ -12,6 +12,7 @@
 #include "core/engine/loop_closer.h"
 #include "core/engine/map_snapshot.h"
 #include "core/engine/perception.h"
+#include "core/engine/place_views.h"
 #include "core/engine/tracking.h"
 #include "core/features/visual_odometry.h"
 #include "core/gcs/growing_cell_structures.h"
@@ -106,6 +107,9 @@ class MapState {
                                      FrameChanges* changes);
 
   const map::PlaceGraph& places() const { return places_; }
+  const std::map<PlaceId, PlaceView>& place_views() const {
+    return place_views_;
+  }
   const LoopCloser& loops() const { return loops_; }
   const std::map<VehicleId, VehicleState>& vehicles() const {
     return vehicles_;
@@ -137,13 +141,22 @@ class MapState {
   // The camera footprint's width that the tracking lengths are fractions
   // of (MapOptions), metres.
   double FootprintWidth(const VehicleState& vehicle) const;
-  // A fix of the odometry's camera measured the ground scale (its
-  // Localization::scale): the odometry's tracked scale, and this frame's
-  // camera offsets, move toward it when the frame had no altimeter.
-  void RescaleFromFix(VehicleState& vehicle,
-                      const std::vector<Perception>& perceptions,
-                      const localization::Localization& fix,
-                      std::vector<localization::OffsetMatrix>* offsets);
+  // A fix of the odometry's camera measured the ground scale as `ratio`
+  // times the tracked one (a Localization::scale, or a place view's): the
+  // odometry's tracked scale, and this frame's camera offsets, move toward
+  // it when the frame had no altimeter.
+  void RescaleGround(VehicleState& vehicle,
+                     const std::vector<Perception>& perceptions, double ratio,
+                     std::vector<localization::OffsetMatrix>* offsets);
+  // Step 2b of Apply: the frame registered to the view of a place near its
+  // prediction that is the map to this vehicle (another vehicle's, or one
+  // older than its trail), accepted within the correction `gate`, a turn of
+  // 3 heading sigmas and the guessed scale. nullopt when none registers.
+  std::optional<PlaceMatch> MatchPlaces(const VehicleState& vehicle,
+                                        const Perception& perception,
+                                        const Pose2d& predicted, double gate,
+                                        double heading_sigma,
+                                        double footprint) const;
   absl::StatusOr<PlaceId> ResolveEndpoint(const PathEndpoint& endpoint) const;
   // Index of `s` in sensors_, or -1.
   int SensorIndex(const SensorMap* s) const;
@@ -153,12 +166,13 @@ class MapState {
     double position_variance = 0.0;
     double heading_variance = 0.0;  // 0 when no sensor observed the heading
     std::vector<std::pair<int, NodeId>> support;  // (sensor index, cell)
+    std::optional<PlaceId> anchor;                // a place view's place
   };
   void UpdatePlaces(
       VehicleState& vehicle, const IngestResult& result, int64_t timestamp_us,
       const std::vector<std::pair<SensorId, std::vector<NodeId>>>& observed,
-      const std::optional<LoopFix>& fix, IngestResult* out,
-      FrameChanges* changes);
+      const std::optional<LoopFix>& fix, const std::optional<PlaceView>& view,
+      IngestResult* out, FrameChanges* changes);
   // The loop edge of a new place `id` from `fix`: to the place that most of
   // the matched cells are anchored to. nullopt when none is.
   std::optional<optimization::PoseConstraint> LoopEdge(
@@ -171,6 +185,7 @@ class MapState {
   MapOptions options_;
   std::vector<std::unique_ptr<SensorMap>> sensors_;
   map::PlaceGraph places_;
+  std::map<PlaceId, PlaceView> place_views_;  // places with a camera view
   LoopCloser loops_;
   std::map<VehicleId, VehicleState> vehicles_;
   int64_t frames_ = 0;

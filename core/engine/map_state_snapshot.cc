@@ -1,5 +1,7 @@
 // MapState <-> MapSnapshot: the exact in-memory state of a map as values,
 // for checkpoints. Kept apart from the algorithms in map_state.cc.
+#include <cmath>
+
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
 #include "core/engine/map_state.h"
@@ -25,6 +27,9 @@ MapSnapshot MapState::Export() const {
               return std::pair(a.a, a.b) < std::pair(b.a, b.b);
             });
   snap.next_place_id = places_.next_id();
+  for (const auto& [id, view] : place_views_) {
+    snap.place_views.emplace_back(id, view);
+  }
   for (const auto& [id, v] : vehicles_) {
     VehicleSnapshot vs;
     vs.id = id;
@@ -78,6 +83,16 @@ absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
     TOPOMAP_RETURN_IF_ERROR(state->places_.AddEdge(e.a, e.b, e.kind));
   }
   state->places_.set_next_id(snap.next_place_id);
+  for (const auto& [id, view] : snap.place_views) {
+    if (state->places_.place(id) == nullptr || view.texture.empty() ||
+        !(view.metres_per_pixel > 0.0) ||
+        !std::isfinite(view.metres_per_pixel)) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "snapshot of map '", snap.id.value(), "': the view of place ",
+          id.value(), " has no place, no texture or no ground scale"));
+    }
+    state->place_views_.emplace(id, view);
+  }
   for (const VehicleSnapshot& vs : snap.vehicles) {
     VehicleState& v = state->vehicles_[vs.id];
     v.id = vs.id;

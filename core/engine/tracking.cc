@@ -9,6 +9,7 @@ namespace topomap::engine {
 namespace {
 constexpr size_t kEncodedSize = 10;
 constexpr size_t kSincePlaceSize = 10;  // and the candidate jump
+constexpr size_t kPlaceTrailSize = 2;
 }  // namespace
 
 const char* TrackingStateName(TrackingState state) {
@@ -48,6 +49,9 @@ std::vector<double> TrackingMemory::Encode() const {
             since_place_position_variance, since_place_heading_variance,
             since_place_broken ? 1.0 : 0.0, has_candidate ? 1.0 : 0.0,
             candidate.x, candidate.y, candidate.heading});
+  // Then the place window.
+  v.push_back(static_cast<double>(place_trail_start));
+  v.push_back(static_cast<double>(place_trail_next));
   return v;
 }
 
@@ -62,11 +66,14 @@ absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
   // ... and before loop closure the trail without the odometry since the
   // last place.
   const size_t trail_end = kEncodedSize + 2 + 2 * sensors;
-  const size_t full = trail_end + kSincePlaceSize;
-  if (v.size() != kEncodedSize && v.size() != trail_end && v.size() != full) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("tracking state has ", v.size(), " values, not ",
-                     kEncodedSize, ", ", trail_end, " or ", full));
+  const size_t since_end = trail_end + kSincePlaceSize;
+  // ... and before place views the odometry without the place window.
+  const size_t full = since_end + kPlaceTrailSize;
+  if (v.size() != kEncodedSize && v.size() != trail_end &&
+      v.size() != since_end && v.size() != full) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "tracking state has ", v.size(), " values, not ", kEncodedSize, ", ",
+        trail_end, ", ", since_end, " or ", full));
   }
   for (double x : v) {
     if (!std::isfinite(x)) {
@@ -97,7 +104,7 @@ absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
       m.trail_next.push_back(static_cast<int64_t>(next));
     }
   }
-  if (v.size() == full) {
+  if (v.size() >= since_end) {
     const double* p = v.data() + trail_end;
     if (p[3] < 0 || p[4] < 0) {
       return absl::InvalidArgumentError(
@@ -110,19 +117,32 @@ absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
     m.has_candidate = p[6] != 0.0;
     m.candidate = {p[7], p[8], p[9]};
   }
+  if (v.size() == full) {
+    const double start = v[since_end], next = v[since_end + 1];
+    if (start < 0 || next < start) {
+      return absl::InvalidArgumentError("tracking place window out of range");
+    }
+    m.place_trail_start = static_cast<int64_t>(start);
+    m.place_trail_next = static_cast<int64_t>(next);
+  }
   return m;
 }
 
-void AdvanceTrail(const std::vector<int64_t>& next_ids, double step_m,
-                  double trail_m, TrackingMemory* m) {
+void AdvanceTrail(const std::vector<int64_t>& next_ids, int64_t next_place_id,
+                  double step_m, double trail_m, TrackingMemory* m) {
   while (m->trail_start.size() < next_ids.size()) {
     m->trail_start.push_back(next_ids[m->trail_start.size()]);
     m->trail_next.push_back(next_ids[m->trail_next.size()]);
+  }
+  if (m->place_trail_start == 0) {
+    m->place_trail_start = m->place_trail_next = next_place_id;
   }
   m->trail_travelled_m += std::max(0.0, step_m);
   if (m->trail_travelled_m < trail_m) return;
   m->trail_start = m->trail_next;
   m->trail_next = next_ids;
+  m->place_trail_start = m->place_trail_next;
+  m->place_trail_next = next_place_id;
   m->trail_travelled_m = 0.0;
 }
 

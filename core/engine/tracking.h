@@ -36,6 +36,11 @@ struct TrackingMemory {
   std::vector<int64_t> trail_start;
   std::vector<int64_t> trail_next;
   double trail_travelled_m = 0.0;
+  // The same window over the map's places: this vehicle's places with an
+  // id at or above place_trail_start are its recent trail (0 until the
+  // vehicle's first frame).
+  int64_t place_trail_start = 0;
+  int64_t place_trail_next = 0;
   // The odometry since the vehicle's last place, which measures the next
   // place's odometry edge (LoopCloser): the frames' predicted steps
   // composed, the variance they added (position per axis, m^2; heading,
@@ -56,13 +61,14 @@ struct TrackingMemory {
 };
 
 // Moves the trail window (TrackingMemory::trail_start) along by one frame
-// that travelled `step_m`; `next_ids[i]` is sensor i's next cell id now.
+// that travelled `step_m`; `next_ids[i]` is sensor i's next cell id now and
+// `next_place_id` the map's next place id (the place window).
 // Every `trail_m` of travel the window's start moves to where its middle
 // was, so cells older than one to two trail lengths count as the map. The
 // first call (or a map that gained sensors) starts the window at
 // `next_ids`: everything laid down before the vehicle came is the map.
-void AdvanceTrail(const std::vector<int64_t>& next_ids, double step_m,
-                  double trail_m, TrackingMemory* m);
+void AdvanceTrail(const std::vector<int64_t>& next_ids, int64_t next_place_id,
+                  double step_m, double trail_m, TrackingMemory* m);
 
 // Folds one odometry step into the motion model: velocity <- (velocity +
 // delta) / 2 (the first step is taken whole).

@@ -21,6 +21,8 @@ TEST(TrackingMemoryTest, EncodeDecodeRoundTripsTheTrail) {
   m.trail_start = {12, 7};
   m.trail_next = {40, 9};
   m.trail_travelled_m = 1.25;
+  m.place_trail_start = 30;
+  m.place_trail_next = 52;
   auto back = TrackingMemory::Decode(m.Encode());
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->state, m.state);
@@ -29,7 +31,18 @@ TEST(TrackingMemoryTest, EncodeDecodeRoundTripsTheTrail) {
   EXPECT_EQ(back->trail_start, m.trail_start);
   EXPECT_EQ(back->trail_next, m.trail_next);
   EXPECT_EQ(back->trail_travelled_m, 1.25);
+  EXPECT_EQ(back->place_trail_start, 30);
+  EXPECT_EQ(back->place_trail_next, 52);
   EXPECT_EQ(back->Encode(), m.Encode());
+  // A state written before place views: no place window yet.
+  std::vector<double> old = m.Encode();
+  old.resize(old.size() - 2);
+  auto before = TrackingMemory::Decode(old);
+  ASSERT_TRUE(before.ok()) << before.status();
+  EXPECT_EQ(before->place_trail_start, 0);
+  std::vector<double> bad = m.Encode();
+  bad.back() = 10;  // the place window's next before its start
+  EXPECT_FALSE(TrackingMemory::Decode(bad).ok());
 }
 
 TEST(TrackingMemoryTest, DecodesStatesWrittenBeforeTheTrailAndRejectsBadOnes) {
@@ -72,9 +85,10 @@ TEST(TrackingMemoryTest, OdometrySincePlaceRoundTripsAndOldStatesDecode) {
   EXPECT_TRUE(back->has_candidate);
   EXPECT_EQ(back->candidate.heading, 0.25);
 
-  // A state written before loop closure: the trail without these ten.
+  // A state written before loop closure: the trail without these ten (and
+  // the place window after them).
   std::vector<double> old = m.Encode();
-  old.resize(old.size() - 10);
+  old.resize(old.size() - 12);
   auto before = TrackingMemory::Decode(old);
   ASSERT_TRUE(before.ok()) << before.status();
   EXPECT_EQ(before->since_place_position_variance, 0.0);
@@ -91,21 +105,28 @@ TEST(TrackingMemoryTest, OdometrySincePlaceRoundTripsAndOldStatesDecode) {
 // length before the last move, count as the map.
 TEST(TrackingMemoryTest, TrailStartLagsOneToTwoTrailLengths) {
   TrackingMemory m;
-  AdvanceTrail({100}, 0.0, 2.0, &m);  // first frame: everything is the map
+  // first frame: everything is the map
+  AdvanceTrail({100}, 7, 0.0, 2.0, &m);
   EXPECT_EQ(m.trail_start, std::vector<int64_t>{100});
-  AdvanceTrail({110}, 1.5, 2.0, &m);
+  EXPECT_EQ(m.place_trail_start, 7);
+  AdvanceTrail({110}, 9, 1.5, 2.0, &m);
   EXPECT_EQ(m.trail_start, std::vector<int64_t>{100});
-  AdvanceTrail({120}, 1.0, 2.0, &m);  // 2.5 m: the window moves
+  AdvanceTrail({120}, 11, 1.0, 2.0, &m);  // 2.5 m: the window moves
   EXPECT_EQ(m.trail_start, std::vector<int64_t>{100});
   EXPECT_EQ(m.trail_next, std::vector<int64_t>{120});
-  AdvanceTrail({150}, 2.0, 2.0, &m);  // cells 100..119 are 2-4.5 m back now
+  EXPECT_EQ(m.place_trail_start, 7);
+  EXPECT_EQ(m.place_trail_next, 11);
+  // cells 100..119 and places 7..10 are 2-4.5 m back now
+  AdvanceTrail({150}, 19, 2.0, 2.0, &m);
   EXPECT_EQ(m.trail_start, std::vector<int64_t>{120});
   EXPECT_EQ(m.trail_next, std::vector<int64_t>{150});
+  EXPECT_EQ(m.place_trail_start, 11);
+  EXPECT_EQ(m.place_trail_next, 19);
   // Standing still moves nothing, however many frames.
-  for (int i = 0; i < 100; ++i) AdvanceTrail({150 + i}, 0.0, 2.0, &m);
+  for (int i = 0; i < 100; ++i) AdvanceTrail({150 + i}, 19, 0.0, 2.0, &m);
   EXPECT_EQ(m.trail_start, std::vector<int64_t>{120});
   // A sensor added later starts at its present cells.
-  AdvanceTrail({300, 4}, 0.0, 2.0, &m);
+  AdvanceTrail({300, 4}, 19, 0.0, 2.0, &m);
   EXPECT_EQ(m.trail_start, (std::vector<int64_t>{120, 4}));
 }
 

@@ -10,6 +10,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "absl/types/span.h"
 
 namespace topomap::features {
 namespace {
@@ -20,6 +21,9 @@ constexpr int kMinWidth = 32;
 constexpr int kMinHeight = 24;
 
 constexpr std::array<double, 5> kStartAnglesDeg = {-10.0, -5.0, 0.0, 5.0, 10.0};
+// Around a guess (RegisterDenseNear): its angle and scale each one step off.
+constexpr std::array<double, 3> kNearAnglesDeg = {-5.0, 0.0, 5.0};
+constexpr std::array<double, 3> kNearScales = {1.0 / 1.08, 1.0, 1.08};
 constexpr int kRefinedStarts = 2;
 constexpr double kMinCorrelation = 0.35;
 constexpr double kMinPeak = 0.12;
@@ -29,9 +33,33 @@ constexpr double kMaxAnisotropy = 1.02;
 
 struct Start {
   double peak = 0.0;
-  int angle_index = 0;
-  cv::Matx23f warp;  // previous texture px -> current texture px
+  int index = 0;  // in the order tried, for reproducible ties
+  int scale_index = 0;
+  cv::Matx23f warp;  // previous texture px -> (scaled) current texture px
 };
+
+// The current texture resampled by `scale` about the centre (ECC's
+// Euclidean motion has no scale), and the map from current texture px to
+// its px.
+struct ScaledTexture {
+  cv::Mat image;
+  cv::Matx33d to_scaled = cv::Matx33d::eye();
+};
+
+// A texture-resolution motion W (previous -> current px) as the
+// full-resolution homography current -> previous: x_full = f x_tex +
+// (f - 1) / 2 (INTER_AREA's cells).
+Eigen::Matrix3d FullResolutionHomography(const cv::Matx33d& w, int factor) {
+  Eigen::Matrix3d e = Eigen::Matrix3d::Identity();
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) e(r, c) = w(r, c);
+  }
+  const double f = factor;
+  Eigen::Matrix3d s = Eigen::Matrix3d::Identity();
+  s(0, 0) = s(1, 1) = f;
+  s(0, 2) = s(1, 2) = 0.5 * (f - 1.0);
+  return s * e.inverse() * s.inverse();
+}
 
 cv::Mat ToFloat(const cv::Mat& texture) {
   cv::Mat f;
@@ -85,8 +113,10 @@ DenseTexture MakeDenseTexture(const cv::Mat& grey) {
   return out;
 }
 
-absl::StatusOr<DenseMotion> RegisterDense(const DenseTexture& previous,
-                                          const DenseTexture& current) {
+namespace {
+
+absl::Status CheckTextures(const DenseTexture& previous,
+                           const DenseTexture& current) {
   if (previous.empty() || current.empty()) {
     return absl::InvalidArgumentError("dense registration needs two textures");
   }
@@ -98,47 +128,61 @@ absl::StatusOr<DenseMotion> RegisterDense(const DenseTexture& previous,
         " at 1/", previous.factor, " against ", current.image.cols, "x",
         current.image.rows, " at 1/", current.factor));
   }
-  const cv::Mat a = ToFloat(previous.image);
-  const cv::Mat b = ToFloat(current.image);
+  return absl::OkStatus();
+}
+
+// The search of RegisterDense over `scaled` (the current texture, resampled
+// per scale) and `angles`: the texture-resolution motion previous ->
+// current px, its correlation and its start's peak.
+absl::StatusOr<DenseMotion> Search(const cv::Mat& a,
+                                   const std::vector<ScaledTexture>& scaled,
+                                   absl::Span<const double> angles_deg,
+                                   cv::Matx33d* warp_out) {
   const cv::Size size = a.size();
   const cv::Point2f centre(0.5f * size.width, 0.5f * size.height);
   cv::Mat window;
   cv::createHanningWindow(window, size, CV_32F);
 
   std::vector<Start> starts;
-  starts.reserve(kStartAnglesDeg.size());
+  starts.reserve(scaled.size() * angles_deg.size());
   try {
-    for (int i = 0; i < static_cast<int>(kStartAnglesDeg.size()); ++i) {
-      const cv::Mat r = cv::getRotationMatrix2D(centre, kStartAnglesDeg[i], 1);
-      cv::Mat rotated;
-      cv::warpAffine(b, rotated, r, size);
-      // OpenCV 4.6 applies the window to its inputs in place: a copy keeps
-      // `a` the same for every angle.
-      cv::Mat a_copy = a.clone();
-      double peak = 0.0;
-      const cv::Point2d shift =
-          cv::phaseCorrelate(a_copy, rotated, window, &peak);
-      starts.push_back({peak, i, StartWarp(kStartAnglesDeg[i], shift, centre)});
+    for (int k = 0; k < static_cast<int>(scaled.size()); ++k) {
+      for (double angle : angles_deg) {
+        const cv::Mat r = cv::getRotationMatrix2D(centre, angle, 1);
+        cv::Mat rotated;
+        cv::warpAffine(scaled[k].image, rotated, r, size);
+        // OpenCV 4.6 applies the window to its inputs in place: a copy
+        // keeps `a` the same for every angle.
+        cv::Mat a_copy = a.clone();
+        double peak = 0.0;
+        const cv::Point2d shift =
+            cv::phaseCorrelate(a_copy, rotated, window, &peak);
+        starts.push_back({peak, static_cast<int>(starts.size()), k,
+                          StartWarp(angle, shift, centre)});
+      }
     }
   } catch (const cv::Exception& e) {
     return absl::InternalError(
         absl::StrCat("phase correlation failed: ", e.what()));
   }
-  // Strongest first; equal peaks by angle, so the order is reproducible.
+  // Strongest first; equal peaks in the order tried, so the order is
+  // reproducible.
   std::sort(starts.begin(), starts.end(), [](const Start& x, const Start& y) {
     if (x.peak != y.peak) return x.peak > y.peak;
-    return x.angle_index < y.angle_index;
+    return x.index < y.index;
   });
 
   bool found = false;
   DenseMotion best;
   cv::Matx23f best_warp;
+  int best_scale = 0;
   const cv::TermCriteria criteria(
       cv::TermCriteria::COUNT | cv::TermCriteria::EPS, kEccIterations,
       kEccEpsilon);
   for (int k = 0; k < kRefinedStarts && k < static_cast<int>(starts.size());
        ++k) {
     if (starts[k].peak < kMinPeak) break;
+    const cv::Mat& b = scaled[starts[k].scale_index].image;
     cv::Mat warp(starts[k].warp);
     double correlation = -1.0;
     try {
@@ -153,28 +197,7 @@ absl::StatusOr<DenseMotion> RegisterDense(const DenseTexture& previous,
       best.correlation = correlation;
       best.peak = starts[k].peak;
       best_warp = cv::Matx23f(warp);
-    }
-  }
-  if (found) {
-    // The altitude swells between frames, which a rigid motion cannot
-    // follow: ECC's affine motion, started from the rigid one, measures the
-    // scale change. It is kept when it correlates at least as well and is
-    // a similarity to within 2% (a flat floor seen straight down).
-    cv::Mat affine(best_warp);
-    try {
-      const double correlation = cv::findTransformECC(
-          a, b, affine, cv::MOTION_AFFINE, criteria, cv::noArray(), 1);
-      const cv::Matx22d m(affine.at<float>(0, 0), affine.at<float>(0, 1),
-                          affine.at<float>(1, 0), affine.at<float>(1, 1));
-      cv::Vec2d singular;
-      cv::SVD::compute(m, singular, cv::SVD::NO_UV);
-      if (std::isfinite(correlation) && correlation >= best.correlation &&
-          singular[1] > 0.0 && singular[0] / singular[1] <= kMaxAnisotropy) {
-        best.correlation = correlation;
-        best_warp = cv::Matx23f(affine);
-      }
-    } catch (const cv::Exception&) {
-      // The rigid motion stands.
+      best_scale = starts[k].scale_index;
     }
   }
   if (!found) {
@@ -183,18 +206,85 @@ absl::StatusOr<DenseMotion> RegisterDense(const DenseTexture& previous,
                      "correlation peak is ",
                      starts.empty() ? 0.0 : starts.front().peak));
   }
-  // H (current -> previous) = W^-1 at texture resolution, then in full
-  // resolution pixels: x_full = f x_tex + (f - 1) / 2 (INTER_AREA's cells).
-  Eigen::Matrix3d w = Eigen::Matrix3d::Identity();
-  for (int r = 0; r < 2; ++r) {
-    for (int c = 0; c < 3; ++c) w(r, c) = best_warp(r, c);
+  // The altitude swells between frames, which a rigid motion cannot
+  // follow: ECC's affine motion, started from the rigid one, measures the
+  // scale change. It is kept when it correlates at least as well and is
+  // a similarity to within 2% (a flat floor seen straight down).
+  const cv::Mat& b = scaled[best_scale].image;
+  cv::Mat affine(best_warp);
+  try {
+    const double correlation = cv::findTransformECC(
+        a, b, affine, cv::MOTION_AFFINE, criteria, cv::noArray(), 1);
+    const cv::Matx22d m(affine.at<float>(0, 0), affine.at<float>(0, 1),
+                        affine.at<float>(1, 0), affine.at<float>(1, 1));
+    cv::Vec2d singular;
+    cv::SVD::compute(m, singular, cv::SVD::NO_UV);
+    if (std::isfinite(correlation) && correlation >= best.correlation &&
+        singular[1] > 0.0 && singular[0] / singular[1] <= kMaxAnisotropy) {
+      best.correlation = correlation;
+      best_warp = cv::Matx23f(affine);
+    }
+  } catch (const cv::Exception&) {
+    // The rigid motion stands.
   }
-  const double f = previous.factor;
-  Eigen::Matrix3d s = Eigen::Matrix3d::Identity();
-  s(0, 0) = s(1, 1) = f;
-  s(0, 2) = s(1, 2) = 0.5 * (f - 1.0);
-  best.homography = s * w.inverse() * s.inverse();
+  // Previous px -> scaled current px, then back to current px.
+  const cv::Matx33d w(best_warp(0, 0), best_warp(0, 1), best_warp(0, 2),
+                      best_warp(1, 0), best_warp(1, 1), best_warp(1, 2), 0.0,
+                      0.0, 1.0);
+  *warp_out = scaled[best_scale].to_scaled.inv() * w;
   return best;
+}
+
+}  // namespace
+
+absl::StatusOr<DenseMotion> RegisterDense(const DenseTexture& previous,
+                                          const DenseTexture& current) {
+  if (absl::Status s = CheckTextures(previous, current); !s.ok()) return s;
+  const cv::Mat a = ToFloat(previous.image);
+  std::vector<ScaledTexture> scaled = {{ToFloat(current.image)}};
+  cv::Matx33d warp;
+  absl::StatusOr<DenseMotion> motion =
+      Search(a, scaled, kStartAnglesDeg, &warp);
+  if (!motion.ok()) return motion;
+  motion->homography = FullResolutionHomography(warp, previous.factor);
+  return motion;
+}
+
+absl::StatusOr<DenseMotion> RegisterDenseNear(const DenseTexture& reference,
+                                              const DenseTexture& current,
+                                              double angle_rad, double scale) {
+  if (absl::Status s = CheckTextures(reference, current); !s.ok()) return s;
+  if (!std::isfinite(angle_rad) || !(scale > 0.25 && scale < 4.0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("a guess of ", angle_rad, " rad at scale ", scale,
+                     " is not a camera's motion"));
+  }
+  const cv::Mat a = ToFloat(reference.image);
+  const cv::Mat b = ToFloat(current.image);
+  const cv::Size size = a.size();
+  const cv::Point2f centre(0.5f * size.width, 0.5f * size.height);
+  // The guess turns current px by the motion's rotation: in image
+  // coordinates (y down) a rotation by dtheta is OpenCV's angle -dtheta.
+  const double guess_deg = -angle_rad * 180.0 / M_PI;
+  std::vector<double> angles;
+  for (double a_deg : kNearAnglesDeg) angles.push_back(guess_deg + a_deg);
+  std::vector<ScaledTexture> scaled;
+  for (double factor : kNearScales) {
+    const double sc = scale * factor;
+    const cv::Mat m = cv::getRotationMatrix2D(centre, 0.0, sc);
+    ScaledTexture t;
+    cv::warpAffine(b, t.image, m, size);
+    t.to_scaled =
+        cv::Matx33d(m.at<double>(0, 0), m.at<double>(0, 1), m.at<double>(0, 2),
+                    m.at<double>(1, 0), m.at<double>(1, 1), m.at<double>(1, 2),
+                    0.0, 0.0, 1.0);
+    scaled.push_back(std::move(t));
+  }
+  cv::Matx33d warp;
+  absl::StatusOr<DenseMotion> motion = Search(a, scaled, angles, &warp);
+  if (!motion.ok()) return motion;
+  motion->homography = FullResolutionHomography(warp, reference.factor);
+  return motion;
 }
 
 }  // namespace topomap::features

@@ -68,6 +68,23 @@ struct DenseMotion {
 absl::StatusOr<DenseMotion> RegisterDense(const DenseTexture& previous,
                                           const DenseTexture& current);
 
+// RegisterDense for two views of the same floor taken far apart in time (a
+// place laid down on an earlier pass, and the frame that flies over it
+// again), where the expected motion is known roughly: `angle_rad`, the
+// rotation of current-frame pixels into the reference's (the heading
+// change from the reference to the current frame), and `scale`, the
+// current frame's metres per pixel over the reference's (the altitude
+// differs between passes by far more than between frames: 20% was seen
+// between passes of one scene). The current texture is resampled at the
+// guessed scale and at 8% either side, turned by the guessed angle and 5
+// degrees either side, and each of those nine views starts the search of
+// RegisterDense, with the same acceptance bounds. InvalidArgument for
+// empty or mismatched textures, a non-finite angle or a scale outside
+// (0.25, 4). Pure function of its arguments.
+absl::StatusOr<DenseMotion> RegisterDenseNear(const DenseTexture& reference,
+                                              const DenseTexture& current,
+                                              double angle_rad, double scale);
+
 }  // namespace topomap::features
 
 #endif  // TOPOMAP_CORE_FEATURES_DENSE_REGISTRATION_H_

@@ -105,6 +105,34 @@ TEST_F(DenseRegistrationTest, MeasuresTheScaleChangeOfAnAltitudeSwell) {
   EXPECT_NEAR(m.delta.heading, 3.0 * kDeg, 0.3 * kDeg);
 }
 
+// A place laid down on an earlier pass, flown over again 18% higher and
+// turned by 25 degrees: beyond RegisterDense's reach (it turns at most 10
+// degrees and starts at scale 1), found near a rough guess of both.
+TEST_F(DenseRegistrationTest, RegistersAnEarlierPassNearAGuess) {
+  const Pose2d place{2.5, 2.5, 0.3};
+  const Pose2d delta{0.21, -0.12, 25.0 * kDeg};
+  const double scale = 1.18;
+  const CameraModel higher =
+      CameraModel::FromMetresPerPixel(320, 240, 0.005 * scale);
+  const DenseTexture reference = MakeDenseTexture(Murky(place, 1));
+  const DenseTexture current = MakeDenseTexture(
+      testing::Murky(seabed_->Render(Compose(place, delta), higher), 2.0, 3));
+  EXPECT_FALSE(RegisterDense(reference, current).ok());
+  // The guess 3 degrees and 5% off, as a tracked vehicle's would be.
+  auto motion = RegisterDenseNear(reference, current, 22.0 * kDeg, 1.12);
+  ASSERT_TRUE(motion.ok()) << motion.status();
+  const PlanarMotion m = MotionFromHomography(motion->homography, camera_);
+  EXPECT_NEAR(m.delta.x, delta.x, 0.01);
+  EXPECT_NEAR(m.delta.y, delta.y, 0.01);
+  EXPECT_NEAR(m.delta.heading, delta.heading, 0.3 * kDeg);
+  EXPECT_NEAR(m.scale, scale, 0.01);
+  // Bad guesses are refused before any work.
+  EXPECT_EQ(RegisterDenseNear(reference, current, NAN, 1.0).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(RegisterDenseNear(reference, current, 0.0, 0.0).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
 TEST_F(DenseRegistrationTest, FramesThatDoNotOverlapAreNotFound) {
   auto motion = RegisterDense(MakeDenseTexture(Murky({1.5, 2.5, 0.0}, 1)),
                               MakeDenseTexture(Murky({3.5, 2.5, 0.0}, 2)));

@@ -373,6 +373,48 @@ absl::StatusOr<PlaceId> PlaceGraph::NearestPlace(
   return NearestPlaceWithin(position, std::numeric_limits<double>::infinity());
 }
 
+absl::StatusOr<std::vector<PlaceId>> PlaceGraph::PlacesWithin(
+    const Eigen::Vector2d& position, double radius_m) const {
+  if (!IsFinite(position)) {
+    return absl::InvalidArgumentError("query position is not finite");
+  }
+  if (!(radius_m >= 0.0) || !std::isfinite(radius_m)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("radius must be finite and non-negative, got ", radius_m));
+  }
+  std::vector<std::pair<double, int32_t>> found;  // (squared distance, slot)
+  if (!grid_.empty()) {
+    const double cell = options_.grid_cell_size_m;
+    const double r2 = radius_m * radius_m;
+    const int64_t x0 =
+        std::max<int64_t>(CellCoord(position.x() - radius_m, cell), min_cx_);
+    const int64_t x1 =
+        std::min<int64_t>(CellCoord(position.x() + radius_m, cell), max_cx_);
+    const int64_t y0 =
+        std::max<int64_t>(CellCoord(position.y() - radius_m, cell), min_cy_);
+    const int64_t y1 =
+        std::min<int64_t>(CellCoord(position.y() + radius_m, cell), max_cy_);
+    for (int64_t y = y0; y <= y1; ++y) {
+      for (int64_t x = x0; x <= x1; ++x) {
+        auto it = grid_.find(PackCell(x, y));
+        if (it == grid_.end()) continue;
+        for (int32_t slot : it->second) {
+          const double d2 = (positions_[slot] - position).squaredNorm();
+          if (d2 <= r2) found.emplace_back(d2, slot);
+        }
+      }
+    }
+  }
+  std::sort(found.begin(), found.end(), [&](const auto& a, const auto& b) {
+    if (a.first != b.first) return a.first < b.first;
+    return places_[a.second].id < places_[b.second].id;
+  });
+  std::vector<PlaceId> ids;
+  ids.reserve(found.size());
+  for (const auto& [unused, slot] : found) ids.push_back(places_[slot].id);
+  return ids;
+}
+
 absl::StatusOr<PlaceId> PlaceGraph::NearestPlaceWithin(
     const Eigen::Vector2d& position, double radius_m) const {
   if (!IsFinite(position)) {

@@ -148,6 +148,13 @@ class PlaceGraph {
   absl::StatusOr<PlaceId> NearestPlaceWithin(const Eigen::Vector2d& position,
                                              double radius_m) const;
 
+  // Every place within `radius_m` of `position` (inclusive), nearest first
+  // (ties to the smaller id). Empty when there is none. InvalidArgument for
+  // a non-finite position or a radius that is negative, NaN or infinite.
+  // O(places in the cells the disc touches).
+  absl::StatusOr<std::vector<PlaceId>> PlacesWithin(
+      const Eigen::Vector2d& position, double radius_m) const;
+
   // Dense-index view for algorithms (planners). Slots are 0 .. size()-1 and
   // are invalidated by RemovePlace.
   int SlotOf(PlaceId id) const;  // -1 if unknown

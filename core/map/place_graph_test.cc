@@ -1,5 +1,6 @@
 #include "core/map/place_graph.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -239,6 +240,45 @@ TEST(PlaceGraphTest, NearestPlaceErrors) {
             absl::StatusCode::kNotFound);
   EXPECT_EQ(g.NearestPlaceWithin({0, 0}, std::sqrt(2.0)).value(), PlaceId(1));
   EXPECT_EQ(g.NearestPlace({1e9, -1e9}).value(), PlaceId(1));
+}
+
+TEST(PlaceGraphTest, PlacesWithinListsTheDiscNearestFirst) {
+  PlaceGraph g;
+  EXPECT_TRUE(g.PlacesWithin({0, 0}, 5.0).value().empty());
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-6.0, 6.0);
+  std::vector<Eigen::Vector2d> at;
+  for (int i = 0; i < 400; ++i) {
+    at.emplace_back(u(rng), u(rng));
+    g.AddPlace(At(at.back().x(), at.back().y()), kAuv, i);
+  }
+  g.AddPlace(At(at[7].x(), at[7].y()), kAuv, 400);  // a tie with place 8
+  at.push_back(at[7]);
+  for (const Eigen::Vector2d q :
+       {Eigen::Vector2d(0.3, -0.2), Eigen::Vector2d(5.5, 5.9), at[7]}) {
+    for (double r : {0.0, 0.7, 2.5}) {
+      std::vector<std::pair<double, int64_t>> brute;
+      for (size_t i = 0; i < at.size(); ++i) {
+        const double d2 = (at[i] - q).squaredNorm();
+        if (d2 <= r * r) brute.emplace_back(d2, static_cast<int64_t>(i) + 1);
+      }
+      std::sort(brute.begin(), brute.end());
+      std::vector<PlaceId> expected;
+      for (const auto& [d2, id] : brute) expected.emplace_back(id);
+      EXPECT_EQ(g.PlacesWithin(q, r).value(), expected)
+          << q.transpose() << " " << r;
+    }
+  }
+  EXPECT_EQ(g.PlacesWithin(at[7], 0.0).value(),
+            (std::vector<PlaceId>{PlaceId(8), PlaceId(401)}));
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(g.PlacesWithin({nan, 0}, 1.0).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  for (double bad : {-1.0, nan, inf}) {
+    EXPECT_EQ(g.PlacesWithin({0, 0}, bad).status().code(),
+              absl::StatusCode::kInvalidArgument);
+  }
 }
 
 // Brute force: nearest by squared distance, ties to the smaller id.

@@ -1,0 +1,147 @@
+// Place views (core/engine/place_views.h): over murky sand the cells match
+// nothing on a later lap, and the frames localise against the places' views
+// instead.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <opencv2/core.hpp>
+
+#include "core/engine/map_state.h"
+#include "core/testing/image_encoding.h"
+#include "core/testing/murky_water.h"
+#include "core/testing/synthetic_seabed.h"
+#include "core/testing/trajectories.h"
+
+namespace topomap::engine {
+namespace {
+
+constexpr double kMpp = 0.005;
+constexpr int kLap = 40;  // frames a lap: 24 cm steps, 15% of the footprint
+
+CameraModel Camera() { return CameraModel::FromMetresPerPixel(320, 240, kMpp); }
+
+class MapStatePlaceViewsTest : public ::testing::Test {
+ protected:
+  // Two laps of a 1.5 m circle over a floor of sand, seen through murky
+  // water; the vehicle rises by 8% over the two laps (an altitude swell
+  // the server is not told of), so each view is seen again 4% higher.
+  static void SetUpTestSuite() {
+    cv::setNumThreads(1);
+    testing::SeabedOptions o;
+    o.width_px = 2048;
+    o.height_px = 2048;
+    o.metres_per_pixel = kMpp;
+    o.seed = 21;
+    o.sand_pebbles_per_m2 = 0.5;
+    o.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+    o.regions.push_back(
+        {testing::SeabedRegion::Kind::kSand, {5.12, 5.12}, 5.0});
+    auto seabed = testing::SyntheticSeabed::Create(o);
+    ASSERT_TRUE(seabed.ok()) << seabed.status();
+    truth_ = new std::vector<Pose2d>(
+        testing::LoopTrajectory({5.0, 5.0}, 1.5, kLap, 2));
+    images_ = new std::vector<std::vector<uint8_t>>();
+    for (int k = 0; k < 2 * kLap; ++k) {
+      const double rise = 1.0 + 0.08 * k / (2.0 * kLap);
+      const CameraModel at =
+          CameraModel::FromMetresPerPixel(320, 240, kMpp * rise);
+      images_->push_back(testing::EncodePng(
+          testing::Murky(seabed->Render((*truth_)[k], at), 3.0, k + 1)));
+    }
+  }
+  static void TearDownTestSuite() {
+    delete truth_;
+    delete images_;
+  }
+
+  static std::unique_ptr<MapState> NewMap() {
+    auto state = MapState::Create(MapId("sand"), MapOptions());
+    EXPECT_TRUE(state.ok()) << state.status();
+    EXPECT_TRUE((*state)
+                    ->AddSensor(SensorConfig::Camera(SensorId("cam"), Camera()))
+                    .ok());
+    return *std::move(state);
+  }
+
+  static IngestResult Apply(MapState& state, int k) {
+    FrameInput f;
+    f.map = MapId("sand");
+    f.vehicle = VehicleId("auv");
+    f.sequence = k;
+    f.timestamp_us = (k + 1) * 100'000;
+    if (k == 0) f.pose_prior = (*truth_)[0];
+    SensorObservation obs;
+    obs.sensor = SensorId("cam");
+    obs.image = (*images_)[k];
+    auto p = state.sensor(SensorId("cam"))->pipeline->Perceive(obs);
+    EXPECT_TRUE(p.ok()) << p.status();
+    auto r = state.Apply(f, {*std::move(p)}, nullptr);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? *r : IngestResult();
+  }
+
+  static std::vector<Pose2d>* truth_;
+  static std::vector<std::vector<uint8_t>>* images_;
+};
+std::vector<Pose2d>* MapStatePlaceViewsTest::truth_ = nullptr;
+std::vector<std::vector<uint8_t>>* MapStatePlaceViewsTest::images_ = nullptr;
+
+// The second lap localises against the first lap's views; a snapshot taken
+// during it carries the views, so the restored map goes on exactly alike.
+TEST_F(MapStatePlaceViewsTest, TheSecondLapLocalisesAgainstTheFirstLapsViews) {
+  std::unique_ptr<MapState> state = NewMap();
+  constexpr int kCut = kLap + 10;
+  std::unique_ptr<MapState> restored;
+  int by_cells = 0, by_views = 0, lap_two = 0;
+  double error_sum = 0.0, worst = 0.0;
+  for (int k = 0; k < 2 * kLap; ++k) {
+    if (k == kCut) {
+      const MapSnapshot snapshot = state->Export();
+      ASSERT_EQ(snapshot.place_views.size(), state->place_views().size());
+      auto copy = MapState::FromSnapshot(snapshot);
+      ASSERT_TRUE(copy.ok()) << copy.status();
+      restored = *std::move(copy);
+      // A view without its place, or without a texture, is refused.
+      MapSnapshot orphan = snapshot;
+      orphan.place_views.emplace_back(PlaceId(snapshot.next_place_id + 5),
+                                      snapshot.place_views.front().second);
+      EXPECT_EQ(MapState::FromSnapshot(orphan).status().code(),
+                absl::StatusCode::kFailedPrecondition);
+      MapSnapshot blank = snapshot;
+      blank.place_views.front().second.texture = features::DenseTexture();
+      EXPECT_EQ(MapState::FromSnapshot(blank).status().code(),
+                absl::StatusCode::kFailedPrecondition);
+    }
+    const IngestResult r = Apply(*state, k);
+    if (restored != nullptr && k < kCut + 10) {
+      const IngestResult again = Apply(*restored, k);
+      EXPECT_EQ(again.corrected_pose.x, r.corrected_pose.x) << k;
+      EXPECT_EQ(again.corrected_pose.y, r.corrected_pose.y) << k;
+      EXPECT_EQ(again.corrected_pose.heading, r.corrected_pose.heading) << k;
+      EXPECT_EQ(again.localized, r.localized) << k;
+    }
+    if (k < kLap + kLap / 8) continue;  // the lap's own trail
+    ++lap_two;
+    if (r.localized) {
+      (r.localization_support > 0 ? by_cells : by_views) += 1;
+    }
+    const double error = Distance(r.corrected_pose, (*truth_)[k]);
+    error_sum += error;
+    worst = std::max(worst, error);
+  }
+  // Every place has its view.
+  EXPECT_EQ(state->place_views().size(),
+            static_cast<size_t>(state->places().size()));
+  std::printf(
+      "lap 2: %d frames, %d localised by cells, %d by views; "
+      "mean error %.4f m, worst %.4f m\n",
+      lap_two, by_cells, by_views, error_sum / lap_two, worst);
+  // The cells are sand noise: nearly every fix comes from a view.
+  EXPECT_GE(by_cells + by_views, lap_two * 9 / 10);
+  EXPECT_GT(by_views, by_cells);
+  EXPECT_LT(error_sum / lap_two, 0.05);
+  EXPECT_LT(worst, 0.15);
+}
+
+}  // namespace
+}  // namespace topomap::engine
