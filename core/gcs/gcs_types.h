@@ -16,8 +16,10 @@ struct Node {
   Eigen::VectorXf prototype;  // descriptor-space weight w (dimension floats)
   Eigen::Vector2d position = Eigen::Vector2d::Zero();  // world, metres
   int64_t win_count = 0;  // observations this cell won
-  // Fritzke's local signal counter tau: +1 per win, decayed by (1 - beta)
-  // per signal. Exact between Train() calls.
+  // Fritzke's local signal counter tau (+1 per win, decayed by (1 - beta)
+  // per signal), relative to the network's lazy decay scale: tau =
+  // signal_counter * GcsState::counter_scale
+  // (GrowingCellStructures::SignalCounter).
   double signal_counter = 0.0;
   // Sum of squared distances of the inputs it won, saturating at
   // kMaxCellError (so it stays finite whatever the inputs).
@@ -72,9 +74,10 @@ struct GcsState {
   std::vector<Node> nodes;  // ascending id
   int64_t next_id = 0;      // id of the next cell created; > every node id
   int64_t signals = 0;      // kGrow signals so far (lambda / deletion clock)
-  // Lazy decay: true counter = node.signal_counter * counter_scale. Train()
-  // folds it back to 1 before returning, so it is 1 in every exported state
-  // unless a state was written by hand.
+  // Lazy decay: true counter = node.signal_counter * counter_scale. In
+  // (0, 1]: folded back to 1 only when it underflows 1e-100, so an exported
+  // state generally holds a scale below 1. States written before the scale
+  // was kept (counters true, scale 1) read the same.
   double counter_scale = 1.0;
 };
 

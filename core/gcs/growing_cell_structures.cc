@@ -156,6 +156,8 @@ int GrowingCellStructures::CreateCell(const float* prototype,
   slot_of_.emplace(id, slot);
   slot_by_id_[id.value()] = slot;
   mean_dirty_[slot] = 1;
+  if (mean_index_ready_) dirty_means_.push_back(slot);
+  if (counter_index_ready_) by_counter_.insert({0.0, id.value()});
   grid_.Insert(slot, position);
   return slot;
 }
@@ -165,8 +167,13 @@ void GrowingCellStructures::RemoveCell(int slot) {
   for (NodeId nb : n.neighbours) {
     const int other = SlotOf(nb);
     EraseSorted(nodes_[other].neighbours, n.id);
-    mean_dirty_[other] = 1;
+    MarkMeanDirty(other);
   }
+  if (mean_index_ready_ && !mean_dirty_[slot]) {
+    by_mean_.erase({mean_distance_[slot], n.id.value()});
+  }
+  mean_dirty_[slot] = 1;  // a freed slot is indexed by nothing
+  if (counter_index_ready_) by_counter_.erase({n.signal_counter, n.id.value()});
   slot_of_.erase(n.id);
   slot_by_id_.erase(n.id.value());
   store_.Remove(slot);
@@ -178,19 +185,39 @@ void GrowingCellStructures::RemoveCell(int slot) {
 void GrowingCellStructures::Connect(int a, int b) {
   InsertSorted(nodes_[a].neighbours, nodes_[b].id);
   InsertSorted(nodes_[b].neighbours, nodes_[a].id);
-  mean_dirty_[a] = mean_dirty_[b] = 1;
+  MarkMeanDirty(a);
+  MarkMeanDirty(b);
 }
 
 void GrowingCellStructures::Disconnect(int a, int b) {
   EraseSorted(nodes_[a].neighbours, nodes_[b].id);
   EraseSorted(nodes_[b].neighbours, nodes_[a].id);
-  mean_dirty_[a] = mean_dirty_[b] = 1;
+  MarkMeanDirty(a);
+  MarkMeanDirty(b);
 }
 
 void GrowingCellStructures::MarkDirty(int slot) {
   // A cell's mean distance depends on its own and its neighbours' weights.
+  MarkMeanDirty(slot);
+  for (NodeId nb : nodes_[slot].neighbours) MarkMeanDirty(SlotOf(nb));
+}
+
+void GrowingCellStructures::MarkMeanDirty(int slot) {
+  if (mean_dirty_[slot]) return;
   mean_dirty_[slot] = 1;
-  for (NodeId nb : nodes_[slot].neighbours) mean_dirty_[SlotOf(nb)] = 1;
+  if (mean_index_ready_) {
+    by_mean_.erase({mean_distance_[slot], nodes_[slot].id.value()});
+    dirty_means_.push_back(slot);
+  }
+}
+
+void GrowingCellStructures::SetCounter(int slot, double raw) {
+  Node& n = nodes_[slot];
+  if (counter_index_ready_ && raw != n.signal_counter) {
+    by_counter_.erase({n.signal_counter, n.id.value()});
+    by_counter_.insert({raw, n.id.value()});
+  }
+  n.signal_counter = raw;
 }
 
 template <typename Fn>
@@ -225,13 +252,23 @@ double GrowingCellStructures::MeanNeighbourDistance(int slot) const {
   return sum / static_cast<double>(nbs.size());
 }
 
+double GrowingCellStructures::SignalCounter(NodeId id) const {
+  const int slot = SlotOf(id);
+  return slot < 0 ? 0.0 : nodes_[slot].signal_counter * counter_scale_;
+}
+
 void GrowingCellStructures::FoldCounterScale() {
   if (counter_scale_ == 1.0) return;
+  // O(cells), but only once the scale underflows its bound: with
+  // beta = 0.0005 every ~460k signals (a camera frame has a few hundred).
   // Slot order: each counter is scaled on its own, the order cannot matter.
   for (Node& n : nodes_) {
     if (n.id.value() >= 0) n.signal_counter *= counter_scale_;
   }
   counter_scale_ = 1.0;
+  // Rounding may tie counters that differed: rebuilt when next needed.
+  counter_index_ready_ = false;
+  by_counter_.clear();
 }
 
 // ------------------------------------------------------------- adaptation
@@ -326,7 +363,7 @@ void GrowingCellStructures::RecordWin(int slot, float distance2,
   const double d = distance2;
   n.error = !(d < kMaxCellError) ? kMaxCellError
                                  : std::min(n.error + d, kMaxCellError);
-  n.signal_counter += 1.0 / counter_scale_;
+  SetCounter(slot, n.signal_counter + 1.0 / counter_scale_);
   const double weight =
       n.id.value() < weigh_before_.value() ? position_weight_ : 1.0;
   if (options_.position_update == PositionUpdate::kRunningMean) {
@@ -491,7 +528,7 @@ absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
         CreateCell(inputs.row(row).data(), positions[row], timestamp);
     Node& n = nodes_[slot];
     n.win_count = 1;
-    n.signal_counter = 1.0 / counter_scale_;
+    SetCounter(slot, 1.0 / counter_scale_);
     for (const auto& [id, other] : slot_of_) {
       if (other != slot) Connect(slot, other);
     }
@@ -566,7 +603,9 @@ absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
     }
   }
   summary.quantization_error = error_sum / static_cast<double>(rows - first);
-  FoldCounterScale();
+  // The scale is not folded here: that would cost O(cells) per frame (92%
+  // of a frame's training at 1M cells). It stays part of the state
+  // (ExportState, FromState), so a restored network goes on bit for bit.
   SyncMovedPrototypes();
   return summary;
 }
@@ -582,14 +621,12 @@ bool GrowingCellStructures::MakeRoom(TrainSummary& summary) {
 int GrowingCellStructures::InsertBetween(int64_t timestamp,
                                          TrainSummary& summary) {
   if (!MakeRoom(summary)) return -1;
-  // q: highest signal counter (raw counters share one scale, so comparing
-  // them compares the true counters); ties to the lower id.
-  int q = -1;
-  for (const auto& [id, slot] : slot_of_) {
-    if (q < 0 || nodes_[slot].signal_counter > nodes_[q].signal_counter) {
-      q = slot;
-    }
-  }
+  // Eq. 5's q: highest signal counter (raw counters share one scale, so
+  // comparing them compares the true counters); ties to the lower id. The
+  // first term of by_counter_, which orders the cells so, in O(log cells)
+  // instead of a scan of every cell each lambda signals.
+  if (!counter_index_ready_) BuildCounterIndex();
+  const int q = SlotOf(NodeId(by_counter_.begin()->second));
   const bool nearest = options_.partner == InsertionPartner::kNearest;
   int f = -1;
   float f_d2 = 0.0f;
@@ -615,9 +652,9 @@ int GrowingCellStructures::InsertBetween(int64_t timestamp,
   const int r = CreateCell(w.data(), position, timestamp);
   const double from_q = options_.alpha * nodes_[q].signal_counter;
   const double from_f = options_.alpha * nodes_[f].signal_counter;
-  nodes_[q].signal_counter -= from_q;
-  nodes_[f].signal_counter -= from_f;
-  nodes_[r].signal_counter = from_q + from_f;
+  SetCounter(q, nodes_[q].signal_counter - from_q);
+  SetCounter(f, nodes_[f].signal_counter - from_f);
+  SetCounter(r, from_q + from_f);
   nodes_[q].last_update = nodes_[f].last_update = timestamp;
   if (!common.empty()) Disconnect(q, f);
   Connect(r, q);
@@ -643,7 +680,7 @@ int GrowingCellStructures::InsertFromInput(int winner, const float* x,
   });
   const int n = CreateCell(x, position, timestamp);
   nodes_[n].win_count = 1;
-  nodes_[n].signal_counter = 1.0 / counter_scale_;
+  SetCounter(n, 1.0 / counter_scale_);
   Connect(n, winner);
   Connect(n, closest);
   return n;
@@ -660,23 +697,42 @@ std::vector<NodeId> GrowingCellStructures::DeleteWorstCell() {
 void GrowingCellStructures::DeleteWorst(std::vector<NodeId>& removed) {
   if (size() <= 3) return;
   MarkMovedDirty();
-  int victim = -1;
-  for (const auto& [id, slot] : slot_of_) {
-    if (mean_dirty_[slot]) {
-      mean_distance_[slot] = MeanNeighbourDistance(slot);
-      mean_dirty_[slot] = 0;
+  // The cell with the highest mean distance, ties to the lower id: the
+  // first term of by_mean_ once the cells changed since the last deletion
+  // are re-scored, O(changes * log cells) instead of a scan of every cell.
+  if (!mean_index_ready_) {
+    for (const auto& [id, slot] : slot_of_) {
+      if (mean_dirty_[slot]) {
+        mean_distance_[slot] = MeanNeighbourDistance(slot);
+        mean_dirty_[slot] = 0;
+      }
+      by_mean_.insert({mean_distance_[slot], id.value()});
     }
-    // Ascending id order plus a strict comparison: ties go to the lower id.
-    if (victim < 0 || mean_distance_[slot] > mean_distance_[victim]) {
-      victim = slot;
-    }
+    dirty_means_.clear();
+    mean_index_ready_ = true;
   }
+  for (int slot : dirty_means_) {
+    if (!store_.live(slot) || !mean_dirty_[slot]) continue;
+    mean_distance_[slot] = MeanNeighbourDistance(slot);
+    mean_dirty_[slot] = 0;
+    by_mean_.insert({mean_distance_[slot], nodes_[slot].id.value()});
+  }
+  dirty_means_.clear();
+  const int victim = SlotOf(NodeId(by_mean_.begin()->second));
   const std::vector<int> cascade = DeletionCascade(victim);
   if (size() - static_cast<int>(cascade.size()) < 3) return;
   for (int slot : cascade) {
     removed.push_back(nodes_[slot].id);
     RemoveCell(slot);
   }
+}
+
+void GrowingCellStructures::BuildCounterIndex() {
+  by_counter_.clear();
+  for (const auto& [id, slot] : slot_of_) {
+    by_counter_.insert({nodes_[slot].signal_counter, id.value()});
+  }
+  counter_index_ready_ = true;
 }
 
 std::vector<int> GrowingCellStructures::DeletionCascade(int victim) const {

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "absl/container/btree_map.h"
+#include "absl/container/btree_set.h"
 #include "absl/container/flat_hash_map.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -84,9 +85,12 @@ namespace topomap::gcs {
 // restore stays bit-identical.
 //
 // Signal-counter decay is lazy: counters are kept relative to one global
-// scale, so a signal costs O(degree * dimension), not O(cells); Train folds
-// the scale back into the counters (O(cells)) before it returns, so every
-// Node seen between calls holds its true counter.
+// scale (true counter = Node::signal_counter * counter scale), so a signal
+// costs O(degree * dimension), not O(cells). The scale is folded back into
+// the counters (O(cells)) only when it underflows 1e-100, with the default
+// beta once per ~460k signals; it is part of the state (GcsState::
+// counter_scale, stored), so a restored network continues bit for bit.
+// SignalCounter gives a cell's true counter.
 //
 // Cell ids come from a counter, increase monotonically and are never
 // reused. Prototypes live in a dense slot matrix (PrototypeStore) for the
@@ -152,6 +156,9 @@ class GrowingCellStructures {
 
   int size() const { return store_.size(); }
   const Node* node(NodeId id) const;     // nullptr if absent
+  // The true signal counter tau of a cell (its Node::signal_counter is
+  // relative to the lazy decay's scale); 0 if absent.
+  double SignalCounter(NodeId id) const;
   std::vector<NodeId> node_ids() const;  // ascending
   // Calls `fn` for every cell in ascending id order.
   void ForEachNode(const std::function<void(const Node&)>& fn) const;
@@ -192,6 +199,11 @@ class GrowingCellStructures {
   void Connect(int a, int b);
   void Disconnect(int a, int b);
   void MarkDirty(int slot);
+  // Marks one cell's mean distance stale (and takes it out of by_mean_).
+  void MarkMeanDirty(int slot);
+  // Sets a cell's raw signal counter, keeping by_counter_ in step.
+  void SetCounter(int slot, double raw);
+  void BuildCounterIndex();
   void MoveToward(int slot, const float* x, double rate, int64_t timestamp);
   // Brings the squared norms and Node::prototype of the cells moved since
   // the last call up to date (end of every Train).
@@ -263,10 +275,28 @@ class GrowingCellStructures {
   int64_t next_id_ = 0;
   int64_t signals_ = 0;
   double counter_scale_ = 1.0;
-  // Cache of MeanNeighbourDistance per slot, recomputed lazily when dirty,
-  // so a deletion costs O(cells) plus the cells that changed.
+  // Cache of MeanNeighbourDistance per slot, recomputed lazily when dirty.
   std::vector<double> mean_distance_;
   std::vector<char> mean_dirty_;
+  // Highest value first, ties to the lower id: the order in which eq. 5
+  // picks q (raw signal counters) and the deletion rule its victim (mean
+  // distances), so neither scans every cell. Derived state, never stored;
+  // each is built on its first use (a camera map, with lambda = 0 and no
+  // deletion, never builds them) and then kept up to date: by_counter_ holds
+  // every cell, by_mean_ every cell whose mean distance is not dirty, and
+  // dirty_means_ the slots made dirty since the last deletion.
+  struct HigherFirst {
+    bool operator()(const std::pair<double, int64_t>& a,
+                    const std::pair<double, int64_t>& b) const {
+      return a.first != b.first ? a.first > b.first : a.second < b.second;
+    }
+  };
+  using ValueIndex = absl::btree_set<std::pair<double, int64_t>, HigherFirst>;
+  bool counter_index_ready_ = false;
+  ValueIndex by_counter_;
+  bool mean_index_ready_ = false;
+  ValueIndex by_mean_;
+  std::vector<int> dirty_means_;
   // Breadth-first search marks of the Gaussian neighbourhood.
   std::vector<uint32_t> visit_mark_;
   uint32_t visit_epoch_ = 0;

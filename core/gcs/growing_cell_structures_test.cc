@@ -212,12 +212,16 @@ TEST(GrowingCellStructuresTest, SignalCountersDecayLazilyButExactly) {
   DescriptorMatrix x = DescriptorMatrix::Zero(50, 2);
   ASSERT_TRUE(gcs.Train(x, std::vector<Eigen::Vector2d>(50, {0, 0}), 1).ok());
   const double k = std::pow(0.99, 50);
-  EXPECT_NEAR(gcs.node(NodeId(1))->signal_counter, 8.0 * k, 1e-12);
-  EXPECT_NEAR(gcs.node(NodeId(2))->signal_counter, 4.0 * k, 1e-12);
+  EXPECT_NEAR(gcs.SignalCounter(NodeId(1)), 8.0 * k, 1e-12);
+  EXPECT_NEAR(gcs.SignalCounter(NodeId(2)), 4.0 * k, 1e-12);
   // Cell 0 also won 50 signals: 2 k + sum_{i=1..50} 0.99^i.
   const double wins = 0.99 * (1 - k) / 0.01;
-  EXPECT_NEAR(gcs.node(NodeId(0))->signal_counter, 2.0 * k + wins, 1e-9);
-  EXPECT_EQ(gcs.ExportState().counter_scale, 1.0);
+  EXPECT_NEAR(gcs.SignalCounter(NodeId(0)), 2.0 * k + wins, 1e-9);
+  // The scale is kept, not folded at the end of Train: the raw counter of a
+  // cell that won nothing is untouched.
+  const GcsState state = gcs.ExportState();
+  EXPECT_NEAR(state.counter_scale, k, 1e-15);
+  EXPECT_EQ(gcs.node(NodeId(1))->signal_counter, 8.0);
 }
 
 TEST(GrowingCellStructuresTest, PositionsFollowTheWonObservations) {
@@ -572,6 +576,37 @@ TEST(GrowingCellStructuresTest, RestoredStateContinuesBitForBit) {
       EXPECT_EQ(sa->winners, sb->winners) << "frame " << i;
     }
     ExpectStatesIdentical(straight.ExportState(), restored.ExportState());
+  }
+}
+
+// The decay scale is kept across Train calls and folded only when it
+// underflows; a network restored with a scale below 1, and one that folds
+// after the restore, go on bit for bit (with beta = 0.5 the scale falls
+// below 1e-100 every 333 signals, so it folds three times here).
+TEST(GrowingCellStructuresTest, KeptCounterScaleFoldsOnUnderflowOnly) {
+  GcsOptions o = BusyOptions(8);
+  o.beta = 0.5;
+  std::mt19937 rng(6);
+  std::vector<Frame> frames;
+  for (int i = 0; i < 60; ++i) frames.push_back(RandomFrame(20, 8, rng));
+  GrowingCellStructures straight(o);
+  for (int i = 0; i < 10; ++i) {
+    ASSERT_TRUE(straight.Train(frames[i].inputs, frames[i].positions, i).ok());
+  }
+  const GcsState mid = straight.ExportState();
+  EXPECT_LT(mid.counter_scale, 1e-10);  // 200 signals, not folded yet
+  EXPECT_GE(mid.counter_scale, 1e-100);
+  auto restored = FromStateOrDie(o, mid);
+  for (int i = 10; i < 60; ++i) {
+    ASSERT_TRUE(straight.Train(frames[i].inputs, frames[i].positions, i).ok());
+    ASSERT_TRUE(restored.Train(frames[i].inputs, frames[i].positions, i).ok());
+  }
+  const GcsState end = straight.ExportState();
+  EXPECT_GE(end.counter_scale, 1e-100);
+  ExpectStatesIdentical(end, restored.ExportState());
+  for (const Node& n : end.nodes) {
+    EXPECT_EQ(straight.SignalCounter(n.id),
+              n.signal_counter * end.counter_scale);
   }
 }
 
