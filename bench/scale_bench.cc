@@ -19,9 +19,17 @@
 //
 // BM_TrackingIngest/N: items_per_second = frames/s. BM_LongestLockHold/N:
 // max_ms, the longest Apply (MapEngine holds the map's writer lock for the
-// Apply of a frame). Counters: cells (at the start), localized (share of
-// timed frames that localised), fixture_s (building the map).
+// Apply of a frame), wall clock; max_cpu_ms, the longest in the thread's
+// CPU time (what the Apply itself cost, without the time the machine gave
+// to others); max_frame, which timed frame took max_ms. Counters: cells (at
+// the start), localized (share of timed frames that localised), fixture_s
+// (building the map).
+// BM_CheckpointExport/N: MapState::Export, which MapEngine::CheckpointLocked
+// runs under the writer lock (then writes the whole snapshot, still under
+// it) every EngineOptions::checkpoint_every_frames frames: the map's longest
+// lock hold by far at 1M cells, and O(cells) (docs/EVALUATION.md).
 #include <benchmark/benchmark.h>
+#include <time.h>
 
 #include <algorithm>
 #include <chrono>
@@ -163,6 +171,12 @@ const Fixture& MakeFixture(int cells) {
   return *slot;
 }
 
+double ThreadCpuSeconds() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
 // The tracker's frames: pose 0 (with a prior), then back and forth along
 // the stretch, kTimedFrames of them.
 int PoseOf(int timed) {
@@ -183,14 +197,18 @@ void Run(benchmark::State& bench, bool report_items) {
   if (!state->Apply(first, {f.perceptions[0]}, nullptr).ok()) std::abort();
   int timed = 0, localized = 0;
   int64_t matches = 0;
-  double max_s = 0.0;
+  double max_s = 0.0, max_cpu_s = 0.0;
+  int max_frame = -1;
   for (auto _ : bench) {
     const auto t0 = std::chrono::steady_clock::now();
+    const double c0 = ThreadCpuSeconds();
     auto r = state->Apply(Frame("tracker", timed + 1),
                           {f.perceptions[PoseOf(timed)]}, nullptr);
-    max_s = std::max(max_s, std::chrono::duration<double>(
-                                std::chrono::steady_clock::now() - t0)
-                                .count());
+    max_cpu_s = std::max(max_cpu_s, ThreadCpuSeconds() - c0);
+    const double s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)
+            .count();
+    if (s > max_s) max_s = s, max_frame = timed;
     if (!r.ok()) {
       bench.SkipWithError(std::string(r.status().message()).c_str());
       break;
@@ -209,6 +227,8 @@ void Run(benchmark::State& bench, bool report_items) {
     bench.SetItemsProcessed(bench.iterations());
   } else {
     bench.counters["max_ms"] = 1e3 * max_s;
+    bench.counters["max_cpu_ms"] = 1e3 * max_cpu_s;
+    bench.counters["max_frame"] = max_frame;
   }
 }
 
@@ -226,6 +246,23 @@ BENCHMARK(BM_LongestLockHold)
     ->Arg(1000)
     ->Arg(1000000)
     ->Iterations(kTimedFrames)
+    ->Unit(benchmark::kMillisecond);
+
+void BM_CheckpointExport(benchmark::State& bench) {
+  const Fixture& f = MakeFixture(static_cast<int>(bench.range(0)));
+  auto state = engine::MapState::FromSnapshot(f.snapshot).value();
+  size_t cells = 0;
+  for (auto _ : bench) {
+    engine::MapSnapshot snap = state->Export();
+    cells = snap.sensors[0].gcs.nodes.size();
+    benchmark::DoNotOptimize(snap);
+  }
+  bench.counters["cells"] = static_cast<double>(cells);
+}
+BENCHMARK(BM_CheckpointExport)
+    ->Arg(1000)
+    ->Arg(1000000)
+    ->Iterations(3)
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace

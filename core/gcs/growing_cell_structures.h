@@ -155,7 +155,7 @@ class GrowingCellStructures {
   NodeId next_id() const { return NodeId(next_id_); }
 
   int size() const { return store_.size(); }
-  const Node* node(NodeId id) const;     // nullptr if absent
+  const Node* node(NodeId id) const;  // nullptr if absent
   // The true signal counter tau of a cell (its Node::signal_counter is
   // relative to the lazy decay's scale); 0 if absent.
   double SignalCounter(NodeId id) const;
