@@ -28,6 +28,13 @@
 // runs under the writer lock (then writes the whole snapshot, still under
 // it) every EngineOptions::checkpoint_every_frames frames: the map's longest
 // lock hold by far at 1M cells, and O(cells) (docs/EVALUATION.md).
+// BM_TrainWithFold/N/1: GrowingCellStructures::Train of one perceived frame
+// on the sensor map alone (the real cells' region), with beta = 0.5 so that
+// the lazy decay's scale underflows and is folded into every cell once per
+// frame (with the default beta once per ~460k signals): the difference
+// between N = 1M and 1k is the fold's cost at 1M, an O(cells) step that
+// still runs under the writer lock, rarely. BM_TrainWithFold/N/0 is the
+// same with the default beta (no fold), the control.
 #include <benchmark/benchmark.h>
 #include <time.h>
 
@@ -259,6 +266,34 @@ void BM_CheckpointExport(benchmark::State& bench) {
   }
   bench.counters["cells"] = static_cast<double>(cells);
 }
+void BM_TrainWithFold(benchmark::State& bench) {
+  const Fixture& f = MakeFixture(static_cast<int>(bench.range(0)));
+  gcs::GcsOptions options = f.snapshot.sensors[0].config.gcs;
+  if (bench.range(1) != 0) options.beta = 0.5;
+  auto network =
+      gcs::GrowingCellStructures::FromState(options, f.snapshot.sensors[0].gcs)
+          .value();
+  const engine::Perception& p = f.perceptions[1];
+  std::vector<Eigen::Vector2d> positions(p.offsets.rows());
+  const Eigen::Vector2d at = Stretch()[1].translation();
+  for (int i = 0; i < p.offsets.rows(); ++i) {
+    positions[i] = at + p.offsets.row(i).transpose();
+  }
+  gcs::WorldBox tile;
+  tile.max = Eigen::Vector2d(kTile, kTile);
+  int64_t t = 0;
+  for (auto _ : bench) {
+    auto s = network.Train(p.features.descriptors, positions, ++t,
+                           gcs::TrainMode::kGrow, 1.0, gcs::kAnyNode, tile);
+    if (!s.ok()) std::abort();
+  }
+  bench.counters["cells"] = network.size();
+}
+BENCHMARK(BM_TrainWithFold)
+    ->ArgsProduct({{1000, 1000000}, {0, 1}})
+    ->Iterations(20)
+    ->Unit(benchmark::kMillisecond);
+
 BENCHMARK(BM_CheckpointExport)
     ->Arg(1000)
     ->Arg(1000000)
