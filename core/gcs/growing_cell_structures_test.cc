@@ -579,6 +579,41 @@ TEST(GrowingCellStructuresTest, RestoredStateContinuesBitForBit) {
   }
 }
 
+// Eq. 5's q and the deletion victim come from ordered sets kept up to date
+// across calls; a network restored before every frame builds them afresh
+// from every cell (which picks what a scan of every cell picks), so the two
+// agree only if the upkeep is right. Insertion and deletion run several
+// times per frame, and max_nodes deletes before insertions.
+TEST(GrowingCellStructuresTest, KeptIndexesPickWhatAFreshScanPicks) {
+  for (Neighbourhood nh : {Neighbourhood::kDirect, Neighbourhood::kGaussian}) {
+    GcsOptions o = BusyOptions(8);
+    o.neighbourhood = nh;
+    o.lambda = 3;
+    o.deletion_interval = 5;
+    o.max_nodes = 40;
+    std::mt19937 rng(12);
+    GrowingCellStructures kept(o);
+    GcsState fresh_state = kept.ExportState();
+    int inserted = 0, removed = 0;
+    for (int i = 0; i < 60; ++i) {
+      Frame f = RandomFrame(15, 8, rng);
+      auto fresh = FromStateOrDie(o, fresh_state);
+      auto sa = kept.Train(f.inputs, f.positions, i);
+      auto sb = fresh.Train(f.inputs, f.positions, i);
+      ASSERT_TRUE(sa.ok() && sb.ok());
+      ASSERT_EQ(sa->winners, sb->winners) << "frame " << i;
+      ASSERT_EQ(sa->inserted, sb->inserted) << "frame " << i;
+      ASSERT_EQ(sa->removed, sb->removed) << "frame " << i;
+      inserted += static_cast<int>(sa->inserted.size());
+      removed += static_cast<int>(sa->removed.size());
+      fresh_state = fresh.ExportState();
+    }
+    ExpectStatesIdentical(kept.ExportState(), fresh_state);
+    EXPECT_GT(inserted, 100);
+    EXPECT_GT(removed, 100);
+  }
+}
+
 // The decay scale is kept across Train calls and folded only when it
 // underflows; a network restored with a scale below 1, and one that folds
 // after the restore, go on bit for bit (with beta = 0.5 the scale falls
