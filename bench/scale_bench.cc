@@ -19,9 +19,24 @@
 //
 // BM_TrackingIngest/N: items_per_second = frames/s. BM_LongestLockHold/N:
 // max_ms, the longest Apply (MapEngine holds the map's writer lock for the
-// Apply of a frame). Counters: cells (at the start), localized (share of
-// timed frames that localised), fixture_s (building the map).
+// Apply of a frame), wall clock; max_cpu_ms, the longest in the thread's
+// CPU time (what the Apply itself cost, without the time the machine gave
+// to others); max_frame, which timed frame took max_ms. Counters: cells (at
+// the start), localized (share of timed frames that localised), fixture_s
+// (building the map).
+// BM_CheckpointExport/N: MapState::Export, which MapEngine::CheckpointLocked
+// runs under the writer lock (then writes the whole snapshot, still under
+// it) every EngineOptions::checkpoint_every_frames frames: the map's longest
+// lock hold by far at 1M cells, and O(cells) (docs/EVALUATION.md).
+// BM_TrainWithFold/N/1: GrowingCellStructures::Train of one perceived frame
+// on the sensor map alone (the real cells' region), with beta = 0.5 so that
+// the lazy decay's scale underflows and is folded into every cell once per
+// frame (with the default beta once per ~460k signals): the difference
+// between N = 1M and 1k is the fold's cost at 1M, an O(cells) step that
+// still runs under the writer lock, rarely. BM_TrainWithFold/N/0 is the
+// same with the default beta (no fold), the control.
 #include <benchmark/benchmark.h>
+#include <time.h>
 
 #include <algorithm>
 #include <chrono>
@@ -163,6 +178,12 @@ const Fixture& MakeFixture(int cells) {
   return *slot;
 }
 
+double ThreadCpuSeconds() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
 // The tracker's frames: pose 0 (with a prior), then back and forth along
 // the stretch, kTimedFrames of them.
 int PoseOf(int timed) {
@@ -183,14 +204,18 @@ void Run(benchmark::State& bench, bool report_items) {
   if (!state->Apply(first, {f.perceptions[0]}, nullptr).ok()) std::abort();
   int timed = 0, localized = 0;
   int64_t matches = 0;
-  double max_s = 0.0;
+  double max_s = 0.0, max_cpu_s = 0.0;
+  int max_frame = -1;
   for (auto _ : bench) {
     const auto t0 = std::chrono::steady_clock::now();
+    const double c0 = ThreadCpuSeconds();
     auto r = state->Apply(Frame("tracker", timed + 1),
                           {f.perceptions[PoseOf(timed)]}, nullptr);
-    max_s = std::max(max_s, std::chrono::duration<double>(
-                                std::chrono::steady_clock::now() - t0)
-                                .count());
+    max_cpu_s = std::max(max_cpu_s, ThreadCpuSeconds() - c0);
+    const double s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)
+            .count();
+    if (s > max_s) max_s = s, max_frame = timed;
     if (!r.ok()) {
       bench.SkipWithError(std::string(r.status().message()).c_str());
       break;
@@ -209,6 +234,8 @@ void Run(benchmark::State& bench, bool report_items) {
     bench.SetItemsProcessed(bench.iterations());
   } else {
     bench.counters["max_ms"] = 1e3 * max_s;
+    bench.counters["max_cpu_ms"] = 1e3 * max_cpu_s;
+    bench.counters["max_frame"] = max_frame;
   }
 }
 
@@ -226,6 +253,51 @@ BENCHMARK(BM_LongestLockHold)
     ->Arg(1000)
     ->Arg(1000000)
     ->Iterations(kTimedFrames)
+    ->Unit(benchmark::kMillisecond);
+
+void BM_CheckpointExport(benchmark::State& bench) {
+  const Fixture& f = MakeFixture(static_cast<int>(bench.range(0)));
+  auto state = engine::MapState::FromSnapshot(f.snapshot).value();
+  size_t cells = 0;
+  for (auto _ : bench) {
+    engine::MapSnapshot snap = state->Export();
+    cells = snap.sensors[0].gcs.nodes.size();
+    benchmark::DoNotOptimize(snap);
+  }
+  bench.counters["cells"] = static_cast<double>(cells);
+}
+void BM_TrainWithFold(benchmark::State& bench) {
+  const Fixture& f = MakeFixture(static_cast<int>(bench.range(0)));
+  gcs::GcsOptions options = f.snapshot.sensors[0].config.gcs;
+  if (bench.range(1) != 0) options.beta = 0.5;
+  auto network =
+      gcs::GrowingCellStructures::FromState(options, f.snapshot.sensors[0].gcs)
+          .value();
+  const engine::Perception& p = f.perceptions[1];
+  std::vector<Eigen::Vector2d> positions(p.offsets.rows());
+  const Eigen::Vector2d at = Stretch()[1].translation();
+  for (int i = 0; i < p.offsets.rows(); ++i) {
+    positions[i] = at + p.offsets.row(i).transpose();
+  }
+  gcs::WorldBox tile;
+  tile.max = Eigen::Vector2d(kTile, kTile);
+  int64_t t = 0;
+  for (auto _ : bench) {
+    auto s = network.Train(p.features.descriptors, positions, ++t,
+                           gcs::TrainMode::kGrow, 1.0, gcs::kAnyNode, tile);
+    if (!s.ok()) std::abort();
+  }
+  bench.counters["cells"] = network.size();
+}
+BENCHMARK(BM_TrainWithFold)
+    ->ArgsProduct({{1000, 1000000}, {0, 1}})
+    ->Iterations(20)
+    ->Unit(benchmark::kMillisecond);
+
+BENCHMARK(BM_CheckpointExport)
+    ->Arg(1000)
+    ->Arg(1000000)
+    ->Iterations(3)
     ->Unit(benchmark::kMillisecond);
 
 }  // namespace
