@@ -1,6 +1,8 @@
 // The issue's bad-input list: each gets its status, changes nothing, and
 // the server keeps answering health.
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
 
 #include <algorithm>
 #include <atomic>
@@ -291,47 +293,70 @@ class CutStreamTest : public BadInputTest {
     return TestScene::SonarFrame("reef", vehicle, seq,
                                  Pose2d{0.5 + 0.001 * seq, 2.0, 0.0}, rng);
   }
-  // Frames the writer must be ahead of the acks read when the cancel is
-  // sent: far more than the server can apply while the cancel reaches it
-  // (~0.4 ms a frame here), and fewer than flow control lets it run ahead
-  // (64 KiB of ~420-byte frames).
-  static constexpr int kAheadAtCancel = 100;
-  // Streams frames 0.. of `vehicle` (at most `count`) until a write fails;
-  // with `cancel`, cancels the call at the first ack after which the
-  // writer is kAheadAtCancel frames ahead. That is waited for as an event,
-  // not a time: cancelling at the first ack let a loaded machine's server
-  // catch up with a starved writer first, so nothing was left to stop
-  // (the test failed once in two `ctest -j2` runs).
-  Run Stream(grpc::ClientContext* ctx, const std::string& vehicle, int count,
-             bool cancel) {
+  // Streams frames 0.. of `vehicle` (at most `count`) until a write fails,
+  // the client writing from its own thread while this one reads the acks.
+  Run Stream(grpc::ClientContext* ctx, const std::string& vehicle, int count) {
     Run run;
     auto stream = mapping_->IngestStream(ctx);
     std::atomic<int> written{0};
-    std::atomic<bool> writer_done{false};
     std::thread writer([&] {
       for (int i = 0; i < count; ++i) {
         if (!stream->Write(Frame(vehicle, i))) break;
         ++written;
       }
-      writer_done = true;
       stream->WritesDone();
     });
     v1::IngestAck ack;
-    bool cancelled = false;
     while (stream->Read(&ack)) {
       EXPECT_EQ(ack.code(), 0) << ack.message();
       EXPECT_EQ(ack.sequence(), run.acked);
       ++run.acked;
       if (ack.result().duplicate()) ++run.duplicates;
-      if (cancel && !cancelled &&
-          (writer_done || written >= run.acked + kAheadAtCancel)) {
-        cancelled = true;
-        ctx->TryCancel();
-      }
     }
     writer.join();
     run.written = written;
     run.status = stream->Finish();
+    return run;
+  }
+  // Frames written behind the first one, with the cancel after them. Few
+  // enough to fit HTTP/2's initial 64 KiB flow-control window (~430 bytes
+  // each), so their writes complete while the server reads nothing.
+  static constexpr int kBehindCancel = 50;
+  // Frame 0 is applied (its ack read); then the server is frozen (SIGSTOP,
+  // waited for with waitpid), frames 1..kBehindCancel are written into the
+  // connection, the call is cancelled and finished on the client, and only
+  // then does the server run again. Each step waits for its event, not for
+  // a time: whatever the load, the server cannot have applied any of those
+  // frames before the cancel was on its way, and it finds the RST_STREAM
+  // right behind them in its socket. (Cancelling while the server ran let a
+  // loaded machine's server catch up with a starved writer first, so
+  // nothing was left to stop: issue 14 item 11.)
+  Run CancelBehindFrames(grpc::ClientContext* ctx, const std::string& vehicle) {
+    Run run;
+    auto stream = mapping_->IngestStream(ctx);
+    v1::IngestAck ack;
+    if (!stream->Write(Frame(vehicle, 0)) || !stream->Read(&ack)) {
+      ADD_FAILURE() << "frame 0 was not acknowledged";
+      run.status = stream->Finish();
+      return run;
+    }
+    EXPECT_EQ(ack.code(), 0) << ack.message();
+    run.written = run.acked = 1;
+    const pid_t pid = server_->pid();
+    int status = 0;
+    EXPECT_EQ(kill(pid, SIGSTOP), 0);
+    EXPECT_EQ(waitpid(pid, &status, WUNTRACED), pid);
+    EXPECT_TRUE(WIFSTOPPED(status));
+    for (int i = 1; i <= kBehindCancel && stream->Write(Frame(vehicle, i));
+         ++i) {
+      ++run.written;
+    }
+    ctx->TryCancel();
+    while (stream->Read(&ack)) ++run.acked;  // the server is stopped: none
+    run.status = stream->Finish();
+    EXPECT_EQ(kill(pid, SIGCONT), 0);
+    EXPECT_EQ(waitpid(pid, &status, WCONTINUED), pid);
+    EXPECT_TRUE(WIFCONTINUED(status));
     return run;
   }
   int64_t StoredOf(const std::string& vehicle) {
@@ -354,7 +379,7 @@ class CutStreamTest : public BadInputTest {
     grpc::ClientContext ctx;
     ctx.set_deadline(std::chrono::system_clock::now() +
                      std::chrono::seconds(120));
-    const Run retry = Stream(&ctx, vehicle, count, false);
+    const Run retry = Stream(&ctx, vehicle, count);
     ASSERT_TRUE(retry.status.ok()) << retry.status.error_message();
     EXPECT_EQ(retry.written, count);
     EXPECT_EQ(retry.acked, count);
@@ -366,7 +391,9 @@ class CutStreamTest : public BadInputTest {
 TEST_F(CutStreamTest, CancelledStreamCommitsNothingAfterTheCancel) {
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
-  const Run cut = Stream(&ctx, "cancelled", kMaxFrames, true);
+  const Run cut = CancelBehindFrames(&ctx, "cancelled");
+  EXPECT_EQ(cut.written, 1 + kBehindCancel);
+  EXPECT_EQ(cut.acked, 1);
   EXPECT_EQ(cut.status.error_code(), grpc::StatusCode::CANCELLED)
       << cut.status.error_message();
   const int64_t stored = StoredOf("cancelled");
@@ -381,7 +408,7 @@ TEST_F(CutStreamTest, StreamPastItsDeadlineCommitsNothingAfterIt) {
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() +
                    std::chrono::milliseconds(200));
-  const Run cut = Stream(&ctx, "late", kMaxFrames, false);
+  const Run cut = Stream(&ctx, "late", kMaxFrames);
   EXPECT_EQ(cut.status.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED)
       << cut.status.error_message();
   const int64_t stored = StoredOf("late");
