@@ -3,6 +3,8 @@
 #include <cmath>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
+#include <set>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -28,8 +30,18 @@ std::string TrajectoryCsv(const v1::VehicleTrack& track) {
 
 std::string TrajectoryTum(const v1::VehicleTrack& track) {
   std::string out = "# timestamp tx ty tz qx qy qz qw\n";
+  std::set<int64_t> runs;
+  for (const v1::TrajectoryPoint& p : track.trajectory()) {
+    if (p.placed()) runs.insert(p.run());
+  }
+  // Points are in (run, sequence) order.
+  std::optional<int64_t> run;
   for (const v1::TrajectoryPoint& p : track.trajectory()) {
     if (!p.placed()) continue;
+    if (runs.size() > 1 && run != p.run()) {
+      run = p.run();
+      absl::StrAppend(&out, "# run ", *run, "\n");
+    }
     const v1::Pose2d& c = p.corrected_pose();
     absl::StrAppendFormat(&out, "%s %.9g %.9g 0 0 0 %.9g %.9g\n",
                           MicrosToSeconds(p.timestamp_us()), c.x(), c.y(),
@@ -93,6 +105,23 @@ std::string MapGeoJson(const std::string& map_id, const MapGraph& graph) {
                 {"units", "metres"}}},
               {"features", std::move(features)}};
   return doc.dump() + "\n";
+}
+
+absl::StatusOr<v1::VehicleTrack> TrackOfRun(const v1::VehicleTrack& track,
+                                            int64_t run) {
+  v1::VehicleTrack out;
+  *out.mutable_vehicle() = track.vehicle();
+  std::set<int64_t> runs;
+  for (const v1::TrajectoryPoint& p : track.trajectory()) {
+    runs.insert(p.run());
+    if (p.run() == run) *out.add_trajectory() = p;
+  }
+  if (out.trajectory_size() > 0) return out;
+  return absl::NotFoundError(absl::StrCat(
+      "--run: vehicle ", track.vehicle().vehicle_id(), " has no run ", run,
+      runs.empty()
+          ? " (it has no frames)"
+          : absl::StrCat(" (it has ", absl::StrJoin(runs, ", "), ")")));
 }
 
 absl::StatusOr<const v1::VehicleTrack*> FindTrack(const MapGraph& graph,

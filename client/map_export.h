@@ -28,7 +28,10 @@ std::string TrajectoryCsv(const v1::VehicleTrack& track);
 // with the capture time in seconds (six decimals, exact), the corrected
 // pose's position (tz = 0) and its heading as a rotation about z, the
 // unit quaternion (0, 0, sin(heading / 2), cos(heading / 2)). A first
-// line starting with '#' names the columns.
+// line starting with '#' names the columns. When the track's placed frames
+// are of more than one run (Frame.run), a comment line `# run N` starts
+// each run's frames (evo and the TUM tools skip '#' lines); TrackOfRun
+// keeps one run.
 std::string TrajectoryTum(const v1::VehicleTrack& track);
 
 // The placed frames of one vehicle's trajectory in the KITTI odometry
@@ -36,6 +39,7 @@ std::string TrajectoryTum(const v1::VehicleTrack& track);
 // [R | t] of the corrected pose as a rotation by `heading` about z and a
 // translation (x, y, 0). KITTI poses have no timestamps: line i is the
 // i-th placed frame (TrajectoryTum and TrajectoryCsv carry the times).
+// Nor runs: the runs of the track follow each other (TrackOfRun keeps one).
 std::string TrajectoryKitti(const v1::VehicleTrack& track);
 
 // The map's places (Point features: place_id, vehicle_id, heading,
@@ -44,6 +48,12 @@ std::string TrajectoryKitti(const v1::VehicleTrack& track);
 // Coordinates are map metres, not WGS84 longitude/latitude: the collection
 // says so in its "topomap" member (frame, units, map id).
 std::string MapGeoJson(const std::string& map_id, const MapGraph& graph);
+
+// `track` with only the frames of run `run` (its vehicle description
+// unchanged); NotFound naming the runs the track has when `run` is none
+// of them.
+absl::StatusOr<v1::VehicleTrack> TrackOfRun(const v1::VehicleTrack& track,
+                                            int64_t run);
 
 // The track of `vehicle` in `graph`; NotFound naming the vehicles there.
 absl::StatusOr<const v1::VehicleTrack*> FindTrack(const MapGraph& graph,

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -89,6 +90,51 @@ TEST(MapExportTest, TumHasThePlacedFramesWithTheirTimes) {
   // 90 degrees about z.
   EXPECT_NEAR(v[5], std::sqrt(0.5), 1e-9);
   EXPECT_NEAR(v[6], std::sqrt(0.5), 1e-9);
+}
+
+// Two runs of one vehicle: run 1's three frames, then run 2's two
+// (sequences from 0 again).
+v1::VehicleTrack TwoRuns() {
+  v1::VehicleTrack t = Track();
+  for (int i = 0; i < 2; ++i) {
+    v1::TrajectoryPoint* p = t.add_trajectory();
+    p->set_sequence(i);
+    p->set_timestamp_us(1305031202000000 + 100000 * i);
+    p->set_run(2);
+    p->set_placed(true);
+    p->mutable_corrected_pose()->set_x(5.0 + i);
+  }
+  return t;
+}
+
+TEST(MapExportTest, TumMarksWhereEachRunStarts) {
+  std::istringstream in(TrajectoryTum(TwoRuns()));
+  std::vector<std::string> lines;
+  std::string line;
+  while (std::getline(in, line)) lines.push_back(line);
+  ASSERT_EQ(lines.size(), 7u);
+  EXPECT_EQ(lines[1], "# run 1");
+  EXPECT_EQ(lines[2], "1305031102.208637 2 -2 0 0 0 0 1");
+  EXPECT_EQ(lines[4], "# run 2");
+  EXPECT_EQ(lines[5], "1305031202.000000 5 0 0 0 0 0 1");
+  // One run: no run lines (the TumHasThePlacedFramesWithTheirTimes lines).
+  EXPECT_EQ(TrajectoryTum(Track()).find("# run"), std::string::npos);
+}
+
+TEST(MapExportTest, TrackOfRunKeepsOneRun) {
+  absl::StatusOr<v1::VehicleTrack> two = TrackOfRun(TwoRuns(), 2);
+  ASSERT_TRUE(two.ok()) << two.status();
+  EXPECT_EQ(two->vehicle().vehicle_id(), "auv1");
+  ASSERT_EQ(two->trajectory_size(), 2);
+  EXPECT_EQ(two->trajectory(0).sequence(), 0);
+  EXPECT_EQ(two->trajectory(1).run(), 2);
+  // KITTI lines carry no run: one run's lines are its frames only.
+  const std::string kitti = TrajectoryKitti(*two);
+  EXPECT_EQ(std::count(kitti.begin(), kitti.end(), '\n'), 2);
+  absl::StatusOr<v1::VehicleTrack> none = TrackOfRun(TwoRuns(), 3);
+  EXPECT_EQ(none.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(none.status().message(),
+            "--run: vehicle auv1 has no run 3 (it has 1, 2)");
 }
 
 TEST(MapExportTest, GeoJsonPlacesAndEdges) {

@@ -597,6 +597,7 @@ v1::MapChange ChangeToProto(const MapId& map, const VehicleId& vehicle,
   v1::MapChange c;
   c.set_map_id(map.value());
   c.set_vehicle_id(vehicle.value());
+  c.set_run(result.run);
   c.set_sequence(result.sequence);
   c.set_placed(result.placed);
   PoseToProto(result.corrected_pose, c.mutable_vehicle_pose());

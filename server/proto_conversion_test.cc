@@ -347,5 +347,23 @@ TEST(ProtoConversionTest, PlanEndpoints) {
   EXPECT_FALSE(PlanFromProto(r, RequestLimits()).ok());
 }
 
+// A console following a vehicle on WatchMap sees where it starts a new run.
+TEST(ProtoConversionTest, ChangeCarriesTheRunAndSequenceOfItsFrame) {
+  engine::IngestResult r;
+  r.run = 2;
+  r.sequence = 0;
+  r.placed = true;
+  r.corrected_pose = Pose2d{1.5, -2.0, 0.25};
+  const v1::MapChange c =
+      ChangeToProto(MapId("reef"), VehicleId("auv"), r, engine::FrameChanges());
+  EXPECT_EQ(c.map_id(), "reef");
+  EXPECT_EQ(c.vehicle_id(), "auv");
+  EXPECT_EQ(c.run(), 2);
+  EXPECT_EQ(c.sequence(), 0);
+  EXPECT_TRUE(c.placed());
+  EXPECT_EQ(c.vehicle_pose().x(), 1.5);
+  EXPECT_EQ(c.vehicle_pose().heading(), 0.25);
+}
+
 }  // namespace
 }  // namespace topomap::server

@@ -4,7 +4,8 @@
 // digest of each frame's observations: the same sequence with other
 // content is FAILED_PRECONDITION saying to start a new run, a new run
 // (Frame.run) is accepted from sequence 0 and keeps the old run's
-// trajectory, and all of it survives a restart.
+// trajectory, and all of it survives a restart; WatchMap's changes name
+// their run.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -15,8 +16,6 @@
 
 namespace topomap::tests {
 namespace {
-
-#if TOPOMAP_TESTS_HAVE_STORAGE
 
 v1::IngestFrameRequest Frame(int64_t run, int64_t seq, std::mt19937& rng) {
   v1::IngestFrameRequest r = TestScene::SonarFrame(
@@ -31,6 +30,45 @@ struct Track {
   int64_t last_sequence = -1;
   std::vector<std::pair<int64_t, int64_t>> points;  // (run, sequence)
 };
+
+// A console following the vehicle on WatchMap sees where its new run
+// starts: each change names its frame's run (before, MapChange had the
+// sequence only, which starts again at 0 in the new run).
+TEST(FrameRunTest, WatchedChangesNameTheirRun) {
+  auto s = ServerProcess::Start("");
+  ASSERT_TRUE(s.ok()) << s.status();
+  auto maps = v1::MapService::NewStub((*s)->channel());
+  auto mapping = v1::MappingService::NewStub((*s)->channel());
+  auto inspect = v1::InspectionService::NewStub((*s)->channel());
+  v1::CreateMapResponse created;
+  ASSERT_TRUE(
+      maps->CreateMap(Ctx().get(), TestScene::NewMap("reef"), &created).ok());
+  auto watch_ctx = Ctx();
+  v1::WatchMapRequest w;
+  w.set_map_id("reef");
+  auto watch = inspect->WatchMap(watch_ctx.get(), w);
+  watch->WaitForInitialMetadata();  // subscribed from here on
+  std::mt19937 rng(5);
+  const std::vector<std::pair<int64_t, int64_t>> want = {
+      {0, 0}, {0, 1}, {1, 0}, {1, 1}};
+  v1::IngestFrameResponse r;
+  for (const auto& [run, seq] : want) {
+    ASSERT_TRUE(
+        mapping->IngestFrame(Ctx().get(), Frame(run, seq, rng), &r).ok());
+  }
+  std::vector<std::pair<int64_t, int64_t>> seen;
+  v1::MapChange change;
+  while (seen.size() < want.size() && watch->Read(&change)) {
+    EXPECT_EQ(change.vehicle_id(), "auv-1");
+    seen.emplace_back(change.run(), change.sequence());
+  }
+  EXPECT_EQ(seen, want);
+  watch_ctx->TryCancel();
+  watch->Finish();
+  EXPECT_EQ((*s)->Stop(), 0) << (*s)->Log();
+}
+
+#if TOPOMAP_TESTS_HAVE_STORAGE
 
 Track ReadTrack(ServerProcess& server) {
   auto inspect = v1::InspectionService::NewStub(server.channel());

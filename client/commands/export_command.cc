@@ -1,5 +1,5 @@
-// `topomap export --map M [--vehicle V] --format tum|kitti|csv|geojson
-// [--out F]`:
+// `topomap export --map M [--vehicle V [--run R]]
+// --format tum|kitti|csv|geojson [--out F]`:
 // a vehicle's trajectory or the map's place graph in standard formats
 // (client/map_export.h), from GetMapGraph.
 #include <fstream>
@@ -15,6 +15,7 @@ namespace topomap::client {
 void AddExportCommand(CLI::App& app, Console* console) {
   struct Flags {
     std::string map, vehicle, format, out;
+    int64_t run = -1;
   };
   auto f = std::make_shared<Flags>();
   CLI::App* cmd = app.add_subcommand(
@@ -32,6 +33,10 @@ void AddExportCommand(CLI::App& app, Console* console) {
                   "geojson: places and edges")
       ->required()
       ->check(CLI::IsMember({"tum", "kitti", "csv", "geojson"}));
+  cmd->add_option("--run", f->run,
+                  "Only the frames of this run of the vehicle (tum, kitti, "
+                  "csv); -1 = every run")
+      ->capture_default_str();
   cmd->add_option("--out", f->out, "File to write; unset = stdout");
   cmd->callback([console, f] {
     const bool trajectory = f->format != "geojson";
@@ -51,14 +56,25 @@ void AddExportCommand(CLI::App& app, Console* console) {
     }
     std::string text;
     if (trajectory) {
-      auto track = FindTrack(*graph, f->map, f->vehicle);
-      if (!track.ok()) {
-        console->exit_code = console->Fail(track.status());
+      auto found = FindTrack(*graph, f->map, f->vehicle);
+      if (!found.ok()) {
+        console->exit_code = console->Fail(found.status());
         return;
       }
-      text = f->format == "csv"   ? TrajectoryCsv(**track)
-             : f->format == "tum" ? TrajectoryTum(**track)
-                                  : TrajectoryKitti(**track);
+      const v1::VehicleTrack* track = *found;
+      v1::VehicleTrack one_run;
+      if (f->run >= 0) {
+        absl::StatusOr<v1::VehicleTrack> r = TrackOfRun(*track, f->run);
+        if (!r.ok()) {
+          console->exit_code = console->Fail(r.status());
+          return;
+        }
+        one_run = *std::move(r);
+        track = &one_run;
+      }
+      text = f->format == "csv"   ? TrajectoryCsv(*track)
+             : f->format == "tum" ? TrajectoryTum(*track)
+                                  : TrajectoryKitti(*track);
     } else {
       text = MapGeoJson(f->map, *graph);
     }

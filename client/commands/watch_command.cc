@@ -36,8 +36,10 @@ void AddWatchCommand(CLI::App& app, Console* console) {
         std::cout << "map " << c.map_id() << " deleted\n";
       } else {
         std::cout << absl::StrFormat(
-            "%s seq %d %s %s pose (%.3f, %.3f, %.3f) nodes +%d -%d%s\n",
-            c.vehicle_id(), c.sequence(), c.placed() ? "placed" : "unplaced",
+            "%s run %d seq %d %s %s pose (%.3f, %.3f, %.3f) nodes +%d "
+            "-%d%s\n",
+            c.vehicle_id(), c.run(), c.sequence(),
+            c.placed() ? "placed" : "unplaced",
             TrackingStateName(c.tracking_state()), c.vehicle_pose().x(),
             c.vehicle_pose().y(), c.vehicle_pose().heading(),
             c.nodes_added_size(), c.nodes_removed_size(),
