@@ -49,6 +49,18 @@ elseif(TOPOMAP_SANITIZE STREQUAL "address")
 elseif(TOPOMAP_SANITIZE STREQUAL "thread")
   add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
   add_link_options(-fsanitize=thread)
+  # Debian's absl::Mutex is not instrumented: every binary gets wrappers
+  # that tell TSan about its locks (cmake/tsan_absl_mutex.cc says why).
+  foreach(fn Mutex4LockEv Mutex6UnlockEv Mutex10ReaderLockEv
+             Mutex12ReaderUnlockEv Mutex7TryLockEv MutexD1Ev)
+    # -u pulls the wrappers into every binary: ld checks the references of
+    # absl's own shared libraries under the wrapped names too, even in a
+    # binary whose code locks no mutex.
+    add_link_options(-Wl,--wrap=_ZN4absl7debian35${fn}
+                     -Wl,-u,__wrap__ZN4absl7debian35${fn})
+  endforeach()
+  add_library(topomap_tsan_absl_mutex STATIC cmake/tsan_absl_mutex.cc)
+  link_libraries(topomap_tsan_absl_mutex)
 elseif(NOT TOPOMAP_SANITIZE STREQUAL "")
   message(FATAL_ERROR "TOPOMAP_SANITIZE must be address, thread or empty")
 endif()

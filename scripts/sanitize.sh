@@ -6,7 +6,8 @@
 #       integration tests (the integration tests start an instrumented
 #       topomapd), in build-asan
 #   scripts/sanitize.sh thread [ctest -R regex]    TSan: the unit tests of
-#       core/ and storage/, in build-tsan
+#       core/ and storage/, in build-tsan (absl::Mutex made visible to TSan
+#       by cmake/tsan_absl_mutex.cc; the script tests are not run)
 #   scripts/sanitize.sh all                        both
 #
 # Slow: about 3x the time of the normal tests under ASan, 5-15x under TSan.
@@ -25,9 +26,16 @@ core_storage_tests=(se2_residual_test odometry_chain_check_test
   common_test localization_test place_graph_test testing_test storage_test
   storage_crash_child)
 
+# Tests that are scripts, not GoogleTest binaries: they need the whole tree
+# (demo_line builds it), Docker or the installed packages.
+script_tests="demo_line|deployment_scripts|docker_config_test|python_client_test|runtime_packages_test"
+
 run() {
-  local sanitizer="$1" dir="$2" regex="$3"
+  local sanitizer="$1" dir="$2" regex="$3" exclude="NOT_BUILT"
   shift 3
+  # Thread mode builds some targets only; the script tests would build or
+  # look for the rest.
+  if [[ $# -gt 0 ]]; then exclude="NOT_BUILT|$script_tests"; fi
   cmake -S "$root" -B "$dir" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DTOPOMAP_SANITIZE="$sanitizer" -DTOPOMAP_BUILD_TESTS=ON \
     -DTOPOMAP_BUILD_BENCHMARKS=OFF -DTOPOMAP_NATIVE_ARCH=ON >/dev/null
@@ -37,7 +45,7 @@ run() {
     cmake --build "$dir" -j "$jobs"
   fi
   # Tests of targets not built (thread mode) show up as *_NOT_BUILT.
-  local args=(--test-dir "$dir" --output-on-failure -j "$jobs" -E NOT_BUILT)
+  local args=(--test-dir "$dir" --output-on-failure -j "$jobs" -E "$exclude")
   if [[ -n "$regex" ]]; then args+=(-R "$regex"); fi
   ctest "${args[@]}"
 }
@@ -46,7 +54,15 @@ run() {
 # only errors fail a test.
 export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=0:abort_on_error=1:detect_stack_use_after_return=0}"
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
-export TSAN_OPTIONS="${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1}"
+# OpenCV, TBB, GDAL and SQLite are not instrumented: their threads' malloc,
+# free and pthread calls are invisible as synchronisation (TBB's workers
+# hand buffers back through atomics TSan never sees), so a cv::Mat that
+# a TBB worker allocated and our thread frees is reported as a race, and
+# GDAL's two-mutex init (loaded by OpenCV's imgcodecs) as a lock-order
+# inversion. ignore_noninstrumented_modules drops what those libraries'
+# own calls do; every access of our code is still checked.
+# Debian's absl::Mutex is made visible by cmake/tsan_absl_mutex.cc.
+export TSAN_OPTIONS="${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1:ignore_noninstrumented_modules=1}"
 
 case "$mode" in
   address) run address "$root/build-asan" "$regex" ;;
