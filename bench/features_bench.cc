@@ -225,6 +225,22 @@ void BM_RegisterDense(benchmark::State& state) {
 }
 BENCHMARK(BM_RegisterDense)->Unit(benchmark::kMillisecond);
 
+// A place's view seen again on a later pass, 6% higher and turned by 12
+// degrees (MapState::MatchPlaces): nine starts instead of five.
+void BM_RegisterDenseNear(benchmark::State& state) {
+  const Pose2d a{10.24, 10.24, 0.3};
+  const DenseTexture view = MakeDenseTexture(Seabed().Render(a, Camera(320)));
+  CameraModel higher = Camera(320);
+  higher.metres_per_pixel = 1.06 * higher.MetresPerPixel();
+  const DenseTexture current = MakeDenseTexture(
+      Seabed().Render(Compose(a, {0.2, -0.1, 0.21}), higher));
+  for (auto _ : state) {
+    auto m = RegisterDenseNear(view, current, 0.2, 1.05);
+    benchmark::DoNotOptimize(m);
+  }
+}
+BENCHMARK(BM_RegisterDenseNear)->Unit(benchmark::kMillisecond);
+
 // What the image gate's scan of a JPEG's entropy-coded data (1/8 scale,
 // CheckImageData) costs next to the whole DecodeGrayscale that includes it.
 // Args: frame width, 0 = CheckImageData alone, 1 = DecodeGrayscale.
