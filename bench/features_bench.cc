@@ -232,8 +232,8 @@ void BM_RegisterDenseNear(benchmark::State& state) {
   const DenseTexture view = MakeDenseTexture(Seabed().Render(a, Camera(320)));
   CameraModel higher = Camera(320);
   higher.metres_per_pixel = 1.06 * higher.MetresPerPixel();
-  const DenseTexture current = MakeDenseTexture(
-      Seabed().Render(Compose(a, {0.2, -0.1, 0.21}), higher));
+  const DenseTexture current =
+      MakeDenseTexture(Seabed().Render(Compose(a, {0.2, -0.1, 0.21}), higher));
   for (auto _ : state) {
     auto m = RegisterDenseNear(view, current, 0.2, 1.05);
     benchmark::DoNotOptimize(m);

@@ -227,21 +227,24 @@ TEST_F(EvalSmallTest, ResurveyLocalisesAgainstTheSurvey) {
 // low-texture stretch. No bound on the service yet (issue 13 is to meet
 // them); the numbers are in the report.
 // Issue 13's bounds, on scenes the defaults were never tuned on: a seabed
-// with a sand stretch (10-30 raw SIFT key points for several frames) at 20%
-// steps and a turn of 10 degrees a frame, no altimeter, default options.
+// with a sand stretch (10-30 raw SIFT key points for several frames) and
+// held-out photographs, at 20% steps and a turn of 10 degrees a frame, no
+// altimeter, default options; in clear water (level 0) and in murky water
+// (level 2, where the sand's revisits localise against the places' views).
 TEST_F(EvalSmallTest, GeneraliseHoldsTrackOverSandBesideThePlainChain) {
   GeneraliseConfig config = GeneraliseConfig::Small();
   config.data_dir = TOPOMAP_OPENCV_DATA_DIR;
   config.seabeds = {Scenario::SeabedKind::kTextures,
                     Scenario::SeabedKind::kSand};
-  config.levels = {0};
+  config.levels = {0, 2};
   config.step_fractions = {0.2};
   auto r = RunGeneralise(*client_, config);
   ASSERT_TRUE(r.ok()) << r.status();
   const auto& scenes = (*r)["scenes"];
-  ASSERT_EQ(scenes.size(), 2u);
+  ASSERT_EQ(scenes.size(), 4u);
   for (const auto& s : scenes) {
-    SCOPED_TRACE(s["seabed"].get<std::string>());
+    SCOPED_TRACE(s["seabed"].get<std::string>() + " level " +
+                 std::to_string(s["level"].get<int>()));
     ASSERT_EQ(s["passes"].size(), 3u);
     const auto& l = s["localize"];
     EXPECT_EQ(l["frames"].get<int>(),
@@ -257,14 +260,19 @@ TEST_F(EvalSmallTest, GeneraliseHoldsTrackOverSandBesideThePlainChain) {
       EXPECT_LT(p["service_error_m"].get<double>(),
                 std::max(0.1, p["reference_error_m"].get<double>()));
     }
-    EXPECT_GT(s["revisit_localized_share"].get<double>(), 0.85);
+    // Measured (seed 1): 100% at level 0, 97-100% at level 2; the target
+    // is 98% at levels 0-2, met at level 0 and not yet everywhere at 2.
+    EXPECT_GE(s["revisit_localized_share"].get<double>(),
+              s["level"].get<int>() == 0 ? 0.98 : 0.9);
+    // No Localize answer with status OK is far from the truth (measured:
+    // at most 0.09 m at level 0, 0.40 m at level 2).
+    EXPECT_LT(s["localize"]["max_ok_error_m"].get<double>(), 0.5);
+    if (s["seabed"].get<std::string>() == "sand") {
+      EXPECT_LE(s["reference_keypoints_min"].get<double>(), 30);
+    }
   }
-  // No Localize answer with status OK is far from the truth on the
-  // textured seabed (on sand, 0.62 m is still the open target of issue 13).
-  EXPECT_LT(scenes[0]["localize"]["max_ok_error_m"].get<double>(), 0.5);
-  EXPECT_LE(scenes[1]["reference_keypoints_min"].get<double>(), 30);
   const auto& summary = (*r)["summary"];
-  ASSERT_EQ(summary.size(), 1u);
+  ASSERT_EQ(summary.size(), 2u);  // one row per level
   EXPECT_EQ(summary[0]["scenes"].get<int>(), 2);
 }
 
