@@ -890,6 +890,22 @@ TEST_F(ConsoleTest, IngestTimestampsFileAndExportEveryFormat) {
     }
     EXPECT_EQ(n, kListed);
   }
+  // KITTI's times.txt: a line per pose line, seconds since the first.
+  ASSERT_EQ(Run({"export", "--map", "reef", "--vehicle", "auv1", "--format",
+                 "kitti-times"}),
+            0)
+      << err_;
+  {
+    std::istringstream in(out_);
+    double t = 0.0;
+    int n = 0;
+    while (in >> t) {
+      ASSERT_LT(n, kListed);
+      EXPECT_NEAR(t, (us[n] - us[0]) * 1e-6, 1e-9) << n;
+      ++n;
+    }
+    EXPECT_EQ(n, kListed);
+  }
   // GeoJSON: every place carries the time of the frame that made it.
   ASSERT_EQ(Run({"--json", "maps", "info", "reef"}), 0);
   const int places = static_cast<int>(Field(out_, "places"));

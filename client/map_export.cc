@@ -62,6 +62,19 @@ std::string TrajectoryKitti(const v1::VehicleTrack& track) {
   return out;
 }
 
+std::string TrajectoryKittiTimes(const v1::VehicleTrack& track) {
+  std::string out;
+  bool first = true;
+  int64_t start = 0;
+  for (const v1::TrajectoryPoint& p : track.trajectory()) {
+    if (!p.placed()) continue;
+    if (first) start = p.timestamp_us(), first = false;
+    absl::StrAppendFormat(&out, "%.12e\n",
+                          static_cast<double>(p.timestamp_us() - start) * 1e-6);
+  }
+  return out;
+}
+
 std::string MapGeoJson(const std::string& map_id, const MapGraph& graph) {
   using nlohmann::json;
   std::map<int64_t, const v1::PlaceMsg*> by_id;

@@ -42,6 +42,12 @@ std::string TrajectoryTum(const v1::VehicleTrack& track);
 // Nor runs: the runs of the track follow each other (TrackOfRun keeps one).
 std::string TrajectoryKitti(const v1::VehicleTrack& track);
 
+// The KITTI odometry format's times.txt for TrajectoryKitti's lines: per
+// placed frame one line, its capture time in seconds since the first
+// placed frame's ("%e", as KITTI writes them; exact to the microsecond
+// for sequences under about 11 days).
+std::string TrajectoryKittiTimes(const v1::VehicleTrack& track);
+
 // The map's places (Point features: place_id, vehicle_id, heading,
 // timestamp_us) and place edges (LineString features: a, b, weight_m,
 // edge_kind "odometry" or "revisit") as one GeoJSON FeatureCollection.

@@ -68,6 +68,22 @@ TEST(MapExportTest, KittiHasThePlacedFramesAsMatrices) {
   EXPECT_NEAR(rows[1][3], 3.0, 1e-9);
 }
 
+TEST(MapExportTest, KittiTimesAreSecondsSinceTheFirstPlacedFrame) {
+  const std::string times = TrajectoryKittiTimes(Track());
+  std::istringstream in(times);
+  std::vector<double> t;
+  double x;
+  while (in >> x) t.push_back(x);
+  // Line for line with TrajectoryKitti: sequence 10 is not placed.
+  ASSERT_EQ(t.size(), 2u);
+  EXPECT_EQ(t[0], 0.0);
+  EXPECT_DOUBLE_EQ(t[1], 0.033333);
+  const std::string kitti = TrajectoryKitti(Track());
+  EXPECT_EQ(std::count(times.begin(), times.end(), '\n'),
+            std::count(kitti.begin(), kitti.end(), '\n'));
+  EXPECT_EQ(times.substr(0, 19), "0.000000000000e+00\n");
+}
+
 TEST(MapExportTest, TumHasThePlacedFramesWithTheirTimes) {
   const std::string tum = TrajectoryTum(Track());
   std::istringstream in(tum);

@@ -1,5 +1,5 @@
 // `topomap export --map M [--vehicle V [--run R]]
-// --format tum|kitti|csv|geojson [--out F]`:
+// --format tum|kitti|kitti-times|csv|geojson [--out F]`:
 // a vehicle's trajectory or the map's place graph in standard formats
 // (client/map_export.h), from GetMapGraph.
 #include <fstream>
@@ -28,14 +28,16 @@ void AddExportCommand(CLI::App& app, Console* console) {
   cmd->add_option("--format", f->format,
                   "tum: `timestamp tx ty tz qx qy qz qw` of the placed "
                   "frames, with their capture times; kitti: 3x4 pose "
-                  "matrices of the placed frames; csv: every frame's "
+                  "matrices of the placed frames; kitti-times: their "
+                  "times.txt (seconds since the first); csv: every frame's "
                   "corrected and odometry pose, capture time and run; "
                   "geojson: places and edges")
       ->required()
-      ->check(CLI::IsMember({"tum", "kitti", "csv", "geojson"}));
-  cmd->add_option("--run", f->run,
-                  "Only the frames of this run of the vehicle (tum, kitti, "
-                  "csv); -1 = every run")
+      ->check(CLI::IsMember({"tum", "kitti", "kitti-times", "csv", "geojson"}));
+  cmd->add_option(
+         "--run", f->run,
+         "Only the frames of this run of the vehicle (tum, kitti, kitti-times, "
+         "csv); -1 = every run")
       ->capture_default_str();
   cmd->add_option("--out", f->out, "File to write; unset = stdout");
   cmd->callback([console, f] {
@@ -72,9 +74,10 @@ void AddExportCommand(CLI::App& app, Console* console) {
         one_run = *std::move(r);
         track = &one_run;
       }
-      text = f->format == "csv"   ? TrajectoryCsv(*track)
-             : f->format == "tum" ? TrajectoryTum(*track)
-                                  : TrajectoryKitti(*track);
+      text = f->format == "csv"           ? TrajectoryCsv(*track)
+             : f->format == "tum"         ? TrajectoryTum(*track)
+             : f->format == "kitti-times" ? TrajectoryKittiTimes(*track)
+                                          : TrajectoryKitti(*track);
     } else {
       text = MapGeoJson(f->map, *graph);
     }
