@@ -63,13 +63,18 @@ class MapStatePlaceViewsTest : public ::testing::Test {
     return *std::move(state);
   }
 
-  static IngestResult Apply(MapState& state, int k) {
+  // Frame k of the two laps, sent by `vehicle` as its sequence `sequence`;
+  // its first frame is placed by a pose prior at the truth.
+  static IngestResult Apply(MapState& state, int k,
+                            const std::string& vehicle = "auv",
+                            int sequence = -1) {
+    if (sequence < 0) sequence = k;
     FrameInput f;
     f.map = MapId("sand");
-    f.vehicle = VehicleId("auv");
-    f.sequence = k;
-    f.timestamp_us = (k + 1) * 100'000;
-    if (k == 0) f.pose_prior = (*truth_)[0];
+    f.vehicle = VehicleId(vehicle);
+    f.sequence = sequence;
+    f.timestamp_us = (sequence + 1) * 100'000;
+    if (sequence == 0) f.pose_prior = (*truth_)[k];
     SensorObservation obs;
     obs.sensor = SensorId("cam");
     obs.image = (*images_)[k];
@@ -141,6 +146,40 @@ TEST_F(MapStatePlaceViewsTest, TheSecondLapLocalisesAgainstTheFirstLapsViews) {
   EXPECT_GT(by_views, by_cells);
   EXPECT_LT(error_sum / lap_two, 0.05);
   EXPECT_LT(worst, 0.15);
+}
+
+// A second vehicle over the first one's sand localises against its views
+// from its first lap on (another vehicle's places are the map to it at
+// once), and each such fix is a loop constraint between the two
+// vehicles' places.
+TEST_F(MapStatePlaceViewsTest, AnotherVehicleLocalisesAgainstTheViews) {
+  std::unique_ptr<MapState> state = NewMap();
+  for (int k = 0; k < kLap; ++k) Apply(*state, k, "surveyor");
+  int by_views = 0, localized = 0;
+  double error_sum = 0.0;
+  // The second vehicle flies the second lap's frames (4% higher).
+  for (int k = kLap; k < 2 * kLap; ++k) {
+    const IngestResult r = Apply(*state, k, "follower", k - kLap);
+    localized += r.localized;
+    by_views += r.localized && r.localization_support == 0;
+    error_sum += Distance(r.corrected_pose, (*truth_)[k]);
+  }
+  std::printf("follower: %d of %d localised, %d by views; mean error %.4f m\n",
+              localized, kLap - 1, by_views, error_sum / kLap);
+  // Its first frame is placed by the prior, the rest by the map.
+  EXPECT_GE(localized, (kLap - 1) * 9 / 10);
+  EXPECT_GT(by_views, (kLap - 1) / 2);
+  EXPECT_LT(error_sum / kLap, 0.05);
+  int between = 0;
+  for (const auto& c : state->loops().state().constraints) {
+    if (c.kind != optimization::ConstraintKind::kLoop) continue;
+    const map::Place* from = state->places().place(c.from);
+    const map::Place* to = state->places().place(c.to);
+    ASSERT_NE(from, nullptr);
+    ASSERT_NE(to, nullptr);
+    between += from->vehicle != to->vehicle;
+  }
+  EXPECT_GT(between, (kLap - 1) / 2);
 }
 
 }  // namespace
