@@ -111,12 +111,24 @@ absl::Status WritePlaces(Database& db, const engine::MapSnapshot& snap) {
     TOPOMAP_RETURN_IF_ERROR(edge->Run());
   }
   // Views never change: only the new ones are written, and those whose
-  // place is gone are dropped (schema.cc, migration 5).
+  // place is gone are dropped (schema.cc, migration 5). Places get
+  // ascending ids and their views with them, so the new views are those
+  // above the highest stored one: a checkpoint encodes only those.
+  int64_t stored = 0;
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement newest,
+        db.Cached("SELECT max(place) FROM place_views WHERE map = ?"));
+    newest->Bind(1, map);
+    TOPOMAP_ASSIGN_OR_RETURN(const bool row, newest->Step());
+    if (row && !newest->IsNull(0)) stored = newest->ColumnInt(0);
+  }
   TOPOMAP_ASSIGN_OR_RETURN(
       ScopedStatement view,
       db.Cached("INSERT OR IGNORE INTO place_views(map, place, "
                 "metres_per_pixel, texture) VALUES(?,?,?,?)"));
   for (const auto& [id, v] : snap.place_views) {
+    if (id.value() <= stored) continue;
     view->Reset();
     view->Bind(1, map).Bind(2, id.value()).Bind(3, v.metres_per_pixel);
     view->BindBlob(4, EncodeTexture(v.texture));
