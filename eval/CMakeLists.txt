@@ -14,6 +14,7 @@ target_include_directories(topomap_eval_scene PUBLIC ${CMAKE_SOURCE_DIR})
 add_library(topomap_eval_lib STATIC
     metrics.cc
     reference_chain.cc
+    revisit_oracle.cc
     service_runner.cc
     experiments.cc
     generalise_experiment.cc)

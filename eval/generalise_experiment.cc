@@ -15,6 +15,7 @@
 #include "core/testing/trajectories.h"
 #include "eval/metrics.h"
 #include "eval/reference_chain.h"
+#include "eval/revisit_oracle.h"
 #include "eval/service_runner.h"
 
 namespace topomap::eval {
@@ -95,10 +96,13 @@ absl::StatusOr<json> LocalizeHeldOut(client::TopomapClient& client,
                          {"error_m", errors.back()},
                          {"confidence", r->confidence()},
                          {"support", r->supporting_matches()},
-                         {"candidates", r->candidate_matches()}});
+                         {"candidates", r->candidate_matches()},
+                         {"map_sigma_m", r->map_position_sigma_m()}});
     } else if (r.status().code() == absl::StatusCode::kNotFound) {
       ++not_found;
-      answers.push_back({{"i", i}, {"not_found", true}});
+      answers.push_back({{"i", i},
+                         {"not_found", true},
+                         {"reason", std::string(r.status().message())}});
     } else {
       return r.status();
     }
@@ -129,13 +133,18 @@ absl::StatusOr<json> RunScene(client::TopomapClient& client,
   // server maps them.
   absl::StatusOr<std::vector<ReferenceChain::Step>> reference =
       absl::UnknownError("not run");
-  std::thread chain([&] { reference = RunReferenceChain(s, 0); });
+  absl::StatusOr<std::vector<bool>> seeable = absl::UnknownError("not run");
+  std::thread chain([&] {
+    reference = RunReferenceChain(s, 0);
+    seeable = SeeableRevisits(s, 0);
+  });
   SensorSetup setup;
   setup.server_defaults = true;
   auto runs = MapScenario(client, s, map, setup);
   chain.join();
   if (!runs.ok()) return runs.status();
   if (!reference.ok()) return reference.status();
+  if (!seeable.ok()) return seeable.status();
   const VehicleRun& run = (*runs)[0];
 
   std::vector<Pose2d> predicted, corrected, chained;
@@ -153,6 +162,7 @@ absl::StatusOr<json> RunScene(client::TopomapClient& client,
 
   json passes = json::array();
   int revisits = 0, revisits_localized = 0, lost = 0, relocalized = 0;
+  int seeable_revisits = 0, seeable_localized = 0;
   for (const FrameRecord& f : run.frames) {
     lost += f.tracking == v1::TRACKING_STATE_LOST;
     relocalized += f.tracking == v1::TRACKING_STATE_RELOCALIZED;
@@ -170,6 +180,10 @@ absl::StatusOr<json> RunScene(client::TopomapClient& client,
       if (p > 0) {
         ++revisits;
         revisits_localized += run.frames[i].localized;
+        if ((*seeable)[i]) {
+          ++seeable_revisits;
+          seeable_localized += run.frames[i].localized;
+        }
       }
     }
     const double n = std::max(1, end - begin);
@@ -189,6 +203,7 @@ absl::StatusOr<json> RunScene(client::TopomapClient& client,
     const FrameRecord& f = run.frames[i];
     trace.push_back(
         {{"i", i},
+         {"seeable", static_cast<bool>((*seeable)[i])},
          {"pass", t.pass[i] + 1},
          {"error_m", Distance(f.corrected, t.poses[i])},
          {"predicted_error_m", Distance(f.predicted, t.poses[i])},
@@ -255,6 +270,13 @@ absl::StatusOr<json> RunScene(client::TopomapClient& client,
       {"passes", passes},
       {"revisit_localized_share",
        revisits > 0 ? double(revisits_localized) / revisits : 0.0},
+      // Revisit frames an oracle that knows where they are can register
+      // (revisit_oracle.h), and the share of those the service localised.
+      {"revisit_seeable_share",
+       revisits > 0 ? double(seeable_revisits) / revisits : 0.0},
+      {"seeable_revisit_localized_share",
+       seeable_revisits > 0 ? double(seeable_localized) / seeable_revisits
+                            : 0.0},
       {"lost_share", double(lost) / std::max(1, t.frames())},
       {"relocalized", relocalized},
       {"keypoints_min", *std::min_element(keypoints.begin(), keypoints.end())},
@@ -301,6 +323,9 @@ std::vector<Column> Columns(int passes) {
   };
   columns.push_back(
       field("revisit_localized_share", "revisit_localized_share"));
+  columns.push_back(field("revisit_seeable_share", "revisit_seeable_share"));
+  columns.push_back(field("seeable_revisit_localized_share",
+                          "seeable_revisit_localized_share"));
   columns.push_back(field("lost_share", "lost_share"));
   columns.push_back(field("relocalized", "relocalized"));
   columns.push_back(

@@ -284,6 +284,9 @@ absl::StatusOr<engine::MapOptions> MapOptionsFromProto(
   if (o.has_min_localization_confidence()) {
     m.min_localization_confidence = o.min_localization_confidence();
   }
+  if (o.has_localize_max_map_sigma_m()) {
+    m.localize_max_map_sigma_m = o.localize_max_map_sigma_m();
+  }
   if (o.has_max_correction_m()) m.max_correction_m = o.max_correction_m();
   if (o.has_revisit_radius_m()) m.revisit_radius_m = o.revisit_radius_m();
   if (o.has_pose_prior_sigma_m()) m.pose_prior_sigma_m = o.pose_prior_sigma_m();
@@ -502,6 +505,7 @@ void LocalizeResultToProto(const engine::LocalizeResult& r,
     n->set_node_id(node.value());
   }
   out->set_nearest_place_id(r.nearest_place ? r.nearest_place->value() : 0);
+  out->set_map_position_sigma_m(r.map_position_sigma_m);
 }
 
 namespace {

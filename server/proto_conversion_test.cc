@@ -328,6 +328,11 @@ TEST(ProtoConversionTest, MapOptionsAreClampedToServerLimits) {
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->image_gate.max_width, 640);
   EXPECT_EQ(m->place_distance_m, 0.5);
+  EXPECT_EQ(m->localize_max_map_sigma_m, 0.25);  // the default
+  o.set_localize_max_map_sigma_m(std::numeric_limits<double>::infinity());
+  m = MapOptionsFromProto(o, limits);
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_TRUE(std::isinf(m->localize_max_map_sigma_m));
 }
 
 TEST(ProtoConversionTest, PlanEndpoints) {

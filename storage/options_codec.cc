@@ -39,6 +39,7 @@ void VisitMapOptions(engine::MapOptions& o, V& v) {
   v("place_distance_m", o.place_distance_m);
   v("place_angle_rad", o.place_angle_rad);
   v("min_localization_confidence", o.min_localization_confidence);
+  v("localize_max_map_sigma_m", o.localize_max_map_sigma_m);
   v("odometry_sigma_m", o.odometry_sigma_m);
   v("odometry_sigma_fraction", o.odometry_sigma_fraction);
   v("odometry_sigma_rad", o.odometry_sigma_rad);

@@ -35,6 +35,7 @@ engine::MapOptions OddMapOptions() {
   o.place_distance_m = 0.26;
   o.place_angle_rad = 0.51;
   o.min_localization_confidence = 0.3;
+  o.localize_max_map_sigma_m = std::numeric_limits<double>::infinity();
   o.odometry_sigma_m = 5e-324;  // the smallest denormal
   o.odometry_sigma_fraction = 0.021;
   o.odometry_sigma_rad = 0.0021;
@@ -103,9 +104,9 @@ TEST(OptionsCodecTest, MapOptionsRoundTripEveryField) {
   const std::string text = EncodeMapOptions(odd);
   const std::vector<std::string> lines = Lines(text);
   const std::vector<std::string> defaults = Lines(EncodeMapOptions({}));
-  // 5 gate + 2 matcher + 8 motion + 1 altitude + 1 place graph + 15 map
+  // 5 gate + 2 matcher + 8 motion + 1 altitude + 1 place graph + 16 map
   // fields + 8 tracking fields + 3 loop closure.
-  ASSERT_EQ(lines.size(), 43u);
+  ASSERT_EQ(lines.size(), 44u);
   ASSERT_EQ(defaults.size(), lines.size());
   for (size_t i = 0; i < lines.size(); ++i) {
     EXPECT_NE(lines[i], defaults[i])
@@ -122,6 +123,7 @@ TEST(OptionsCodecTest, MapOptionsRoundTripEveryField) {
   EXPECT_EQ(back->odometry.motion.max_scale_change, 0.1 + 0.2);
   EXPECT_EQ(back->odometry_sigma_m, 5e-324);
   EXPECT_EQ(back->pose_prior_sigma_m, std::numeric_limits<double>::max());
+  EXPECT_TRUE(std::isinf(back->localize_max_map_sigma_m));
   EXPECT_EQ(back->place_graph.grid_cell_size_m, M_PI);
   EXPECT_EQ(back->max_descriptors_per_frame, 4097);
   EXPECT_FALSE(back->loop_closure.enabled);

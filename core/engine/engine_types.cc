@@ -85,6 +85,10 @@ absl::Status MapOptions::Validate() const {
     return absl::InvalidArgumentError(
         "min_localization_confidence must be in [0, 1]");
   }
+  if (!(localize_max_map_sigma_m > 0.0)) {
+    return absl::InvalidArgumentError(
+        "localize_max_map_sigma_m must be > 0 (infinity: no bound)");
+  }
   if (!(max_correction_m >= 0.0) || !(revisit_radius_m >= 0.0)) {
     return absl::InvalidArgumentError(
         "max_correction_m and revisit_radius_m must be >= 0");

@@ -87,6 +87,15 @@ struct MapOptions {
   // A localisation counts (corrects the pose) only at or above this
   // confidence (localization::Localization::confidence).
   double min_localization_confidence = 0.25;
+  // Localize answers only where the map knows where it is: when the place
+  // its matched cells are anchored at is placed in the map's frame to
+  // within this standard deviation, metres (the bound of
+  // optimization/position_bounds.h), so that an answer is within twice it
+  // (0.5 m) at 95%. Seabed that joins the rest of the map only across a
+  // stretch the camera could not see (a coast on the motion model) is
+  // mapped in itself but not placed; a frame over it gets NOT_FOUND with
+  // the reason. Infinity: no bound.
+  double localize_max_map_sigma_m = 0.25;
   // How far to trust the prediction against a localisation. The corrected
   // pose is predicted + k (localised - predicted) with k = P / (P + R): P
   // grows by (odometry_sigma_m + odometry_sigma_fraction * step)^2 per
@@ -306,6 +315,10 @@ struct LocalizeResult {
   double confidence = 0.0;
   std::vector<std::pair<SensorId, NodeId>> support_nodes;
   std::optional<PlaceId> nearest_place;
+  // The bound of the map's own position error where the answer matched
+  // (MapOptions::localize_max_map_sigma_m), metres; the largest over the
+  // sensors that answered.
+  double map_position_sigma_m = 0.0;
 };
 
 struct SensorInfo {

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
 
@@ -23,6 +24,30 @@ namespace {
 constexpr double kFormat = 1.0;
 constexpr size_t kHeader = 17;  // format, counters, stats, pending, count
 constexpr size_t kPerConstraint = 12;  // ids, kind, measurement, upper info
+
+// The places of `places` below `bound`, ascending, as optimiser nodes, and
+// which of them is its vehicle's first (a root of the position bounds).
+void CopyPlaces(const map::PlaceGraph& places, int64_t bound,
+                std::vector<optimization::PoseGraphNode>* nodes,
+                std::vector<bool>* roots) {
+  std::vector<PlaceId> ids;
+  ids.reserve(places.size());
+  for (int s = 0; s < places.size(); ++s) {
+    if (places.IdAt(s).value() < bound) ids.push_back(places.IdAt(s));
+  }
+  std::sort(ids.begin(), ids.end(),
+            [](PlaceId a, PlaceId b) { return a.value() < b.value(); });
+  nodes->clear();
+  nodes->reserve(ids.size());
+  roots->assign(ids.size(), false);
+  absl::flat_hash_set<std::string> seen;
+  for (size_t i = 0; i < ids.size(); ++i) {
+    const map::Place* p = places.place(ids[i]);
+    nodes->push_back({ids[i], p->pose, false});
+    (*roots)[i] = seen.insert(p->vehicle.value()).second;
+  }
+}
+
 }  // namespace
 
 std::vector<double> EncodeLoopClosureState(const LoopClosureState& state) {
@@ -133,6 +158,7 @@ void LoopCloser::Add(const optimization::PoseConstraint& constraint,
   if (from == nullptr || to == nullptr) return;
   state_.constraints.push_back(constraint);
   state_.chi2_since += ConstraintChi2(constraint, from->pose, to->pose);
+  Relax(constraint);
   if (constraint.kind == optimization::ConstraintKind::kLoop) {
     ++state_.loops_since;
     ++state_.stats.loop_constraints;
@@ -169,18 +195,9 @@ void LoopCloser::Launch(const map::PlaceGraph& places) {
   const PendingSolve& solve = *state_.pending;
   // Places in ascending id and constraints in added order: the problem is
   // built in one order, so the solve is the same on replay.
-  std::vector<PlaceId> ids;
-  ids.reserve(places.size());
-  for (int s = 0; s < places.size(); ++s) {
-    if (places.IdAt(s).value() < solve.place_bound) {
-      ids.push_back(places.IdAt(s));
-    }
-  }
-  std::sort(ids.begin(), ids.end(),
-            [](PlaceId a, PlaceId b) { return a.value() < b.value(); });
   std::vector<optimization::PoseGraphNode> nodes;
-  nodes.reserve(ids.size());
-  for (PlaceId id : ids) nodes.push_back({id, places.place(id)->pose, false});
+  std::vector<bool> roots;
+  CopyPlaces(places, solve.place_bound, &nodes, &roots);
   std::vector<optimization::PoseConstraint> constraints;
   constraints.reserve(solve.constraints);
   for (int64_t k = 0; k < solve.constraints; ++k) {
@@ -193,7 +210,7 @@ void LoopCloser::Launch(const map::PlaceGraph& places) {
   }
   job_ = std::async(
       std::launch::async,
-      [nodes = std::move(nodes),
+      [nodes = std::move(nodes), roots = std::move(roots),
        constraints = std::move(constraints)]() -> absl::StatusOr<Solved> {
         if (nodes.size() < 2 || constraints.empty()) {
           return absl::FailedPreconditionError("nothing to optimise");
@@ -203,8 +220,13 @@ void LoopCloser::Launch(const map::PlaceGraph& places) {
             optimization::OptimizePoseGraph(nodes, constraints));
         auto corrections =
             optimization::PlaceCorrections::Create(nodes, solved.nodes);
-        return Solved{std::move(solved.nodes), std::move(corrections),
-                      solved.summary};
+        // At the solution, the loops it rejected disagree with the poses by
+        // more than the gate it judged them by.
+        auto bounds = optimization::PositionBounds(
+            solved.nodes, roots, constraints,
+            optimization::PoseGraphOptions{}.loop_chi2_gate);
+        return Solved{std::move(solved.nodes), std::move(bounds),
+                      std::move(corrections), solved.summary};
       });
 }
 
@@ -222,6 +244,13 @@ std::optional<LoopCloser::Outcome> LoopCloser::Finish() {
   stats.places_optimized = static_cast<int64_t>(solved->after.size());
   stats.frame = solve.started_frame;
   stats.solve_seconds = solved->summary.solve_seconds;
+  // The solve's bounds for the places it saw, then what was added since.
+  for (size_t i = 0; i < solved->after.size(); ++i) {
+    bounds_[solved->after[i].id.value()] = solved->bounds[i];
+  }
+  for (size_t k = solve.constraints; k < state_.constraints.size(); ++k) {
+    Relax(state_.constraints[k]);
+  }
   return Outcome{solve, std::move(solved->after),
                  *std::move(solved->corrections)};
 }
@@ -230,7 +259,45 @@ void LoopCloser::Restore(LoopClosureState state,
                          const map::PlaceGraph& places) {
   if (job_.valid()) job_.wait();
   state_ = std::move(state);
+  RecomputeBounds(places);
   if (state_.pending) Launch(places);
+}
+
+void LoopCloser::Relax(const optimization::PoseConstraint& c) {
+  auto from = bounds_.find(c.from.value());
+  auto to = bounds_.find(c.to.value());
+  const optimization::PositionBound a =
+      from == bounds_.end() ? optimization::PositionBound{} : from->second;
+  const optimization::PositionBound b =
+      to == bounds_.end() ? optimization::PositionBound{} : to->second;
+  const optimization::PositionBound forward = optimization::Propagate(a, c);
+  const optimization::PositionBound backward = optimization::Propagate(b, c);
+  if (forward.position_variance < b.position_variance) {
+    bounds_[c.to.value()] = forward;
+  }
+  if (backward.position_variance < a.position_variance) {
+    bounds_[c.from.value()] = backward;
+  }
+}
+
+void LoopCloser::RecomputeBounds(const map::PlaceGraph& places) {
+  std::vector<optimization::PoseGraphNode> nodes;
+  std::vector<bool> roots;
+  CopyPlaces(places, places.next_id(), &nodes, &roots);
+  const auto bounds = optimization::PositionBounds(
+      nodes, roots, state_.constraints,
+      optimization::PoseGraphOptions{}.loop_chi2_gate);
+  bounds_.clear();
+  bounds_.reserve(nodes.size());
+  for (size_t i = 0; i < nodes.size(); ++i) {
+    if (bounds[i].known()) bounds_[nodes[i].id.value()] = bounds[i];
+  }
+}
+
+std::optional<double> LoopCloser::PositionSigma(PlaceId place) const {
+  auto it = bounds_.find(place.value());
+  if (it == bounds_.end() || !it->second.known()) return std::nullopt;
+  return std::sqrt(it->second.position_variance);
 }
 
 void LoopCloser::Anchor(size_t sensor, NodeId node, PlaceId place) {

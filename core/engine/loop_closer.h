@@ -17,6 +17,7 @@
 #include "core/map/place_graph.h"
 #include "core/optimization/place_corrections.h"
 #include "core/optimization/pose_graph_2d.h"
+#include "core/optimization/position_bounds.h"
 
 namespace topomap::engine {
 
@@ -82,6 +83,17 @@ class LoopCloser {
            const map::PlaceGraph& places);
   // A place was added (one per place, after its constraints).
   void PlaceAdded() { ++state_.places_since; }
+  // `place` is its vehicle's first: a root of the position bounds (exact,
+  // like the optimiser's gauge).
+  void AddRoot(PlaceId place) { bounds_[place.value()] = {0.0, 0.0}; }
+
+  // The bound of `place`'s position standard deviation in the map's frame,
+  // metres (optimization/position_bounds.h): recomputed over the whole graph
+  // by each optimisation (off the lock, with the loops it rejected left out)
+  // and on Restore, and carried along each constraint added in between.
+  // nullopt when no chain of constraints joins the place to a root. Derived
+  // state: never stored, and nothing of the map depends on it.
+  std::optional<double> PositionSigma(PlaceId place) const;
 
   // Whether to optimise now: a loop edge arrived since the last
   // optimisation, the edges since then disagree with the graph by at least
@@ -134,16 +146,22 @@ class LoopCloser {
  private:
   struct Solved {
     std::vector<optimization::PoseGraphNode> after;
+    std::vector<optimization::PositionBound> bounds;  // as `after`
     absl::StatusOr<optimization::PlaceCorrections> corrections;
     optimization::PoseGraphSummary summary;
   };
   // Copies what `state_.pending` names and solves it on its own thread.
   void Launch(const map::PlaceGraph& places);
+  // Extends the bounds of c's places by c (one step each way).
+  void Relax(const optimization::PoseConstraint& c);
+  // Every place's bound over the whole graph.
+  void RecomputeBounds(const map::PlaceGraph& places);
 
   LoopClosureOptions options_;
   LoopClosureState state_;
   std::future<absl::StatusOr<Solved>> job_;  // valid while pending
   std::vector<absl::flat_hash_map<int64_t, PlaceId>> anchors_;  // by sensor
+  absl::flat_hash_map<int64_t, optimization::PositionBound> bounds_;
 };
 
 // A flat array for the store, and back: InvalidArgument for a wrong length,

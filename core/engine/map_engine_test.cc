@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <opencv2/core.hpp>
 #include <thread>
 
@@ -280,6 +281,67 @@ TEST_F(MapEngineTest, CoastsThroughADropOutAndRelocalisesWhenLost) {
   IngestResult next = ingest(Frame(map, "auv", i, truth[i]));
   EXPECT_EQ(next.tracking, TrackingState::kTracking);
   EXPECT_LT(Distance(next.corrected_pose, truth[i]), 0.03);
+}
+
+// Seabed reached only across a blind stretch longer than the footprint is
+// mapped in itself but placed in the map's frame only as well as the coast
+// across the stretch: Localize answers there NOT_FOUND, saying why, unless
+// the map's bound allows it; on the seabed before the stretch it answers.
+TEST_F(MapEngineTest, LocalizeRefusesSeabedJoinedOnlyByDeadReckoning) {
+  for (double bad : {0.0, -1.0, std::nan("")}) {
+    MapOptions o;
+    o.localize_max_map_sigma_m = bad;
+    EXPECT_EQ(o.Validate().code(), absl::StatusCode::kInvalidArgument) << bad;
+  }
+  for (const bool bounded : {true, false}) {
+    SCOPED_TRACE(bounded ? "default bound" : "no bound");
+    MapEngine engine;
+    const MapId map("blind");
+    MapOptions options;
+    if (!bounded) {
+      options.localize_max_map_sigma_m =
+          std::numeric_limits<double>::infinity();
+    }
+    ASSERT_TRUE(engine.CreateMap(map, options).ok());
+    ASSERT_TRUE(
+        engine.AddSensor(map, SensorConfig::Camera(SensorId("cam"), Camera()))
+            .ok());
+    // A straight run, 0.3 m a frame; frames 10-15 (1.8 m, more than the
+    // 1.6 m footprint) are blind, so nothing seen after them overlaps
+    // anything seen before.
+    auto truth = [](int i) { return Pose2d{1.0 + 0.3 * i, 5.0, 0.0}; };
+    for (int i = 0; i < 26; ++i) {
+      FrameInput f = Frame(map, "auv", i, truth(i));
+      if (i == 0) f.pose_prior = truth(0);
+      if (i >= 10 && i < 16) f = Blind(std::move(f), i);
+      auto r = engine.Ingest(f);
+      ASSERT_TRUE(r.ok()) << r.status();
+      if (i >= 10 && i < 16) {
+        ASSERT_EQ(r->tracking, TrackingState::kCoasting) << i;
+      }
+    }
+    auto localize = [&](const Pose2d& at) {
+      LocalizeRequest request;
+      request.map = map;
+      request.observations = Frame(map, "x", 1000, at).observations;
+      return engine.Localize(request);
+    };
+    auto before = localize({2.6, 5.0, 0.0});
+    ASSERT_TRUE(before.ok()) << before.status();
+    EXPECT_LT(Distance(before->pose, Pose2d{2.6, 5.0, 0.0}), 0.05);
+    EXPECT_LT(before->map_position_sigma_m, 0.05);
+    auto after = localize({7.3, 5.0, 0.0});
+    if (bounded) {
+      ASSERT_EQ(after.status().code(), absl::StatusCode::kNotFound)
+          << after.status();
+      EXPECT_NE(after.status().message().find("dead reckoning"),
+                std::string::npos)
+          << after.status();
+    } else {
+      ASSERT_TRUE(after.ok()) << after.status();
+      EXPECT_GT(after->map_position_sigma_m, 0.25);
+    }
+  }
 }
 
 TEST_F(MapEngineTest, DuplicateSequenceReturnsStoredResult) {

@@ -246,12 +246,10 @@ void MapState::RescaleGround(VehicleState& vehicle,
   }
 }
 
-std::optional<PlaceMatch> MapState::MatchPlaces(const VehicleState& vehicle,
-                                                const Perception& perception,
-                                                const Pose2d& predicted,
-                                                double gate,
-                                                double heading_sigma,
-                                                double footprint) const {
+std::optional<MapState::ViewMatch> MapState::MatchPlaces(
+    const VehicleState& vehicle, const Perception& perception,
+    const Pose2d& predicted, double gate, double heading_sigma,
+    double footprint) const {
   const SensorMap* s = sensor(vehicle.odometry_sensor);
   auto near = places_.PlacesWithin(predicted.translation(),
                                    kPlaceViewRadiusFootprints * footprint);
@@ -260,6 +258,7 @@ std::optional<PlaceMatch> MapState::MatchPlaces(const VehicleState& vehicle,
   const double mpp = vehicle.odometry->metres_per_pixel();
   const double max_turn = std::max(kConfirmHeadingRad, 3.0 * heading_sigma);
   int tries = 0;
+  std::optional<ViewMatch> beyond;
   for (PlaceId id : *near) {
     if (tries == kPlaceViewTries) break;
     const map::Place* place = places_.place(id);
@@ -276,14 +275,18 @@ std::optional<PlaceMatch> MapState::MatchPlaces(const VehicleState& vehicle,
                        predicted, s->config.camera);
     if (!match.ok()) continue;
     const double guessed = mpp / view->second.metres_per_pixel;
-    if (Distance(match->pose, predicted) <= gate &&
-        std::abs(WrapAngle(match->pose.heading - predicted.heading)) <=
-            max_turn &&
-        std::abs(match->scale / guessed - 1.0) <= kPlaceViewMaxScaleError) {
-      return *match;
+    if (std::abs(WrapAngle(match->pose.heading - predicted.heading)) >
+            max_turn ||
+        std::abs(match->scale / guessed - 1.0) > kPlaceViewMaxScaleError) {
+      continue;
+    }
+    const double off = Distance(match->pose, predicted);
+    if (off <= gate) return ViewMatch{*match, true};
+    if (!beyond && off <= kPlaceViewRadiusFootprints * footprint) {
+      beyond = ViewMatch{*match, false};
     }
   }
-  return std::nullopt;
+  return beyond;
 }
 
 double MapState::FootprintWidth(const VehicleState& vehicle) const {
@@ -457,7 +460,7 @@ absl::StatusOr<IngestResult> MapState::Apply(
 
   // 2b. Where no cell matched (sand, silt, murky water), the views of the
   // places near the prediction that are the map to this vehicle.
-  std::optional<PlaceMatch> place_match;
+  std::optional<ViewMatch> place_match;
   const Perception* odometry_view = nullptr;
   for (const Perception& p : perceptions) {
     if (vehicle.odometry && p.sensor == vehicle.odometry_sensor &&
@@ -580,9 +583,27 @@ absl::StatusOr<IngestResult> MapState::Apply(
         RescaleGround(vehicle, perceptions, f.fix.scale, &offsets);
       }
     }
+  } else if (place_match && !place_match->within_gate) {
+    // A view registered beyond the gate: the vehicle, tracked on its own
+    // odometry, may be right and the place off (laid before a pass lost
+    // track, so no loop corrected it since). The vehicle keeps its pose;
+    // the match joins the pose graph as a loop edge from that place, and
+    // the optimiser, whose switch rejects one that disagrees with the rest,
+    // moves whichever side the graph holds less firmly.
+    const double mpp = vehicle.odometry->metres_per_pixel();
+    const double sp =
+        std::max(options_.localization_sigma_floor_m, kPlaceViewSigmaPx * mpp);
+    const double sh =
+        std::max(options_.localization_sigma_floor_rad, kPlaceViewSigmaRad);
+    loop_fix.emplace();
+    loop_fix->pose = place_match->match.pose;
+    loop_fix->position_variance = sp * sp;
+    loop_fix->heading_variance = sh * sh;
+    loop_fix->anchor = place_match->match.place;
   } else if (place_match) {
     // A view's fix is one more measurement of the pose, blended with the
     // prediction by their variances; it moves no cells (none matched).
+    const PlaceMatch& view_fix = place_match->match;
     const double mpp = vehicle.odometry->metres_per_pixel();
     const double sp =
         std::max(options_.localization_sigma_floor_m, kPlaceViewSigmaPx * mpp);
@@ -592,24 +613,24 @@ absl::StatusOr<IngestResult> MapState::Apply(
         vehicle.position_variance / (vehicle.position_variance + sp * sp);
     const double kh =
         vehicle.heading_variance / (vehicle.heading_variance + sh * sh);
-    corrected.x += k * (place_match->pose.x - predicted.x);
-    corrected.y += k * (place_match->pose.y - predicted.y);
+    corrected.x += k * (view_fix.pose.x - predicted.x);
+    corrected.y += k * (view_fix.pose.y - predicted.y);
     corrected.heading =
-        WrapAngle(predicted.heading + kh * WrapAngle(place_match->pose.heading -
-                                                     predicted.heading));
+        WrapAngle(predicted.heading +
+                  kh * WrapAngle(view_fix.pose.heading - predicted.heading));
     vehicle.position_variance *= 1.0 - k;
     vehicle.heading_variance *= 1.0 - kh;
     loop_fix.emplace();
-    loop_fix->pose = place_match->pose;
+    loop_fix->pose = view_fix.pose;
     loop_fix->position_variance = sp * sp;
     loop_fix->heading_variance = sh * sh;
-    loop_fix->anchor = place_match->place;
+    loop_fix->anchor = view_fix.place;
     result.localized = true;
-    result.localization_confidence = place_match->correlation;
+    result.localization_confidence = view_fix.correlation;
     // The view's ground scale times the registered ratio is this frame's.
-    const PlaceView& view = place_views_.at(place_match->place);
+    const PlaceView& view = place_views_.at(view_fix.place);
     RescaleGround(vehicle, perceptions,
-                  view.metres_per_pixel * place_match->scale / mpp, &offsets);
+                  view.metres_per_pixel * view_fix.scale / mpp, &offsets);
   }
 
   // The tracking state.
@@ -761,6 +782,7 @@ void MapState::UpdatePlaces(
   if (fix) {
     if (auto loop = LoopEdge(id, *fix)) loops_.Add(*loop, places_);
   }
+  if (!vehicle.last_place) loops_.AddRoot(id);
   loops_.PlaceAdded();
   auto add_edge = [&](PlaceId other, map::EdgeKind kind) {
     if (places_.AddEdge(id, other, kind).ok() && changes != nullptr) {
@@ -880,6 +902,25 @@ void MapState::CloseLoops(IngestResult* result, FrameChanges* changes) {
   if (changes != nullptr) changes->map_optimized = true;
 }
 
+std::optional<double> MapState::MapSigmaAt(
+    int sensor_index, absl::Span<const NodeId> nodes) const {
+  // The anchor most of the cells share (ties to the older place), as for a
+  // loop edge (LoopEdge).
+  std::map<int64_t, int> votes;
+  for (NodeId n : nodes) {
+    if (auto anchor = loops_.AnchorOf(sensor_index, n)) {
+      ++votes[anchor->value()];
+    }
+  }
+  int64_t best = 0;
+  int most = 0;
+  for (const auto& [place, count] : votes) {
+    if (count > most) best = place, most = count;
+  }
+  if (most == 0) return std::nullopt;
+  return loops_.PositionSigma(PlaceId(best));
+}
+
 absl::StatusOr<LocalizeResult> MapState::Localize(
     const std::vector<Perception>& perceptions,
     std::optional<double> heading_prior) const {
@@ -906,6 +947,22 @@ absl::StatusOr<LocalizeResult> MapState::Localize(
                       options_.min_localization_confidence);
       continue;
     }
+    // Where the map itself is uncertain, an exact match is as wrong as the
+    // map: the place most supporting cells are anchored at must be placed.
+    const std::optional<double> map_sigma =
+        MapSigmaAt(SensorIndex(s), fix->support_nodes);
+    if (!map_sigma || *map_sigma > options_.localize_max_map_sigma_m) {
+      absl::StrAppend(
+          &reasons, reasons.empty() ? "" : "; ", "sensor '", p.sensor.value(),
+          "': its ", fix->supporting_matches,
+          " matches agree, but the map is placed there only to ",
+          map_sigma ? absl::StrCat("+-", absl::SixDigits(*map_sigma), " m")
+                    : std::string("an unknown extent"),
+          " (bound ", options_.localize_max_map_sigma_m,
+          " m): that seabed joins the rest of the map only by dead reckoning");
+      continue;
+    }
+    out.map_position_sigma_m = std::max(out.map_position_sigma_m, *map_sigma);
     out.candidate_matches += fix->candidate_matches;
     out.supporting_matches += fix->supporting_matches;
     out.confidence = std::max(out.confidence, fix->confidence);

@@ -150,13 +150,21 @@ class MapState {
                      std::vector<localization::OffsetMatrix>* offsets);
   // Step 2b of Apply: the frame registered to the view of a place near its
   // prediction that is the map to this vehicle (another vehicle's, or one
-  // older than its trail), accepted within the correction `gate`, a turn of
-  // 3 heading sigmas and the guessed scale. nullopt when none registers.
-  std::optional<PlaceMatch> MatchPlaces(const VehicleState& vehicle,
-                                        const Perception& perception,
-                                        const Pose2d& predicted, double gate,
-                                        double heading_sigma,
-                                        double footprint) const;
+  // older than its trail), within a turn of 3 heading sigmas and the
+  // guessed scale. `within_gate`: the match is within the correction
+  // `gate` of the prediction (a fix of the vehicle); otherwise it is within
+  // kPlaceViewRadiusFootprints and says that the place, not the vehicle,
+  // may be off (a loop constraint only). A match within the gate is
+  // preferred. nullopt when none registers.
+  struct ViewMatch {
+    PlaceMatch match;
+    bool within_gate = false;
+  };
+  std::optional<ViewMatch> MatchPlaces(const VehicleState& vehicle,
+                                       const Perception& perception,
+                                       const Pose2d& predicted, double gate,
+                                       double heading_sigma,
+                                       double footprint) const;
   absl::StatusOr<PlaceId> ResolveEndpoint(const PathEndpoint& endpoint) const;
   // Index of `s` in sensors_, or -1.
   int SensorIndex(const SensorMap* s) const;
@@ -173,6 +181,10 @@ class MapState {
       const std::vector<std::pair<SensorId, std::vector<NodeId>>>& observed,
       const std::optional<LoopFix>& fix, const std::optional<PlaceView>& view,
       IngestResult* out, FrameChanges* changes);
+  // The position bound (LoopCloser::PositionSigma) of the place most of
+  // `nodes` (cells of the sensor at `sensor_index`) are anchored at.
+  std::optional<double> MapSigmaAt(int sensor_index,
+                                   absl::Span<const NodeId> nodes) const;
   // The loop edge of a new place `id` from `fix`: to the place that most of
   // the matched cells are anchored to. nullopt when none is.
   std::optional<optimization::PoseConstraint> LoopEdge(

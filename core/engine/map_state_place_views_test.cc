@@ -65,16 +65,22 @@ class MapStatePlaceViewsTest : public ::testing::Test {
 
   // Frame k of the two laps, sent by `vehicle` as its sequence `sequence`;
   // its first frame is placed by a pose prior at the truth.
+  // `prior_offset` moves that prior (in the world frame).
   static IngestResult Apply(MapState& state, int k,
                             const std::string& vehicle = "auv",
-                            int sequence = -1) {
+                            int sequence = -1,
+                            const Pose2d& prior_offset = {}) {
     if (sequence < 0) sequence = k;
     FrameInput f;
     f.map = MapId("sand");
     f.vehicle = VehicleId(vehicle);
     f.sequence = sequence;
     f.timestamp_us = (sequence + 1) * 100'000;
-    if (sequence == 0) f.pose_prior = (*truth_)[k];
+    if (sequence == 0) {
+      const Pose2d& t = (*truth_)[k];
+      f.pose_prior = Pose2d{t.x + prior_offset.x, t.y + prior_offset.y,
+                            t.heading + prior_offset.heading};
+    }
     SensorObservation obs;
     obs.sensor = SensorId("cam");
     obs.image = (*images_)[k];
@@ -180,6 +186,45 @@ TEST_F(MapStatePlaceViewsTest, AnotherVehicleLocalisesAgainstTheViews) {
     between += from->vehicle != to->vehicle;
   }
   EXPECT_GT(between, (kLap - 1) / 2);
+}
+
+// A follower placed 0.25 m off (beyond the 0.16 m correction gate) finds
+// the surveyor's views 0.25 m from where it thinks it is. It does not jump
+// there, but each such match joins the pose graph as a loop edge between
+// the two vehicles' places; the optimisation moves the follower's chain
+// (the graph holds it less firmly than the surveyor's) and the vehicle
+// with it, and from then on its frames localise within the gate.
+TEST_F(MapStatePlaceViewsTest, ViewsBeyondTheGateJoinTheGraphAndCorrectIt) {
+  std::unique_ptr<MapState> state = NewMap();
+  for (int k = 0; k < kLap; ++k) Apply(*state, k, "surveyor");
+  const Pose2d offset{0.0, 0.25, 0.0};
+  double first_error = 0.0, last_error = 0.0;
+  int localized_late = 0;
+  for (int k = kLap; k < 2 * kLap; ++k) {
+    const IngestResult r = Apply(*state, k, "follower", k - kLap, offset);
+    const double error = Distance(r.corrected_pose, (*truth_)[k]);
+    if (k == kLap + 1) first_error = error;
+    if (k >= 2 * kLap - 5) {
+      last_error = std::max(last_error, error);
+      localized_late += r.localized;
+    }
+  }
+  std::printf(
+      "follower: error %.3f m after its first step, %.3f m at the "
+      "end; %d of the last 5 frames localised; %lld optimisations\n",
+      first_error, last_error, localized_late,
+      static_cast<long long>(state->loops().state().stats.optimizations));
+  EXPECT_GT(first_error, 0.2);
+  int between = 0;
+  for (const auto& c : state->loops().state().constraints) {
+    if (c.kind != optimization::ConstraintKind::kLoop) continue;
+    between += state->places().place(c.from)->vehicle !=
+               state->places().place(c.to)->vehicle;
+  }
+  EXPECT_GT(between, 3);
+  EXPECT_GE(state->loops().state().stats.optimizations, 1);
+  EXPECT_LT(last_error, 0.05);
+  EXPECT_GE(localized_late, 4);
 }
 
 }  // namespace

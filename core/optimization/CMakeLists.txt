@@ -4,7 +4,7 @@ find_package(Ceres 2.1 REQUIRED)
 
 add_library(topomap_optimization STATIC
     pose_graph_options.cc odometry_chain_check.cc pose_graph_2d.cc
-    place_corrections.cc
+    place_corrections.cc position_bounds.cc
     cell_anchors.cc)
 target_link_libraries(topomap_optimization
     PUBLIC topomap_common absl::flat_hash_map absl::span
@@ -22,5 +22,7 @@ topomap_add_test(NAME pose_graph_2d_test
     SOURCES pose_graph_2d_test.cc LIBS topomap_optimization_testing)
 topomap_add_test(NAME place_corrections_test
     SOURCES place_corrections_test.cc LIBS topomap_optimization)
+topomap_add_test(NAME position_bounds_test SOURCES position_bounds_test.cc
+    LIBS topomap_optimization)
 topomap_add_test(NAME cell_anchors_test SOURCES cell_anchors_test.cc
     LIBS topomap_optimization_testing)
