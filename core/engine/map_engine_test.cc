@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <map>
 #include <opencv2/core.hpp>
 #include <thread>
 
@@ -342,6 +343,74 @@ TEST_F(MapEngineTest, LocalizeRefusesSeabedJoinedOnlyByDeadReckoning) {
       EXPECT_GT(after->map_position_sigma_m, 0.25);
     }
   }
+}
+
+// False revisits injected into a real run (issue 15), the two kinds the
+// issue names, during the second lap: two frames in a row that show the
+// seabed 0.93 m back along the loop (a frame of one place labelled as
+// another: the map believes both), or one frame whose pose prior is 0.5 m
+// off (the map's own fix outweighs it). The map's places end at least as
+// well placed as in the clean run: the final mean error grows by less than
+// 10%.
+TEST_F(MapEngineTest, FalseRevisitsInARealRunBarelyMoveTheMap) {
+  const int per_loop = 100;
+  const std::vector<Pose2d> truth = Loop(per_loop, 2);
+  enum class Inject { kNone, kLookAlike, kWrongPrior };
+  auto run = [&](Inject inject) {
+    MapEngine engine;
+    const MapId map("m");
+    CreateMap(engine, map);
+    std::map<int64_t, Pose2d> laid;  // place -> truth of the frame
+    int taken = 0;                   // injected frames the map believed
+    for (int i = 0; i < static_cast<int>(truth.size()); ++i) {
+      const bool look_alike =
+          inject == Inject::kLookAlike && (i == 140 || i == 141);
+      FrameInput f =
+          Frame(map, "auv", i, look_alike ? truth[i - 10] : truth[i]);
+      if (i == 0) f.pose_prior = truth[0];
+      const bool wrong_prior = inject == Inject::kWrongPrior && i == 140;
+      if (wrong_prior) {
+        f.pose_prior = Compose(truth[i], Pose2d{0.0, 0.5, 0.0});
+      }
+      auto r = engine.Ingest(f);
+      EXPECT_TRUE(r.ok()) << r.status();
+      if (!r.ok()) continue;
+      if (look_alike) {
+        taken += Distance(r->corrected_pose, truth[i]) > 0.3;
+      } else if (wrong_prior) {
+        // The map's strong fix outweighs a prior that disagrees with it.
+        EXPECT_LT(Distance(r->corrected_pose, truth[i]), 0.05);
+      } else if (r->place) {
+        laid.emplace(r->place->value(), truth[i]);
+      }
+    }
+    if (inject == Inject::kLookAlike) EXPECT_EQ(taken, 2);
+    double sum = 0.0;
+    int n = 0;
+    EXPECT_TRUE(engine
+                    .Read(map,
+                          [&](const MapState& state) {
+                            for (const auto& [id, t] : laid) {
+                              const map::Place* p =
+                                  state.places().place(PlaceId(id));
+                              if (p == nullptr) continue;
+                              sum += Distance(p->pose, t);
+                              ++n;
+                            }
+                          })
+                    .ok());
+    return n > 0 ? sum / n : 1e9;
+  };
+  const double clean = run(Inject::kNone);
+  const double look_alike = run(Inject::kLookAlike);
+  const double wrong_prior = run(Inject::kWrongPrior);
+  std::printf(
+      "final mean place error: clean %.4f m, look-alike frames %.4f m, "
+      "a wrong prior %.4f m\n",
+      clean, look_alike, wrong_prior);
+  EXPECT_LT(clean, 0.05);
+  EXPECT_LT(look_alike, 1.1 * clean);
+  EXPECT_LT(wrong_prior, 1.1 * clean);
 }
 
 TEST_F(MapEngineTest, DuplicateSequenceReturnsStoredResult) {
