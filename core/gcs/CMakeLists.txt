@@ -1,5 +1,7 @@
-# core/gcs: the Growing Cell Structures network (Eigen only).
+# core/gcs: the Growing Cell Structures network (Eigen, and hnswlib's
+# header-only HNSW for the global index).
 add_library(topomap_gcs STATIC
+    ann_index.cc
     bmu_search.cc
     gcs_options.cc
     gcs_validator.cc
@@ -11,4 +13,5 @@ target_link_libraries(topomap_gcs PUBLIC topomap_common absl::btree absl::flat_h
 topomap_add_test(NAME gcs_test
     SOURCES growing_cell_structures_test.cc bmu_search_test.cc gcs_validator_test.cc
         gcs_quality_test.cc spatial_grid_test.cc local_search_test.cc
+        ann_index_test.cc
     LIBS topomap_gcs)

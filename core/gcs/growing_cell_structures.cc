@@ -85,6 +85,60 @@ std::vector<BmuMatch> GrowingCellStructures::FindBestMatches(
                                 kBmuBlockQueries, before);
 }
 
+const AnnIndex& GrowingCellStructures::ann_index() const {
+  std::lock_guard<std::mutex> lock(*ann_.mu);
+  if (!ann_.index) {
+    // AnnOptions' defaults (m, ef, candidates, drift) come from
+    // BM_Relocalize; they are not user settings.
+    auto index = std::make_unique<AnnIndex>(options_.dimension, AnnOptions());
+    index->Build(store_);
+    ann_.index = std::move(index);
+  }
+  return *ann_.index;
+}
+
+bool GrowingCellStructures::ann_index_built() const {
+  std::lock_guard<std::mutex> lock(*ann_.mu);
+  return ann_.index != nullptr;
+}
+
+std::vector<BmuMatch> GrowingCellStructures::FindBestMatchesIndexed(
+    const DescriptorMatrix& queries, NodeId before) const {
+  if (size() < ann_.min_cells || queries.cols() != options_.dimension) {
+    return FindBestMatches(queries, before);
+  }
+  const AnnIndex& index = ann_index();
+  const int dimension = options_.dimension;
+  std::vector<BmuMatch> out(queries.rows());
+  std::vector<int64_t> ids;
+  for (int q = 0; q < static_cast<int>(queries.rows()); ++q) {
+    BmuMatch& m = out[q];
+    m.query = q;
+    const float* x = queries.row(q).data();
+    index.Search(x, ids);
+    for (int64_t id : ids) {
+      if (id >= before.value()) continue;
+      const int slot = SlotOf(NodeId(id));
+      if (slot < 0) continue;
+      // The exact eq. 1 distance, as the exact search re-scores its two
+      // best: which cells are looked at is approximate, not what they score.
+      const float d = SquaredDistance(x, store_.row(slot), dimension);
+      const NodeId n(id);
+      if (d < m.best_distance2 || (d == m.best_distance2 && n < m.best)) {
+        m.second = m.best;
+        m.second_distance2 = m.best_distance2;
+        m.best = n;
+        m.best_distance2 = d;
+      } else if (d < m.second_distance2 ||
+                 (d == m.second_distance2 && n < m.second)) {
+        m.second = n;
+        m.second_distance2 = d;
+      }
+    }
+  }
+  return out;
+}
+
 std::optional<std::vector<int>> GrowingCellStructures::LocalSlots(
     const std::optional<WorldBox>& region) const {
   if (!region) return std::nullopt;
@@ -159,6 +213,7 @@ int GrowingCellStructures::CreateCell(const float* prototype,
   if (mean_index_ready_) dirty_means_.push_back(slot);
   if (counter_index_ready_) by_counter_.insert({0.0, id.value()});
   grid_.Insert(slot, position);
+  if (ann_.index) ann_.index->Insert(id, prototype);
   return slot;
 }
 
@@ -176,6 +231,7 @@ void GrowingCellStructures::RemoveCell(int slot) {
   if (counter_index_ready_) by_counter_.erase({n.signal_counter, n.id.value()});
   slot_of_.erase(n.id);
   slot_by_id_.erase(n.id.value());
+  if (ann_.index) ann_.index->Remove(n.id);
   store_.Remove(slot);
   grid_.Remove(slot);
   n = Node();
@@ -297,6 +353,9 @@ void GrowingCellStructures::SyncMovedPrototypes() {
     store_.RefreshNorm(slot);
     nodes_[slot].prototype =
         Eigen::Map<const Eigen::VectorXf>(store_.row(slot), options_.dimension);
+    // Eq. 4 moved it: the global index follows once it drifted past the
+    // threshold (AnnIndex::Refresh), which only the indexed search reads.
+    if (ann_.index) ann_.index->Refresh(nodes_[slot].id, store_.row(slot));
   }
   unsynced_slots_.clear();
 }

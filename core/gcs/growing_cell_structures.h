@@ -4,6 +4,8 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <functional>
+#include <memory>
+#include <mutex>
 #include <optional>
 #include <vector>
 
@@ -14,6 +16,7 @@
 #include "absl/status/statusor.h"
 #include "core/common/descriptors.h"
 #include "core/common/ids.h"
+#include "core/gcs/ann_index.h"
 #include "core/gcs/gcs_options.h"
 #include "core/gcs/gcs_types.h"
 #include "core/gcs/prototype_store.h"
@@ -84,6 +87,16 @@ namespace topomap::gcs {
 // on the grid's bucket size or on the slot layout, and replay after a
 // restore stays bit-identical.
 //
+// Global search (docs/ARCHITECTURE.md, "Global search"): an approximate
+// nearest-neighbour index over the prototypes (AnnIndex, HNSW) is built on
+// the first FindBestMatchesIndexed call on a network of at least
+// ann_min_cells() cells, and from then on kept up to date on every create
+// and delete and, at the end of each Train, for every prototype eq. 4
+// moved past AnnIndex's drift threshold. It is derived state, never stored
+// nor copied (a copy, or a restored network, builds its own on first use),
+// and only FindBestMatchesIndexed reads it; Train and FindBestMatches never
+// do, so training stays exact and deterministic.
+//
 // Signal-counter decay is lazy: counters are kept relative to one global
 // scale (true counter = Node::signal_counter * counter scale), so a signal
 // costs O(degree * dimension), not O(cells). The scale is folded back into
@@ -97,13 +110,18 @@ namespace topomap::gcs {
 // batched search; Node::prototype is a copy, up to date whenever Train is
 // not running.
 //
-// Threading: const methods may run concurrently with each other; Train,
+// Threading: const methods may run concurrently with each other (the
+// lazy build of the global index is guarded by a mutex of its own); Train,
 // MoveNodePosition and DeleteWorstCell need exclusive access. Pointers and
 // references to nodes stay valid until the next non-const call.
 class GrowingCellStructures {
  public:
   // A box holding more than this share of the cells is searched globally.
   static constexpr double kLocalSearchMaxShare = 0.5;
+  // From this many cells on FindBestMatchesIndexed goes through the
+  // approximate index: BM_Relocalize (docs/EVALUATION.md) measured the
+  // exact scan and the index at 1k, 100k and 1M cells.
+  static constexpr int kAnnMinCells = 20000;
 
   // Aborts the process if `options` is invalid; use Create to get a status.
   explicit GrowingCellStructures(const GcsOptions& options);
@@ -141,6 +159,31 @@ class GrowingCellStructures {
   std::vector<BmuMatch> FindBestMatches(
       const DescriptorMatrix& queries, NodeId before = kAnyNode,
       const std::optional<WorldBox>& region = std::nullopt) const;
+
+  // Global search through the approximate index, for relocalisation:
+  // best and second-best cells of each query among the cells with an id
+  // below `before`, like FindBestMatches without a region, but the cells
+  // looked at are AnnIndex's candidates (options().candidates per query),
+  // re-scored with the exact SquaredDistance, ties to the lower id: every
+  // reported distance is exact, and a reported best is the true best
+  // whenever the index proposed it. Candidates at or after `before` are
+  // dropped (the index does not filter), so a query can be left with one
+  // or no cell. Below ann_min_cells() cells this is FindBestMatches (the
+  // exact scan is faster there). The first call above it builds the index
+  // (O(cells log cells), seconds at 100k cells); the calls after it cost
+  // O(queries x candidates x log cells).
+  std::vector<BmuMatch> FindBestMatchesIndexed(const DescriptorMatrix& queries,
+                                               NodeId before = kAnyNode) const;
+  // The cell count from which FindBestMatchesIndexed uses the index
+  // (kAnnMinCells, from BM_Relocalize). Tests lower it to reach the index
+  // on small maps; only speed and the approximation depend on it.
+  int ann_min_cells() const { return ann_.min_cells; }
+  void set_ann_min_cells(int cells) { ann_.min_cells = cells; }
+  // The global index, building it if it is not built (whatever the cell
+  // count). For tests and benchmarks.
+  const AnnIndex& ann_index() const;
+  // Whether it is built.
+  bool ann_index_built() const;
 
   // The cells whose world position lies inside `box`, ascending (the
   // spatial index, exact).
@@ -314,6 +357,25 @@ class GrowingCellStructures {
   std::vector<int> moved_slots_;     // mean distances not yet marked dirty
   FrameGram frame_gram_;
   SpatialGrid grid_;  // world positions by slot (derived, never stored)
+  // The global index (derived, never stored): built lazily by a const
+  // caller under `mu`, then changed only by non-const calls, which have
+  // exclusive access. A copy starts without one.
+  struct LazyAnn {
+    LazyAnn() : mu(std::make_unique<std::mutex>()) {}
+    LazyAnn(const LazyAnn& other)
+        : mu(std::make_unique<std::mutex>()), min_cells(other.min_cells) {}
+    LazyAnn& operator=(const LazyAnn& other) {
+      index.reset();
+      min_cells = other.min_cells;
+      return *this;
+    }
+    LazyAnn(LazyAnn&&) = default;
+    LazyAnn& operator=(LazyAnn&&) = default;
+    std::unique_ptr<std::mutex> mu;
+    std::unique_ptr<AnnIndex> index;
+    int min_cells = kAnnMinCells;
+  };
+  mutable LazyAnn ann_;
   // The current frame's local candidates (frame_local_ false: global).
   bool frame_local_ = false;
   std::vector<int> frame_slots_;
