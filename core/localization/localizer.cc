@@ -100,7 +100,7 @@ absl::Status LocalizerOptions::Validate() const {
 absl::StatusOr<Candidates> FindCandidates(
     const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
     const OffsetMatrix& offsets, const LocalizerOptions& options, NodeId before,
-    const std::optional<gcs::WorldBox>& region) {
+    const std::optional<gcs::WorldBox>& region, GlobalSearch search) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   if (descriptors.rows() != offsets.rows()) {
     return absl::InvalidArgumentError(
@@ -117,15 +117,28 @@ absl::StatusOr<Candidates> FindCandidates(
     return absl::NotFoundError("the frame has no descriptors to match");
   }
 
+  Candidates out = CandidatesFromMatches(
+      map,
+      region || search == GlobalSearch::kExact
+          ? map.FindBestMatches(descriptors, before, region)
+          : map.FindBestMatchesIndexed(descriptors, before),
+      offsets, options);
+  out.descriptors = static_cast<int>(descriptors.rows());
+  return out;
+}
+
+Candidates CandidatesFromMatches(const gcs::GrowingCellStructures& map,
+                                 const std::vector<gcs::BmuMatch>& matches,
+                                 const OffsetMatrix& offsets,
+                                 const LocalizerOptions& options) {
   // Candidate matches: distance threshold and ratio test on eq. 1.
   const double max_d2 =
       options.max_descriptor_distance * options.max_descriptor_distance;
   const double ratio2 = options.ratio * options.ratio;
   Candidates out;
-  out.descriptors = static_cast<int>(descriptors.rows());
+  out.descriptors = static_cast<int>(offsets.rows());
   std::vector<Vote>& votes = out.votes;
-  for (const gcs::BmuMatch& m :
-       map.FindBestMatches(descriptors, before, region)) {
+  for (const gcs::BmuMatch& m : matches) {
     if (m.best.value() < 0 || m.best_distance2 > max_d2) continue;
     if (options.ratio < 1 && std::isfinite(m.second_distance2) &&
         m.best_distance2 > ratio2 * m.second_distance2) {
@@ -263,10 +276,10 @@ absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
                                       const OffsetMatrix& offsets,
                                       std::optional<double> heading_prior,
                                       const LocalizerOptions& options,
-                                      NodeId before) {
-  TOPOMAP_ASSIGN_OR_RETURN(
-      const Candidates matched,
-      FindCandidates(map, descriptors, offsets, options, before));
+                                      NodeId before, GlobalSearch search) {
+  TOPOMAP_ASSIGN_OR_RETURN(const Candidates matched,
+                           FindCandidates(map, descriptors, offsets, options,
+                                          before, std::nullopt, search));
   return Place(matched, heading_prior, options);
 }
 

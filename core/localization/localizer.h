@@ -96,6 +96,17 @@ struct Candidates {
   std::vector<Vote> votes;
 };
 
+// How a search without a region looks for each descriptor's best cells:
+// kExact scans every cell (GrowingCellStructures::FindBestMatches);
+// kIndexed asks the map's approximate global index for candidates and
+// scores them exactly (FindBestMatchesIndexed; the exact scan below
+// GrowingCellStructures::ann_min_cells() cells). kIndexed answers in
+// O(log cells) per descriptor but may miss a descriptor's best cell; the
+// RANSAC placement tolerates a few missed votes. Its answer depends on the
+// index's history, not only on the map: docs/ARCHITECTURE.md, "Global
+// search", says where the engine uses it.
+enum class GlobalSearch { kExact, kIndexed };
+
 // Localises one perception against a sensor's map (first paper, section 3
 // and Table II: matching a new frame against the SOM). Each descriptor is
 // matched to its best and second-best node; each match says "the vehicle is
@@ -115,12 +126,11 @@ struct Candidates {
 //
 // Never changes `map`. Safe to call concurrently with other const calls on
 // `map` (it only calls FindBestMatches and node()).
-absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
-                                      const DescriptorMatrix& descriptors,
-                                      const OffsetMatrix& offsets,
-                                      std::optional<double> heading_prior,
-                                      const LocalizerOptions& options,
-                                      NodeId before = gcs::kAnyNode);
+absl::StatusOr<Localization> Localize(
+    const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
+    const OffsetMatrix& offsets, std::optional<double> heading_prior,
+    const LocalizerOptions& options, NodeId before = gcs::kAnyNode,
+    GlobalSearch search = GlobalSearch::kExact);
 
 // Localize in two halves: the candidate matches (distance and ratio test),
 // with Localize's InvalidArgument errors, and the placement from them with
@@ -128,12 +138,24 @@ absl::StatusOr<Localization> Localize(const gcs::GrowingCellStructures& map,
 // With `region` (local search while tracking, see LocalSearchBox), each
 // descriptor's best and second-best cells are those among the cells
 // positioned in the region (GrowingCellStructures::FindBestMatches), so the
-// ratio test compares cells of the region only.
+// ratio test compares cells of the region only. Without one, `search`
+// says how the whole map is searched.
 absl::StatusOr<Candidates> FindCandidates(
     const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
     const OffsetMatrix& offsets, const LocalizerOptions& options,
     NodeId before = gcs::kAnyNode,
-    const std::optional<gcs::WorldBox>& region = std::nullopt);
+    const std::optional<gcs::WorldBox>& region = std::nullopt,
+    GlobalSearch search = GlobalSearch::kExact);
+
+// The candidate matches from given best/second-best cells of each
+// descriptor (`matches`, one per row of `offsets`, as the map's searches
+// return them): the distance threshold and the ratio test of
+// FindCandidates, without its argument checks. For callers with a search
+// of their own (BM_Relocalize's faiss index).
+Candidates CandidatesFromMatches(const gcs::GrowingCellStructures& map,
+                                 const std::vector<gcs::BmuMatch>& matches,
+                                 const OffsetMatrix& offsets,
+                                 const LocalizerOptions& options);
 
 // The world box holding every cell that a frame taken within `margin`
 // metres of `position` can see: the vehicle's position plus the longest
