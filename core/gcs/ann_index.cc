@@ -3,7 +3,9 @@
 #include <hnswlib/hnswlib.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <thread>
 #include <utility>
 
 #include "absl/container/flat_hash_map.h"
@@ -73,17 +75,36 @@ void AnnIndex::Add(int64_t cell, const float* prototype) {
 }
 
 void AnnIndex::Rebuild(std::vector<std::pair<int64_t, const float*>> cells) {
-  // Ascending id (the order the cells were created in), so that a build
-  // is a function of the cells alone.
-  std::sort(cells.begin(), cells.end());
-  impl_->hnsw.reset();  // `cells` never point into it
+  std::sort(cells.begin(), cells.end());  // label i is the i-th lowest id
+  impl_->hnsw.reset();                    // `cells` never point into it
   impl_->cell_of_label.clear();
   impl_->label_of_cell.clear();
-  impl_->live = 0;
   Reserve(cells.size());
-  impl_->cell_of_label.reserve(cells.size());
-  impl_->label_of_cell.reserve(cells.size());
-  for (const auto& [cell, prototype] : cells) Add(cell, prototype);
+  const size_t n = cells.size();
+  impl_->cell_of_label.resize(n);
+  impl_->label_of_cell.reserve(n);
+  for (size_t i = 0; i < n; ++i) {
+    impl_->cell_of_label[i] = cells[i].first;
+    impl_->label_of_cell[cells[i].first] = i;
+  }
+  impl_->live = static_cast<int>(n);
+  // hnswlib's insertions may run concurrently (per-element locks), and a
+  // build is minutes of one core at 1M cells. The graph then depends on
+  // the threads' interleaving, which only matters where the index's answer
+  // is allowed to depend on its history anyway (class comment).
+  auto& hnsw = *impl_->hnsw;
+  const int threads = static_cast<int>(std::clamp<size_t>(
+      n / 8192, 1, std::max(1u, std::thread::hardware_concurrency())));
+  std::atomic<size_t> next{0};
+  auto work = [&] {
+    for (size_t i; (i = next.fetch_add(1)) < n;) {
+      hnsw.addPoint(cells[i].second, i);
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(work);
+  work();
+  for (std::thread& t : pool) t.join();
 }
 
 void AnnIndex::Build(const PrototypeStore& store) {

@@ -57,8 +57,9 @@ class AnnIndex {
   AnnIndex(const AnnIndex&) = delete;
   AnnIndex& operator=(const AnnIndex&) = delete;
 
-  // Indexes every live slot of `store`, in ascending id order (replacing
-  // what was indexed), and measures the typical nearest-neighbour distance.
+  // Indexes every live slot of `store` (replacing what was indexed), on
+  // up to hardware_concurrency() threads, and measures the typical
+  // nearest-neighbour distance.
   void Build(const PrototypeStore& store);
   // Adds a cell (re-indexes it if it is indexed).
   void Insert(NodeId id, const float* prototype);
@@ -92,7 +93,7 @@ class AnnIndex {
   struct Impl;
   void Reserve(size_t elements);
   void Add(int64_t cell, const float* prototype);
-  // Indexes exactly `cells` (id, prototype), in ascending id order.
+  // Indexes exactly `cells` (id, prototype).
   void Rebuild(std::vector<std::pair<int64_t, const float*>> cells);
 
   int dimension_;
