@@ -35,7 +35,25 @@
 // between N = 1M and 1k is the fold's cost at 1M, an O(cells) step that
 // still runs under the writer lock, rarely. BM_TrainWithFold/N/0 is the
 // same with the default beta (no fold), the control.
+// BM_Relocalize/N/M: relocalising one frame against the whole sensor map
+// of N cells with no prior (a new or lost vehicle, Localize): what
+// localization::Localize costs per frame (the search for each
+// descriptor's best cells, then the RANSAC placement), over kRelocFrames
+// frames rendered near the surveyed stretch at other headings (the real
+// cells' region; the filler cells compete in descriptor space). M is the
+// search: 0 the exact scan (GlobalSearch::kExact), 1 the map's hnswlib
+// index (GlobalSearch::kIndexed, built before the timing: build_s), 2
+// faiss IndexHNSWFlat and 3 faiss IndexIVFFlat (candidates from faiss,
+// re-scored exactly like the hnswlib path, then the same placement).
+// Counters: recall (share of the frames that the exact scan relocalises
+// that this search puts within 0.5 m of the exact pose; 1 for M = 0),
+// localized (share of all frames), index_mb, build_s. M = 1 uses the index
+// at every size (GrowingCellStructures::kAnnMinCells is read off it).
 #include <benchmark/benchmark.h>
+#include <faiss/IndexFlat.h>
+#include <faiss/IndexHNSW.h>
+#include <faiss/IndexIVFFlat.h>
+#include <omp.h>
 #include <time.h>
 
 #include <algorithm>
@@ -48,6 +66,8 @@
 
 #include "core/engine/map_state.h"
 #include "core/features/allocator_tuning.h"
+#include "core/gcs/bmu_search.h"
+#include "core/localization/localizer.h"
 #include "core/testing/image_encoding.h"
 #include "core/testing/synthetic_seabed.h"
 #include "core/testing/trajectories.h"
@@ -292,6 +312,251 @@ void BM_TrainWithFold(benchmark::State& bench) {
 BENCHMARK(BM_TrainWithFold)
     ->ArgsProduct({{1000, 1000000}, {0, 1}})
     ->Iterations(20)
+    ->Unit(benchmark::kMillisecond);
+
+constexpr int kRelocFrames = 16;
+
+// Frames near the surveyed stretch: between its poses, turned by up to
+// +-1 rad, so that no frame is one the map was built from.
+const std::vector<engine::Perception>& RelocFrames(const Fixture& f) {
+  static std::vector<engine::Perception>* frames = nullptr;
+  if (frames != nullptr) return *frames;
+  frames = new std::vector<engine::Perception>();
+  auto state = engine::MapState::FromSnapshot(f.snapshot).value();
+  testing::SeabedOptions options;
+  options.width_px = 2048;
+  options.height_px = 2048;
+  options.metres_per_pixel = kMpp;
+  options.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+  const auto seabed = testing::SyntheticSeabed::Create(options).value();
+  const std::vector<Pose2d> stretch = Stretch();
+  std::mt19937 rng(2);
+  std::uniform_real_distribution<double> along(0.0, kSurveyFrames - 1);
+  std::uniform_real_distribution<double> turn(-1.0, 1.0);
+  for (int k = 0; k < kRelocFrames; ++k) {
+    const double u = along(rng);
+    const int i = static_cast<int>(u);
+    const double t = u - i;
+    const Pose2d& a = stretch[i];
+    const Pose2d& b = stretch[i + 1];
+    const Pose2d p{a.x + t * (b.x - a.x), a.y + t * (b.y - a.y),
+                   WrapAngle(a.heading + turn(rng))};
+    engine::SensorObservation obs;
+    obs.sensor = Cam();
+    obs.image = testing::EncodePng(seabed.Render(p, Camera()));
+    frames->push_back(state->sensor(Cam())->pipeline->Perceive(obs).value());
+  }
+  return *frames;
+}
+
+struct RelocFixture {
+  std::unique_ptr<gcs::GrowingCellStructures> map;
+  localization::LocalizerOptions options;
+  std::vector<std::optional<Pose2d>> exact;  // the exact scan's answers
+};
+
+RelocFixture& MakeRelocFixture(int cells) {
+  static std::map<int, std::unique_ptr<RelocFixture>> cache;
+  auto& slot = cache[cells];
+  if (slot) return *slot;
+  const Fixture& f = MakeFixture(cells);
+  auto r = std::make_unique<RelocFixture>();
+  r->options = f.snapshot.sensors[0].config.localizer;
+  r->map = std::make_unique<gcs::GrowingCellStructures>(
+      gcs::GrowingCellStructures::FromState(f.snapshot.sensors[0].config.gcs,
+                                            f.snapshot.sensors[0].gcs)
+          .value());
+  for (const engine::Perception& p : RelocFrames(f)) {
+    auto fix = localization::Localize(*r->map, p.features.descriptors,
+                                      p.offsets, std::nullopt, r->options);
+    r->exact.push_back(fix.ok() ? std::optional<Pose2d>(fix->pose)
+                                : std::nullopt);
+  }
+  slot = std::move(r);
+  return *slot;
+}
+
+// Best two of each query among faiss's candidates, re-scored exactly (the
+// hnswlib path's rule, FindBestMatchesIndexed).
+std::vector<gcs::BmuMatch> Rescore(
+    const gcs::GrowingCellStructures& map, const DescriptorMatrix& queries,
+    const std::vector<NodeId>& ids,
+    const std::vector<faiss::Index::idx_t>& labels, int k) {
+  std::vector<gcs::BmuMatch> out(queries.rows());
+  for (int q = 0; q < static_cast<int>(queries.rows()); ++q) {
+    gcs::BmuMatch& m = out[q];
+    m.query = q;
+    for (int j = 0; j < k; ++j) {
+      const faiss::Index::idx_t l = labels[static_cast<size_t>(q) * k + j];
+      if (l < 0) continue;
+      const NodeId n = ids[l];
+      const float d = gcs::SquaredDistance(queries.row(q).data(),
+                                           map.node(n)->prototype.data(),
+                                           static_cast<int>(queries.cols()));
+      if (d < m.best_distance2) {
+        m.second = m.best;
+        m.second_distance2 = m.best_distance2;
+        m.best = n;
+        m.best_distance2 = d;
+      } else if (d < m.second_distance2) {
+        m.second = n;
+        m.second_distance2 = d;
+      }
+    }
+  }
+  return out;
+}
+
+void BM_Relocalize(benchmark::State& bench) {
+  const int cells = static_cast<int>(bench.range(0));
+  const int mode = static_cast<int>(bench.range(1));
+  RelocFixture& r = MakeRelocFixture(cells);
+  const std::vector<engine::Perception>& frames =
+      RelocFrames(MakeFixture(cells));
+  // M = 1 goes through the index at every size, so that the sizes at which
+  // it beats the exact scan can be read off (kAnnMinCells).
+  r.map->set_ann_min_cells(
+      mode == 1 ? 0 : gcs::GrowingCellStructures::kAnnMinCells);
+  const gcs::GrowingCellStructures& map = *r.map;
+  const int k = gcs::AnnOptions().candidates;
+  std::unique_ptr<faiss::Index> index;
+  std::unique_ptr<faiss::IndexFlatL2> quantizer;
+  std::vector<NodeId> ids;
+  double build_s = 0.0, index_bytes = 0.0;
+  const auto build_start = std::chrono::steady_clock::now();
+  if (mode == 1) {
+    index_bytes = static_cast<double>(map.ann_index().memory_bytes());
+  } else if (mode >= 2) {
+    const int d = map.options().dimension;
+    std::vector<float> data;
+    data.reserve(static_cast<size_t>(map.size()) * d);
+    map.ForEachNode([&](const gcs::Node& n) {
+      ids.push_back(n.id);
+      data.insert(data.end(), n.prototype.data(), n.prototype.data() + d);
+    });
+    const faiss::Index::idx_t n = static_cast<faiss::Index::idx_t>(ids.size());
+    if (mode == 2) {
+      auto hnsw = std::make_unique<faiss::IndexHNSWFlat>(d, 16);
+      hnsw->hnsw.efConstruction = 64;
+      hnsw->hnsw.efSearch = 48;
+      hnsw->add(n, data.data());
+      index_bytes = 4.0 * n * d + 4.0 * hnsw->hnsw.neighbors.size() +
+                    4.0 * hnsw->hnsw.levels.size() +
+                    8.0 * hnsw->hnsw.offsets.size();
+      index = std::move(hnsw);
+    } else {
+      const int nlist = std::max(16, static_cast<int>(4 * std::sqrt(n)));
+      quantizer = std::make_unique<faiss::IndexFlatL2>(d);
+      auto ivf =
+          std::make_unique<faiss::IndexIVFFlat>(quantizer.get(), d, nlist);
+      const faiss::Index::idx_t train =
+          std::min<faiss::Index::idx_t>(n, 40 * nlist);
+      ivf->train(train, data.data());
+      ivf->add(n, data.data());
+      ivf->nprobe = 16;
+      index_bytes = (4.0 * d + 8.0) * n + 4.0 * nlist * d;
+      index = std::move(ivf);
+    }
+  }
+  build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() -
+                                          build_start)
+                .count();
+  // One thread for the timed searches, as the hnswlib path and the exact
+  // scan run (faiss would use OpenMP over the frame's queries).
+  omp_set_num_threads(1);
+  int frame = 0, exact_found = 0, agreed = 0, localized = 0;
+  int64_t descriptors = 0;
+  std::vector<float> distances;
+  std::vector<faiss::Index::idx_t> labels;
+  for (auto _ : bench) {
+    const engine::Perception& p = frames[frame % frames.size()];
+    absl::StatusOr<localization::Localization> fix;
+    if (mode <= 1) {
+      fix = localization::Localize(map, p.features.descriptors, p.offsets,
+                                   std::nullopt, r.options, gcs::kAnyNode,
+                                   mode == 0
+                                       ? localization::GlobalSearch::kExact
+                                       : localization::GlobalSearch::kIndexed);
+    } else {
+      const DescriptorMatrix& q = p.features.descriptors;
+      distances.resize(static_cast<size_t>(q.rows()) * k);
+      labels.resize(distances.size());
+      index->search(q.rows(), q.data(), k, distances.data(), labels.data());
+      fix = localization::Place(
+          localization::CandidatesFromMatches(
+              map, Rescore(map, q, ids, labels, k), p.offsets, r.options),
+          std::nullopt, r.options);
+    }
+    descriptors += p.features.descriptors.rows();
+    const std::optional<Pose2d>& exact = r.exact[frame % frames.size()];
+    localized += fix.ok() ? 1 : 0;
+    if (exact) {
+      ++exact_found;
+      if (fix.ok() &&
+          (fix->pose.translation() - exact->translation()).norm() <= 0.5) {
+        ++agreed;
+      }
+    }
+    ++frame;
+  }
+  omp_set_num_threads(omp_get_num_procs());
+  bench.counters["cells"] = map.size();
+  bench.counters["recall"] =
+      exact_found > 0 ? static_cast<double>(agreed) / exact_found : 0.0;
+  bench.counters["exact_found"] = exact_found;
+  bench.counters["localized"] = frame > 0 ? double(localized) / frame : 0.0;
+  bench.counters["index_mb"] = index_bytes / (1 << 20);
+  bench.counters["descriptors"] = frame > 0 ? double(descriptors) / frame : 0;
+  bench.counters["build_s"] = build_s;
+}
+BENCHMARK(BM_Relocalize)
+    ->ArgsProduct({{1000, 100000, 1000000}, {0, 1, 2, 3}})
+    ->Iterations(kRelocFrames)
+    ->Unit(benchmark::kMillisecond);
+// Where the index starts to beat the exact scan (kAnnMinCells).
+BENCHMARK(BM_Relocalize)
+    ->ArgsProduct({{10000, 30000}, {0, 1}})
+    ->Iterations(kRelocFrames)
+    ->Unit(benchmark::kMillisecond);
+
+// BM_TrainIndexUpkeep/N/1: GrowingCellStructures::Train of the stretch's
+// perceived frames on the sensor map (the real cells' region, as
+// BM_TrainWithFold), with the global index built, so that each frame also
+// keeps it up to date (the cells it creates, and the prototypes eq. 4
+// moved past the drift threshold re-indexed). /0 is the same without the
+// index: the difference is the upkeep's cost per frame. reindexed: cells
+// re-indexed per frame.
+void BM_TrainIndexUpkeep(benchmark::State& bench) {
+  const Fixture& f = MakeFixture(static_cast<int>(bench.range(0)));
+  auto network =
+      gcs::GrowingCellStructures::FromState(f.snapshot.sensors[0].config.gcs,
+                                            f.snapshot.sensors[0].gcs)
+          .value();
+  if (bench.range(1) != 0) network.ann_index();
+  gcs::WorldBox tile;
+  tile.max = Eigen::Vector2d(kTile, kTile);
+  int64_t t = 0;
+  for (auto _ : bench) {
+    const int k = 1 + static_cast<int>(t % kSurveyFrames);
+    const engine::Perception& p = f.perceptions[k];
+    std::vector<Eigen::Vector2d> positions(p.offsets.rows());
+    const Eigen::Vector2d at = Stretch()[k].translation();
+    for (int i = 0; i < p.offsets.rows(); ++i) {
+      positions[i] = at + p.offsets.row(i).transpose();
+    }
+    auto s = network.Train(p.features.descriptors, positions, ++t,
+                           gcs::TrainMode::kGrow, 1.0, gcs::kAnyNode, tile);
+    if (!s.ok()) std::abort();
+  }
+  bench.counters["cells"] = network.size();
+  bench.counters["reindexed"] =
+      bench.range(1) != 0 && t > 0
+          ? static_cast<double>(network.ann_index().reindexed()) / t
+          : 0.0;
+}
+BENCHMARK(BM_TrainIndexUpkeep)
+    ->ArgsProduct({{1000, 100000}, {0, 1}})
+    ->Iterations(30)
     ->Unit(benchmark::kMillisecond);
 
 BENCHMARK(BM_CheckpointExport)
