@@ -10,6 +10,7 @@ target_link_libraries(topomap_engine PUBLIC
 topomap_add_test(NAME engine_test
     SOURCES map_engine_test.cc map_engine_store_test.cc tracking_test.cc
     loop_closer_test.cc frame_digest_test.cc map_state_local_search_test.cc
+    map_state_global_search_test.cc
     map_state_place_views_test.cc
     LIBS topomap_engine topomap_testing
     TIMEOUT 600)

@@ -880,6 +880,10 @@ void MapState::CloseLoops(IngestResult* result, FrameChanges* changes) {
   if (changes != nullptr) changes->map_optimized = true;
 }
 
+void MapState::SetAnnMinCellsForTesting(int cells) {
+  for (auto& s : sensors_) s->gcs.set_ann_min_cells(cells);
+}
+
 absl::StatusOr<LocalizeResult> MapState::Localize(
     const std::vector<Perception>& perceptions,
     std::optional<double> heading_prior) const {
@@ -889,8 +893,12 @@ absl::StatusOr<LocalizeResult> MapState::Localize(
   std::string reasons;
   for (const Perception& p : perceptions) {
     const SensorMap* s = sensor(p.sensor);
+    // Localize changes nothing, so the index's history-dependent answer
+    // cannot reach the map (Apply searches exactly).
     auto fix = localization::Localize(s->gcs, p.features.descriptors, p.offsets,
-                                      heading_prior, s->config.localizer);
+                                      heading_prior, s->config.localizer,
+                                      gcs::kAnyNode,
+                                      localization::GlobalSearch::kIndexed);
     if (!fix.ok()) {
       absl::StrAppend(&reasons, reasons.empty() ? "" : "; ", "sensor '",
                       p.sensor.value(), "': ", fix.status().message());

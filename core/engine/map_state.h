@@ -117,10 +117,18 @@ class MapState {
   int node_count() const;
   int64_t frames() const { return frames_; }
 
-  // Read-only localisation of observations (already perceived).
+  // Read-only localisation of observations (already perceived), over each
+  // sensor's whole map: through its global index (GlobalSearch::kIndexed)
+  // from gcs::GrowingCellStructures::kAnnMinCells cells on, by the exact
+  // scan below (docs/ARCHITECTURE.md, "Global search"). The first call on
+  // a map that large builds the index (seconds at 100k cells, minutes at
+  // 1M, docs/EVALUATION.md) under the map's reader lock.
   absl::StatusOr<LocalizeResult> Localize(
       const std::vector<Perception>& perceptions,
       std::optional<double> heading_prior) const;
+  // Every sensor map uses its global index from `cells` cells on, in place
+  // of kAnnMinCells: for tests on small maps.
+  void SetAnnMinCellsForTesting(int cells);
 
   absl::StatusOr<planning::PathResult> Plan(const PlanRequest& request) const;
 
