@@ -22,6 +22,7 @@ build_packages=(
   libbenchmark-dev
   libboost-graph-dev
   libceres-dev
+  libhnswlib-dev libfaiss-dev
   opencv-doc
   python3 python3-grpcio python3-protobuf python3-numpy python3-opencv
   python3-matplotlib
