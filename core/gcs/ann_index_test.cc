@@ -134,7 +134,7 @@ TEST(AnnIndexTest, TrainingIsTheSameWithAndWithoutTheIndex) {
   ExpectStatesIdentical(a.ExportState(), b->ExportState());
 }
 
-TEST(AnnIndexTest, ACopyOrARestoreBuildsItsOwn) {
+TEST(AnnIndexTest, ACopyOrARestoreBuildsItsOwnAMoveKeepsIt) {
   std::mt19937 rng(5);
   GrowingCellStructures g = Grown(20, rng);
   g.ann_index();
@@ -145,6 +145,10 @@ TEST(AnnIndexTest, ACopyOrARestoreBuildsItsOwn) {
   ASSERT_TRUE(restored.ok());
   EXPECT_FALSE(restored->ann_index_built());
   ExpectIndexMatches(copy);
+  // A move keeps it.
+  GrowingCellStructures moved = std::move(g);
+  EXPECT_TRUE(moved.ann_index_built());
+  ExpectIndexMatches(moved);
 }
 
 TEST(AnnIndexTest, IndexedSearchScoresExactlyAndHonoursTheIdBound) {

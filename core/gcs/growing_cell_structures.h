@@ -369,8 +369,16 @@ class GrowingCellStructures {
       min_cells = other.min_cells;
       return *this;
     }
-    LazyAnn(LazyAnn&&) = default;
-    LazyAnn& operator=(LazyAnn&&) = default;
+    // Each keeps a mutex of its own, so a moved-from network stays usable.
+    LazyAnn(LazyAnn&& other) noexcept
+        : mu(std::make_unique<std::mutex>()),
+          index(std::move(other.index)),
+          min_cells(other.min_cells) {}
+    LazyAnn& operator=(LazyAnn&& other) noexcept {
+      index = std::move(other.index);
+      min_cells = other.min_cells;
+      return *this;
+    }
     std::unique_ptr<std::mutex> mu;
     std::unique_ptr<AnnIndex> index;
     int min_cells = kAnnMinCells;
