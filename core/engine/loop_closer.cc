@@ -26,8 +26,12 @@ constexpr size_t kHeader = 17;  // format, counters, stats, pending, count
 constexpr size_t kPerConstraint = 12;  // ids, kind, measurement, upper info
 
 // The places of `places` below `bound`, ascending, as optimiser nodes, and
-// which of them is its vehicle's first (a root of the position bounds).
+// which of them are roots of the position bounds: the places no constraint
+// of `constraints` leads into (each constraint goes from an older place to
+// the one it was added with), whose pose came from outside the graph: a
+// vehicle's first place, or one laid at a pose prior.
 void CopyPlaces(const map::PlaceGraph& places, int64_t bound,
+                absl::Span<const optimization::PoseConstraint> constraints,
                 std::vector<optimization::PoseGraphNode>* nodes,
                 std::vector<bool>* roots) {
   std::vector<PlaceId> ids;
@@ -37,14 +41,14 @@ void CopyPlaces(const map::PlaceGraph& places, int64_t bound,
   }
   std::sort(ids.begin(), ids.end(),
             [](PlaceId a, PlaceId b) { return a.value() < b.value(); });
+  absl::flat_hash_set<int64_t> joined;
+  for (const auto& c : constraints) joined.insert(c.to.value());
   nodes->clear();
   nodes->reserve(ids.size());
   roots->assign(ids.size(), false);
-  absl::flat_hash_set<std::string> seen;
   for (size_t i = 0; i < ids.size(); ++i) {
-    const map::Place* p = places.place(ids[i]);
-    nodes->push_back({ids[i], p->pose, false});
-    (*roots)[i] = seen.insert(p->vehicle.value()).second;
+    nodes->push_back({ids[i], places.place(ids[i])->pose, false});
+    (*roots)[i] = !joined.contains(ids[i].value());
   }
 }
 
@@ -195,9 +199,6 @@ void LoopCloser::Launch(const map::PlaceGraph& places) {
   const PendingSolve& solve = *state_.pending;
   // Places in ascending id and constraints in added order: the problem is
   // built in one order, so the solve is the same on replay.
-  std::vector<optimization::PoseGraphNode> nodes;
-  std::vector<bool> roots;
-  CopyPlaces(places, solve.place_bound, &nodes, &roots);
   std::vector<optimization::PoseConstraint> constraints;
   constraints.reserve(solve.constraints);
   for (int64_t k = 0; k < solve.constraints; ++k) {
@@ -208,6 +209,9 @@ void LoopCloser::Launch(const map::PlaceGraph& places) {
       constraints.push_back(c);
     }
   }
+  std::vector<optimization::PoseGraphNode> nodes;
+  std::vector<bool> roots;
+  CopyPlaces(places, solve.place_bound, constraints, &nodes, &roots);
   job_ = std::async(
       std::launch::async,
       [nodes = std::move(nodes), roots = std::move(roots),
@@ -283,7 +287,7 @@ void LoopCloser::Relax(const optimization::PoseConstraint& c) {
 void LoopCloser::RecomputeBounds(const map::PlaceGraph& places) {
   std::vector<optimization::PoseGraphNode> nodes;
   std::vector<bool> roots;
-  CopyPlaces(places, places.next_id(), &nodes, &roots);
+  CopyPlaces(places, places.next_id(), state_.constraints, &nodes, &roots);
   const auto bounds = optimization::PositionBounds(
       nodes, roots, state_.constraints,
       optimization::PoseGraphOptions{}.loop_chi2_gate);

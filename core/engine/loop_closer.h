@@ -83,8 +83,9 @@ class LoopCloser {
            const map::PlaceGraph& places);
   // A place was added (one per place, after its constraints).
   void PlaceAdded() { ++state_.places_since; }
-  // `place` is its vehicle's first: a root of the position bounds (exact,
-  // like the optimiser's gauge).
+  // No constraint leads into `place` (a vehicle's first place, or one laid
+  // at a pose prior): a root of the position bounds, exact like the
+  // optimiser's gauge.
   void AddRoot(PlaceId place) { bounds_[place.value()] = {0.0, 0.0}; }
 
   // The bound of `place`'s position standard deviation in the map's frame,

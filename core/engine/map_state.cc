@@ -778,11 +778,16 @@ void MapState::UpdatePlaces(
     odometry.kind = optimization::ConstraintKind::kOdometry;
     loops_.Add(odometry, places_);
   }
+  bool joined = vehicle.last_place && !memory.since_place_broken &&
+                places_.place(*vehicle.last_place) != nullptr;
   ResetSincePlace(&memory);
   if (fix) {
-    if (auto loop = LoopEdge(id, *fix)) loops_.Add(*loop, places_);
+    if (auto loop = LoopEdge(id, *fix)) {
+      loops_.Add(*loop, places_);
+      joined = true;
+    }
   }
-  if (!vehicle.last_place) loops_.AddRoot(id);
+  if (!joined) loops_.AddRoot(id);
   loops_.PlaceAdded();
   auto add_edge = [&](PlaceId other, map::EdgeKind kind) {
     if (places_.AddEdge(id, other, kind).ok() && changes != nullptr) {
@@ -903,9 +908,11 @@ void MapState::CloseLoops(IngestResult* result, FrameChanges* changes) {
 }
 
 std::optional<double> MapState::MapSigmaAt(
-    int sensor_index, absl::Span<const NodeId> nodes) const {
+    int sensor_index, absl::Span<const NodeId> nodes,
+    const Eigen::Vector2d& position) const {
   // The anchor most of the cells share (ties to the older place), as for a
-  // loop edge (LoopEdge).
+  // loop edge (LoopEdge); for cells no place observed, the place nearest
+  // the answer, as when cells move with the places (CloseLoops).
   std::map<int64_t, int> votes;
   for (NodeId n : nodes) {
     if (auto anchor = loops_.AnchorOf(sensor_index, n)) {
@@ -917,8 +924,16 @@ std::optional<double> MapState::MapSigmaAt(
   for (const auto& [place, count] : votes) {
     if (count > most) best = place, most = count;
   }
-  if (most == 0) return std::nullopt;
+  if (most == 0) {
+    auto near = places_.NearestPlace(position);
+    if (!near.ok()) return std::nullopt;
+    return loops_.PositionSigma(*near);
+  }
   return loops_.PositionSigma(PlaceId(best));
+}
+
+void MapState::SetAnnMinCellsForTesting(int cells) {
+  for (auto& s : sensors_) s->gcs.set_ann_min_cells(cells);
 }
 
 absl::StatusOr<LocalizeResult> MapState::Localize(
@@ -930,8 +945,12 @@ absl::StatusOr<LocalizeResult> MapState::Localize(
   std::string reasons;
   for (const Perception& p : perceptions) {
     const SensorMap* s = sensor(p.sensor);
+    // Localize changes nothing, so the index's history-dependent answer
+    // cannot reach the map (Apply searches exactly).
     auto fix = localization::Localize(s->gcs, p.features.descriptors, p.offsets,
-                                      heading_prior, s->config.localizer);
+                                      heading_prior, s->config.localizer,
+                                      gcs::kAnyNode,
+                                      localization::GlobalSearch::kIndexed);
     if (!fix.ok()) {
       absl::StrAppend(&reasons, reasons.empty() ? "" : "; ", "sensor '",
                       p.sensor.value(), "': ", fix.status().message());
@@ -950,7 +969,7 @@ absl::StatusOr<LocalizeResult> MapState::Localize(
     // Where the map itself is uncertain, an exact match is as wrong as the
     // map: the place most supporting cells are anchored at must be placed.
     const std::optional<double> map_sigma =
-        MapSigmaAt(SensorIndex(s), fix->support_nodes);
+        MapSigmaAt(SensorIndex(s), fix->support_nodes, fix->pose.translation());
     if (!map_sigma || *map_sigma > options_.localize_max_map_sigma_m) {
       absl::StrAppend(
           &reasons, reasons.empty() ? "" : "; ", "sensor '", p.sensor.value(),
