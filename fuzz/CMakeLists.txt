@@ -6,8 +6,12 @@
 #
 #   image_gate_fuzzer        features::InspectImage, DecodeGrayscale
 #   descriptor_file_fuzzer   client::DescriptorFile (YAML, JSON, XML)
-#   proto_conversion_fuzzer  server/proto_conversion of every request
-#   blob_codec_fuzzer        storage/blob_codec decoders, re-encoded
+#   proto_conversion_fuzzer  server/proto_conversion of every request, and
+#                            the engine's answers back to responses
+#   blob_codec_fuzzer        storage/ decoders of checkpoint and frame-log
+#                            cells: blob_codec (arrays, frame features,
+#                            textures, payloads), options_codec (map
+#                            options, sensor configs), re-encoded
 #   stored_map_fuzzer        a stored map with one cell of one row changed,
 #                            loaded by MapEngine::Open over SqliteStore
 #

@@ -1,12 +1,20 @@
-// storage/blob_codec's decoders over any bytes (what a damaged or hostile
-// database file hands back): each gives DataLoss or a value, never crashes
-// or allocates past what the blob could hold; and what decodes encodes
-// back to the same bytes where the format is canonical.
+// storage/'s decoders of what a checkpoint and the frame log hold, over any
+// bytes (what a damaged or hostile database file hands back): the
+// blob_codec arrays, frame features, place-view textures and frame
+// payloads, and options_codec's map options and sensor configs. Each gives
+// a status or a value, never crashes or allocates past what the blob could
+// hold; what decodes encodes back to the same bytes where the format is
+// canonical, and decodes again otherwise.
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
+#include <string>
+#include <vector>
 
+#include "absl/strings/string_view.h"
+#include "absl/types/span.h"
 #include "storage/blob_codec.h"
+#include "storage/options_codec.h"
 
 namespace {
 
@@ -27,7 +35,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   namespace storage = topomap::storage;
   if (size < 1) return 0;
   const absl::Span<const uint8_t> blob(data + 1, size - 1);
-  switch (data[0] % 6) {
+  switch (data[0] % 10) {
     case 0:
       ExpectRoundTrip(storage::DecodeFloats(blob), blob,
                       [](const auto& v) { return storage::EncodeFloats(v); });
@@ -56,6 +64,44 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     case 5: {
       auto obs = storage::DecodeFramePayload(blob);
       if (obs.ok()) (void)obs->size();
+      break;
+    }
+    case 6: {  // place_views.texture
+      auto t = storage::DecodeTexture(blob);
+      if (t.ok() && !storage::DecodeTexture(storage::EncodeTexture(*t)).ok()) {
+        std::abort();
+      }
+      break;
+    }
+    case 7: {  // a prototype decoded in place (gcs_nodes)
+      std::vector<float> out(blob.size() / sizeof(float));
+      (void)storage::DecodeFloatsInto(blob, absl::MakeSpan(out));
+      break;
+    }
+    case 8: {  // maps.options
+      const absl::string_view text(reinterpret_cast<const char*>(blob.data()),
+                                   blob.size());
+      auto o = storage::DecodeMapOptions(text);
+      if (o.ok()) {
+        const std::string again = storage::EncodeMapOptions(*o);
+        auto back = storage::DecodeMapOptions(again);
+        if (!back.ok() || storage::EncodeMapOptions(*back) != again) {
+          std::abort();  // the encoded form is canonical
+        }
+      }
+      break;
+    }
+    case 9: {  // sensors.config
+      const absl::string_view text(reinterpret_cast<const char*>(blob.data()),
+                                   blob.size());
+      auto c = storage::DecodeSensorConfig(text);
+      if (c.ok()) {
+        const std::string again = storage::EncodeSensorConfig(*c);
+        auto back = storage::DecodeSensorConfig(again);
+        if (!back.ok() || storage::EncodeSensorConfig(*back) != again) {
+          std::abort();
+        }
+      }
       break;
     }
   }

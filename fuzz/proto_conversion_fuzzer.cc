@@ -3,7 +3,12 @@
 // arrives off the wire after gRPC's own parse). Conversion gives a status,
 // never crashes; what it accepts also passes the engine's own validation or
 // is refused with a status (CreateMap, AddSensor on an in-memory engine,
-// whose perception of frames and localisations runs with a small budget).
+// whose perception of frames and localisations runs with a small budget),
+// and what the engine answers converts back to the response message. The
+// requests that carry only a map id (DescribeMap, DeleteMap, GetMapGraph,
+// WatchMap, BackupMap, DownloadBackup: CallScope checks the id with
+// CheckId before anything else) are case 5, DescribeMap standing for them;
+// IngestStream's messages are IngestFrame's (case 2).
 #include <cstddef>
 #include <cstdint>
 
@@ -46,7 +51,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size < 1) return 0;
   const server::RequestLimits limits = Limits();
   const std::string bytes(reinterpret_cast<const char*>(data + 1), size - 1);
-  switch (data[0] % 5) {
+  switch (data[0] % 6) {
     case 0: {  // CreateMap: options and sensors, then a real (empty) map
       v1::CreateMapRequest r;
       if (!r.ParseFromString(bytes)) return 0;
@@ -95,7 +100,11 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       r.set_map_id("m");
       auto request = server::LocalizeFromProto(r, limits);
       if (!request.ok()) return 0;
-      (void)Engine().Localize(*request);
+      auto result = Engine().Localize(*request);
+      if (result.ok()) {
+        v1::LocalizeResponse response;
+        server::LocalizeResultToProto(*result, &response);
+      }
       return 0;
     }
     case 4: {  // PlanPath
@@ -104,7 +113,22 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       r.set_map_id("m");
       auto request = server::PlanFromProto(r, limits);
       if (!request.ok()) return 0;
-      (void)Engine().Plan(*request);
+      auto path = Engine().Plan(*request);
+      if (path.ok()) {
+        v1::PlanPathResponse response;
+        server::PathToProto(*path, &response);
+      }
+      return 0;
+    }
+    case 5: {  // a request with only a map id, then the map's description
+      v1::DescribeMapRequest r;
+      if (!r.ParseFromString(bytes)) return 0;
+      if (!server::CheckId("map_id", r.map_id()).ok()) return 0;
+      auto info = Engine().Describe(MapId(r.map_id()));
+      if (info.ok()) {
+        v1::MapDescription response;
+        server::MapInfoToProto(*info, &response);
+      }
       return 0;
     }
   }
