@@ -29,8 +29,12 @@ set(TOPOMAP_SANITIZE "" CACHE STRING "address (ASan+UBSan), thread or empty")
 # are Eigen code that needs the optimiser to be useful at all.
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 if(TOPOMAP_NATIVE_ARCH)
-  # GCC 12 flags AVX-512 intrinsics inside Eigen as maybe-uninitialized.
-  add_compile_options(-march=native -Wno-maybe-uninitialized)
+  add_compile_options(-march=native)
+  # GCC 12 flags AVX-512 intrinsics inside Eigen as maybe-uninitialized
+  # (clang, for the fuzzers, has no such warning and would warn of it).
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    add_compile_options(-Wno-maybe-uninitialized)
+  endif()
 endif()
 
 if(TOPOMAP_BUILD_FUZZERS)

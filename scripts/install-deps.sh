@@ -10,6 +10,7 @@ set -euo pipefail
 build_packages=(
   build-essential cmake pkg-config git ca-certificates openssl
   clang-format
+  clang libclang-rt-14-dev
   libopencv-dev libjpeg62-turbo-dev
   libeigen3-dev libabsl-dev
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
