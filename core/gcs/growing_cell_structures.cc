@@ -356,7 +356,9 @@ void GrowingCellStructures::RecordWin(int slot, float distance2,
                                       const Eigen::Vector2d& position,
                                       int64_t timestamp) {
   Node& n = nodes_[slot];
-  ++n.win_count;
+  // Saturating too: a count loaded from a damaged checkpoint may already be
+  // the largest int64 (found by fuzz/stored_map_fuzzer).
+  if (n.win_count < std::numeric_limits<int64_t>::max()) ++n.win_count;
   // Saturating: one input far from everything (a value of 1e20 squares to
   // inf in float) must not make the cell's error inf, which no checkpoint
   // could store and load again. `!(d < cap)` also catches NaN.
@@ -592,7 +594,7 @@ absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
 
     counter_scale_ *= 1.0 - options_.beta;
     if (counter_scale_ < kMinCounterScale) FoldCounterScale();
-    ++signals_;
+    if (signals_ < std::numeric_limits<int64_t>::max()) ++signals_;
     if (options_.lambda > 0 && signals_ % options_.lambda == 0) {
       const int slot = InsertBetween(timestamp, summary);
       if (slot >= 0) created.push_back({store_.id(slot), slot, -1, 0.0f});

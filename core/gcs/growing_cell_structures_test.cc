@@ -139,6 +139,31 @@ TEST(GrowingCellStructuresTest, HugeInputsLeaveErrorsFiniteAndLoadable) {
   EXPECT_FALSE(GrowingCellStructures::FromState(o, state).ok());
 }
 
+// A checkpoint damaged to the largest counts (fuzz/stored_map_fuzzer wrote
+// INT64_MAX into gcs_nodes.win_count): training saturates them, where ++
+// overflowed (undefined; UBSan aborted, a plain build wrapped to negative).
+TEST(GrowingCellStructuresTest, HugeStoredCountsSaturateInsteadOfOverflowing) {
+  GcsOptions o = SmallOptions(4);
+  o.insertion_distance = 0.0;  // every row wins an existing cell
+  GrowingCellStructures gcs(o);
+  std::mt19937 rng(3);
+  Frame f = RandomFrame(5, 4, rng);
+  ASSERT_TRUE(gcs.Train(f.inputs, f.positions, 1).ok());
+  constexpr int64_t kMax = std::numeric_limits<int64_t>::max();
+  GcsState state = gcs.ExportState();
+  for (Node& n : state.nodes) n.win_count = kMax;
+  state.signals = kMax;
+  GrowingCellStructures loaded = FromStateOrDie(o, state);
+  Frame more = RandomFrame(8, 4, rng);
+  ASSERT_TRUE(loaded.Train(more.inputs, more.positions, 2).ok());
+  const GcsState after = loaded.ExportState();
+  EXPECT_EQ(after.signals, kMax);
+  for (const Node& n : after.nodes) {
+    EXPECT_GE(n.win_count, 1) << "cell " << n.id.value();
+  }
+  EXPECT_TRUE(GrowingCellStructures::FromState(o, after).ok());
+}
+
 TEST(GrowingCellStructuresTest, FirstThreeInputsEverFormTheTriangle) {
   GrowingCellStructures gcs(SmallOptions(2));
   DescriptorMatrix two(2, 2);
