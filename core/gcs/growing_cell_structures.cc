@@ -14,7 +14,10 @@
 #include "core/gcs/gcs_validator.h"
 
 namespace topomap::gcs {
+
 namespace {
+// The largest next cell id FromState accepts (see there).
+constexpr int64_t kMaxNextCellId = int64_t{1} << 62;
 
 // Below this the lazy decay scale is folded into the counters so that the
 // raw counters (incremented by 1 / scale) stay far from overflow.
@@ -792,6 +795,15 @@ absl::StatusOr<GrowingCellStructures> GrowingCellStructures::FromState(
         absl::StrCat("FromState: state dimension ", state.dimension,
                      " != options dimension ", options.dimension));
   }
+  // kMaxNextCellId (2^62) is far more cells than any network makes (one
+  // per signal at most) and far below where next_id_++ overflows: a larger
+  // next_id is a damaged checkpoint (stored_map_fuzzer wrote INT64_MAX into
+  // gcs_state.next_id). A negative cell id likewise (-1 marks a free slot).
+  if (state.next_id < 0 || state.next_id > kMaxNextCellId) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FromState: next_id ", state.next_id, " outside [0, ",
+                     kMaxNextCellId, "]"));
+  }
   if (state.signals < 0 || !(state.counter_scale > 0.0) ||
       !std::isfinite(state.counter_scale)) {
     return absl::InvalidArgumentError(
@@ -802,6 +814,10 @@ absl::StatusOr<GrowingCellStructures> GrowingCellStructures::FromState(
     if (i > 0 && !(state.nodes[i - 1].id < n.id)) {
       return absl::InvalidArgumentError(
           "FromState: nodes are not in strictly ascending id order");
+    }
+    if (n.id.value() < 0) {  // -1 marks a free slot
+      return absl::InvalidArgumentError(
+          absl::StrCat("FromState: cell id ", n.id.value(), " is negative"));
     }
     if (n.id.value() >= state.next_id) {
       return absl::InvalidArgumentError(absl::StrCat(

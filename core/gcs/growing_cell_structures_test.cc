@@ -749,6 +749,25 @@ TEST(GrowingCellStructuresTest, FromStateRejectsBadStates) {
   st.nodes[2].prototype[1] = std::numeric_limits<float>::infinity();
   EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
             absl::StatusCode::kInvalidArgument);
+  // A damaged checkpoint's next_id (stored_map_fuzzer: INT64_MAX, which
+  // the next inserted cell's next_id_++ overflowed) or a negative cell id.
+  st = InsertionState();
+  st.next_id = std::numeric_limits<int64_t>::max();
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  st.next_id = (int64_t{1} << 62) + 1;  // FromState's bound, plus one
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  st.next_id = -1;
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  st = InsertionState();
+  st.nodes[0].id = NodeId(-1);
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  st = InsertionState();
+  st.next_id = int64_t{1} << 62;
+  EXPECT_TRUE(GrowingCellStructures::FromState(o, st).ok());
   st = InsertionState();
   st.nodes[3].neighbours = {NodeId(2)};
   EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
