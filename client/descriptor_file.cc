@@ -328,7 +328,10 @@ absl::StatusOr<DescriptorFile::Frame> ReadFrame(
 // and what makes its YAML parser loop for ever:
 //  * a line that starts with `---` and holds more than blanks (`---- x`
 //    twice, or `--- ] s:e` and a later `10---`, were enough); OpenCV
-//    writes the document marker `---` on a line of its own.
+//    writes the document marker `---` on a line of its own;
+//  * a line without a `:` whose last non-blank character is a `-` right
+//    after another non-blank one (` s: 2` then `abc-`); no key line, number
+//    or sequence item OpenCV writes is one.
 absl::StatusOr<std::string> ParserHazard(const std::string& path) {
   gzFile in = gzopen(path.c_str(), "rb");
   if (in == nullptr) {
@@ -342,6 +345,10 @@ absl::StatusOr<std::string> ParserHazard(const std::string& path) {
   bool in_tag = false, after_equals = false;
   int64_t line = 1, column = 0;  // of `c`, 0-based column
   std::string line_start;        // the first 3 bytes of the line
+  // Of the line so far: whether it has a ':', whether its last non-blank
+  // byte is a '-' right after another non-blank one.
+  bool line_colon = false, word_dash_last = false;
+  char previous = '\n';
   int64_t equals_at = 0;
   std::string hazard;
   while (hazard.empty()) {
@@ -354,6 +361,22 @@ absl::StatusOr<std::string> ParserHazard(const std::string& path) {
         xml = c == '<';
         yaml = c != '<' && c != '{';
       }
+      const bool blank = c == ' ' || c == '\t' || c == '\r';
+      if (c == '\n') {
+        if (yaml && word_dash_last && !line_colon && line_start != "---") {
+          hazard = absl::StrCat("line ", line,
+                                " has no `:` and ends in a word with a `-`");
+          break;
+        }
+        line_colon = word_dash_last = false;
+      } else if (c == ':') {
+        line_colon = true;
+      }
+      if (!blank && c != '\n') {
+        word_dash_last = c == '-' && previous != ' ' && previous != '\t' &&
+                         previous != '\r' && previous != '\n';
+      }
+      previous = c;
       if (c == '\n') {
         ++line;
         column = 0;

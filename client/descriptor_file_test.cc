@@ -453,6 +453,27 @@ TEST(DescriptorFileTest, RefusesWhatMakesTheYamlParserLoop) {
   }
 }
 
+// fuzz/descriptor_file_fuzzer, again: an indented key, then a line without
+// a `:` ending in a word with a `-`, looped for ever too. Values and lines
+// that merely hold such a word are still read.
+TEST(DescriptorFileTest, RefusesALineEndingInAWordWithADash) {
+  for (const char* text :
+       {"%YAML:1.0\n   s:2\nncv-\n", "%YAML:1.0\n s: [1, 2]\nabc--  \r\n"}) {
+    const std::string path = WriteText("dash.yml", text);
+    absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(path, "cam");
+    ASSERT_FALSE(f.ok()) << text;
+    EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(f.status().message()),
+                HasSubstr("line 3 has no `:` and ends in a word with a `-`"));
+  }
+  const std::string yml =
+      WriteText("dash_ok.yml",
+                "%YAML:1.0\n---\nsensor: cam-\nframes:\n  - descriptors: "
+                "!!opencv-matrix\n      rows: 1\n      cols: 1\n      dt: f\n"
+                "      data: [ -1.5e-05 ]\n");
+  EXPECT_TRUE(DescriptorFile::Open(yml, "cam").ok());
+}
+
 TEST(DescriptorFileTest, RejectsDescriptorsLongerThanTheServerTakes) {
   const std::string path = TempPath("wide.yml");
   {
