@@ -480,6 +480,13 @@ absl::StatusOr<engine::MapSnapshot> ReadSnapshotRows(
     for (const engine::SensorConfig& config : sensors) {
       auto it = states.find(config.id.value());
       if (it == states.end()) continue;  // added after the checkpoint
+      // Checked before ReadGcs sizes every prototype by it: a damaged
+      // dimension (stored_map_fuzzer) asked for gigabytes per cell.
+      if (it->second.dimension != config.gcs.dimension) {
+        return absl::DataLossError(absl::StrCat(
+            "gcs_state of sensor ", config.id.value(), ": dimension ",
+            it->second.dimension, " != the sensor's ", config.gcs.dimension));
+      }
       snap.sensors.push_back({config, std::move(it->second)});
     }
   }

@@ -9,6 +9,7 @@
 #include <opencv2/core.hpp>
 #include <thread>
 
+#include "absl/strings/str_cat.h"
 #include "storage/sqlite_db.h"
 #include "storage/test_dir.h"
 #include "storage/test_frames.h"
@@ -333,6 +334,40 @@ TEST(SqliteStoreTest, CheckpointRoundTripsEveryTableBitForBit) {
   EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM gcs_edges WHERE a >= b"), 0);
   EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM place_nodes"), 3);
   EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM place_views"), 1);
+}
+
+// stored_map_fuzzer: a damaged gcs_state.dimension made the load size
+// every prototype by it (1.7e9 floats) before any blob was looked at.
+TEST(SqliteStoreTest, CheckpointWithAnotherGcsDimensionIsDataLoss) {
+  TempDir dir;
+  const std::string path = dir.File("s.db");
+  {
+    auto store = OpenStore(path);
+    CreateTestMap(*store);
+    TestFrame f = MakeFrame(kMap, VehicleId("a"), 0);
+    absl::StatusOr<int64_t> log_id =
+        store->CommitFrame(kMap, f.frame, f.perceptions, f.result);
+    ASSERT_TRUE(log_id.ok()) << log_id.status();
+    ASSERT_TRUE(
+        store->WriteCheckpoint(MakeSnapshot(*store->LoadMap(kMap)), *log_id)
+            .ok());
+  }
+  for (int64_t dimension : {int64_t{1702509133}, int64_t{-3}, int64_t{5}}) {
+    {
+      absl::StatusOr<Database> db = Database::Open(path, {});
+      ASSERT_TRUE(db.ok());
+      ASSERT_TRUE(db->Exec(absl::StrCat("UPDATE gcs_state SET dimension = ",
+                                        dimension, " WHERE sensor = 'cam'"))
+                      .ok());
+    }
+    auto store = OpenStore(path);
+    absl::StatusOr<engine::StoredMap> m = store->LoadMap(kMap);
+    ASSERT_FALSE(m.ok()) << dimension;
+    EXPECT_TRUE(absl::IsDataLoss(m.status())) << m.status();
+    EXPECT_NE(m.status().message().find("gcs_state of sensor cam: dimension"),
+              absl::string_view::npos)
+        << m.status();
+  }
 }
 
 TEST(SqliteStoreTest, CheckpointOfUnknownSensorOrBackwardsIsRefused) {
