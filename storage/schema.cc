@@ -228,7 +228,16 @@ absl::StatusOr<int64_t> ReadSchemaVersion(Database& db) {
       db.QueryInt("SELECT count(*) FROM sqlite_schema WHERE type = 'table' "
                   "AND name = 'schema_version'"));
   if (tables == 0) return 0;
-  return db.QueryInt("SELECT max(version) FROM schema_version");
+  TOPOMAP_ASSIGN_OR_RETURN(
+      const int64_t version,
+      db.QueryInt("SELECT max(version) FROM schema_version"));
+  // MigrateTo indexes the migrations by it (stored_map_fuzzer wrote a
+  // negative one, which read before the list).
+  if (version < 0) {
+    return absl::DataLossError(
+        absl::StrCat("database ", db.path(), " has schema version ", version));
+  }
+  return version;
 }
 
 absl::Status Migrate(Database& db) { return MigrateTo(db, kSchemaVersion); }

@@ -14,7 +14,8 @@ namespace topomap::storage {
 inline constexpr int64_t kSchemaVersion = 5;
 
 // The version recorded in `db` (0 when there is no schema_version table).
-// Reads only. DataLoss when the file is not a database.
+// Reads only. DataLoss when the file is not a database or the recorded
+// version is negative.
 absl::StatusOr<int64_t> ReadSchemaVersion(Database& db);
 
 // Brings `db` to kSchemaVersion: every missing migration runs in ONE

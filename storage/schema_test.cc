@@ -152,6 +152,26 @@ TEST(SchemaTest, NewerSchemaIsRefusedAndTheFileIsNotTouched) {
   EXPECT_FALSE(std::filesystem::exists(path + "-wal"));
 }
 
+// stored_map_fuzzer: a negative version made MigrateTo read the migration
+// list before its start.
+TEST(SchemaTest, NegativeSchemaVersionIsDataLoss) {
+  TempDir dir;
+  const std::string path = dir.File("negative.db");
+  {
+    absl::StatusOr<Database> db = Database::Open(path, {});
+    ASSERT_TRUE(db.ok());
+    ASSERT_TRUE(Migrate(*db).ok());
+    ASSERT_TRUE(db->Exec("UPDATE schema_version SET version = -7").ok());
+  }
+  StoreOptions options;
+  options.path = path;
+  auto store = SqliteStore::Open(options);
+  EXPECT_TRUE(absl::IsDataLoss(store.status())) << store.status();
+  EXPECT_NE(store.status().message().find("schema version -7"),
+            std::string::npos)
+      << store.status();
+}
+
 TEST(SchemaTest, GarbageFileIsDataLoss) {
   TempDir dir;
   const std::string path = dir.File("garbage.db");
