@@ -8,7 +8,11 @@
 #   scripts/sanitize.sh thread [ctest -R regex]    TSan: the unit tests of
 #       core/ and storage/, in build-tsan (absl::Mutex made visible to TSan
 #       by cmake/tsan_absl_mutex.cc; the script tests are not run)
-#   scripts/sanitize.sh all                        both
+#   scripts/sanitize.sh thread-server [ctest -R regex]   TSan: an
+#       instrumented topomapd, server_test and the integration tests (each
+#       starts that topomapd, whose TSan report makes it exit non-zero,
+#       which the tests check), in build-tsan
+#   scripts/sanitize.sh all                        all three
 #
 # Slow: about 3x the time of the normal tests under ASan, 5-15x under TSan.
 # Environment: JOBS (default: nproc); CMAKE_CXX_COMPILER_LAUNCHER=ccache
@@ -25,6 +29,18 @@ core_storage_tests=(se2_residual_test odometry_chain_check_test
   planner_test engine_test fusion_test features_test visual_odometry_test
   common_test localization_test place_graph_test testing_test storage_test
   storage_crash_child)
+
+server_tests=(topomapd server_test rpc_integration_test
+  bad_input_integration_test auth_integration_test
+  concurrency_integration_test restart_integration_test tls_integration_test
+  reflection_integration_test health_integration_test
+  overload_integration_test config_integration_test
+  shutdown_integration_test gcs_options_integration_test
+  hardening_integration_test deployment_integration_test
+  db_file_integration_test frame_run_integration_test
+  read_only_db_integration_test perception_budget_integration_test
+  watch_gap_integration_test watch_memory_integration_test
+  metrics_integration_test)
 
 # Tests that are scripts, not GoogleTest binaries: they need the whole tree
 # (demo_line builds it), Docker or the installed packages.
@@ -47,6 +63,7 @@ run() {
   # Tests of targets not built (thread mode) show up as *_NOT_BUILT.
   local args=(--test-dir "$dir" --output-on-failure -j "$jobs" -E "$exclude")
   if [[ -n "$regex" ]]; then args+=(-R "$regex"); fi
+  if [[ -n "${label:-}" ]]; then args+=(-L "$label"); fi
   ctest "${args[@]}"
 }
 
@@ -69,12 +86,20 @@ case "$mode" in
   thread)
     run thread "$root/build-tsan" "$regex" "${core_storage_tests[@]}"
     ;;
+  thread-server)
+    # Only these targets' tests (labelled), not the core/storage tests
+    # that a thread run may have built in the same folder.
+    label="^(server|integration)$" run thread "$root/build-tsan" "$regex" \
+      "${server_tests[@]}"
+    ;;
   all)
     run address "$root/build-asan" "$regex"
     run thread "$root/build-tsan" "" "${core_storage_tests[@]}"
+    label="^(server|integration)$" run thread "$root/build-tsan" "" \
+      "${server_tests[@]}"
     ;;
   *)
-    echo "usage: scripts/sanitize.sh address|thread|all [ctest -R regex]" >&2
+    echo "usage: scripts/sanitize.sh address|thread|thread-server|all [ctest -R regex]" >&2
     exit 2
     ;;
 esac

@@ -71,4 +71,5 @@ topomap_add_test(NAME server_test
             stream_limiter_test.cc listen_policy_test.cc
             server_metrics_test.cc json_log_format_test.cc
             ingest_summary_test.cc heap_releaser_test.cc
-    LIBS topomap_server_lib)
+    LIBS topomap_server_lib
+    LABELS server)
