@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
 
@@ -80,7 +81,13 @@ absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
       return absl::InvalidArgumentError("tracking state is not finite");
     }
   }
-  if (v[0] < 0 || v[0] > 3 || v[7] < 0 || v[8] < 0 || v[9] < 0) {
+  // The casts below are undefined outside the integers' range (a damaged
+  // checkpoint held -4.6e158 as a timestamp; stored_map_fuzzer).
+  constexpr double kInt64Bound = 9.2e18;  // just below 2^63
+  constexpr double kIntMax = std::numeric_limits<int>::max();
+  if (v[0] < 0 || v[0] > 3 || v[7] < 0 || v[8] < 0 || v[9] < 0 ||
+      std::abs(v[5]) > kInt64Bound || std::abs(v[6]) > kInt64Bound ||
+      v[7] > kIntMax || v[8] > kIntMax) {
     return absl::InvalidArgumentError("tracking state out of range");
   }
   TrackingMemory m;

@@ -63,6 +63,18 @@ TEST(TrackingMemoryTest, DecodesStatesWrittenBeforeTheTrailAndRejectsBadOnes) {
   EXPECT_FALSE(TrackingMemory::Decode(v).ok());
 }
 
+// stored_map_fuzzer: values beyond the integers' range were cast anyway
+// (undefined; UBSan aborted on a timestamp of -4.6e158).
+TEST(TrackingMemoryTest, RejectsValuesBeyondTheIntegersRange) {
+  for (int i : {5, 6, 7, 8}) {
+    std::vector<double> v = TrackingMemory().Encode();
+    v[i] = i < 7 ? -4.6e158 : 1e12;
+    EXPECT_FALSE(TrackingMemory::Decode(v).ok()) << "value " << i;
+    v[i] = 1e9;  // in range for each
+    EXPECT_TRUE(TrackingMemory::Decode(v).ok()) << "value " << i;
+  }
+}
+
 TEST(TrackingMemoryTest, OdometrySincePlaceRoundTripsAndOldStatesDecode) {
   TrackingMemory m;
   m.trail_start = {3};
