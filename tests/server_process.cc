@@ -201,19 +201,23 @@ std::shared_ptr<grpc::Channel> ServerProcess::NewChannel(
 }
 
 bool ServerProcess::Running() {
-  if (pid_ <= 0) return false;
-  int status = 0;
-  if (waitpid(pid_, &status, WNOHANG) == pid_) {
-    pid_ = -1;
-    return false;
+  const pid_t pid = pid_.load();
+  if (pid <= 0) return false;
+  // WNOWAIT: an exited server is left for Stop() (or the destructor) to
+  // reap, so a Stop() on another thread still gets its exit code.
+  siginfo_t info{};
+  if (waitid(P_PID, static_cast<id_t>(pid), &info,
+             WEXITED | WNOHANG | WNOWAIT) != 0) {
+    return false;  // already reaped by Stop()
   }
-  return true;
+  return info.si_pid != pid;
 }
 
 int ServerProcess::Stop(double timeout_s) {
-  if (pid_ <= 0) return -1;
-  kill(pid_, SIGTERM);
-  const int code = WaitExit(pid_, timeout_s);
+  const pid_t pid = pid_.load();
+  if (pid <= 0) return -1;
+  kill(pid, SIGTERM);
+  const int code = WaitExit(pid, timeout_s);
   pid_ = -1;
   return code;
 }

@@ -4,6 +4,7 @@
 #include <grpcpp/grpcpp.h>
 #include <sys/types.h>
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -59,7 +60,7 @@ class ServerProcess {
 
   const std::string& address() const { return address_; }
   int port() const { return port_; }
-  pid_t pid() const { return pid_; }
+  pid_t pid() const { return pid_.load(); }
   const std::string& dir() const { return dir_; }
   std::string db_path() const { return dir_ + "/topomap.db"; }
   std::shared_ptr<grpc::Channel> channel() const { return channel_; }
@@ -80,14 +81,16 @@ class ServerProcess {
 
  private:
   ServerProcess() = default;
-  pid_t pid_ = -1;
+  // Atomic: tests call Stop() on one thread while another polls Running()
+  // or opens channels (ThreadSanitizer, scripts/sanitize.sh thread-server).
+  std::atomic<pid_t> pid_{-1};
   std::string dir_;
   bool own_dir_ = false;
   std::string address_;
   int port_ = 0;
   std::shared_ptr<grpc::ChannelCredentials> credentials_;
   std::shared_ptr<grpc::Channel> channel_;
-  mutable int channels_ = 0;
+  mutable std::atomic<int> channels_{0};
 };
 
 // How a topomapd run that was expected to stop by itself ended.
