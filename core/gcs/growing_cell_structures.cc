@@ -14,7 +14,10 @@
 #include "core/gcs/gcs_validator.h"
 
 namespace topomap::gcs {
+
 namespace {
+// The largest next cell id FromState accepts (see there).
+constexpr int64_t kMaxNextCellId = int64_t{1} << 62;
 
 // Below this the lazy decay scale is folded into the counters so that the
 // raw counters (incremented by 1 / scale) stay far from overflow.
@@ -415,7 +418,9 @@ void GrowingCellStructures::RecordWin(int slot, float distance2,
                                       const Eigen::Vector2d& position,
                                       int64_t timestamp) {
   Node& n = nodes_[slot];
-  ++n.win_count;
+  // Saturating too: a count loaded from a damaged checkpoint may already be
+  // the largest int64 (found by fuzz/stored_map_fuzzer).
+  if (n.win_count < std::numeric_limits<int64_t>::max()) ++n.win_count;
   // Saturating: one input far from everything (a value of 1e20 squares to
   // inf in float) must not make the cell's error inf, which no checkpoint
   // could store and load again. `!(d < cap)` also catches NaN.
@@ -651,7 +656,7 @@ absl::StatusOr<TrainSummary> GrowingCellStructures::Train(
 
     counter_scale_ *= 1.0 - options_.beta;
     if (counter_scale_ < kMinCounterScale) FoldCounterScale();
-    ++signals_;
+    if (signals_ < std::numeric_limits<int64_t>::max()) ++signals_;
     if (options_.lambda > 0 && signals_ % options_.lambda == 0) {
       const int slot = InsertBetween(timestamp, summary);
       if (slot >= 0) created.push_back({store_.id(slot), slot, -1, 0.0f});
@@ -849,6 +854,15 @@ absl::StatusOr<GrowingCellStructures> GrowingCellStructures::FromState(
         absl::StrCat("FromState: state dimension ", state.dimension,
                      " != options dimension ", options.dimension));
   }
+  // kMaxNextCellId (2^62) is far more cells than any network makes (one
+  // per signal at most) and far below where next_id_++ overflows: a larger
+  // next_id is a damaged checkpoint (stored_map_fuzzer wrote INT64_MAX into
+  // gcs_state.next_id). A negative cell id likewise (-1 marks a free slot).
+  if (state.next_id < 0 || state.next_id > kMaxNextCellId) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("FromState: next_id ", state.next_id, " outside [0, ",
+                     kMaxNextCellId, "]"));
+  }
   if (state.signals < 0 || !(state.counter_scale > 0.0) ||
       !std::isfinite(state.counter_scale)) {
     return absl::InvalidArgumentError(
@@ -859,6 +873,10 @@ absl::StatusOr<GrowingCellStructures> GrowingCellStructures::FromState(
     if (i > 0 && !(state.nodes[i - 1].id < n.id)) {
       return absl::InvalidArgumentError(
           "FromState: nodes are not in strictly ascending id order");
+    }
+    if (n.id.value() < 0) {  // -1 marks a free slot
+      return absl::InvalidArgumentError(
+          absl::StrCat("FromState: cell id ", n.id.value(), " is negative"));
     }
     if (n.id.value() >= state.next_id) {
       return absl::InvalidArgumentError(absl::StrCat(

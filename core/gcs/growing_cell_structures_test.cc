@@ -139,6 +139,31 @@ TEST(GrowingCellStructuresTest, HugeInputsLeaveErrorsFiniteAndLoadable) {
   EXPECT_FALSE(GrowingCellStructures::FromState(o, state).ok());
 }
 
+// A checkpoint damaged to the largest counts (fuzz/stored_map_fuzzer wrote
+// INT64_MAX into gcs_nodes.win_count): training saturates them, where ++
+// overflowed (undefined; UBSan aborted, a plain build wrapped to negative).
+TEST(GrowingCellStructuresTest, HugeStoredCountsSaturateInsteadOfOverflowing) {
+  GcsOptions o = SmallOptions(4);
+  o.insertion_distance = 0.0;  // every row wins an existing cell
+  GrowingCellStructures gcs(o);
+  std::mt19937 rng(3);
+  Frame f = RandomFrame(5, 4, rng);
+  ASSERT_TRUE(gcs.Train(f.inputs, f.positions, 1).ok());
+  constexpr int64_t kMax = std::numeric_limits<int64_t>::max();
+  GcsState state = gcs.ExportState();
+  for (Node& n : state.nodes) n.win_count = kMax;
+  state.signals = kMax;
+  GrowingCellStructures loaded = FromStateOrDie(o, state);
+  Frame more = RandomFrame(8, 4, rng);
+  ASSERT_TRUE(loaded.Train(more.inputs, more.positions, 2).ok());
+  const GcsState after = loaded.ExportState();
+  EXPECT_EQ(after.signals, kMax);
+  for (const Node& n : after.nodes) {
+    EXPECT_GE(n.win_count, 1) << "cell " << n.id.value();
+  }
+  EXPECT_TRUE(GrowingCellStructures::FromState(o, after).ok());
+}
+
 TEST(GrowingCellStructuresTest, FirstThreeInputsEverFormTheTriangle) {
   GrowingCellStructures gcs(SmallOptions(2));
   DescriptorMatrix two(2, 2);
@@ -724,6 +749,25 @@ TEST(GrowingCellStructuresTest, FromStateRejectsBadStates) {
   st.nodes[2].prototype[1] = std::numeric_limits<float>::infinity();
   EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
             absl::StatusCode::kInvalidArgument);
+  // A damaged checkpoint's next_id (stored_map_fuzzer: INT64_MAX, which
+  // the next inserted cell's next_id_++ overflowed) or a negative cell id.
+  st = InsertionState();
+  st.next_id = std::numeric_limits<int64_t>::max();
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  st.next_id = (int64_t{1} << 62) + 1;  // FromState's bound, plus one
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  st.next_id = -1;
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  st = InsertionState();
+  st.nodes[0].id = NodeId(-1);
+  EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  st = InsertionState();
+  st.next_id = int64_t{1} << 62;
+  EXPECT_TRUE(GrowingCellStructures::FromState(o, st).ok());
   st = InsertionState();
   st.nodes[3].neighbours = {NodeId(2)};
   EXPECT_EQ(GrowingCellStructures::FromState(o, st).status().code(),
