@@ -345,6 +345,28 @@ TEST_F(MapEngineTest, LocalizeRefusesSeabedJoinedOnlyByDeadReckoning) {
   }
 }
 
+// A vehicle placed by a pose prior on every frame (another system says
+// where it is) breaks its odometry chain at each of them: each of its
+// places is a root of the position bounds, so Localize answers there.
+TEST_F(MapEngineTest, LocalizeAnswersOnAMapLaidAtPosePriors) {
+  MapEngine engine;
+  const MapId map("priors");
+  CreateMap(engine, map);
+  for (int i = 0; i < 12; ++i) {
+    const Pose2d at{1.0 + 0.2 * i, 5.0, 0.0};
+    FrameInput f = Frame(map, "auv", i, at);
+    f.pose_prior = at;
+    ASSERT_TRUE(engine.Ingest(f).ok());
+  }
+  LocalizeRequest request;
+  request.map = map;
+  request.observations = Frame(map, "x", 1000, {2.2, 5.0, 0.0}).observations;
+  auto fix = engine.Localize(request);
+  ASSERT_TRUE(fix.ok()) << fix.status();
+  EXPECT_LT(Distance(fix->pose, Pose2d{2.2, 5.0, 0.0}), 0.05);
+  EXPECT_LT(fix->map_position_sigma_m, 0.01);
+}
+
 // False revisits injected into a real run (issue 15), the two kinds the
 // issue names, during the second lap: two frames in a row that show the
 // seabed 0.93 m back along the loop (a frame of one place labelled as
