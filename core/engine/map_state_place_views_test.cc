@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <opencv2/core.hpp>
 
 #include "core/engine/map_state.h"
@@ -122,6 +123,17 @@ TEST_F(MapStatePlaceViewsTest, TheSecondLapLocalisesAgainstTheFirstLapsViews) {
       blank.place_views.front().second.texture = features::DenseTexture();
       EXPECT_EQ(MapState::FromSnapshot(blank).status().code(),
                 absl::StatusCode::kFailedPrecondition);
+      // Counters a frame would overflow (found by stored_map_fuzzer).
+      for (int64_t bad : {std::numeric_limits<int64_t>::max(), int64_t{-1}}) {
+        MapSnapshot counted = snapshot;
+        counted.frames = bad;
+        EXPECT_EQ(MapState::FromSnapshot(counted).status().code(),
+                  absl::StatusCode::kFailedPrecondition);
+        counted = snapshot;
+        counted.next_place_id = bad;
+        EXPECT_EQ(MapState::FromSnapshot(counted).status().code(),
+                  absl::StatusCode::kFailedPrecondition);
+      }
     }
     const IngestResult r = Apply(*state, k);
     if (restored != nullptr && k < kCut + 10) {

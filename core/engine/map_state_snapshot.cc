@@ -64,6 +64,16 @@ MapSnapshot MapState::Export() const {
 
 absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
     const MapSnapshot& snap) {
+  // Counters that only ever count up by one: far beyond any map's (2^62),
+  // or negative, is a damaged checkpoint, refused before ++ overflows
+  // (stored_map_fuzzer wrote INT64_MAX into the frame count).
+  constexpr int64_t kMaxCount = int64_t{1} << 62;
+  if (snap.frames < 0 || snap.frames > kMaxCount || snap.next_place_id < 0 ||
+      snap.next_place_id > kMaxCount) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "snapshot of map '", snap.id.value(), "': frame count ", snap.frames,
+        " or next place id ", snap.next_place_id, " outside [0, 2^62]"));
+  }
   TOPOMAP_ASSIGN_OR_RETURN(std::unique_ptr<MapState> state,
                            Create(snap.id, snap.options));
   for (const SensorSnapshot& s : snap.sensors) {
