@@ -47,7 +47,11 @@ server_tests=(topomapd server_test rpc_integration_test
 script_tests="demo_line|deployment_scripts|docker_config_test|python_client_test|runtime_packages_test"
 
 run() {
-  local sanitizer="$1" dir="$2" regex="$3" exclude="NOT_BUILT"
+  # runtime_packages_test checks the binaries' shared libraries against the
+  # runtime package list: an instrumented binary links libasan / libtsan,
+  # which no deployment installs, so it fails there by design.
+  local sanitizer="$1" dir="$2" regex="$3"
+  local exclude="NOT_BUILT|runtime_packages_test"
   shift 3
   # Thread mode builds some targets only; the script tests would build or
   # look for the rest.
