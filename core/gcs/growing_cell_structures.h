@@ -4,10 +4,10 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <optional>
-#include <limits>
 #include <vector>
 
 #include "absl/container/btree_map.h"
