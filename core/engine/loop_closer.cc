@@ -10,16 +10,6 @@
 
 namespace topomap::engine {
 
-double ConstraintChi2(const optimization::PoseConstraint& c, const Pose2d& from,
-                      const Pose2d& to) {
-  // The optimiser's residual (core/optimization/se2_residual.h): the
-  // difference in `from`'s frame, the heading's wrapped.
-  const Pose2d seen = Between(from, to);
-  const Eigen::Vector3d v(seen.x - c.measurement.x, seen.y - c.measurement.y,
-                          WrapAngle(seen.heading - c.measurement.heading));
-  return v.dot(c.information * v);
-}
-
 namespace {
 constexpr double kFormat = 1.0;
 constexpr size_t kHeader = 17;  // format, counters, stats, pending, count
@@ -161,7 +151,8 @@ void LoopCloser::Add(const optimization::PoseConstraint& constraint,
   const map::Place* to = places.place(constraint.to);
   if (from == nullptr || to == nullptr) return;
   state_.constraints.push_back(constraint);
-  state_.chi2_since += ConstraintChi2(constraint, from->pose, to->pose);
+  state_.chi2_since +=
+      optimization::ConstraintChi2(constraint, from->pose, to->pose);
   Relax(constraint);
   if (constraint.kind == optimization::ConstraintKind::kLoop) {
     ++state_.loops_since;

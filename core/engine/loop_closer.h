@@ -172,10 +172,6 @@ std::vector<double> EncodeLoopClosureState(const LoopClosureState& state);
 absl::StatusOr<LoopClosureState> DecodeLoopClosureState(
     absl::Span<const double> v);
 
-// e^T information e of `c` at the poses of `from` and `to`.
-double ConstraintChi2(const optimization::PoseConstraint& c, const Pose2d& from,
-                      const Pose2d& to);
-
 template <typename Exists>
 void LoopCloser::RestoreAnchors(const map::PlaceGraph& places,
                                 const std::vector<SensorId>& sensor_ids,

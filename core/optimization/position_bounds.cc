@@ -14,7 +14,10 @@ namespace {
 
 constexpr double kMaxHeadingVariance = std::numbers::pi * std::numbers::pi;
 
-double LoopChi2(const PoseConstraint& c, const Pose2d& from, const Pose2d& to) {
+}  // namespace
+
+double ConstraintChi2(const PoseConstraint& c, const Pose2d& from,
+                      const Pose2d& to) {
   // The optimiser's residual (se2_residual.h): the difference in `from`'s
   // frame, the heading's wrapped.
   const Pose2d seen = Between(from, to);
@@ -22,8 +25,6 @@ double LoopChi2(const PoseConstraint& c, const Pose2d& from, const Pose2d& to) {
                           WrapAngle(seen.heading - c.measurement.heading));
   return v.dot(c.information * v);
 }
-
-}  // namespace
 
 PositionBound Propagate(const PositionBound& from, const PoseConstraint& c) {
   if (!from.known()) return {};
@@ -58,7 +59,7 @@ std::vector<PositionBound> PositionBounds(
       continue;
     }
     if (c.kind == ConstraintKind::kLoop &&
-        !(LoopChi2(c, nodes[a->second].pose, nodes[b->second].pose) <=
+        !(ConstraintChi2(c, nodes[a->second].pose, nodes[b->second].pose) <=
           max_loop_chi2)) {
       continue;
     }

@@ -39,6 +39,12 @@ struct PositionBound {
   bool known() const { return position_variance < kUnknown; }
 };
 
+// e^T information e of `c` at the poses of `from` and `to` (the optimiser's
+// residual, se2_residual.h: the difference in `from`'s frame, the heading's
+// wrapped).
+double ConstraintChi2(const PoseConstraint& c, const Pose2d& from,
+                      const Pose2d& to);
+
 // `from`'s bound carried along `c`, in either direction.
 PositionBound Propagate(const PositionBound& from, const PoseConstraint& c);
 
