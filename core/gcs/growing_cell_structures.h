@@ -120,14 +120,9 @@ class GrowingCellStructures {
   // A box holding more than this share of the cells is searched globally.
   static constexpr double kLocalSearchMaxShare = 0.5;
   // From this many cells on FindBestMatchesIndexed goes through the
-  // approximate index. BM_Relocalize (docs/EVALUATION.md) measured the
-  // crossover with the exact scan at about 20k cells, but the index is off
-  // by default: under AddressSanitizer, re-adding a moved prototype
-  // (AnnIndex::Add from SyncMovedPrototypes, inside hnswlib's
-  // searchBaseLayer) reads past a heap buffer (AnnIndexTest), and a map
-  // must not run that in the server until it is fixed. Tests lower it
-  // (SetAnnMinCellsForTesting).
-  static constexpr int kAnnMinCells = std::numeric_limits<int>::max();
+  // approximate index: BM_Relocalize (docs/EVALUATION.md) measured the
+  // exact scan and the index at 1k, 100k and 1M cells.
+  static constexpr int kAnnMinCells = 20000;
 
   // Aborts the process if `options` is invalid; use Create to get a status.
   explicit GrowingCellStructures(const GcsOptions& options);
