@@ -37,6 +37,7 @@ runtime_packages=(
   libopencv-video406
   libgrpc++1.51 libprotobuf32 libabsl20220623 libsqlite3-0 libspdlog1.10 libfmt9
   libssl3 libprometheus-cpp-core1.0 libprometheus-cpp-pull1.0
+  libcpp-httplib0.11
   libceres3 libjpeg62-turbo
 )
 

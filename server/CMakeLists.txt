@@ -3,6 +3,25 @@ find_package(spdlog REQUIRED)
 find_package(gRPC CONFIG QUIET)
 find_package(OpenSSL REQUIRED)  # TLS file checks; gRPC links it anyway
 find_package(prometheus-cpp CONFIG REQUIRED)  # --metrics-listen
+find_package(nlohmann_json 3 REQUIRED)          # --http-listen's JSON
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+
+# The operator page's files, embedded into topomapd (server/web/).
+set(_web_assets
+    ${CMAKE_CURRENT_SOURCE_DIR}/web/index.html
+    ${CMAKE_CURRENT_SOURCE_DIR}/web/app.js
+    ${CMAKE_CURRENT_SOURCE_DIR}/web/style.css)
+set(_web_header ${CMAKE_CURRENT_BINARY_DIR}/generated/server/web/web_assets.h)
+# '|' between the files: a ';' list would be split into separate arguments.
+string(REPLACE ";" "|" _web_assets_arg "${_web_assets}")
+add_custom_command(
+    OUTPUT ${_web_header}
+    COMMAND ${CMAKE_COMMAND} -DOUTPUT=${_web_header} "-DASSETS=${_web_assets_arg}"
+            -P ${CMAKE_SOURCE_DIR}/cmake/EmbedAssets.cmake
+    DEPENDS ${_web_assets} ${CMAKE_SOURCE_DIR}/cmake/EmbedAssets.cmake
+    COMMENT "Embedding the operator page (server/web/)"
+    VERBATIM)
 
 # The SQLite store comes from storage/ (another part of the tree); without
 # it the server keeps maps in memory (BackupMap is FAILED_PRECONDITION).
@@ -42,11 +61,16 @@ add_library(topomap_server_lib STATIC
     tls_files.cc
     token_authorizer.cc
     topomap_server.cc
-    watch_hub.cc)
+    watch_hub.cc
+    web/http_front.cc
+    web/web_json.cc
+    ${_web_header})
+target_include_directories(topomap_server_lib PRIVATE
+    ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_link_libraries(topomap_server_lib PUBLIC
     topomap_engine topomap_proto topomap_health_proto topomap_common
     gRPC::grpc++ gRPC::grpc++_reflection spdlog::spdlog OpenSSL::Crypto
-    prometheus-cpp::pull
+    prometheus-cpp::pull nlohmann_json::nlohmann_json PkgConfig::HTTPLIB
     absl::status absl::statusor absl::strings)
 if(TOPOMAP_SERVER_WITH_STORAGE)
   target_link_libraries(topomap_server_lib PUBLIC topomap_storage)
@@ -71,5 +95,10 @@ topomap_add_test(NAME server_test
             stream_limiter_test.cc listen_policy_test.cc
             server_metrics_test.cc json_log_format_test.cc
             ingest_summary_test.cc heap_releaser_test.cc
+    LIBS topomap_server_lib
+    LABELS server)
+
+topomap_add_test(NAME web_test
+    SOURCES web/web_json_test.cc web/http_front_test.cc
     LIBS topomap_server_lib
     LABELS server)

@@ -33,12 +33,12 @@ bool IsLoopbackListen(absl::string_view listen) {
 }
 
 absl::Status CheckListenPolicy(absl::string_view listen, bool tokens_enabled,
-                               bool allow_insecure) {
+                               bool allow_insecure, absl::string_view flag) {
   if (tokens_enabled || allow_insecure || IsLoopbackListen(listen)) {
     return absl::OkStatus();
   }
   return absl::FailedPreconditionError(absl::StrCat(
-      "--listen ", listen,
+      flag, " ", listen,
       " is reachable from the network and no --tokens file is given: "
       "anyone who can connect could read, change and delete every map. "
       "Give --tokens FILE (lines '<token> read|write'), listen on "

@@ -17,9 +17,11 @@ bool IsLoopbackListen(absl::string_view listen);
 // topomapd's start-up rule (issue 17 item 5): a server reachable from the
 // network must ask for tokens. OK when `listen` is loopback, when tokens are
 // on, or when the operator said --allow-insecure; otherwise
-// FailedPrecondition with a message naming the address and both ways out.
+// FailedPrecondition with a message naming the flag (`flag`: --listen, or
+// --http-listen for the operator page), the address and both ways out.
 absl::Status CheckListenPolicy(absl::string_view listen, bool tokens_enabled,
-                               bool allow_insecure);
+                               bool allow_insecure,
+                               absl::string_view flag = "--listen");
 
 }  // namespace topomap::server
 

@@ -33,5 +33,16 @@ TEST(ListenPolicyTest, NetworkNeedsTokensOrAllowInsecure) {
   EXPECT_TRUE(CheckListenPolicy("127.0.0.1:50051", false, false).ok());
 }
 
+TEST(ListenPolicyTest, TheMessageNamesTheFlag) {
+  EXPECT_EQ(CheckListenPolicy("0.0.0.0:1", false, false)
+                .message()
+                .rfind("--listen 0.0.0.0:1", 0),
+            0u);
+  EXPECT_EQ(CheckListenPolicy("0.0.0.0:1", false, false, "--http-listen")
+                .message()
+                .rfind("--http-listen 0.0.0.0:1", 0),
+            0u);
+}
+
 }  // namespace
 }  // namespace topomap::server

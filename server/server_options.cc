@@ -105,6 +105,21 @@ absl::Status ServerOptions::Validate() const {
                  absl::StrCat("'", metrics_listen, "' is not HOST:PORT"));
     }
   }
+  if (!http_listen.empty()) {
+    const size_t c = http_listen.rfind(':');
+    int p = -1;
+    if (c == std::string::npos || c == 0 ||
+        !absl::SimpleAtoi(http_listen.substr(c + 1), &p) || p < 0 ||
+        p > 65535) {
+      return Bad("http-listen",
+                 absl::StrCat("'", http_listen, "' is not HOST:PORT"));
+    }
+    if (absl::Status s = CheckListenPolicy(http_listen, !tokens.empty(),
+                                           allow_insecure, "--http-listen");
+        !s.ok()) {
+      return s;
+    }
+  }
   if (!tokens.empty() && !Readable(tokens)) {
     return Bad("tokens", absl::StrCat("cannot read ", tokens));
   }
@@ -191,6 +206,9 @@ int ParseServerOptions(int argc, char** argv, ServerOptions* o) {
   app.add_option("--metrics-listen", o->metrics_listen,
                  "HOST:PORT for Prometheus metrics at /metrics (plain HTTP, "
                  "no tokens); unset = off");
+  app.add_option("--http-listen", o->http_listen,
+                 "HOST:PORT for the operator page in a browser and its JSON "
+                 "API (plain HTTP; read tokens with --tokens); unset = off");
   app.add_option("--tokens", o->tokens,
                  "Tokens file, lines '<token> read|write'; enables auth");
   app.add_option("--backup-dir", o->backup_dir,

@@ -51,6 +51,9 @@ struct ServerOptions {
   // HOST:PORT of the Prometheus endpoint (/metrics, plain HTTP, no
   // tokens); empty = off.
   std::string metrics_listen;
+  // HOST:PORT of the operator page and its JSON API (server/web/, plain
+  // HTTP; read tokens when --tokens is given); empty = off.
+  std::string http_listen;
   std::string tokens;  // tokens file; empty = no auth
   // BackupMap writes its files here, by plain name, mode 0600; empty =
   // BackupMap is off (FAILED_PRECONDITION; DownloadBackup still works).

@@ -58,5 +58,25 @@ TEST(ServerOptionsTest, PerceptionMemoryBudget) {
   EXPECT_EQ(o.perception_memory_mb, 512);
 }
 
+TEST(ServerOptionsTest, HttpListenIsOffByDefaultAndChecked) {
+  ServerOptions o;
+  EXPECT_EQ(o.http_listen, "");
+  EXPECT_EQ(Parse({"--http-listen", "127.0.0.1:8080"}, &o), -1);
+  EXPECT_EQ(o.http_listen, "127.0.0.1:8080");
+  ServerOptions bad;
+  bad.http_listen = "8080";
+  EXPECT_NE(bad.Validate().message().find("http-listen"), std::string::npos);
+  // Reachable from the network: tokens or --allow-insecure, as --listen.
+  ServerOptions open;
+  open.http_listen = "0.0.0.0:8080";
+  const absl::Status refused = open.Validate();
+  EXPECT_EQ(refused.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(refused.message().find("--http-listen 0.0.0.0:8080"),
+            std::string::npos)
+      << refused;
+  open.allow_insecure = true;
+  EXPECT_TRUE(open.Validate().ok()) << open.Validate();
+}
+
 }  // namespace
 }  // namespace topomap::server

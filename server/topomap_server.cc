@@ -231,6 +231,15 @@ absl::Status TopomapServer::Init() {
     logger_->info("metrics at http://{}:{}/metrics", m.substr(0, m.rfind(':')),
                   metrics_->port());
   }
+  if (!options_.http_listen.empty()) {
+    web::HttpFrontOptions http;
+    http.listen = options_.http_listen;
+    TOPOMAP_ASSIGN_OR_RETURN(http_, web::HttpFront::Start(http, ctx_));
+    const std::string& h = options_.http_listen;
+    logger_->info("operator page at http://{}:{}/{}", h.substr(0, h.rfind(':')),
+                  http_->port(),
+                  authorizer_.enabled() ? " (read token required)" : "");
+  }
   if (options_.reflection)
     grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   TOPOMAP_ASSIGN_OR_RETURN(auto creds, Credentials(options_));
@@ -329,6 +338,9 @@ void TopomapServer::Shutdown() {
     reaper_cv_.notify_all();
     idle_reaper_.join();
   }
+  // The page's event streams end within 200 ms; nothing of the page is
+  // acknowledged work, so it goes first.
+  if (http_ != nullptr) http_->Stop();
   if (server_ != nullptr) {
     logger_->info("shutting down: draining calls (up to {} s)",
                   options_.drain_seconds);
@@ -386,6 +398,7 @@ void TopomapServer::Shutdown() {
   if (health_ != nullptr) health_->Stop();
   // The metrics' scrapes and the summary read the engine: both go first.
   metrics_.reset();
+  http_.reset();
   summary_.reset();
   engine_.reset();
   observed_ = nullptr;

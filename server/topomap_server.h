@@ -28,6 +28,7 @@
 #include "server/server_options.h"
 #include "server/service_context.h"
 #include "server/stream_limiter.h"
+#include "server/web/http_front.h"
 #include "spdlog/logger.h"
 
 namespace topomap::server {
@@ -96,6 +97,8 @@ class TopomapServer {
   std::unique_ptr<HealthService> health_service_;  // outlives server_
   std::unique_ptr<grpc::Server> server_;
   std::unique_ptr<HealthMonitor> health_;
+  // --http-listen (null = off): reads engine_ and hub_, stops before them.
+  std::unique_ptr<web::HttpFront> http_;
   int port_ = 0;
   bool shut_down_ = false;
 };
