@@ -28,6 +28,7 @@ build_packages=(
   python3 python3-grpcio python3-protobuf python3-numpy python3-opencv
   python3-matplotlib
   docker-compose
+  chromium
 )
 
 runtime_packages=(

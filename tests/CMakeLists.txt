@@ -62,6 +62,17 @@ topomap_add_test(NAME metrics_integration_test
     TIMEOUT 240)
 add_dependencies(metrics_integration_test topomapd)
 
+# The operator page (--http-listen) in a real headless Chromium, over the
+# DevTools protocol on a pipe; skipped when chromium is not installed.
+find_package(nlohmann_json 3 REQUIRED)
+topomap_add_test(NAME web_integration_test
+    SOURCES web_test.cc headless_chromium.cc
+    LIBS topomap_test_support topomap_client PkgConfig::HTTPLIB
+         nlohmann_json::nlohmann_json
+    LABELS integration
+    TIMEOUT 240)
+add_dependencies(web_integration_test topomapd)
+
 if(TARGET deployment_integration_test)
   target_compile_definitions(deployment_integration_test PRIVATE
       TOPOMAP_VERSION="${PROJECT_VERSION}")

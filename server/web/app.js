@@ -24,7 +24,8 @@
   // The map being shown.
   let model = emptyModel('');
   // Screen = world * scale + offset (pixels per metre; pixels).
-  const view = {scale: 100, tx: 40, ty: 40, fitted: false};
+  // `auto`: the view follows the map as it grows, until the user pans or zooms.
+  const view = {scale: 100, tx: 40, ty: 40, fitted: false, auto: true};
   let source = null;          // the EventSource
   let changes = 0;            // changes received over SSE for this map
   let connState = 'connecting';
@@ -71,7 +72,7 @@
     for (const m of list.maps) {
       const o = document.createElement('option');
       o.value = m.id;
-      o.textContent = m.id + ' (' + m.frames + ' frames)';
+      o.textContent = m.id;
       select.appendChild(o);
     }
     for (const u of list.unavailable) {
@@ -98,6 +99,7 @@
     model = emptyModel(map);
     changes = 0;
     view.fitted = false;
+    view.auto = true;
     pathSel.from = pathSel.to = pathSel.result = null;
     pathSel.error = '';
     setState('connecting');
@@ -148,7 +150,7 @@
     // Changes that arrived while the graph was on its way.
     for (const c of pending) applyChange(c);
     model.pending = null;
-    if (!view.fitted) fit();
+    if (!view.fitted || view.auto) fit();
     queueRender();
   }
 
@@ -194,7 +196,7 @@
     for (const e of c.edges) addEdge(model, e);
     // A closed loop moved everything; loop constraints and cells are read
     // with the graph: re-read now and then while frames arrive.
-    if (!view.fitted) fit();
+    if (!view.fitted || view.auto) fit();
     if (c.map_optimized) scheduleReload(0);
     else if (Date.now() - lastLoad > REFRESH_MS) scheduleReload(0);
     queueRender();
@@ -404,7 +406,10 @@
   window.addEventListener('mousemove', (e) => {
     if (!drag) return;
     const dx = e.clientX - drag.x, dy = e.clientY - drag.y;
-    if (Math.abs(dx) + Math.abs(dy) > 3) drag.moved = true;
+    if (Math.abs(dx) + Math.abs(dy) > 3) {
+      drag.moved = true;
+      view.auto = false;
+    }
     view.tx = drag.tx + dx;
     view.ty = drag.ty + dy;
     queueRender();
@@ -426,9 +431,13 @@
     view.tx = mx - (mx - view.tx) * f;
     view.ty = my - (my - view.ty) * f;
     view.scale *= f;
+    view.auto = false;
     queueRender();
   }, {passive: false});
-  $('fit').addEventListener('click', fit);
+  $('fit').addEventListener('click', () => {
+    view.auto = true;
+    fit();
+  });
   select.addEventListener('change', () => openMap(select.value));
   cellsBox.addEventListener('change', () => scheduleReload(0));
   window.addEventListener('resize', queueRender);
