@@ -57,8 +57,9 @@ nlohmann::json ChangeJson(const v1::MapChange& change);
 nlohmann::json PathJson(const planning::PathResult& path);
 
 // {"error": message, "code": "NOT_FOUND"} and the HTTP status for it
-// (InvalidArgument 400, Unauthenticated 401, PermissionDenied 403, NotFound
-// 404, ResourceExhausted 429, FailedPrecondition 409, Unavailable 503, the
+// (InvalidArgument and OutOfRange 400, Unauthenticated 401,
+// PermissionDenied 403, NotFound 404, FailedPrecondition and AlreadyExists
+// 409, ResourceExhausted 429, Unavailable 503, DeadlineExceeded 504, the
 // rest 500).
 nlohmann::json ErrorJson(const absl::Status& status);
 int HttpStatus(absl::StatusCode code);
