@@ -24,10 +24,18 @@
 // to others); max_frame, which timed frame took max_ms. Counters: cells (at
 // the start), localized (share of timed frames that localised), fixture_s
 // (building the map).
-// BM_CheckpointExport/N: MapState::Export, which MapEngine::CheckpointLocked
-// runs under the writer lock (then writes the whole snapshot, still under
-// it) every EngineOptions::checkpoint_every_frames frames: the map's longest
-// lock hold by far at 1M cells, and O(cells) (docs/EVALUATION.md).
+// BM_CheckpointExport/N: MapState::Export, the copy a full checkpoint takes
+// under the writer lock: O(cells) (docs/EVALUATION.md).
+// BM_CheckpointAfterChange/N/I: one checkpoint of the N-cell map after
+// kChangeFrames (500, EngineOptions::checkpoint_every_frames) tracking
+// frames of change, written to a SqliteStore on disk that holds the map as
+// it was before them. I = 0: full (MapState::Export, then
+// SqliteStore::WriteCheckpoint of every row); I = 1: incremental
+// (MapState::TakeCheckpoint with the default share: the changed rows, then
+// WriteCheckpointDelta). Counters: lock_ms, what MapEngine holds the
+// writer lock for (the copy); write_ms, the store write after it (without
+// the lock since the incremental checkpoints); delta_cells (changed +
+// removed cells in the delta, 0 for a full one); cells.
 // BM_TrainWithFold/N/1: GrowingCellStructures::Train of one perceived frame
 // on the sensor map alone (the real cells' region), with beta = 0.5 so that
 // the lazy decay's scale underflows and is folded into every cell once per
@@ -55,14 +63,17 @@
 #include <faiss/IndexIVFFlat.h>
 #include <omp.h>
 #include <time.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <memory>
 #include <numeric>
 #include <random>
+#include <string>
 
 #include "core/engine/map_state.h"
 #include "core/features/allocator_tuning.h"
@@ -71,6 +82,7 @@
 #include "core/testing/image_encoding.h"
 #include "core/testing/synthetic_seabed.h"
 #include "core/testing/trajectories.h"
+#include "storage/sqlite_store.h"
 
 namespace topomap {
 namespace {
@@ -286,6 +298,69 @@ void BM_CheckpointExport(benchmark::State& bench) {
   }
   bench.counters["cells"] = static_cast<double>(cells);
 }
+constexpr int kChangeFrames = 500;
+
+void BM_CheckpointAfterChange(benchmark::State& bench) {
+  const Fixture& f = MakeFixture(static_cast<int>(bench.range(0)));
+  const bool incremental = bench.range(1) != 0;
+  auto state = engine::MapState::FromSnapshot(f.snapshot).value();
+  const std::string path =
+      "/tmp/topomap_scale_bench_" + std::to_string(getpid()) + ".db";
+  double lock_s = 0.0, write_s = 0.0;
+  int64_t delta_cells = 0;
+  {
+    storage::StoreOptions options;
+    options.path = path;
+    auto store = storage::SqliteStore::Open(options).value();
+    std::vector<engine::SensorConfig> sensors;
+    for (const auto& s : f.snapshot.sensors) sensors.push_back(s.config);
+    if (!store->CreateMapWithSensors(f.snapshot.id, f.snapshot.options, sensors)
+             .ok() ||
+        !store->WriteCheckpoint(f.snapshot, 0).ok()) {
+      std::abort();
+    }
+    int64_t sequence = 0;
+    engine::FrameInput first = Frame("tracker", sequence++);
+    first.pose_prior = Stretch()[0];
+    if (!state->Apply(first, {f.perceptions[0]}, nullptr).ok()) std::abort();
+    for (auto _ : bench) {
+      bench.PauseTiming();
+      for (int i = 0; i < kChangeFrames; ++i, ++sequence) {
+        auto r = state->Apply(Frame("tracker", sequence),
+                              {f.perceptions[PoseOf(sequence)]}, nullptr);
+        if (!r.ok()) std::abort();
+      }
+      bench.ResumeTiming();
+      const auto t0 = std::chrono::steady_clock::now();
+      const engine::MapCheckpoint c = state->TakeCheckpoint(
+          !incremental, engine::EngineOptions().checkpoint_delta_max_share);
+      const auto t1 = std::chrono::steady_clock::now();
+      const absl::Status written =
+          c.full ? store->WriteCheckpoint(*c.full, 0)
+                 : store->WriteCheckpointDelta(c.delta, 0);
+      const auto t2 = std::chrono::steady_clock::now();
+      if (!written.ok()) {
+        bench.SkipWithError(std::string(written.message()).c_str());
+        break;
+      }
+      lock_s = std::chrono::duration<double>(t1 - t0).count();
+      write_s = std::chrono::duration<double>(t2 - t1).count();
+      delta_cells = c.full ? 0 : c.delta.cells();
+    }
+  }
+  for (const char* suffix : {"", "-wal", "-shm"}) {
+    std::remove((path + suffix).c_str());
+  }
+  bench.counters["lock_ms"] = 1e3 * lock_s;
+  bench.counters["write_ms"] = 1e3 * write_s;
+  bench.counters["delta_cells"] = static_cast<double>(delta_cells);
+  bench.counters["cells"] = f.cells;
+}
+BENCHMARK(BM_CheckpointAfterChange)
+    ->ArgsProduct({{10000, 100000, 1000000}, {0, 1}})
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
+
 void BM_TrainWithFold(benchmark::State& bench) {
   const Fixture& f = MakeFixture(static_cast<int>(bench.range(0)));
   gcs::GcsOptions options = f.snapshot.sensors[0].config.gcs;

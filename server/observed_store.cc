@@ -112,6 +112,11 @@ absl::Status ObservedStore::WriteCheckpoint(const engine::MapSnapshot& snapshot,
   return Observe(store_->WriteCheckpoint(snapshot, through_log_id));
 }
 
+absl::Status ObservedStore::WriteCheckpointDelta(const engine::MapDelta& delta,
+                                                 int64_t through_log_id) {
+  return Observe(store_->WriteCheckpointDelta(delta, through_log_id));
+}
+
 absl::StatusOr<std::vector<MapId>> ObservedStore::ListMaps() {
   return store_->ListMaps();
 }

@@ -18,7 +18,7 @@ namespace topomap::server {
 // only when permissions say so (which, for root, they never do).
 //
 // A write is one of CreateMap, AddSensor, DeleteMap, CommitFrame and
-// WriteCheckpoint. Its outcome counts as:
+// WriteCheckpoint and WriteCheckpointDelta. Its outcome counts as:
 //   * a database failure: Unavailable, ResourceExhausted, DataLoss,
 //     Internal, Unknown. An Internal/Unknown one (SQLite's "disk I/O
 //     error") becomes Unavailable: the client may retry once the disk is
@@ -66,6 +66,8 @@ class ObservedStore final : public engine::MapStore {
       const engine::IngestResult& result) override;
   absl::Status WriteCheckpoint(const engine::MapSnapshot& snapshot,
                                int64_t through_log_id) override;
+  absl::Status WriteCheckpointDelta(const engine::MapDelta& delta,
+                                    int64_t through_log_id) override;
   absl::StatusOr<std::vector<MapId>> ListMaps() override;
   absl::StatusOr<engine::StoredMap> LoadMap(const MapId& id) override;
 

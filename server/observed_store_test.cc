@@ -35,6 +35,9 @@ class ScriptedStore final : public engine::MapStore {
   absl::Status WriteCheckpoint(const engine::MapSnapshot&, int64_t) override {
     return Next();
   }
+  absl::Status WriteCheckpointDelta(const engine::MapDelta&, int64_t) override {
+    return Next();
+  }
   absl::StatusOr<std::vector<MapId>> ListMaps() override {
     return std::vector<MapId>{MapId("reef")};
   }

@@ -63,6 +63,14 @@ absl::Status TimedStore::WriteCheckpoint(const engine::MapSnapshot& snapshot,
   return s;
 }
 
+absl::Status TimedStore::WriteCheckpointDelta(const engine::MapDelta& delta,
+                                              int64_t through_log_id) {
+  const auto start = std::chrono::steady_clock::now();
+  absl::Status s = store_->WriteCheckpointDelta(delta, through_log_id);
+  if (s.ok()) metrics_->ObserveCheckpoint(Since(start));
+  return s;
+}
+
 absl::StatusOr<std::vector<MapId>> TimedStore::ListMaps() {
   return store_->ListMaps();
 }

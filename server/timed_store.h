@@ -10,7 +10,8 @@ namespace topomap::server {
 
 // A MapStore that forwards every call to another store and times the two
 // that matter for throughput: CommitFrame (a frame's "store" stage) and
-// WriteCheckpoint (ServerMetrics::ObserveCheckpoint).
+// WriteCheckpoint and WriteCheckpointDelta
+// (ServerMetrics::ObserveCheckpoint).
 //
 // The engine commits a frame on the thread that called MapEngine::Commit,
 // so the commit's time is also left for that thread to take
@@ -40,6 +41,8 @@ class TimedStore final : public engine::MapStore {
       const engine::IngestResult& result) override;
   absl::Status WriteCheckpoint(const engine::MapSnapshot& snapshot,
                                int64_t through_log_id) override;
+  absl::Status WriteCheckpointDelta(const engine::MapDelta& delta,
+                                    int64_t through_log_id) override;
   absl::StatusOr<std::vector<MapId>> ListMaps() override;
   absl::StatusOr<engine::StoredMap> LoadMap(const MapId& id) override;
 

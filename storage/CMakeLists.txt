@@ -18,6 +18,7 @@ topomap_add_test(NAME storage_test
             blob_codec_test.cc sqlite_store_test.cc sqlite_store_fault_test.cc
             crash_safety_test.cc engine_persistence_test.cc
             file_guard_test.cc fsync_fault_test.cc
+            incremental_checkpoint_test.cc
     LIBS topomap_storage topomap_testing)
 if(TARGET storage_test)
   add_dependencies(storage_test storage_crash_child)

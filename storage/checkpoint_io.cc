@@ -142,7 +142,9 @@ absl::Status WritePlaces(Database& db, const engine::MapSnapshot& snap) {
   return prune->Run();
 }
 
-absl::Status WriteVehicles(Database& db, const engine::MapSnapshot& snap) {
+absl::Status WriteVehicles(
+    Database& db, const MapId& map,
+    const std::vector<engine::VehicleSnapshot>& vehicles) {
   TOPOMAP_ASSIGN_OR_RETURN(
       ScopedStatement s,
       db.Cached("INSERT INTO vehicles(map, id, placed, x, y, heading, "
@@ -151,12 +153,12 @@ absl::Status WriteVehicles(Database& db, const engine::MapSnapshot& snap) {
                 "odometry_x, odometry_y, odometry_heading, odometry_reference, "
                 "odometry_inliers, odometry_failures, tracking, last_run) "
                 "VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"));
-  for (const engine::VehicleSnapshot& v : snap.vehicles) {
+  for (const engine::VehicleSnapshot& v : vehicles) {
     std::vector<int64_t> recent;
     recent.reserve(v.recent_places.size());
     for (const PlaceId& p : v.recent_places) recent.push_back(p.value());
     s->Reset();
-    s->Bind(1, snap.id.value()).Bind(2, v.id.value());
+    s->Bind(1, map.value()).Bind(2, v.id.value());
     s->Bind(3, static_cast<int64_t>(v.placed));
     s->Bind(4, v.pose.x).Bind(5, v.pose.y).Bind(6, v.pose.heading);
     s->Bind(7, v.position_variance).Bind(8, v.heading_variance);
@@ -181,6 +183,217 @@ absl::Status WriteVehicles(Database& db, const engine::MapSnapshot& snap) {
     s->BindBlob(20, EncodeDoubles(v.tracking.Encode()));
     s->Bind(21, v.last_run);
     TOPOMAP_RETURN_IF_ERROR(s->Run());
+  }
+  return absl::OkStatus();
+}
+
+absl::Status WriteCheckpointRow(Database& db, const MapId& map,
+                                int64_t through_log_id, int64_t frames,
+                                int64_t next_place_id, int64_t written_at_us,
+                                const engine::LoopClosureState& loops) {
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db.Cached("INSERT OR REPLACE INTO checkpoints(map, through_log_id, "
+                "frames, next_place_id, written_at, loop_closure) "
+                "VALUES(?,?,?,?,?,?)"));
+  s->Bind(1, map.value()).Bind(2, through_log_id).Bind(3, frames);
+  s->Bind(4, next_place_id).Bind(5, written_at_us);
+  s->BindBlob(6, EncodeDoubles(engine::EncodeLoopClosureState(loops)));
+  return s->Run();
+}
+
+// The rows of one node (gcs_nodes) and the edges it owns (gcs_edges rows
+// (id, b) with b > id) replaced by `n`'s.
+absl::Status WriteNodeAndOwnedEdges(Database& db, const std::string& map,
+                                    const std::string& sid, int dimension,
+                                    const gcs::Node& n) {
+  if (n.prototype.size() != dimension) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "sensor ", sid, " node ", n.id.value(), " has a prototype of ",
+        n.prototype.size(), " values, expected ", dimension));
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement node,
+      db.Cached("INSERT OR REPLACE INTO gcs_nodes(map, sensor, id, prototype, "
+                "x, y, win_count, signal_counter, error, last_update) "
+                "VALUES(?,?,?,?,?,?,?,?,?,?)"));
+  node->Bind(1, map).Bind(2, sid).Bind(3, n.id.value());
+  node->BindBlob(4, EncodeFloats(absl::Span<const float>(n.prototype.data(),
+                                                         n.prototype.size())));
+  node->Bind(5, n.position.x()).Bind(6, n.position.y());
+  node->Bind(7, n.win_count).Bind(8, n.signal_counter).Bind(9, n.error);
+  node->Bind(10, n.last_update);
+  TOPOMAP_RETURN_IF_ERROR(node->Run());
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement drop,
+      db.Cached(
+          "DELETE FROM gcs_edges WHERE map = ? AND sensor = ? AND a = ?"));
+  drop->Bind(1, map).Bind(2, sid).Bind(3, n.id.value());
+  TOPOMAP_RETURN_IF_ERROR(drop->Run());
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement edge,
+      db.Cached("INSERT INTO gcs_edges(map, sensor, a, b) VALUES(?,?,?,?)"));
+  for (const NodeId& other : n.neighbours) {
+    if (other.value() <= n.id.value()) continue;  // owned by the other end
+    edge->Reset();
+    edge->Bind(1, map).Bind(2, sid).Bind(3, n.id.value());
+    edge->Bind(4, other.value());
+    TOPOMAP_RETURN_IF_ERROR(edge->Run());
+  }
+  return absl::OkStatus();
+}
+
+// An edge (a, b), a < b, is owned by a: a changed cell rewrites the edges
+// it owns, and every edge added or removed changed both its ends
+// (GrowingCellStructures marks them), so the owner's rewrite covers it;
+// a removed cell's edges to lower ids are rewritten by their owners, which
+// lost the edge and are marked too.
+absl::Status WriteGcsDelta(Database& db, const std::string& map,
+                           const engine::SensorDelta& sensor) {
+  const std::string& sid = sensor.config.id.value();
+  const gcs::GcsChanges& g = sensor.gcs;
+  {
+    // An upsert, not INSERT OR REPLACE: replacing the row would cascade to
+    // every node of the sensor.
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement s,
+        db.Cached("INSERT INTO gcs_state(map, sensor, dimension, next_id, "
+                  "signals, counter_scale) VALUES(?,?,?,?,?,?) "
+                  "ON CONFLICT(map, sensor) DO UPDATE SET "
+                  "dimension = excluded.dimension, next_id = excluded.next_id, "
+                  "signals = excluded.signals, "
+                  "counter_scale = excluded.counter_scale"));
+    s->Bind(1, map).Bind(2, sid).Bind(3, static_cast<int64_t>(g.dimension));
+    s->Bind(4, g.next_id).Bind(5, g.signals).Bind(6, g.counter_scale);
+    TOPOMAP_RETURN_IF_ERROR(s->Run());
+  }
+  // The folds of the lazy decay multiplied every counter in memory; the
+  // stored counters of the cells not rewritten below get the same double
+  // products, in the same order (SQLite multiplies REALs as doubles).
+  for (const double fold : g.counter_folds) {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement s,
+        db.Cached("UPDATE gcs_nodes SET signal_counter = signal_counter * ?3 "
+                  "WHERE map = ?1 AND sensor = ?2"));
+    s->Bind(1, map).Bind(2, sid).Bind(3, fold);
+    TOPOMAP_RETURN_IF_ERROR(s->Run());
+  }
+  for (const NodeId& id : g.removed) {
+    for (const char* sql :
+         {"DELETE FROM gcs_nodes WHERE map = ? AND sensor = ? AND id = ?",
+          "DELETE FROM gcs_edges WHERE map = ? AND sensor = ? AND a = ?"}) {
+      TOPOMAP_ASSIGN_OR_RETURN(ScopedStatement s, db.Cached(sql));
+      s->Bind(1, map).Bind(2, sid).Bind(3, id.value());
+      TOPOMAP_RETURN_IF_ERROR(s->Run());
+    }
+  }
+  for (const gcs::Node& n : g.changed) {
+    TOPOMAP_RETURN_IF_ERROR(
+        WriteNodeAndOwnedEdges(db, map, sid, g.dimension, n));
+  }
+  return absl::OkStatus();
+}
+
+// Place rows like the cells': a place edge (a, b), a < b, is owned by a,
+// and PlaceGraph marks the owner of every edge added or reweighted.
+absl::Status WritePlacesDelta(Database& db, const engine::MapDelta& delta) {
+  const std::string& map = delta.id.value();
+  const map::PlaceGraphChanges& changes = delta.places;
+  for (const PlaceId& id : changes.removed) {
+    for (const char* sql :
+         {"DELETE FROM place_edges WHERE map = ? AND a = ?",
+          "DELETE FROM place_edges WHERE map = ? AND b = ?",
+          "DELETE FROM place_nodes WHERE map = ? AND place = ?",
+          "DELETE FROM place_views WHERE map = ? AND place = ?",
+          "DELETE FROM places WHERE map = ? AND id = ?"}) {
+      TOPOMAP_ASSIGN_OR_RETURN(ScopedStatement s, db.Cached(sql));
+      s->Bind(1, map).Bind(2, id.value());
+      TOPOMAP_RETURN_IF_ERROR(s->Run());
+    }
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement place,
+      db.Cached("INSERT INTO places(map, id, x, y, heading, vehicle, "
+                "timestamp) VALUES(?,?,?,?,?,?,?) ON CONFLICT(map, id) DO "
+                "UPDATE SET x = excluded.x, y = excluded.y, "
+                "heading = excluded.heading, vehicle = excluded.vehicle, "
+                "timestamp = excluded.timestamp"));
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement drop_edges,
+      db.Cached("DELETE FROM place_edges WHERE map = ? AND a = ?"));
+  for (const map::Place& p : changes.places) {
+    place->Reset();
+    place->Bind(1, map).Bind(2, p.id.value()).Bind(3, p.pose.x);
+    place->Bind(4, p.pose.y).Bind(5, p.pose.heading);
+    place->Bind(6, p.vehicle.value()).Bind(7, p.timestamp);
+    TOPOMAP_RETURN_IF_ERROR(place->Run());
+    drop_edges->Reset();
+    drop_edges->Bind(1, map).Bind(2, p.id.value());
+    TOPOMAP_RETURN_IF_ERROR(drop_edges->Run());
+  }
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement drop,
+        db.Cached("DELETE FROM place_nodes WHERE map = ? AND place = ?"));
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement link,
+        db.Cached("INSERT INTO place_nodes(map, place, ordinal, sensor, "
+                  "node) VALUES(?,?,?,?,?)"));
+    size_t at = 0;  // both ascending id; relinked is a subset of places
+    for (const PlaceId& id : changes.relinked) {
+      while (at < changes.places.size() && changes.places[at].id < id) ++at;
+      if (at == changes.places.size() || changes.places[at].id != id) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("delta of map ", map, ": relinked place ", id.value(),
+                         " is not among its places"));
+      }
+      const map::Place& p = changes.places[at];
+      drop->Reset();
+      drop->Bind(1, map).Bind(2, id.value());
+      TOPOMAP_RETURN_IF_ERROR(drop->Run());
+      for (size_t i = 0; i < p.observed_nodes.size(); ++i) {
+        link->Reset();
+        link->Bind(1, map).Bind(2, id.value());
+        link->Bind(3, static_cast<int64_t>(i));
+        link->Bind(4, p.observed_nodes[i].first.value());
+        link->Bind(5, p.observed_nodes[i].second.value());
+        TOPOMAP_RETURN_IF_ERROR(link->Run());
+      }
+    }
+  }
+  if (!changes.edges.empty()) {
+    // Ordinals only keep rows apart: edges are read in (a, b) order.
+    int64_t ordinal = 0;
+    {
+      TOPOMAP_ASSIGN_OR_RETURN(
+          ScopedStatement last,
+          db.Cached("SELECT coalesce(max(ordinal), -1) FROM place_edges "
+                    "WHERE map = ?"));
+      last->Bind(1, map);
+      TOPOMAP_ASSIGN_OR_RETURN(const bool row, last->Step());
+      if (row) ordinal = last->ColumnInt(0) + 1;
+    }
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement edge,
+        db.Cached("INSERT INTO place_edges(map, ordinal, a, b, weight, kind) "
+                  "VALUES(?,?,?,?,?,?)"));
+    for (const map::PlaceEdge& e : changes.edges) {
+      edge->Reset();
+      edge->Bind(1, map).Bind(2, ordinal++).Bind(3, e.a.value());
+      edge->Bind(4, e.b.value()).Bind(5, e.weight);
+      edge->Bind(6, static_cast<int64_t>(e.kind));
+      TOPOMAP_RETURN_IF_ERROR(edge->Run());
+    }
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement view,
+      db.Cached("INSERT OR IGNORE INTO place_views(map, place, "
+                "metres_per_pixel, texture) VALUES(?,?,?,?)"));
+  for (const auto& [id, v] : delta.new_views) {
+    view->Reset();
+    view->Bind(1, map).Bind(2, id.value()).Bind(3, v.metres_per_pixel);
+    view->BindBlob(4, EncodeTexture(v.texture));
+    TOPOMAP_RETURN_IF_ERROR(view->Run());
   }
   return absl::OkStatus();
 }
@@ -307,7 +520,7 @@ absl::Status ReadPlaces(Database& db, engine::MapSnapshot& snap) {
   TOPOMAP_ASSIGN_OR_RETURN(
       ScopedStatement s,
       db.Cached("SELECT a, b, weight, kind FROM place_edges WHERE map = ? "
-                "ORDER BY ordinal"));
+                "ORDER BY a, b"));
   s->Bind(1, map);
   while (true) {
     TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
@@ -426,17 +639,29 @@ absl::Status WriteSnapshotRows(Database& db, const engine::MapSnapshot& snap,
     TOPOMAP_RETURN_IF_ERROR(WriteGcs(db, map, sensor));
   }
   TOPOMAP_RETURN_IF_ERROR(WritePlaces(db, snap));
-  TOPOMAP_RETURN_IF_ERROR(WriteVehicles(db, snap));
-  TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement s,
-      db.Cached("INSERT OR REPLACE INTO checkpoints(map, through_log_id, "
-                "frames, next_place_id, written_at, loop_closure) "
-                "VALUES(?,?,?,?,?,?)"));
-  s->Bind(1, map).Bind(2, through_log_id).Bind(3, snap.frames);
-  s->Bind(4, snap.next_place_id).Bind(5, written_at_us);
-  s->BindBlob(6,
-              EncodeDoubles(engine::EncodeLoopClosureState(snap.loop_closure)));
-  return s->Run();
+  TOPOMAP_RETURN_IF_ERROR(WriteVehicles(db, snap.id, snap.vehicles));
+  return WriteCheckpointRow(db, snap.id, through_log_id, snap.frames,
+                            snap.next_place_id, written_at_us,
+                            snap.loop_closure);
+}
+
+absl::Status WriteDeltaRows(Database& db, const engine::MapDelta& delta,
+                            int64_t through_log_id, int64_t written_at_us) {
+  for (const engine::SensorDelta& sensor : delta.sensors) {
+    TOPOMAP_RETURN_IF_ERROR(WriteGcsDelta(db, delta.id.value(), sensor));
+  }
+  TOPOMAP_RETURN_IF_ERROR(WritePlacesDelta(db, delta));
+  {
+    // A handful of rows: rewritten whole.
+    TOPOMAP_ASSIGN_OR_RETURN(ScopedStatement s,
+                             db.Cached("DELETE FROM vehicles WHERE map = ?"));
+    s->Bind(1, delta.id.value());
+    TOPOMAP_RETURN_IF_ERROR(s->Run());
+  }
+  TOPOMAP_RETURN_IF_ERROR(WriteVehicles(db, delta.id, delta.vehicles));
+  return WriteCheckpointRow(db, delta.id, through_log_id, delta.frames,
+                            delta.places.next_id, written_at_us,
+                            delta.loop_closure);
 }
 
 absl::StatusOr<std::optional<CheckpointRow>> ReadCheckpointRow(

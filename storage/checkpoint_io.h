@@ -19,10 +19,21 @@ namespace topomap::storage {
 // records `through_log_id`. Each sensor of the snapshot must already be in
 // the sensors table (FailedPrecondition otherwise, from the foreign key).
 // GCS edges are written once, as (a, b) with a < b, from the nodes'
-// neighbour lists; place edges keep their order (an `ordinal` column) so a
-// reload re-adds them in the same order.
+// neighbour lists; place edges come back in ascending (a, b) order, the
+// order MapState::Export gives them (their `ordinal` column only keeps rows
+// apart since incremental checkpoints append edges).
 absl::Status WriteSnapshotRows(Database& db, const engine::MapSnapshot& snap,
                                int64_t through_log_id, int64_t written_at_us);
+
+// Writes `delta` over the checkpoint rows it is relative to (the snapshot
+// or delta written before it): the rows of its changed and removed cells,
+// the edges those own (gcs_edges (a, b) and place_edges (a, b) are owned
+// by a), its places, new place views and links, every vehicle row, the
+// gcs_state rows (upserted) and the checkpoints row. Each cell's counter
+// folds are applied to the stored counters first. Only the rows of the
+// delta are touched, so its cost is proportional to the change.
+absl::Status WriteDeltaRows(Database& db, const engine::MapDelta& delta,
+                            int64_t through_log_id, int64_t written_at_us);
 
 struct CheckpointRow {
   int64_t through_log_id = 0;

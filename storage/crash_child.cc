@@ -4,8 +4,10 @@
 // frames FIRST_SEQUENCE, FIRST_SEQUENCE + 1, ... forever, printing
 // "ACK <seq>" and flushing after each CommitFrame that returned OK (or
 // AlreadyExists: that frame is durable from an earlier run). Every 16th
-// frame it also writes a small checkpoint through it, so kills land inside
-// checkpoints too. The parent (crash_safety_test) SIGKILLs it at random.
+// frame it also writes the next small checkpoint through it
+// (storage::testing::CrashCheckpoint: a delta over the stored one, every
+// 4th a full one), so kills land inside both kinds of checkpoint too. The
+// parent (crash_safety_test) SIGKILLs it at random.
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -43,6 +45,10 @@ int main(int argc, char** argv) {
     return Fail("sensor", status);
   }
   const VehicleId vehicle("auv");
+  // The stored checkpoint's number (storage::testing::CrashCheckpoint).
+  absl::StatusOr<engine::StoredMap> stored = (*store)->LoadMap(map);
+  if (!stored.ok()) return Fail("load", stored.status());
+  int64_t checkpoint = stored->checkpoint ? stored->checkpoint->frames : 0;
   for (int64_t seq = std::atoll(argv[2]);; ++seq) {
     storage::testing::TestFrame t =
         storage::testing::MakeFrame(map, vehicle, seq, 100);
@@ -54,24 +60,17 @@ int main(int argc, char** argv) {
     std::printf("ACK %lld\n", static_cast<long long>(seq));
     std::fflush(stdout);
     if (log_id.ok() && seq % 16 == 15) {
-      engine::MapSnapshot snap;
-      snap.id = map;
-      engine::SensorSnapshot sensor;
-      sensor.config.id = SensorId("cam");
-      sensor.gcs.dimension = 4;
-      for (int i = 0; i < 50; ++i) {
-        gcs::Node n;
-        n.id = NodeId(i);
-        n.prototype = Eigen::VectorXf::Constant(4, static_cast<float>(seq));
-        if (i > 0) n.neighbours.push_back(NodeId(i - 1));
-        if (i < 49) n.neighbours.push_back(NodeId(i + 1));
-        sensor.gcs.nodes.push_back(std::move(n));
-      }
-      sensor.gcs.next_id = 50;
-      snap.sensors.push_back(std::move(sensor));
-      snap.frames = seq + 1;
-      status = (*store)->WriteCheckpoint(snap, *log_id);
+      // The next checkpoint after the stored one: a delta over it, or the
+      // whole map for the first and every 4th.
+      const int64_t next = checkpoint + 1;
+      status =
+          checkpoint == 0 || next % 4 == 0
+              ? (*store)->WriteCheckpoint(
+                    storage::testing::CrashCheckpoint(map, next), *log_id)
+              : (*store)->WriteCheckpointDelta(
+                    storage::testing::CrashCheckpointDelta(map, next), *log_id);
       if (!status.ok()) return Fail("checkpoint", status);
+      checkpoint = next;
     }
   }
 }

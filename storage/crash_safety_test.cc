@@ -13,8 +13,11 @@
 #include <string>
 #include <thread>
 
+#include "core/gcs/gcs_test_util.h"
 #include "storage/sqlite_db.h"
+#include "storage/sqlite_store.h"
 #include "storage/test_dir.h"
+#include "storage/test_frames.h"
 
 namespace topomap::storage {
 namespace {
@@ -94,6 +97,8 @@ TEST(CrashSafetyTest, AcknowledgedFramesSurviveSigkill) {
   std::set<int64_t> acked;
   int64_t next = 0;
   constexpr int kKills = 24;
+  int checked_deltas = 0;  // rounds that found a checkpoint a delta wrote
+  int64_t checked_checkpoints = 0;
   for (int round = 0; round < kKills; ++round) {
     Child c = Spawn(path, next);
     ASSERT_GT(c.pid, 0);
@@ -142,11 +147,31 @@ TEST(CrashSafetyTest, AcknowledgedFramesSurviveSigkill) {
     for (int64_t seq : acked) {
       ASSERT_TRUE(stored.count(seq))
           << "acknowledged frame " << seq << " lost in round " << round;
+    }  // The checkpoint is whole: the one its number names, cell for cell,
+    // whether a full one or a delta over the one before wrote it last.
+    StoreOptions options;
+    options.path = path;
+    auto store = SqliteStore::Open(options);
+    ASSERT_TRUE(store.ok()) << store.status();
+    auto map = (*store)->LoadMap(MapId("m"));
+    ASSERT_TRUE(map.ok()) << map.status();
+    if (map->checkpoint) {
+      const int64_t k = map->checkpoint->frames;
+      ASSERT_GE(k, 1);
+      ASSERT_EQ(map->checkpoint->sensors.size(), 1u);
+      gcs::testing_util::ExpectStatesIdentical(
+          testing::CrashCheckpoint(MapId("m"), k).sensors[0].gcs,
+          map->checkpoint->sensors[0].gcs);
+      if (k > 1 && k % 4 != 0) ++checked_deltas;
+      checked_checkpoints = std::max<int64_t>(checked_checkpoints, k);
     }
   }
   // At least one acknowledgement per odd round.
   EXPECT_GE(acked.size(), static_cast<size_t>(kKills / 2))
       << "the child barely ran; the test proved little";
+  EXPECT_GT(checked_deltas, 0)
+      << "no kill left a checkpoint written by a delta (the newest was "
+      << checked_checkpoints << ")";
 }
 
 }  // namespace

@@ -265,38 +265,55 @@ absl::StatusOr<int64_t> SqliteStore::CommitFrame(
   return log_id;
 }
 
+absl::StatusOr<int64_t> SqliteStore::CheckCheckpointRange(
+    const MapId& id, int64_t through_log_id) {
+  TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
+  TOPOMAP_ASSIGN_OR_RETURN(const std::optional<CheckpointRow> previous,
+                           ReadCheckpointRow(db_, id));
+  const int64_t after = previous.has_value() ? previous->through_log_id : 0;
+  if (through_log_id < after) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "checkpoint of map ", id.value(), " through log id ", through_log_id,
+        " is older than the stored one (", after, ")"));
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      ScopedStatement s,
+      db_.Cached("SELECT coalesce(max(log_id), 0) FROM frames WHERE map = ?"));
+  s->Bind(1, id.value());
+  TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+  const int64_t last = row ? s->ColumnInt(0) : 0;
+  if (through_log_id > last) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "checkpoint of map ", id.value(), " through log id ", through_log_id,
+        " is past its last logged frame (", last, ")"));
+  }
+  return after;
+}
+
 absl::Status SqliteStore::WriteCheckpoint(const engine::MapSnapshot& snapshot,
                                           int64_t through_log_id) {
   TOPOMAP_RETURN_IF_ERROR(CheckWritable());
   absl::MutexLock lock(&mu_);
   TOPOMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::Begin(db_));
-  TOPOMAP_RETURN_IF_ERROR(CheckMapExists(snapshot.id));
-  TOPOMAP_ASSIGN_OR_RETURN(const std::optional<CheckpointRow> previous,
-                           ReadCheckpointRow(db_, snapshot.id));
-  const int64_t after = previous.has_value() ? previous->through_log_id : 0;
-  if (through_log_id < after) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "checkpoint of map ", snapshot.id.value(), " through log id ",
-        through_log_id, " is older than the stored one (", after, ")"));
-  }
-  {
-    TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement s,
-        db_.Cached(
-            "SELECT coalesce(max(log_id), 0) FROM frames WHERE map = ?"));
-    s->Bind(1, snapshot.id.value());
-    TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
-    const int64_t last = row ? s->ColumnInt(0) : 0;
-    if (through_log_id > last) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "checkpoint of map ", snapshot.id.value(), " through log id ",
-          through_log_id, " is past its last logged frame (", last, ")"));
-    }
-  }
+  TOPOMAP_ASSIGN_OR_RETURN(const int64_t after,
+                           CheckCheckpointRange(snapshot.id, through_log_id));
   TOPOMAP_RETURN_IF_ERROR(
       WriteSnapshotRows(db_, snapshot, through_log_id, NowMicros()));
   TOPOMAP_RETURN_IF_ERROR(
       DropPayloads(db_, snapshot.id, after, through_log_id));
+  return CheckedCommit(txn);
+}
+
+absl::Status SqliteStore::WriteCheckpointDelta(const engine::MapDelta& delta,
+                                               int64_t through_log_id) {
+  TOPOMAP_RETURN_IF_ERROR(CheckWritable());
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(Transaction txn, Transaction::Begin(db_));
+  TOPOMAP_ASSIGN_OR_RETURN(const int64_t after,
+                           CheckCheckpointRange(delta.id, through_log_id));
+  TOPOMAP_RETURN_IF_ERROR(
+      WriteDeltaRows(db_, delta, through_log_id, NowMicros()));
+  TOPOMAP_RETURN_IF_ERROR(DropPayloads(db_, delta.id, after, through_log_id));
   return CheckedCommit(txn);
 }
 

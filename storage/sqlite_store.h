@@ -124,6 +124,11 @@ class SqliteStore final : public engine::MapStore {
   // (those payloads are gone) or names a frame not logged yet.
   absl::Status WriteCheckpoint(const engine::MapSnapshot& snapshot,
                                int64_t through_log_id) override;
+  // The same, writing only the rows of `delta` over the stored checkpoint
+  // it is relative to (storage/checkpoint_io.h, WriteDeltaRows); the same
+  // errors.
+  absl::Status WriteCheckpointDelta(const engine::MapDelta& delta,
+                                    int64_t through_log_id) override;
 
   // Ascending id.
   absl::StatusOr<std::vector<MapId>> ListMaps() override;
@@ -175,6 +180,12 @@ class SqliteStore final : public engine::MapStore {
   // failure.
   absl::Status CheckedCommit(Transaction& txn);
   absl::Status CheckMapExists(const MapId& id)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Inside a checkpoint's transaction: the map exists and through_log_id
+  // is neither below the stored checkpoint's nor past its last logged
+  // frame (FailedPrecondition). Returns the stored checkpoint's log id.
+  absl::StatusOr<int64_t> CheckCheckpointRange(const MapId& id,
+                                               int64_t through_log_id)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // One sensors row, inside the caller's transaction.
   absl::Status InsertSensorLocked(const MapId& id,

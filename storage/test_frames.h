@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/engine/engine_types.h"
+#include "core/engine/map_snapshot.h"
 #include "core/engine/perception.h"
 
 namespace topomap::storage::testing {
@@ -76,6 +77,62 @@ inline TestFrame MakeFrame(const MapId& map, const VehicleId& vehicle,
   if (sequence % 7 == 0) res.place = PlaceId(sequence + 1);
   res.revisit = sequence % 14 == 0;
   return t;
+}
+
+// The crash child's k-th checkpoint (k >= 1), a function of k alone so that
+// the crash test can check what survived: cells [k, k + 50) of sensor
+// "cam" (dimension 128, the child's sensor's) in a chain, cell i's prototype
+// all i + 1000 * L with L the last j <= k with j = i (mod 4); frames = k.
+inline constexpr int kCrashDimension = 128;
+inline gcs::Node CrashCell(int64_t i, int64_t k) {
+  gcs::Node n;
+  n.id = NodeId(i);
+  const int64_t last = k - (((k - i) % 4) + 4) % 4;
+  n.prototype = Eigen::VectorXf::Constant(kCrashDimension,
+                                          static_cast<float>(i + 1000 * last));
+  n.position = {0.5 * static_cast<double>(i), -0.25};
+  n.win_count = i;
+  n.signal_counter = 1.0 / static_cast<double>(i + 1);
+  n.last_update = last;
+  if (i > k) n.neighbours.push_back(NodeId(i - 1));
+  if (i < k + 49) n.neighbours.push_back(NodeId(i + 1));
+  return n;
+}
+
+inline engine::MapSnapshot CrashCheckpoint(const MapId& map, int64_t k) {
+  engine::MapSnapshot snap;
+  snap.id = map;
+  engine::SensorSnapshot sensor;
+  sensor.config.id = SensorId("cam");
+  sensor.gcs.dimension = kCrashDimension;
+  for (int64_t i = k; i < k + 50; ++i) {
+    sensor.gcs.nodes.push_back(CrashCell(i, k));
+  }
+  sensor.gcs.next_id = k + 50;
+  snap.sensors.push_back(std::move(sensor));
+  snap.frames = k;
+  return snap;
+}
+
+// CrashCheckpoint(k - 1) -> CrashCheckpoint(k) (k >= 2): cell k - 1
+// removed; cell k (lost its edge to it), k + 48 (gained one), k + 49 (new)
+// and the cells i = k (mod 4) changed.
+inline engine::MapDelta CrashCheckpointDelta(const MapId& map, int64_t k) {
+  engine::MapDelta delta;
+  delta.id = map;
+  engine::SensorDelta sensor;
+  sensor.config.id = SensorId("cam");
+  sensor.gcs.dimension = kCrashDimension;
+  sensor.gcs.next_id = k + 50;
+  for (int64_t i = k; i < k + 50; ++i) {
+    if (i % 4 == k % 4 || i == k || i >= k + 48) {
+      sensor.gcs.changed.push_back(CrashCell(i, k));
+    }
+  }
+  sensor.gcs.removed.push_back(NodeId(k - 1));
+  delta.sensors.push_back(std::move(sensor));
+  delta.frames = k;
+  return delta;
 }
 
 }  // namespace topomap::storage::testing

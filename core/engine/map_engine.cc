@@ -10,6 +10,11 @@ absl::Status EngineOptions::Validate() const {
   if (checkpoint_every_frames < 1) {
     return absl::InvalidArgumentError("checkpoint_every_frames must be >= 1");
   }
+  if (!(checkpoint_delta_max_share >= 0.0 &&
+        checkpoint_delta_max_share <= 1.0)) {
+    return absl::InvalidArgumentError(
+        "checkpoint_delta_max_share must be in [0, 1]");
+  }
   if (max_sensors_per_map < 1) {
     return absl::InvalidArgumentError("max_sensors_per_map must be >= 1");
   }
@@ -337,11 +342,15 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
     RecoverLocked(*slot);
     return result.status();
   }
-  // Every so many frames the state is checkpointed, which needs it whole
-  // and durable: keep the map's lock through the write then.
-  const bool checkpoint =
-      ++slot->frames_since_checkpoint >= options_.checkpoint_every_frames;
-  if (!checkpoint) lock.unlock();  // the next frame applies meanwhile
+  // Every so many frames the state is checkpointed: what changed since the
+  // last checkpoint is copied now, under the map's lock, and written after
+  // this frame, without it.
+  std::optional<MapCheckpoint> checkpoint;
+  if (++slot->frames_since_checkpoint >= options_.checkpoint_every_frames &&
+      !slot->store_failed) {
+    checkpoint = TakeCheckpointLocked(*slot);
+  }
+  lock.unlock();  // the next frame applies meanwhile
   absl::StatusOr<int64_t> log_id =
       slot->store_failed
           ? absl::UnavailableError(absl::StrCat(
@@ -354,7 +363,7 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
     if (listener_) listener_(frame.map, frame.vehicle, *result, *changes);
     // The frame is durable already; a failed checkpoint is retried on the
     // next frame and costs only a longer replay.
-    if (checkpoint) CheckpointLocked(*slot).IgnoreError();
+    if (checkpoint) WriteCheckpoint(*slot, *checkpoint, *log_id).IgnoreError();
     return result;
   }
   // The memory is ahead of what is durable, by this frame and any applied
@@ -362,7 +371,7 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
   // store's state, unless one of them already has.
   slot->store_failed = true;
   store_lock.unlock();
-  if (!lock.owns_lock()) lock.lock();
+  lock.lock();
   if (slot->state != nullptr) SettleLocked(*slot);
   return log_id.status();
 }

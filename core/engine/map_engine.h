@@ -43,6 +43,11 @@ struct EngineOptions {
   // frame log is replayed from the last checkpoint on open). Larger: less
   // write work per frame, longer replay after a crash.
   int checkpoint_every_frames = 500;
+  // A checkpoint writes what changed since the previous one (cells,
+  // places, edges; MapState::TakeCheckpoint), unless more than this share
+  // of the map's cells changed, when it rewrites the whole map. In [0, 1]:
+  // 0 always rewrites the whole map, 1 writes a delta whenever it can.
+  double checkpoint_delta_max_share = 0.5;
   // Most sensors one map may have (CreateMap and AddSensor refuse more).
   int max_sensors_per_map = 32;
   // Bytes that decoding and SIFT of encoded frames may take at once, over
@@ -203,7 +208,12 @@ class MapEngine {
     // under either lock.
     std::atomic<bool> store_failed{false};
     int64_t last_log_id = 0;  // newest frame in the store; under store_mu
-    int frames_since_checkpoint = 0;  // under mu
+    // Under mu, or store_mu while a checkpoint is written without mu.
+    std::atomic<int> frames_since_checkpoint{0};
+    // The next checkpoint must rewrite the whole map: the last one failed,
+    // so the store may not hold what the changes since are relative to.
+    // Under store_mu.
+    bool full_checkpoint_next = false;
     // Set when the map could not be reloaded after a failed write: the
     // memory is ahead of the store, so writes are refused. Under both.
     bool diverged = false;
@@ -215,9 +225,15 @@ class MapEngine {
   absl::StatusOr<std::unique_ptr<MapState>> Rebuild(const StoredMap& stored,
                                                     OpenSummary* summary,
                                                     int64_t* last_log_id) const;
-  // Both take slot.mu (unique) and slot.store_mu held. Checkpoint: the
-  // state, every frame of which is durable, to the store.
-  absl::Status CheckpointLocked(Slot& slot);
+  // A checkpoint of the state (what changed since the last one, or the
+  // whole map), taken with slot.mu (unique) and slot.store_mu held, in time
+  // proportional to the change; written by WriteCheckpoint with only
+  // store_mu held, once every frame it includes is durable, so the next
+  // frame is applied meanwhile (docs/STORAGE.md, "Incremental checkpoints").
+  MapCheckpoint TakeCheckpointLocked(Slot& slot) const;
+  absl::Status WriteCheckpoint(Slot& slot, const MapCheckpoint& checkpoint,
+                               int64_t through_log_id) const;
+  // Takes slot.mu (unique) and slot.store_mu held.
   // The state rebuilt from what the store holds, after a failed write (or
   // an Apply that stopped half-way); diverged if that fails too.
   void RecoverLocked(Slot& slot) const;

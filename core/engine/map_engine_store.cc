@@ -81,6 +81,8 @@ absl::StatusOr<OpenSummary> MapEngine::Open() {
       TOPOMAP_ASSIGN_OR_RETURN(slot->state,
                                Rebuild(stored, &counts, &slot->last_log_id));
       slot->frames_since_checkpoint = static_cast<int>(stored.replay.size());
+      // The checkpoint loaded is what the changes of the replayed frames
+      // are relative to (MapState::FromSnapshot).
       summary.frames_replayed += counts.frames_replayed;
       summary.replay_mismatches += counts.replay_mismatches;
       return slot;
@@ -104,11 +106,30 @@ std::vector<std::pair<MapId, absl::Status>> MapEngine::UnavailableMaps() const {
   return {unavailable_.begin(), unavailable_.end()};
 }
 
-absl::Status MapEngine::CheckpointLocked(Slot& slot) {
-  TOPOMAP_RETURN_IF_ERROR(
-      store_->WriteCheckpoint(slot.state->Export(), slot.last_log_id));
+MapCheckpoint MapEngine::TakeCheckpointLocked(Slot& slot) const {
+  MapCheckpoint checkpoint = slot.state->TakeCheckpoint(
+      slot.full_checkpoint_next, options_.checkpoint_delta_max_share);
+  slot.full_checkpoint_next = false;
   slot.frames_since_checkpoint = 0;
-  return absl::OkStatus();
+  return checkpoint;
+}
+
+absl::Status MapEngine::WriteCheckpoint(Slot& slot,
+                                        const MapCheckpoint& checkpoint,
+                                        int64_t through_log_id) const {
+  absl::Status s =
+      checkpoint.full
+          ? store_->WriteCheckpoint(*checkpoint.full, through_log_id)
+          : store_->WriteCheckpointDelta(checkpoint.delta, through_log_id);
+  if (!s.ok()) {
+    // The changes it carried are forgotten by the state, and the store may
+    // or may not hold them (an I/O error): the next checkpoint, on the
+    // next frame, rewrites the whole map. The frames are durable already;
+    // a failed checkpoint costs only a longer replay.
+    slot.full_checkpoint_next = true;
+    slot.frames_since_checkpoint = options_.checkpoint_every_frames;
+  }
+  return s;
 }
 
 void MapEngine::RecoverLocked(Slot& slot) const {
@@ -164,7 +185,9 @@ absl::Status MapEngine::CheckpointAll() {
     std::lock_guard store_lock(slot->store_mu);
     if (slot->store_failed) RecoverLocked(*slot);
     if (slot->diverged || slot->frames_since_checkpoint == 0) continue;
-    absl::Status s = CheckpointLocked(*slot);
+    const MapCheckpoint checkpoint = TakeCheckpointLocked(*slot);
+    lock.unlock();  // written without the map's lock, in store order
+    absl::Status s = WriteCheckpoint(*slot, checkpoint, slot->last_log_id);
     if (first.ok()) first = s;
   }
   return first;

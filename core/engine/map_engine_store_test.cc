@@ -104,6 +104,9 @@ class GatedStore : public MapStore {
   absl::Status WriteCheckpoint(const MapSnapshot&, int64_t) override {
     return absl::UnimplementedError("not needed here");
   }
+  absl::Status WriteCheckpointDelta(const MapDelta&, int64_t) override {
+    return absl::UnimplementedError("not needed here");
+  }
   absl::StatusOr<std::vector<MapId>> ListMaps() override {
     std::lock_guard lock(mu_);
     std::vector<MapId> ids;

@@ -62,6 +62,42 @@ struct MapSnapshot {
   LoopClosureState loop_closure;
 };
 
+// What changed in a map since its last checkpoint (MapState::TakeCheckpoint):
+// written over that checkpoint's rows, it gives the rows of
+// MapSnapshot of now (docs/STORAGE.md, "Incremental checkpoints").
+struct SensorDelta {
+  SensorConfig config;
+  gcs::GcsChanges gcs;
+};
+struct MapDelta {
+  MapId id;
+  std::vector<SensorDelta> sensors;  // every sensor, in the order added
+  map::PlaceGraphChanges places;     // its next_id is the next place id
+  // The views of the places added since (PlaceGraphChanges::relinked);
+  // a view never changes once its place exists.
+  std::vector<std::pair<PlaceId, PlaceView>> new_views;
+  // The small whole-map records, whole.
+  std::vector<VehicleSnapshot> vehicles;  // ascending id
+  int64_t frames = 0;
+  LoopClosureState loop_closure;
+  // Cells in `sensors` (changed + removed), places in `places`: for
+  // measuring.
+  int64_t cells() const {
+    int64_t n = 0;
+    for (const SensorDelta& s : sensors) {
+      n += static_cast<int64_t>(s.gcs.changed.size() + s.gcs.removed.size());
+    }
+    return n;
+  }
+};
+
+// One checkpoint as MapState::TakeCheckpoint made it: the whole map
+// (`full`), or the change since the previous checkpoint (`delta`).
+struct MapCheckpoint {
+  std::optional<MapSnapshot> full;
+  MapDelta delta;  // when !full
+};
+
 }  // namespace topomap::engine
 
 #endif  // TOPOMAP_CORE_ENGINE_MAP_SNAPSHOT_H_

@@ -74,6 +74,14 @@ class MapState {
   // Everything but the trajectories (VehicleState::frames), which the
   // frame log keeps.
   MapSnapshot Export() const;
+  // A checkpoint: what changed since the last one taken (or since Create
+  // or FromSnapshot, whose state the store holds), in time proportional
+  // to the change; or the whole map (Export) when `full` is set or when
+  // more than `max_delta_share` of the map's cells changed (then plain
+  // inserts of every row are cheaper than updates of most of them).
+  // Either way the next checkpoint is relative to this one: a caller that
+  // fails to store it must ask for a full one next.
+  MapCheckpoint TakeCheckpoint(bool full, double max_delta_share);
   // Appends a stored frame result to a vehicle's trajectory while loading.
   void RestoreFrameResult(const VehicleId& vehicle, const IngestResult& result);
 
@@ -136,6 +144,7 @@ class MapState {
 
  private:
   MapState(const MapId& id, const MapOptions& options);
+  std::vector<VehicleSnapshot> ExportVehicles() const;
   SensorMap* mutable_sensor(const SensorId& id);
   // Step 1 of Apply: the prediction (odometry, motion model or prior), the
   // pose's variance grown with it, and `offsets` (one per perception) at

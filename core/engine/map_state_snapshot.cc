@@ -30,6 +30,15 @@ MapSnapshot MapState::Export() const {
   for (const auto& [id, view] : place_views_) {
     snap.place_views.emplace_back(id, view);
   }
+  snap.vehicles = ExportVehicles();
+  snap.frames = frames_;
+  snap.loop_closure = loops_.state();
+  snap.loop_closure.stats.solve_seconds = 0.0;
+  return snap;
+}
+
+std::vector<VehicleSnapshot> MapState::ExportVehicles() const {
+  std::vector<VehicleSnapshot> out;
   for (const auto& [id, v] : vehicles_) {
     VehicleSnapshot vs;
     vs.id = id;
@@ -54,12 +63,42 @@ MapSnapshot MapState::Export() const {
       vs.odometry_inliers = v.odometry->inlier_history();
       vs.odometry_failures = v.odometry->failures();
     }
-    snap.vehicles.push_back(std::move(vs));
+    out.push_back(std::move(vs));
   }
-  snap.frames = frames_;
-  snap.loop_closure = loops_.state();
-  snap.loop_closure.stats.solve_seconds = 0.0;
-  return snap;
+  return out;
+}
+
+MapCheckpoint MapState::TakeCheckpoint(bool full, double max_delta_share) {
+  int64_t cells = 0;
+  int64_t pending = 0;
+  for (const auto& s : sensors_) {
+    cells += s->gcs.size();
+    pending += s->gcs.changes_pending();
+  }
+  MapCheckpoint out;
+  if (full || static_cast<double>(pending) >
+                  max_delta_share * static_cast<double>(cells)) {
+    out.full = Export();
+    for (const auto& s : sensors_) s->gcs.TakeChanges();
+    places_.ClearChanges();
+    return out;
+  }
+  MapDelta& d = out.delta;
+  d.id = id_;
+  for (const auto& s : sensors_) {
+    d.sensors.push_back({s->config, s->gcs.TakeChanges()});
+  }
+  d.places = places_.TakeChanges();
+  for (const PlaceId& id : d.places.relinked) {
+    if (auto it = place_views_.find(id); it != place_views_.end()) {
+      d.new_views.emplace_back(id, it->second);
+    }
+  }
+  d.vehicles = ExportVehicles();
+  d.frames = frames_;
+  d.loop_closure = loops_.state();
+  d.loop_closure.stats.solve_seconds = 0.0;
+  return out;
 }
 
 absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
@@ -147,6 +186,9 @@ absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
       state->places_, sensor_ids, [&](size_t sensor, NodeId node) {
         return state->sensors_[sensor]->gcs.node(node) != nullptr;
       });
+  // The snapshot is what the store holds: the next checkpoint is relative
+  // to it (FromState left each network with nothing marked).
+  state->places_.ClearChanges();
   return state;
 }
 

@@ -78,6 +78,14 @@ class MapStore {
   virtual absl::Status WriteCheckpoint(const MapSnapshot& snapshot,
                                        int64_t through_log_id) = 0;
 
+  // Writes `delta` (MapState::TakeCheckpoint) over the map's stored
+  // checkpoint, which must be the one it is relative to (the state the map
+  // was created or loaded with, then every checkpoint since that returned
+  // OK), and records `through_log_id` as WriteCheckpoint does. The rows
+  // written are those of the delta only, in one transaction.
+  virtual absl::Status WriteCheckpointDelta(const MapDelta& delta,
+                                            int64_t through_log_id) = 0;
+
   virtual absl::StatusOr<std::vector<MapId>> ListMaps() = 0;
   // NotFound for an unknown map.
   virtual absl::StatusOr<StoredMap> LoadMap(const MapId& id) = 0;

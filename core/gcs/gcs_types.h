@@ -81,6 +81,26 @@ struct GcsState {
   double counter_scale = 1.0;
 };
 
+// What changed in a network since the last
+// GrowingCellStructures::TakeChanges (or since it was made or restored with
+// FromState), for incremental checkpoints: applying it to the state as it
+// was then gives ExportState() of now, bit for bit.
+struct GcsChanges {
+  int dimension = 0;
+  int64_t next_id = 0;  // GcsState's scalars as they are now
+  int64_t signals = 0;
+  double counter_scale = 1.0;
+  // Each fold of the lazy decay since (GcsState::counter_scale back to 1),
+  // in order: every cell's signal_counter was multiplied by it then. Apply
+  // them, in order, to the cells that are not in `changed`.
+  std::vector<double> counter_folds;
+  // Cells created or changed since (any field, an edge to or from them),
+  // as they are now, ascending id; neighbours complete.
+  std::vector<Node> changed;
+  // Cells removed since, ascending; may name cells created since.
+  std::vector<NodeId> removed;
+};
+
 }  // namespace topomap::gcs
 
 #endif  // TOPOMAP_CORE_GCS_GCS_TYPES_H_

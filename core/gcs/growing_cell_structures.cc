@@ -182,6 +182,7 @@ absl::Status GrowingCellStructures::MoveNodePosition(
   }
   nodes_[slot].position += delta;
   grid_.Move(slot, nodes_[slot].position);
+  MarkChanged(slot);
   return absl::OkStatus();
 }
 
@@ -202,6 +203,7 @@ int GrowingCellStructures::CreateCell(const float* prototype,
     mean_dirty_.resize(capacity, 1);
     visit_mark_.resize(capacity, 0);
     move_flags_.resize(capacity, 0);
+    change_mark_.resize(capacity, 0);
   }
   Node& n = nodes_[slot];
   n = Node();
@@ -217,6 +219,7 @@ int GrowingCellStructures::CreateCell(const float* prototype,
   if (counter_index_ready_) by_counter_.insert({0.0, id.value()});
   grid_.Insert(slot, position);
   if (ann_.index) ann_.index->Insert(id, prototype);
+  MarkChanged(slot);
   return slot;
 }
 
@@ -226,7 +229,9 @@ void GrowingCellStructures::RemoveCell(int slot) {
     const int other = SlotOf(nb);
     EraseSorted(nodes_[other].neighbours, n.id);
     MarkMeanDirty(other);
+    MarkChanged(other);  // its edge to n is gone
   }
+  change_removed_.push_back(n.id);
   if (mean_index_ready_ && !mean_dirty_[slot]) {
     by_mean_.erase({mean_distance_[slot], n.id.value()});
   }
@@ -246,6 +251,8 @@ void GrowingCellStructures::Connect(int a, int b) {
   InsertSorted(nodes_[b].neighbours, nodes_[a].id);
   MarkMeanDirty(a);
   MarkMeanDirty(b);
+  MarkChanged(a);
+  MarkChanged(b);
 }
 
 void GrowingCellStructures::Disconnect(int a, int b) {
@@ -253,6 +260,8 @@ void GrowingCellStructures::Disconnect(int a, int b) {
   EraseSorted(nodes_[b].neighbours, nodes_[a].id);
   MarkMeanDirty(a);
   MarkMeanDirty(b);
+  MarkChanged(a);
+  MarkChanged(b);
 }
 
 void GrowingCellStructures::MarkDirty(int slot) {
@@ -272,6 +281,7 @@ void GrowingCellStructures::MarkMeanDirty(int slot) {
 
 void GrowingCellStructures::SetCounter(int slot, double raw) {
   Node& n = nodes_[slot];
+  MarkChanged(slot);
   if (counter_index_ready_ && raw != n.signal_counter) {
     by_counter_.erase({n.signal_counter, n.id.value()});
     by_counter_.insert({raw, n.id.value()});
@@ -324,6 +334,9 @@ void GrowingCellStructures::FoldCounterScale() {
   for (Node& n : nodes_) {
     if (n.id.value() >= 0) n.signal_counter *= counter_scale_;
   }
+  // Every cell changed: recorded as the factor, not as every cell, so that
+  // a checkpoint stays proportional to the cells trained since.
+  change_folds_.push_back(counter_scale_);
   counter_scale_ = 1.0;
   // Rounding may tie counters that differed: rebuilt when next needed.
   counter_index_ready_ = false;
@@ -341,6 +354,7 @@ void GrowingCellStructures::MoveToward(int slot, const float* x, double rate,
   Eigen::Map<Eigen::VectorXf> w(store_.mutable_row(slot), options_.dimension);
   w += r * (Eigen::Map<const Eigen::VectorXf>(x, options_.dimension) - w);
   nodes_[slot].last_update = timestamp;
+  MarkChanged(slot);
   uint8_t& flags = move_flags_[slot];
   if (!(flags & kUnsynced)) unsynced_slots_.push_back(slot);
   if (!(flags & kMeanStale)) moved_slots_.push_back(slot);
@@ -438,6 +452,7 @@ void GrowingCellStructures::RecordWin(int slot, float distance2,
   }
   grid_.Move(slot, n.position);
   n.last_update = timestamp;
+  MarkChanged(slot);
 }
 
 void GrowingCellStructures::BuildFrameGram(
@@ -906,7 +921,54 @@ absl::StatusOr<GrowingCellStructures> GrowingCellStructures::FromState(
   gcs.next_id_ = state.next_id;
   gcs.signals_ = state.signals;
   gcs.counter_scale_ = state.counter_scale;
+  gcs.ClearChanges();  // the restored state is the baseline
   return gcs;
+}
+
+}  // namespace topomap::gcs
+
+namespace topomap::gcs {
+
+// ------------------------------------------------------- change tracking
+
+void GrowingCellStructures::ClearChanges() {
+  for (int slot : change_slots_) change_mark_[slot] = 0;
+  change_slots_.clear();
+  change_removed_.clear();
+  change_folds_.clear();
+}
+
+GcsChanges GrowingCellStructures::TakeChanges() {
+  GcsChanges changes;
+  changes.dimension = options_.dimension;
+  changes.next_id = next_id_;
+  changes.signals = signals_;
+  changes.counter_scale = counter_scale_;
+  changes.counter_folds = std::move(change_folds_);
+  changes.changed.reserve(change_slots_.size());
+  for (int slot : change_slots_) {
+    // A slot freed since holds nothing (its cell is in change_removed_);
+    // one reused since holds a new cell, marked when it was created.
+    if (!store_.live(slot)) continue;
+    const Node& n = nodes_[slot];
+    Node& out = changes.changed.emplace_back();
+    out.id = n.id;
+    // From the store: Node::prototype follows it only after a Train.
+    out.prototype =
+        Eigen::Map<const Eigen::VectorXf>(store_.row(slot), options_.dimension);
+    out.position = n.position;
+    out.win_count = n.win_count;
+    out.signal_counter = n.signal_counter;
+    out.error = n.error;
+    out.last_update = n.last_update;
+    out.neighbours = n.neighbours;
+  }
+  std::sort(changes.changed.begin(), changes.changed.end(),
+            [](const Node& a, const Node& b) { return a.id < b.id; });
+  changes.removed = std::move(change_removed_);
+  std::sort(changes.removed.begin(), changes.removed.end());
+  ClearChanges();
+  return changes;
 }
 
 }  // namespace topomap::gcs

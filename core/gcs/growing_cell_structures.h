@@ -231,7 +231,26 @@ class GrowingCellStructures {
 
   const GcsOptions& options() const { return options_; }
 
+  // Change tracking for incremental checkpoints. Every cell that is
+  // created, moved, retrained, re-counted or gains or loses an edge is
+  // marked (O(1) each); TakeChanges returns them (and the removed ones and
+  // the counter folds) and starts afresh, in time proportional to the
+  // change. A network made by FromState starts with nothing marked.
+  // Cells marked since the last TakeChanges, removed ones included (an upper
+  // bound of changed.size() + removed.size()).
+  int changes_pending() const {
+    return static_cast<int>(change_slots_.size() + change_removed_.size());
+  }
+  GcsChanges TakeChanges();
+
  private:
+  void MarkChanged(int slot) {
+    if (!change_mark_[slot]) {
+      change_mark_[slot] = 1;
+      change_slots_.push_back(slot);
+    }
+  }
+  void ClearChanges();
   int SlotOf(NodeId id) const;
   // The slots of the cells inside `region`, or nullopt for a global search
   // (no region, an empty one, or one holding more than
@@ -362,6 +381,12 @@ class GrowingCellStructures {
   std::vector<int> unsynced_slots_;  // norm + Node::prototype out of date
   std::vector<int> moved_slots_;     // mean distances not yet marked dirty
   FrameGram frame_gram_;
+  // Change tracking (TakeChanges): a mark per slot, the marked slots, the
+  // cells removed and the counter folds since the last TakeChanges.
+  std::vector<uint8_t> change_mark_;
+  std::vector<int> change_slots_;
+  std::vector<NodeId> change_removed_;
+  std::vector<double> change_folds_;
   SpatialGrid grid_;  // world positions by slot (derived, never stored)
   // The global index (derived, never stored): built lazily by a const
   // caller under `mu`, then changed only by non-const calls, which have

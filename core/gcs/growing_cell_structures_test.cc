@@ -6,7 +6,9 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <random>
+#include <set>
 
 #include "core/gcs/bmu_search.h"
 #include "core/gcs/gcs_test_util.h"
@@ -782,6 +784,114 @@ TEST(GrowingCellStructuresTest, FromStateRejectsBadStates) {
   auto s = g.Train(f.inputs, f.positions, 1);
   ASSERT_TRUE(s.ok());
   EXPECT_THAT(s->inserted, ElementsAre(NodeId(40)));
+}
+
+}  // namespace
+}  // namespace topomap::gcs
+
+// ------------------------------------------------------- change tracking
+
+namespace topomap::gcs {
+namespace {
+
+// `base` with `changes` applied as storage applies a checkpoint delta:
+// every fold on the cells kept, then the removed cells out and the changed
+// ones in.
+GcsState Apply(GcsState base, const GcsChanges& changes) {
+  for (double fold : changes.counter_folds) {
+    for (Node& n : base.nodes) n.signal_counter *= fold;
+  }
+  std::map<int64_t, Node> by_id;
+  for (Node& n : base.nodes) by_id[n.id.value()] = std::move(n);
+  for (NodeId id : changes.removed) by_id.erase(id.value());
+  for (const Node& n : changes.changed) by_id[n.id.value()] = n;
+  GcsState out;
+  out.dimension = changes.dimension;
+  out.next_id = changes.next_id;
+  out.signals = changes.signals;
+  out.counter_scale = changes.counter_scale;
+  for (auto& [id, n] : by_id) out.nodes.push_back(std::move(n));
+  // Edges as storage keeps them: (a, b) rows owned by a, so a cell kept
+  // unchanged gets its edges from the rows of its neighbours.
+  std::map<int64_t, std::set<int64_t>> adjacency;
+  for (const Node& n : out.nodes) {
+    for (NodeId nb : n.neighbours) {
+      if (nb.value() > n.id.value()) {
+        adjacency[n.id.value()].insert(nb.value());
+        adjacency[nb.value()].insert(n.id.value());
+      }
+    }
+  }
+  for (Node& n : out.nodes) {
+    n.neighbours.clear();
+    for (int64_t nb : adjacency[n.id.value()])
+      n.neighbours.push_back(NodeId(nb));
+  }
+  return out;
+}
+
+// Many rounds of training, deletions (max_nodes, deletion_interval),
+// position moves and counter folds (beta = 0.5 underflows the lazy scale
+// every ~330 signals): each round's changes applied to the previous
+// round's state give the new state bit for bit, while the changes stay a
+// part of the network.
+TEST(GrowingCellStructuresTest, ChangesAppliedToTheLastStateGiveTheNewOne) {
+  for (double beta : {0.0005, 0.5}) {
+    SCOPED_TRACE(beta);
+    GcsOptions o = BusyOptions(8);
+    o.beta = beta;
+    std::mt19937 rng(31);
+    GrowingCellStructures gcs(o);
+    GcsState last = gcs.ExportState();
+    int folds = 0, removed = 0, rounds_smaller = 0;
+    for (int round = 0; round < 30; ++round) {
+      for (int i = 0; i < 3; ++i) {
+        // Every third round is one input: a change smaller than the map.
+        Frame f = RandomFrame(round % 3 == 2 ? 1 : 12, 8, rng);
+        auto s = gcs.Train(f.inputs, f.positions, round * 3 + i);
+        ASSERT_TRUE(s.ok());
+        removed += static_cast<int>(s->removed.size());
+      }
+      if (round % 4 == 1 && gcs.size() > 0) {
+        ASSERT_TRUE(gcs.MoveNodePosition(gcs.node_ids()[0], {0.25, -0.5}).ok());
+      }
+      if (round % 7 == 3) gcs.DeleteWorstCell();
+      const int pending = gcs.changes_pending();
+      GcsChanges changes = gcs.TakeChanges();
+      EXPECT_EQ(gcs.changes_pending(), 0);
+      EXPECT_LE(changes.changed.size() + changes.removed.size(),
+                static_cast<size_t>(pending));
+      EXPECT_TRUE(std::is_sorted(
+          changes.changed.begin(), changes.changed.end(),
+          [](const Node& a, const Node& b) { return a.id < b.id; }));
+      folds += static_cast<int>(changes.counter_folds.size());
+      rounds_smaller += static_cast<int>(changes.changed.size()) < gcs.size();
+      const GcsState now = gcs.ExportState();
+      ExpectStatesIdentical(now, Apply(last, changes));
+      last = now;
+    }
+    EXPECT_GT(removed, 0);
+    EXPECT_GT(rounds_smaller, 0);  // a change is not always the whole map
+    if (beta == 0.5) {
+      EXPECT_GT(folds, 0);
+    }
+  }
+}
+
+// A restored network starts with nothing changed.
+TEST(GrowingCellStructuresTest, FromStateStartsWithNoChanges) {
+  GcsOptions o = BusyOptions(8);
+  std::mt19937 rng(5);
+  GrowingCellStructures gcs(o);
+  Frame f = RandomFrame(30, 8, rng);
+  ASSERT_TRUE(gcs.Train(f.inputs, f.positions, 0).ok());
+  EXPECT_GT(gcs.changes_pending(), 0);
+  auto restored = FromStateOrDie(o, gcs.ExportState());
+  EXPECT_EQ(restored.changes_pending(), 0);
+  GcsChanges none = restored.TakeChanges();
+  EXPECT_TRUE(none.changed.empty());
+  EXPECT_TRUE(none.removed.empty());
+  EXPECT_EQ(none.next_id, gcs.next_id().value());
 }
 
 }  // namespace

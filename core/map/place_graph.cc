@@ -109,6 +109,8 @@ int PlaceGraph::InsertSlot(Place place) {
   adjacency_.emplace_back();
   GridInsert(slot);
   Invalidate();
+  changed_.insert(places_[slot].id.value());
+  relinked_.insert(places_[slot].id.value());
   return slot;
 }
 
@@ -164,6 +166,7 @@ absl::Status PlaceGraph::AddEdge(PlaceId a, PlaceId b, EdgeKind kind) {
   adjacency_[sa].push_back({sb, kind, w});
   adjacency_[sb].push_back({sa, kind, w});
   ++edge_count_;
+  changed_.insert(std::min(a, b).value());  // the edge's owner
   Invalidate();
   return absl::OkStatus();
 }
@@ -176,6 +179,8 @@ absl::Status PlaceGraph::LinkNodes(PlaceId id, const SensorId& sensor,
   }
   auto& links = places_[slot].observed_nodes;
   for (const NodeId& n : nodes) links.emplace_back(sensor, n);
+  changed_.insert(id.value());
+  relinked_.insert(id.value());
   return absl::OkStatus();
 }
 
@@ -205,7 +210,11 @@ absl::Status PlaceGraph::SetPoses(absl::Span<const PlaceId> ids,
   }
   // Weights as AddEdge computes them, on both arcs of every moved edge.
   for (const int s : slots) {
+    changed_.insert(places_[s].id.value());
     for (Arc& arc : adjacency_[s]) {
+      // The edge's owner (its lower id) rewrites it.
+      changed_.insert(
+          std::min(places_[s].id.value(), places_[arc.target].id.value()));
       arc.weight = (positions_[s] - positions_[arc.target]).norm();
       for (Arc& back : adjacency_[arc.target]) {
         if (back.target == s) back.weight = arc.weight;
@@ -225,6 +234,14 @@ absl::Status PlaceGraph::RemovePlace(PlaceId id) {
                             [s](const Arc& x) { return x.target == s; }));
   }
   edge_count_ -= static_cast<int>(adjacency_[s].size());
+  for (const Arc& arc : adjacency_[s]) {
+    // An owner of an edge to it rewrites its edges without that one.
+    const int64_t other = places_[arc.target].id.value();
+    if (other < id.value()) changed_.insert(other);
+  }
+  changed_.erase(id.value());
+  relinked_.erase(id.value());
+  removed_.insert(id.value());
   GridErase(s);
   slot_of_.erase(id.value());
 
@@ -432,6 +449,47 @@ absl::StatusOr<PlaceId> PlaceGraph::NearestPlaceWithin(
                                             position.y(), ")"));
   }
   return places_[slot].id;
+}
+
+}  // namespace topomap::map
+
+namespace topomap::map {
+
+void PlaceGraph::ClearChanges() {
+  changed_.clear();
+  relinked_.clear();
+  removed_.clear();
+}
+
+PlaceGraphChanges PlaceGraph::TakeChanges() {
+  PlaceGraphChanges out;
+  out.next_id = next_id_;
+  out.places.reserve(changed_.size());
+  for (const int64_t id : changed_) {
+    const int s = SlotOf(PlaceId(id));
+    if (s < 0) continue;  // removed since (then in removed_)
+    const Place& p = places_[s];
+    Place& row = out.places.emplace_back();
+    row.id = p.id;
+    row.pose = p.pose;
+    row.vehicle = p.vehicle;
+    row.timestamp = p.timestamp;
+    if (relinked_.contains(id)) {
+      row.observed_nodes = p.observed_nodes;
+      out.relinked.push_back(p.id);
+    }
+    const size_t first = out.edges.size();
+    for (const Arc& arc : adjacency_[s]) {
+      const PlaceId b = places_[arc.target].id;
+      if (p.id < b) out.edges.push_back({p.id, b, arc.weight, arc.kind});
+    }
+    std::sort(out.edges.begin() + first, out.edges.end(),
+              [](const PlaceEdge& x, const PlaceEdge& y) { return x.b < y.b; });
+  }
+  out.removed.reserve(removed_.size());
+  for (const int64_t id : removed_) out.removed.emplace_back(id);
+  ClearChanges();
+  return out;
 }
 
 }  // namespace topomap::map

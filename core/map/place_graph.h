@@ -8,6 +8,7 @@
 #include <utility>
 #include <vector>
 
+#include "absl/container/btree_set.h"
 #include "absl/container/flat_hash_map.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -52,6 +53,21 @@ struct PlaceEdge {
   PlaceId b;
   double weight = 0.0;  // Euclidean distance between the places, metres
   EdgeKind kind = EdgeKind::kOdometry;
+};
+
+// What changed in a graph since the last PlaceGraph::TakeChanges, for
+// incremental checkpoints: rewriting these rows over the graph as it was
+// then gives the graph of now.
+struct PlaceGraphChanges {
+  // Places added, moved, relinked, or owning an edge that was added or
+  // reweighted (an edge a < b is owned by a), ascending id. Their
+  // observed_nodes are filled only for the places in `relinked`.
+  std::vector<Place> places;
+  std::vector<PlaceId> relinked;  // ascending; each also in `places`
+  // Every edge owned by a place of `places`, ascending (a, b).
+  std::vector<PlaceEdge> edges;
+  std::vector<PlaceId> removed;  // ascending; may name places added since
+  int64_t next_id = 1;
 };
 
 struct PlaceGraphOptions {
@@ -157,6 +173,17 @@ class PlaceGraph {
 
   // Dense-index view for algorithms (planners). Slots are 0 .. size()-1 and
   // are invalidated by RemovePlace.
+  // Change tracking for incremental checkpoints: every place added, moved,
+  // relinked or removed, and every edge added or reweighted, is noted; the
+  // changes since the last call are returned (in time proportional to
+  // them) and tracking starts afresh. ClearChanges only starts afresh (after
+  // a graph was restored from a checkpoint).
+  PlaceGraphChanges TakeChanges();
+  void ClearChanges();
+  int changes_pending() const {
+    return static_cast<int>(changed_.size() + removed_.size());
+  }
+
   int SlotOf(PlaceId id) const;  // -1 if unknown
   PlaceId IdAt(int slot) const { return places_[slot].id; }
   const Eigen::Vector2d& PositionAt(int slot) const { return positions_[slot]; }
@@ -194,6 +221,11 @@ class PlaceGraph {
   // empties), so it stays a valid bound under removals; max < min is empty.
   int32_t min_cx_ = 0, max_cx_ = -1, min_cy_ = 0, max_cy_ = -1;
   std::unique_ptr<CsrCache> csr_cache_;
+  // Since the last TakeChanges (ids): rows (and owned edges) to rewrite,
+  // places whose node links to rewrite, places removed.
+  absl::btree_set<int64_t> changed_;
+  absl::btree_set<int64_t> relinked_;
+  absl::btree_set<int64_t> removed_;
 };
 
 }  // namespace topomap::map

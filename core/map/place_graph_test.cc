@@ -350,5 +350,113 @@ TEST(PlaceGraphTest, NearestPlaceBreaksTiesBySmallerId) {
   EXPECT_EQ(g.NearestPlace({0, 0}).value(), PlaceId(2));
 }
 
+// ------------------------------------------------------- change tracking
+
+// Rows as storage keeps them: places by id (with their node links), edges
+// by (a, b) owned by a.
+struct Rows {
+  std::map<int64_t, Place> places;
+  std::map<std::pair<int64_t, int64_t>, PlaceEdge> edges;
+};
+
+Rows RowsOf(const PlaceGraph& g) {
+  Rows r;
+  for (int s = 0; s < g.size(); ++s) {
+    const Place* p = g.place(g.IdAt(s));
+    r.places[p->id.value()] = *p;
+  }
+  for (const PlaceEdge& e : g.edges()) r.edges[{e.a.value(), e.b.value()}] = e;
+  return r;
+}
+
+void ApplyChanges(Rows& rows, const PlaceGraphChanges& c) {
+  for (PlaceId id : c.removed) {
+    rows.places.erase(id.value());
+    std::erase_if(rows.edges, [&](const auto& kv) {
+      return kv.first.first == id.value() || kv.first.second == id.value();
+    });
+  }
+  for (const Place& p : c.places) {
+    const bool relinked =
+        std::binary_search(c.relinked.begin(), c.relinked.end(), p.id);
+    Place& row = rows.places[p.id.value()];
+    const auto links = row.observed_nodes;
+    row = p;
+    if (!relinked) row.observed_nodes = links;
+    std::erase_if(rows.edges, [&](const auto& kv) {
+      return kv.first.first == p.id.value();
+    });
+  }
+  for (const PlaceEdge& e : c.edges) rows.edges[{e.a.value(), e.b.value()}] = e;
+}
+
+void ExpectSameRows(const Rows& want, const Rows& got) {
+  ASSERT_EQ(want.places.size(), got.places.size());
+  for (const auto& [id, p] : want.places) {
+    SCOPED_TRACE(id);
+    ASSERT_TRUE(got.places.count(id));
+    const Place& q = got.places.at(id);
+    EXPECT_EQ(p.pose.x, q.pose.x);
+    EXPECT_EQ(p.pose.y, q.pose.y);
+    EXPECT_EQ(p.pose.heading, q.pose.heading);
+    EXPECT_EQ(p.vehicle, q.vehicle);
+    EXPECT_EQ(p.timestamp, q.timestamp);
+    EXPECT_EQ(p.observed_nodes, q.observed_nodes);
+  }
+  ASSERT_EQ(want.edges.size(), got.edges.size());
+  for (const auto& [key, e] : want.edges) {
+    ASSERT_TRUE(got.edges.count(key));
+    EXPECT_EQ(e.weight, got.edges.at(key).weight);
+    EXPECT_EQ(e.kind, got.edges.at(key).kind);
+  }
+}
+
+// Adds, links, edges, moves (a loop closure's SetPoses) and removals:
+// each round's changes written over the last round's rows give the rows
+// of now, and a round that only adds a place names only what it touched.
+TEST(PlaceGraphTest, ChangesWrittenOverTheLastRowsGiveTheGraphOfNow) {
+  PlaceGraph g;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(0.0, 20.0);
+  Rows rows;
+  PlaceId last(0);
+  for (int round = 0; round < 40; ++round) {
+    const PlaceId id = g.AddPlace(At(u(rng), u(rng)), kAuv, round);
+    ASSERT_TRUE(g.LinkNodes(id, SensorId("cam"), {NodeId(round)}).ok());
+    if (last.value() > 0 && g.place(last) != nullptr) {
+      ASSERT_TRUE(g.AddEdge(id, last, EdgeKind::kOdometry).ok());
+    }
+    if (round > 3) {
+      ASSERT_TRUE(
+          g.AddEdge(PlaceId(round / 2 + 1), id, EdgeKind::kRevisit).ok() ||
+          g.place(PlaceId(round / 2 + 1)) == nullptr);
+    }
+    if (round % 9 == 8) {
+      std::vector<PlaceId> ids;
+      std::vector<Pose2d> poses;
+      for (int s = 0; s < g.size(); s += 2) {
+        ids.push_back(g.IdAt(s));
+        poses.push_back(At(u(rng), u(rng)));
+      }
+      ASSERT_TRUE(g.SetPoses(ids, poses).ok());
+    }
+    if (round % 11 == 10) {
+      ASSERT_TRUE(g.RemovePlace(PlaceId(round - 3)).ok());
+    }
+    last = id;
+    const int pending = g.changes_pending();
+    const PlaceGraphChanges c = g.TakeChanges();
+    EXPECT_EQ(g.changes_pending(), 0);
+    EXPECT_LE(c.places.size() + c.removed.size(), static_cast<size_t>(pending));
+    EXPECT_EQ(c.next_id, g.next_id());
+    if (round % 9 != 8 && round % 11 != 10) {
+      // Only the new place and the owners of its new edges.
+      EXPECT_LE(c.places.size(), 3u) << round;
+    }
+    ApplyChanges(rows, c);
+    ExpectSameRows(RowsOf(g), rows);
+  }
+}
+
 }  // namespace
 }  // namespace topomap::map
