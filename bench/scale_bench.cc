@@ -32,10 +32,13 @@
 // it was before them. I = 0: full (MapState::Export, then
 // SqliteStore::WriteCheckpoint of every row); I = 1: incremental
 // (MapState::TakeCheckpoint with the default share: the changed rows, then
-// WriteCheckpointDelta). Counters: lock_ms, what MapEngine holds the
-// writer lock for (the copy); write_ms, the store write after it (without
-// the lock since the incremental checkpoints); delta_cells (changed +
-// removed cells in the delta, 0 for a full one); cells.
+// WriteCheckpointDelta); I = 2: the same with the map's loop closing off,
+// so that no loop closure moves every cell in the 500 frames. Counters:
+// lock_ms, what MapEngine holds the writer lock for (the copy); write_ms, the
+// store write after it (without the lock since the incremental checkpoints);
+// delta_cells (changed + removed cells in the delta, 0 for a full one);
+// delta_moved (cells whose position alone changed: the tracker's back and forth
+// closes a loop, which moves every cell); cells (before), cells_after.
 // BM_TrainWithFold/N/1: GrowingCellStructures::Train of one perceived frame
 // on the sensor map alone (the real cells' region), with beta = 0.5 so that
 // the lazy decay's scale underflows and is folded into every cell once per
@@ -75,6 +78,7 @@
 #include <random>
 #include <string>
 
+#include "core/engine/map_engine.h"
 #include "core/engine/map_state.h"
 #include "core/features/allocator_tuning.h"
 #include "core/gcs/bmu_search.h"
@@ -303,11 +307,18 @@ constexpr int kChangeFrames = 500;
 void BM_CheckpointAfterChange(benchmark::State& bench) {
   const Fixture& f = MakeFixture(static_cast<int>(bench.range(0)));
   const bool incremental = bench.range(1) != 0;
-  auto state = engine::MapState::FromSnapshot(f.snapshot).value();
+  std::unique_ptr<engine::MapState> state;
+  if (bench.range(1) == 2) {
+    engine::MapSnapshot no_loops = f.snapshot;
+    no_loops.options.loop_closure.enabled = false;
+    state = engine::MapState::FromSnapshot(no_loops).value();
+  } else {
+    state = engine::MapState::FromSnapshot(f.snapshot).value();
+  }
   const std::string path =
       "/tmp/topomap_scale_bench_" + std::to_string(getpid()) + ".db";
   double lock_s = 0.0, write_s = 0.0;
-  int64_t delta_cells = 0;
+  int64_t delta_cells = 0, delta_moved = 0, cells_after = 0;
   {
     storage::StoreOptions options;
     options.path = path;
@@ -346,6 +357,8 @@ void BM_CheckpointAfterChange(benchmark::State& bench) {
       lock_s = std::chrono::duration<double>(t1 - t0).count();
       write_s = std::chrono::duration<double>(t2 - t1).count();
       delta_cells = c.full ? 0 : c.delta.cells();
+      delta_moved = c.full ? 0 : c.delta.moved();
+      cells_after = state->sensors()[0]->gcs.size();
     }
   }
   for (const char* suffix : {"", "-wal", "-shm"}) {
@@ -354,10 +367,12 @@ void BM_CheckpointAfterChange(benchmark::State& bench) {
   bench.counters["lock_ms"] = 1e3 * lock_s;
   bench.counters["write_ms"] = 1e3 * write_s;
   bench.counters["delta_cells"] = static_cast<double>(delta_cells);
+  bench.counters["delta_moved"] = static_cast<double>(delta_moved);
+  bench.counters["cells_after"] = static_cast<double>(cells_after);
   bench.counters["cells"] = f.cells;
 }
 BENCHMARK(BM_CheckpointAfterChange)
-    ->ArgsProduct({{10000, 100000, 1000000}, {0, 1}})
+    ->ArgsProduct({{10000, 100000, 1000000}, {0, 1, 2}})
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond);
 

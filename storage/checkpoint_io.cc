@@ -287,6 +287,18 @@ absl::Status WriteGcsDelta(Database& db, const std::string& map,
       TOPOMAP_RETURN_IF_ERROR(s->Run());
     }
   }
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        ScopedStatement s,
+        db.Cached("UPDATE gcs_nodes SET x = ?4, y = ?5 WHERE map = ?1 AND "
+                  "sensor = ?2 AND id = ?3"));
+    for (const auto& [id, position] : g.moved) {
+      s->Reset();
+      s->Bind(1, map).Bind(2, sid).Bind(3, id.value());
+      s->Bind(4, position.x()).Bind(5, position.y());
+      TOPOMAP_RETURN_IF_ERROR(s->Run());
+    }
+  }
   for (const gcs::Node& n : g.changed) {
     TOPOMAP_RETURN_IF_ERROR(
         WriteNodeAndOwnedEdges(db, map, sid, g.dimension, n));

@@ -80,8 +80,13 @@ struct MapDelta {
   std::vector<VehicleSnapshot> vehicles;  // ascending id
   int64_t frames = 0;
   LoopClosureState loop_closure;
-  // Cells in `sensors` (changed + removed), places in `places`: for
+  // Cells in `sensors` (changed + removed; moved() those only moved): for
   // measuring.
+  int64_t moved() const {
+    int64_t n = 0;
+    for (const SensorDelta& s : sensors) n += s.gcs.moved.size();
+    return n;
+  }
   int64_t cells() const {
     int64_t n = 0;
     for (const SensorDelta& s : sensors) {

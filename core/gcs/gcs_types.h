@@ -94,9 +94,16 @@ struct GcsChanges {
   // in order: every cell's signal_counter was multiplied by it then. Apply
   // them, in order, to the cells that are not in `changed`.
   std::vector<double> counter_folds;
-  // Cells created or changed since (any field, an edge to or from them),
-  // as they are now, ascending id; neighbours complete.
+  // Cells created or changed since (any field but only the position, an
+  // edge to or from them), as they are now, ascending id; neighbours
+  // complete.
   std::vector<Node> changed;
+  // Cells whose position alone changed since (fusion, a loop closure,
+  // which moves every cell with its anchor place), with the position of
+  // now, ascending id; none of them in `changed`. 24 bytes a cell instead
+  // of a whole Node, so that a loop closure over a large map stays cheap
+  // to take.
+  std::vector<std::pair<NodeId, Eigen::Vector2d>> moved;
   // Cells removed since, ascending; may name cells created since.
   std::vector<NodeId> removed;
 };

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <iterator>
 #include <limits>
 #include <utility>
@@ -180,9 +181,15 @@ absl::Status GrowingCellStructures::MoveNodePosition(
     return absl::NotFoundError(
         absl::StrCat("MoveNodePosition: no cell ", id.value()));
   }
+  const Eigen::Vector2d before = nodes_[slot].position;
   nodes_[slot].position += delta;
   grid_.Move(slot, nodes_[slot].position);
-  MarkChanged(slot);
+  // A loop closure moves every cell by its anchor's correction, most of
+  // them by nothing: only a cell whose bits changed is a change to store.
+  if (std::memcmp(before.data(), nodes_[slot].position.data(),
+                  sizeof(double) * 2) != 0) {
+    MarkMoved(slot);
+  }
   return absl::OkStatus();
 }
 
@@ -934,6 +941,7 @@ namespace topomap::gcs {
 void GrowingCellStructures::ClearChanges() {
   for (int slot : change_slots_) change_mark_[slot] = 0;
   change_slots_.clear();
+  change_full_ = 0;
   change_removed_.clear();
   change_folds_.clear();
 }
@@ -951,6 +959,10 @@ GcsChanges GrowingCellStructures::TakeChanges() {
     // one reused since holds a new cell, marked when it was created.
     if (!store_.live(slot)) continue;
     const Node& n = nodes_[slot];
+    if (change_mark_[slot] == kMarkMoved) {
+      changes.moved.emplace_back(n.id, n.position);
+      continue;
+    }
     Node& out = changes.changed.emplace_back();
     out.id = n.id;
     // From the store: Node::prototype follows it only after a Train.
@@ -965,6 +977,8 @@ GcsChanges GrowingCellStructures::TakeChanges() {
   }
   std::sort(changes.changed.begin(), changes.changed.end(),
             [](const Node& a, const Node& b) { return a.id < b.id; });
+  std::sort(changes.moved.begin(), changes.moved.end(),
+            [](const auto& a, const auto& b) { return a.first < b.first; });
   changes.removed = std::move(change_removed_);
   std::sort(changes.removed.begin(), changes.removed.end());
   ClearChanges();

@@ -236,19 +236,32 @@ class GrowingCellStructures {
   // marked (O(1) each); TakeChanges returns them (and the removed ones and
   // the counter folds) and starts afresh, in time proportional to the
   // change. A network made by FromState starts with nothing marked.
-  // Cells marked since the last TakeChanges, removed ones included (an upper
-  // bound of changed.size() + removed.size()).
+  // Cells marked changed (not only moved) or removed since the last
+  // TakeChanges (an upper bound of changed.size() + removed.size()); and
+  // those marked only moved.
   int changes_pending() const {
-    return static_cast<int>(change_slots_.size() + change_removed_.size());
+    return change_full_ + static_cast<int>(change_removed_.size());
+  }
+  int moves_pending() const {
+    return static_cast<int>(change_slots_.size()) - change_full_;
   }
   GcsChanges TakeChanges();
 
  private:
+  // change_mark_: 0 unmarked, kMarkMoved (the position only), kMarkChanged.
+  static constexpr uint8_t kMarkMoved = 1;
+  static constexpr uint8_t kMarkChanged = 2;
   void MarkChanged(int slot) {
-    if (!change_mark_[slot]) {
-      change_mark_[slot] = 1;
-      change_slots_.push_back(slot);
-    }
+    uint8_t& mark = change_mark_[slot];
+    if (mark == kMarkChanged) return;
+    if (mark == 0) change_slots_.push_back(slot);
+    mark = kMarkChanged;
+    ++change_full_;
+  }
+  void MarkMoved(int slot) {
+    if (change_mark_[slot] != 0) return;
+    change_mark_[slot] = kMarkMoved;
+    change_slots_.push_back(slot);
   }
   void ClearChanges();
   int SlotOf(NodeId id) const;
@@ -385,6 +398,7 @@ class GrowingCellStructures {
   // cells removed and the counter folds since the last TakeChanges.
   std::vector<uint8_t> change_mark_;
   std::vector<int> change_slots_;
+  int change_full_ = 0;  // slots of change_slots_ marked kMarkChanged
   std::vector<NodeId> change_removed_;
   std::vector<double> change_folds_;
   SpatialGrid grid_;  // world positions by slot (derived, never stored)

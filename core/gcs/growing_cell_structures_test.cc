@@ -804,6 +804,10 @@ GcsState Apply(GcsState base, const GcsChanges& changes) {
   std::map<int64_t, Node> by_id;
   for (Node& n : base.nodes) by_id[n.id.value()] = std::move(n);
   for (NodeId id : changes.removed) by_id.erase(id.value());
+  for (const auto& [id, position] : changes.moved) {
+    EXPECT_TRUE(by_id.count(id.value())) << id;
+    by_id[id.value()].position = position;
+  }
   for (const Node& n : changes.changed) by_id[n.id.value()] = n;
   GcsState out;
   out.dimension = changes.dimension;
@@ -843,7 +847,7 @@ TEST(GrowingCellStructuresTest, ChangesAppliedToTheLastStateGiveTheNewOne) {
     std::mt19937 rng(31);
     GrowingCellStructures gcs(o);
     GcsState last = gcs.ExportState();
-    int folds = 0, removed = 0, rounds_smaller = 0;
+    int folds = 0, removed = 0, rounds_smaller = 0, moves = 0, moved_rounds = 0;
     for (int round = 0; round < 30; ++round) {
       for (int i = 0; i < 3; ++i) {
         // Every third round is one input: a change smaller than the map.
@@ -853,7 +857,12 @@ TEST(GrowingCellStructuresTest, ChangesAppliedToTheLastStateGiveTheNewOne) {
         removed += static_cast<int>(s->removed.size());
       }
       if (round % 4 == 1 && gcs.size() > 0) {
-        ASSERT_TRUE(gcs.MoveNodePosition(gcs.node_ids()[0], {0.25, -0.5}).ok());
+        // As a loop closure does: every cell, some by nothing.
+        for (NodeId id : gcs.node_ids()) {
+          const double d = id.value() % 3 == 0 ? 0.0 : 0.125 * round;
+          ASSERT_TRUE(gcs.MoveNodePosition(id, {d, -d}).ok());
+        }
+        moved_rounds += 1;
       }
       if (round % 7 == 3) gcs.DeleteWorstCell();
       const int pending = gcs.changes_pending();
@@ -865,6 +874,7 @@ TEST(GrowingCellStructuresTest, ChangesAppliedToTheLastStateGiveTheNewOne) {
           changes.changed.begin(), changes.changed.end(),
           [](const Node& a, const Node& b) { return a.id < b.id; }));
       folds += static_cast<int>(changes.counter_folds.size());
+      moves += static_cast<int>(changes.moved.size());
       rounds_smaller += static_cast<int>(changes.changed.size()) < gcs.size();
       const GcsState now = gcs.ExportState();
       ExpectStatesIdentical(now, Apply(last, changes));
@@ -872,6 +882,8 @@ TEST(GrowingCellStructuresTest, ChangesAppliedToTheLastStateGiveTheNewOne) {
     }
     EXPECT_GT(removed, 0);
     EXPECT_GT(rounds_smaller, 0);  // a change is not always the whole map
+    EXPECT_GT(moved_rounds, 0);
+    EXPECT_GT(moves, 0);  // cells only moved are sent as positions
     if (beta == 0.5) {
       EXPECT_GT(folds, 0);
     }
