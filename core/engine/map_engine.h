@@ -31,6 +31,9 @@ namespace topomap::engine {
 //    durable; the frame is acknowledged (Commit returns) after its write.
 //    If a write fails, the frames applied after it fail too and the map
 //    goes back to what the store holds.
+//  * Every checkpoint_every_frames frames a checkpoint is copied under the
+//    map's lock (what changed since the last one: MapState::TakeCheckpoint)
+//    and written after it, like a frame, in apply order.
 //  * Readers (Describe, Localize, Plan, Read) hold the map's shared lock:
 //    they wait at most for the one update in progress and its store write,
 //    never see half of an update, and never see a frame that is not
