@@ -81,6 +81,33 @@ struct GcsState {
   double counter_scale = 1.0;
 };
 
+// What changed in a network since the last
+// GrowingCellStructures::TakeChanges (or since it was made or restored with
+// FromState), for incremental checkpoints: applying it to the state as it
+// was then gives ExportState() of now, bit for bit.
+struct GcsChanges {
+  int dimension = 0;
+  int64_t next_id = 0;  // GcsState's scalars as they are now
+  int64_t signals = 0;
+  double counter_scale = 1.0;
+  // Each fold of the lazy decay since (GcsState::counter_scale back to 1),
+  // in order: every cell's signal_counter was multiplied by it then. Apply
+  // them, in order, to the cells that are not in `changed`.
+  std::vector<double> counter_folds;
+  // Cells created or changed since (any field but only the position, an
+  // edge to or from them), as they are now, ascending id; neighbours
+  // complete.
+  std::vector<Node> changed;
+  // Cells whose position alone changed since (fusion, a loop closure,
+  // which moves every cell with its anchor place), with the position of
+  // now, ascending id; none of them in `changed`. 24 bytes a cell instead
+  // of a whole Node, so that a loop closure over a large map stays cheap
+  // to take.
+  std::vector<std::pair<NodeId, Eigen::Vector2d>> moved;
+  // Cells removed since, ascending; may name cells created since.
+  std::vector<NodeId> removed;
+};
+
 }  // namespace topomap::gcs
 
 #endif  // TOPOMAP_CORE_GCS_GCS_TYPES_H_

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <iterator>
 #include <limits>
 #include <utility>
@@ -180,8 +181,15 @@ absl::Status GrowingCellStructures::MoveNodePosition(
     return absl::NotFoundError(
         absl::StrCat("MoveNodePosition: no cell ", id.value()));
   }
+  const Eigen::Vector2d before = nodes_[slot].position;
   nodes_[slot].position += delta;
   grid_.Move(slot, nodes_[slot].position);
+  // A loop closure moves every cell by its anchor's correction, most of
+  // them by nothing: only a cell whose bits changed is a change to store.
+  if (std::memcmp(before.data(), nodes_[slot].position.data(),
+                  sizeof(double) * 2) != 0) {
+    MarkMoved(slot);
+  }
   return absl::OkStatus();
 }
 
@@ -202,6 +210,7 @@ int GrowingCellStructures::CreateCell(const float* prototype,
     mean_dirty_.resize(capacity, 1);
     visit_mark_.resize(capacity, 0);
     move_flags_.resize(capacity, 0);
+    change_mark_.resize(capacity, 0);
   }
   Node& n = nodes_[slot];
   n = Node();
@@ -217,6 +226,7 @@ int GrowingCellStructures::CreateCell(const float* prototype,
   if (counter_index_ready_) by_counter_.insert({0.0, id.value()});
   grid_.Insert(slot, position);
   if (ann_.index) ann_.index->Insert(id, prototype);
+  MarkChanged(slot);
   return slot;
 }
 
@@ -226,7 +236,9 @@ void GrowingCellStructures::RemoveCell(int slot) {
     const int other = SlotOf(nb);
     EraseSorted(nodes_[other].neighbours, n.id);
     MarkMeanDirty(other);
+    MarkChanged(other);  // its edge to n is gone
   }
+  change_removed_.push_back(n.id);
   if (mean_index_ready_ && !mean_dirty_[slot]) {
     by_mean_.erase({mean_distance_[slot], n.id.value()});
   }
@@ -246,6 +258,8 @@ void GrowingCellStructures::Connect(int a, int b) {
   InsertSorted(nodes_[b].neighbours, nodes_[a].id);
   MarkMeanDirty(a);
   MarkMeanDirty(b);
+  MarkChanged(a);
+  MarkChanged(b);
 }
 
 void GrowingCellStructures::Disconnect(int a, int b) {
@@ -253,6 +267,8 @@ void GrowingCellStructures::Disconnect(int a, int b) {
   EraseSorted(nodes_[b].neighbours, nodes_[a].id);
   MarkMeanDirty(a);
   MarkMeanDirty(b);
+  MarkChanged(a);
+  MarkChanged(b);
 }
 
 void GrowingCellStructures::MarkDirty(int slot) {
@@ -272,6 +288,7 @@ void GrowingCellStructures::MarkMeanDirty(int slot) {
 
 void GrowingCellStructures::SetCounter(int slot, double raw) {
   Node& n = nodes_[slot];
+  MarkChanged(slot);
   if (counter_index_ready_ && raw != n.signal_counter) {
     by_counter_.erase({n.signal_counter, n.id.value()});
     by_counter_.insert({raw, n.id.value()});
@@ -324,6 +341,9 @@ void GrowingCellStructures::FoldCounterScale() {
   for (Node& n : nodes_) {
     if (n.id.value() >= 0) n.signal_counter *= counter_scale_;
   }
+  // Every cell changed: recorded as the factor, not as every cell, so that
+  // a checkpoint stays proportional to the cells trained since.
+  change_folds_.push_back(counter_scale_);
   counter_scale_ = 1.0;
   // Rounding may tie counters that differed: rebuilt when next needed.
   counter_index_ready_ = false;
@@ -341,6 +361,7 @@ void GrowingCellStructures::MoveToward(int slot, const float* x, double rate,
   Eigen::Map<Eigen::VectorXf> w(store_.mutable_row(slot), options_.dimension);
   w += r * (Eigen::Map<const Eigen::VectorXf>(x, options_.dimension) - w);
   nodes_[slot].last_update = timestamp;
+  MarkChanged(slot);
   uint8_t& flags = move_flags_[slot];
   if (!(flags & kUnsynced)) unsynced_slots_.push_back(slot);
   if (!(flags & kMeanStale)) moved_slots_.push_back(slot);
@@ -438,6 +459,7 @@ void GrowingCellStructures::RecordWin(int slot, float distance2,
   }
   grid_.Move(slot, n.position);
   n.last_update = timestamp;
+  MarkChanged(slot);
 }
 
 void GrowingCellStructures::BuildFrameGram(
@@ -906,7 +928,61 @@ absl::StatusOr<GrowingCellStructures> GrowingCellStructures::FromState(
   gcs.next_id_ = state.next_id;
   gcs.signals_ = state.signals;
   gcs.counter_scale_ = state.counter_scale;
+  gcs.ClearChanges();  // the restored state is the baseline
   return gcs;
+}
+
+}  // namespace topomap::gcs
+
+namespace topomap::gcs {
+
+// ------------------------------------------------------- change tracking
+
+void GrowingCellStructures::ClearChanges() {
+  for (int slot : change_slots_) change_mark_[slot] = 0;
+  change_slots_.clear();
+  change_full_ = 0;
+  change_removed_.clear();
+  change_folds_.clear();
+}
+
+GcsChanges GrowingCellStructures::TakeChanges() {
+  GcsChanges changes;
+  changes.dimension = options_.dimension;
+  changes.next_id = next_id_;
+  changes.signals = signals_;
+  changes.counter_scale = counter_scale_;
+  changes.counter_folds = std::move(change_folds_);
+  changes.changed.reserve(change_slots_.size());
+  for (int slot : change_slots_) {
+    // A slot freed since holds nothing (its cell is in change_removed_);
+    // one reused since holds a new cell, marked when it was created.
+    if (!store_.live(slot)) continue;
+    const Node& n = nodes_[slot];
+    if (change_mark_[slot] == kMarkMoved) {
+      changes.moved.emplace_back(n.id, n.position);
+      continue;
+    }
+    Node& out = changes.changed.emplace_back();
+    out.id = n.id;
+    // From the store: Node::prototype follows it only after a Train.
+    out.prototype =
+        Eigen::Map<const Eigen::VectorXf>(store_.row(slot), options_.dimension);
+    out.position = n.position;
+    out.win_count = n.win_count;
+    out.signal_counter = n.signal_counter;
+    out.error = n.error;
+    out.last_update = n.last_update;
+    out.neighbours = n.neighbours;
+  }
+  std::sort(changes.changed.begin(), changes.changed.end(),
+            [](const Node& a, const Node& b) { return a.id < b.id; });
+  std::sort(changes.moved.begin(), changes.moved.end(),
+            [](const auto& a, const auto& b) { return a.first < b.first; });
+  changes.removed = std::move(change_removed_);
+  std::sort(changes.removed.begin(), changes.removed.end());
+  ClearChanges();
+  return changes;
 }
 
 }  // namespace topomap::gcs

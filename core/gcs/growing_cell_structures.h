@@ -226,7 +226,39 @@ class GrowingCellStructures {
 
   const GcsOptions& options() const { return options_; }
 
+  // Change tracking for incremental checkpoints. Every cell that is
+  // created, moved, retrained, re-counted or gains or loses an edge is
+  // marked (O(1) each); TakeChanges returns them (and the removed ones and
+  // the counter folds) and starts afresh, in time proportional to the
+  // change. A network made by FromState starts with nothing marked.
+  // Cells marked changed (not only moved) or removed since the last
+  // TakeChanges (an upper bound of changed.size() + removed.size()); and
+  // those marked only moved.
+  int changes_pending() const {
+    return change_full_ + static_cast<int>(change_removed_.size());
+  }
+  int moves_pending() const {
+    return static_cast<int>(change_slots_.size()) - change_full_;
+  }
+  GcsChanges TakeChanges();
+
  private:
+  // change_mark_: 0 unmarked, kMarkMoved (the position only), kMarkChanged.
+  static constexpr uint8_t kMarkMoved = 1;
+  static constexpr uint8_t kMarkChanged = 2;
+  void MarkChanged(int slot) {
+    uint8_t& mark = change_mark_[slot];
+    if (mark == kMarkChanged) return;
+    if (mark == 0) change_slots_.push_back(slot);
+    mark = kMarkChanged;
+    ++change_full_;
+  }
+  void MarkMoved(int slot) {
+    if (change_mark_[slot] != 0) return;
+    change_mark_[slot] = kMarkMoved;
+    change_slots_.push_back(slot);
+  }
+  void ClearChanges();
   int SlotOf(NodeId id) const;
   // The slots of the cells inside `region`, or nullopt for a global search
   // (no region, an empty one, or one holding more than
@@ -357,6 +389,13 @@ class GrowingCellStructures {
   std::vector<int> unsynced_slots_;  // norm + Node::prototype out of date
   std::vector<int> moved_slots_;     // mean distances not yet marked dirty
   FrameGram frame_gram_;
+  // Change tracking (TakeChanges): a mark per slot, the marked slots, the
+  // cells removed and the counter folds since the last TakeChanges.
+  std::vector<uint8_t> change_mark_;
+  std::vector<int> change_slots_;
+  int change_full_ = 0;  // slots of change_slots_ marked kMarkChanged
+  std::vector<NodeId> change_removed_;
+  std::vector<double> change_folds_;
   SpatialGrid grid_;  // world positions by slot (derived, never stored)
   // The global index (derived, never stored): built lazily by a const
   // caller under `mu`, then changed only by non-const calls, which have
