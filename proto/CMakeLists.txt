@@ -41,3 +41,24 @@ topomap_generate_proto(topomap_proto topomap/v1/topomap.proto)
 # Client stubs of grpc.health.v1 (the server uses gRPC's built-in service);
 # for tests and clients only.
 topomap_generate_proto(topomap_health_proto grpc/health/v1/health.proto)
+
+if(TOPOMAP_BUILD_TESTS)
+  # api_comments_test reads topomap.proto as protoc parses it, with the
+  # source's comments (SourceCodeInfo), from a descriptor set made here.
+  set(_api_set ${CMAKE_CURRENT_BINARY_DIR}/topomap_with_source_info.pb)
+  add_custom_command(
+      OUTPUT ${_api_set}
+      COMMAND ${Protobuf_PROTOC_EXECUTABLE}
+          --proto_path=${CMAKE_CURRENT_SOURCE_DIR}
+          --include_source_info
+          --descriptor_set_out=${_api_set}
+          ${CMAKE_CURRENT_SOURCE_DIR}/topomap/v1/topomap.proto
+      DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/topomap/v1/topomap.proto
+      COMMENT "protoc --include_source_info topomap/v1/topomap.proto")
+  add_custom_target(topomap_proto_source_info DEPENDS ${_api_set})
+  topomap_add_test(NAME api_comments_test SOURCES api_comments_test.cc
+      LIBS protobuf::libprotobuf absl::strings)
+  add_dependencies(api_comments_test topomap_proto_source_info)
+  target_compile_definitions(api_comments_test PRIVATE
+      TOPOMAP_PROTO_DESCRIPTOR_SET="${_api_set}")
+endif()
