@@ -22,9 +22,10 @@ add_library(topomap_console_lib STATIC
     commands/health_command.cc
     commands/export_command.cc)
 find_package(ZLIB REQUIRED)  # descriptor files may be gzipped
+find_package(nlohmann_json 3 REQUIRED)  # every JSON the console prints
 target_link_libraries(topomap_console_lib PUBLIC
     topomap_client opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio
-    ZLIB::ZLIB)
+    ZLIB::ZLIB nlohmann_json::nlohmann_json)
 
 set_source_files_properties(console_main.cc PROPERTIES
     COMPILE_DEFINITIONS "TOPOMAP_VERSION=\"${PROJECT_VERSION}\"")

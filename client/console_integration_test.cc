@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -563,6 +564,55 @@ TEST_F(ConsoleTest, HealthExitCodes) {
   ASSERT_EQ(server_->Stop(), 0);
   EXPECT_EQ(Run({"health"}), 1);
   EXPECT_EQ(out_, "UNREACHABLE\n");
+}
+
+// Every --json line the console writes itself is valid JSON whatever the
+// names hold: ids with quotes and backslashes (ids are printable ASCII), a
+// backup path with a quote, a backslash, a newline and non-ASCII UTF-8.
+// Each line is parsed back with nlohmann-json and gives the names as given.
+TEST_F(ConsoleTest, JsonOutputIsValidWhateverTheNamesHold) {
+  WriteFrames();
+  const std::string map = "we\"i\\rd";
+  const std::string vehicle = "a\"u\\v\"";
+  ASSERT_EQ(Run({"maps", "create", map}), 0) << err_;
+  ASSERT_EQ(Run({"--json", "ingest", frames_, "--map", map, "--vehicle",
+                 vehicle, "--quiet"}),
+            0)
+      << err_;
+  ASSERT_EQ(std::count(out_.begin(), out_.end(), '\n'), 1) << out_;
+  const nlohmann::json ingest = nlohmann::json::parse(out_);
+  EXPECT_EQ(ingest.at("map_id").get<std::string>(), map);
+  EXPECT_EQ(ingest.at("vehicle_id").get<std::string>(), vehicle);
+  EXPECT_EQ(ingest.at("sent").get<int>(), kFrames);
+  EXPECT_EQ(ingest.at("first_sequence").get<int>(), 0);
+  EXPECT_EQ(ingest.at("last_sequence").get<int>(), kFrames - 1);
+
+  const std::string svg = dir_ + "/map.svg";
+  ASSERT_EQ(Run({"--json", "render", "--map", map, "--svg", svg}), 0) << err_;
+  const nlohmann::json render = nlohmann::json::parse(out_);
+  EXPECT_GE(render.at("places").get<int>(), 3) << out_;
+  EXPECT_GT(render.at("nodes").get<int>(), 0) << out_;
+  EXPECT_EQ(render.at("vehicles").get<int>(), 1) << out_;
+
+  const std::string backup = dir_ +
+                             "/r\xc3\xa9"
+                             "cif \"\\ \xe6\xb5\xb7\n.db";
+  ASSERT_EQ(Run({"--json", "backup", "--map", map, "--out", backup}), 0)
+      << err_;
+  ASSERT_EQ(std::count(out_.begin(), out_.end(), '\n'), 1) << out_;
+  const nlohmann::json b = nlohmann::json::parse(out_);
+  EXPECT_EQ(b.at("map_id").get<std::string>(), map);
+  EXPECT_EQ(b.at("path").get<std::string>(), backup);
+  EXPECT_EQ(b.at("bytes").get<int64_t>(),
+            static_cast<int64_t>(std::filesystem::file_size(backup)));
+
+  ASSERT_EQ(Run({"--json", "maps", "delete", map}), 0) << err_;
+  EXPECT_EQ(nlohmann::json::parse(out_).at("deleted").get<std::string>(), map);
+  EXPECT_EQ(out_, "{\"deleted\":\"we\\\"i\\\\rd\"}\n");
+
+  ASSERT_EQ(Run({"--json", "health"}), 0) << err_;
+  EXPECT_EQ(nlohmann::json::parse(out_).at("status").get<std::string>(),
+            "SERVING");
 }
 
 // topomapd with TLS, client certificates and a tokens file, set up with

@@ -40,8 +40,8 @@ void AddBackupCommand(CLI::App& app, Console* console) {
     }
     const std::string& where = f->out.empty() ? f->server_path : f->out;
     if (console->json) {
-      std::cout << "{\"map_id\":\"" << f->map << "\",\"path\":\"" << where
-                << "\",\"bytes\":" << *bytes << "}\n";
+      console->PrintJsonObject(
+          {{"map_id", f->map}, {"path", where}, {"bytes", *bytes}});
     } else {
       std::cout << "backed up " << f->map << " to " << where << " (" << *bytes
                 << " bytes)\n";

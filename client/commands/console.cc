@@ -37,6 +37,16 @@ void Console::PrintJson(const google::protobuf::Message& message) const {
   std::cout << out << "\n";
 }
 
+void Console::PrintJsonObject(const nlohmann::ordered_json& object) const {
+  std::cout << JsonLine(object);
+}
+
+std::string JsonLine(const nlohmann::ordered_json& object) {
+  return object.dump(/*indent=*/-1, /*indent_char=*/' ', /*ensure_ascii=*/false,
+                     nlohmann::ordered_json::error_handler_t::replace) +
+         "\n";
+}
+
 absl::StatusOr<std::string> ReadFileBytes(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return absl::NotFoundError(absl::StrCat("cannot read ", path));

@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "absl/status/status.h"
@@ -26,7 +27,17 @@ struct Console {
   int Fail(const absl::Status& status) const;
   // One proto message as a single line of JSON on stdout.
   void PrintJson(const google::protobuf::Message& message) const;
+  // One JSON object the console made itself (JsonLine) on stdout.
+  void PrintJsonObject(const nlohmann::ordered_json& object) const;
 };
+
+// `object` as one line of JSON ending in '\n'. Every JSON the console
+// prints besides proto messages is built as an nlohmann object and written
+// by this, never by pasting strings, so names holding quotes, backslashes
+// or control characters are escaped. Non-ASCII UTF-8 is kept as it is;
+// bytes that are not UTF-8 (a file name may hold any) become U+FFFD, so the
+// line is always valid JSON. Keys keep their insertion order.
+std::string JsonLine(const nlohmann::ordered_json& object);
 
 // Each adds its subcommand(s) to `app`; the callbacks set console->exit_code.
 void AddMapsCommands(CLI::App& app, Console* console);

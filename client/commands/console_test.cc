@@ -2,8 +2,61 @@
 
 #include <gtest/gtest.h>
 
+#include <string>
+#include <vector>
+
 namespace topomap::client {
 namespace {
+
+// What a name may hold that pasted strings got wrong: quotes, backslashes,
+// newlines and other control characters (a NUL included), non-ASCII UTF-8.
+std::vector<std::string> AwkwardNames() {
+  return {"we\"ird",
+          "back\\slash\\",
+          "new\nline",
+          "tab\tand\rreturn",
+          "r\xc3\xa9"
+          "cif \xe6\xb5\xb7 \xf0\x9f\x90\x99",
+          "\"\\\"\\",
+          "{\"deleted\":1}",
+          std::string("nul\0byte", 8)};
+}
+
+TEST(JsonLineTest, EveryStringComesBackAsItWasAfterParsing) {
+  for (const std::string& name : AwkwardNames()) {
+    const std::string line =
+        JsonLine({{"deleted", name}, {"path", "/tmp/" + name}, {"bytes", 7}});
+    ASSERT_FALSE(line.empty());
+    EXPECT_EQ(line.back(), '\n');
+    // One line: a newline inside a name is escaped.
+    EXPECT_EQ(line.find('\n'), line.size() - 1) << line;
+    const nlohmann::json j = nlohmann::json::parse(line);
+    EXPECT_EQ(j.at("deleted").get<std::string>(), name) << line;
+    EXPECT_EQ(j.at("path").get<std::string>(), "/tmp/" + name) << line;
+    EXPECT_EQ(j.at("bytes").get<int>(), 7);
+  }
+}
+
+TEST(JsonLineTest, KeysKeepTheirOrderAndNonAsciiStaysReadable) {
+  EXPECT_EQ(JsonLine({{"map_id",
+                       "r\xc3\xa9"
+                       "cif"},
+                      {"bytes", 1},
+                      {"a", true}}),
+            "{\"map_id\":\"r\xc3\xa9"
+            "cif\",\"bytes\":1,\"a\":true}\n");
+  EXPECT_EQ(JsonLine({{"deleted", "we\"ird"}}),
+            "{\"deleted\":\"we\\\"ird\"}\n");
+}
+
+// A file name may hold bytes that are not UTF-8; the line is still valid
+// JSON, with U+FFFD in their place.
+TEST(JsonLineTest, BytesThatAreNotUtf8BecomeReplacementCharacters) {
+  const std::string line = JsonLine({{"path", "/tmp/a\xff\xfe.db"}});
+  const nlohmann::json j = nlohmann::json::parse(line);
+  EXPECT_EQ(j.at("path").get<std::string>(),
+            "/tmp/a\xef\xbf\xbd\xef\xbf\xbd.db");
+}
 
 TEST(ParseEndpointTest, EachForm) {
   auto p = ParseEndpoint("place:7", "cam");

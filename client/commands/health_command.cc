@@ -27,7 +27,7 @@ void AddHealthCommand(CLI::App& app, Console* console) {
                      .c_str()
                : "UNREACHABLE";
     if (console->json) {
-      std::cout << "{\"status\":\"" << name << "\"}\n";
+      console->PrintJsonObject({{"status", name}});
     } else {
       std::cout << name << "\n";
     }

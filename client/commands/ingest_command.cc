@@ -401,13 +401,18 @@ int RunIngest(Console* console, const IngestFlags& f) {
   }
   seq = last_acked + 1;
   if (console->json) {
-    std::cout << absl::StrFormat(
-        "{\"map_id\":\"%s\",\"vehicle_id\":\"%s\",\"first_sequence\":%d,"
-        "\"last_sequence\":%d,\"sent\":%d,\"duplicates\":%d,\"placed\":%d,"
-        "\"localized\":%d,\"lost\":%d,\"relocalized\":%d,"
-        "\"places_added\":%d,\"node_count\":%d}\n",
-        f.map, f.vehicle, first, seq - 1, sent, duplicates, placed, localized,
-        lost, relocalized, places, nodes);
+    console->PrintJsonObject({{"map_id", f.map},
+                              {"vehicle_id", f.vehicle},
+                              {"first_sequence", first},
+                              {"last_sequence", seq - 1},
+                              {"sent", sent},
+                              {"duplicates", duplicates},
+                              {"placed", placed},
+                              {"localized", localized},
+                              {"lost", lost},
+                              {"relocalized", relocalized},
+                              {"places_added", places},
+                              {"node_count", nodes}});
   } else {
     std::string what;
     if (sent > 0) {

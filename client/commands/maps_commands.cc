@@ -234,7 +234,7 @@ void AddMapsCommands(CLI::App& app, Console* console) {
       return;
     }
     if (console->json) {
-      std::cout << "{\"deleted\":\"" << *del_id << "\"}\n";
+      console->PrintJsonObject({{"deleted", *del_id}});
     } else {
       std::cout << "deleted " << *del_id << "\n";
     }

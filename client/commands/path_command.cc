@@ -17,7 +17,7 @@ void AddPathCommand(CLI::App& app, Console* console) {
   cmd->add_option("--map", f->map, "Map id")->required();
   cmd->add_option("--from", f->from,
                   "Start: place:N, X,Y (the place nearest to that point, "
-                  "metres) or vehicle:NAME (its last place)")
+                  "metres) or vehicle:NAME (the place nearest its pose)")
       ->required();
   cmd->add_option("--to", f->to,
                   "Goal: place:N, X,Y (metres) or image:PATH (the place "

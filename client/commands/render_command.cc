@@ -105,9 +105,9 @@ void AddRenderCommand(CLI::App& app, Console* console) {
       }
     }
     if (console->json) {
-      std::cout << "{\"places\":" << graph->places.size()
-                << ",\"nodes\":" << graph->nodes.size()
-                << ",\"vehicles\":" << graph->vehicles.size() << "}\n";
+      console->PrintJsonObject({{"places", graph->places.size()},
+                                {"nodes", graph->nodes.size()},
+                                {"vehicles", graph->vehicles.size()}});
     } else {
       std::cout << "rendered " << graph->places.size() << " places, "
                 << graph->nodes.size() << " nodes, " << graph->vehicles.size()
