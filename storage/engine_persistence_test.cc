@@ -5,11 +5,9 @@
 #include <opencv2/core.hpp>
 
 #include "core/engine/map_engine.h"
-#include "core/testing/image_encoding.h"
-#include "core/testing/synthetic_seabed.h"
-#include "core/testing/trajectories.h"
 #include "storage/sqlite_store.h"
 #include "storage/test_dir.h"
+#include "storage/test_loop_frames.h"
 
 namespace topomap::storage {
 namespace {
@@ -19,46 +17,10 @@ const MapId kMap("m");
 
 CameraModel Camera() { return CameraModel::FromMetresPerPixel(320, 240, kMpp); }
 
-// Laps of 30 frames round a 1.5 m circle: over the photographs, or over
-// sand (where the second lap localises against the first lap's place
-// views, not its cells).
+// Laps of 30 frames round a 1.5 m circle, over the photographs or over
+// sand (storage/test_loop_frames.h).
 std::vector<engine::FrameInput> MakeFrames(int count, bool sand) {
-  topomap::testing::SeabedOptions options;
-  options.width_px = 2048;
-  options.height_px = 2048;
-  options.metres_per_pixel = kMpp;
-  options.data_dir = TOPOMAP_OPENCV_DATA_DIR;
-  if (sand) {
-    options.regions.push_back(
-        {topomap::testing::SeabedRegion::Kind::kSand, {5.12, 5.12}, 5.0});
-  }
-  auto seabed = topomap::testing::SyntheticSeabed::Create(options);
-  EXPECT_TRUE(seabed.ok()) << seabed.status();
-  std::vector<engine::FrameInput> frames;
-  if (!seabed.ok()) return frames;
-  const std::vector<Pose2d> truth =
-      topomap::testing::LoopTrajectory({5.0, 5.0}, 1.5, 30, 3);
-  for (int i = 0; i < count; ++i) {
-    engine::FrameInput f;
-    f.map = kMap;
-    f.vehicle = VehicleId("auv");
-    f.sequence = i;
-    f.timestamp_us = i * 33'366;
-    engine::SensorObservation obs;
-    obs.sensor = SensorId("cam");
-    cv::Mat image = seabed->Render(truth[i], Camera());
-    cv::Mat noise(image.size(), CV_16S);
-    cv::RNG rng(static_cast<uint64_t>(i) * 7919 + 3);
-    rng.fill(noise, cv::RNG::NORMAL, 0, 8.0);
-    cv::Mat noisy;
-    image.convertTo(noisy, CV_16S);
-    noisy += noise;
-    noisy.convertTo(image, CV_8U);
-    obs.image = topomap::testing::EncodeJpeg(image, 92);
-    f.observations.push_back(std::move(obs));
-    frames.push_back(std::move(f));
-  }
-  return frames;
+  return testing::LoopFrames(kMap, count, kMpp, sand);
 }
 
 void ExpectSame(const engine::IngestResult& a, const engine::IngestResult& b,
