@@ -23,27 +23,6 @@ std::vector<engine::FrameInput> MakeFrames(int count, bool sand) {
   return testing::LoopFrames(kMap, count, kMpp, sand);
 }
 
-void ExpectSame(const engine::IngestResult& a, const engine::IngestResult& b,
-                int frame) {
-  SCOPED_TRACE(frame);
-  EXPECT_EQ(a.placed, b.placed);
-  EXPECT_EQ(a.odometry_pose.x, b.odometry_pose.x);
-  EXPECT_EQ(a.odometry_pose.y, b.odometry_pose.y);
-  EXPECT_EQ(a.odometry_pose.heading, b.odometry_pose.heading);
-  EXPECT_EQ(a.corrected_pose.x, b.corrected_pose.x);
-  EXPECT_EQ(a.corrected_pose.y, b.corrected_pose.y);
-  EXPECT_EQ(a.corrected_pose.heading, b.corrected_pose.heading);
-  EXPECT_EQ(a.odometry_inliers, b.odometry_inliers);
-  EXPECT_EQ(a.localized, b.localized);
-  EXPECT_EQ(a.localization_support, b.localization_support);
-  EXPECT_EQ(a.nodes_added, b.nodes_added);
-  EXPECT_EQ(a.nodes_removed, b.nodes_removed);
-  EXPECT_EQ(a.node_count, b.node_count);
-  EXPECT_EQ(a.place, b.place);
-  EXPECT_EQ(a.revisit, b.revisit);
-  EXPECT_EQ(a.map_optimized, b.map_optimized);
-}
-
 // The results of `frames` through one engine, never stopped, no store.
 std::vector<engine::IngestResult> RunUninterrupted(
     const std::vector<engine::FrameInput>& frames) {
@@ -89,7 +68,7 @@ void ExpectReloadContinuesBitForBit(
     for (int i = 0; i < kStop; ++i) {
       auto r = engine.Ingest(frames[i]);
       ASSERT_TRUE(r.ok()) << r.status();
-      ExpectSame(want[i], *r, i);
+      testing::ExpectSameIngestResult(want[i], *r, i);
     }
   }  // "crash": no CheckpointAll, the tail is only in the log
 
@@ -113,11 +92,11 @@ void ExpectReloadContinuesBitForBit(
   auto retry = engine.Ingest(frames[kStop - 1]);
   ASSERT_TRUE(retry.ok()) << retry.status();
   EXPECT_TRUE(retry->duplicate);
-  ExpectSame(want[kStop - 1], *retry, kStop - 1);
+  testing::ExpectSameIngestResult(want[kStop - 1], *retry, kStop - 1);
   for (int i = kStop; i < static_cast<int>(frames.size()); ++i) {
     auto r = engine.Ingest(frames[i]);
     ASSERT_TRUE(r.ok()) << r.status();
-    ExpectSame(want[i], *r, i);
+    testing::ExpectSameIngestResult(want[i], *r, i);
   }
 }
 

@@ -204,21 +204,6 @@ engine::MapSnapshot ExportOf(const engine::MapEngine& engine) {
   return snap;
 }
 
-void ExpectSameResult(const engine::IngestResult& a,
-                      const engine::IngestResult& b, int frame) {
-  SCOPED_TRACE(frame);
-  EXPECT_EQ(a.placed, b.placed);
-  ExpectSamePose(a.odometry_pose, b.odometry_pose);
-  ExpectSamePose(a.corrected_pose, b.corrected_pose);
-  EXPECT_EQ(a.localized, b.localized);
-  EXPECT_EQ(a.nodes_added, b.nodes_added);
-  EXPECT_EQ(a.nodes_removed, b.nodes_removed);
-  EXPECT_EQ(a.node_count, b.node_count);
-  EXPECT_EQ(a.place, b.place);
-  EXPECT_EQ(a.revisit, b.revisit);
-  EXPECT_EQ(a.map_optimized, b.map_optimized);
-}
-
 struct RunOptions {
   engine::SensorConfig camera =
       engine::SensorConfig::Camera(SensorId("cam"), Camera());
@@ -271,7 +256,7 @@ void RunAgainstReference(const RunOptions& o, RunCounts* counts) {
       ASSERT_TRUE(want.ok()) << want.status();
       auto got = engine.Ingest(frames[i]);
       ASSERT_TRUE(got.ok()) << got.status();
-      ExpectSameResult(*want, *got, i);
+      testing::ExpectSameIngestResult(*want, *got, i);
       counts->nodes_removed += want->nodes_removed;
       counts->map_optimized += want->map_optimized;
       counts->max_cells = std::max(counts->max_cells, want->node_count);
@@ -308,7 +293,7 @@ void RunAgainstReference(const RunOptions& o, RunCounts* counts) {
     ASSERT_TRUE(want.ok()) << want.status();
     auto got = engine.Ingest(frames[i]);
     ASSERT_TRUE(got.ok()) << got.status();
-    ExpectSameResult(*want, *got, i);
+    testing::ExpectSameIngestResult(*want, *got, i);
   }
   {
     SCOPED_TRACE("after the last frame");

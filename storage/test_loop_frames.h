@@ -8,9 +8,11 @@
 #include <gtest/gtest.h>
 
 #include <cstdint>
+#include <cstring>
 #include <opencv2/core.hpp>
 #include <vector>
 
+#include "core/common/pose2d.h"
 #include "core/engine/engine_types.h"
 #include "core/testing/image_encoding.h"
 #include "core/testing/synthetic_seabed.h"
@@ -62,6 +64,33 @@ inline std::vector<engine::FrameInput> LoopFrames(const MapId& map, int count,
     frames.push_back(std::move(f));
   }
   return frames;
+}
+
+// Two results of the same frame are the same, floating point bit for bit
+// (replay after a restart, or through another store path, must not differ).
+inline void ExpectSameIngestResult(const engine::IngestResult& a,
+                                   const engine::IngestResult& b, int frame) {
+  SCOPED_TRACE(frame);
+  auto same_bits = [](double x, double y) {
+    return std::memcmp(&x, &y, sizeof(double)) == 0;
+  };
+  for (const auto& [p, q] : {std::pair{a.odometry_pose, b.odometry_pose},
+                             std::pair{a.corrected_pose, b.corrected_pose}}) {
+    EXPECT_TRUE(same_bits(p.x, q.x)) << p.x << " vs " << q.x;
+    EXPECT_TRUE(same_bits(p.y, q.y)) << p.y << " vs " << q.y;
+    EXPECT_TRUE(same_bits(p.heading, q.heading))
+        << p.heading << " vs " << q.heading;
+  }
+  EXPECT_EQ(a.placed, b.placed);
+  EXPECT_EQ(a.odometry_inliers, b.odometry_inliers);
+  EXPECT_EQ(a.localized, b.localized);
+  EXPECT_EQ(a.localization_support, b.localization_support);
+  EXPECT_EQ(a.nodes_added, b.nodes_added);
+  EXPECT_EQ(a.nodes_removed, b.nodes_removed);
+  EXPECT_EQ(a.node_count, b.node_count);
+  EXPECT_EQ(a.place, b.place);
+  EXPECT_EQ(a.revisit, b.revisit);
+  EXPECT_EQ(a.map_optimized, b.map_optimized);
 }
 
 }  // namespace topomap::storage::testing
