@@ -59,15 +59,9 @@ if(TOPOMAP_BUILD_TESTS)
               ${CMAKE_SOURCE_DIR})
 endif()
 
+add_subdirectory(python)
+
 if(TOPOMAP_BUILD_TESTS)
-  # The API from another language: Python stubs from proto/ (protoc with
-  # Debian's grpc_python_plugin) against a real topomapd.
-  add_test(NAME python_client_test
-      COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/python_client_test.py
-              $<TARGET_FILE:topomapd> ${CMAKE_SOURCE_DIR}/proto
-              ${TOPOMAP_OPENCV_DATA_DIR})
-  set_tests_properties(python_client_test PROPERTIES
-      TIMEOUT 240 LABELS integration)
   # The Docker runtime stage installs only install-deps.sh --runtime: every
   # library the binaries load must come with those packages.
   add_test(NAME runtime_packages_test
