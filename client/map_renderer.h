@@ -11,10 +11,15 @@
 namespace topomap::client {
 
 struct RenderOptions {
-  // Longer side of the picture, pixels, in [200, 8000].
+  // Longer side of the map's drawing area (the axes' box), pixels, in
+  // [200, 8000]. The picture adds bands for the title, the axes' labels
+  // and the legend (kLeftBandPx, kTopBandPx, kBottomBandPx, kLegendBandPx).
   int size_px = 1000;
-  // Empty margin around the map, pixels, in [0, size_px / 4].
+  // Empty margin inside the axes' box around the map, pixels, in
+  // [0, size_px / 4].
   int margin_px = 40;
+  // Printed above the map; empty: no title.
+  std::string title;
   // Also draw the GCS neighbour links. They join cells that are alike in
   // descriptor space, which may lie far apart on the floor, so on a real
   // map they cover the picture; off by default.
@@ -24,19 +29,29 @@ struct RenderOptions {
 };
 
 // A picture of a map: GCS nodes as small grey dots (with their neighbour
-// links when asked), places as circles joined by their edges (odometry thin,
-// revisits dashed-looking magenta), each vehicle's corrected trajectory in its
-// own colour, an optional planned path highlighted in thick yellow, and a scale
-// bar in metres. World x is right and y is down (core/common/pose2d.h), which
-// is also image orientation, so no axis is flipped.
+// links when asked), places as circles joined by their edges (odometry thin
+// and dark, revisits thick magenta, loop constraints thick dashed orange,
+// drawn above the path and the tracks), each vehicle's corrected trajectory
+// in its own colour with its name at its pose, an optional planned path in
+// thick yellow with a green start and a red goal marker, the title above,
+// axes in metres (ticks every 1, 2 or 5 x 10^k m, labelled) around the map,
+// and a legend of every kind drawn on the right. World x is right and y is
+// down (core/common/pose2d.h), which is also image orientation, so no axis
+// is flipped: y grows down the left axis.
 //
 // Stateless; thread-safe.
 class MapRenderer {
  public:
+  // The bands around the axes' box, pixels.
+  static constexpr int kLeftBandPx = 64;     // y tick labels
+  static constexpr int kTopBandPx = 36;      // title
+  static constexpr int kBottomBandPx = 44;   // x tick labels, axis name
+  static constexpr int kLegendBandPx = 190;  // legend
+
   explicit MapRenderer(RenderOptions options) : options_(options) {}
 
-  // BGR CV_8UC3. InvalidArgument for bad options; an empty graph gives a
-  // blank picture with only the scale bar. `path` may be null.
+  // BGR CV_8UC3. InvalidArgument for bad options; an empty graph gives
+  // axes around 1 m x 1 m, the title and the legend. `path` may be null.
   absl::StatusOr<cv::Mat> RenderPng(const MapGraph& graph,
                                     const v1::PlanPathResponse* path) const;
   // The same drawing as SVG text.

@@ -4,6 +4,7 @@
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
 
+#include "absl/strings/str_format.h"
 #include "client/commands/console.h"
 #include "client/map_renderer.h"
 
@@ -11,7 +12,7 @@ namespace topomap::client {
 
 void AddRenderCommand(CLI::App& app, Console* console) {
   struct Flags {
-    std::string map, png, svg, from, to, algo = "astar";
+    std::string map, png, svg, from, to, title, algo = "astar";
     int size = 1000;
     bool cell_links = false;
   };
@@ -25,6 +26,9 @@ void AddRenderCommand(CLI::App& app, Console* console) {
   cmd->add_option("--size", f->size, "Longer side of the drawing, pixels")
       ->check(CLI::Range(200, 8000))
       ->capture_default_str();
+  cmd->add_option("--title", f->title,
+                  "Title above the map (default: the map id and its counts, "
+                  "and the path's)");
   cmd->add_flag("--cell-links", f->cell_links,
                 "Also draw GCS neighbour links (descriptor-space topology)");
   auto* from = cmd->add_option(
@@ -70,6 +74,16 @@ void AddRenderCommand(CLI::App& app, Console* console) {
     }
     RenderOptions ro;
     ro.size_px = f->size;
+    ro.title = f->title;
+    if (ro.title.empty()) {
+      ro.title = absl::StrFormat("map %s: %d places, %d nodes, %d vehicles",
+                                 f->map, graph->places.size(),
+                                 graph->nodes.size(), graph->vehicles.size());
+      if (path != nullptr) {
+        absl::StrAppendFormat(&ro.title, "; path of %d places, %.2f m",
+                              path->place_ids_size(), path->cost());
+      }
+    }
     ro.cell_links = f->cell_links;
     MapRenderer renderer(ro);
     if (!f->png.empty()) {
