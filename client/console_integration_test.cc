@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/core/persistence.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <regex>
 #include <set>
 #include <sstream>
@@ -293,6 +294,13 @@ TEST_F(ConsoleTest, IngestLocalizePathRenderBackup) {
   EXPECT_NEAR(Field(out_, "y"), 0.02, 0.05) << out_;
   ASSERT_EQ(Run({"localize", probe, "--map", "reef"}), 0);
   EXPECT_NE(out_.find("confidence"), std::string::npos);
+  // The map's own placement where the frame matched (map_position_sigma_m):
+  // a first pass is placed in its own frame to within centimetres.
+  std::smatch sigma;
+  ASSERT_TRUE(
+      std::regex_search(out_, sigma, std::regex("map sigma ([0-9.]+) m")))
+      << out_;
+  EXPECT_LT(std::stod(sigma[1]), 0.25) << out_;
 
   ASSERT_EQ(Run({"--json", "path", "--map", "reef", "--from", "place:1", "--to",
                  absl::StrCat("place:", places), "--algo", "dijkstra"}),
@@ -325,7 +333,9 @@ TEST_F(ConsoleTest, IngestLocalizePathRenderBackup) {
       << err_;
   cv::Mat img = cv::imread(png, cv::IMREAD_COLOR);
   ASSERT_FALSE(img.empty());
-  EXPECT_EQ(std::max(img.cols, img.rows), 800);
+  // The strip is wider than tall: the axes' box is 800 px wide, with the
+  // bands of the y labels (64 px) and the legend (190 px) beside it.
+  EXPECT_EQ(img.cols, 64 + 800 + 190);
   std::set<int> colours;
   int non_white = 0;
   for (int y = 0; y < img.rows; ++y) {
@@ -343,10 +353,51 @@ TEST_F(ConsoleTest, IngestLocalizePathRenderBackup) {
   const std::string svg_text = Slurp("map.svg");
   EXPECT_NE(svg_text.find("<svg"), std::string::npos);
   EXPECT_NE(svg_text.find(">auv1</text>"), std::string::npos);
+  // Title, legend, axes and the path's ends.
+  EXPECT_NE(svg_text.find(">map reef: "), std::string::npos) << svg_text;
+  for (const char* label : {">track auv1<", ">planned path<", ">start<",
+                            ">goal<", ">x (m)<", ">y (m)<"}) {
+    EXPECT_NE(svg_text.find(label), std::string::npos) << label;
+  }
+  ASSERT_EQ(
+      Run({"render", "--map", "reef", "--svg", svg, "--title", "reef survey"}),
+      0)
+      << err_;
+  EXPECT_NE(Slurp("map.svg").find(">reef survey</text>"), std::string::npos);
 
   const std::string backup = server_->dir() + "/reef.db";
   ASSERT_EQ(Run({"backup", "--map", "reef", "--out", backup}), 0) << err_;
   EXPECT_GT(std::filesystem::file_size(backup), 1000u);
+}
+
+// A frame of another size than the sensor's camera model is refused by the
+// server, naming both sizes (README, "The console"): by `ingest`, which stops
+// there, and by `localize`.
+TEST_F(ConsoleTest, FramesOfAnotherSizeThanTheCameraAreRefused) {
+  ASSERT_EQ(Run({"maps", "create", "reef"}), 0) << err_;
+  const std::string dir = server_->dir() + "/big";
+  std::filesystem::create_directories(dir);
+  for (int i = 0; i < 3; ++i) {
+    const auto jpeg = TestScene::Get().Jpeg(Pose2d{1.5 + 0.06 * i, 1.5, 0.0});
+    cv::Mat frame = cv::imdecode(jpeg, cv::IMREAD_GRAYSCALE);
+    if (i == 1) cv::resize(frame, frame, cv::Size(640, 480));
+    ASSERT_TRUE(cv::imwrite(absl::StrFormat("%s/%03d.jpg", dir, i), frame));
+  }
+  EXPECT_EQ(Run({"ingest", dir, "--map", "reef", "--quiet"}), 1);
+  EXPECT_NE(err_.find("frame 1: error: INVALID_ARGUMENT: sensor 'cam': image "
+                      "is 640x480 but the camera is 320x240"),
+            std::string::npos)
+      << err_;
+  auto d = client_->DescribeMap("reef");
+  ASSERT_TRUE(d.ok());
+  // The frame before it; the frame after it only if it was already in
+  // flight (the console sends a window of frames ahead of their acks).
+  EXPECT_GE(d->frames(), 1);
+  EXPECT_LE(d->frames(), 2);
+  EXPECT_EQ(Run({"localize", dir + "/001.jpg", "--map", "reef"}), 1);
+  EXPECT_NE(err_.find("image is 640x480 but the camera is 320x240"),
+            std::string::npos)
+      << err_;
 }
 
 TEST_F(ConsoleTest, IngestResumesAfterAnInterruptedRun) {

@@ -16,8 +16,10 @@ void AddLocalizeCommand(CLI::App& app, Console* console) {
       "localize", "Where on a map an image was taken (changes nothing)");
   cmd->footer(
       "Prints the pose (metres, radians), its confidence in [0, 1], the\n"
-      "supporting of the candidate matches and the nearest place;\n"
-      "NOT_FOUND when nothing on the map matches.");
+      "supporting of the candidate matches, the nearest place and the map\n"
+      "sigma (how well the map itself is placed there, metres); NOT_FOUND\n"
+      "when nothing on the map matches or the map is not placed well\n"
+      "enough there. The image must be the camera model's size.");
   cmd->add_option("IMAGE", f->image,
                   "JPEG or PNG file of the camera's image size")
       ->required();
@@ -43,9 +45,10 @@ void AddLocalizeCommand(CLI::App& app, Console* console) {
     }
     std::cout << absl::StrFormat(
         "pose x %.3f m  y %.3f m  heading %.3f rad  confidence %.2f  "
-        "(%d of %d matches)  nearest place %d\n",
+        "(%d of %d matches)  nearest place %d  map sigma %.3f m\n",
         r->pose().x(), r->pose().y(), r->pose().heading(), r->confidence(),
-        r->supporting_matches(), r->candidate_matches(), r->nearest_place_id());
+        r->supporting_matches(), r->candidate_matches(), r->nearest_place_id(),
+        r->map_position_sigma_m());
   });
 }
 
