@@ -26,6 +26,7 @@ build_packages=(
   libhnswlib-dev libfaiss-dev
   opencv-doc
   python3 python3-grpcio python3-protobuf python3-numpy python3-opencv
+  python3-pip python3-setuptools python3-wheel
   python3-matplotlib
   docker-compose
   chromium
