@@ -202,6 +202,52 @@ class PackageTest(unittest.TestCase):
         with open(os.path.join(self.tmp, "py-backup.db"), "rb") as f:
             self.assertEqual(f.read(16), b"SQLite format 3\x00")
 
+    def test_ingest_and_localize_descriptors(self):
+        import numpy as np
+        c = self.client()
+        c.create_map("pydesc", [
+            topomap.camera_sensor("cam", metres_per_pixel=MPP),
+            topomap.descriptor_sensor("sonar", 8, trust=0.5)])
+        sift = cv2.SIFT_create(nfeatures=500)
+
+        def features(x_px, y_px=100):
+            crop = self.photo[y_px:y_px + 240, x_px:x_px + 320]
+            kps, desc = sift.detectAndCompute(crop, None)
+            pts = np.array([k.pt for k in kps], dtype=np.float32)
+            return pts, np.clip(np.rint(desc), 0, 255).astype(np.uint8)
+
+        # SIFT computed here, sent as uint8 descriptors with keypoints: the
+        # server's odometry follows them as it would the images.
+        for i in range(8):
+            pts, desc = features(i * STEP_PX)
+            r = c.ingest("pydesc", "d1", i, descriptors=desc, keypoints=pts)
+            self.assertTrue(r.placed)
+            self.assertEqual(r.keypoints, len(pts))
+            if i > 0:
+                self.assertTrue(r.odometry_ok)
+        d = c.describe_map("pydesc")
+        self.assertAlmostEqual(d.vehicles[0].pose.x, 7 * STEP_PX * MPP,
+                               delta=0.03)
+        pts, desc = features(30, 104)
+        loc = c.localize("pydesc", descriptors=desc, keypoints=pts)
+        self.assertAlmostEqual(loc.pose.x, 30 * MPP, delta=0.05)
+        self.assertAlmostEqual(loc.pose.y, 4 * MPP, delta=0.05)
+
+        # float32 descriptors of the other sensor, beside the camera's.
+        rng = np.random.default_rng(7)
+        pts, desc = features(8 * STEP_PX)
+        r = c.ingest_frame("pydesc", topomap.make_frame(
+            "d1", 8, descriptors=desc, keypoints=pts, observations=[
+                topomap.observation("sonar", descriptors=rng.normal(
+                    size=(40, 8)).astype(np.float32))]))
+        self.assertTrue(r.placed)
+        # (IngestResult.keypoints counts only descriptors with keypoints.)
+        sonar = [s for s in c.describe_map("pydesc").sensors
+                 if s.spec.sensor_id == "sonar"][0]
+        self.assertGreater(sonar.nodes, 0)
+        with self.assertRaises(ValueError):
+            topomap.pack_descriptors(desc, keypoints=pts[:3])
+
     def test_errors_carry_the_status_and_message(self):
         c = self.client()
         with self.assertRaises(topomap.NotFound) as e:
