@@ -16,6 +16,7 @@ build_packages=(
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   libssl-dev
   libsqlite3-dev sqlite3 zlib1g-dev
+  libpqxx-dev postgresql
   libspdlog-dev libfmt-dev
   libcli11-dev nlohmann-json3-dev
   prometheus-cpp-dev libcpp-httplib-dev
@@ -37,6 +38,7 @@ runtime_packages=(
   libopencv-features2d406 libopencv-calib3d406 libopencv-videoio406
   libopencv-video406
   libgrpc++1.51 libprotobuf32 libabsl20220623 libsqlite3-0 libspdlog1.10 libfmt9
+  libpqxx-6.4 libpq5
   libssl3 libprometheus-cpp-core1.0 libprometheus-cpp-pull1.0
   libcpp-httplib0.11
   libceres3 libjpeg62-turbo

@@ -1,12 +1,22 @@
-# The only code that speaks SQL: SQLite schema, migrations, transactions.
+# The only code that speaks SQL: SQLite and PostgreSQL schemas, migrations,
+# transactions.
 find_package(SQLite3 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(PQXX REQUIRED IMPORTED_TARGET libpqxx)
+pkg_check_modules(PQ REQUIRED IMPORTED_TARGET libpq)
 
 add_library(topomap_storage STATIC
     sqlite_db.cc schema.cc options_codec.cc blob_codec.cc frame_log.cc
-    checkpoint_io.cc file_guard.cc sqlite_store.cc)
+    checkpoint_io.cc file_guard.cc sqlite_store.cc
+    pg_db.cc pg_schema.cc postgres_store.cc)
 target_link_libraries(topomap_storage
     PUBLIC topomap_engine SQLite::SQLite3 absl::status absl::statusor
-           absl::strings absl::span absl::flat_hash_map absl::synchronization)
+           absl::strings absl::span absl::flat_hash_map absl::synchronization
+    PRIVATE PkgConfig::PQXX PkgConfig::PQ)
+
+# A PostgreSQL server of a test's own (initdb + pg_ctl on loopback).
+add_library(topomap_pg_test_server STATIC pg_test_server.cc)
+target_link_libraries(topomap_pg_test_server PUBLIC topomap_storage)
 
 # Commits frames in a loop, printing "ACK <seq>" after each; the crash test
 # SIGKILLs it at random moments.
@@ -18,8 +28,8 @@ topomap_add_test(NAME storage_test
             blob_codec_test.cc sqlite_store_test.cc sqlite_store_fault_test.cc
             crash_safety_test.cc engine_persistence_test.cc
             file_guard_test.cc fsync_fault_test.cc
-            incremental_checkpoint_test.cc
-    LIBS topomap_storage topomap_testing)
+            incremental_checkpoint_test.cc pg_db_test.cc
+    LIBS topomap_storage topomap_pg_test_server topomap_testing)
 if(TARGET storage_test)
   add_dependencies(storage_test storage_crash_child)
   target_compile_definitions(storage_test PRIVATE

@@ -7,6 +7,8 @@
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
 #include "storage/blob_codec.h"
+#include "storage/pg_db.h"
+#include "storage/sqlite_db.h"
 
 namespace topomap::storage {
 namespace {
@@ -22,13 +24,14 @@ constexpr const char* kDeletes[] = {
     "DELETE FROM vehicles WHERE map = ?",
 };
 
-absl::Status WriteGcs(Database& db, const std::string& map,
+template <typename Db>
+absl::Status WriteGcs(Db& db, const std::string& map,
                       const engine::SensorSnapshot& sensor) {
   const std::string& sid = sensor.config.id.value();
   const gcs::GcsState& g = sensor.gcs;
   {
     TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement s,
+        auto s,
         db.Cached("INSERT INTO gcs_state(map, sensor, dimension, next_id, "
                   "signals, counter_scale) VALUES(?,?,?,?,?,?)"));
     s->Bind(1, map).Bind(2, sid).Bind(3, static_cast<int64_t>(g.dimension));
@@ -36,7 +39,7 @@ absl::Status WriteGcs(Database& db, const std::string& map,
     TOPOMAP_RETURN_IF_ERROR(s->Run());
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement node,
+      auto node,
       db.Cached("INSERT INTO gcs_nodes(map, sensor, id, prototype, x, y, "
                 "win_count, signal_counter, error, last_update) "
                 "VALUES(?,?,?,?,?,?,?,?,?,?)"));
@@ -57,7 +60,7 @@ absl::Status WriteGcs(Database& db, const std::string& map,
     TOPOMAP_RETURN_IF_ERROR(node->Run());
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement edge,
+      auto edge,
       db.Cached("INSERT INTO gcs_edges(map, sensor, a, b) VALUES(?,?,?,?)"));
   for (const gcs::Node& n : g.nodes) {
     for (const NodeId& other : n.neighbours) {
@@ -74,14 +77,15 @@ absl::Status WriteGcs(Database& db, const std::string& map,
   return absl::OkStatus();
 }
 
-absl::Status WritePlaces(Database& db, const engine::MapSnapshot& snap) {
+template <typename Db>
+absl::Status WritePlaces(Db& db, const engine::MapSnapshot& snap) {
   const std::string& map = snap.id.value();
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement place,
+      auto place,
       db.Cached("INSERT INTO places(map, id, x, y, heading, vehicle, "
                 "timestamp) VALUES(?,?,?,?,?,?,?)"));
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement link,
+      auto link,
       db.Cached("INSERT INTO place_nodes(map, place, ordinal, sensor, node) "
                 "VALUES(?,?,?,?,?)"));
   for (const map::Place& p : snap.places) {
@@ -99,7 +103,7 @@ absl::Status WritePlaces(Database& db, const engine::MapSnapshot& snap) {
     }
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement edge,
+      auto edge,
       db.Cached("INSERT INTO place_edges(map, ordinal, a, b, weight, kind) "
                 "VALUES(?,?,?,?,?,?)"));
   for (size_t i = 0; i < snap.edges.size(); ++i) {
@@ -117,16 +121,15 @@ absl::Status WritePlaces(Database& db, const engine::MapSnapshot& snap) {
   int64_t stored = 0;
   {
     TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement newest,
+        auto newest,
         db.Cached("SELECT max(place) FROM place_views WHERE map = ?"));
     newest->Bind(1, map);
     TOPOMAP_ASSIGN_OR_RETURN(const bool row, newest->Step());
     if (row && !newest->IsNull(0)) stored = newest->ColumnInt(0);
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement view,
-      db.Cached("INSERT OR IGNORE INTO place_views(map, place, "
-                "metres_per_pixel, texture) VALUES(?,?,?,?)"));
+      auto view, db.Cached("INSERT OR IGNORE INTO place_views(map, place, "
+                           "metres_per_pixel, texture) VALUES(?,?,?,?)"));
   for (const auto& [id, v] : snap.place_views) {
     if (id.value() <= stored) continue;
     view->Reset();
@@ -135,18 +138,19 @@ absl::Status WritePlaces(Database& db, const engine::MapSnapshot& snap) {
     TOPOMAP_RETURN_IF_ERROR(view->Run());
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement prune,
+      auto prune,
       db.Cached("DELETE FROM place_views WHERE map = ?1 AND place NOT IN "
                 "(SELECT id FROM places WHERE map = ?1)"));
   prune->Bind(1, map);
   return prune->Run();
 }
 
+template <typename Db>
 absl::Status WriteVehicles(
-    Database& db, const MapId& map,
+    Db& db, const MapId& map,
     const std::vector<engine::VehicleSnapshot>& vehicles) {
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement s,
+      auto s,
       db.Cached("INSERT INTO vehicles(map, id, placed, x, y, heading, "
                 "position_variance, heading_variance, last_sequence, "
                 "last_place, recent_places, has_odometry, odometry_sensor, "
@@ -187,12 +191,13 @@ absl::Status WriteVehicles(
   return absl::OkStatus();
 }
 
-absl::Status WriteCheckpointRow(Database& db, const MapId& map,
+template <typename Db>
+absl::Status WriteCheckpointRow(Db& db, const MapId& map,
                                 int64_t through_log_id, int64_t frames,
                                 int64_t next_place_id, int64_t written_at_us,
                                 const engine::LoopClosureState& loops) {
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement s,
+      auto s,
       db.Cached("INSERT OR REPLACE INTO checkpoints(map, through_log_id, "
                 "frames, next_place_id, written_at, loop_closure) "
                 "VALUES(?,?,?,?,?,?)"));
@@ -204,7 +209,8 @@ absl::Status WriteCheckpointRow(Database& db, const MapId& map,
 
 // The rows of one node (gcs_nodes) and the edges it owns (gcs_edges rows
 // (id, b) with b > id) replaced by `n`'s.
-absl::Status WriteNodeAndOwnedEdges(Database& db, const std::string& map,
+template <typename Db>
+absl::Status WriteNodeAndOwnedEdges(Db& db, const std::string& map,
                                     const std::string& sid, int dimension,
                                     const gcs::Node& n) {
   if (n.prototype.size() != dimension) {
@@ -213,7 +219,7 @@ absl::Status WriteNodeAndOwnedEdges(Database& db, const std::string& map,
         n.prototype.size(), " values, expected ", dimension));
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement node,
+      auto node,
       db.Cached("INSERT OR REPLACE INTO gcs_nodes(map, sensor, id, prototype, "
                 "x, y, win_count, signal_counter, error, last_update) "
                 "VALUES(?,?,?,?,?,?,?,?,?,?)"));
@@ -225,13 +231,13 @@ absl::Status WriteNodeAndOwnedEdges(Database& db, const std::string& map,
   node->Bind(10, n.last_update);
   TOPOMAP_RETURN_IF_ERROR(node->Run());
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement drop,
+      auto drop,
       db.Cached(
           "DELETE FROM gcs_edges WHERE map = ? AND sensor = ? AND a = ?"));
   drop->Bind(1, map).Bind(2, sid).Bind(3, n.id.value());
   TOPOMAP_RETURN_IF_ERROR(drop->Run());
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement edge,
+      auto edge,
       db.Cached("INSERT INTO gcs_edges(map, sensor, a, b) VALUES(?,?,?,?)"));
   for (const NodeId& other : n.neighbours) {
     if (other.value() <= n.id.value()) continue;  // owned by the other end
@@ -248,7 +254,8 @@ absl::Status WriteNodeAndOwnedEdges(Database& db, const std::string& map,
 // (GrowingCellStructures marks them), so the owner's rewrite covers it;
 // a removed cell's edges to lower ids are rewritten by their owners, which
 // lost the edge and are marked too.
-absl::Status WriteGcsDelta(Database& db, const std::string& map,
+template <typename Db>
+absl::Status WriteGcsDelta(Db& db, const std::string& map,
                            const engine::SensorDelta& sensor) {
   const std::string& sid = sensor.config.id.value();
   const gcs::GcsChanges& g = sensor.gcs;
@@ -256,7 +263,7 @@ absl::Status WriteGcsDelta(Database& db, const std::string& map,
     // An upsert, not INSERT OR REPLACE: replacing the row would cascade to
     // every node of the sensor.
     TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement s,
+        auto s,
         db.Cached("INSERT INTO gcs_state(map, sensor, dimension, next_id, "
                   "signals, counter_scale) VALUES(?,?,?,?,?,?) "
                   "ON CONFLICT(map, sensor) DO UPDATE SET "
@@ -272,7 +279,7 @@ absl::Status WriteGcsDelta(Database& db, const std::string& map,
   // products, in the same order (SQLite multiplies REALs as doubles).
   for (const double fold : g.counter_folds) {
     TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement s,
+        auto s,
         db.Cached("UPDATE gcs_nodes SET signal_counter = signal_counter * ?3 "
                   "WHERE map = ?1 AND sensor = ?2"));
     s->Bind(1, map).Bind(2, sid).Bind(3, fold);
@@ -282,14 +289,14 @@ absl::Status WriteGcsDelta(Database& db, const std::string& map,
     for (const char* sql :
          {"DELETE FROM gcs_nodes WHERE map = ? AND sensor = ? AND id = ?",
           "DELETE FROM gcs_edges WHERE map = ? AND sensor = ? AND a = ?"}) {
-      TOPOMAP_ASSIGN_OR_RETURN(ScopedStatement s, db.Cached(sql));
+      TOPOMAP_ASSIGN_OR_RETURN(auto s, db.Cached(sql));
       s->Bind(1, map).Bind(2, sid).Bind(3, id.value());
       TOPOMAP_RETURN_IF_ERROR(s->Run());
     }
   }
   {
     TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement s,
+        auto s,
         db.Cached("UPDATE gcs_nodes SET x = ?4, y = ?5 WHERE map = ?1 AND "
                   "sensor = ?2 AND id = ?3"));
     for (const auto& [id, position] : g.moved) {
@@ -308,7 +315,8 @@ absl::Status WriteGcsDelta(Database& db, const std::string& map,
 
 // Place rows like the cells': a place edge (a, b), a < b, is owned by a,
 // and PlaceGraph marks the owner of every edge added or reweighted.
-absl::Status WritePlacesDelta(Database& db, const engine::MapDelta& delta) {
+template <typename Db>
+absl::Status WritePlacesDelta(Db& db, const engine::MapDelta& delta) {
   const std::string& map = delta.id.value();
   const map::PlaceGraphChanges& changes = delta.places;
   for (const PlaceId& id : changes.removed) {
@@ -318,20 +326,20 @@ absl::Status WritePlacesDelta(Database& db, const engine::MapDelta& delta) {
           "DELETE FROM place_nodes WHERE map = ? AND place = ?",
           "DELETE FROM place_views WHERE map = ? AND place = ?",
           "DELETE FROM places WHERE map = ? AND id = ?"}) {
-      TOPOMAP_ASSIGN_OR_RETURN(ScopedStatement s, db.Cached(sql));
+      TOPOMAP_ASSIGN_OR_RETURN(auto s, db.Cached(sql));
       s->Bind(1, map).Bind(2, id.value());
       TOPOMAP_RETURN_IF_ERROR(s->Run());
     }
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement place,
+      auto place,
       db.Cached("INSERT INTO places(map, id, x, y, heading, vehicle, "
                 "timestamp) VALUES(?,?,?,?,?,?,?) ON CONFLICT(map, id) DO "
                 "UPDATE SET x = excluded.x, y = excluded.y, "
                 "heading = excluded.heading, vehicle = excluded.vehicle, "
                 "timestamp = excluded.timestamp"));
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement drop_edges,
+      auto drop_edges,
       db.Cached("DELETE FROM place_edges WHERE map = ? AND a = ?"));
   for (const map::Place& p : changes.places) {
     place->Reset();
@@ -345,10 +353,10 @@ absl::Status WritePlacesDelta(Database& db, const engine::MapDelta& delta) {
   }
   {
     TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement drop,
+        auto drop,
         db.Cached("DELETE FROM place_nodes WHERE map = ? AND place = ?"));
     TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement link,
+        auto link,
         db.Cached("INSERT INTO place_nodes(map, place, ordinal, sensor, "
                   "node) VALUES(?,?,?,?,?)"));
     size_t at = 0;  // both ascending id; relinked is a subset of places
@@ -378,7 +386,7 @@ absl::Status WritePlacesDelta(Database& db, const engine::MapDelta& delta) {
     int64_t ordinal = 0;
     {
       TOPOMAP_ASSIGN_OR_RETURN(
-          ScopedStatement last,
+          auto last,
           db.Cached("SELECT coalesce(max(ordinal), -1) FROM place_edges "
                     "WHERE map = ?"));
       last->Bind(1, map);
@@ -386,7 +394,7 @@ absl::Status WritePlacesDelta(Database& db, const engine::MapDelta& delta) {
       if (row) ordinal = last->ColumnInt(0) + 1;
     }
     TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement edge,
+        auto edge,
         db.Cached("INSERT INTO place_edges(map, ordinal, a, b, weight, kind) "
                   "VALUES(?,?,?,?,?,?)"));
     for (const map::PlaceEdge& e : changes.edges) {
@@ -398,9 +406,8 @@ absl::Status WritePlacesDelta(Database& db, const engine::MapDelta& delta) {
     }
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement view,
-      db.Cached("INSERT OR IGNORE INTO place_views(map, place, "
-                "metres_per_pixel, texture) VALUES(?,?,?,?)"));
+      auto view, db.Cached("INSERT OR IGNORE INTO place_views(map, place, "
+                           "metres_per_pixel, texture) VALUES(?,?,?,?)"));
   for (const auto& [id, v] : delta.new_views) {
     view->Reset();
     view->Bind(1, map).Bind(2, id.value()).Bind(3, v.metres_per_pixel);
@@ -410,16 +417,16 @@ absl::Status WritePlacesDelta(Database& db, const engine::MapDelta& delta) {
   return absl::OkStatus();
 }
 
-absl::Status ReadGcs(Database& db, const MapId& map,
+template <typename Db>
+absl::Status ReadGcs(Db& db, const MapId& map,
                      std::vector<engine::SensorSnapshot>& sensors) {
   absl::flat_hash_map<std::string, gcs::GcsState*> by_id;
   for (engine::SensorSnapshot& s : sensors) by_id[s.config.id.value()] = &s.gcs;
   {
     TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement s,
-        db.Cached("SELECT sensor, id, prototype, x, y, win_count, "
-                  "signal_counter, error, last_update FROM gcs_nodes "
-                  "WHERE map = ? ORDER BY sensor, id"));
+        auto s, db.Cached("SELECT sensor, id, prototype, x, y, win_count, "
+                          "signal_counter, error, last_update FROM gcs_nodes "
+                          "WHERE map = ? ORDER BY sensor, id"));
     s->Bind(1, map.value());
     std::string last_sensor;
     gcs::GcsState* g = nullptr;
@@ -455,9 +462,8 @@ absl::Status ReadGcs(Database& db, const MapId& map,
     }
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement e,
-      db.Cached("SELECT sensor, a, b FROM gcs_edges WHERE map = ? "
-                "ORDER BY sensor, a, b"));
+      auto e, db.Cached("SELECT sensor, a, b FROM gcs_edges WHERE map = ? "
+                        "ORDER BY sensor, a, b"));
   e->Bind(1, map.value());
   auto find_node = [](gcs::GcsState& g, int64_t id) -> gcs::Node* {
     auto it = std::lower_bound(
@@ -489,11 +495,12 @@ absl::Status ReadGcs(Database& db, const MapId& map,
   return absl::OkStatus();
 }
 
-absl::Status ReadPlaces(Database& db, engine::MapSnapshot& snap) {
+template <typename Db>
+absl::Status ReadPlaces(Db& db, engine::MapSnapshot& snap) {
   const std::string& map = snap.id.value();
   {
     TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement s,
+        auto s,
         db.Cached("SELECT id, x, y, heading, vehicle, timestamp FROM places "
                   "WHERE map = ? ORDER BY id"));
     s->Bind(1, map);
@@ -509,7 +516,7 @@ absl::Status ReadPlaces(Database& db, engine::MapSnapshot& snap) {
   }
   {
     TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement s,
+        auto s,
         db.Cached("SELECT place, sensor, node FROM place_nodes WHERE map = ? "
                   "ORDER BY place, ordinal"));
     s->Bind(1, map);
@@ -530,7 +537,7 @@ absl::Status ReadPlaces(Database& db, engine::MapSnapshot& snap) {
     }
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement s,
+      auto s,
       db.Cached("SELECT a, b, weight, kind FROM place_edges WHERE map = ? "
                 "ORDER BY a, b"));
   s->Bind(1, map);
@@ -544,7 +551,7 @@ absl::Status ReadPlaces(Database& db, engine::MapSnapshot& snap) {
     e.kind = static_cast<map::EdgeKind>(s->ColumnInt(3));
   }
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement v,
+      auto v,
       db.Cached("SELECT place, metres_per_pixel, texture FROM place_views "
                 "WHERE map = ? ORDER BY place"));
   v->Bind(1, map);
@@ -565,9 +572,10 @@ absl::Status ReadPlaces(Database& db, engine::MapSnapshot& snap) {
   return absl::OkStatus();
 }
 
-absl::Status ReadVehicles(Database& db, engine::MapSnapshot& snap) {
+template <typename Db>
+absl::Status ReadVehicles(Db& db, engine::MapSnapshot& snap) {
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement s,
+      auto s,
       db.Cached("SELECT id, placed, x, y, heading, position_variance, "
                 "heading_variance, last_sequence, last_place, recent_places, "
                 "has_odometry, odometry_sensor, odometry_x, odometry_y, "
@@ -619,10 +627,10 @@ absl::Status ReadVehicles(Database& db, engine::MapSnapshot& snap) {
 }
 
 // The pose graph (schema version 3; NULL before it: no constraints yet).
-absl::Status ReadLoopClosure(Database& db, engine::MapSnapshot& snap) {
+template <typename Db>
+absl::Status ReadLoopClosure(Db& db, engine::MapSnapshot& snap) {
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement s,
-      db.Cached("SELECT loop_closure FROM checkpoints WHERE map = ?"));
+      auto s, db.Cached("SELECT loop_closure FROM checkpoints WHERE map = ?"));
   s->Bind(1, snap.id.value());
   TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
   if (!row || s->IsNull(0)) return absl::OkStatus();
@@ -639,11 +647,12 @@ absl::Status ReadLoopClosure(Database& db, engine::MapSnapshot& snap) {
 
 }  // namespace
 
-absl::Status WriteSnapshotRows(Database& db, const engine::MapSnapshot& snap,
+template <typename Db>
+absl::Status WriteSnapshotRows(Db& db, const engine::MapSnapshot& snap,
                                int64_t through_log_id, int64_t written_at_us) {
   const std::string& map = snap.id.value();
   for (const char* sql : kDeletes) {
-    TOPOMAP_ASSIGN_OR_RETURN(ScopedStatement s, db.Cached(sql));
+    TOPOMAP_ASSIGN_OR_RETURN(auto s, db.Cached(sql));
     s->Bind(1, map);
     TOPOMAP_RETURN_IF_ERROR(s->Run());
   }
@@ -657,7 +666,8 @@ absl::Status WriteSnapshotRows(Database& db, const engine::MapSnapshot& snap,
                             snap.loop_closure);
 }
 
-absl::Status WriteDeltaRows(Database& db, const engine::MapDelta& delta,
+template <typename Db>
+absl::Status WriteDeltaRows(Db& db, const engine::MapDelta& delta,
                             int64_t through_log_id, int64_t written_at_us) {
   for (const engine::SensorDelta& sensor : delta.sensors) {
     TOPOMAP_RETURN_IF_ERROR(WriteGcsDelta(db, delta.id.value(), sensor));
@@ -665,7 +675,7 @@ absl::Status WriteDeltaRows(Database& db, const engine::MapDelta& delta,
   TOPOMAP_RETURN_IF_ERROR(WritePlacesDelta(db, delta));
   {
     // A handful of rows: rewritten whole.
-    TOPOMAP_ASSIGN_OR_RETURN(ScopedStatement s,
+    TOPOMAP_ASSIGN_OR_RETURN(auto s,
                              db.Cached("DELETE FROM vehicles WHERE map = ?"));
     s->Bind(1, delta.id.value());
     TOPOMAP_RETURN_IF_ERROR(s->Run());
@@ -676,10 +686,11 @@ absl::Status WriteDeltaRows(Database& db, const engine::MapDelta& delta,
                             delta.loop_closure);
 }
 
+template <typename Db>
 absl::StatusOr<std::optional<CheckpointRow>> ReadCheckpointRow(
-    Database& db, const MapId& map) {
+    Db& db, const MapId& map) {
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement s,
+      auto s,
       db.Cached("SELECT through_log_id, frames, next_place_id, written_at "
                 "FROM checkpoints WHERE map = ?"));
   s->Bind(1, map.value());
@@ -689,8 +700,9 @@ absl::StatusOr<std::optional<CheckpointRow>> ReadCheckpointRow(
                        s->ColumnInt(3)};
 }
 
+template <typename Db>
 absl::StatusOr<engine::MapSnapshot> ReadSnapshotRows(
-    Database& db, const MapId& map, const engine::MapOptions& options,
+    Db& db, const MapId& map, const engine::MapOptions& options,
     const std::vector<engine::SensorConfig>& sensors,
     const CheckpointRow& row) {
   engine::MapSnapshot snap;
@@ -700,7 +712,7 @@ absl::StatusOr<engine::MapSnapshot> ReadSnapshotRows(
   snap.next_place_id = row.next_place_id;
   {
     TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement s,
+        auto s,
         db.Cached("SELECT sensor, dimension, next_id, signals, counter_scale "
                   "FROM gcs_state WHERE map = ?"));
     s->Bind(1, map.value());
@@ -733,5 +745,20 @@ absl::StatusOr<engine::MapSnapshot> ReadSnapshotRows(
   TOPOMAP_RETURN_IF_ERROR(ReadLoopClosure(db, snap));
   return snap;
 }
+
+// The two connection types the row code runs on.
+#define TOPOMAP_CHECKPOINT_IO_INSTANTIATE(Db)                                  \
+  template absl::Status WriteSnapshotRows<Db>(Db&, const engine::MapSnapshot&, \
+                                              int64_t, int64_t);               \
+  template absl::Status WriteDeltaRows<Db>(Db&, const engine::MapDelta&,       \
+                                           int64_t, int64_t);                  \
+  template absl::StatusOr<std::optional<CheckpointRow>> ReadCheckpointRow<Db>( \
+      Db&, const MapId&);                                                      \
+  template absl::StatusOr<engine::MapSnapshot> ReadSnapshotRows<Db>(           \
+      Db&, const MapId&, const engine::MapOptions&,                            \
+      const std::vector<engine::SensorConfig>&, const CheckpointRow&);
+TOPOMAP_CHECKPOINT_IO_INSTANTIATE(Database)
+TOPOMAP_CHECKPOINT_IO_INSTANTIATE(PgDatabase)
+#undef TOPOMAP_CHECKPOINT_IO_INSTANTIATE
 
 }  // namespace topomap::storage

@@ -13,7 +13,8 @@ namespace topomap::storage {
 
 // The checkpoint tables (checkpoints, gcs_state, gcs_nodes, gcs_edges,
 // places, place_edges, place_nodes, vehicles) of one map. Like frame_log.h,
-// these run inside the caller's transaction.
+// these run inside the caller's transaction, on a SQLite Database or a
+// PgDatabase (`Db`; instantiated for both in checkpoint_io.cc).
 
 // Replaces every checkpoint row of snapshot.id by the snapshot's content and
 // records `through_log_id`. Each sensor of the snapshot must already be in
@@ -22,7 +23,8 @@ namespace topomap::storage {
 // neighbour lists; place edges come back in ascending (a, b) order, the
 // order MapState::Export gives them (their `ordinal` column only keeps rows
 // apart since incremental checkpoints append edges).
-absl::Status WriteSnapshotRows(Database& db, const engine::MapSnapshot& snap,
+template <typename Db>
+absl::Status WriteSnapshotRows(Db& db, const engine::MapSnapshot& snap,
                                int64_t through_log_id, int64_t written_at_us);
 
 // Writes `delta` over the checkpoint rows it is relative to (the snapshot
@@ -32,7 +34,8 @@ absl::Status WriteSnapshotRows(Database& db, const engine::MapSnapshot& snap,
 // gcs_state rows (upserted) and the checkpoints row. Each cell's counter
 // folds are applied to the stored counters first. Only the rows of the
 // delta are touched, so its cost is proportional to the change.
-absl::Status WriteDeltaRows(Database& db, const engine::MapDelta& delta,
+template <typename Db>
+absl::Status WriteDeltaRows(Db& db, const engine::MapDelta& delta,
                             int64_t through_log_id, int64_t written_at_us);
 
 struct CheckpointRow {
@@ -43,8 +46,9 @@ struct CheckpointRow {
 };
 
 // The checkpoint row of `map`, or nullopt when it has none.
+template <typename Db>
 absl::StatusOr<std::optional<CheckpointRow>> ReadCheckpointRow(
-    Database& db, const MapId& map);
+    Db& db, const MapId& map);
 
 // Rebuilds the snapshot of `map` from the checkpoint tables. `options` and
 // `sensors` (in order) come from the maps/sensors tables; the snapshot's
@@ -52,8 +56,9 @@ absl::StatusOr<std::optional<CheckpointRow>> ReadCheckpointRow(
 // back bit for bit; neighbour lists ascending. DataLoss for inconsistent
 // rows (a prototype of the wrong length, an edge to a missing node, a bad
 // blob).
+template <typename Db>
 absl::StatusOr<engine::MapSnapshot> ReadSnapshotRows(
-    Database& db, const MapId& map, const engine::MapOptions& options,
+    Db& db, const MapId& map, const engine::MapOptions& options,
     const std::vector<engine::SensorConfig>& sensors, const CheckpointRow& row);
 
 }  // namespace topomap::storage

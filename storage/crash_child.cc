@@ -1,6 +1,7 @@
-// storage_crash_child DB_PATH FIRST_SEQUENCE
+// storage_crash_child DB_PATH|POSTGRES_URI FIRST_SEQUENCE
 //
-// Opens the store (creating map "m" with sensor "cam" if needed) and commits
+// Opens the store (SqliteStore on a path, PostgresStore on a
+// postgresql:// URI) (creating map "m" with sensor "cam" if needed) and commits
 // frames FIRST_SEQUENCE, FIRST_SEQUENCE + 1, ... forever, printing
 // "ACK <seq>" and flushing after each CommitFrame that returned OK (or
 // AlreadyExists: that frame is durable from an earlier run). Every 16th
@@ -12,6 +13,8 @@
 #include <cstdlib>
 #include <string>
 
+#include "absl/strings/match.h"
+#include "storage/postgres_store.h"
 #include "storage/sqlite_store.h"
 #include "storage/test_frames.h"
 
@@ -30,9 +33,14 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "usage: %s DB_PATH FIRST_SEQUENCE\n", argv[0]);
     return 1;
   }
-  storage::StoreOptions options;
-  options.path = argv[1];
-  auto store = storage::SqliteStore::Open(options);
+  absl::StatusOr<std::unique_ptr<engine::MapStore>> store;
+  if (absl::StartsWith(argv[1], "postgresql://")) {
+    store = storage::PostgresStore::Open({.uri = argv[1]});
+  } else {
+    storage::StoreOptions options;
+    options.path = argv[1];
+    store = storage::SqliteStore::Open(options);
+  }
   if (!store.ok()) return Fail("open", store.status());
   const MapId map("m");
   absl::Status status = (*store)->CreateMap(map, {});

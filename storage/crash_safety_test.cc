@@ -13,16 +13,20 @@
 #include <string>
 #include <thread>
 
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "core/gcs/gcs_test_util.h"
 #include "storage/sqlite_db.h"
 #include "storage/sqlite_store.h"
 #include "storage/test_dir.h"
 #include "storage/test_frames.h"
+#include "storage/test_store_backend.h"
 
 namespace topomap::storage {
 namespace {
 
-using testing::TempDir;
+using testing::Backend;
+using testing::TestStoreLocation;
 
 struct Child {
   pid_t pid = -1;
@@ -83,9 +87,19 @@ bool ReadUntilFirstAck(int fd, std::string& text, int limit_ms) {
   }
 }
 
-TEST(CrashSafetyTest, AcknowledgedFramesSurviveSigkill) {
-  TempDir dir;
-  const std::string path = dir.File("crash.db");
+class CrashSafetyTest : public ::testing::TestWithParam<Backend> {};
+
+INSTANTIATE_TEST_SUITE_P(Stores, CrashSafetyTest,
+                         ::testing::Values(Backend::kSqlite,
+                                           Backend::kPostgres),
+                         testing::BackendName);
+
+// On PostgreSQL the child is the client: its kill drops the connection
+// inside a transaction, which the server rolls back.
+TEST_P(CrashSafetyTest, AcknowledgedFramesSurviveSigkill) {
+  const TestStoreLocation location(GetParam());
+  const std::string& path = location.spec();
+  const bool sqlite = GetParam() == Backend::kSqlite;
   std::mt19937 rng(20240611);
   // The child needs ~0.2 s to start (dynamic loading of OpenCV and friends,
   // much longer on a loaded machine) and then commits a frame every few ms.
@@ -121,39 +135,40 @@ TEST(CrashSafetyTest, AcknowledgedFramesSurviveSigkill) {
     ParseAcks(text, acked);
     if (!acked.empty()) next = *acked.rbegin() + 1;
 
-    absl::StatusOr<Database> db = Database::Open(path, {.create = false});
-    if (!db.ok() && acked.empty()) continue;  // killed before creating it
-    ASSERT_TRUE(db.ok()) << db.status();
-    absl::StatusOr<std::vector<std::string>> integrity =
-        db->QueryTexts("PRAGMA integrity_check");
-    if (acked.empty() && !integrity.ok()) continue;  // not even a header yet
-    ASSERT_TRUE(integrity.ok()) << integrity.status();
-    EXPECT_EQ(*integrity, std::vector<std::string>{"ok"}) << "round " << round;
-    absl::StatusOr<std::vector<std::string>> fk =
-        db->QueryTexts("PRAGMA foreign_key_check");
-    ASSERT_TRUE(fk.ok());
-    EXPECT_TRUE(fk->empty()) << "round " << round;
+    if (sqlite) {
+      absl::StatusOr<Database> db = Database::Open(path, {.create = false});
+      if (!db.ok() && acked.empty()) continue;  // killed before creating it
+      ASSERT_TRUE(db.ok()) << db.status();
+      absl::StatusOr<std::vector<std::string>> integrity =
+          db->QueryTexts("PRAGMA integrity_check");
+      if (acked.empty() && !integrity.ok()) continue;  // not even a header
+      ASSERT_TRUE(integrity.ok()) << integrity.status();
+      EXPECT_EQ(*integrity, std::vector<std::string>{"ok"})
+          << "round " << round;
+      absl::StatusOr<std::vector<std::string>> fk =
+          db->QueryTexts("PRAGMA foreign_key_check");
+      ASSERT_TRUE(fk.ok());
+      EXPECT_TRUE(fk->empty()) << "round " << round;
+    }  // PostgreSQL checks its foreign keys at every statement.
     if (acked.empty()) continue;
     // Every acknowledged frame is there; none twice.
-    std::set<int64_t> stored;
-    absl::StatusOr<Statement> s = db->Prepare(
-        "SELECT sequence, count(*) FROM frames WHERE map = 'm' AND "
-        "vehicle = 'auv' GROUP BY sequence");
-    ASSERT_TRUE(s.ok()) << s.status();
-    while (*s->Step()) {
-      EXPECT_EQ(s->ColumnInt(1), 1) << "sequence " << s->ColumnInt(0);
-      stored.insert(s->ColumnInt(0));
-    }
-    for (int64_t seq : acked) {
-      ASSERT_TRUE(stored.count(seq))
-          << "acknowledged frame " << seq << " lost in round " << round;
-    }  // The checkpoint is whole: the one its number names, cell for cell,
+    absl::StatusOr<int64_t> twice = location.QueryInt(
+        "SELECT count(*) FROM (SELECT sequence FROM frames WHERE map = 'm' "
+        "AND vehicle = 'auv' GROUP BY sequence HAVING count(*) > 1) d");
+    ASSERT_TRUE(twice.ok()) << twice.status();
+    EXPECT_EQ(*twice, 0) << "round " << round;
+    absl::StatusOr<int64_t> found = location.QueryInt(absl::StrCat(
+        "SELECT count(DISTINCT sequence) FROM frames WHERE map = 'm' AND "
+        "vehicle = 'auv' AND sequence IN (",
+        absl::StrJoin(acked, ","), ")"));
+    ASSERT_TRUE(found.ok()) << found.status();
+    ASSERT_EQ(*found, static_cast<int64_t>(acked.size()))
+        << "acknowledged frames lost in round " << round;
+    // The checkpoint is whole: the one its number names, cell for cell,
     // whether a full one or a delta over the one before wrote it last.
-    StoreOptions options;
-    options.path = path;
-    auto store = SqliteStore::Open(options);
-    ASSERT_TRUE(store.ok()) << store.status();
-    auto map = (*store)->LoadMap(MapId("m"));
+    std::unique_ptr<engine::MapStore> store = location.Open();
+    ASSERT_NE(store, nullptr);
+    auto map = store->LoadMap(MapId("m"));
     ASSERT_TRUE(map.ok()) << map.status();
     if (map->checkpoint) {
       const int64_t k = map->checkpoint->frames;

@@ -1,5 +1,6 @@
-// MapEngine over SqliteStore: a map reloaded from the database (checkpoint +
-// replayed log) continues exactly as if the process had never stopped.
+// MapEngine over SqliteStore and PostgresStore: a map reloaded from the
+// database (checkpoint + replayed log) continues exactly as if the process
+// had never stopped.
 #include <gtest/gtest.h>
 
 #include <opencv2/core.hpp>
@@ -8,11 +9,14 @@
 #include "storage/sqlite_store.h"
 #include "storage/test_dir.h"
 #include "storage/test_loop_frames.h"
+#include "storage/test_store_backend.h"
 
 namespace topomap::storage {
 namespace {
 
 constexpr double kMpp = 0.005;
+using testing::Backend;
+
 const MapId kMap("m");
 
 CameraModel Camera() { return CameraModel::FromMetresPerPixel(320, 240, kMpp); }
@@ -46,19 +50,17 @@ std::vector<engine::IngestResult> RunUninterrupted(
 // bits as `want`'s.
 void ExpectReloadContinuesBitForBit(
     const std::vector<engine::FrameInput>& frames,
-    const std::vector<engine::IngestResult>& want, int stop) {
+    const std::vector<engine::IngestResult>& want, int stop, Backend backend) {
   ASSERT_EQ(want.size(), frames.size());
   const int kStop = stop;
 
-  storage::testing::TempDir dir;
-  StoreOptions options;
-  options.path = dir.File("map.db");
+  const testing::TestStoreLocation location(backend);
   engine::EngineOptions engine_options;
   engine_options.checkpoint_every_frames = 7;
   {
-    auto store = SqliteStore::Open(options);
-    ASSERT_TRUE(store.ok()) << store.status();
-    engine::MapEngine engine(store->get(), engine_options);
+    std::unique_ptr<engine::MapStore> store = location.Open();
+    ASSERT_NE(store, nullptr);
+    engine::MapEngine engine(store.get(), engine_options);
     ASSERT_TRUE(engine.Open().ok());
     ASSERT_TRUE(engine.CreateMap(kMap, {}).ok());
     ASSERT_TRUE(engine
@@ -72,17 +74,17 @@ void ExpectReloadContinuesBitForBit(
     }
   }  // "crash": no CheckpointAll, the tail is only in the log
 
-  auto store = SqliteStore::Open(options);
-  ASSERT_TRUE(store.ok()) << store.status();
+  std::unique_ptr<engine::MapStore> store = location.Open();
+  ASSERT_NE(store, nullptr);
   {
-    auto stored = (*store)->LoadMap(kMap);
+    auto stored = store->LoadMap(kMap);
     ASSERT_TRUE(stored.ok()) << stored.status();
     EXPECT_TRUE(stored->checkpoint.has_value());
     EXPECT_FALSE(stored->replay.empty());
     EXPECT_EQ(stored->history.size() + stored->replay.size(),
               static_cast<size_t>(kStop));
   }
-  engine::MapEngine engine(store->get(), engine_options);
+  engine::MapEngine engine(store.get(), engine_options);
   auto summary = engine.Open();
   ASSERT_TRUE(summary.ok()) << summary.status();
   EXPECT_EQ(summary->maps, 1);
@@ -100,7 +102,15 @@ void ExpectReloadContinuesBitForBit(
   }
 }
 
-TEST(EnginePersistenceTest, ReloadedMapContinuesBitForBit) {
+// On SQLite and on PostgreSQL (issue 18).
+class EnginePersistenceTest : public ::testing::TestWithParam<Backend> {};
+
+INSTANTIATE_TEST_SUITE_P(Stores, EnginePersistenceTest,
+                         ::testing::Values(Backend::kSqlite,
+                                           Backend::kPostgres),
+                         testing::BackendName);
+
+TEST_P(EnginePersistenceTest, ReloadedMapContinuesBitForBit) {
   cv::setNumThreads(1);
   // A lap and a fifth: the loop closes near frame 28.
   const std::vector<engine::FrameInput> frames = MakeFrames(36, false);
@@ -115,13 +125,13 @@ TEST(EnginePersistenceTest, ReloadedMapContinuesBitForBit) {
   int optimized = 0;
   for (int i = 28; i < kStop; ++i) optimized += want[i].map_optimized;
   EXPECT_GT(optimized, 0);
-  ExpectReloadContinuesBitForBit(frames, want, kStop);
+  ExpectReloadContinuesBitForBit(frames, want, kStop, GetParam());
 }
 
 // Over sand the second lap localises against the first lap's place views;
 // the checkpoints carry the views, so a reloaded map goes on localising
 // against them exactly as before.
-TEST(EnginePersistenceTest, ReloadedSandMapLocalisesAgainstTheSameViews) {
+TEST_P(EnginePersistenceTest, ReloadedSandMapLocalisesAgainstTheSameViews) {
   cv::setNumThreads(1);
   const std::vector<engine::FrameInput> frames = MakeFrames(75, true);
   ASSERT_EQ(frames.size(), 75u);
@@ -134,7 +144,7 @@ TEST(EnginePersistenceTest, ReloadedSandMapLocalisesAgainstTheSameViews) {
     by_views += want[i].localized && want[i].localization_support == 0;
   }
   EXPECT_GT(by_views, 5);
-  ExpectReloadContinuesBitForBit(frames, want, kStop);
+  ExpectReloadContinuesBitForBit(frames, want, kStop, GetParam());
 }
 
 }  // namespace

@@ -3,6 +3,8 @@
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
 #include "storage/blob_codec.h"
+#include "storage/pg_db.h"
+#include "storage/sqlite_db.h"
 
 namespace topomap::storage {
 namespace {
@@ -16,7 +18,8 @@ namespace {
   "revisit, tracking_state, run, digest"
 constexpr int kResultColumns = 23;
 
-void BindResult(Statement& s, int first, const engine::IngestResult& r) {
+template <typename S>
+void BindResult(S& s, int first, const engine::IngestResult& r) {
   int i = first;
   s.Bind(i++, static_cast<int64_t>(r.placed));
   s.Bind(i++, r.odometry_pose.x);
@@ -51,8 +54,8 @@ void BindResult(Statement& s, int first, const engine::IngestResult& r) {
   }
 }
 
-engine::IngestResult ReadResult(const Statement& s, int first,
-                                int64_t sequence) {
+template <typename S>
+engine::IngestResult ReadResult(const S& s, int first, int64_t sequence) {
   engine::IngestResult r;
   int i = first;
   r.sequence = sequence;
@@ -89,14 +92,15 @@ engine::IngestResult ReadResult(const Statement& s, int first,
 
 }  // namespace
 
-absl::StatusOr<int64_t> InsertFrame(Database& db, const MapId& map,
+template <typename Db>
+absl::StatusOr<int64_t> InsertFrame(Db& db, const MapId& map,
                                     const engine::FrameInput& frame,
                                     const std::vector<engine::Perception>& p,
                                     const engine::IngestResult& result) {
   TOPOMAP_ASSIGN_OR_RETURN(const Blob payload,
                            EncodeFramePayload(frame.observations, p));
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement s,
+      auto s,
       db.Cached(
           "INSERT INTO frames(map, vehicle, sequence, timestamp_us, "
           "prior_x, prior_y, prior_heading, payload, " TOPOMAP_RESULT_COLUMNS
@@ -124,10 +128,11 @@ absl::StatusOr<int64_t> InsertFrame(Database& db, const MapId& map,
   return db.LastInsertRowId();
 }
 
+template <typename Db>
 absl::StatusOr<std::vector<std::pair<VehicleId, engine::IngestResult>>>
-ReadHistory(Database& db, const MapId& map, int64_t through) {
+ReadHistory(Db& db, const MapId& map, int64_t through) {
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement s,
+      auto s,
       db.Cached(
           "SELECT vehicle, sequence, timestamp_us, " TOPOMAP_RESULT_COLUMNS
           " FROM frames WHERE map = ? AND log_id <= ? ORDER BY log_id"));
@@ -143,11 +148,12 @@ ReadHistory(Database& db, const MapId& map, int64_t through) {
   return out;
 }
 
-absl::StatusOr<std::vector<engine::LoggedFrame>> ReadReplay(Database& db,
+template <typename Db>
+absl::StatusOr<std::vector<engine::LoggedFrame>> ReadReplay(Db& db,
                                                             const MapId& map,
                                                             int64_t after) {
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement s,
+      auto s,
       db.Cached("SELECT log_id, vehicle, sequence, timestamp_us, prior_x, "
                 "prior_y, prior_heading, payload, " TOPOMAP_RESULT_COLUMNS
                 " FROM frames WHERE map = ? AND log_id > ? ORDER BY log_id"));
@@ -187,14 +193,29 @@ absl::StatusOr<std::vector<engine::LoggedFrame>> ReadReplay(Database& db,
   return out;
 }
 
-absl::Status DropPayloads(Database& db, const MapId& map, int64_t after,
+template <typename Db>
+absl::Status DropPayloads(Db& db, const MapId& map, int64_t after,
                           int64_t through) {
   TOPOMAP_ASSIGN_OR_RETURN(
-      ScopedStatement s,
-      db.Cached("UPDATE frames SET payload = NULL WHERE map = ? AND "
-                "log_id > ? AND log_id <= ? AND payload IS NOT NULL"));
+      auto s, db.Cached("UPDATE frames SET payload = NULL WHERE map = ? AND "
+                        "log_id > ? AND log_id <= ? AND payload IS NOT NULL"));
   s->Bind(1, map.value()).Bind(2, after).Bind(3, through);
   return s->Run();
 }
+
+// The two connection types the row code runs on.
+#define TOPOMAP_FRAME_LOG_INSTANTIATE(Db)                                   \
+  template absl::StatusOr<int64_t> InsertFrame<Db>(                         \
+      Db&, const MapId&, const engine::FrameInput&,                         \
+      const std::vector<engine::Perception>&, const engine::IngestResult&); \
+  template absl::StatusOr<                                                  \
+      std::vector<std::pair<VehicleId, engine::IngestResult>>>              \
+  ReadHistory<Db>(Db&, const MapId&, int64_t);                              \
+  template absl::StatusOr<std::vector<engine::LoggedFrame>> ReadReplay<Db>( \
+      Db&, const MapId&, int64_t);                                          \
+  template absl::Status DropPayloads<Db>(Db&, const MapId&, int64_t, int64_t);
+TOPOMAP_FRAME_LOG_INSTANTIATE(Database)
+TOPOMAP_FRAME_LOG_INSTANTIATE(PgDatabase)
+#undef TOPOMAP_FRAME_LOG_INSTANTIATE
 
 }  // namespace topomap::storage

@@ -1,7 +1,8 @@
 // Incremental checkpoints (MapState::TakeCheckpoint, WriteCheckpointDelta)
-// through MapEngine over SqliteStore: after any number of deltas the stored
-// checkpoint is, bit for bit, the map as it was then, and a restart loads
-// and continues exactly as an engine that never checkpointed or stopped.
+// through MapEngine over SqliteStore and PostgresStore: after any number of
+// deltas the stored checkpoint is, bit for bit, the map as it was then, and a
+// restart loads and continues exactly as an engine that never checkpointed or
+// stopped.
 #include <gtest/gtest.h>
 
 #include <cstring>
@@ -13,11 +14,14 @@
 #include "storage/sqlite_store.h"
 #include "storage/test_dir.h"
 #include "storage/test_loop_frames.h"
+#include "storage/test_store_backend.h"
 
 namespace topomap::storage {
 namespace {
 
 constexpr double kMpp = 0.005;
+using testing::Backend;
+
 const MapId kMap("m");
 
 CameraModel Camera() { return CameraModel::FromMetresPerPixel(320, 240, kMpp); }
@@ -212,6 +216,7 @@ struct RunOptions {
   int fail_delta = 0;
   int frames = 60;
   int stop = 52;  // frames before the "crash"; not a checkpoint's
+  Backend backend = Backend::kSqlite;
 };
 
 struct RunCounts {
@@ -224,7 +229,8 @@ struct RunCounts {
   int max_cells = 0;
 };
 
-// Frames [0, stop) into an engine over SqliteStore that checkpoints every
+// Frames [0, stop) into an engine over the store (SQLite or PostgreSQL)
+// that checkpoints every
 // `checkpoint_every` frames and, beside it, into one without a store: after
 // every checkpoint the stored one is the reference's Export bit for bit.
 // Then a "crash" (no CheckpointAll), a reopen that replays the tail, and
@@ -236,16 +242,14 @@ void RunAgainstReference(const RunOptions& o, RunCounts* counts) {
   engine::MapEngine reference;
   ASSERT_TRUE(reference.CreateMap(kMap, {}, {o.camera}).ok());
 
-  testing::TempDir dir;
-  StoreOptions store_options;
-  store_options.path = dir.File("map.db");
+  const testing::TestStoreLocation location(o.backend);
   engine::EngineOptions engine_options;
   engine_options.checkpoint_every_frames = o.checkpoint_every;
   engine_options.checkpoint_delta_max_share = o.max_delta_share;
   {
-    auto sqlite = SqliteStore::Open(store_options);
-    ASSERT_TRUE(sqlite.ok()) << sqlite.status();
-    CountingStore store(sqlite->get());
+    std::unique_ptr<engine::MapStore> backing = location.Open();
+    ASSERT_NE(backing, nullptr);
+    CountingStore store(backing.get());
     store.fail_delta = o.fail_delta;
     engine::MapEngine engine(&store, engine_options);
     ASSERT_TRUE(engine.Open().ok());
@@ -263,7 +267,7 @@ void RunAgainstReference(const RunOptions& o, RunCounts* counts) {
       if (store.written == checkpoints_seen) continue;
       checkpoints_seen = store.written;
       SCOPED_TRACE(::testing::Message() << "checkpoint after frame " << i);
-      auto stored = (*sqlite)->LoadMap(kMap);
+      auto stored = backing->LoadMap(kMap);
       ASSERT_TRUE(stored.ok()) << stored.status();
       ASSERT_TRUE(stored->checkpoint.has_value());
       EXPECT_TRUE(stored->replay.empty());
@@ -276,9 +280,9 @@ void RunAgainstReference(const RunOptions& o, RunCounts* counts) {
     counts->full_after_failure = store.full_after_failure;
   }  // "crash": the tail is only in the log
 
-  auto sqlite = SqliteStore::Open(store_options);
-  ASSERT_TRUE(sqlite.ok()) << sqlite.status();
-  engine::MapEngine engine(sqlite->get(), engine_options);
+  std::unique_ptr<engine::MapStore> backing = location.Open();
+  ASSERT_NE(backing, nullptr);
+  engine::MapEngine engine(backing.get(), engine_options);
   auto summary = engine.Open();
   ASSERT_TRUE(summary.ok()) << summary.status();
   EXPECT_EQ(summary->maps, 1);
@@ -301,7 +305,7 @@ void RunAgainstReference(const RunOptions& o, RunCounts* counts) {
   }
   // And once more from a checkpoint only, written as a delta at shutdown.
   ASSERT_TRUE(engine.CheckpointAll().ok());
-  auto stored = (*sqlite)->LoadMap(kMap);
+  auto stored = backing->LoadMap(kMap);
   ASSERT_TRUE(stored.ok()) << stored.status();
   ASSERT_TRUE(stored->checkpoint.has_value());
   EXPECT_TRUE(stored->replay.empty());
@@ -309,10 +313,25 @@ void RunAgainstReference(const RunOptions& o, RunCounts* counts) {
   ExpectSameSnapshot(ExportOf(reference), *stored->checkpoint);
 }
 
-TEST(IncrementalCheckpointTest, ManyDeltasThenRestartEqualNoCheckpoints) {
+// On SQLite and on PostgreSQL (issue 18).
+class IncrementalCheckpointTest : public ::testing::TestWithParam<Backend> {
+ protected:
+  RunOptions Options() const {
+    RunOptions o;
+    o.backend = GetParam();
+    return o;
+  }
+};
+
+INSTANTIATE_TEST_SUITE_P(Stores, IncrementalCheckpointTest,
+                         ::testing::Values(Backend::kSqlite,
+                                           Backend::kPostgres),
+                         testing::BackendName);
+
+TEST_P(IncrementalCheckpointTest, ManyDeltasThenRestartEqualNoCheckpoints) {
   cv::setNumThreads(1);
   RunCounts counts;
-  RunAgainstReference(RunOptions{}, &counts);
+  RunAgainstReference(Options(), &counts);
   // Ten checkpoints, every one a delta (share 1: even the first, over an
   // empty store), some of them far smaller than the map.
   EXPECT_EQ(counts.full, 0);
@@ -323,9 +342,9 @@ TEST(IncrementalCheckpointTest, ManyDeltasThenRestartEqualNoCheckpoints) {
   EXPECT_GT(counts.map_optimized, 0);
 }
 
-TEST(IncrementalCheckpointTest, DefaultShareMixesFullAndDeltaCheckpoints) {
+TEST_P(IncrementalCheckpointTest, DefaultShareMixesFullAndDeltaCheckpoints) {
   cv::setNumThreads(1);
-  RunOptions o;
+  RunOptions o = Options();
   o.max_delta_share = 0.5;
   RunCounts counts;
   RunAgainstReference(o, &counts);
@@ -337,9 +356,9 @@ TEST(IncrementalCheckpointTest, DefaultShareMixesFullAndDeltaCheckpoints) {
 // A cap of 3000 cells, reached in the first lap: from then on every frame
 // deletes about as many cells as it adds (13k removed in 51 frames), so
 // the deltas, one every 2 frames, are mostly removals and insertions.
-TEST(IncrementalCheckpointTest, DeleteHeavyRunStaysBitForBit) {
+TEST_P(IncrementalCheckpointTest, DeleteHeavyRunStaysBitForBit) {
   cv::setNumThreads(1);
-  RunOptions o;
+  RunOptions o = Options();
   o.camera.gcs.max_nodes = 3000;
   o.checkpoint_every = 2;
   o.stop = 51;
@@ -355,9 +374,9 @@ TEST(IncrementalCheckpointTest, DeleteHeavyRunStaysBitForBit) {
 // A delta that fails to store (its changes are gone from the map's
 // tracking) makes the next checkpoint a full one, and every later one is
 // still exact.
-TEST(IncrementalCheckpointTest, AFailedDeltaIsFollowedByAFullCheckpoint) {
+TEST_P(IncrementalCheckpointTest, AFailedDeltaIsFollowedByAFullCheckpoint) {
   cv::setNumThreads(1);
-  RunOptions o;
+  RunOptions o = Options();
   o.fail_delta = 3;
   RunCounts counts;
   RunAgainstReference(o, &counts);

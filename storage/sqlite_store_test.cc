@@ -13,13 +13,16 @@
 #include "storage/sqlite_db.h"
 #include "storage/test_dir.h"
 #include "storage/test_frames.h"
+#include "storage/test_store_backend.h"
 
 namespace topomap::storage {
 namespace {
 
+using testing::Backend;
 using testing::MakeFrame;
 using testing::TempDir;
 using testing::TestFrame;
+using testing::TestStoreLocation;
 
 const MapId kMap("reef");
 
@@ -32,7 +35,7 @@ std::unique_ptr<SqliteStore> OpenStore(const std::string& path) {
 }
 
 // A map with two sensors of different dimensions, ready for checkpoints.
-void CreateTestMap(SqliteStore& store) {
+void CreateTestMap(engine::MapStore& store) {
   engine::MapOptions options;
   options.place_distance_m = 0.75;
   ASSERT_TRUE(store.CreateMap(kMap, options).ok());
@@ -247,9 +250,28 @@ void ExpectSameSnapshot(const engine::MapSnapshot& want,
   }
 }
 
-TEST(SqliteStoreTest, MapsAndSensorsRoundTrip) {
-  TempDir dir;
-  auto store = OpenStore(dir.File("s.db"));
+// The store tests, on SQLite and on PostgreSQL (issue 18): the same calls
+// and the same answers.
+class MapStoreTest : public ::testing::TestWithParam<Backend> {
+ protected:
+  MapStoreTest() : location_(GetParam()) {}
+  std::unique_ptr<engine::MapStore> Open() const { return location_.Open(); }
+  int64_t QueryInt(const std::string& sql) const {
+    absl::StatusOr<int64_t> v = location_.QueryInt(sql);
+    EXPECT_TRUE(v.ok()) << v.status() << ": " << sql;
+    return v.ok() ? *v : -1;
+  }
+
+  TestStoreLocation location_;
+};
+
+INSTANTIATE_TEST_SUITE_P(Stores, MapStoreTest,
+                         ::testing::Values(Backend::kSqlite,
+                                           Backend::kPostgres),
+                         testing::BackendName);
+
+TEST_P(MapStoreTest, MapsAndSensorsRoundTrip) {
+  auto store = Open();
   CreateTestMap(*store);
   EXPECT_TRUE(absl::IsAlreadyExists(store->CreateMap(kMap, {})));
   EXPECT_TRUE(absl::IsAlreadyExists(store->AddSensor(
@@ -278,9 +300,8 @@ TEST(SqliteStoreTest, MapsAndSensorsRoundTrip) {
 
 // Issue 14 item 8: CreateMap and its sensors in one transaction. A sensor
 // that cannot be stored (here a duplicate id) leaves no map behind.
-TEST(SqliteStoreTest, CreateMapWithSensorsIsAllOrNothing) {
-  TempDir dir;
-  auto store = OpenStore(dir.File("s.db"));
+TEST_P(MapStoreTest, CreateMapWithSensorsIsAllOrNothing) {
+  auto store = Open();
   const auto sonar = engine::SensorConfig::Descriptors(SensorId("sonar"), 3, 1);
   const auto laser = engine::SensorConfig::Descriptors(SensorId("laser"), 5, 1);
   EXPECT_TRUE(absl::IsAlreadyExists(
@@ -300,12 +321,10 @@ TEST(SqliteStoreTest, CreateMapWithSensorsIsAllOrNothing) {
   EXPECT_EQ(store->LoadMap(kMap)->sensors.back().id, SensorId("dvl"));
 }
 
-TEST(SqliteStoreTest, CheckpointRoundTripsEveryTableBitForBit) {
-  TempDir dir;
-  const std::string path = dir.File("s.db");
+TEST_P(MapStoreTest, CheckpointRoundTripsEveryTableBitForBit) {
   engine::MapSnapshot snap;
   {
-    auto store = OpenStore(path);
+    auto store = Open();
     CreateTestMap(*store);
     TestFrame f = MakeFrame(kMap, VehicleId("a"), 0);
     absl::StatusOr<int64_t> log_id =
@@ -321,28 +340,24 @@ TEST(SqliteStoreTest, CheckpointRoundTripsEveryTableBitForBit) {
     snap.edges.erase(snap.edges.begin());
     ASSERT_TRUE(store->WriteCheckpoint(snap, *log_id).ok());
   }
-  auto store = OpenStore(path);  // from disk, a fresh connection
+  auto store = Open();  // from disk, a fresh connection
   absl::StatusOr<engine::StoredMap> m = store->LoadMap(kMap);
   ASSERT_TRUE(m.ok()) << m.status();
   ASSERT_TRUE(m->checkpoint.has_value());
   EXPECT_EQ(m->checkpoint_log_id, 1);
   ExpectSameSnapshot(snap, *m->checkpoint);
 
-  absl::StatusOr<Database> db = Database::Open(path, {});
-  ASSERT_TRUE(db.ok());
-  EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM gcs_edges"), 4);
-  EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM gcs_edges WHERE a >= b"), 0);
-  EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM place_nodes"), 3);
-  EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM place_views"), 1);
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_edges"), 4);
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_edges WHERE a >= b"), 0);
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM place_nodes"), 3);
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM place_views"), 1);
 }
 
 // stored_map_fuzzer: a damaged gcs_state.dimension made the load size
 // every prototype by it (1.7e9 floats) before any blob was looked at.
-TEST(SqliteStoreTest, CheckpointWithAnotherGcsDimensionIsDataLoss) {
-  TempDir dir;
-  const std::string path = dir.File("s.db");
+TEST_P(MapStoreTest, CheckpointWithAnotherGcsDimensionIsDataLoss) {
   {
-    auto store = OpenStore(path);
+    auto store = Open();
     CreateTestMap(*store);
     TestFrame f = MakeFrame(kMap, VehicleId("a"), 0);
     absl::StatusOr<int64_t> log_id =
@@ -353,14 +368,11 @@ TEST(SqliteStoreTest, CheckpointWithAnotherGcsDimensionIsDataLoss) {
             .ok());
   }
   for (int64_t dimension : {int64_t{1702509133}, int64_t{-3}, int64_t{5}}) {
-    {
-      absl::StatusOr<Database> db = Database::Open(path, {});
-      ASSERT_TRUE(db.ok());
-      ASSERT_TRUE(db->Exec(absl::StrCat("UPDATE gcs_state SET dimension = ",
-                                        dimension, " WHERE sensor = 'cam'"))
-                      .ok());
-    }
-    auto store = OpenStore(path);
+    ASSERT_TRUE(location_
+                    .Exec(absl::StrCat("UPDATE gcs_state SET dimension = ",
+                                       dimension, " WHERE sensor = 'cam'"))
+                    .ok());
+    auto store = Open();
     absl::StatusOr<engine::StoredMap> m = store->LoadMap(kMap);
     ASSERT_FALSE(m.ok()) << dimension;
     EXPECT_TRUE(absl::IsDataLoss(m.status())) << m.status();
@@ -370,9 +382,8 @@ TEST(SqliteStoreTest, CheckpointWithAnotherGcsDimensionIsDataLoss) {
   }
 }
 
-TEST(SqliteStoreTest, CheckpointOfUnknownSensorOrBackwardsIsRefused) {
-  TempDir dir;
-  auto store = OpenStore(dir.File("s.db"));
+TEST_P(MapStoreTest, CheckpointOfUnknownSensorOrBackwardsIsRefused) {
+  auto store = Open();
   CreateTestMap(*store);
   std::vector<int64_t> ids;
   for (int i = 0; i < 3; ++i) {
@@ -417,13 +428,11 @@ void ExpectSameResult(const engine::IngestResult& w,
   EXPECT_EQ(g.revisit, w.revisit);
 }
 
-TEST(SqliteStoreTest, FrameLogPayloadsReplayAndCheckpointDropsThem) {
-  TempDir dir;
-  const std::string path = dir.File("s.db");
+TEST_P(MapStoreTest, FrameLogPayloadsReplayAndCheckpointDropsThem) {
   std::vector<TestFrame> frames;
   std::vector<int64_t> ids;
   {
-    auto store = OpenStore(path);
+    auto store = Open();
     CreateTestMap(*store);
     for (int i = 0; i < 6; ++i) {
       // Odd sequences carry fractional descriptors (float32 storage).
@@ -437,7 +446,7 @@ TEST(SqliteStoreTest, FrameLogPayloadsReplayAndCheckpointDropsThem) {
     }
   }
   EXPECT_TRUE(std::is_sorted(ids.begin(), ids.end()));
-  auto store = OpenStore(path);
+  auto store = Open();
   absl::StatusOr<engine::StoredMap> m = store->LoadMap(kMap);
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_TRUE(m->history.empty());
@@ -468,20 +477,17 @@ TEST(SqliteStoreTest, FrameLogPayloadsReplayAndCheckpointDropsThem) {
     ExpectSameResult(frames[i].result, got.result);
   }
   // uint8 payloads are a quarter of float ones (20 x 128 descriptors).
-  absl::StatusOr<Database> db = Database::Open(path, {});
-  ASSERT_TRUE(db.ok());
   const int64_t small =
-      *db->QueryInt("SELECT length(payload) FROM frames WHERE sequence = 0");
+      QueryInt("SELECT length(payload) FROM frames WHERE sequence = 0");
   const int64_t big =
-      *db->QueryInt("SELECT length(payload) FROM frames WHERE sequence = 1");
+      QueryInt("SELECT length(payload) FROM frames WHERE sequence = 1");
   EXPECT_LT(small, 20 * 128 + 400);
   EXPECT_GT(big, 20 * 128 * 4);
 
   // Checkpoint through the 4th frame: its payloads go, results stay.
   engine::MapSnapshot snap = MakeSnapshot(*m);
   ASSERT_TRUE(store->WriteCheckpoint(snap, ids[3]).ok());
-  EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM frames WHERE payload IS NULL"),
-            4);
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM frames WHERE payload IS NULL"), 4);
   m = store->LoadMap(kMap);
   ASSERT_TRUE(m.ok()) << m.status();
   ASSERT_EQ(m->history.size(), 4u);
@@ -493,15 +499,13 @@ TEST(SqliteStoreTest, FrameLogPayloadsReplayAndCheckpointDropsThem) {
   EXPECT_EQ(m->replay[0].log_id, ids[4]);
   EXPECT_EQ(m->replay[1].frame.sequence, 5);
   // Trajectories are plain SQL.
-  EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM frames WHERE vehicle = 'b' "
-                          "AND corrected_x IS NOT NULL"),
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM frames WHERE vehicle = 'b' "
+                     "AND corrected_x IS NOT NULL"),
             3);
 }
 
-TEST(SqliteStoreTest, RetryOfALoggedFrameIsAlreadyExistsAndNotDuplicated) {
-  TempDir dir;
-  const std::string path = dir.File("s.db");
-  auto store = OpenStore(path);
+TEST_P(MapStoreTest, RetryOfALoggedFrameIsAlreadyExistsAndNotDuplicated) {
+  auto store = Open();
   CreateTestMap(*store);
   TestFrame f = MakeFrame(kMap, VehicleId("a"), 7);
   ASSERT_TRUE(store->CommitFrame(kMap, f.frame, f.perceptions, f.result).ok());
@@ -537,9 +541,8 @@ TEST(SqliteStoreTest, RetryOfALoggedFrameIsAlreadyExistsAndNotDuplicated) {
 
 // Runs and digests (schema version 3): a sequence is unique per run, and
 // both come back with the result (history) and with the frame (replay).
-TEST(SqliteStoreTest, RunsAndDigestsAreLogged) {
-  TempDir dir;
-  auto store = OpenStore(dir.File("s.db"));
+TEST_P(MapStoreTest, RunsAndDigestsAreLogged) {
+  auto store = Open();
   CreateTestMap(*store);
   std::vector<int64_t> ids;
   for (int64_t run : {0, 1}) {
@@ -633,9 +636,8 @@ TEST(SqliteStoreTest, BackupDuringWritesIsConsistent) {
   EXPECT_EQ(full_store->ListMaps()->size(), 2u);
 }
 
-TEST(SqliteStoreTest, ConcurrentCallsForDifferentMaps) {
-  TempDir dir;
-  auto store = OpenStore(dir.File("s.db"));
+TEST_P(MapStoreTest, ConcurrentCallsForDifferentMaps) {
+  auto store = Open();
   std::vector<std::thread> threads;
   for (int t = 0; t < 4; ++t) {
     threads.emplace_back([&, t] {

@@ -1,0 +1,112 @@
+#include "storage/pg_db.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include "storage/pg_test_server.h"
+
+namespace topomap::storage {
+namespace {
+
+TEST(PgDbTest, TranslatesSqliteParametersAndConflicts) {
+  EXPECT_EQ(TranslateSql("SELECT a FROM t WHERE x = ? AND y = ?"),
+            "SELECT a FROM t WHERE x = $1 AND y = $2");
+  EXPECT_EQ(TranslateSql("DELETE FROM v WHERE map = ?1 AND p IN (SELECT id "
+                         "FROM w WHERE map = ?1)"),
+            "DELETE FROM v WHERE map = $1 AND p IN (SELECT id FROM w WHERE "
+            "map = $1)");
+  EXPECT_EQ(TranslateSql("INSERT OR IGNORE INTO place_views(map, place) "
+                         "VALUES(?,?)"),
+            "INSERT INTO place_views(map, place) VALUES($1,$2) ON CONFLICT DO "
+            "NOTHING");
+  EXPECT_EQ(TranslateSql("INSERT OR REPLACE INTO checkpoints(map, frames, "
+                         "written_at) VALUES(?,?,?)"),
+            "INSERT INTO checkpoints(map, frames, written_at) VALUES($1,$2,$3) "
+            "ON CONFLICT (map) DO UPDATE SET frames = excluded.frames, "
+            "written_at = excluded.written_at");
+}
+
+bool SameBits(double a, double b) { return std::memcmp(&a, &b, 8) == 0; }
+
+// Values go over the wire as text: every double must come back bit for bit
+// (-0, NaN, infinities, the smallest denormal, the largest finite), every
+// int64 and every byte of a blob.
+TEST(PgDbTest, ValuesRoundTripBitForBit) {
+  testing::PgTestServer* server = testing::PgTestServer::Shared();
+  ASSERT_NE(server, nullptr);
+  absl::StatusOr<std::string> uri = server->CreateDatabase();
+  ASSERT_TRUE(uri.ok()) << uri.status();
+  absl::StatusOr<std::unique_ptr<PgDatabase>> db = PgDatabase::Open(*uri);
+  ASSERT_TRUE(db.ok()) << db.status();
+  ASSERT_TRUE(
+      (*db)->Exec("CREATE TABLE v(d float8, i bigint, b bytea, t text)").ok());
+  const double doubles[] = {-0.0,
+                            0.1,
+                            1.0 / 3.0,
+                            std::numeric_limits<double>::denorm_min(),
+                            std::numeric_limits<double>::max(),
+                            -std::numeric_limits<double>::infinity(),
+                            std::numeric_limits<double>::infinity(),
+                            std::numeric_limits<double>::quiet_NaN()};
+  const int64_t ints[] = {std::numeric_limits<int64_t>::min(), -1, 0,
+                          std::numeric_limits<int64_t>::max()};
+  std::vector<uint8_t> blob(70000);
+  for (size_t i = 0; i < blob.size(); ++i) blob[i] = (i * 131) & 255;
+  for (double d : doubles) {
+    for (int64_t i : ints) {
+      ASSERT_TRUE((*db)->Exec("DELETE FROM v").ok());
+      {
+        auto s = (*db)->Cached("INSERT INTO v VALUES(?, ?, ?, ?)");
+        ASSERT_TRUE(s.ok()) << s.status();
+        (*s)->Bind(1, d).Bind(2, i).BindBlob(3, blob).Bind(4, "it's \"x\"");
+        ASSERT_TRUE((*s)->Run().ok());
+      }
+      auto s = (*db)->Cached("SELECT d, i, b, t FROM v");
+      ASSERT_TRUE(s.ok());
+      ASSERT_TRUE(*(*s)->Step());
+      if (std::isnan(d)) {
+        EXPECT_TRUE(std::isnan((*s)->ColumnDouble(0)));
+      } else {
+        EXPECT_TRUE(SameBits((*s)->ColumnDouble(0), d)) << d;
+      }
+      EXPECT_EQ((*s)->ColumnInt(1), i);
+      const absl::Span<const uint8_t> got = (*s)->ColumnBlob(2);
+      EXPECT_EQ(std::vector<uint8_t>(got.begin(), got.end()), blob);
+      EXPECT_EQ((*s)->ColumnText(3), "it's \"x\"");
+      EXPECT_FALSE(*(*s)->Step());
+    }
+  }
+}
+
+TEST(PgDbTest, ErrorsAreMapped) {
+  testing::PgTestServer* server = testing::PgTestServer::Shared();
+  ASSERT_NE(server, nullptr);
+  absl::StatusOr<std::string> uri = server->CreateDatabase();
+  ASSERT_TRUE(uri.ok()) << uri.status();
+  auto db = PgDatabase::Open(*uri);
+  ASSERT_TRUE(db.ok());
+  ASSERT_TRUE((*db)
+                  ->Exec("CREATE TABLE p(id bigint PRIMARY KEY); "
+                         "CREATE TABLE c(id bigint REFERENCES p(id))")
+                  .ok());
+  ASSERT_TRUE((*db)->Exec("INSERT INTO p VALUES(1)").ok());
+  EXPECT_TRUE(absl::IsAlreadyExists((*db)->Exec("INSERT INTO p VALUES(1)")));
+  EXPECT_TRUE(
+      absl::IsFailedPrecondition((*db)->Exec("INSERT INTO c VALUES(2)")));
+  // A failed statement inside a transaction rolls all of it back.
+  {
+    auto txn = PgTransaction::Begin(**db);
+    ASSERT_TRUE(txn.ok());
+    ASSERT_TRUE((*db)->Exec("INSERT INTO p VALUES(2)").ok());
+    EXPECT_FALSE((*db)->Exec("INSERT INTO p VALUES(1)").ok());
+  }
+  EXPECT_EQ(*(*db)->QueryInt("SELECT count(*) FROM p"), 1);
+  EXPECT_TRUE(absl::IsUnavailable(
+      PgDatabase::Open("postgresql://postgres@127.0.0.1:1/none").status()));
+}
+
+}  // namespace
+}  // namespace topomap::storage

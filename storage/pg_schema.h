@@ -1,0 +1,28 @@
+#ifndef TOPOMAP_STORAGE_PG_SCHEMA_H_
+#define TOPOMAP_STORAGE_PG_SCHEMA_H_
+
+#include <cstdint>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "storage/pg_db.h"
+
+namespace topomap::storage {
+
+// The PostgreSQL schema (pg_schema.cc): the tables and columns of SQLite's
+// schema version 5 (schema.h), with PostgreSQL types. Its own version
+// count, starting at 1; the tables live in the connection's current schema
+// (search_path), so one database can hold several stores.
+inline constexpr int64_t kPgSchemaVersion = 1;
+
+// 0 when the schema has no schema_version table.
+absl::StatusOr<int64_t> ReadPgSchemaVersion(PgDatabase& db);
+
+// Creates or upgrades the schema in one transaction, under an advisory
+// lock so that replicas starting at once do it once. FailedPrecondition for
+// a schema newer than this build (nothing is written).
+absl::Status MigratePg(PgDatabase& db);
+
+}  // namespace topomap::storage
+
+#endif  // TOPOMAP_STORAGE_PG_SCHEMA_H_

@@ -1,0 +1,280 @@
+#include "storage/postgres_store.h"
+
+#include <chrono>
+
+#include "absl/strings/str_cat.h"
+#include "core/common/status_macros.h"
+#include "storage/checkpoint_io.h"
+#include "storage/frame_log.h"
+#include "storage/options_codec.h"
+#include "storage/pg_schema.h"
+
+namespace topomap::storage {
+namespace {
+
+int64_t NowMicros() {
+  return std::chrono::duration_cast<std::chrono::microseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+// The tables of one map, children first (delete order), as SqliteStore's.
+constexpr const char* kDeleteMap[] = {
+    "DELETE FROM vehicles WHERE map = ?",
+    "DELETE FROM place_views WHERE map = ?",
+    "DELETE FROM place_nodes WHERE map = ?",
+    "DELETE FROM place_edges WHERE map = ?",
+    "DELETE FROM places WHERE map = ?",
+    "DELETE FROM gcs_edges WHERE map = ?",
+    "DELETE FROM gcs_nodes WHERE map = ?",
+    "DELETE FROM gcs_state WHERE map = ?",
+    "DELETE FROM checkpoints WHERE map = ?",
+    "DELETE FROM frames WHERE map = ?",
+    "DELETE FROM sensors WHERE map = ?",
+    "DELETE FROM maps WHERE id = ?",
+};
+
+}  // namespace
+
+absl::Status PostgresStoreOptions::Validate() const {
+  if (uri.empty()) {
+    return absl::InvalidArgumentError("PostgreSQL connection uri is empty");
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<PostgresStore>> PostgresStore::Open(
+    const PostgresStoreOptions& options) {
+  TOPOMAP_RETURN_IF_ERROR(options.Validate());
+  TOPOMAP_ASSIGN_OR_RETURN(std::unique_ptr<PgDatabase> db,
+                           PgDatabase::Open(options.uri));
+  TOPOMAP_RETURN_IF_ERROR(MigratePg(*db));
+  return std::unique_ptr<PostgresStore>(
+      new PostgresStore(options, std::move(db)));
+}
+
+absl::Status PostgresStore::CheckMapExists(const MapId& id) {
+  TOPOMAP_ASSIGN_OR_RETURN(auto s,
+                           db_->Cached("SELECT 1 FROM maps WHERE id = ?"));
+  s->Bind(1, id.value());
+  TOPOMAP_ASSIGN_OR_RETURN(const bool found, s->Step());
+  if (!found) return absl::NotFoundError(absl::StrCat("no map ", id.value()));
+  return absl::OkStatus();
+}
+
+absl::Status PostgresStore::CreateMap(const MapId& id,
+                                      const engine::MapOptions& options) {
+  return CreateMapWithSensors(id, options, {});
+}
+
+absl::Status PostgresStore::CreateMapWithSensors(
+    const MapId& id, const engine::MapOptions& options,
+    const std::vector<engine::SensorConfig>& sensors) {
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn, PgTransaction::Begin(*db_));
+  TOPOMAP_ASSIGN_OR_RETURN(
+      auto s, db_->Cached("INSERT INTO maps(id, options) VALUES(?, ?)"));
+  s->Bind(1, id.value()).Bind(2, EncodeMapOptions(options));
+  absl::Status status = s->Run();
+  if (absl::IsAlreadyExists(status)) {
+    return absl::AlreadyExistsError(
+        absl::StrCat("map ", id.value(), " already exists"));
+  }
+  TOPOMAP_RETURN_IF_ERROR(status);
+  for (size_t i = 0; i < sensors.size(); ++i) {
+    TOPOMAP_RETURN_IF_ERROR(InsertSensorLocked(id, sensors[i], i));
+  }
+  return txn.Commit();
+}
+
+absl::Status PostgresStore::InsertSensorLocked(
+    const MapId& id, const engine::SensorConfig& config, int64_t ordinal) {
+  TOPOMAP_ASSIGN_OR_RETURN(
+      auto s,
+      db_->Cached("INSERT INTO sensors(map, id, kind, dimension, trust, "
+                  "config, ordinal) VALUES(?1, ?2, ?3, ?4, ?5, ?6, ?7)"));
+  s->Bind(1, id.value()).Bind(2, config.id.value());
+  s->Bind(3, static_cast<int64_t>(config.kind));
+  s->Bind(4, static_cast<int64_t>(config.descriptor_dimension));
+  s->Bind(5, config.trust).Bind(6, EncodeSensorConfig(config));
+  s->Bind(7, ordinal);
+  absl::Status status = s->Run();
+  if (absl::IsAlreadyExists(status)) {
+    return absl::AlreadyExistsError(absl::StrCat(
+        "sensor ", config.id.value(), " already exists in map ", id.value()));
+  }
+  return status;
+}
+
+absl::Status PostgresStore::AddSensor(const MapId& id,
+                                      const engine::SensorConfig& config) {
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn, PgTransaction::Begin(*db_));
+  TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
+  int64_t ordinal = 0;
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        auto count, db_->Cached("SELECT count(*) FROM sensors WHERE map = ?"));
+    count->Bind(1, id.value());
+    TOPOMAP_ASSIGN_OR_RETURN(const bool row, count->Step());
+    if (!row) return absl::InternalError("count(*) returned no row");
+    ordinal = count->ColumnInt(0);
+  }
+  TOPOMAP_RETURN_IF_ERROR(InsertSensorLocked(id, config, ordinal));
+  return txn.Commit();
+}
+
+absl::Status PostgresStore::DeleteMap(const MapId& id) {
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn, PgTransaction::Begin(*db_));
+  TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
+  for (const char* sql : kDeleteMap) {
+    TOPOMAP_ASSIGN_OR_RETURN(auto s, db_->Cached(sql));
+    s->Bind(1, id.value());
+    TOPOMAP_RETURN_IF_ERROR(s->Run());
+  }
+  return txn.Commit();
+}
+
+absl::StatusOr<int64_t> PostgresStore::CommitFrame(
+    const MapId& id, const engine::FrameInput& frame,
+    const std::vector<engine::Perception>& perceptions,
+    const engine::IngestResult& result) {
+  if (frame.map != id) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "frame is for map ", frame.map.value(), ", committed to ", id.value()));
+  }
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn, PgTransaction::Begin(*db_));
+  TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
+  TOPOMAP_ASSIGN_OR_RETURN(const int64_t log_id,
+                           InsertFrame(*db_, id, frame, perceptions, result));
+  TOPOMAP_RETURN_IF_ERROR(txn.Commit());
+  return log_id;
+}
+
+absl::StatusOr<int64_t> PostgresStore::CheckCheckpointRange(
+    const MapId& id, int64_t through_log_id) {
+  TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
+  TOPOMAP_ASSIGN_OR_RETURN(const std::optional<CheckpointRow> previous,
+                           ReadCheckpointRow(*db_, id));
+  const int64_t after = previous.has_value() ? previous->through_log_id : 0;
+  if (through_log_id < after) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "checkpoint of map ", id.value(), " through log id ", through_log_id,
+        " is older than the stored one (", after, ")"));
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      auto s,
+      db_->Cached("SELECT coalesce(max(log_id), 0) FROM frames WHERE map = ?"));
+  s->Bind(1, id.value());
+  TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+  const int64_t last = row ? s->ColumnInt(0) : 0;
+  if (through_log_id > last) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "checkpoint of map ", id.value(), " through log id ", through_log_id,
+        " is past its last logged frame (", last, ")"));
+  }
+  return after;
+}
+
+absl::Status PostgresStore::WriteCheckpoint(const engine::MapSnapshot& snapshot,
+                                            int64_t through_log_id) {
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn, PgTransaction::Begin(*db_));
+  TOPOMAP_ASSIGN_OR_RETURN(const int64_t after,
+                           CheckCheckpointRange(snapshot.id, through_log_id));
+  TOPOMAP_RETURN_IF_ERROR(
+      WriteSnapshotRows(*db_, snapshot, through_log_id, NowMicros()));
+  TOPOMAP_RETURN_IF_ERROR(
+      DropPayloads(*db_, snapshot.id, after, through_log_id));
+  return txn.Commit();
+}
+
+absl::Status PostgresStore::WriteCheckpointDelta(const engine::MapDelta& delta,
+                                                 int64_t through_log_id) {
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn, PgTransaction::Begin(*db_));
+  TOPOMAP_ASSIGN_OR_RETURN(const int64_t after,
+                           CheckCheckpointRange(delta.id, through_log_id));
+  TOPOMAP_RETURN_IF_ERROR(
+      WriteDeltaRows(*db_, delta, through_log_id, NowMicros()));
+  TOPOMAP_RETURN_IF_ERROR(DropPayloads(*db_, delta.id, after, through_log_id));
+  return txn.Commit();
+}
+
+absl::StatusOr<std::vector<MapId>> PostgresStore::ListMaps() {
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(auto s,
+                           db_->Cached("SELECT id FROM maps ORDER BY id"));
+  std::vector<MapId> out;
+  while (true) {
+    TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+    if (!row) break;
+    out.emplace_back(s->ColumnText(0));
+  }
+  return out;
+}
+
+absl::StatusOr<engine::StoredMap> PostgresStore::LoadMap(const MapId& id) {
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn,
+                           PgTransaction::BeginReadSnapshot(*db_));
+  TOPOMAP_ASSIGN_OR_RETURN(engine::StoredMap map, LoadMapLocked(id));
+  TOPOMAP_RETURN_IF_ERROR(txn.Commit());
+  return map;
+}
+
+absl::StatusOr<engine::StoredMap> PostgresStore::LoadMapLocked(
+    const MapId& id) {
+  engine::StoredMap map;
+  map.id = id;
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        auto s, db_->Cached("SELECT options FROM maps WHERE id = ?"));
+    s->Bind(1, id.value());
+    TOPOMAP_ASSIGN_OR_RETURN(const bool found, s->Step());
+    if (!found) return absl::NotFoundError(absl::StrCat("no map ", id.value()));
+    absl::StatusOr<engine::MapOptions> options =
+        DecodeMapOptions(s->ColumnText(0));
+    if (!options.ok()) {
+      return absl::DataLossError(absl::StrCat(
+          "options of map ", id.value(), ": ", options.status().message()));
+    }
+    map.options = *options;
+  }
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        auto s, db_->Cached("SELECT id, config FROM sensors WHERE map = ? "
+                            "ORDER BY ordinal"));
+    s->Bind(1, id.value());
+    while (true) {
+      TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+      if (!row) break;
+      absl::StatusOr<engine::SensorConfig> config =
+          DecodeSensorConfig(s->ColumnText(1));
+      if (!config.ok()) {
+        return absl::DataLossError(absl::StrCat("config of sensor ",
+                                                s->ColumnText(0), ": ",
+                                                config.status().message()));
+      }
+      config->id = SensorId(s->ColumnText(0));
+      map.sensors.push_back(*std::move(config));
+    }
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(const std::optional<CheckpointRow> row,
+                           ReadCheckpointRow(*db_, id));
+  if (row.has_value()) {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        map.checkpoint,
+        ReadSnapshotRows(*db_, id, map.options, map.sensors, *row));
+    map.checkpoint_log_id = row->through_log_id;
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(map.history,
+                           ReadHistory(*db_, id, map.checkpoint_log_id));
+  TOPOMAP_ASSIGN_OR_RETURN(map.replay,
+                           ReadReplay(*db_, id, map.checkpoint_log_id));
+  return map;
+}
+
+}  // namespace topomap::storage
