@@ -1,5 +1,6 @@
-// SQLite storage costs (storage/). Numbers are per frame / per checkpoint on
-// this machine's disk; see TOPOMAP_BENCH_DIR in bench/storage.cmake.
+// SQLite and PostgreSQL storage costs (storage/). Numbers are per frame / per
+// checkpoint on this machine's disk; see TOPOMAP_BENCH_DIR in
+// bench/storage.cmake.
 #include <benchmark/benchmark.h>
 #include <unistd.h>
 
@@ -12,6 +13,8 @@
 
 #include "storage/blob_codec.h"
 #include "storage/frame_log.h"
+#include "storage/pg_test_server.h"
+#include "storage/postgres_store.h"
 #include "storage/schema.h"
 #include "storage/sqlite_db.h"
 #include "storage/sqlite_store.h"
@@ -273,6 +276,77 @@ void BM_Checkpoint100k(benchmark::State& state) {
   RemoveDb(path);
 }
 BENCHMARK(BM_Checkpoint100k)
+    ->Arg(0)
+    ->Arg(1)
+    ->ArgName("load")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(3);
+
+// PostgresStore on the same work: $TOPOMAP_BENCH_PG_URI names a database
+// to use (its topomap tables are dropped first), otherwise a server of the
+// benchmark's own (storage/pg_test_server.h: initdb in /tmp, the server's
+// defaults, fsync and synchronous_commit on) on loopback.
+std::unique_ptr<PostgresStore> OpenPostgres() {
+  std::string uri;
+  const char* env = std::getenv("TOPOMAP_BENCH_PG_URI");
+  if (env != nullptr && *env != '\0') {
+    uri = env;
+  } else {
+    testing::PgTestServer* server = testing::PgTestServer::Shared();
+    if (server == nullptr) std::abort();
+    absl::StatusOr<std::string> made = server->CreateDatabase();
+    if (!made.ok()) std::abort();
+    uri = *made;
+  }
+  auto store = PostgresStore::Open({.uri = uri});
+  if (!store.ok()) std::abort();
+  // A database named by the environment may hold an earlier run's map.
+  (*store)->DeleteMap(kMap).IgnoreError();
+  if (!(*store)->CreateMap(kMap, {}).ok()) std::abort();
+  return *std::move(store);
+}
+
+// BM_CommitFrame on PostgresStore: one transaction per frame, the payload
+// sent as bytea hex.
+void BM_PostgresCommitFrame(benchmark::State& state) {
+  auto store = OpenPostgres();
+  int64_t seq = 0;
+  testing::TestFrame t = testing::MakeFrame(kMap, VehicleId("v"), 0, 500);
+  for (auto _ : state) {
+    t.frame.sequence = t.result.sequence = seq++;
+    auto id = store->CommitFrame(kMap, t.frame, t.perceptions, t.result);
+    if (!id.ok()) state.SkipWithError(id.status().ToString().c_str());
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_PostgresCommitFrame)->UseRealTime();
+
+// BM_Checkpoint100k on PostgresStore (write: Arg 0 = 0, load: 1).
+void BM_PostgresCheckpoint100k(benchmark::State& state) {
+  const bool load = state.range(0) == 1;
+  auto store = OpenPostgres();
+  const engine::SensorConfig camera =
+      engine::SensorConfig::Camera(SensorId("cam"), CameraModel());
+  if (!store->AddSensor(kMap, camera).ok()) std::abort();
+  testing::TestFrame t = testing::MakeFrame(kMap, VehicleId("v"), 0, 500);
+  const int64_t log_id =
+      *store->CommitFrame(kMap, t.frame, t.perceptions, t.result);
+  const engine::MapSnapshot snap = BigSnapshot(camera, 100000, 20000);
+  if (!store->WriteCheckpoint(snap, log_id).ok()) std::abort();
+  for (auto _ : state) {
+    if (load) {
+      auto m = store->LoadMap(kMap);
+      if (!m.ok() || m->checkpoint->sensors[0].gcs.nodes.size() != 100000) {
+        state.SkipWithError("load failed");
+      }
+      benchmark::DoNotOptimize(m);
+    } else if (!store->WriteCheckpoint(snap, log_id).ok()) {
+      state.SkipWithError("write failed");
+    }
+  }
+}
+BENCHMARK(BM_PostgresCheckpoint100k)
     ->Arg(0)
     ->Arg(1)
     ->ArgName("load")

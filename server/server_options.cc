@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <iostream>
 
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "server/listen_policy.h"
@@ -33,11 +34,13 @@ absl::Status ServerOptions::Validate() const {
     return Bad("listen", absl::StrCat("'", listen, "' is not HOST:PORT"));
   }
   if (db.empty()) return Bad("db", "must not be empty");
-  const std::filesystem::path parent =
-      std::filesystem::absolute(db).parent_path();
-  if (!std::filesystem::is_directory(parent)) {
-    return Bad("db",
-               absl::StrCat("folder ", parent.string(), " does not exist"));
+  if (!DbIsPostgres()) {
+    const std::filesystem::path parent =
+        std::filesystem::absolute(db).parent_path();
+    if (!std::filesystem::is_directory(parent)) {
+      return Bad("db",
+                 absl::StrCat("folder ", parent.string(), " does not exist"));
+    }
   }
   if (max_message_bytes < 1024 || max_message_bytes > (1LL << 30)) {
     return Bad("max-message-bytes", "must be in [1024, 1 GiB]");
@@ -139,6 +142,11 @@ absl::Status ServerOptions::Validate() const {
   return CheckTlsFiles(tls_cert, tls_key, tls_client_ca);
 }
 
+bool ServerOptions::DbIsPostgres() const {
+  return absl::StartsWith(db, "postgresql://") ||
+         absl::StartsWith(db, "postgres://");
+}
+
 int ParseServerOptions(int argc, char** argv, ServerOptions* o) {
   CLI::App app{"topomapd: topological maps for underwater vehicles over gRPC"};
   app.set_config("--config", "", "Read options from this TOML/INI file");
@@ -146,7 +154,9 @@ int ParseServerOptions(int argc, char** argv, ServerOptions* o) {
   app.allow_config_extras(CLI::config_extras_mode::error);
   app.add_option("--listen", o->listen, "HOST:PORT to listen on")
       ->capture_default_str();
-  app.add_option("--db", o->db, "SQLite database file")->capture_default_str();
+  app.add_option("--db", o->db,
+                 "SQLite database file, or a postgresql:// URI (PostgreSQL)")
+      ->capture_default_str();
   app.add_option("--max-message-bytes", o->max_message_bytes,
                  "Largest gRPC message accepted or sent, bytes")
       ->capture_default_str();

@@ -15,10 +15,14 @@ namespace topomap::server {
 // config file (--config, TOML/INI as CLI11 reads it). Validated once at
 // start-up.
 struct ServerOptions {
+  // True when `db` names a PostgreSQL database rather than a SQLite file.
+  bool DbIsPostgres() const;
   std::string listen = "127.0.0.1:50051";  // HOST:PORT
-  std::string db = "./topomap.db";         // the SQLite file
-  int64_t max_message_bytes = 16 << 20;    // per message, both ways
-  int max_image_width = 4096;              // pixels, encoded frames
+  // The SQLite file, or a PostgreSQL URI ("postgresql://..." or
+  // "postgres://...", issue 18): the maps in PostgresStore instead.
+  std::string db = "./topomap.db";
+  int64_t max_message_bytes = 16 << 20;  // per message, both ways
+  int max_image_width = 4096;            // pixels, encoded frames
   int max_image_height = 4096;
   int max_keypoints_per_frame = 4096;  // descriptors per observation
   int threads = 64;                    // most rpc threads (sync server quota)

@@ -25,6 +25,7 @@
 #include "server/timed_store.h"
 
 #if TOPOMAP_HAVE_STORAGE
+#include "storage/postgres_store.h"
 #include "storage/sqlite_store.h"
 #endif
 
@@ -94,10 +95,19 @@ absl::Status TopomapServer::Init() {
                              TokenAuthorizer::FromFile(options_.tokens));
   }
 #if TOPOMAP_HAVE_STORAGE
-  storage::StoreOptions so;
-  so.path = options_.db;
-  TOPOMAP_ASSIGN_OR_RETURN(auto store, storage::SqliteStore::Open(so));
-  storage::SqliteStore* sqlite = store.get();
+  std::unique_ptr<engine::MapStore> store;
+  storage::SqliteStore* sqlite = nullptr;
+  if (options_.DbIsPostgres()) {
+    // Backups and the file checks are SQLite's; PostgreSQL has its own.
+    TOPOMAP_ASSIGN_OR_RETURN(
+        store, storage::PostgresStore::Open({.uri = options_.db}));
+  } else {
+    storage::StoreOptions so;
+    so.path = options_.db;
+    TOPOMAP_ASSIGN_OR_RETURN(auto opened, storage::SqliteStore::Open(so));
+    sqlite = opened.get();
+    store = std::move(opened);
+  }
   auto observed = std::make_unique<ObservedStore>(std::move(store));
   observed_ = observed.get();
   store_ = std::move(observed);
@@ -105,10 +115,18 @@ absl::Status TopomapServer::Init() {
   if (metrics_ != nullptr) {
     store_ = std::make_unique<TimedStore>(std::move(store_), metrics_.get());
   }
-  ctx_.backup_map = [sqlite](const MapId& id, const std::string& path) {
-    return sqlite->BackupMap(id, path);
-  };
-  check_files_ = [sqlite] { return sqlite->CheckFiles(); };
+  if (sqlite != nullptr) {
+    ctx_.backup_map = [sqlite](const MapId& id, const std::string& path) {
+      return sqlite->BackupMap(id, path);
+    };
+    check_files_ = [sqlite] { return sqlite->CheckFiles(); };
+  } else {
+    ctx_.backup_map = [](const MapId&, const std::string&) {
+      return absl::FailedPreconditionError(
+          "the maps are in PostgreSQL (--db postgresql://...): back them up "
+          "with pg_dump");
+    };
+  }
 #else
   logger_->warn("built without storage/: maps are kept in memory only");
 #endif
@@ -157,8 +175,8 @@ absl::Status TopomapServer::Init() {
     TOPOMAP_ASSIGN_OR_RETURN(engine::OpenSummary opened, engine_->Open());
     logger_->info(
         "loaded {} map(s) from {}, {} frame(s) replayed, {} mismatch(es)",
-        opened.maps, options_.db, opened.frames_replayed,
-        opened.replay_mismatches);
+        opened.maps, options_.DbIsPostgres() ? "PostgreSQL" : options_.db,
+        opened.frames_replayed, opened.replay_mismatches);
     for (const auto& [id, why] : opened.unavailable) {
       logger_->error(
           "map {} failed to load and is not served (the others are): {}",
@@ -206,12 +224,14 @@ absl::Status TopomapServer::Init() {
   grpc::EnableDefaultHealthCheckService(false);
   health_ = std::make_unique<HealthMonitor>(
       health_service_.get(),
-      [db = options_.db, observed = observed_,
-       check_files = check_files_]() -> absl::Status {
+      [db = options_.DbIsPostgres() ? std::string() : options_.db,
+       observed = observed_, check_files = check_files_]() -> absl::Status {
         // The file open may no longer be the one at the path (unlinked,
         // moved, replaced): NOT_SERVING, and writes are refused.
         if (check_files) TOPOMAP_RETURN_IF_ERROR(check_files());
-        TOPOMAP_RETURN_IF_ERROR(HealthMonitor::DatabaseWritable(db));
+        if (!db.empty()) {
+          TOPOMAP_RETURN_IF_ERROR(HealthMonitor::DatabaseWritable(db));
+        }
         return observed == nullptr ? absl::OkStatus()
                                    : observed->last_write_failure();
       },
@@ -323,7 +343,9 @@ void TopomapServer::MakeMetrics() {
   sources.engine = [this] { return engine_.get(); };
   sources.open_streams = [this] { return stream_limiter_->open(); };
   sources.watchers = [this] { return hub_->WatcherCount(); };
-  if (store_ != nullptr) sources.db_path = options_.db;
+  if (store_ != nullptr && !options_.DbIsPostgres()) {
+    sources.db_path = options_.db;
+  }
   metrics_ = std::make_unique<ServerMetrics>(std::move(sources));
 }
 

@@ -96,3 +96,15 @@ if(TARGET topomap)
                    $<TARGET_FILE:topomapd> ${CMAKE_BINARY_DIR})
   set_tests_properties(demo_line PROPERTIES TIMEOUT 300 LABELS integration)
 endif()
+# topomapd on PostgreSQL (--db postgresql://...): a PostgreSQL server of the
+# test's own (storage/pg_test_server.h).
+if(TOPOMAP_SERVER_WITH_STORAGE)
+  topomap_add_test(NAME postgres_integration_test
+      SOURCES postgres_test.cc
+      LIBS topomap_test_support topomap_pg_test_server
+      LABELS integration
+      TIMEOUT 240)
+  if(TARGET postgres_integration_test)
+    add_dependencies(postgres_integration_test topomapd)
+  endif()
+endif()
