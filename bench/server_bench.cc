@@ -19,6 +19,7 @@
 #include "core/features/allocator_tuning.h"
 #include "server/ingest_queue.h"
 #include "server/proto_conversion.h"
+#include "storage/pg_test_server.h"
 #include "tests/server_process.h"
 #include "tests/test_scene.h"
 
@@ -155,9 +156,26 @@ BENCHMARK(BM_EngineIngestReadAhead)
     ->UseRealTime()
     ->Iterations(2);
 
-void BM_GrpcIngest(benchmark::State& state) {
+// topomapd on its default SQLite file, or (`postgres`) on a database of a
+// PostgreSQL server of the benchmark's own (storage/pg_test_server.h).
+void GrpcIngest(benchmark::State& state, bool postgres) {
   const int vehicles = state.range(0);
-  auto server = ServerProcess::Start();
+  ServerProcess::Options options;
+  if (postgres) {
+    storage::testing::PgTestServer* pg =
+        storage::testing::PgTestServer::Shared();
+    absl::StatusOr<std::string> uri =
+        pg == nullptr ? absl::UnavailableError("no PostgreSQL")
+                      : pg->CreateDatabase();
+    if (!uri.ok()) {
+      state.SkipWithError("no PostgreSQL test server");
+      return;
+    }
+    options.default_args = false;
+    options.args = {"--listen", "127.0.0.1:0",     "--db", *uri, "--log-level",
+                    "info",     "--drain-seconds", "10"};
+  }
+  auto server = ServerProcess::Start(options);
   if (!server.ok()) {
     state.SkipWithError("topomapd did not start");
     return;
@@ -204,7 +222,18 @@ void BM_GrpcIngest(benchmark::State& state) {
   state.counters["client_cpu_ms_per_frame"] = MsPerFrame(client_cpu, total);
   (*server)->Stop();
 }
+
+void BM_GrpcIngest(benchmark::State& state) { GrpcIngest(state, false); }
 BENCHMARK(BM_GrpcIngest)
+    ->Arg(1)
+    ->Arg(4)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(2);
+
+// The same through topomapd --db postgresql://... (issue 18).
+void BM_GrpcIngestPostgres(benchmark::State& state) { GrpcIngest(state, true); }
+BENCHMARK(BM_GrpcIngestPostgres)
     ->Arg(1)
     ->Arg(4)
     ->Unit(benchmark::kMillisecond)
