@@ -12,6 +12,7 @@ add_library(topomap_storage STATIC
 target_link_libraries(topomap_storage
     PUBLIC topomap_engine SQLite::SQLite3 absl::status absl::statusor
            absl::strings absl::span absl::flat_hash_map absl::synchronization
+           absl::time
     PRIVATE PkgConfig::PQXX PkgConfig::PQ)
 
 # A PostgreSQL server of a test's own (initdb + pg_ctl on loopback).
@@ -29,6 +30,7 @@ topomap_add_test(NAME storage_test
             crash_safety_test.cc engine_persistence_test.cc
             file_guard_test.cc fsync_fault_test.cc
             incremental_checkpoint_test.cc pg_db_test.cc
+            postgres_lease_test.cc
     LIBS topomap_storage topomap_pg_test_server topomap_testing)
 if(TARGET storage_test)
   add_dependencies(storage_test storage_crash_child)

@@ -144,7 +144,19 @@ CREATE TABLE place_views(
   PRIMARY KEY(map, place));
 )sql";
 
-constexpr const char* kPgMigrations[] = {kPgMigration1};
+// Version 2: map leases with fencing tokens (issue 18 item 2,
+// postgres_store.h). No foreign key to maps: a lease is taken before the
+// map it names is created, and outlives its deletion (so that the token of
+// a map id never goes back).
+constexpr const char kPgMigration2[] = R"sql(
+CREATE TABLE map_leases(
+  map text COLLATE "C" PRIMARY KEY,
+  owner text NOT NULL,
+  token bigint NOT NULL,
+  expires_at timestamptz NOT NULL);
+)sql";
+
+constexpr const char* kPgMigrations[] = {kPgMigration1, kPgMigration2};
 
 // pg_advisory_xact_lock key: "topomap" in ASCII, so that replicas opening
 // one database at once migrate it one after the other.

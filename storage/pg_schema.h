@@ -12,8 +12,9 @@ namespace topomap::storage {
 // The PostgreSQL schema (pg_schema.cc): the tables and columns of SQLite's
 // schema version 5 (schema.h), with PostgreSQL types. Its own version
 // count, starting at 1; the tables live in the connection's current schema
-// (search_path), so one database can hold several stores.
-inline constexpr int64_t kPgSchemaVersion = 1;
+// (search_path), so one database can hold several stores. Version 2 adds
+// map_leases(map, owner, token, expires_at).
+inline constexpr int64_t kPgSchemaVersion = 2;
 
 // 0 when the schema has no schema_version table.
 absl::StatusOr<int64_t> ReadPgSchemaVersion(PgDatabase& db);

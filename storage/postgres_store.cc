@@ -72,6 +72,7 @@ absl::Status PostgresStore::CreateMapWithSensors(
     const std::vector<engine::SensorConfig>& sensors) {
   absl::MutexLock lock(&mu_);
   TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn, PgTransaction::Begin(*db_));
+  TOPOMAP_RETURN_IF_ERROR(CheckFence(id));
   TOPOMAP_ASSIGN_OR_RETURN(
       auto s, db_->Cached("INSERT INTO maps(id, options) VALUES(?, ?)"));
   s->Bind(1, id.value()).Bind(2, EncodeMapOptions(options));
@@ -110,6 +111,7 @@ absl::Status PostgresStore::AddSensor(const MapId& id,
                                       const engine::SensorConfig& config) {
   absl::MutexLock lock(&mu_);
   TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn, PgTransaction::Begin(*db_));
+  TOPOMAP_RETURN_IF_ERROR(CheckFence(id));
   TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
   int64_t ordinal = 0;
   {
@@ -127,6 +129,7 @@ absl::Status PostgresStore::AddSensor(const MapId& id,
 absl::Status PostgresStore::DeleteMap(const MapId& id) {
   absl::MutexLock lock(&mu_);
   TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn, PgTransaction::Begin(*db_));
+  TOPOMAP_RETURN_IF_ERROR(CheckFence(id));
   TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
   for (const char* sql : kDeleteMap) {
     TOPOMAP_ASSIGN_OR_RETURN(auto s, db_->Cached(sql));
@@ -146,6 +149,7 @@ absl::StatusOr<int64_t> PostgresStore::CommitFrame(
   }
   absl::MutexLock lock(&mu_);
   TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn, PgTransaction::Begin(*db_));
+  TOPOMAP_RETURN_IF_ERROR(CheckFence(id));
   TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
   TOPOMAP_ASSIGN_OR_RETURN(const int64_t log_id,
                            InsertFrame(*db_, id, frame, perceptions, result));
@@ -155,6 +159,7 @@ absl::StatusOr<int64_t> PostgresStore::CommitFrame(
 
 absl::StatusOr<int64_t> PostgresStore::CheckCheckpointRange(
     const MapId& id, int64_t through_log_id) {
+  TOPOMAP_RETURN_IF_ERROR(CheckFence(id));
   TOPOMAP_RETURN_IF_ERROR(CheckMapExists(id));
   TOPOMAP_ASSIGN_OR_RETURN(const std::optional<CheckpointRow> previous,
                            ReadCheckpointRow(*db_, id));
@@ -275,6 +280,103 @@ absl::StatusOr<engine::StoredMap> PostgresStore::LoadMapLocked(
   TOPOMAP_ASSIGN_OR_RETURN(map.replay,
                            ReadReplay(*db_, id, map.checkpoint_log_id));
   return map;
+}
+
+absl::Status PostgresStore::CheckFence(const MapId& id) {
+  if (options_.lease_owner.empty()) return absl::OkStatus();
+  auto held = leases_.find(id.value());
+  if (held == leases_.end()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "store ", options_.lease_owner, " holds no lease of map ", id.value()));
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      auto s, db_->Cached("SELECT token, owner FROM map_leases WHERE map = ? "
+                          "FOR SHARE"));
+  s->Bind(1, id.value());
+  TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+  if (!row || s->ColumnInt(0) != held->second) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the lease of map ", id.value(), " was taken over (token ",
+        row ? s->ColumnInt(0) : 0, " of ", row ? s->ColumnText(1) : "nobody",
+        ", this store ", options_.lease_owner, " held ", held->second,
+        "): write refused"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<int64_t> PostgresStore::AcquireLease(const MapId& map,
+                                                    absl::Duration ttl) {
+  if (options_.lease_owner.empty()) {
+    return absl::FailedPreconditionError(
+        "the store has no lease_owner: leases are not used");
+  }
+  if (ttl <= absl::ZeroDuration()) {
+    return absl::InvalidArgumentError("lease ttl must be positive");
+  }
+  absl::MutexLock lock(&mu_);
+  TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn, PgTransaction::Begin(*db_));
+  // One statement under the row's lock: taken when free (token 1), or
+  // when expired or ours (token + 1); no row back when another owner
+  // holds it unexpired.
+  TOPOMAP_ASSIGN_OR_RETURN(
+      auto s,
+      db_->Cached(
+          "INSERT INTO map_leases(map, owner, token, expires_at) "
+          "VALUES(?1, ?2, 1, now() + ?3::bigint * interval '1 microsecond') "
+          "ON CONFLICT (map) DO UPDATE SET owner = excluded.owner, "
+          "token = map_leases.token + 1, expires_at = excluded.expires_at "
+          "WHERE map_leases.owner = excluded.owner OR "
+          "map_leases.expires_at <= now() RETURNING token"));
+  s->Bind(1, map.value()).Bind(2, options_.lease_owner);
+  s->Bind(3, absl::ToInt64Microseconds(ttl));
+  TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+  if (!row) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "the lease of map ", map.value(), " is held by another owner"));
+  }
+  const int64_t token = s->ColumnInt(0);
+  TOPOMAP_RETURN_IF_ERROR(txn.Commit());
+  leases_[map.value()] = token;
+  return token;
+}
+
+absl::Status PostgresStore::RenewLease(const MapId& map, absl::Duration ttl) {
+  if (ttl <= absl::ZeroDuration()) {
+    return absl::InvalidArgumentError("lease ttl must be positive");
+  }
+  absl::MutexLock lock(&mu_);
+  auto held = leases_.find(map.value());
+  if (held == leases_.end()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("no lease of map ", map.value(), " to renew"));
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      auto s,
+      db_->Cached("UPDATE map_leases SET expires_at = now() + ?3::bigint * "
+                  "interval '1 microsecond' WHERE map = ?1 AND owner = ?2 "
+                  "AND token = ?4 RETURNING token"));
+  s->Bind(1, map.value()).Bind(2, options_.lease_owner);
+  s->Bind(3, absl::ToInt64Microseconds(ttl)).Bind(4, held->second);
+  TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+  if (!row) {
+    leases_.erase(held);
+    return absl::FailedPreconditionError(
+        absl::StrCat("the lease of map ", map.value(), " was taken over"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status PostgresStore::ReleaseLease(const MapId& map) {
+  absl::MutexLock lock(&mu_);
+  auto held = leases_.find(map.value());
+  if (held == leases_.end()) return absl::OkStatus();
+  const int64_t token = held->second;
+  leases_.erase(held);
+  TOPOMAP_ASSIGN_OR_RETURN(
+      auto s, db_->Cached("UPDATE map_leases SET expires_at = now() WHERE "
+                          "map = ? AND owner = ? AND token = ?"));
+  s->Bind(1, map.value()).Bind(2, options_.lease_owner).Bind(3, token);
+  return s->Run();
 }
 
 }  // namespace topomap::storage

@@ -6,9 +6,11 @@
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/container/flat_hash_map.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
 #include "core/engine/map_store.h"
 #include "storage/pg_db.h"
 
@@ -19,6 +21,12 @@ struct PostgresStoreOptions {
   // "postgresql://topomap@127.0.0.1:5432/topomap". Required. Tables are
   // created in the connection's current schema when missing.
   std::string uri;
+  // Non-empty: this store is one of several replicas sharing the database
+  // (issue 18 item 2), known by this name in map_leases; it writes a map
+  // only while it holds the map's lease (AcquireLease), and every write is
+  // fenced by the lease's token. It must be unique per process (e.g. host,
+  // pid and start time). Empty: no leases, every write goes (one server).
+  std::string lease_owner;
 
   // InvalidArgument for an empty uri.
   absl::Status Validate() const;
@@ -46,9 +54,23 @@ struct PostgresStoreOptions {
 //   FailedPrecondition: a checkpoint out of range, or of a sensor not added
 //     (a foreign key), as in SqliteStore.
 //
+// Leases and fencing (options.lease_owner set): each map is owned by at
+// most one store at a time through its map_leases row (owner, token,
+// expires_at). AcquireLease takes a free, expired or own lease and gives
+// it a new token, one above the last; RenewLease extends it while the
+// token is still the row's. Every write of a map (CreateMap* included)
+// first reads the map's lease row FOR SHARE in its own transaction and is
+// FailedPrecondition, with nothing written, unless the row holds the
+// token this store acquired: a store that lost the map (its lease expired
+// and another owner took it) can no longer write it, even if it has not
+// noticed yet. The row lock orders a takeover after a write in flight, so
+// no write of the old owner commits after the new owner's token exists.
+// An expired lease nobody took over still fences with its token: the
+// owner's writes go on until someone else acquires it.
+//
 // Not done yet: reconnecting after a broken connection (every call then
-// fails with Unavailable until the store is opened again), and map leases
-// with fencing tokens (issue 18 item 2).
+// fails with Unavailable until the store is opened again); the replicas'
+// routing, renewal loop and takeover (issue 18 items 1-3).
 //
 // Threading: every method may be called from any thread at once. One
 // connection serves them all, guarded by a mutex, so calls are serialised
@@ -84,6 +106,22 @@ class PostgresStore final : public engine::MapStore {
   // One REPEATABLE READ transaction (a consistent view).
   absl::StatusOr<engine::StoredMap> LoadMap(const MapId& id) override;
 
+  // The lease of `map` for options.lease_owner, valid for `ttl` from the
+  // server's clock: taken when it is free, expired or already this
+  // owner's, with a new token (the previous one + 1, or 1) that fences this
+  // store's writes of the map from then on. Returns the token.
+  // FailedPrecondition when another owner holds it unexpired, or when the
+  // store has no lease_owner; InvalidArgument for ttl <= 0.
+  absl::StatusOr<int64_t> AcquireLease(const MapId& map, absl::Duration ttl);
+  // Extends this store's lease of `map` to `ttl` from now. FailedPrecondition
+  // when the store does not hold it or it was taken over (the store then
+  // forgets it: its writes of the map are refused until it acquires it
+  // again).
+  absl::Status RenewLease(const MapId& map, absl::Duration ttl);
+  // Lets the lease expire now (the token stays, so the next owner's is
+  // higher) and forgets it. OK if the store did not hold it.
+  absl::Status ReleaseLease(const MapId& map);
+
   const PostgresStoreOptions& options() const { return options_; }
 
  private:
@@ -101,10 +139,15 @@ class PostgresStore final : public engine::MapStore {
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   absl::StatusOr<engine::StoredMap> LoadMapLocked(const MapId& id)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Inside a write's transaction: OK without a lease_owner; otherwise the
+  // map's lease row must hold this store's token (FailedPrecondition).
+  absl::Status CheckFence(const MapId& id) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   const PostgresStoreOptions options_;
   absl::Mutex mu_;
   std::unique_ptr<PgDatabase> db_ ABSL_GUARDED_BY(mu_);
+  // The tokens of the leases this store acquired, by map id.
+  absl::flat_hash_map<std::string, int64_t> leases_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace topomap::storage
