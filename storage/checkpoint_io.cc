@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <string>
+#include <type_traits>
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
@@ -24,6 +25,70 @@ constexpr const char* kDeletes[] = {
     "DELETE FROM vehicles WHERE map = ?",
 };
 
+// PostgreSQL: the cells and edges of a full checkpoint in batches of rows
+// per statement (unnest of arrays) rather than a round trip per row; the
+// same rows and values as the SQLite loop below.
+absl::Status WriteGcsBatched(PgDatabase& db, const std::string& map,
+                             const std::string& sid, const gcs::GcsState& g) {
+  constexpr size_t kBatch = 2000;
+  for (size_t start = 0; start < g.nodes.size(); start += kBatch) {
+    const size_t end = std::min(g.nodes.size(), start + kBatch);
+    std::vector<int64_t> ids, wins, updates;
+    std::vector<Blob> protos;
+    std::vector<double> xs, ys, counters, errors;
+    for (size_t i = start; i < end; ++i) {
+      const gcs::Node& n = g.nodes[i];
+      if (n.prototype.size() != g.dimension) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "sensor ", sid, " node ", n.id.value(), " has a prototype of ",
+            n.prototype.size(), " values, expected ", g.dimension));
+      }
+      ids.push_back(n.id.value());
+      protos.push_back(EncodeFloats(
+          absl::Span<const float>(n.prototype.data(), n.prototype.size())));
+      xs.push_back(n.position.x());
+      ys.push_back(n.position.y());
+      wins.push_back(static_cast<int64_t>(n.win_count));
+      counters.push_back(n.signal_counter);
+      errors.push_back(n.error);
+      updates.push_back(static_cast<int64_t>(n.last_update));
+    }
+    TOPOMAP_ASSIGN_OR_RETURN(
+        auto s,
+        db.Cached("INSERT INTO gcs_nodes(map, sensor, id, prototype, x, y, "
+                  "win_count, signal_counter, error, last_update) "
+                  "SELECT ?1, ?2, u.* FROM unnest(?3::bigint[], ?4::bytea[], "
+                  "?5::float8[], ?6::float8[], ?7::bigint[], ?8::float8[], "
+                  "?9::float8[], ?10::bigint[]) AS u"));
+    s->Bind(1, map).Bind(2, sid).Bind(3, PgArray(ids));
+    s->Bind(4, PgByteaArray(protos)).Bind(5, PgArray(xs)).Bind(6, PgArray(ys));
+    s->Bind(7, PgArray(wins)).Bind(8, PgArray(counters));
+    s->Bind(9, PgArray(errors)).Bind(10, PgArray(updates));
+    TOPOMAP_RETURN_IF_ERROR(s->Run());
+  }
+  std::vector<int64_t> as, bs;
+  auto flush = [&]() -> absl::Status {
+    if (as.empty()) return absl::OkStatus();
+    TOPOMAP_ASSIGN_OR_RETURN(
+        auto s, db.Cached("INSERT INTO gcs_edges(map, sensor, a, b) "
+                          "SELECT ?1, ?2, u.* FROM unnest(?3::bigint[], "
+                          "?4::bigint[]) AS u"));
+    s->Bind(1, map).Bind(2, sid).Bind(3, PgArray(as)).Bind(4, PgArray(bs));
+    as.clear();
+    bs.clear();
+    return s->Run();
+  };
+  for (const gcs::Node& n : g.nodes) {
+    for (const NodeId& other : n.neighbours) {
+      if (other.value() <= n.id.value()) continue;  // written once
+      as.push_back(n.id.value());
+      bs.push_back(other.value());
+      if (as.size() == 4 * kBatch) TOPOMAP_RETURN_IF_ERROR(flush());
+    }
+  }
+  return flush();
+}
+
 template <typename Db>
 absl::Status WriteGcs(Db& db, const std::string& map,
                       const engine::SensorSnapshot& sensor) {
@@ -37,6 +102,9 @@ absl::Status WriteGcs(Db& db, const std::string& map,
     s->Bind(1, map).Bind(2, sid).Bind(3, static_cast<int64_t>(g.dimension));
     s->Bind(4, g.next_id).Bind(5, g.signals).Bind(6, g.counter_scale);
     TOPOMAP_RETURN_IF_ERROR(s->Run());
+  }
+  if constexpr (std::is_same_v<Db, PgDatabase>) {
+    return WriteGcsBatched(db, map, sid, g);
   }
   TOPOMAP_ASSIGN_OR_RETURN(
       auto node,

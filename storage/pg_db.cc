@@ -112,6 +112,44 @@ std::string TranslateSql(absl::string_view sql) {
   return out + suffix;
 }
 
+std::string PgArray(absl::Span<const int64_t> values) {
+  std::string out = "{";
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (i > 0) out += ',';
+    absl::StrAppend(&out, values[i]);
+  }
+  return out + "}";
+}
+
+std::string PgArray(absl::Span<const double> values) {
+  std::string out = "{";
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (i > 0) out += ',';
+    out += FormatDouble(values[i]);
+  }
+  return out + "}";
+}
+
+std::string PgByteaArray(absl::Span<const std::vector<uint8_t>> values) {
+  static constexpr char kHex[] = "0123456789abcdef";
+  size_t size = 2;
+  for (const auto& v : values) size += 2 * v.size() + 6;
+  std::string out;
+  out.reserve(size);
+  out += '{';
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (i > 0) out += ',';
+    // "\\x..." : the array literal's quotes, its escaped backslash, hex.
+    out += "\"\\\\x";
+    for (const uint8_t b : values[i]) {
+      out += kHex[b >> 4];
+      out += kHex[b & 15];
+    }
+    out += '"';
+  }
+  return out + "}";
+}
+
 // -------------------------------------------------------------- PgStatement
 
 PgStatement::PgStatement(PgDatabase* db, std::string name, std::string sql)

@@ -47,6 +47,13 @@ absl::Status PgStatus(const std::exception& e, absl::string_view context);
 // `sql` in the PostgreSQL dialect (see above). Exposed for its test.
 std::string TranslateSql(absl::string_view sql);
 
+// Text literals of PostgreSQL arrays (int8[], float8[] in shortest
+// round-trip form, bytea[] in hex), bound as one parameter each, for the
+// statements that insert many rows in one round trip through unnest().
+std::string PgArray(absl::Span<const int64_t> values);
+std::string PgArray(absl::Span<const double> values);
+std::string PgByteaArray(absl::Span<const std::vector<uint8_t>> values);
+
 class PgDatabase;
 struct PgConnection;  // a pqxx::connection (pg_db.cc)
 
