@@ -1,6 +1,7 @@
 #include "storage/checkpoint_io.h"
 
 #include <algorithm>
+#include <cmath>
 #include <string>
 
 #include "absl/container/flat_hash_map.h"
@@ -151,8 +152,9 @@ absl::Status WriteVehicles(
                 "position_variance, heading_variance, last_sequence, "
                 "last_place, recent_places, has_odometry, odometry_sensor, "
                 "odometry_x, odometry_y, odometry_heading, odometry_reference, "
-                "odometry_inliers, odometry_failures, tracking, last_run) "
-                "VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"));
+                "odometry_inliers, odometry_failures, tracking, last_run, "
+                "odometry_keyframe, odometry_keyframe_mpp) "
+                "VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)"));
   for (const engine::VehicleSnapshot& v : vehicles) {
     std::vector<int64_t> recent;
     recent.reserve(v.recent_places.size());
@@ -182,6 +184,16 @@ absl::Status WriteVehicles(
     s->Bind(19, static_cast<int64_t>(v.odometry_failures));
     s->BindBlob(20, EncodeDoubles(v.tracking.Encode()));
     s->Bind(21, v.last_run);
+    if (v.odometry_keyframe.has_value()) {
+      s->BindBlob(22, EncodeFrameFeatures(*v.odometry_keyframe));
+    } else {
+      s->BindNull(22);
+    }
+    if (v.odometry_keyframe_metres_per_pixel > 0.0) {
+      s->Bind(23, v.odometry_keyframe_metres_per_pixel);
+    } else {
+      s->BindNull(23);
+    }
     TOPOMAP_RETURN_IF_ERROR(s->Run());
   }
   return absl::OkStatus();
@@ -572,7 +584,8 @@ absl::Status ReadVehicles(Database& db, engine::MapSnapshot& snap) {
                 "heading_variance, last_sequence, last_place, recent_places, "
                 "has_odometry, odometry_sensor, odometry_x, odometry_y, "
                 "odometry_heading, odometry_reference, odometry_inliers, "
-                "odometry_failures, tracking, last_run FROM vehicles "
+                "odometry_failures, tracking, last_run, odometry_keyframe, "
+                "odometry_keyframe_mpp FROM vehicles "
                 "WHERE map = ? "
                 "ORDER BY id"));
   s->Bind(1, snap.id.value());
@@ -614,6 +627,19 @@ absl::Status ReadVehicles(Database& db, engine::MapSnapshot& snap) {
       v.tracking = *memory;
     }
     v.last_run = s->ColumnInt(19);
+    if (!s->IsNull(20)) {
+      TOPOMAP_ASSIGN_OR_RETURN(v.odometry_keyframe,
+                               DecodeFrameFeatures(s->ColumnBlob(20)));
+    }
+    if (!s->IsNull(21)) {
+      const double mpp = s->ColumnDouble(21);
+      if (!std::isfinite(mpp) || !(mpp > 0.0)) {
+        return absl::DataLossError(
+            absl::StrCat("vehicle '", v.id.value(), "': keyframe scale ", mpp,
+                         " is not a positive number"));
+      }
+      v.odometry_keyframe_metres_per_pixel = mpp;
+    }
   }
   return absl::OkStatus();
 }

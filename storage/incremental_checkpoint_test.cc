@@ -168,20 +168,24 @@ void ExpectSameSnapshot(const engine::MapSnapshot& want,
     EXPECT_EQ(v.has_odometry, w.has_odometry);
     EXPECT_EQ(v.odometry_sensor, w.odometry_sensor);
     ExpectSamePose(v.odometry_pose, w.odometry_pose);
-    ASSERT_EQ(v.odometry_reference.has_value(),
-              w.odometry_reference.has_value());
-    if (v.odometry_reference) {
-      const features::FrameFeatures& x = *v.odometry_reference;
-      const features::FrameFeatures& y = *w.odometry_reference;
-      EXPECT_TRUE(x.keypoints == y.keypoints);
-      EXPECT_TRUE(x.descriptors == y.descriptors);
-      if (scales) {
-        EXPECT_EQ(x.scales, y.scales);
-      }
-      EXPECT_EQ(x.image_width, y.image_width);
-      EXPECT_EQ(x.image_height, y.image_height);
-      EXPECT_EQ(EncodeTexture(x.texture), EncodeTexture(y.texture));
-    }
+    const auto expect_same_frame =
+        [scales](const std::optional<features::FrameFeatures>& a,
+                 const std::optional<features::FrameFeatures>& b) {
+          ASSERT_EQ(a.has_value(), b.has_value());
+          if (!a) return;
+          EXPECT_TRUE(a->keypoints == b->keypoints);
+          EXPECT_TRUE(a->descriptors == b->descriptors);
+          if (scales) {
+            EXPECT_EQ(a->scales, b->scales);
+          }
+          EXPECT_EQ(a->image_width, b->image_width);
+          EXPECT_EQ(a->image_height, b->image_height);
+          EXPECT_EQ(EncodeTexture(a->texture), EncodeTexture(b->texture));
+        };
+    expect_same_frame(v.odometry_reference, w.odometry_reference);
+    expect_same_frame(v.odometry_keyframe, w.odometry_keyframe);
+    EXPECT_TRUE(SameBits(v.odometry_keyframe_metres_per_pixel,
+                         w.odometry_keyframe_metres_per_pixel));
     EXPECT_EQ(v.odometry_inliers, w.odometry_inliers);
     EXPECT_EQ(v.odometry_failures, w.odometry_failures);
   }

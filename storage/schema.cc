@@ -214,9 +214,19 @@ CREATE TABLE place_views(
   PRIMARY KEY(map, place));
 )sql";
 
+// Version 6: odometry keyframes (issue 13, docs/STORAGE.md). The frame a
+// vehicle's ground scale is measured against when it is not the reference
+// (blob_codec's EncodeFrameFeatures; NULL = the reference is the keyframe)
+// and that keyframe's scale (NULL in maps stored before keyframes).
+constexpr const char* kMigration6 = R"sql(
+ALTER TABLE vehicles ADD COLUMN odometry_keyframe BLOB;
+ALTER TABLE vehicles ADD COLUMN odometry_keyframe_mpp REAL;
+)sql";
+
 const std::vector<const char*>& Migrations() {
   static const std::vector<const char*> kMigrations = {
-      kMigration1, kMigration2, kMigration3, kMigration4, kMigration5};
+      kMigration1, kMigration2, kMigration3,
+      kMigration4, kMigration5, kMigration6};
   return kMigrations;
 }
 
@@ -247,7 +257,7 @@ absl::Status MigrateTo(Database& db, int64_t target) {
     return absl::InvalidArgumentError(
         absl::StrCat("no schema version ", target));
   }
-  static_assert(kSchemaVersion == 5, "add the migration to Migrations()");
+  static_assert(kSchemaVersion == 6, "add the migration to Migrations()");
   TOPOMAP_ASSIGN_OR_RETURN(int64_t version, ReadSchemaVersion(db));
   if (version > kSchemaVersion) {
     return absl::FailedPreconditionError(absl::StrCat(

@@ -11,7 +11,7 @@ namespace topomap::storage {
 
 // The schema version this build writes. Migration i (1-based) takes a
 // database from version i - 1 to i; version 0 is an empty file.
-inline constexpr int64_t kSchemaVersion = 5;
+inline constexpr int64_t kSchemaVersion = 6;
 
 // The version recorded in `db` (0 when there is no schema_version table).
 // Reads only. DataLoss when the file is not a database or the recorded

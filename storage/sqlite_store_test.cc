@@ -137,6 +137,11 @@ engine::MapSnapshot MakeSnapshot(const engine::StoredMap& stored) {
   ref.image_width = 320;
   ref.image_height = 240;
   a.odometry_reference = ref;
+  features::FrameFeatures keyframe = ref;
+  keyframe.keypoints(1, 0) = 99.25f;
+  keyframe.descriptors(3, 7) = 17.0f;
+  a.odometry_keyframe = keyframe;
+  a.odometry_keyframe_metres_per_pixel = 0.01037;
   a.odometry_inliers = {0, 20, 31};
   a.odometry_failures = 2;
   engine::VehicleSnapshot b;  // never sent a camera frame
@@ -242,6 +247,16 @@ void ExpectSameSnapshot(const engine::MapSnapshot& want,
       EXPECT_EQ(g.odometry_reference->image_width,
                 w.odometry_reference->image_width);
     }
+    ASSERT_EQ(g.odometry_keyframe.has_value(),
+              w.odometry_keyframe.has_value());
+    if (w.odometry_keyframe.has_value()) {
+      EXPECT_EQ(g.odometry_keyframe->keypoints, w.odometry_keyframe->keypoints);
+      EXPECT_EQ(g.odometry_keyframe->descriptors,
+                w.odometry_keyframe->descriptors);
+      EXPECT_EQ(g.odometry_keyframe->scales, w.odometry_keyframe->scales);
+    }
+    EXPECT_EQ(g.odometry_keyframe_metres_per_pixel,
+              w.odometry_keyframe_metres_per_pixel);
     EXPECT_EQ(g.odometry_inliers, w.odometry_inliers);
     EXPECT_EQ(g.odometry_failures, w.odometry_failures);
   }

@@ -33,6 +33,11 @@ struct VehicleSnapshot {
   SensorId odometry_sensor;  // the camera that drives it
   Pose2d odometry_pose;
   std::optional<features::FrameFeatures> odometry_reference;
+  // The keyframe the ground scale is measured against, when it is not the
+  // reference, and its scale (metres per pixel; 0 in maps stored before
+  // keyframes: the reference is the keyframe).
+  std::optional<features::FrameFeatures> odometry_keyframe;
+  double odometry_keyframe_metres_per_pixel = 0.0;
   std::vector<int> odometry_inliers;
   int odometry_failures = 0;
 };

@@ -60,6 +60,9 @@ std::vector<VehicleSnapshot> MapState::ExportVehicles() const {
       vs.odometry_sensor = v.odometry_sensor;
       vs.odometry_pose = v.odometry->pose();
       vs.odometry_reference = v.odometry->reference();
+      vs.odometry_keyframe = v.odometry->keyframe();
+      vs.odometry_keyframe_metres_per_pixel =
+          v.odometry->keyframe_metres_per_pixel();
       vs.odometry_inliers = v.odometry->inlier_history();
       vs.odometry_failures = v.odometry->failures();
     }
@@ -165,8 +168,9 @@ absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
       v.odometry = std::make_unique<features::VisualOdometry>(
           camera->config.camera, snap.options.odometry, vs.odometry_pose);
       v.odometry->Restore(vs.odometry_pose, vs.odometry_reference,
-                          vs.odometry_inliers, vs.odometry_failures,
-                          vs.tracking.metres_per_pixel);
+                          vs.odometry_keyframe, vs.odometry_inliers,
+                          vs.odometry_failures, vs.tracking.metres_per_pixel,
+                          vs.odometry_keyframe_metres_per_pixel);
       v.odometry_sensor = vs.odometry_sensor;
     }
   }

@@ -18,11 +18,11 @@ struct VisualOdometryOptions {
   MatcherOptions matcher;
   MotionOptions motion;
   // Without an altimeter reading, the ground scale (metres per pixel) is
-  // tracked from the images: each step multiplies it by the motion's scale
-  // change, and pulls it back toward the camera model's by this fraction,
-  // which bounds the random walk of chained scale errors (a stationary
-  // spread of about sigma_step / sqrt(2 * reversion)) while a swell of a
-  // few hundred frames' period is followed to within about 10%. In [0, 1].
+  // tracked from the images, measured against a keyframe (see
+  // VisualOdometry). Each new keyframe's scale is pulled back toward the
+  // camera model's by this fraction, which bounds the random walk of
+  // chained keyframe scales while a swell of a few hundred frames' period
+  // is followed. In [0, 1].
   double altitude_reversion = 0.01;
 
   absl::Status Validate() const;
@@ -46,9 +46,17 @@ struct OdometryStep {
 // estimated (EstimatePlanarMotion: a similarity by default) and chained with
 // Compose(pose, delta), the translation measured at the previous frame's
 // ground scale. Each frame's ground scale is its altimeter reading over the
-// focal length when it has one (`altitude_m`), otherwise the previous
-// frame's times the motion's scale change (the camera rose by that factor),
-// pulled toward the camera model's by `altitude_reversion`.
+// focal length when it has one (`altitude_m`). Otherwise it is measured
+// against a keyframe: the keyframe's scale times the scale change of the
+// similarity between the keyframe and this frame (the camera rose by that
+// factor), as long as that similarity holds on at least 30 key points. Chaining every step's scale change
+// adds the noise of every step (0.13-0.19% a step on the evaluation's
+// scenes, with a bias of a few hundredths of a percent a step that no
+// reversion can remove); measured against one keyframe, the noise of a
+// whole stretch is that of one fit. When the keyframe no longer fits, this
+// frame becomes the keyframe, its scale chained from the previous frame's
+// and pulled toward the camera model's by `altitude_reversion` (once per
+// keyframe, not per frame).
 //
 // When the key points give no motion, or one on fewer than 30 inliers
 // (sand, silt, murky water), and both frames carry a dense texture, the
@@ -89,38 +97,54 @@ class VisualOdometry {
   }
 
   // Multiplies the ground scale by `factor` (> 0): the map measured it
-  // (a localisation's scale, MapState::Apply).
+  // (a localisation's scale, MapState::Apply). The keyframe's is scaled
+  // with it, so later frames keep the correction.
   void RescaleGround(double factor) {
-    if (factor > 0.0) metres_per_pixel_ *= factor;
+    if (factor > 0.0) {
+      metres_per_pixel_ *= factor;
+      keyframe_metres_per_pixel_ *= factor;
+    }
   }
 
   int frames() const { return static_cast<int>(inlier_history_.size()); }
   int failures() const { return failures_; }
 
-  // Persistence: the frame the next one is matched against, and a way to
-  // rebuild an odometry exactly as it was (pose, reference, history).
+  // Persistence: the frame the next one is matched against, the keyframe
+  // when it is not that frame, and a way to rebuild an odometry exactly as
+  // it was (pose, frames, history, scales).
   const std::optional<FrameFeatures>& reference() const { return reference_; }
-  void Restore(const Pose2d& pose, std::optional<FrameFeatures> reference,
-               std::vector<int> inlier_history, int failures,
-               double metres_per_pixel) {
-    pose_ = pose;
-    reference_ = std::move(reference);
-    inlier_history_ = std::move(inlier_history);
-    failures_ = failures;
-    if (metres_per_pixel > 0.0) metres_per_pixel_ = metres_per_pixel;
+  // Empty when the reference is the keyframe.
+  const std::optional<FrameFeatures>& keyframe() const { return keyframe_; }
+  double keyframe_metres_per_pixel() const {
+    return keyframe_metres_per_pixel_;
   }
+  // A `keyframe_metres_per_pixel` of 0 (a map stored before keyframes)
+  // makes the reference the keyframe at the reference's scale.
+  void Restore(const Pose2d& pose, std::optional<FrameFeatures> reference,
+               std::optional<FrameFeatures> keyframe,
+               std::vector<int> inlier_history, int failures,
+               double metres_per_pixel, double keyframe_metres_per_pixel);
   // Inlier count of every accepted frame so far, 0 for the first frame and
   // for failed steps.
   const std::vector<int>& inlier_history() const { return inlier_history_; }
 
  private:
+  // The ground scale of `frame` measured against the keyframe, given the
+  // step's motion from the reference (`dense` when the textures gave it);
+  // nullopt when the keyframe no longer fits.
+  std::optional<double> ScaleFromKeyframe(
+      const FrameFeatures& frame, const absl::StatusOr<PlanarMotion>& motion,
+      bool dense) const;
+
   CameraModel camera_;
   VisualOdometryOptions options_;
   Pose2d pose_;
   std::optional<FrameFeatures> reference_;
+  std::optional<FrameFeatures> keyframe_;  // empty: the reference is it
   std::vector<int> inlier_history_;
   int failures_ = 0;
-  double metres_per_pixel_;  // of the reference frame
+  double metres_per_pixel_;           // of the reference frame
+  double keyframe_metres_per_pixel_;  // of the keyframe
 };
 
 }  // namespace topomap::features

@@ -1,6 +1,8 @@
 #include "core/features/visual_odometry.h"
 
+#include <cmath>
 #include <iostream>
+#include <optional>
 
 #include "core/features/sift_extractor.h"
 #include "core/testing/murky_water.h"
@@ -101,6 +103,9 @@ TEST_F(VisualOdometryTest, ResetPoseMovesTheChain) {
 // (USAC_FAST, 500 SIFT keypoints). Measured final position error / heading
 // error / max position error along the loop / min inliers per step:
 //   seed 11 (this test): 0.0029 m (0.016%) / 0.18 deg / 0.0091 m / 238
+//   (since the similarity model and the tracked ground scale: 0.0216 m /
+//   0.94 deg / 0.041 m with the scale chained frame to frame, 0.0114 m /
+//   0.94 deg / 0.036 m measured against keyframes)
 //   seed 12:             0.0096 m (0.051%) / 0.18 deg / 0.0096 m / 272
 //   seed 13:             0.0379 m (0.20%)  / 0.41 deg / 0.0380 m / 240
 // with no failed step. The bounds cover the spread over seeds with a ~2.5x
@@ -132,6 +137,78 @@ TEST_F(VisualOdometryTest, LoopDriftStaysBounded) {
   EXPECT_LT(heading_error, 1.0);
   EXPECT_LT(max_error, 0.1);
   EXPECT_GE(min_inliers, 100);
+}
+
+// A 120-frame loop (steps of 10% of the footprint) flown through a swell:
+// the altitude, and with it the ground scale, rises and falls by 3% over
+// the loop, with no altimeter. The tracked altitude ratio is measured
+// against keyframes. Measured here (seed 11): a mean error of the tracked
+// ratio of 0.15% and a largest of 0.68%, 16 keyframes in 120 frames; with
+// the scale chained frame to frame (every frame a keyframe) the same run
+// gave 0.53% and 1.13%.
+TEST_F(VisualOdometryTest, GroundScaleFollowsASwellAgainstKeyframes) {
+  constexpr int kFrames = 120;
+  const auto truth =
+      testing::LoopTrajectory(seabed_->size_m() / 2.0, 3.0, kFrames, 1);
+  VisualOdometry vo(camera_, {}, truth[0]);
+  double sum_error = 0.0, max_error = 0.0;
+  int keyframes = 0;
+  for (int i = 0; i < kFrames; ++i) {
+    const double altitude = 1.0 + 0.03 * std::sin(2.0 * M_PI * i / kFrames);
+    const CameraModel at_altitude = CameraModel::FromMetresPerPixel(
+        camera_.width, camera_.height, camera_.MetresPerPixel() * altitude);
+    auto step = vo.AddFrame(Features(seabed_->Render(truth[i], at_altitude)));
+    ASSERT_TRUE(step.ok()) << "frame " << i << ": " << step.status();
+    const double error = std::abs(vo.altitude_ratio() / altitude - 1.0);
+    sum_error += error;
+    max_error = std::max(max_error, error);
+    // A new keyframe is the reference until a later frame fits it.
+    if (!vo.keyframe().has_value()) ++keyframes;
+  }
+  const double mean_error = sum_error / kFrames;
+  std::cout << "altitude ratio: mean error " << 100 * mean_error
+            << "%, largest " << 100 * max_error << "%, " << keyframes
+            << " frames were the keyframe when they came\n";
+  EXPECT_LT(mean_error, 0.003);
+  EXPECT_LT(max_error, 0.01);
+  // Keyframes are kept over several frames, not taken every frame.
+  EXPECT_LT(keyframes, kFrames / 3);
+}
+
+// An odometry rebuilt from another's state (the store's checkpoint) goes
+// on exactly as the original: same poses and scales, bit for bit, while a
+// keyframe apart from the reference is in use.
+TEST_F(VisualOdometryTest, RestoreContinuesBitForBit) {
+  constexpr int kFrames = 40;
+  const auto truth =
+      testing::LoopTrajectory(seabed_->size_m() / 2.0, 3.0, 120, 1);
+  VisualOdometry original(camera_, {}, truth[0]);
+  std::optional<VisualOdometry> restored;
+  bool restored_with_keyframe = false;
+  for (int i = 0; i < kFrames; ++i) {
+    const FrameFeatures f = Features(seabed_->Render(truth[i], camera_));
+    if (!restored && i >= 10 && original.keyframe().has_value()) {
+      restored.emplace(camera_, VisualOdometryOptions{}, Pose2d{});
+      restored->Restore(original.pose(), original.reference(),
+                        original.keyframe(), original.inlier_history(),
+                        original.failures(), original.metres_per_pixel(),
+                        original.keyframe_metres_per_pixel());
+      restored_with_keyframe = true;
+    }
+    auto a = original.AddFrame(f);
+    ASSERT_TRUE(a.ok()) << a.status();
+    if (!restored) continue;
+    auto b = restored->AddFrame(f);
+    ASSERT_TRUE(b.ok()) << b.status();
+    EXPECT_EQ(a->pose.x, b->pose.x) << "frame " << i;
+    EXPECT_EQ(a->pose.y, b->pose.y) << "frame " << i;
+    EXPECT_EQ(a->pose.heading, b->pose.heading) << "frame " << i;
+    EXPECT_EQ(a->metres_per_pixel, b->metres_per_pixel) << "frame " << i;
+    EXPECT_EQ(original.keyframe_metres_per_pixel(),
+              restored->keyframe_metres_per_pixel());
+  }
+  EXPECT_TRUE(restored_with_keyframe);
+  EXPECT_EQ(original.inlier_history(), restored->inlier_history());
 }
 
 // A straight run and a turn of 5 degrees a frame across sand seen through
