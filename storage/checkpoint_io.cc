@@ -634,9 +634,9 @@ absl::Status ReadVehicles(Database& db, engine::MapSnapshot& snap) {
     if (!s->IsNull(21)) {
       const double mpp = s->ColumnDouble(21);
       if (!std::isfinite(mpp) || !(mpp > 0.0)) {
-        return absl::DataLossError(
-            absl::StrCat("vehicle '", v.id.value(), "': keyframe scale ", mpp,
-                         " is not a positive number"));
+        return absl::DataLossError(absl::StrCat("vehicle '", v.id.value(),
+                                                "': keyframe scale ", mpp,
+                                                " is not a positive number"));
       }
       v.odometry_keyframe_metres_per_pixel = mpp;
     }

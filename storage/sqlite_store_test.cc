@@ -247,8 +247,7 @@ void ExpectSameSnapshot(const engine::MapSnapshot& want,
       EXPECT_EQ(g.odometry_reference->image_width,
                 w.odometry_reference->image_width);
     }
-    ASSERT_EQ(g.odometry_keyframe.has_value(),
-              w.odometry_keyframe.has_value());
+    ASSERT_EQ(g.odometry_keyframe.has_value(), w.odometry_keyframe.has_value());
     if (w.odometry_keyframe.has_value()) {
       EXPECT_EQ(g.odometry_keyframe->keypoints, w.odometry_keyframe->keypoints);
       EXPECT_EQ(g.odometry_keyframe->descriptors,

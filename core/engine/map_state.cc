@@ -16,6 +16,9 @@ namespace {
 // through the odometry: a few degrees, far above the fixes' own noise
 // (about 0.1 degree) and far below what a look-alike place gives.
 constexpr double kConfirmHeadingRad = 0.1;
+// How far beyond its gate a tracked vehicle may be placed, in footprints
+// (MapState::Apply's judge).
+constexpr double kMaxTrackedJumpFootprints = 0.5;
 
 // Per frame, how much of its speed a lost vehicle's motion model keeps: it
 // goes on about four more steps in all, then rests.
@@ -410,7 +413,19 @@ absl::StatusOr<IngestResult> MapState::Apply(
     }
     // A new or lost vehicle, and any placement far from the prediction, is
     // taken only where the map says so clearly.
-    if (searching || correction > gate) {
+    if (searching) return strong ? Verdict::kLarge : Verdict::kRefused;
+    if (correction > gate) {
+      // A tracked vehicle is off by more than its gate only through what
+      // its sigma does not model, such as a ground-scale error, which grows
+      // slowly. A placement farther than kMaxTrackedJumpFootprints too is a
+      // look-alike of the seabed more often than the truth (photographs
+      // pasted twice: seen 6 m and 7.5 sigma away on 39 agreeing matches,
+      // two frames in a row, while the vehicle was 5 cm from the truth). It
+      // is refused; if refusals go on, the vehicle is lost and searched
+      // for over the whole map, where a find must be confirmed.
+      if (correction > kMaxTrackedJumpFootprints * footprint) {
+        return Verdict::kRefused;
+      }
       return strong ? Verdict::kLarge : Verdict::kRefused;
     }
     return Verdict::kNear;

@@ -112,5 +112,67 @@ TEST(MapStateLocalSearchTest, ALookAlikeFarAwayDoesNotHideTheCellsNearby) {
   });
 }
 
+// A vehicle over seabed that looks like a mapped stretch 2.5 m away (a
+// repeating seabed: the generator pastes crops of the same photographs),
+// tracked with a sigma of 0.5 m, so the mapped stretch is inside its local
+// search box and beyond its gate (3 sigma). The frames place it on the
+// mapped stretch on hundreds of agreeing matches, frame after frame; the
+// old judge took the jump once a second frame confirmed it. A tracked
+// vehicle is now moved at most half a footprint beyond its gate: it keeps
+// its own track, and the refusals are counted toward being lost.
+TEST(MapStateLocalSearchTest,
+     ATrackedVehicleIsNotMovedOntoALookAlikeBeyondItsGate) {
+  cv::setNumThreads(1);
+  testing::SeabedOptions options;
+  options.width_px = 2048;
+  options.height_px = 2048;
+  options.metres_per_pixel = kMpp;
+  options.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+  auto seabed = testing::SyntheticSeabed::Create(options);
+  ASSERT_TRUE(seabed.ok()) << seabed.status();
+  MapOptions map_options;
+  map_options.pose_prior_sigma_m = 0.5;
+  auto state = MapState::Create(MapId("local"), map_options);
+  ASSERT_TRUE(state.ok()) << state.status();
+  ASSERT_TRUE((*state)
+                  ->AddSensor(SensorConfig::Camera(SensorId("cam"), Camera()))
+                  .ok());
+  const std::vector<Pose2d> truth =
+      testing::LoopTrajectory({5.0, 5.0}, 1.5, 100, 1);
+  constexpr int kFrames = 6;
+  std::vector<Perception> seen;
+  for (int k = 0; k < kFrames; ++k) {
+    SensorObservation obs;
+    obs.sensor = SensorId("cam");
+    obs.image = testing::EncodePng(seabed->Render(truth[k], Camera()));
+    auto p = (*state)->sensor(SensorId("cam"))->pipeline->Perceive(obs);
+    ASSERT_TRUE(p.ok()) << p.status();
+    seen.push_back(*std::move(p));
+  }
+  for (int k = 0; k < kFrames; ++k) {
+    FrameInput f = Frame("surveyor", k);
+    f.pose_prior = truth[k];
+    ASSERT_TRUE((*state)->Apply(f, {seen[k]}, nullptr).ok());
+  }
+  // The second vehicle sees the same images 2.5 m away (1.6 footprints).
+  const Pose2d shift{2.5, 0.0, 0.0};
+  auto shifted = [&](int k) {
+    return Pose2d{truth[k].x + shift.x, truth[k].y, truth[k].heading};
+  };
+  int refused = 0;
+  for (int k = 0; k < 4; ++k) {
+    FrameInput f = Frame("twin", k);
+    if (k == 0) f.pose_prior = shifted(0);
+    auto r = (*state)->Apply(f, {seen[k]}, nullptr);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_NE(r->tracking, TrackingState::kRelocalized) << k;
+    EXPECT_FALSE(r->localized) << k;
+    EXPECT_LT(Distance(r->corrected_pose, shifted(k)), 0.1) << k;
+    // The look-alike was seen, and refused.
+    if (k > 0 && r->localization_matches >= 50) ++refused;
+  }
+  EXPECT_GE(refused, 2);
+}
+
 }  // namespace
 }  // namespace topomap::engine

@@ -152,10 +152,9 @@ absl::StatusOr<OdometryStep> VisualOdometry::AddFrame(
   } else {
     const double carried =
         motion.ok() ? metres_per_pixel_ * motion->scale : metres_per_pixel_;
-    metres_per_pixel_ =
-        measured_mpp ? *measured_mpp
-                     : carried + options_.altitude_reversion *
-                                     (model_mpp - carried);
+    metres_per_pixel_ = measured_mpp ? *measured_mpp
+                                     : carried + options_.altitude_reversion *
+                                                     (model_mpp - carried);
     keyframe_.reset();
     keyframe_metres_per_pixel_ = metres_per_pixel_;
   }

@@ -49,10 +49,10 @@ struct OdometryStep {
 // focal length when it has one (`altitude_m`). Otherwise it is measured
 // against a keyframe: the keyframe's scale times the scale change of the
 // similarity between the keyframe and this frame (the camera rose by that
-// factor), as long as that similarity holds on at least 30 key points. Chaining every step's scale change
-// adds the noise of every step (0.13-0.19% a step on the evaluation's
-// scenes, with a bias of a few hundredths of a percent a step that no
-// reversion can remove); measured against one keyframe, the noise of a
+// factor), as long as that similarity holds on at least 30 key points. Chaining
+// every step's scale change adds the noise of every step (0.13-0.19% a step on
+// the evaluation's scenes, with a bias of a few hundredths of a percent a step
+// that no reversion can remove); measured against one keyframe, the noise of a
 // whole stretch is that of one fit. When the keyframe no longer fits, this
 // frame becomes the keyframe, its scale chained from the previous frame's
 // and pulled toward the camera model's by `altitude_reversion` (once per
