@@ -156,7 +156,16 @@ CREATE TABLE map_leases(
   expires_at timestamptz NOT NULL);
 )sql";
 
-constexpr const char* kPgMigrations[] = {kPgMigration1, kPgMigration2};
+// Version 3: odometry keyframes, as SQLite's version 6 (schema.cc,
+// docs/STORAGE.md): the frame a vehicle's ground scale is measured against
+// when it is not the reference, and its scale.
+constexpr const char kPgMigration3[] = R"sql(
+ALTER TABLE vehicles ADD COLUMN odometry_keyframe bytea;
+ALTER TABLE vehicles ADD COLUMN odometry_keyframe_mpp float8;
+)sql";
+
+constexpr const char* kPgMigrations[] = {kPgMigration1, kPgMigration2,
+                                         kPgMigration3};
 
 // pg_advisory_xact_lock key: "topomap" in ASCII, so that replicas opening
 // one database at once migrate it one after the other.
