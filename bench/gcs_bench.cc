@@ -5,13 +5,23 @@
 //  * NaiveLoop: the obvious triple loop, float accumulation.
 //  * NaiveEigen: one Eigen (w - x).squaredNorm() per pair (vectorised, but
 //    no GEMM), a stronger baseline.
+// BM_BmuCompact/cells/precision: the kernel a compact store would run
+//   (docs/EVALUATION.md, "Compact cells"): prototypes held as float32 (0),
+//   Eigen::half (1) or uint8 (2), widened to float block by block (2048
+//   rows) and ranked by the same GEMM expansion as FindBestMatchesBatched
+//   (best cell per query only); bytes_per_cell is what the rows take.
 // BM_TrainStep: one Train() of a 500 x 128 frame against a 1k / 10k-cell
 // network (a triangulated grid restored with FromState).
 
 #include <benchmark/benchmark.h>
 
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
 #include <limits>
 #include <random>
+#include <type_traits>
 #include <vector>
 
 #include "core/gcs/bmu_search.h"
@@ -185,6 +195,71 @@ void BM_TrainStep(benchmark::State& state) {
   state.counters["cells_end"] = gcs->size();
 }
 
+template <typename T>
+void RunCompactSearch(benchmark::State& state, int cells) {
+  using Rows =
+      Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const DescriptorMatrix p = RandomDescriptors(cells, 1);
+  Rows compact(cells, kDim);
+  for (int i = 0; i < cells; ++i) {
+    for (int j = 0; j < kDim; ++j) {
+      if constexpr (std::is_same_v<T, uint8_t>) {
+        compact(i, j) = static_cast<uint8_t>(std::lround(p(i, j)));
+      } else {
+        compact(i, j) = static_cast<T>(p(i, j));
+      }
+    }
+  }
+  Eigen::VectorXf norms(cells);
+  for (int i = 0; i < cells; ++i) {
+    norms[i] = compact.row(i).template cast<float>().squaredNorm();
+  }
+  const DescriptorMatrix q = RandomDescriptors(kQueries, 2);
+  constexpr int kBlock = 2048;
+  DescriptorMatrix tile(kBlock, kDim);
+  Eigen::MatrixXf dots(kQueries, kBlock);
+  std::vector<float> best(kQueries);
+  std::vector<int> arg(kQueries);
+  for (auto _ : state) {
+    std::fill(best.begin(), best.end(), std::numeric_limits<float>::infinity());
+    for (int start = 0; start < cells; start += kBlock) {
+      const int n = std::min(kBlock, cells - start);
+      tile.topRows(n) = compact.middleRows(start, n).template cast<float>();
+      dots.leftCols(n).noalias() = q * tile.topRows(n).transpose();
+      for (int c = 0; c < n; ++c) {
+        const float wn = norms[start + c];
+        for (int k = 0; k < kQueries; ++k) {
+          const float d = wn - 2.0f * dots(k, c);
+          if (d < best[k]) {
+            best[k] = d;
+            arg[k] = start + c;
+          }
+        }
+      }
+    }
+    benchmark::DoNotOptimize(arg.data());
+  }
+  SetCounters(state, cells);
+  state.counters["bytes_per_cell"] = kDim * sizeof(T);
+}
+
+void BM_BmuCompact(benchmark::State& state) {
+  const int cells = static_cast<int>(state.range(0));
+  switch (state.range(1)) {
+    case 0:
+      RunCompactSearch<float>(state, cells);
+      break;
+    case 1:
+      RunCompactSearch<Eigen::half>(state, cells);
+      break;
+    default:
+      RunCompactSearch<uint8_t>(state, cells);
+  }
+}
+
+BENCHMARK(BM_BmuCompact)
+    ->ArgsProduct({{10000, 100000}, {0, 1, 2}})
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_BmuBatched)
     ->Arg(1000)
     ->Arg(10000)

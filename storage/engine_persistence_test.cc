@@ -24,15 +24,25 @@ std::vector<engine::FrameInput> MakeFrames(int count, bool sand) {
 }
 
 // The results of `frames` through one engine, never stopped, no store.
+// The camera, with its prototypes at `precision` (docs/EVALUATION.md,
+// "Compact cells").
+engine::SensorConfig CameraConfig(
+    gcs::PrototypePrecision precision = gcs::PrototypePrecision::kFloat32,
+    gcs::PrototypeRounding rounding = gcs::PrototypeRounding::kNearest) {
+  engine::SensorConfig c =
+      engine::SensorConfig::Camera(SensorId("cam"), Camera());
+  c.gcs.precision = precision;
+  c.gcs.rounding = rounding;
+  return c;
+}
+
 std::vector<engine::IngestResult> RunUninterrupted(
-    const std::vector<engine::FrameInput>& frames) {
+    const std::vector<engine::FrameInput>& frames,
+    const engine::SensorConfig& camera = CameraConfig()) {
   std::vector<engine::IngestResult> want;
   engine::MapEngine engine;
   EXPECT_TRUE(engine.CreateMap(kMap, {}).ok());
-  EXPECT_TRUE(engine
-                  .AddSensor(kMap, engine::SensorConfig::Camera(SensorId("cam"),
-                                                                Camera()))
-                  .ok());
+  EXPECT_TRUE(engine.AddSensor(kMap, camera).ok());
   for (const engine::FrameInput& f : frames) {
     auto r = engine.Ingest(f);
     EXPECT_TRUE(r.ok()) << r.status();
@@ -46,7 +56,8 @@ std::vector<engine::IngestResult> RunUninterrupted(
 // bits as `want`'s.
 void ExpectReloadContinuesBitForBit(
     const std::vector<engine::FrameInput>& frames,
-    const std::vector<engine::IngestResult>& want, int stop) {
+    const std::vector<engine::IngestResult>& want, int stop,
+    const engine::SensorConfig& camera = CameraConfig()) {
   ASSERT_EQ(want.size(), frames.size());
   const int kStop = stop;
 
@@ -61,10 +72,7 @@ void ExpectReloadContinuesBitForBit(
     engine::MapEngine engine(store->get(), engine_options);
     ASSERT_TRUE(engine.Open().ok());
     ASSERT_TRUE(engine.CreateMap(kMap, {}).ok());
-    ASSERT_TRUE(engine
-                    .AddSensor(kMap, engine::SensorConfig::Camera(
-                                         SensorId("cam"), Camera()))
-                    .ok());
+    ASSERT_TRUE(engine.AddSensor(kMap, camera).ok());
     for (int i = 0; i < kStop; ++i) {
       auto r = engine.Ingest(frames[i]);
       ASSERT_TRUE(r.ok()) << r.status();
@@ -116,6 +124,20 @@ TEST(EnginePersistenceTest, ReloadedMapContinuesBitForBit) {
   for (int i = 28; i < kStop; ++i) optimized += want[i].map_optimized;
   EXPECT_GT(optimized, 0);
   ExpectReloadContinuesBitForBit(frames, want, kStop);
+}
+
+// The same with uint8 prototypes and dithered rounding: the rounding is a
+// function of the state and the frame only, so replay after the crash
+// gives the same bits; and the precision is stored with the sensor.
+TEST(EnginePersistenceTest, ReloadedCompactMapContinuesBitForBit) {
+  cv::setNumThreads(1);
+  const std::vector<engine::FrameInput> frames = MakeFrames(36, false);
+  const engine::SensorConfig camera = CameraConfig(
+      gcs::PrototypePrecision::kUint8, gcs::PrototypeRounding::kDithered);
+  const std::vector<engine::IngestResult> want =
+      RunUninterrupted(frames, camera);
+  ASSERT_EQ(want.size(), frames.size());
+  ExpectReloadContinuesBitForBit(frames, want, 32, camera);
 }
 
 // Over sand the second lap localises against the first lap's place views;

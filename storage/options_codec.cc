@@ -113,6 +113,8 @@ void VisitSensorConfig(engine::SensorConfig& c, V& v) {
   v("gcs.max_nodes", c.gcs.max_nodes);
   v("gcs.position_update", c.gcs.position_update);
   v("gcs.position_rate", c.gcs.position_rate);
+  v("gcs.precision", c.gcs.precision);  // missing (older maps): kFloat32
+  v("gcs.rounding", c.gcs.rounding);
   v("localizer.max_descriptor_distance", c.localizer.max_descriptor_distance);
   v("localizer.ratio", c.localizer.ratio);
   v("localizer.min_matches", c.localizer.min_matches);

@@ -87,6 +87,8 @@ engine::SensorConfig OddSensorConfig() {
   c.gcs.max_nodes = 5000;
   c.gcs.position_update = gcs::PositionUpdate::kAdaptive;
   c.gcs.position_rate = 0.11;
+  c.gcs.precision = gcs::PrototypePrecision::kUint8;
+  c.gcs.rounding = gcs::PrototypeRounding::kDithered;
   c.localizer.max_descriptor_distance = 261.5;
   c.localizer.ratio = 0.86;
   c.localizer.min_matches = 9;
@@ -136,8 +138,8 @@ TEST(OptionsCodecTest, SensorConfigRoundTripEveryField) {
   const std::string text = EncodeSensorConfig(odd);
   const std::vector<std::string> lines = Lines(text);
   const std::vector<std::string> defaults = Lines(EncodeSensorConfig({}));
-  // 3 + 13 camera + 4 preprocess + 8 sift + 15 gcs + 9 localizer.
-  ASSERT_EQ(lines.size(), 52u);
+  // 3 + 13 camera + 4 preprocess + 8 sift + 17 gcs + 9 localizer.
+  ASSERT_EQ(lines.size(), 54u);
   ASSERT_EQ(defaults.size(), lines.size());
   for (size_t i = 0; i < lines.size(); ++i) {
     EXPECT_NE(lines[i], defaults[i])
@@ -150,6 +152,8 @@ TEST(OptionsCodecTest, SensorConfigRoundTripEveryField) {
   EXPECT_EQ(back->trust, 0.3333333333333333);
   EXPECT_EQ(back->camera.distortion, odd.camera.distortion);
   EXPECT_EQ(back->gcs.position_update, gcs::PositionUpdate::kAdaptive);
+  EXPECT_EQ(back->gcs.precision, gcs::PrototypePrecision::kUint8);
+  EXPECT_EQ(back->gcs.rounding, gcs::PrototypeRounding::kDithered);
   EXPECT_EQ(back->localizer.seed, 0xfeedbeefu);
   EXPECT_TRUE(back->id.value().empty());  // the id is the sensors.id column
 }

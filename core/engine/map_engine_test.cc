@@ -91,6 +91,67 @@ class MapEngineTest : public ::testing::Test {
 
 testing::SyntheticSeabed* MapEngineTest::seabed_ = nullptr;
 
+// Compact cells (docs/EVALUATION.md, "Compact cells"): the same two loops
+// with the camera's prototypes held as float32, float16 and uint8 (nearest
+// and dithered rounding): the share of revisit frames localised within 5%
+// of the image width, and the mean error of the revisit pass. float16
+// stays within a point of float32 (the measured numbers are in the doc).
+TEST_F(MapEngineTest, CompactPrototypesLocaliseTheRevisits) {
+  const struct {
+    gcs::PrototypePrecision precision;
+    gcs::PrototypeRounding rounding;
+    const char* name;
+  } kCases[] = {
+      {gcs::PrototypePrecision::kFloat32, gcs::PrototypeRounding::kNearest,
+       "float32"},
+      {gcs::PrototypePrecision::kFloat16, gcs::PrototypeRounding::kNearest,
+       "float16 nearest"},
+      {gcs::PrototypePrecision::kUint8, gcs::PrototypeRounding::kNearest,
+       "uint8 nearest"},
+      {gcs::PrototypePrecision::kUint8, gcs::PrototypeRounding::kDithered,
+       "uint8 dithered"},
+  };
+  const int per_loop = 100;
+  const std::vector<Pose2d> truth = Loop(per_loop, 2);
+  const double tolerance = 0.05 * 320 * kMpp;
+  double float32_share = 0.0;
+  for (const auto& c : kCases) {
+    SCOPED_TRACE(c.name);
+    MapEngine engine;
+    const MapId map("harbour");
+    ASSERT_TRUE(engine.CreateMap(map, MapOptions()).ok());
+    SensorConfig camera = SensorConfig::Camera(SensorId("cam"), Camera());
+    camera.gcs.precision = c.precision;
+    camera.gcs.rounding = c.rounding;
+    ASSERT_TRUE(engine.AddSensor(map, camera).ok());
+    int revisit_frames = 0, revisit_good = 0;
+    double error = 0.0;
+    for (int i = 0; i < static_cast<int>(truth.size()); ++i) {
+      FrameInput f = Frame(map, "auv-1", i, truth[i]);
+      if (i == 0) f.pose_prior = truth[0];
+      auto r = engine.Ingest(f);
+      ASSERT_TRUE(r.ok()) << "frame " << i << ": " << r.status();
+      if (i >= per_loop) {
+        ++revisit_frames;
+        const double e = Distance(r->corrected_pose, truth[i]);
+        if (r->localized && e <= tolerance) ++revisit_good;
+        error += e;
+      }
+    }
+    const double share = static_cast<double>(revisit_good) / revisit_frames;
+    if (c.precision == gcs::PrototypePrecision::kFloat32) float32_share = share;
+    std::printf(
+        "%s: revisit frames localised %d/%d (%.1f%%), mean error "
+        "%.4f m\n",
+        c.name, revisit_good, revisit_frames, 100 * share,
+        error / revisit_frames);
+    if (c.precision == gcs::PrototypePrecision::kFloat16) {
+      EXPECT_GE(share, float32_share - 0.01);
+    }
+  }
+  EXPECT_GE(float32_share, 0.9);
+}
+
 // Maps a loop, then flies it again: the second pass must localise against
 // the first pass's nodes, and the corrected trajectory must beat odometry.
 TEST_F(MapEngineTest, RevisitsLocaliseAndCorrectOdometry) {

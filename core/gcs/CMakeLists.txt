@@ -6,6 +6,7 @@ add_library(topomap_gcs STATIC
     gcs_options.cc
     gcs_validator.cc
     growing_cell_structures.cc
+    prototype_rounding.cc
     prototype_store.cc
     spatial_grid.cc)
 find_package(Threads REQUIRED)
@@ -30,5 +31,5 @@ target_link_libraries(topomap_gcs PUBLIC topomap_common absl::btree absl::flat_h
 topomap_add_test(NAME gcs_test
     SOURCES growing_cell_structures_test.cc bmu_search_test.cc gcs_validator_test.cc
         gcs_quality_test.cc spatial_grid_test.cc local_search_test.cc
-        ann_index_test.cc
+        ann_index_test.cc prototype_rounding_test.cc
     LIBS topomap_gcs)

@@ -42,6 +42,16 @@ absl::Status GcsOptions::Validate() const {
   if (!(position_rate > 0.0 && position_rate <= 1.0)) {
     return Bad("position_rate", position_rate, "in (0, 1]");
   }
+  if (precision != PrototypePrecision::kFloat32 &&
+      precision != PrototypePrecision::kFloat16 &&
+      precision != PrototypePrecision::kUint8) {
+    return Bad("precision", static_cast<int>(precision),
+               "a PrototypePrecision");
+  }
+  if (rounding != PrototypeRounding::kNearest &&
+      rounding != PrototypeRounding::kDithered) {
+    return Bad("rounding", static_cast<int>(rounding), "a PrototypeRounding");
+  }
   return absl::OkStatus();
 }
 

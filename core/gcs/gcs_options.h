@@ -34,6 +34,30 @@ enum class PositionUpdate {
   kAdaptive,
 };
 
+// The grid prototypes are held on (issue 16 item 3, docs/EVALUATION.md
+// "Compact cells"). Every value a prototype takes (a new cell, eq. 4's
+// step, eq. 5's midpoint) is rounded onto it; distances are still
+// computed in float32. kUint8 is SIFT's own range: integers in [0, 255]
+// (larger values clamp to 255, negative ones to 0), for descriptors that
+// are non-negative and of about that scale (SIFT L2-normalised * 512).
+enum class PrototypePrecision {
+  kFloat32,  // no rounding
+  kFloat16,  // IEEE binary16 values (10-bit mantissa, |w| <= 65504)
+  kUint8,    // integers in [0, 255]
+};
+
+// How a value between two grid points is rounded.
+enum class PrototypeRounding {
+  // To the nearest grid point: an eq. 4 step under half a grid step is
+  // lost (eps_n * (x - w) is mostly below 0.5 in SIFT units).
+  kNearest,
+  // Up with probability equal to the fraction, so that small steps still
+  // move a prototype on average. The "random" number is a hash of the
+  // cell's id, the component and the bits of the unrounded value: a
+  // function of the state and the input only, so replay stays bit-exact.
+  kDithered,
+};
+
 // Options of a GrowingCellStructures network. Plain value, validated once by
 // Validate() (GrowingCellStructures::Create does it). Defaults follow Fritzke
 // and the first paper and are valid for 128-D SIFT descriptors.
@@ -64,6 +88,11 @@ struct GcsOptions {
   int max_nodes = 0;
   PositionUpdate position_update = PositionUpdate::kRunningMean;
   double position_rate = 0.1;  // kAdaptive step, in (0, 1]
+  // Which values prototypes take (see PrototypePrecision). The store still
+  // holds float32: this fixes the accuracy of a compact type, not yet its
+  // memory (docs/EVALUATION.md, "Compact cells").
+  PrototypePrecision precision = PrototypePrecision::kFloat32;
+  PrototypeRounding rounding = PrototypeRounding::kNearest;
 
   // OK, or InvalidArgument naming the first bad field.
   absl::Status Validate() const;

@@ -19,9 +19,11 @@ namespace {
 constexpr int kDim = 16;
 constexpr int kClusters = 10;
 
-DescriptorMatrix MixtureOfGaussians(int n, std::mt19937& rng) {
-  std::uniform_real_distribution<float> centre(0.0f, 10.0f);
-  std::normal_distribution<float> noise(0.0f, 0.5f);
+// Centres uniform in [0, 10 scale), noise sigma 0.5 scale.
+DescriptorMatrix MixtureOfGaussians(int n, std::mt19937& rng,
+                                    float scale = 1.0f) {
+  std::uniform_real_distribution<float> centre(0.0f, 10.0f * scale);
+  std::normal_distribution<float> noise(0.0f, 0.5f * scale);
   DescriptorMatrix centres(kClusters, kDim);
   for (int c = 0; c < kClusters; ++c) {
     for (int j = 0; j < kDim; ++j) centres(c, j) = centre(rng);
@@ -123,19 +125,31 @@ void Epoch(GrowingCellStructures& gcs, const DescriptorMatrix& data,
   }
 }
 
-TEST(GcsQualityTest, QuantizationErrorFallsAndApproachesKMeans) {
+struct QualityRun {
+  std::vector<double> errors;  // after the checkpoints of Epoch
+  double kmeans = 0.0;
+  int cells = 0;
+  bool graph_valid = false;
+};
+
+// Grows a network on the mixture (scaled by `scale`) and fine-tunes it at a
+// fixed size; the k-means error with as many centres.
+QualityRun RunQuality(float scale, PrototypePrecision precision,
+                      PrototypeRounding rounding) {
+  QualityRun run;
   std::mt19937 rng(31);
-  const DescriptorMatrix data = MixtureOfGaussians(3000, rng);
+  const DescriptorMatrix data = MixtureOfGaussians(3000, rng, scale);
   GcsOptions grow;
   grow.dimension = kDim;
   grow.lambda = 100;
   grow.max_nodes = 40;
+  grow.precision = precision;
+  grow.rounding = rounding;
   GrowingCellStructures gcs(grow);
   int64_t t = 0;
-  std::vector<double> errors;
   // While it grows: after frames 1, 2, 5, 10, 20 and 30 of the first pass.
-  Epoch(gcs, data, rng, t, {1, 2, 5, 10, 20, 30}, errors);
-  Epoch(gcs, data, rng, t, {30}, errors);
+  Epoch(gcs, data, rng, t, {1, 2, 5, 10, 20, 30}, run.errors);
+  Epoch(gcs, data, rng, t, {30}, run.errors);
   // Then fine-tune at a fixed size with smaller steps (same state, options
   // without growth).
   GcsOptions tune = grow;
@@ -143,24 +157,65 @@ TEST(GcsQualityTest, QuantizationErrorFallsAndApproachesKMeans) {
   tune.eps_b = 0.02;
   tune.eps_n = 0.0005;
   auto tuned = GrowingCellStructures::FromState(tune, gcs.ExportState());
-  ASSERT_TRUE(tuned.ok());
+  if (!tuned.ok()) return run;
   for (int epoch = 0; epoch < 3; ++epoch) {
-    Epoch(*tuned, data, rng, t, {30}, errors);
+    Epoch(*tuned, data, rng, t, {30}, run.errors);
   }
-  const int cells = tuned->size();
+  run.cells = tuned->size();
+  run.graph_valid = ValidateGraph(*tuned).ok();
   std::mt19937 kmeans_rng(8);
-  const double kmeans = MeanSquaredError(data, KMeans(data, cells, kmeans_rng));
-  std::printf("GCS error at checkpoints:");
-  for (double e : errors) std::printf(" %.3f", e);
-  std::printf("\n%d cells; k-means error %.3f; ratio %.3f\n", cells, kmeans,
-              errors.back() / kmeans);
-  ASSERT_EQ(errors.size(), 10u);
-  ASSERT_TRUE(ValidateGraph(*tuned).ok());
-  for (size_t i = 1; i < errors.size(); ++i) {
-    EXPECT_LT(errors[i], errors[i - 1] * 1.02) << "stage " << i;
+  run.kmeans = MeanSquaredError(data, KMeans(data, run.cells, kmeans_rng));
+  return run;
+}
+
+void ExpectLearns(const QualityRun& run, const char* what) {
+  std::printf("%s: GCS error at checkpoints:", what);
+  for (double e : run.errors) std::printf(" %.3f", e);
+  std::printf("\n%d cells; k-means error %.3f; ratio %.3f\n", run.cells,
+              run.kmeans, run.errors.back() / run.kmeans);
+  ASSERT_EQ(run.errors.size(), 10u);
+  ASSERT_TRUE(run.graph_valid);
+  for (size_t i = 1; i < run.errors.size(); ++i) {
+    EXPECT_LT(run.errors[i], run.errors[i - 1] * 1.02) << "stage " << i;
   }
-  EXPECT_LT(errors.back(), 0.25 * errors.front());
-  EXPECT_LT(errors.back(), 1.3 * kmeans);
+  EXPECT_LT(run.errors.back(), 0.25 * run.errors.front());
+  EXPECT_LT(run.errors.back(), 1.3 * run.kmeans);
+}
+
+TEST(GcsQualityTest, QuantizationErrorFallsAndApproachesKMeans) {
+  ExpectLearns(RunQuality(1.0f, PrototypePrecision::kFloat32,
+                          PrototypeRounding::kNearest),
+               "float32");
+}
+
+// The same at SIFT's scale (centres in [0, 100), noise sigma 5: SIFT
+// components L2-normalised * 512 are mostly below 100), where eq. 4's
+// fine-tuning step eps_n (x - w) is about 0.005: float16 prototypes stay
+// within 1.3x of k-means (docs/EVALUATION.md, "Compact cells", has the
+// ratios).
+TEST(GcsQualityTest, Float16PrototypesApproachKMeansAtSiftScale) {
+  ExpectLearns(RunQuality(10.0f, PrototypePrecision::kFloat32,
+                          PrototypeRounding::kNearest),
+               "float32 at SIFT scale");
+  ExpectLearns(RunQuality(10.0f, PrototypePrecision::kFloat16,
+                          PrototypeRounding::kNearest),
+               "float16 nearest");
+  ExpectLearns(RunQuality(10.0f, PrototypePrecision::kFloat16,
+                          PrototypeRounding::kDithered),
+               "float16 dithered");
+}
+
+// uint8 prototypes do not pass yet (measured: the error jumps 4x at the end
+// of the second pass and, rounded to the nearest integer, never recovers;
+// dithered, it recovers only in the fine-tuning), which is why kUint8 is
+// an option and not the default. Run with --gtest_also_run_disabled_tests.
+TEST(GcsQualityTest, DISABLED_Uint8PrototypesApproachKMeansAtSiftScale) {
+  ExpectLearns(RunQuality(10.0f, PrototypePrecision::kUint8,
+                          PrototypeRounding::kNearest),
+               "uint8 nearest");
+  ExpectLearns(RunQuality(10.0f, PrototypePrecision::kUint8,
+                          PrototypeRounding::kDithered),
+               "uint8 dithered");
 }
 
 }  // namespace

@@ -13,6 +13,7 @@
 #include "core/common/status_macros.h"
 #include "core/gcs/bmu_search.h"
 #include "core/gcs/gcs_validator.h"
+#include "core/gcs/prototype_rounding.h"
 
 namespace topomap::gcs {
 
@@ -199,6 +200,14 @@ int GrowingCellStructures::CreateCell(const float* prototype,
                                       const Eigen::Vector2d& position,
                                       int64_t timestamp) {
   const NodeId id(next_id_++);
+  Eigen::VectorXf rounded;
+  if (options_.precision != PrototypePrecision::kFloat32) {
+    rounded = Eigen::Map<const Eigen::VectorXf>(prototype, options_.dimension);
+    RoundPrototype(options_.precision, options_.rounding,
+                   DitherKey(id, timestamp), rounded.data(),
+                   options_.dimension);
+    prototype = rounded.data();
+  }
   const int slot = store_.Add(id, prototype);
   const size_t capacity = static_cast<size_t>(store_.matrix().rows());
   if (nodes_.size() < capacity) {
@@ -360,6 +369,14 @@ void GrowingCellStructures::MoveToward(int slot, const float* x, double rate,
   const float r = static_cast<float>(rate);
   Eigen::Map<Eigen::VectorXf> w(store_.mutable_row(slot), options_.dimension);
   w += r * (Eigen::Map<const Eigen::VectorXf>(x, options_.dimension) - w);
+  // The step is taken in float32, then the prototype goes back onto its
+  // grid (GcsOptions::precision); no unrounded copy is kept.
+  // The dither's key changes with the frame's timestamp, so that a cell
+  // moved by the same step from the same value in frame after frame does
+  // not round the same way every time.
+  RoundPrototype(options_.precision, options_.rounding,
+                 DitherKey(nodes_[slot].id, timestamp), w.data(),
+                 options_.dimension);
   nodes_[slot].last_update = timestamp;
   MarkChanged(slot);
   uint8_t& flags = move_flags_[slot];

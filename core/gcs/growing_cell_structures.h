@@ -106,6 +106,13 @@ namespace topomap::gcs {
 // counter_scale, stored), so a restored network continues bit for bit.
 // SignalCounter gives a cell's true counter.
 //
+// Prototype precision (GcsOptions::precision, docs/EVALUATION.md "Compact
+// cells"): every value a prototype takes (a new cell, eq. 4's step taken
+// in float32, eq. 5's midpoint) is rounded onto the float16 or uint8 grid
+// by RoundPrototype, a pure function of the cell, the frame's timestamp
+// and the values, so training stays deterministic. The store still holds
+// float32.
+//
 // Cell ids come from a counter, increase monotonically and are never
 // reused. Prototypes live in a dense slot matrix (PrototypeStore) for the
 // batched search; Node::prototype is a copy, up to date whenever Train is
