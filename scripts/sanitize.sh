@@ -9,7 +9,8 @@
 #       core/ and storage/, in build-tsan (absl::Mutex made visible to TSan
 #       by cmake/tsan_absl_mutex.cc; the script tests are not run)
 #   scripts/sanitize.sh thread-server [ctest -R regex]   TSan: an
-#       instrumented topomapd, server_test and the integration tests (each
+#       instrumented topomapd, server_test, web_test and the integration
+#       tests, the operator page's in headless Chromium included (each
 #       starts that topomapd, whose TSan report makes it exit non-zero,
 #       which the tests check), in build-tsan
 #   scripts/sanitize.sh all                        all three
@@ -40,7 +41,8 @@ server_tests=(topomapd server_test rpc_integration_test
   db_file_integration_test frame_run_integration_test
   read_only_db_integration_test perception_budget_integration_test
   watch_gap_integration_test watch_memory_integration_test
-  metrics_integration_test)
+  metrics_integration_test web_test web_integration_test topomap
+  console_integration_test)
 
 # Tests that are scripts, not GoogleTest binaries: they need the whole tree
 # (demo_line builds it), Docker or the installed packages.
