@@ -41,6 +41,14 @@ int PagePort(const std::string& log) {
 
 class WebTest : public ::testing::Test {
  protected:
+  // A clean stop, as in the other integration tests: an ASan, UBSan or
+  // TSan report in an instrumented topomapd (scripts/sanitize.sh) makes it
+  // exit non-zero, which the destructor's SIGKILL would hide. The client
+  // goes first, so the server's streams close.
+  void TearDown() override {
+    client_.reset();
+    if (server_ != nullptr) EXPECT_EQ(server_->Stop(), 0) << server_->Log();
+  }
   void StartServer(std::vector<std::string> extra = {},
                    std::string token = "") {
     std::vector<std::string> args = {"--http-listen", "127.0.0.1:0"};
