@@ -54,15 +54,6 @@ run() {
   # which no deployment installs, so it fails there by design.
   local sanitizer="$1" dir="$2" regex="$3"
   local exclude="NOT_BUILT|runtime_packages_test"
-  # Under ASan a /metrics scrape overflows the 100 KiB stack that Debian's
-  # libcivetweb (prometheus-cpp's HTTP server) gives its worker threads:
-  # ASan's vsnprintf interceptor under civetweb's own mg_printf, upstream
-  # civetweb/civetweb#1259 (and #1398, the 100 KB default). A stack
-  # overflow cannot be suppressed, so this one test is left out of the
-  # address run; it passes in the normal build.
-  if [[ "$sanitizer" == address ]]; then
-    exclude+="|^MetricsTest\.IngestMovesTheCountersAndGauges$"
-  fi
   shift 3
   # Thread mode builds some targets only; the script tests would build or
   # look for the rest.

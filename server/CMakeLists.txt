@@ -70,7 +70,7 @@ target_include_directories(topomap_server_lib PRIVATE
 target_link_libraries(topomap_server_lib PUBLIC
     topomap_engine topomap_proto topomap_health_proto topomap_common
     gRPC::grpc++ gRPC::grpc++_reflection spdlog::spdlog OpenSSL::Crypto
-    prometheus-cpp::pull nlohmann_json::nlohmann_json PkgConfig::HTTPLIB
+    prometheus-cpp::core nlohmann_json::nlohmann_json PkgConfig::HTTPLIB
     absl::status absl::statusor absl::strings)
 if(TOPOMAP_SERVER_WITH_STORAGE)
   target_link_libraries(topomap_server_lib PUBLIC topomap_storage)

@@ -1,8 +1,9 @@
 #include "server/server_metrics.h"
 
+#include <httplib.h>
+#include <sys/socket.h>
 #include <prometheus/collectable.h>
 #include <prometheus/counter.h>
-#include <prometheus/exposer.h>
 #include <prometheus/family.h>
 #include <prometheus/histogram.h>
 #include <prometheus/metric_family.h>
@@ -12,7 +13,9 @@
 #include <exception>
 #include <filesystem>
 #include <map>
+#include <thread>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "core/engine/map_engine.h"
 
@@ -207,23 +210,64 @@ ServerMetrics::ServerMetrics(MetricsSources sources)
       families_(std::make_unique<Families>(*registry_)),
       state_(std::make_shared<StateCollector>(std::move(sources))) {}
 
+struct ServerMetrics::Endpoint {
+  httplib::Server http;
+  std::thread listener;
+};
+
 ServerMetrics::~ServerMetrics() {
-  exposer_.reset();  // no scrape runs past this point
+  // No scrape runs past this point: stop() returns once the listener has
+  // finished its connections.
+  if (endpoint_ != nullptr && endpoint_->listener.joinable()) {
+    endpoint_->http.stop();
+    endpoint_->listener.join();
+  }
 }
 
 absl::Status ServerMetrics::Listen(const std::string& listen) {
-  try {
-    // civetweb: two workers are plenty for a scraper or two.
-    exposer_ = std::make_unique<prometheus::Exposer>(listen, 2);
-  } catch (const std::exception& e) {
+  const auto refused = [&listen](const char* why) {
     return absl::UnavailableError(absl::StrCat(
-        "--metrics-listen ", listen, ": cannot listen (", e.what(),
+        "--metrics-listen ", listen, ": cannot listen (", why,
         "); is the port in use, or not an address of this machine?"));
+  };
+  const size_t colon = listen.rfind(':');
+  int port = 0;
+  if (colon == std::string::npos ||
+      !absl::SimpleAtoi(listen.substr(colon + 1), &port) || port < 0 ||
+      port > 65535) {
+    return refused("not HOST:PORT");
   }
-  exposer_->RegisterCollectable(registry_);
-  exposer_->RegisterCollectable(state_);
-  const std::vector<int> ports = exposer_->GetListeningPorts();
-  port_ = ports.empty() ? 0 : ports.front();
+  std::string host = listen.substr(0, colon);
+  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+  }
+  auto endpoint = std::make_unique<Endpoint>();
+  // SO_REUSEADDR only: cpp-httplib's default adds SO_REUSEPORT, with which
+  // a second server would bind a port in use and share it silently.
+  endpoint->http.set_socket_options([](socket_t sock) {
+    int yes = 1;
+    setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
+  });
+  // Two workers are plenty for a scraper or two.
+  endpoint->http.new_task_queue = [] { return new httplib::ThreadPool(2); };
+  endpoint->http.Get(
+      "/metrics", [this](const httplib::Request&, httplib::Response& res) {
+        res.set_content(Text(), "text/plain; version=0.0.4; charset=utf-8");
+      });
+  if (port == 0) {
+    port = endpoint->http.bind_to_any_port(host);
+  } else if (!endpoint->http.bind_to_port(host, port)) {
+    port = -1;
+  }
+  if (port <= 0) return refused("the address cannot be bound");
+  Endpoint& e = *endpoint;
+  e.listener = std::thread([&e] { e.http.listen_after_bind(); });
+  // stop() is a no-op until listening has begun: wait for it.
+  while (!e.http.is_running()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  endpoint_ = std::move(endpoint);
+  port_ = port;
   return absl::OkStatus();
 }
 

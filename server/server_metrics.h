@@ -13,7 +13,6 @@
 #include "core/engine/engine_types.h"
 
 namespace prometheus {
-class Exposer;
 class Registry;
 }  // namespace prometheus
 
@@ -34,8 +33,13 @@ struct MetricsSources {
   std::string db_path;            // its size (with -wal) in bytes
 };
 
-// topomapd's Prometheus metrics (prometheus-cpp), served over HTTP at
-// /metrics on --metrics-listen. docs/METRICS.md lists every series.
+// topomapd's Prometheus metrics (prometheus-cpp's registry and text
+// format), served over HTTP at /metrics on --metrics-listen by
+// cpp-httplib. Not by prometheus-cpp's own exposer: Debian's civetweb under
+// it gives its workers a fixed 100 KiB stack, from which glibc also takes
+// every library's static TLS (glog's and metis' 60 KB, through Ceres), and
+// a scrape overflowed what was left once libpqxx added 4 KB more.
+// docs/METRICS.md lists every series.
 //
 // Counters and histograms are fed by the rpc interceptor
 // (rpc_metrics_interceptor.h), the ingest path and the store (timed_store.h);
@@ -80,7 +84,9 @@ class ServerMetrics {
   std::shared_ptr<prometheus::Registry> registry_;
   std::unique_ptr<Families> families_;
   std::shared_ptr<StateCollector> state_;
-  std::unique_ptr<prometheus::Exposer> exposer_;
+  // The /metrics endpoint (cpp-httplib), and the thread that runs it.
+  struct Endpoint;
+  std::unique_ptr<Endpoint> endpoint_;
   int port_ = 0;
 };
 

@@ -41,43 +41,56 @@ void AddLookAlike(gcs::GcsState& state, const Eigen::Vector2d& shift) {
   state.next_id = 2 * offset;
 }
 
+constexpr int kFrames = 6;
+
+// A surveyor's first kFrames frames of a loop over a synthetic seabed,
+// laid into a new map with `options`: `seen` holds the frames' perceptions,
+// placed by a pose prior on the first frame (or on every frame, `priors`).
+void Survey(const MapOptions& options, bool priors,
+            std::unique_ptr<MapState>* state, std::vector<Perception>* seen,
+            std::vector<Pose2d>* truth) {
+  cv::setNumThreads(1);
+  testing::SeabedOptions seabed_options;
+  seabed_options.width_px = 2048;
+  seabed_options.height_px = 2048;
+  seabed_options.metres_per_pixel = kMpp;
+  seabed_options.data_dir = TOPOMAP_OPENCV_DATA_DIR;
+  auto seabed = testing::SyntheticSeabed::Create(seabed_options);
+  ASSERT_TRUE(seabed.ok()) << seabed.status();
+  auto created = MapState::Create(MapId("local"), options);
+  ASSERT_TRUE(created.ok()) << created.status();
+  *state = *std::move(created);
+  ASSERT_TRUE((*state)
+                  ->AddSensor(SensorConfig::Camera(SensorId("cam"), Camera()))
+                  .ok());
+  *truth = testing::LoopTrajectory({5.0, 5.0}, 1.5, 100, 1);
+  for (int k = 0; k < kFrames; ++k) {
+    SensorObservation obs;
+    obs.sensor = SensorId("cam");
+    obs.image = testing::EncodePng(seabed->Render((*truth)[k], Camera()));
+    auto p = (*state)->sensor(SensorId("cam"))->pipeline->Perceive(obs);
+    ASSERT_TRUE(p.ok()) << p.status();
+    seen->push_back(*std::move(p));
+  }
+  for (int k = 0; k < kFrames; ++k) {
+    FrameInput f = Frame("surveyor", k);
+    if (k == 0 || priors) f.pose_prior = (*truth)[k];
+    ASSERT_TRUE((*state)->Apply(f, {(*seen)[k]}, nullptr).ok());
+  }
+}
+
 // With an exact copy of the map 60 m away, a global search finds every
 // descriptor's cell twice, and the old search took the copy: the tracked
 // vehicle was relocalised 60 m away (kRelocalized) and trained the copy.
 // The local search only sees the cells around the vehicle, which keep it
 // where it is.
 TEST(MapStateLocalSearchTest, ALookAlikeFarAwayDoesNotHideTheCellsNearby) {
-  cv::setNumThreads(1);
-  testing::SeabedOptions options;
-  options.width_px = 2048;
-  options.height_px = 2048;
-  options.metres_per_pixel = kMpp;
-  options.data_dir = TOPOMAP_OPENCV_DATA_DIR;
-  auto seabed = testing::SyntheticSeabed::Create(options);
-  ASSERT_TRUE(seabed.ok()) << seabed.status();
-  auto state = MapState::Create(MapId("local"), MapOptions());
-  ASSERT_TRUE(state.ok()) << state.status();
-  ASSERT_TRUE((*state)
-                  ->AddSensor(SensorConfig::Camera(SensorId("cam"), Camera()))
-                  .ok());
-  const std::vector<Pose2d> truth =
-      testing::LoopTrajectory({5.0, 5.0}, 1.5, 100, 1);
-  constexpr int kFrames = 6;
+  std::unique_ptr<MapState> state;
   std::vector<Perception> seen;
-  for (int k = 0; k < kFrames; ++k) {
-    SensorObservation obs;
-    obs.sensor = SensorId("cam");
-    obs.image = testing::EncodePng(seabed->Render(truth[k], Camera()));
-    auto p = (*state)->sensor(SensorId("cam"))->pipeline->Perceive(obs);
-    ASSERT_TRUE(p.ok()) << p.status();
-    seen.push_back(*std::move(p));
-  }
-  for (int k = 0; k < kFrames; ++k) {
-    FrameInput f = Frame("surveyor", k);
-    if (k == 0) f.pose_prior = truth[0];
-    ASSERT_TRUE((*state)->Apply(f, {seen[k]}, nullptr).ok());
-  }
-  MapSnapshot snapshot = (*state)->Export();
+  std::vector<Pose2d> truth;
+  Survey(MapOptions(), /*priors=*/false, &state, &seen, &truth);
+  ASSERT_FALSE(HasFatalFailure());
+  MapSnapshot snapshot = state->Export();
   AddLookAlike(snapshot.sensors[0].gcs, {60.0, 0.0});
   auto copied = MapState::FromSnapshot(snapshot);
   ASSERT_TRUE(copied.ok()) << copied.status();
@@ -122,38 +135,13 @@ TEST(MapStateLocalSearchTest, ALookAlikeFarAwayDoesNotHideTheCellsNearby) {
 // its own track, and the refusals are counted toward being lost.
 TEST(MapStateLocalSearchTest,
      ATrackedVehicleIsNotMovedOntoALookAlikeBeyondItsGate) {
-  cv::setNumThreads(1);
-  testing::SeabedOptions options;
-  options.width_px = 2048;
-  options.height_px = 2048;
-  options.metres_per_pixel = kMpp;
-  options.data_dir = TOPOMAP_OPENCV_DATA_DIR;
-  auto seabed = testing::SyntheticSeabed::Create(options);
-  ASSERT_TRUE(seabed.ok()) << seabed.status();
   MapOptions map_options;
   map_options.pose_prior_sigma_m = 0.5;
-  auto state = MapState::Create(MapId("local"), map_options);
-  ASSERT_TRUE(state.ok()) << state.status();
-  ASSERT_TRUE((*state)
-                  ->AddSensor(SensorConfig::Camera(SensorId("cam"), Camera()))
-                  .ok());
-  const std::vector<Pose2d> truth =
-      testing::LoopTrajectory({5.0, 5.0}, 1.5, 100, 1);
-  constexpr int kFrames = 6;
+  std::unique_ptr<MapState> state;
   std::vector<Perception> seen;
-  for (int k = 0; k < kFrames; ++k) {
-    SensorObservation obs;
-    obs.sensor = SensorId("cam");
-    obs.image = testing::EncodePng(seabed->Render(truth[k], Camera()));
-    auto p = (*state)->sensor(SensorId("cam"))->pipeline->Perceive(obs);
-    ASSERT_TRUE(p.ok()) << p.status();
-    seen.push_back(*std::move(p));
-  }
-  for (int k = 0; k < kFrames; ++k) {
-    FrameInput f = Frame("surveyor", k);
-    f.pose_prior = truth[k];
-    ASSERT_TRUE((*state)->Apply(f, {seen[k]}, nullptr).ok());
-  }
+  std::vector<Pose2d> truth;
+  Survey(map_options, /*priors=*/true, &state, &seen, &truth);
+  ASSERT_FALSE(HasFatalFailure());
   // The second vehicle sees the same images 2.5 m away (1.6 footprints).
   const Pose2d shift{2.5, 0.0, 0.0};
   auto shifted = [&](int k) {
@@ -163,7 +151,7 @@ TEST(MapStateLocalSearchTest,
   for (int k = 0; k < 4; ++k) {
     FrameInput f = Frame("twin", k);
     if (k == 0) f.pose_prior = shifted(0);
-    auto r = (*state)->Apply(f, {seen[k]}, nullptr);
+    auto r = state->Apply(f, {seen[k]}, nullptr);
     ASSERT_TRUE(r.ok()) << r.status();
     EXPECT_NE(r->tracking, TrackingState::kRelocalized) << k;
     EXPECT_FALSE(r->localized) << k;
