@@ -332,6 +332,25 @@ TEST_F(WebTest, WithTokensEveryHttpRequestNeedsAReadToken) {
   EXPECT_EQ(s.value("vehicles", ""), "auv1") << s;
 }
 
+// A second topomapd asking for the page's port while another serves it is
+// refused at start: cpp-httplib's default socket options (SO_REUSEPORT)
+// let the second one bind it too and share the connections silently.
+TEST_F(WebTest, ASecondServerOnTheSamePagePortFailsToStart) {
+  StartServer();
+  ASSERT_FALSE(HasFatalFailure());
+  char tmpl[] = "/tmp/topomap-web-busy-XXXXXX";
+  ASSERT_NE(mkdtemp(tmpl), nullptr);
+  const std::string dir = tmpl;
+  const std::string page = "127.0.0.1:" + std::to_string(port_);
+  const ExitResult r =
+      RunTopomapd({"--listen", "127.0.0.1:0", "--db", dir + "/topomap.db",
+                   "--http-listen", page});
+  EXPECT_NE(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("cannot listen on " + page), std::string::npos)
+      << r.output;
+  std::filesystem::remove_all(dir);
+}
+
 TEST(WebStartTest, NonLoopbackHttpListenWithoutTokensIsRefused) {
   char tmpl[] = "/tmp/topomap-web-refuse-XXXXXX";
   ASSERT_NE(mkdtemp(tmpl), nullptr);

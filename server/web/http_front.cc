@@ -1,5 +1,7 @@
 #include "server/web/http_front.h"
 
+#include <sys/socket.h>
+
 #include <atomic>
 #include <optional>
 #include <string_view>
@@ -147,6 +149,12 @@ absl::Status HttpFrontOptions::Validate() const {
 }
 
 void HttpFront::Impl::Routes() {
+  // SO_REUSEADDR only: cpp-httplib's default adds SO_REUSEPORT, with which
+  // a second server would bind a port in use and share it silently.
+  http.set_socket_options([](socket_t sock) {
+    int yes = 1;
+    setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
+  });
   http.new_task_queue = [n = options.threads] {
     return new httplib::ThreadPool(n);
   };
