@@ -1,7 +1,6 @@
 #include "server/server_metrics.h"
 
 #include <httplib.h>
-#include <sys/socket.h>
 #include <prometheus/collectable.h>
 #include <prometheus/counter.h>
 #include <prometheus/family.h>
@@ -9,6 +8,7 @@
 #include <prometheus/metric_family.h>
 #include <prometheus/registry.h>
 #include <prometheus/text_serializer.h>
+#include <sys/socket.h>
 
 #include <exception>
 #include <filesystem>

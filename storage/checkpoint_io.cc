@@ -9,6 +9,8 @@
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
 #include "storage/blob_codec.h"
+#include "storage/frame_log.h"
+#include "storage/options_codec.h"
 #include "storage/pg_db.h"
 #include "storage/sqlite_db.h"
 
@@ -840,6 +842,60 @@ absl::StatusOr<engine::MapSnapshot> ReadSnapshotRows(
   return snap;
 }
 
+// The map's options and sensors, its checkpoint and the frames after it.
+template <typename Db>
+absl::StatusOr<engine::StoredMap> ReadStoredMap(Db& db, const MapId& map_id) {
+  engine::StoredMap map;
+  map.id = map_id;
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        auto s, db.Cached("SELECT options FROM maps WHERE id = ?"));
+    s->Bind(1, map_id.value());
+    TOPOMAP_ASSIGN_OR_RETURN(const bool found, s->Step());
+    if (!found)
+      return absl::NotFoundError(absl::StrCat("no map ", map_id.value()));
+    absl::StatusOr<engine::MapOptions> options =
+        DecodeMapOptions(s->ColumnText(0));
+    if (!options.ok()) {
+      return absl::DataLossError(absl::StrCat(
+          "options of map ", map_id.value(), ": ", options.status().message()));
+    }
+    map.options = *options;
+  }
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        auto s, db.Cached("SELECT id, config FROM sensors WHERE map = ? "
+                          "ORDER BY ordinal"));
+    s->Bind(1, map_id.value());
+    while (true) {
+      TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
+      if (!row) break;
+      absl::StatusOr<engine::SensorConfig> config =
+          DecodeSensorConfig(s->ColumnText(1));
+      if (!config.ok()) {
+        return absl::DataLossError(absl::StrCat("config of sensor ",
+                                                s->ColumnText(0), ": ",
+                                                config.status().message()));
+      }
+      config->id = SensorId(s->ColumnText(0));
+      map.sensors.push_back(*std::move(config));
+    }
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(const std::optional<CheckpointRow> row,
+                           ReadCheckpointRow(db, map_id));
+  if (row.has_value()) {
+    TOPOMAP_ASSIGN_OR_RETURN(
+        map.checkpoint,
+        ReadSnapshotRows(db, map_id, map.options, map.sensors, *row));
+    map.checkpoint_log_id = row->through_log_id;
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(map.history,
+                           ReadHistory(db, map_id, map.checkpoint_log_id));
+  TOPOMAP_ASSIGN_OR_RETURN(map.replay,
+                           ReadReplay(db, map_id, map.checkpoint_log_id));
+  return map;
+}
+
 // The two connection types the row code runs on.
 #define TOPOMAP_CHECKPOINT_IO_INSTANTIATE(Db)                                  \
   template absl::Status WriteSnapshotRows<Db>(Db&, const engine::MapSnapshot&, \
@@ -850,7 +906,9 @@ absl::StatusOr<engine::MapSnapshot> ReadSnapshotRows(
       Db&, const MapId&);                                                      \
   template absl::StatusOr<engine::MapSnapshot> ReadSnapshotRows<Db>(           \
       Db&, const MapId&, const engine::MapOptions&,                            \
-      const std::vector<engine::SensorConfig>&, const CheckpointRow&);
+      const std::vector<engine::SensorConfig>&, const CheckpointRow&);         \
+  template absl::StatusOr<engine::StoredMap> ReadStoredMap<Db>(Db&,            \
+                                                               const MapId&);
 TOPOMAP_CHECKPOINT_IO_INSTANTIATE(Database)
 TOPOMAP_CHECKPOINT_IO_INSTANTIATE(PgDatabase)
 #undef TOPOMAP_CHECKPOINT_IO_INSTANTIATE

@@ -7,6 +7,7 @@
 
 #include "absl/status/statusor.h"
 #include "core/engine/map_snapshot.h"
+#include "core/engine/map_store.h"
 #include "storage/sqlite_db.h"
 
 namespace topomap::storage {
@@ -44,6 +45,13 @@ struct CheckpointRow {
   int64_t next_place_id = 1;
   int64_t written_at_us = 0;
 };
+
+// What MapStore::LoadMap returns for `map_id`: its options and sensors
+// (NotFound for no such map, DataLoss for a bad stored option), its
+// checkpoint (ReadSnapshotRows) and the frames logged after it. Call inside
+// one read transaction.
+template <typename Db>
+absl::StatusOr<engine::StoredMap> ReadStoredMap(Db& db, const MapId& map_id);
 
 // The checkpoint row of `map`, or nullopt when it has none.
 template <typename Db>

@@ -339,55 +339,7 @@ absl::StatusOr<engine::StoredMap> SqliteStore::LoadMap(const MapId& id) {
 }
 
 absl::StatusOr<engine::StoredMap> SqliteStore::LoadMapLocked(const MapId& id) {
-  engine::StoredMap map;
-  map.id = id;
-  {
-    TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement s, db_.Cached("SELECT options FROM maps WHERE id = ?"));
-    s->Bind(1, id.value());
-    TOPOMAP_ASSIGN_OR_RETURN(const bool found, s->Step());
-    if (!found) return absl::NotFoundError(absl::StrCat("no map ", id.value()));
-    absl::StatusOr<engine::MapOptions> options =
-        DecodeMapOptions(s->ColumnText(0));
-    if (!options.ok()) {
-      return absl::DataLossError(absl::StrCat(
-          "options of map ", id.value(), ": ", options.status().message()));
-    }
-    map.options = *options;
-  }
-  {
-    TOPOMAP_ASSIGN_OR_RETURN(
-        ScopedStatement s,
-        db_.Cached("SELECT id, config FROM sensors WHERE map = ? "
-                   "ORDER BY ordinal"));
-    s->Bind(1, id.value());
-    while (true) {
-      TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
-      if (!row) break;
-      absl::StatusOr<engine::SensorConfig> config =
-          DecodeSensorConfig(s->ColumnText(1));
-      if (!config.ok()) {
-        return absl::DataLossError(absl::StrCat("config of sensor ",
-                                                s->ColumnText(0), ": ",
-                                                config.status().message()));
-      }
-      config->id = SensorId(s->ColumnText(0));
-      map.sensors.push_back(*std::move(config));
-    }
-  }
-  TOPOMAP_ASSIGN_OR_RETURN(const std::optional<CheckpointRow> row,
-                           ReadCheckpointRow(db_, id));
-  if (row.has_value()) {
-    TOPOMAP_ASSIGN_OR_RETURN(
-        map.checkpoint,
-        ReadSnapshotRows(db_, id, map.options, map.sensors, *row));
-    map.checkpoint_log_id = row->through_log_id;
-  }
-  TOPOMAP_ASSIGN_OR_RETURN(map.history,
-                           ReadHistory(db_, id, map.checkpoint_log_id));
-  TOPOMAP_ASSIGN_OR_RETURN(map.replay,
-                           ReadReplay(db_, id, map.checkpoint_log_id));
-  return map;
+  return ReadStoredMap(db_, id);
 }
 
 absl::Status SqliteStore::Backup(const std::string& destination_path) {
