@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The deployment pieces outside a container (issue 17 item 5):
 #  * `cmake --install` puts topomapd and topomap in PREFIX/bin, and both
-#    answer --version with the project's version;
+#    answer --version with the project's version, and the Python package
+#    in PREFIX/lib/python3.N/dist-packages, from where it imports;
 #  * docker/topomapd-entrypoint.sh refuses the container's 0.0.0.0 without
 #    tokens, starts with TOPOMAP_ALLOW_INSECURE=1 or with a tokens secret;
 #  * docker/topomap-console.sh (the compose health check, vehicle and
@@ -28,6 +29,11 @@ for b in topomapd topomap; do
   got="$("$work/prefix/bin/$b" --version)"
   [[ "$got" == "$b $version" ]] || fail "$b --version printed '$got', want '$b $version'"
 done
+# The Python package beside them, importable by Debian's python3 from there.
+py_dir="$(echo "$work"/prefix/lib/python3.*/dist-packages)"
+[[ -f "$py_dir/topomap/__init__.py" ]] || fail "cmake --install did not install the Python package"
+PYTHONPATH="$py_dir" /usr/bin/python3 -c 'import topomap, grpc_health.v1.health_pb2_grpc; topomap.Client' \
+  || fail "the installed Python package does not import"
 topomapd="$work/prefix/bin/topomapd"
 topomap="$work/prefix/bin/topomap"
 

@@ -37,3 +37,17 @@ if(TOPOMAP_BUILD_TESTS)
       TIMEOUT 300 LABELS integration
       ENVIRONMENT "PYTHONPATH=${_py_out};PYTHONDONTWRITEBYTECODE=1")
 endif()
+
+# cmake --install: the package into PREFIX/lib/python3.N/dist-packages, the
+# folder Debian's /usr/bin/python3 reads for its prefix (for the default
+# prefix /usr/local, /usr/local/lib/python3.11/dist-packages is on its
+# path). OPTIONAL: a build of the binaries alone (the Dockerfile's) has no
+# package to install.
+execute_process(
+    COMMAND /usr/bin/python3 -c
+            "import sys; print('%d.%d' % sys.version_info[:2])"
+    OUTPUT_VARIABLE _py_version OUTPUT_STRIP_TRAILING_WHITESPACE)
+set(TOPOMAP_PYTHON_INSTALL_DIR "lib/python${_py_version}/dist-packages"
+    CACHE STRING "Where cmake --install puts the Python package (under the prefix)")
+install(DIRECTORY ${_py_out}/ DESTINATION ${TOPOMAP_PYTHON_INSTALL_DIR}
+        OPTIONAL PATTERN __pycache__ EXCLUDE)
