@@ -80,11 +80,14 @@ class Scenario {
     // the same order and the frames stay continuous for the odometry.
     int loops = 3;
     int vehicles = 2;  // kCrossing
-    // kLawnmower: the lanes' length (shortened to fit the seabed) and the
-    // distance between consecutive frames along the path, metres. The lanes
-    // are 0.8 m apart: a third of the 1.2 m footprint overlaps.
+    // kLawnmower: the lanes' length (shortened to fit the seabed), the
+    // distance between consecutive frames along the path, the number of
+    // lanes and the distance between them, metres. 0.8 m: a third of the
+    // 1.2 m footprint (metres_per_pixel 0.005) overlaps the lane before.
     double lane_length_m = 4.0;
     double step_m = 0.03;
+    int lanes = 4;
+    double lane_spacing_m = 0.8;
     int image_width = 320;  // 320 x 240 or 640 x 480
     int level = 0;          // WaterConditions::Level
     uint32_t seed = 1;

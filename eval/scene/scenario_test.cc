@@ -1,5 +1,6 @@
 #include "eval/scene/scenario.h"
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -129,6 +130,37 @@ TEST(ScenarioTest, RejectsASurveyStepTheOdometryCannotFollow) {
   }
   Scenario::Options o = Survey(0.1);
   o.lane_length_m = 0.0;
+  EXPECT_EQ(Scenario::Create(o).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+// Scenario::Options::lanes and lane_spacing_m (the long survey of
+// bench/long_survey_bench): as many lanes as asked, that far apart, and a
+// survey wider than the seabed is refused with the numbers.
+TEST(ScenarioTest, SurveyHasTheLanesAskedFor) {
+  Scenario::Options o = Survey(0.1);
+  o.loops = 1;
+  o.lanes = 6;
+  o.lane_spacing_m = 1.1;
+  o.seabed_side_m = 10.0;  // room for 5 x 1.1 m plus the margins
+  auto s = Scenario::Create(o);
+  ASSERT_TRUE(s.ok()) << s.status();
+  const VehicleTrack& t = (*s)->vehicles()[0];
+  std::map<int, double> lane_y;
+  for (int i = 0; i < t.frames(); ++i) {
+    if (t.lane[i] >= 0) lane_y.emplace(t.lane[i], t.poses[i].y);
+  }
+  ASSERT_EQ(lane_y.size(), 6u);
+  for (const auto& [lane, y] : lane_y) {
+    EXPECT_NEAR(y - lane_y[0], 1.1 * lane, 1e-9) << lane;
+  }
+
+  o.lanes = 12;  // 12.1 m of lanes on a 10 m seabed
+  auto wide = Scenario::Create(o);
+  ASSERT_FALSE(wide.ok());
+  EXPECT_EQ(wide.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(wide.status().message(), ::testing::HasSubstr("12 lanes"));
+  o.lanes = 0;
   EXPECT_EQ(Scenario::Create(o).status().code(),
             absl::StatusCode::kInvalidArgument);
 }
