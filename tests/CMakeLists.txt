@@ -95,6 +95,13 @@ if(TARGET topomap)
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/demo_test.sh
                    $<TARGET_FILE:topomapd> ${CMAKE_BINARY_DIR})
   set_tests_properties(demo_line PROPERTIES TIMEOUT 300 LABELS integration)
+  # The README's console session, command by command, against the real
+  # server on the frames scripts/make_readme_frames.py writes.
+  add_test(NAME readme_session
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/readme_session_test.py
+                   $<TARGET_FILE:topomapd> $<TARGET_FILE:topomap>
+                   ${CMAKE_SOURCE_DIR})
+  set_tests_properties(readme_session PROPERTIES TIMEOUT 300 LABELS integration)
 endif()
 # topomapd on PostgreSQL (--db postgresql://...): a PostgreSQL server of the
 # test's own (storage/pg_test_server.h).
