@@ -15,7 +15,11 @@
 // the share of the block's frames that were localised, and the mean
 // position error of the corrected pose against the truth. --csv writes the
 // same rows; bench/plot_long_survey.py draws them (docs/EVALUATION.md,
-// "A long survey").
+// "A long survey"). The server runs with --metrics-listen, and each row also
+// says where the server's time went, from its histograms: milliseconds per
+// frame of perception, apply (under the map's write lock) and store (the
+// frame's commit), and the checkpoints written in the block with their
+// total seconds.
 //
 //   build/bench/long_survey_bench --csv long_survey.csv
 //   build/bench/long_survey_bench --frames 2000 --every 250   # a short run
@@ -30,6 +34,7 @@
 #include <cstdio>
 #include <deque>
 #include <fstream>
+#include <map>
 #include <mutex>
 #include <optional>
 #include <sstream>
@@ -42,6 +47,10 @@
 #include "eval/scene/scenario.h"
 #include "eval/service_runner.h"
 #include "tests/server_process.h"
+
+// Last: cpp-httplib includes <resolv.h>, whose `_res` macro breaks Eigen's
+// headers (a parameter of that name) when they come after it.
+#include <httplib.h>
 
 namespace topomap {
 namespace {
@@ -82,6 +91,40 @@ double ProcessRssMiB(pid_t pid) {
     in.ignore(1 << 12, '\n');
   }
   return -1.0;
+}
+
+// The sums of the server's histograms that say where a frame's time went
+// (its --metrics-listen endpoint, docs/SERVER.md "Metrics"): per stage of
+// the map's frames (perception, apply, store) and per checkpoint write.
+struct ServerTimes {
+  std::map<std::string, double> stage_s;  // by stage
+  double checkpoint_s = 0;
+  double checkpoints = 0;
+};
+
+ServerTimes ScrapeTimes(httplib::Client& http) {
+  ServerTimes t;
+  auto res = http.Get("/metrics");
+  if (!res || res->status != 200) return t;
+  std::istringstream in(res->body);
+  std::string line;
+  const std::string stage_key = "topomap_frame_stage_seconds_sum{";
+  while (std::getline(in, line)) {
+    const size_t space = line.rfind(' ');
+    if (line.empty() || line[0] == '#' || space == std::string::npos) continue;
+    const double value = std::stod(line.substr(space + 1));
+    if (line.rfind(stage_key, 0) == 0) {
+      const size_t at = line.find("stage=\"");
+      if (at == std::string::npos) continue;
+      const size_t end = line.find('"', at + 7);
+      t.stage_s[line.substr(at + 7, end - at - 7)] += value;
+    } else if (line.rfind("topomap_checkpoint_seconds_sum", 0) == 0) {
+      t.checkpoint_s = value;
+    } else if (line.rfind("topomap_checkpoint_seconds_count", 0) == 0) {
+      t.checkpoints = value;
+    }
+  }
+  return t;
 }
 
 // A bounded queue of rendered frames between the renderer and the sender.
@@ -175,7 +218,11 @@ int Run(int argc, char** argv) {
               std::chrono::duration<double>(Clock::now() - made).count(),
               std::thread::hardware_concurrency());
 
-  auto server = tests::ServerProcess::Start();
+  const int metrics_port = tests::FreePort();
+  tests::ServerProcess::Options server_options;
+  server_options.args = {"--metrics-listen",
+                         absl::StrCat("127.0.0.1:", metrics_port)};
+  auto server = tests::ServerProcess::Start(server_options);
   if (!server.ok()) {
     std::fprintf(stderr, "topomapd: %s\n", server.status().ToString().c_str());
     return 1;
@@ -227,13 +274,18 @@ int Run(int argc, char** argv) {
   if (out != nullptr) {
     std::fprintf(out,
                  "frames,frames_per_s,latency_p50_ms,latency_p99_ms,latency_"
-                 "max_ms,server_cpu_ms_per_frame,server_rss_mib,cells,places,"
+                 "max_ms,server_cpu_ms_per_frame,perception_ms,apply_ms,store_"
+                 "ms,checkpoints,checkpoint_s,server_rss_mib,cells,places,"
                  "localized_share,mean_error_m,loops_accepted\n");
   }
-  std::printf("%7s %8s %8s %8s %8s %9s %8s %9s %7s %6s %7s %6s\n", "frames",
-              "frames/s", "p50 ms", "p99 ms", "max ms", "cpu ms/f", "rss MiB",
-              "cells", "places", "loc %", "err m", "loops");
+  std::printf(
+      "%7s %8s %8s %8s %8s %9s %7s %7s %7s %4s %7s %8s %9s %7s %6s %7s %6s\n",
+      "frames", "frames/s", "p50 ms", "p99 ms", "max ms", "cpu ms/f", "perc",
+      "apply", "store", "ckpt", "ckpt s", "rss MiB", "cells", "places", "loc %",
+      "err m", "loops");
   const pid_t pid = (*server)->pid();
+  httplib::Client http("127.0.0.1", metrics_port);
+  ServerTimes times_before = ScrapeTimes(http);
   Block block;
   Clock::time_point started = Clock::now();
   double cpu_before = ProcessCpuSeconds(pid);
@@ -256,6 +308,15 @@ int Run(int argc, char** argv) {
                                     r->corrected_pose().y() - track.poses[i].y);
     if (block.frames == every || i + 1 == total) {
       const double cpu_now = ProcessCpuSeconds(pid);
+      const ServerTimes times = ScrapeTimes(http);
+      // Milliseconds the block's frames spent in `stage`, summed.
+      auto stage_ms = [&](const std::string& stage) {
+        auto sum = [&](const ServerTimes& t) {
+          auto it = t.stage_s.find(stage);
+          return it == t.stage_s.end() ? 0.0 : it->second;
+        };
+        return 1000.0 * (sum(times) - sum(times_before));
+      };
       if (auto d = client.DescribeMap(map_id); d.ok()) {
         block.cells = d->nodes();
         block.places = d->places();
@@ -273,18 +334,29 @@ int Run(int argc, char** argv) {
       const double p50 = Percentile(block.latency_ms, 0.5);
       const double p99 = Percentile(block.latency_ms, 0.99);
       const double max = Percentile(block.latency_ms, 1.0);
+      const double perception = stage_ms("perception") / block.frames;
+      const double apply = stage_ms("apply") / block.frames;
+      const double store = stage_ms("store") / block.frames;
+      const double checkpoints = times.checkpoints - times_before.checkpoints;
+      const double checkpoint_s =
+          times.checkpoint_s - times_before.checkpoint_s;
+      times_before = times;
       std::printf(
-          "%7d %8.1f %8.1f %8.1f %8.1f %9.1f %8.0f %9lld %7lld %6.1f %7.3f "
-          "%6lld\n",
-          block.end_frame, fps, p50, p99, max, cpu_ms, block.rss_mib,
+          "%7d %8.1f %8.1f %8.1f %8.1f %9.1f %7.1f %7.1f %7.1f %4.0f %7.1f "
+          "%8.0f %9lld %7lld %6.1f %7.3f %6lld\n",
+          block.end_frame, fps, p50, p99, max, cpu_ms, perception, apply, store,
+          checkpoints, checkpoint_s, block.rss_mib,
           static_cast<long long>(block.cells),
           static_cast<long long>(block.places), loc, err,
           static_cast<long long>(block.loops));
       std::fflush(stdout);
       if (out != nullptr) {
         std::fprintf(
-            out, "%d,%.3f,%.2f,%.2f,%.2f,%.2f,%.1f,%lld,%lld,%.4f,%.4f,%lld\n",
-            block.end_frame, fps, p50, p99, max, cpu_ms, block.rss_mib,
+            out,
+            "%d,%.3f,%.2f,%.2f,%.2f,%.2f,%.2f,%.2f,%.2f,%.0f,%.2f,%.1f,%lld,"
+            "%lld,%.4f,%.4f,%lld\n",
+            block.end_frame, fps, p50, p99, max, cpu_ms, perception, apply,
+            store, checkpoints, checkpoint_s, block.rss_mib,
             static_cast<long long>(block.cells),
             static_cast<long long>(block.places), loc / 100.0, err,
             static_cast<long long>(block.loops));
