@@ -104,6 +104,21 @@ class MapEngine {
   // store.
   absl::StatusOr<OpenSummary> Open();
 
+  // Loads one map of the store (its checkpoint, then the frames logged
+  // after it, replayed), as Open() does for every map: for a server that
+  // serves only some of the store's maps (a replica that took the map's
+  // lease, server/map_ownership.h). AlreadyExists when the map is loaded
+  // already; NotFound when the store does not hold it; FailedPrecondition
+  // without a store; the store's status, or the reason the map does not
+  // load (then nothing is loaded). Thread-safe; a concurrent call for the
+  // same map gets AlreadyExists or the map.
+  absl::Status LoadMap(const MapId& id);
+  // Forgets a loaded map without touching the store (a replica that lost
+  // the map's lease): the write in flight finishes first, then calls find
+  // NotFound until LoadMap. Nothing is checkpointed. NotFound when not
+  // loaded.
+  absl::Status UnloadMap(const MapId& id);
+
   // The maps Open() could not load, with the reason, in id order.
   std::vector<std::pair<MapId, absl::Status>> UnavailableMaps() const;
 

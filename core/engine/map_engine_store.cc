@@ -101,6 +101,52 @@ absl::StatusOr<OpenSummary> MapEngine::Open() {
   return summary;
 }
 
+absl::Status MapEngine::LoadMap(const MapId& id) {
+  if (store_ == nullptr) {
+    return absl::FailedPreconditionError(
+        "the engine has no store to load from");
+  }
+  {
+    std::lock_guard lock(mu_);
+    if (maps_.count(id) != 0) {
+      return absl::AlreadyExistsError(
+          absl::StrCat("map '", id.value(), "' is loaded already"));
+    }
+  }
+  // Read and replayed outside the registry's lock: other maps go on.
+  TOPOMAP_ASSIGN_OR_RETURN(StoredMap stored, store_->LoadMap(id));
+  auto slot = std::make_shared<Slot>();
+  TOPOMAP_ASSIGN_OR_RETURN(slot->state,
+                           Rebuild(stored, nullptr, &slot->last_log_id));
+  slot->frames_since_checkpoint = static_cast<int>(stored.replay.size());
+  PublishPipelines(*slot);
+  std::lock_guard lock(mu_);
+  if (!maps_.emplace(id, std::move(slot)).second) {
+    return absl::AlreadyExistsError(
+        absl::StrCat("map '", id.value(), "' is loaded already"));
+  }
+  unavailable_.erase(id);
+  return absl::OkStatus();
+}
+
+absl::Status MapEngine::UnloadMap(const MapId& id) {
+  std::shared_ptr<Slot> slot;
+  {
+    std::lock_guard lock(mu_);
+    auto it = maps_.find(id);
+    if (it == maps_.end()) return NoMap(id);
+    slot = it->second;
+    maps_.erase(it);  // later calls find no map
+  }
+  // Writers in flight on this map finish first; callers already holding
+  // the slot then see NotFound.
+  std::unique_lock map_lock(slot->mu);
+  std::lock_guard store_lock(slot->store_mu);
+  slot->state.reset();
+  PublishPipelines(*slot);
+  return absl::OkStatus();
+}
+
 std::vector<std::pair<MapId, absl::Status>> MapEngine::UnavailableMaps() const {
   std::lock_guard lock(mu_);
   return {unavailable_.begin(), unavailable_.end()};

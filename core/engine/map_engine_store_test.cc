@@ -357,4 +357,35 @@ TEST_F(MapEngineStoreTest,
 }
 
 }  // namespace
+// A replica's engine (server/map_ownership.h): a map unloaded is gone from
+// memory but not from the store; loading it again replays what the store
+// holds, and a second engine on the same store loads it too.
+TEST_F(MapEngineStoreTest, UnloadForgetsTheMapAndLoadBringsItBack) {
+  std::vector<FrameInput> frames;
+  for (int seq = 0; seq < 3; ++seq) {
+    frames.push_back(Frame("a", seq));
+    ASSERT_TRUE(engine_.Ingest(frames.back()).ok());
+  }
+  EXPECT_TRUE(absl::IsAlreadyExists(engine_.LoadMap(map_)));
+  ASSERT_TRUE(engine_.UnloadMap(map_).ok());
+  EXPECT_TRUE(absl::IsNotFound(engine_.Describe(map_).status()));
+  EXPECT_TRUE(absl::IsNotFound(engine_.UnloadMap(map_)));
+  EXPECT_TRUE(engine_.ListMaps().empty());
+  ASSERT_TRUE(store_.LoadMap(map_).ok());  // the store still holds it
+
+  MapEngine other(&store_);
+  EXPECT_TRUE(absl::IsNotFound(other.LoadMap(MapId("nowhere"))));
+  ASSERT_TRUE(other.LoadMap(map_).ok());
+  absl::StatusOr<MapInfo> info = other.Describe(map_);
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(info->frames, 3);
+  // A retry of an acknowledged frame is answered from the store's result.
+  absl::StatusOr<IngestResult> again = other.Ingest(frames[2]);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_TRUE(again->duplicate);
+  ASSERT_TRUE(other.Ingest(Frame("a", 3)).ok());
+  ASSERT_TRUE(engine_.LoadMap(map_).ok());
+  EXPECT_EQ(Frames(), 4);
+}
+
 }  // namespace topomap::engine
