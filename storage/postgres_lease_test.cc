@@ -1,5 +1,6 @@
 // Map leases with fencing tokens (issue 18 item 2): two stores, as two
 // replicas would be, on one PostgreSQL database of the test's own.
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "absl/strings/str_cat.h"
@@ -88,9 +89,12 @@ TEST_F(PostgresLeaseTest, ATakeoverFencesTheOldOwner) {
   absl::StatusOr<int64_t> first = a_->AcquireLease(kMap, kTtl);
   ASSERT_TRUE(first.ok()) << first.status();
   EXPECT_EQ(*first, 1);
-  // Held and unexpired: nobody else gets it.
-  EXPECT_TRUE(
-      absl::IsFailedPrecondition(b_->AcquireLease(kMap, kTtl).status()));
+  // Held and unexpired: nobody else gets it, and the refusal names the
+  // holder (a replica's client is told who serves the map).
+  const absl::Status refused = b_->AcquireLease(kMap, kTtl).status();
+  EXPECT_TRUE(absl::IsFailedPrecondition(refused)) << refused;
+  EXPECT_THAT(refused.message(), ::testing::HasSubstr(absl::StrCat(
+                                     "held by ", a_->options().lease_owner)));
   ASSERT_TRUE(a_->CreateMap(kMap, {}).ok());
   ASSERT_TRUE(Commit(*a_, 0).ok());
   ASSERT_TRUE(a_->RenewLease(kMap, kTtl).ok());

@@ -284,8 +284,20 @@ absl::StatusOr<int64_t> PostgresStore::AcquireLease(const MapId& map,
   s->Bind(3, absl::ToInt64Microseconds(ttl));
   TOPOMAP_ASSIGN_OR_RETURN(const bool row, s->Step());
   if (!row) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "the lease of map ", map.value(), " is held by another owner"));
+    // Named for the caller's message (a replica tells its client who
+    // serves the map); read in the same transaction.
+    TOPOMAP_ASSIGN_OR_RETURN(
+        auto who,
+        db_->Cached("SELECT owner, (extract(epoch FROM expires_at - now()) * "
+                    "1000)::bigint FROM map_leases WHERE map = ?"));
+    who->Bind(1, map.value());
+    TOPOMAP_ASSIGN_OR_RETURN(const bool held, who->Step());
+    return absl::FailedPreconditionError(
+        held ? absl::StrCat("the lease of map ", map.value(), " is held by ",
+                            who->ColumnText(0), " for ", who->ColumnInt(1),
+                            " ms more")
+             : absl::StrCat("the lease of map ", map.value(),
+                            " is held by another owner"));
   }
   const int64_t token = s->ColumnInt(0);
   TOPOMAP_RETURN_IF_ERROR(txn.Commit());

@@ -11,6 +11,7 @@
 #include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
+#include "core/engine/map_leases.h"
 #include "core/engine/map_store.h"
 #include "storage/pg_db.h"
 
@@ -69,13 +70,13 @@ struct PostgresStoreOptions {
 // owner's writes go on until someone else acquires it.
 //
 // Not done yet: reconnecting after a broken connection (every call then
-// fails with Unavailable until the store is opened again); the replicas'
-// routing, renewal loop and takeover (issue 18 items 1-3).
+// fails with Unavailable until the store is opened again). The replicas'
+// renewal loop and takeover are server/map_ownership.h's.
 //
 // Threading: every method may be called from any thread at once. One
 // connection serves them all, guarded by a mutex, so calls are serialised
 // as in SqliteStore.
-class PostgresStore final : public engine::MapStore {
+class PostgresStore final : public engine::MapStore, public engine::MapLeases {
  public:
   // Connects, then creates or upgrades the schema (MigratePg). Errors:
   // InvalidArgument for invalid options, Unavailable when the server cannot
@@ -110,17 +111,19 @@ class PostgresStore final : public engine::MapStore {
   // server's clock: taken when it is free, expired or already this
   // owner's, with a new token (the previous one + 1, or 1) that fences this
   // store's writes of the map from then on. Returns the token.
-  // FailedPrecondition when another owner holds it unexpired, or when the
-  // store has no lease_owner; InvalidArgument for ttl <= 0.
-  absl::StatusOr<int64_t> AcquireLease(const MapId& map, absl::Duration ttl);
+  // FailedPrecondition when another owner holds it unexpired (the message
+  // names it: "... is held by <owner> for <n> ms more"), or when the store
+  // has no lease_owner; InvalidArgument for ttl <= 0.
+  absl::StatusOr<int64_t> AcquireLease(const MapId& map,
+                                       absl::Duration ttl) override;
   // Extends this store's lease of `map` to `ttl` from now. FailedPrecondition
   // when the store does not hold it or it was taken over (the store then
   // forgets it: its writes of the map are refused until it acquires it
   // again).
-  absl::Status RenewLease(const MapId& map, absl::Duration ttl);
+  absl::Status RenewLease(const MapId& map, absl::Duration ttl) override;
   // Lets the lease expire now (the token stays, so the next owner's is
   // higher) and forgets it. OK if the store did not hold it.
-  absl::Status ReleaseLease(const MapId& map);
+  absl::Status ReleaseLease(const MapId& map) override;
 
   const PostgresStoreOptions& options() const { return options_; }
 
