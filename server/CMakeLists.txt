@@ -46,6 +46,7 @@ add_library(topomap_server_lib STATIC
     json_log_format.cc
     listen_policy.cc
     log_safe.cc
+    map_ownership.cc
     map_service.cc
     mapping_service.cc
     navigation_service.cc
@@ -97,6 +98,15 @@ topomap_add_test(NAME server_test
             ingest_summary_test.cc heap_releaser_test.cc
     LIBS topomap_server_lib
     LABELS server)
+
+# A replica's leases (--replica-id) on a PostgreSQL server of the test's
+# own (storage/pg_test_server.h).
+if(TOPOMAP_SERVER_WITH_STORAGE)
+  topomap_add_test(NAME map_ownership_test
+      SOURCES map_ownership_test.cc
+      LIBS topomap_server_lib topomap_pg_test_server
+      LABELS server)
+endif()
 
 topomap_add_test(NAME web_test
     SOURCES web/web_json_test.cc web/http_front_test.cc

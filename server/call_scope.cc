@@ -3,6 +3,7 @@
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
 #include "server/log_safe.h"
+#include "server/map_ownership.h"
 #include "server/proto_conversion.h"
 #include "server/status_conversion.h"
 
@@ -36,6 +37,7 @@ CallScope::~CallScope() {
 void CallScope::set_map(std::string_view map) {
   const absl::string_view id(map.data(), map.size());
   map_ = LogSafe(id);
+  map_id_.assign(map.data(), map.size());
   if (ids_.ok()) ids_ = CheckId("map_id", id);
 }
 
@@ -55,7 +57,16 @@ absl::Status CallScope::Begin() {
     return s;
   }
   TOPOMAP_RETURN_IF_ERROR(ids_);
-  return Live();
+  TOPOMAP_RETURN_IF_ERROR(Live());
+  if (ctx_.ownership != nullptr && !map_id_.empty() && !creates_map_) {
+    return ctx_.ownership->Serve(MapId(map_id_));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CallScope::Explain(absl::Status status) const {
+  if (ctx_.ownership == nullptr || map_id_.empty()) return status;
+  return ctx_.ownership->Explain(MapId(map_id_), std::move(status));
 }
 
 absl::Status CallScope::OpenStream(std::unique_ptr<StreamLimiter::Slot>* slot) {
@@ -84,8 +95,8 @@ absl::Status CallScope::Live() const {
 }
 
 grpc::Status CallScope::Finish(const absl::Status& status) {
-  status_ = status;
-  return ToGrpcStatus(status);
+  status_ = Explain(status);
+  return ToGrpcStatus(status_);
 }
 
 }  // namespace topomap::server

@@ -36,8 +36,13 @@ class CallScope {
   void set_map(std::string_view map);
   void set_vehicle(std::string_view vehicle);
 
+  // The call creates the map given to set_map: Begin() does not ask a
+  // replica's MapOwnership to serve it (MapService::CreateMap does).
+  void set_creates_map() { creates_map_ = true; }
+
   // The token check, then the ids given to set_map and set_vehicle
-  // (InvalidArgument), then Live().
+  // (InvalidArgument), then Live(), then, on a replica, MapOwnership::Serve
+  // of the map (Unavailable while another replica holds it).
   absl::Status Begin();
   // For a long-lived call, after Begin(): a slot of ServiceContext's
   // stream_limiter for this peer and token, kept in *slot for the call's
@@ -49,7 +54,10 @@ class CallScope {
   // A call that succeeds is logged at debug, not info (one frame of an
   // ingest: IngestSummary says how ingest goes at info).
   void set_quiet_success() { quiet_success_ = true; }
-  // Records `status` for the log line and converts it for gRPC.
+  // On a replica, MapOwnership::Explain of the call's map: a call on a map
+  // that moved away is Unavailable (retry). Otherwise `status`.
+  absl::Status Explain(absl::Status status) const;
+  // Records Explain(status) for the log line and converts it for gRPC.
   grpc::Status Finish(const absl::Status& status);
 
  private:
@@ -59,7 +67,9 @@ class CallScope {
   const Access access_;
   const std::chrono::steady_clock::time_point start_;
   std::string map_, vehicle_;  // LogSafe'd
-  absl::Status ids_;           // the first bad id, if any
+  std::string map_id_;         // as given, for MapOwnership
+  bool creates_map_ = false;
+  absl::Status ids_;  // the first bad id, if any
   absl::Status status_ = absl::UnknownError("handler did not finish");
   bool quiet_success_ = false;
 };

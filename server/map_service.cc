@@ -3,6 +3,7 @@
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
 #include "server/call_scope.h"
+#include "server/map_ownership.h"
 
 namespace topomap::server {
 grpc::Status MapService::CreateMap(grpc::ServerContext* context,
@@ -10,6 +11,7 @@ grpc::Status MapService::CreateMap(grpc::ServerContext* context,
                                    v1::CreateMapResponse* response) {
   CallScope call(ctx_, context, "CreateMap", Access::kWrite);
   call.set_map(request->map_id());
+  call.set_creates_map();
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
     TOPOMAP_ASSIGN_OR_RETURN(
@@ -37,7 +39,11 @@ grpc::Status MapService::CreateMap(grpc::ServerContext* context,
     const MapId id(request->map_id());
     TOPOMAP_RETURN_IF_ERROR(call.Live());
     // One transaction: a crash leaves all of the map or nothing.
-    TOPOMAP_RETURN_IF_ERROR(ctx_.engine->CreateMap(id, options, sensors));
+    auto create = [&] { return ctx_.engine->CreateMap(id, options, sensors); };
+    // A replica creates the map under its lease (map_ownership.h).
+    TOPOMAP_RETURN_IF_ERROR(ctx_.ownership != nullptr
+                                ? ctx_.ownership->Create(id, create)
+                                : create());
     TOPOMAP_ASSIGN_OR_RETURN(engine::MapInfo info, ctx_.engine->Describe(id));
     MapInfoToProto(info, response->mutable_map());
     return absl::OkStatus();
@@ -51,9 +57,14 @@ grpc::Status MapService::ListMaps(grpc::ServerContext* context,
   CallScope call(ctx_, context, "ListMaps", Access::kRead);
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
-    for (const MapId& id : ctx_.engine->ListMaps()) {
-      response->add_map_ids(id.value());
+    // A replica lists the shared catalog, not only the maps it serves.
+    std::vector<MapId> ids;
+    if (ctx_.ownership != nullptr) {
+      TOPOMAP_ASSIGN_OR_RETURN(ids, ctx_.ownership->Catalog());
+    } else {
+      ids = ctx_.engine->ListMaps();
     }
+    for (const MapId& id : ids) response->add_map_ids(id.value());
     for (const auto& [id, why] : ctx_.engine->UnavailableMaps()) {
       v1::UnavailableMap* u = response->add_unavailable_maps();
       u->set_map_id(id.value());
@@ -89,6 +100,7 @@ grpc::Status MapService::DeleteMap(grpc::ServerContext* context,
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
     const MapId id(request->map_id());
     TOPOMAP_RETURN_IF_ERROR(ctx_.engine->DeleteMap(id));
+    if (ctx_.ownership != nullptr) ctx_.ownership->Deleted(id);
     ctx_.hub->CloseMap(id);
     if (ctx_.on_maps_changed) ctx_.on_maps_changed();
     return absl::OkStatus();

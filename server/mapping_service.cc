@@ -92,7 +92,9 @@ absl::Status MappingService::Commit(PendingFrame& frame,
     IngestResultToProto(result, out);
     return absl::OkStatus();
   };
-  absl::Status status = run();
+  // A frame of a map that moved to another replica is acknowledged
+  // Unavailable (resend it), in the stream too.
+  absl::Status status = call.Explain(run());
   call.Finish(status);
   return status;
 }

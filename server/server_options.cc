@@ -42,6 +42,19 @@ absl::Status ServerOptions::Validate() const {
                  absl::StrCat("folder ", parent.string(), " does not exist"));
     }
   }
+  if (!replica_id.empty()) {
+    if (!DbIsPostgres()) {
+      return Bad("replica-id",
+                 "needs --db postgresql://... (a shared database)");
+    }
+    if (replica_id.size() > 64) return Bad("replica-id", "at most 64 bytes");
+  }
+  if (!(lease_ttl_seconds >= 0.3 && lease_ttl_seconds <= 3600.0)) {
+    return Bad("lease-ttl-seconds", "must be in [0.3, 3600]");
+  }
+  if (!(lease_idle_seconds >= 0.1 && lease_idle_seconds <= 86400.0)) {
+    return Bad("lease-idle-seconds", "must be in [0.1, 86400]");
+  }
   if (max_message_bytes < 1024 || max_message_bytes > (1LL << 30)) {
     return Bad("max-message-bytes", "must be in [1024, 1 GiB]");
   }
@@ -156,6 +169,17 @@ int ParseServerOptions(int argc, char** argv, ServerOptions* o) {
       ->capture_default_str();
   app.add_option("--db", o->db,
                  "SQLite database file, or a postgresql:// URI (PostgreSQL)")
+      ->capture_default_str();
+  app.add_option("--replica-id", o->replica_id,
+                 "Serve as this replica of several sharing a postgresql:// "
+                 "--db: a map only while holding its lease; unset = one "
+                 "server");
+  app.add_option("--lease-ttl-seconds", o->lease_ttl_seconds,
+                 "A replica's lease of a map lasts this long unrenewed (the "
+                 "failover time of a killed replica)")
+      ->capture_default_str();
+  app.add_option("--lease-idle-seconds", o->lease_idle_seconds,
+                 "A replica releases a map after this long without a call")
       ->capture_default_str();
   app.add_option("--max-message-bytes", o->max_message_bytes,
                  "Largest gRPC message accepted or sent, bytes")

@@ -21,6 +21,18 @@ struct ServerOptions {
   // The SQLite file, or a PostgreSQL URI ("postgresql://..." or
   // "postgres://...", issue 18): the maps in PostgresStore instead.
   std::string db = "./topomap.db";
+  // Non-empty (only with a postgresql:// db): this topomapd is one of
+  // several replicas sharing the database (issue 18, docs/SCALING.md). It
+  // serves a map only while it holds the map's lease (server/
+  // map_ownership.h); unique per replica.
+  std::string replica_id;
+  // A replica's lease of a map lasts this long without renewal: the
+  // longest a killed replica's maps stay unserved. Renewed every third.
+  double lease_ttl_seconds = 10.0;
+  // A replica unloads a map and releases its lease after this long
+  // without a call on it (so the replica the front door routes it to now
+  // can take it).
+  double lease_idle_seconds = 30.0;
   int64_t max_message_bytes = 16 << 20;  // per message, both ways
   int max_image_width = 4096;            // pixels, encoded frames
   int max_image_height = 4096;

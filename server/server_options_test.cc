@@ -58,6 +58,24 @@ TEST(ServerOptionsTest, PerceptionMemoryBudget) {
   EXPECT_EQ(o.perception_memory_mb, 512);
 }
 
+TEST(ServerOptionsTest, ReplicaIdNeedsAPostgresDb) {
+  ServerOptions o;
+  EXPECT_TRUE(o.replica_id.empty());
+  EXPECT_EQ(o.lease_ttl_seconds, 10.0);
+  EXPECT_EQ(Parse({"--replica-id", "r1", "--db", "/tmp/x.db"}, &o), 2);
+  ServerOptions p;
+  EXPECT_EQ(Parse({"--replica-id", "r1", "--db",
+                   "postgresql://topomap@127.0.0.1/topomap",
+                   "--lease-ttl-seconds", "2", "--lease-idle-seconds", "1"},
+                  &p),
+            -1);
+  EXPECT_EQ(p.replica_id, "r1");
+  EXPECT_EQ(p.lease_ttl_seconds, 2.0);
+  EXPECT_EQ(p.lease_idle_seconds, 1.0);
+  ServerOptions q;
+  EXPECT_EQ(Parse({"--lease-ttl-seconds", "0"}, &q), 2);
+}
+
 TEST(ServerOptionsTest, HttpListenIsOffByDefaultAndChecked) {
   ServerOptions o;
   EXPECT_EQ(o.http_listen, "");

@@ -18,6 +18,8 @@
 
 namespace topomap::server {
 
+class MapOwnership;  // server/map_ownership.h
+
 // Bounds the ingests being processed at once, so overload answers
 // RESOURCE_EXHAUSTED at once instead of queueing without end.
 // Thread-safe.
@@ -60,6 +62,10 @@ struct ServiceContext {
   std::function<void()> on_maps_changed;
   // Prometheus metrics (--metrics-listen); null = off.
   ServerMetrics* metrics = nullptr;
+  // A replica's maps (--replica-id): every call naming a map is served
+  // only once this replica holds the map's lease; null = one server that
+  // serves every map of its store.
+  MapOwnership* ownership = nullptr;
 };
 
 }  // namespace topomap::server

@@ -99,8 +99,13 @@ absl::Status TopomapServer::Init() {
   storage::SqliteStore* sqlite = nullptr;
   if (options_.DbIsPostgres()) {
     // Backups and the file checks are SQLite's; PostgreSQL has its own.
-    TOPOMAP_ASSIGN_OR_RETURN(
-        store, storage::PostgresStore::Open({.uri = options_.db}));
+    storage::PostgresStoreOptions pg{.uri = options_.db};
+    if (!options_.replica_id.empty()) {
+      pg.lease_owner = MapOwnership::LeaseOwnerName(options_.replica_id);
+    }
+    TOPOMAP_ASSIGN_OR_RETURN(auto opened, storage::PostgresStore::Open(pg));
+    if (!options_.replica_id.empty()) leases_ = opened.get();
+    store = std::move(opened);
   } else {
     storage::StoreOptions so;
     so.path = options_.db;
@@ -171,7 +176,24 @@ absl::Status TopomapServer::Init() {
           hub->Publish(map, ChangeToProto(map, vehicle, result, changes));
         }
       });
-  if (store_ != nullptr) {
+  if (leases_ != nullptr) {
+    // A replica loads a map when it takes its lease, not all at start.
+    MapOwnershipOptions owned;
+    owned.replica_id = options_.replica_id;
+    owned.lease_ttl = absl::Seconds(options_.lease_ttl_seconds);
+    owned.renew_interval = owned.lease_ttl / 3;
+    owned.idle_release = absl::Seconds(options_.lease_idle_seconds);
+    TOPOMAP_RETURN_IF_ERROR(owned.Validate());
+    ownership_ = std::make_unique<MapOwnership>(leases_, store_.get(),
+                                                engine_.get(), owned, logger_);
+    ownership_->Start();
+    ctx_.ownership = ownership_.get();
+    logger_->info(
+        "replica {} of the maps in PostgreSQL: lease ttl {}s, released "
+        "after {}s idle",
+        LogSafe(options_.replica_id), options_.lease_ttl_seconds,
+        options_.lease_idle_seconds);
+  } else if (store_ != nullptr) {
     TOPOMAP_ASSIGN_OR_RETURN(engine::OpenSummary opened, engine_->Open());
     logger_->info(
         "loaded {} map(s) from {}, {} frame(s) replayed, {} mismatch(es)",
@@ -415,6 +437,9 @@ void TopomapServer::Shutdown() {
       logger_->error("checkpoint at shutdown failed: {}", s.ToString());
     }
   }
+  // A replica hands its maps over now rather than at the leases' expiry
+  // (after the checkpoint: the next holder replays less).
+  if (ownership_ != nullptr) ownership_->Stop();
   // The health probe reads the store: it stops before the store closes
   // (also when Init failed before the server started).
   if (health_ != nullptr) health_->Stop();
@@ -422,6 +447,7 @@ void TopomapServer::Shutdown() {
   metrics_.reset();
   http_.reset();
   summary_.reset();
+  ownership_.reset();
   engine_.reset();
   observed_ = nullptr;
   store_.reset();  // closes the database

@@ -19,6 +19,7 @@
 #include "server/heap_releaser.h"
 #include "server/ingest_summary.h"
 #include "server/inspection_service.h"
+#include "server/map_ownership.h"
 #include "server/map_service.h"
 #include "server/mapping_service.h"
 #include "server/navigation_service.h"
@@ -74,6 +75,10 @@ class TopomapServer {
   std::unique_ptr<ServerMetrics> metrics_;
   std::unique_ptr<IngestSummary> summary_;
   std::unique_ptr<engine::MapEngine> engine_;
+  // --replica-id: the maps this replica holds the lease of; null = one
+  // server serving every map. leases_ is the PostgresStore inside store_.
+  engine::MapLeases* leases_ = nullptr;
+  std::unique_ptr<MapOwnership> ownership_;
   TokenAuthorizer authorizer_;
   // Gives the freed queues of watchers that left or fell behind back to
   // the system; outlives hub_, which calls it.
