@@ -130,20 +130,24 @@ TopomapClient::TopomapClient(ClientOptions options,
       backup_(v1::BackupService::NewStub(channel_)),
       health_(grpc::health::v1::Health::NewStub(channel_)) {}
 
-std::unique_ptr<grpc::ClientContext> TopomapClient::NewContext() const {
+std::unique_ptr<grpc::ClientContext> TopomapClient::NewContext(
+    const std::string& map_id) const {
   auto ctx = std::make_unique<grpc::ClientContext>();
   ctx->set_deadline(std::chrono::system_clock::now() + options_.deadline);
   if (!options_.token.empty()) {
     ctx->AddMetadata("authorization", absl::StrCat("Bearer ", options_.token));
   }
+  // The front door of several replicas routes on it (docs/SCALING.md).
+  if (!map_id.empty()) ctx->AddMetadata(kMapMetadataKey, map_id);
   return ctx;
 }
 
 absl::Status TopomapClient::WithRetries(
-    const std::function<grpc::Status(grpc::ClientContext*)>& attempt) const {
+    const std::function<grpc::Status(grpc::ClientContext*)>& attempt,
+    const std::string& map_id) const {
   auto backoff = options_.initial_backoff;
   for (int i = 0;; ++i) {
-    std::unique_ptr<grpc::ClientContext> ctx = NewContext();
+    std::unique_ptr<grpc::ClientContext> ctx = NewContext(map_id);
     grpc::Status s = attempt(ctx.get());
     if (s.error_code() != grpc::StatusCode::UNAVAILABLE ||
         i >= options_.max_retries) {
@@ -166,9 +170,11 @@ absl::StatusOr<std::vector<std::string>> TopomapClient::ListMaps() {
 absl::StatusOr<v1::MapDescription> TopomapClient::CreateMap(
     const v1::CreateMapRequest& request) {
   v1::CreateMapResponse resp;
-  absl::Status s = WithRetries([&](grpc::ClientContext* c) {
-    return maps_->CreateMap(c, request, &resp);
-  });
+  absl::Status s = WithRetries(
+      [&](grpc::ClientContext* c) {
+        return maps_->CreateMap(c, request, &resp);
+      },
+      request.map_id());
   if (!s.ok()) return s;
   return resp.map();
 }
@@ -178,9 +184,9 @@ absl::StatusOr<v1::MapDescription> TopomapClient::DescribeMap(
   v1::DescribeMapRequest req;
   req.set_map_id(map_id);
   v1::MapDescription resp;
-  absl::Status s = WithRetries([&](grpc::ClientContext* c) {
-    return maps_->DescribeMap(c, req, &resp);
-  });
+  absl::Status s = WithRetries(
+      [&](grpc::ClientContext* c) { return maps_->DescribeMap(c, req, &resp); },
+      map_id);
   if (!s.ok()) return s;
   return resp;
 }
@@ -190,7 +196,8 @@ absl::Status TopomapClient::DeleteMap(const std::string& map_id) {
   req.set_map_id(map_id);
   v1::DeleteMapResponse resp;
   return WithRetries(
-      [&](grpc::ClientContext* c) { return maps_->DeleteMap(c, req, &resp); });
+      [&](grpc::ClientContext* c) { return maps_->DeleteMap(c, req, &resp); },
+      map_id);
 }
 
 absl::Status TopomapClient::AddSensor(const std::string& map_id,
@@ -200,7 +207,8 @@ absl::Status TopomapClient::AddSensor(const std::string& map_id,
   *req.mutable_sensor() = sensor;
   v1::AddSensorResponse resp;
   return WithRetries(
-      [&](grpc::ClientContext* c) { return maps_->AddSensor(c, req, &resp); });
+      [&](grpc::ClientContext* c) { return maps_->AddSensor(c, req, &resp); },
+      map_id);
 }
 
 absl::StatusOr<v1::IngestResult> TopomapClient::IngestFrame(
@@ -209,9 +217,11 @@ absl::StatusOr<v1::IngestResult> TopomapClient::IngestFrame(
   req.set_map_id(map_id);
   *req.mutable_frame() = frame;
   v1::IngestFrameResponse resp;
-  absl::Status s = WithRetries([&](grpc::ClientContext* c) {
-    return mapping_->IngestFrame(c, req, &resp);
-  });
+  absl::Status s = WithRetries(
+      [&](grpc::ClientContext* c) {
+        return mapping_->IngestFrame(c, req, &resp);
+      },
+      map_id);
   if (!s.ok()) return s;
   return resp.result();
 }
@@ -253,6 +263,7 @@ absl::StatusOr<std::unique_ptr<IngestStream>> TopomapClient::OpenIngestStream(
     metadata.emplace_back("authorization",
                           absl::StrCat("Bearer ", options_.token));
   }
+  metadata.emplace_back(kMapMetadataKey, map_id);
   return std::make_unique<IngestStream>(channel_, map_id, std::move(metadata),
                                         options, std::move(on_ack));
 }
@@ -271,9 +282,11 @@ absl::StatusOr<v1::LocalizeResponse> TopomapClient::LocalizeImage(
 absl::StatusOr<v1::LocalizeResponse> TopomapClient::Localize(
     const v1::LocalizeRequest& request) {
   v1::LocalizeResponse resp;
-  absl::Status s = WithRetries([&](grpc::ClientContext* c) {
-    return navigation_->Localize(c, request, &resp);
-  });
+  absl::Status s = WithRetries(
+      [&](grpc::ClientContext* c) {
+        return navigation_->Localize(c, request, &resp);
+      },
+      request.map_id());
   if (!s.ok()) return s;
   return resp;
 }
@@ -281,9 +294,11 @@ absl::StatusOr<v1::LocalizeResponse> TopomapClient::Localize(
 absl::StatusOr<v1::PlanPathResponse> TopomapClient::PlanPath(
     const v1::PlanPathRequest& request) {
   v1::PlanPathResponse resp;
-  absl::Status s = WithRetries([&](grpc::ClientContext* c) {
-    return navigation_->PlanPath(c, request, &resp);
-  });
+  absl::Status s = WithRetries(
+      [&](grpc::ClientContext* c) {
+        return navigation_->PlanPath(c, request, &resp);
+      },
+      request.map_id());
   if (!s.ok()) return s;
   return resp;
 }
@@ -298,25 +313,27 @@ absl::StatusOr<MapGraph> TopomapClient::GetMapGraph(const std::string& map_id,
   MapGraph graph;
   // A retried stream starts over: the pages come from one consistent view
   // per call, so mixing two calls' pages could tear the graph.
-  absl::Status s = WithRetries([&](grpc::ClientContext* c) {
-    graph = MapGraph();
-    auto reader = inspection_->GetMapGraph(c, req);
-    v1::MapGraphPage page;
-    bool last = false;
-    while (reader->Read(&page)) {
-      for (auto& p : *page.mutable_places()) graph.places.push_back(p);
-      for (auto& e : *page.mutable_edges()) graph.edges.push_back(e);
-      for (auto& n : *page.mutable_nodes()) graph.nodes.push_back(n);
-      for (auto& v : *page.mutable_vehicles()) graph.vehicles.push_back(v);
-      last = last || page.last();
-    }
-    grpc::Status st = reader->Finish();
-    if (st.ok() && !last) {
-      return grpc::Status(grpc::StatusCode::DATA_LOSS,
-                          "map graph stream ended without its last page");
-    }
-    return st;
-  });
+  absl::Status s = WithRetries(
+      [&](grpc::ClientContext* c) {
+        graph = MapGraph();
+        auto reader = inspection_->GetMapGraph(c, req);
+        v1::MapGraphPage page;
+        bool last = false;
+        while (reader->Read(&page)) {
+          for (auto& p : *page.mutable_places()) graph.places.push_back(p);
+          for (auto& e : *page.mutable_edges()) graph.edges.push_back(e);
+          for (auto& n : *page.mutable_nodes()) graph.nodes.push_back(n);
+          for (auto& v : *page.mutable_vehicles()) graph.vehicles.push_back(v);
+          last = last || page.last();
+        }
+        grpc::Status st = reader->Finish();
+        if (st.ok() && !last) {
+          return grpc::Status(grpc::StatusCode::DATA_LOSS,
+                              "map graph stream ended without its last page");
+        }
+        return st;
+      },
+      map_id);
   if (!s.ok()) return s;
   return graph;
 }
@@ -329,6 +346,7 @@ absl::Status TopomapClient::Watch(
   if (!options_.token.empty()) {
     ctx.AddMetadata("authorization", absl::StrCat("Bearer ", options_.token));
   }
+  ctx.AddMetadata(kMapMetadataKey, map_id);
   if (cancel != nullptr && !cancel->Attach(&ctx)) return absl::OkStatus();
   v1::WatchMapRequest req;
   req.set_map_id(map_id);
@@ -355,9 +373,9 @@ absl::StatusOr<int64_t> TopomapClient::BackupOnServer(const std::string& map_id,
   req.set_map_id(map_id);
   req.set_name(name);
   v1::BackupMapResponse resp;
-  absl::Status s = WithRetries([&](grpc::ClientContext* c) {
-    return backup_->BackupMap(c, req, &resp);
-  });
+  absl::Status s = WithRetries(
+      [&](grpc::ClientContext* c) { return backup_->BackupMap(c, req, &resp); },
+      map_id);
   if (!s.ok()) return s;
   return resp.bytes();
 }
@@ -367,31 +385,33 @@ absl::StatusOr<int64_t> TopomapClient::DownloadBackup(
   v1::DownloadBackupRequest req;
   req.set_map_id(map_id);
   int64_t written = 0;
-  absl::Status s = WithRetries([&](grpc::ClientContext* c) {
-    std::ofstream out(local_path, std::ios::binary | std::ios::trunc);
-    if (!out) {
-      return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                          "cannot write " + local_path);
-    }
-    written = 0;
-    auto reader = backup_->DownloadBackup(c, req);
-    v1::BackupChunk chunk;
-    while (reader->Read(&chunk)) {
-      if (chunk.offset() != written) {
-        return grpc::Status(grpc::StatusCode::DATA_LOSS,
-                            "backup chunk out of order");
-      }
-      out.write(chunk.data().data(), chunk.data().size());
-      written += chunk.data().size();
-    }
-    grpc::Status st = reader->Finish();
-    out.close();
-    if (st.ok() && !out) {
-      return grpc::Status(grpc::StatusCode::INTERNAL,
-                          "write failed: " + local_path);
-    }
-    return st;
-  });
+  absl::Status s = WithRetries(
+      [&](grpc::ClientContext* c) {
+        std::ofstream out(local_path, std::ios::binary | std::ios::trunc);
+        if (!out) {
+          return grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                              "cannot write " + local_path);
+        }
+        written = 0;
+        auto reader = backup_->DownloadBackup(c, req);
+        v1::BackupChunk chunk;
+        while (reader->Read(&chunk)) {
+          if (chunk.offset() != written) {
+            return grpc::Status(grpc::StatusCode::DATA_LOSS,
+                                "backup chunk out of order");
+          }
+          out.write(chunk.data().data(), chunk.data().size());
+          written += chunk.data().size();
+        }
+        grpc::Status st = reader->Finish();
+        out.close();
+        if (st.ok() && !out) {
+          return grpc::Status(grpc::StatusCode::INTERNAL,
+                              "write failed: " + local_path);
+        }
+        return st;
+      },
+      map_id);
   if (!s.ok()) return s;
   return written;
 }

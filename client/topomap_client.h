@@ -21,6 +21,11 @@ namespace topomap::client {
 
 namespace v1 = ::topomap::v1;
 
+// Metadata every map-scoped call carries (the map's id), so that a front
+// door of several replicas (nginx's `hash $http_topomap_map consistent`,
+// docs/SCALING.md) routes all calls of one map to the replica serving it.
+inline constexpr char kMapMetadataKey[] = "topomap-map";
+
 struct ClientOptions {
   // HOST:PORT of topomapd.
   std::string server = "127.0.0.1:50051";
@@ -167,10 +172,14 @@ class TopomapClient {
  private:
   TopomapClient(ClientOptions options, std::shared_ptr<grpc::Channel> channel);
 
-  std::unique_ptr<grpc::ClientContext> NewContext() const;
+  // With the deadline, the token and, for a call on one map, its id as
+  // kMapMetadataKey.
+  std::unique_ptr<grpc::ClientContext> NewContext(
+      const std::string& map_id = "") const;
   // Runs `attempt` (one rpc on a fresh context) with the retry policy.
   absl::Status WithRetries(
-      const std::function<grpc::Status(grpc::ClientContext*)>& attempt) const;
+      const std::function<grpc::Status(grpc::ClientContext*)>& attempt,
+      const std::string& map_id = "") const;
 
   ClientOptions options_;
   std::shared_ptr<grpc::Channel> channel_;

@@ -30,6 +30,8 @@ Pem = Union[str, os.PathLike, bytes]
 Endpoint = Union[int, Tuple[float, float], str, bytes, pb.PathEndpoint]
 
 DEFAULT_TARGET = "127.0.0.1:50051"
+# Metadata key of the map id on every map-scoped call (see Client._md).
+MAP_METADATA_KEY = "topomap-map"
 
 
 def camera_sensor(sensor_id: str = "cam", *, width: int = 320,
@@ -287,10 +289,19 @@ class Client:
             raise make_error(grpc.StatusCode.UNAVAILABLE,
                              "not connected after %g s" % timeout) from None
 
+    def _md(self, map_id: str) -> Tuple[Tuple[str, str], ...]:
+        """The call's metadata: the token and, on a map-scoped call, the
+        map's id as `topomap-map`, which a front door of several replicas
+        routes on (nginx's `hash $http_topomap_map consistent`,
+        docs/SCALING.md)."""
+        return self._metadata + ((MAP_METADATA_KEY, map_id),) if map_id \
+            else self._metadata
+
     def _unary(self, method: Any, request: Any, name: str,
                timeout: Optional[float] = None) -> Any:
+        map_id = getattr(request, "map_id", "")
         try:
-            return method(request, metadata=self._metadata,
+            return method(request, metadata=self._md(map_id),
                           timeout=self._timeout if timeout is None
                           else timeout)
         except grpc.RpcError as e:
@@ -363,7 +374,8 @@ class Client:
         has room."""
         requests = (pb.IngestFrameRequest(map_id=map_id, frame=f)
                     for f in frames)
-        call = self.mapping.IngestStream(requests, metadata=self._metadata,
+        call = self.mapping.IngestStream(requests,
+                                         metadata=self._md(map_id),
                                          timeout=timeout)
         try:
             for a in call:
@@ -425,7 +437,7 @@ class Client:
                     pb.GetMapGraphRequest(
                         map_id=map_id, page_size=page_size,
                         include_trajectories=include_trajectories),
-                    metadata=self._metadata,
+                    metadata=self._md(map_id),
                     timeout=self._timeout if timeout is None else timeout):
                 g.places.extend(page.places)
                 g.edges.extend(page.edges)
@@ -439,7 +451,7 @@ class Client:
         """The map's changes as they are committed, until cancelled."""
         return Watch(self.inspection.WatchMap(
             pb.WatchMapRequest(map_id=map_id, resync_on_gap=resync_on_gap),
-            metadata=self._metadata))
+            metadata=self._md(map_id)))
 
     # -- backup --
 
@@ -452,7 +464,7 @@ class Client:
             for chunk in self.backup.DownloadBackup(
                     pb.DownloadBackupRequest(map_id=map_id,
                                              chunk_bytes=chunk_bytes),
-                    metadata=self._metadata):
+                    metadata=self._md(map_id)):
                 out.write(chunk.data)
                 total += len(chunk.data)
         except grpc.RpcError as e:
