@@ -17,6 +17,7 @@ build_packages=(
   libssl-dev
   libsqlite3-dev sqlite3 zlib1g-dev
   libpqxx-dev postgresql
+  nginx
   libspdlog-dev libfmt-dev
   libcli11-dev nlohmann-json3-dev
   prometheus-cpp-dev libcpp-httplib-dev
@@ -43,6 +44,7 @@ runtime_packages=(
   libssl3 libprometheus-cpp-core1.0 libprometheus-cpp-pull1.0
   libcpp-httplib0.11
   libceres3 libjpeg62-turbo
+  nginx
 )
 
 if [[ "${1:-}" == "--runtime" ]]; then

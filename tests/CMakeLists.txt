@@ -108,3 +108,22 @@ if(TOPOMAP_SERVER_WITH_STORAGE)
     add_dependencies(postgres_integration_test topomapd)
   endif()
 endif()
+# Three replicas (--replica-id) behind a real nginx, on a PostgreSQL server
+# of the test's own, with replicas killed during ingest (issue 18); skipped
+# at configure time without nginx.
+find_program(TOPOMAP_NGINX nginx PATHS /usr/sbin)
+if(TOPOMAP_SERVER_WITH_STORAGE AND TOPOMAP_NGINX)
+  add_library(topomap_nginx_process STATIC nginx_process.cc)
+  target_link_libraries(topomap_nginx_process PUBLIC topomap_test_support)
+  target_compile_definitions(topomap_nginx_process PRIVATE
+      TOPOMAP_NGINX="${TOPOMAP_NGINX}"
+      TOPOMAP_NGINX_TEMPLATE="${PROJECT_SOURCE_DIR}/docker/nginx-cluster.conf.in")
+  topomap_add_test(NAME cluster_integration_test
+      SOURCES cluster_test.cc
+      LIBS topomap_nginx_process topomap_pg_test_server
+      LABELS integration
+      TIMEOUT 600)
+  if(TARGET cluster_integration_test)
+    add_dependencies(cluster_integration_test topomapd)
+  endif()
+endif()
