@@ -2,7 +2,7 @@
 # Google Benchmark main; run them from the build tree, e.g.
 #   build/bench/gcs_bench --benchmark_min_time=0.5
 foreach(part features gcs planning pipeline localization optimization server storage
-    perception_memory scale)
+    perception_memory scale cluster)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}.cmake)
     include(${CMAKE_CURRENT_SOURCE_DIR}/${part}.cmake)
   endif()

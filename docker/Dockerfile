@@ -28,8 +28,13 @@ RUN /tmp/install-deps.sh --runtime && rm -rf /var/lib/apt/lists/* /tmp/install-d
 COPY --from=build /install/bin/topomapd /install/bin/topomap /usr/local/bin/
 COPY docker/topomapd-entrypoint.sh /usr/local/bin/topomapd-entrypoint
 COPY docker/topomap-console.sh /usr/local/bin/topomap-console
+# The compose profile `cluster`'s front door (Debian's nginx, a runtime
+# package) runs from this image too.
+COPY docker/nginx-entrypoint.sh /usr/local/bin/nginx-entrypoint
+COPY docker/nginx-cluster.conf.in /etc/topomap/nginx-cluster.conf.in
 RUN useradd --system --uid 10001 --home-dir /var/lib/topomap --create-home topomap \
- && chmod 0755 /usr/local/bin/topomapd-entrypoint /usr/local/bin/topomap-console
+ && chmod 0755 /usr/local/bin/topomapd-entrypoint /usr/local/bin/topomap-console \
+      /usr/local/bin/nginx-entrypoint
 USER topomap
 WORKDIR /var/lib/topomap
 # 4096 x 4096, the server's default image limit.

@@ -138,6 +138,49 @@ def check_compose(config):
     return problems
 
 
+def check_cluster(config, template):
+    """The profile `cluster` (issue 18): PostgreSQL, three replicas with
+    distinct --replica-id on a postgresql:// database, and nginx from the
+    shared template, which hashes on the topomap-map metadata."""
+    problems = []
+    services = config.get("services", {})
+    names = ["postgres", "replica-1", "replica-2", "replica-3", "nginx"]
+    ids = set()
+    for name in names:
+        svc = services.get(name)
+        if svc is None:
+            problems.append("no %s service (profile cluster)" % name)
+            continue
+        if "cluster" not in svc.get("profiles", []):
+            problems.append("%s is not in the profile cluster" % name)
+        if not name.startswith("replica-"):
+            continue
+        command = svc.get("command", [])
+        if "--replica-id" not in command:
+            problems.append("%s has no --replica-id" % name)
+        else:
+            ids.add(command[command.index("--replica-id") + 1])
+        db = svc.get("environment", {}).get("TOPOMAP_DB", "")
+        if not db.startswith("postgresql://"):
+            problems.append("%s's TOPOMAP_DB is not a postgresql:// URI" % name)
+        deps = svc.get("depends_on", {})
+        if "postgres" not in deps:
+            problems.append("%s does not depend on postgres" % name)
+    if len(ids) != 3:
+        problems.append("the three replicas need three distinct --replica-id")
+    nginx = services.get("nginx", {})
+    if "nginx-entrypoint" not in nginx.get("entrypoint", []):
+        problems.append("nginx must start with nginx-entrypoint (the template)")
+    replicas = nginx.get("environment", {}).get("TOPOMAP_REPLICAS", "").split()
+    if sorted(r.split(":")[0] for r in replicas) != names[1:4]:
+        problems.append("nginx's TOPOMAP_REPLICAS must name the three replicas")
+    if not re.search(r"hash\s+\$http_topomap_map\s+consistent", template):
+        problems.append("the nginx template does not hash on topomap-map")
+    if "grpc_pass" not in template:
+        problems.append("the nginx template does not grpc_pass")
+    return problems
+
+
 def main():
     root = sys.argv[1] if len(sys.argv) > 1 else os.getcwd()
     compose = os.path.join(root, "docker", "docker-compose.yml")
@@ -148,7 +191,19 @@ def main():
     if run.returncode != 0:
         problems.append("docker-compose config failed:\n" + run.stderr)
     else:
-        problems += check_compose(yaml.safe_load(run.stdout))
+        config = yaml.safe_load(run.stdout)
+        problems += check_compose(config)
+        with open(os.path.join(root, "docker", "nginx-cluster.conf.in")) as f:
+            template = f.read()
+        problems += check_cluster(config, template)
+        # This check must be able to fail too: replicas sharing an id and
+        # a template without the hash are caught.
+        broken = yaml.safe_load(run.stdout)
+        broken["services"]["replica-2"]["command"] = \
+            broken["services"]["replica-1"]["command"]
+        if len(check_cluster(broken, template.replace("hash", "#"))) < 2:
+            problems.append("self-check: a broken cluster profile was not "
+                            "caught")
     with open(os.path.join(root, "docker", "Dockerfile")) as f:
         dockerfile = f.read()
     with open(os.path.join(root, "scripts", "test.sh")) as f:

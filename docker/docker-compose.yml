@@ -92,8 +92,103 @@ services:
     entrypoint: ["topomap-console"]
     command: ["maps", "list"]
 
+  # --- profile `cluster` (issue 18, docs/SCALING.md): PostgreSQL, three
+  # topomapd replicas sharing it (--replica-id) and nginx as the gRPC front
+  # door, hashing on the `topomap-map` metadata every map-scoped call
+  # carries:
+  #
+  #   docker-compose -f docker/docker-compose.yml --profile cluster up -d \
+  #     postgres replica-1 replica-2 replica-3 nginx
+  #   TOPOMAP_SERVER=127.0.0.1:50061 topomap maps list   (on the host)
+  #
+  # The replicas take tokens and TLS from the same secrets as `server`
+  # (nginx passes the authorization metadata through; TLS ends at nginx's
+  # upstream connection, so with TLS on, front nginx with its own
+  # certificate). PostgreSQL's password: TOPOMAP_PG_PASSWORD.
+  postgres:
+    image: postgres:15-bookworm
+    profiles: ["cluster"]
+    restart: unless-stopped
+    environment:
+      POSTGRES_USER: topomap
+      POSTGRES_DB: topomap
+      POSTGRES_PASSWORD: "${TOPOMAP_PG_PASSWORD:-topomap}"
+    volumes:
+      - topomap-pg:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD", "pg_isready", "-U", "topomap", "-d", "topomap"]
+      interval: 5s
+      timeout: 5s
+      retries: 10
+
+  replica-1: &replica
+    <<: *image
+    profiles: ["cluster"]
+    restart: unless-stopped
+    depends_on:
+      postgres:
+        condition: service_healthy
+    environment: &replica-env
+      OPENCV_IO_MAX_IMAGE_PIXELS: "16777216"
+      TOPOMAP_ALLOW_INSECURE: "${TOPOMAP_ALLOW_INSECURE:-0}"
+      TOPOMAP_SERVER: "127.0.0.1:50051"
+      TOPOMAP_TLS_SERVER_NAME: "${TOPOMAP_TLS_SERVER_NAME:-server}"
+      TOPOMAP_DB: "postgresql://topomap:${TOPOMAP_PG_PASSWORD:-topomap}@postgres:5432/topomap"
+    command: ["--replica-id", "replica-1",
+              "--lease-ttl-seconds", "${TOPOMAP_LEASE_TTL:-10}"]
+    secrets:
+      - topomap_tokens
+      - topomap_tls_cert
+      - topomap_tls_key
+      - topomap_tls_ca
+    healthcheck:
+      test: ["CMD", "topomap-console", "health"]
+      interval: 15s
+      timeout: 5s
+      retries: 3
+      start_period: 20s
+
+  replica-2:
+    <<: *replica
+    command: ["--replica-id", "replica-2",
+              "--lease-ttl-seconds", "${TOPOMAP_LEASE_TTL:-10}"]
+
+  replica-3:
+    <<: *replica
+    command: ["--replica-id", "replica-3",
+              "--lease-ttl-seconds", "${TOPOMAP_LEASE_TTL:-10}"]
+
+  nginx:
+    <<: *image
+    profiles: ["cluster"]
+    restart: unless-stopped
+    depends_on:
+      replica-1:
+        condition: service_healthy
+      replica-2:
+        condition: service_healthy
+      replica-3:
+        condition: service_healthy
+    ports:
+      - "${TOPOMAP_CLUSTER_PUBLISH:-127.0.0.1:50061}:8080"
+    environment:
+      TOPOMAP_REPLICAS: "replica-1:50051 replica-2:50051 replica-3:50051"
+      TOPOMAP_NGINX_LISTEN: "0.0.0.0:8080"
+      # The health check asks a replica through nginx itself.
+      TOPOMAP_SERVER: "127.0.0.1:8080"
+      TOPOMAP_TOKEN: "${TOPOMAP_TOKEN:-}"
+    entrypoint: ["nginx-entrypoint"]
+    command: []
+    healthcheck:
+      test: ["CMD", "topomap-console", "health"]
+      interval: 15s
+      timeout: 5s
+      retries: 3
+      start_period: 10s
+
 volumes:
   topomap-data:
+  topomap-pg:
 
 secrets:
   topomap_tokens:
