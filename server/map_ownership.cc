@@ -121,6 +121,16 @@ absl::Status MapOwnership::Serve(const MapId& map) {
     (void)leases_->ReleaseLease(map);
     return loaded;
   }
+  // The renewal thread renews served maps only: a load that outlasted the
+  // ttl may have lost the lease meanwhile (its writes would be fenced).
+  if (absl::Status renewed = leases_->RenewLease(map, options_.lease_ttl);
+      !renewed.ok()) {
+    (void)engine_->UnloadMap(map);
+    return absl::UnavailableError(
+        absl::StrCat("map ", map.value(), " was taken over while replica ",
+                     options_.replica_id, " loaded it (", renewed.message(),
+                     "; a lease ttl shorter than the load?); retry"));
+  }
   logger_->info("map {} taken over by replica {} (lease token {})",
                 LogSafe(map.value()), LogSafe(options_.replica_id), *token);
   std::lock_guard lock(mu_);

@@ -25,7 +25,8 @@ struct MapOwnershipOptions {
   // The replica's name in messages (--replica-id).
   std::string replica_id;
   // How long a lease lasts without renewal (--lease-ttl-seconds): the
-  // longest a killed replica's maps stay unserved. > 0.
+  // longest a killed replica's maps stay unserved. > 0; longer than the
+  // load of the largest map (a load that outlasts it is refused).
   absl::Duration lease_ttl = absl::Seconds(10);
   // Leases are renewed this often; in (0, lease_ttl / 2].
   absl::Duration renew_interval = absl::Seconds(3);

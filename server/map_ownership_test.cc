@@ -186,8 +186,12 @@ TEST_F(MapOwnershipTest, ALostLeaseUnloadsTheMapAndItsCallsRetry) {
   Replica a = Start("a"), b = Start("b");
   ASSERT_TRUE(Create(a).ok());
   ASSERT_TRUE(Ingest(a, Frame(0)).ok());
-  Expire();
-  ASSERT_TRUE(b.ownership->Serve(kMap).ok());
+  // Expired, B takes it (A's renewal may extend it first: an expired lease
+  // nobody took is still A's; then expire it again).
+  ASSERT_TRUE(Eventually([&] {
+    Expire();
+    return b.ownership->Serve(kMap).ok();
+  }));
   // A's renewal thread finds the lease taken over and unloads the map.
   EXPECT_TRUE(Eventually([&] { return a.ownership->Served().empty(); }));
   EXPECT_TRUE(a.engine->ListMaps().empty());
@@ -230,8 +234,9 @@ TEST_F(MapOwnershipTest, AnIdleMapIsReleased) {
   ASSERT_TRUE(Create(a).ok());
   ASSERT_TRUE(Ingest(a, Frame(0)).ok());
   EXPECT_TRUE(Eventually([&] { return a.ownership->Served().empty(); }));
-  // Released, not only expired: B takes it without waiting for the ttl.
-  ASSERT_TRUE(b.ownership->Serve(kMap).ok());
+  // Released, not only expired: B takes it without waiting for the ttl
+  // (10 minutes), once A's release (just after it stopped serving) is in.
+  ASSERT_TRUE(Eventually([&] { return b.ownership->Serve(kMap).ok(); }));
   absl::StatusOr<engine::MapInfo> info = b.engine->Describe(kMap);
   ASSERT_TRUE(info.ok()) << info.status();
   EXPECT_EQ(info->frames, 1);

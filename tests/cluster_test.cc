@@ -30,6 +30,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_replace.h"
+#include "absl/strings/str_split.h"
+#include "client/topomap_client.h"
 #include "storage/pg_db.h"
 #include "storage/pg_test_server.h"
 #include "tests/nginx_process.h"
@@ -339,6 +341,77 @@ TEST(ClusterTest, KilledReplicasLoseNoAcknowledgedFrame) {
       acked.size(), kKills, static_cast<long long>(retries), failovers.front(),
       failovers[failovers.size() / 2], failovers.back(), longest_gap);
   for (auto& r : replicas) EXPECT_EQ(r->Stop(), 0) << r->Log();
+}
+
+// The client library sets topomap-map on every map-scoped call, so all of
+// a map's calls reach one replica through nginx (its access log names the
+// map and the replica of each call), and its retries ride out a replica
+// that does not serve the map yet.
+TEST(ClusterTest, TheClientLibraryRoutesEveryCallOfAMapToOneReplica) {
+  storage::testing::PgTestServer* pg = storage::testing::PgTestServer::Shared();
+  ASSERT_NE(pg, nullptr);
+  absl::StatusOr<std::string> uri = pg->CreateDatabase();
+  ASSERT_TRUE(uri.ok()) << uri.status();
+  std::vector<int> ports;
+  std::vector<std::unique_ptr<ServerProcess>> replicas;
+  for (int i = 0; i < kReplicas; ++i) {
+    ports.push_back(FreePort());
+    auto r = StartReplica(*uri, i, ports.back());
+    ASSERT_TRUE(r.ok()) << r.status();
+    replicas.push_back(*std::move(r));
+  }
+  auto nginx = NginxProcess::Start(ports);
+  ASSERT_TRUE(nginx.ok()) << nginx.status();
+
+  client::ClientOptions o;
+  o.server = (*nginx)->address();
+  o.max_retries = 10;
+  auto c = client::TopomapClient::Create(o);
+  ASSERT_TRUE(c.ok()) << c.status();
+  const std::vector<std::string> ids = {"north", "south", "east", "west"};
+  std::mt19937 rng(5);
+  for (const std::string& id : ids) {
+    ASSERT_TRUE((*c)->CreateMap(TestScene::NewMap(id)).ok());
+    for (int seq = 0; seq < 3; ++seq) {
+      const v1::IngestFrameRequest f = TestScene::SonarFrame(
+          id, "auv", seq, Pose2d{1.0 + 0.01 * seq, 1.0, 0.0}, rng);
+      absl::StatusOr<v1::IngestResult> r = (*c)->IngestFrame(id, f.frame());
+      ASSERT_TRUE(r.ok()) << r.status();
+    }
+    absl::StatusOr<v1::MapDescription> d = (*c)->DescribeMap(id);
+    ASSERT_TRUE(d.ok()) << d.status();
+    EXPECT_EQ(d->frames(), 3);
+    ASSERT_TRUE((*c)->GetMapGraph(id, true, 0).ok());
+  }
+  absl::StatusOr<std::vector<std::string>> listed = (*c)->ListMaps();
+  ASSERT_TRUE(listed.ok()) << listed.status();
+  EXPECT_EQ(listed->size(), ids.size());
+
+  for (auto& r : replicas) EXPECT_EQ(r->Stop(), 0) << r->Log();
+  // nginx writes a call's line when the call ends: every call has ended.
+  const std::string log = (*nginx)->AccessLog();
+  std::map<std::string, std::set<std::string>> upstreams;  // by map
+  std::map<std::string, int> calls;
+  for (absl::string_view line : absl::StrSplit(log, '\n', absl::SkipEmpty())) {
+    const size_t m = line.find(" map=");
+    const size_t u = line.find(" upstream=");
+    ASSERT_NE(m, absl::string_view::npos) << line;
+    ASSERT_NE(u, absl::string_view::npos) << line;
+    const std::string map(line.substr(m + 5, u - m - 5));
+    if (line.find("ListMaps") != absl::string_view::npos) {
+      EXPECT_EQ(map, "-") << line;  // not map-scoped: nginx logs "-"
+      continue;
+    }
+    ++calls[map];
+    upstreams[map].emplace(line.substr(u + 10));
+  }
+  for (const std::string& id : ids) {
+    // CreateMap, 3 x IngestFrame, DescribeMap, GetMapGraph.
+    EXPECT_GE(calls[id], 6) << id << "\n" << log;
+    EXPECT_EQ(upstreams[id].size(), 1u) << id << "\n" << log;
+  }
+  EXPECT_EQ(calls.count("-"), 0u) << "a map-scoped call without topomap-map\n"
+                                 << log;
 }
 
 }  // namespace
