@@ -120,7 +120,7 @@ if(TOPOMAP_SERVER_WITH_STORAGE AND TOPOMAP_NGINX)
       TOPOMAP_NGINX_TEMPLATE="${PROJECT_SOURCE_DIR}/docker/nginx-cluster.conf.in")
   topomap_add_test(NAME cluster_integration_test
       SOURCES cluster_test.cc
-      LIBS topomap_nginx_process topomap_pg_test_server
+      LIBS topomap_nginx_process topomap_pg_test_server topomap_client
       LABELS integration
       TIMEOUT 600)
   if(TARGET cluster_integration_test)
