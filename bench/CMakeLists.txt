@@ -1,6 +1,6 @@
 # Benchmarks print numbers; tests never time anything. Each binary is a
-# Google Benchmark main (long_survey_bench and cluster_bench are single
-# runs that print tables); run them from the build tree, e.g.
+# Google Benchmark main (long_survey_bench is one long run that prints a
+# table); run them from the build tree, e.g.
 #   build/bench/gcs_bench --benchmark_min_time=0.5
 foreach(part features gcs planning pipeline localization optimization server storage
     perception_memory scale long_survey cluster)
