@@ -6,7 +6,8 @@
 find_package(OpenMP REQUIRED)  # faiss's config does not look for it
 find_package(faiss REQUIRED)
 topomap_add_benchmark(NAME scale_bench SOURCES scale_bench.cc
-                      LIBS topomap_engine topomap_storage topomap_testing faiss)
+                      LIBS topomap_engine topomap_storage topomap_testing
+                      topomap_optimization_testing faiss)
 # BM_Relocalize compares the map's hnswlib index with faiss's: faiss (a
 # static library from Debian's libfaiss-dev) is linked into this benchmark
 # only, never into topomapd.

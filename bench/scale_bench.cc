@@ -77,12 +77,14 @@
 #include <numeric>
 #include <random>
 #include <string>
+#include <thread>
 
 #include "core/engine/map_engine.h"
 #include "core/engine/map_state.h"
 #include "core/features/allocator_tuning.h"
 #include "core/gcs/bmu_search.h"
 #include "core/localization/localizer.h"
+#include "core/optimization/pose_graph_test_util.h"
 #include "core/testing/image_encoding.h"
 #include "core/testing/synthetic_seabed.h"
 #include "core/testing/trajectories.h"
@@ -402,6 +404,171 @@ void BM_TrainWithFold(benchmark::State& bench) {
 BENCHMARK(BM_TrainWithFold)
     ->ArgsProduct({{1000, 1000000}, {0, 1}})
     ->Iterations(20)
+    ->Unit(benchmark::kMillisecond);
+
+// BM_LoopClosureHold/P/N/M: an optimisation of a map of about P places
+// (P - the surveyor's filler places: a lawn-mower chain of 200 places a lane,
+// 0.25 m apart, dead-reckoned with 1% scale bias, and 300 loop edges
+// between neighbouring lanes, as in bench/optimization_bench) over the
+// N-cell map of MakeFixture, every filler cell anchored to a filler place
+// (its node links), with the trigger's counters set so that the tracker's
+// first frame starts a solve (LoopCloser::Start, under the frame's lock).
+// The tracker then flies the stretch until the frame that collects the
+// solve and moves every cell, place and vehicle (MapState::CloseLoops), and
+// 10 frames more. M = 1: the frames wait (untimed) for the background solve
+// to finish before the frame that applies it, so that apply_ms is the move
+// alone; M = 2: frames back to back while the solve runs on the other core
+// (apply_ms then includes any wait for it); M = 0: loop closure off, the
+// same frames (the control for frames/s). Counters: start_ms (the Apply
+// that copied the graph), apply_ms (the Apply that moved the map), max_ms
+// (the longest Apply, wall clock: MapEngine holds the map's writer lock
+// for one Apply), other_ms (the mean Apply of the other frames),
+// frames_per_s (1 / the mean Apply of every frame), solve_s (the solve's
+// wall time), places, cells.
+constexpr int kFillerPerLane = 200;
+
+struct PlacesFixture {
+  engine::MapSnapshot snapshot;
+  int places = 0;
+};
+
+const PlacesFixture& MakePlacesFixture(int places, int cells) {
+  static std::map<std::pair<int, int>, std::unique_ptr<PlacesFixture>> cache;
+  auto& slot = cache[{places, cells}];
+  if (slot) return *slot;
+  const Fixture& f = MakeFixture(cells);
+  auto out = std::make_unique<PlacesFixture>();
+  engine::MapSnapshot& snap = out->snapshot;
+  snap = f.snapshot;
+  const int filler = std::max(0, places - static_cast<int>(snap.places.size()));
+  const int lanes =
+      std::max(2, (filler + kFillerPerLane - 1) / kFillerPerLane);
+  // The chain lies south-west of the seabed's tile, among the filler cells.
+  std::vector<Pose2d> truth =
+      optimization::testing::Lawnmower(lanes, kFillerPerLane, 0.25, 1.0);
+  for (Pose2d& p : truth) p.x -= 60.0, p.y -= 60.0;
+  optimization::testing::OdometryNoise noise;
+  noise.sigma_xy = 0.01;
+  noise.sigma_heading = 0.002;
+  noise.heading_bias = 0.0;
+  noise.stated_sigma_xy = 0.02;
+  noise.stated_sigma_heading = 0.004;
+  const int64_t first = snap.next_place_id;
+  const optimization::testing::Chain chain =
+      optimization::testing::DriftedChain(truth, first, noise);
+  const int n = static_cast<int>(chain.nodes.size());
+  for (int i = 0; i < n; ++i) {
+    map::Place p;
+    p.id = chain.nodes[i].id;
+    p.pose = chain.nodes[i].pose;
+    p.vehicle = VehicleId("filler");
+    p.timestamp = i;
+    snap.places.push_back(std::move(p));
+  }
+  // Every filler cell observed from one filler place, spread evenly.
+  const std::vector<gcs::Node>& nodes = snap.sensors[0].gcs.nodes;
+  const int64_t filler_cells = f.cells - f.real_cells;
+  for (int64_t k = 0; k < filler_cells; ++k) {
+    const int at = static_cast<int>(k * n / std::max<int64_t>(1, filler_cells));
+    snap.places[snap.places.size() - n + at].observed_nodes.emplace_back(
+        Cam(), nodes[f.real_cells + k].id);
+  }
+  for (int i = 0; i + 1 < n; ++i) {
+    snap.edges.push_back(
+        {chain.nodes[i].id, chain.nodes[i + 1].id,
+         Distance(chain.nodes[i].pose, chain.nodes[i + 1].pose),
+         map::EdgeKind::kOdometry});
+  }
+  engine::LoopClosureState& lc = snap.loop_closure;
+  for (const auto& c : chain.odometry) lc.constraints.push_back(c);
+  std::mt19937 rng(11);
+  std::uniform_int_distribution<int> along(0, kFillerPerLane - 1);
+  constexpr int kLoops = 300;
+  for (int k = 0; k < kLoops; ++k) {
+    const int lane = k % (lanes - 1);
+    const int x = along(rng);
+    const int a =
+        lane * kFillerPerLane + (lane % 2 == 0 ? x : kFillerPerLane - 1 - x);
+    const int b = (lane + 1) * kFillerPerLane +
+                  ((lane + 1) % 2 == 0 ? x : kFillerPerLane - 1 - x);
+    lc.constraints.push_back(optimization::testing::LoopEdge(
+        first + b, first + a, truth[b], truth[a], 0.05, 0.01));
+  }
+  // Due at the next frame: a loop since the last solve, a large chi^2, and
+  // every filler place new.
+  lc.chi2_since = 1e6;
+  lc.loops_since = kLoops;
+  lc.places_since = n;
+  lc.stats.loop_constraints = kLoops;
+  snap.next_place_id = first + n;
+  out->places = static_cast<int>(snap.places.size());
+  slot = std::move(out);
+  return *slot;
+}
+
+void BM_LoopClosureHold(benchmark::State& bench) {
+  const PlacesFixture& pf = MakePlacesFixture(static_cast<int>(bench.range(0)),
+                                              static_cast<int>(bench.range(1)));
+  const Fixture& f = MakeFixture(static_cast<int>(bench.range(1)));
+  const int mode = static_cast<int>(bench.range(2));
+  double start_s = 0, apply_s = 0, max_s = 0, other_s = 0, all_s = 0;
+  double solve_s = 0;
+  int others = 0, frames = 0, apply_frame = -1;
+  int64_t moved_cells = 0;
+  for (auto _ : bench) {
+    engine::MapSnapshot snap = pf.snapshot;
+    snap.options.loop_closure.enabled = mode != 0;
+    auto state = engine::MapState::FromSnapshot(snap).value();
+    const int total =
+        1 + pf.places / engine::LoopCloser::kPlacesPerDelayFrame + 1 + 10;
+    for (int k = 0; k < total; ++k) {
+      engine::FrameInput frame = Frame("tracker", k);
+      if (k == 0) frame.pose_prior = Stretch()[0];
+      if (mode == 1 && state->loops().pending() &&
+          state->loops().DueToApply(state->frames())) {
+        while (!state->loops().solve_ready()) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        }
+      }
+      const auto t0 = std::chrono::steady_clock::now();
+      auto r = state->Apply(frame, {f.perceptions[k == 0 ? 0 : PoseOf(k - 1)]},
+                            nullptr);
+      const double s =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)
+              .count();
+      if (!r.ok()) {
+        bench.SkipWithError(std::string(r.status().message()).c_str());
+        return;
+      }
+      max_s = std::max(max_s, s);
+      all_s += s;
+      ++frames;
+      if (k == 0) {
+        start_s = s;
+      } else if (r->map_optimized) {
+        apply_s = s;
+        apply_frame = k;
+      } else {
+        other_s += s;
+        ++others;
+      }
+    }
+    solve_s = state->loops().state().stats.solve_seconds;
+    moved_cells = state->sensors()[0]->gcs.size();
+  }
+  bench.counters["start_ms"] = 1e3 * start_s;
+  bench.counters["apply_ms"] = 1e3 * apply_s;
+  bench.counters["apply_frame"] = apply_frame;
+  bench.counters["max_ms"] = 1e3 * max_s;
+  bench.counters["other_ms"] = others > 0 ? 1e3 * other_s / others : 0.0;
+  bench.counters["frames_per_s"] = all_s > 0 ? frames / all_s : 0.0;
+  bench.counters["solve_s"] = solve_s;
+  bench.counters["places"] = pf.places;
+  bench.counters["cells"] = static_cast<double>(moved_cells);
+}
+BENCHMARK(BM_LoopClosureHold)
+    ->ArgsProduct({{10000}, {100000, 1000000}, {0, 1, 2}})
+    ->Iterations(1)
     ->Unit(benchmark::kMillisecond);
 
 constexpr int kRelocFrames = 16;

@@ -17,7 +17,8 @@ add_library(topomap_eval_lib STATIC
     revisit_oracle.cc
     service_runner.cc
     experiments.cc
-    generalise_experiment.cc)
+    generalise_experiment.cc
+    loop_closure_experiments.cc)
 target_link_libraries(topomap_eval_lib PUBLIC
     topomap_eval_scene topomap_client topomap_engine topomap_storage
     opencv_features2d opencv_calib3d opencv_imgcodecs

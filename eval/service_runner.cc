@@ -77,9 +77,11 @@ v1::Frame MakeFrame(const Scenario& scenario, const SensorSetup& setup,
 
 absl::StatusOr<std::vector<VehicleRun>> MapScenario(
     client::TopomapClient& client, const Scenario& scenario,
-    const std::string& map_id, const SensorSetup& setup) {
+    const std::string& map_id, const SensorSetup& setup,
+    const RunOptions& run) {
   v1::CreateMapRequest create;
   create.set_map_id(map_id);
+  *create.mutable_options() = run.map_options;
   if (setup.main) {
     AddCamera("cam", scenario.MainCamera(), setup.main_trust, setup, &create);
   }
@@ -107,6 +109,7 @@ absl::StatusOr<std::vector<VehicleRun>> MapScenario(
       prior->set_y(tracks[v].poses[0].y);
       prior->set_heading(tracks[v].poses[0].heading);
     }
+    if (run.edit) run.edit(v, i, &frames[v][i]);
   });
 
   std::vector<VehicleRun> runs(tracks.size());

@@ -1,6 +1,7 @@
 #ifndef TOPOMAP_EVAL_SERVICE_RUNNER_H_
 #define TOPOMAP_EVAL_SERVICE_RUNNER_H_
 
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -54,15 +55,27 @@ struct VehicleRun {
   std::vector<FrameRecord> frames;
 };
 
-// Creates `map_id` with the sensors of `setup`, then ingests every frame of
-// every vehicle of `scenario` through IngestFrame (one thread per vehicle,
-// all at once), frames rendered beforehand so the timings are the
-// server's. Each vehicle's first frame carries its true pose as a prior (a
-// surface fix at launch) so the map's frame is the world's; nothing else
-// of the truth reaches the server.
+// What an experiment changes in a run beyond the sensors
+// (eval/loop_closure_experiments.h).
+struct RunOptions {
+  // CreateMap's options; the fields left unset take the server's defaults.
+  v1::MapOptions map_options;
+  // Called on every frame once it is rendered (the first frame's prior
+  // set), before any is sent: a frame spliced in, a wrong pose prior. May
+  // run on two threads at once, for different frames.
+  std::function<void(int vehicle, int index, v1::Frame* frame)> edit;
+};
+
+// Creates `map_id` with the sensors of `setup` (and `run`'s options), then
+// ingests every frame of every vehicle of `scenario` through IngestFrame (one
+// thread per vehicle, all at once), frames rendered beforehand so the timings
+// are the server's. Each vehicle's first frame carries its true pose as a prior
+// (a surface fix at launch) so the map's frame is the world's; nothing else of
+// the truth reaches the server.
 absl::StatusOr<std::vector<VehicleRun>> MapScenario(
     client::TopomapClient& client, const Scenario& scenario,
-    const std::string& map_id, const SensorSetup& setup);
+    const std::string& map_id, const SensorSetup& setup,
+    const RunOptions& run = {});
 
 // Read-only Localize of vehicle 0's frames [begin, end) against `map_id`
 // with the chosen cameras only; nullopt where the server found no fix.

@@ -17,6 +17,7 @@
 #include "client/topomap_client.h"
 #include "eval/experiments.h"
 #include "eval/generalise_experiment.h"
+#include "eval/loop_closure_experiments.h"
 
 namespace {
 
@@ -30,8 +31,8 @@ int main(int argc, char** argv) {
   CLI::App app{"Runs topomap's evaluation against a running topomapd"};
   std::string server = "127.0.0.1:50051", size = "full", out = "eval-results";
   std::string data_dir = "/usr/share/doc/opencv-doc/examples/data";
-  // "generalise" (the scene family, hours at full size) runs only when
-  // asked for.
+  // "generalise" (the scene family, hours at full size), "falseloop" and
+  // "area" (issue 15's loop closure) run only when asked for.
   std::vector<std::string> which = {"loop",    "robustness", "fusion", "cost",
                                     "quality", "nodes",      "survey"};
   int level = -1, width = 320;
@@ -41,9 +42,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--experiments", which,
                  "Any of loop, robustness, fusion, cost, quality, nodes, "
-                 "survey, generalise")
-      ->check(CLI::IsMember({"loop", "robustness", "fusion", "cost", "quality",
-                             "nodes", "survey", "generalise"}))
+                 "survey, generalise, falseloop, area")
+      ->check(
+          CLI::IsMember({"loop", "robustness", "fusion", "cost", "quality",
+                         "nodes", "survey", "generalise", "falseloop", "area"}))
       ->capture_default_str();
   app.add_option("--out", out, "Folder for the JSON results")
       ->capture_default_str();
@@ -51,7 +53,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--level", level,
                  "Water level 0..4 for loop, fusion, cost, quality, nodes, "
-                 "survey; generalise's only level "
+                 "survey, area; generalise's and falseloop's only level "
                  "(default: the size's)")
       ->check(CLI::Range(0, 4));
   app.add_option("--width", width, "Camera width: 320 (x 240) or 640 (x 480)")
@@ -71,12 +73,14 @@ int main(int argc, char** argv) {
       ->delimiter(',')
       ->check(CLI::Range(0.5, 45.0));
   app.add_option("--seabeds", seabeds,
-                 "generalise: seabed kinds, comma-separated, of mixed, "
+                 "generalise, falseloop: seabed kinds, comma-separated, of "
+                 "mixed, "
                  "textures, sand, dark (default: the size's)")
       ->delimiter(',')
       ->check(CLI::IsMember({"mixed", "textures", "sand", "dark"}));
   app.add_option("--seeds", seeds,
-                 "generalise: seabed seeds, comma-separated (default: the "
+                 "generalise, falseloop, area: seabed seeds, comma-separated "
+                 "(default: the "
                  "size's)")
       ->delimiter(',');
   CLI11_PARSE(app, argc, argv);
@@ -121,6 +125,34 @@ int main(int argc, char** argv) {
            }
          }
          return topomap::eval::RunGeneralise(c, g);
+       }},
+      {"falseloop",
+       [&](topomap::client::TopomapClient& c, const EvalConfig& e) {
+         topomap::eval::LoopClosureConfig l =
+             size == "small" ? topomap::eval::LoopClosureConfig::Small()
+                             : topomap::eval::LoopClosureConfig::Full();
+         l.data_dir = e.data_dir;
+         if (level >= 0) l.levels = {level};
+         if (!seeds.empty()) l.seeds = seeds;
+         if (!seabeds.empty()) {
+           l.seabeds.clear();
+           for (const std::string& name : seabeds) {
+             l.seabeds.push_back(*topomap::eval::SeabedKindFromName(name));
+           }
+         }
+         return topomap::eval::RunFalseLoop(c, l);
+       }},
+      {"area", [&](topomap::client::TopomapClient& c, const EvalConfig& e) {
+         topomap::eval::LoopClosureConfig l =
+             size == "small" ? topomap::eval::LoopClosureConfig::Small()
+                             : topomap::eval::LoopClosureConfig::Full();
+         l.data_dir = e.data_dir;
+         if (level >= 0) l.area_level = level;
+         if (!seeds.empty()) l.seeds = seeds;
+         if (!seabeds.empty()) {
+           l.area_seabed = *topomap::eval::SeabedKindFromName(seabeds[0]);
+         }
+         return topomap::eval::RunSurveyArea(c, l);
        }}};
   std::filesystem::create_directories(out);
   for (const std::string& name : which) {

@@ -287,6 +287,7 @@ absl::StatusOr<engine::MapOptions> MapOptionsFromProto(
   if (o.has_localize_max_map_sigma_m()) {
     m.localize_max_map_sigma_m = o.localize_max_map_sigma_m();
   }
+  if (o.has_loop_closure()) m.loop_closure.enabled = o.loop_closure();
   if (o.has_max_correction_m()) m.max_correction_m = o.max_correction_m();
   if (o.has_revisit_radius_m()) m.revisit_radius_m = o.revisit_radius_m();
   if (o.has_pose_prior_sigma_m()) m.pose_prior_sigma_m = o.pose_prior_sigma_m();

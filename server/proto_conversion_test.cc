@@ -333,6 +333,11 @@ TEST(ProtoConversionTest, MapOptionsAreClampedToServerLimits) {
   m = MapOptionsFromProto(o, limits);
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_TRUE(std::isinf(m->localize_max_map_sigma_m));
+  EXPECT_TRUE(m->loop_closure.enabled);  // the default
+  o.set_loop_closure(false);
+  m = MapOptionsFromProto(o, limits);
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_FALSE(m->loop_closure.enabled);
 }
 
 TEST(ProtoConversionTest, PlanEndpoints) {

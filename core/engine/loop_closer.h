@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <chrono>
 #include <cstdint>
 #include <future>
 #include <optional>
@@ -108,6 +109,13 @@ class LoopCloser {
   // resets the counters of Due. No-op while a solve is pending.
   void Start(const map::PlaceGraph& places, int64_t frame);
   bool pending() const { return state_.pending.has_value(); }
+  // Whether the pending solve has finished, so that Finish returns without
+  // waiting (for benchmarks: nothing of the map may depend on it, as it
+  // depends on wall time).
+  bool solve_ready() const {
+    return job_.valid() &&
+           job_.wait_for(std::chrono::seconds(0)) == std::future_status::ready;
+  }
   // Whether the frame that finds `frames` applied before it collects the
   // pending solve.
   bool DueToApply(int64_t frames) const {

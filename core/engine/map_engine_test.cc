@@ -432,13 +432,15 @@ TEST_F(MapEngineTest, LocalizeAnswersOnAMapLaidAtPosePriors) {
 // issue names, during the second lap: two frames in a row that show the
 // seabed 0.93 m back along the loop (a frame of one place labelled as
 // another: the map believes both), or one frame whose pose prior is 0.5 m
-// off (the map's own fix outweighs it). The map's places end at least as
-// well placed as in the clean run: the final mean error grows by less than
-// 10%.
+// off (the map's own fix outweighs it), or 3 m off, farther than the
+// footprint (the map's fix near the vehicle's track refuses it: taken, it
+// put the vehicle 3 m off, exact, for the rest of the run, and it mapped
+// the seabed a second time there). The map's places end at least as well
+// placed as in the clean run: the final mean error grows by less than 10%.
 TEST_F(MapEngineTest, FalseRevisitsInARealRunBarelyMoveTheMap) {
   const int per_loop = 100;
   const std::vector<Pose2d> truth = Loop(per_loop, 2);
-  enum class Inject { kNone, kLookAlike, kWrongPrior };
+  enum class Inject { kNone, kLookAlike, kWrongPrior, kFarPrior };
   auto run = [&](Inject inject) {
     MapEngine engine;
     const MapId map("m");
@@ -451,9 +453,13 @@ TEST_F(MapEngineTest, FalseRevisitsInARealRunBarelyMoveTheMap) {
       FrameInput f =
           Frame(map, "auv", i, look_alike ? truth[i - 10] : truth[i]);
       if (i == 0) f.pose_prior = truth[0];
-      const bool wrong_prior = inject == Inject::kWrongPrior && i == 140;
+      const bool wrong_prior =
+          (inject == Inject::kWrongPrior || inject == Inject::kFarPrior) &&
+          i == 140;
       if (wrong_prior) {
-        f.pose_prior = Compose(truth[i], Pose2d{0.0, 0.5, 0.0});
+        f.pose_prior = Compose(
+            truth[i],
+            Pose2d{0.0, inject == Inject::kFarPrior ? 3.0 : 0.5, 0.0});
       }
       auto r = engine.Ingest(f);
       EXPECT_TRUE(r.ok()) << r.status();
@@ -487,13 +493,15 @@ TEST_F(MapEngineTest, FalseRevisitsInARealRunBarelyMoveTheMap) {
   const double clean = run(Inject::kNone);
   const double look_alike = run(Inject::kLookAlike);
   const double wrong_prior = run(Inject::kWrongPrior);
+  const double far_prior = run(Inject::kFarPrior);
   std::printf(
       "final mean place error: clean %.4f m, look-alike frames %.4f m, "
-      "a wrong prior %.4f m\n",
-      clean, look_alike, wrong_prior);
+      "a wrong prior %.4f m, a prior 3 m off %.4f m\n",
+      clean, look_alike, wrong_prior, far_prior);
   EXPECT_LT(clean, 0.05);
   EXPECT_LT(look_alike, 1.1 * clean);
   EXPECT_LT(wrong_prior, 1.1 * clean);
+  EXPECT_LT(far_prior, 1.1 * clean);
 }
 
 TEST_F(MapEngineTest, DuplicateSequenceReturnsStoredResult) {

@@ -20,6 +20,66 @@ constexpr double kConfirmHeadingRad = 0.1;
 // (MapState::Apply's judge).
 constexpr double kMaxTrackedJumpFootprints = 0.5;
 
+// Whether a pose prior sent to a vehicle that is tracked contradicts both
+// its own track and the map: the prior lies more than a footprint (and 3
+// sigma of the two) from the vehicle's last pose, and the frame localises
+// within a footprint of that pose on strong support, against cells laid
+// before its own trail. Such a prior is the frame of one place labelled
+// as another (issue 15): taken, it broke the vehicle's chain of places and
+// the vehicle, exact at the wrong place, mapped the rest of its run there,
+// a second copy of the seabed 10 m off that no loop joins to the first
+// (eval "falseloop": the final map's mean error 0.01 -> 5 m). A prior far
+// from a track the map does not confirm (new ground, a drifted coast) is
+// taken, as before.
+bool PriorContradictsTrack(
+    const std::vector<std::unique_ptr<SensorMap>>& sensors,
+    const MapOptions& options, const VehicleState& vehicle, double footprint,
+    const Pose2d& prior, const std::vector<Perception>& perceptions) {
+  const TrackingMemory& memory = vehicle.tracking;
+  if (!vehicle.placed || memory.state != TrackingState::kTracking) {
+    return false;
+  }
+  const double sigma = std::sqrt(
+      2.0 * (vehicle.position_variance +
+             options.pose_prior_sigma_m * options.pose_prior_sigma_m));
+  if (Distance(prior, vehicle.pose) <= std::max(footprint, 3.0 * sigma)) {
+    return false;
+  }
+  const double ratio =
+      vehicle.odometry ? vehicle.odometry->altitude_ratio() : 1.0;
+  for (const Perception& p : perceptions) {
+    const SensorMap* s = nullptr;
+    size_t index = 0;
+    for (size_t i = 0; i < sensors.size(); ++i) {
+      if (sensors[i]->config.id == p.sensor) s = sensors[i].get(), index = i;
+    }
+    if (s == nullptr || s->gcs.size() == 0) continue;
+    const bool rescale = ratio != 1.0 && !p.altitude_m && p.has_keypoints &&
+                         s->config.kind == SensorKind::kCamera;
+    const localization::OffsetMatrix offsets =
+        rescale ? localization::OffsetMatrix(p.offsets * ratio) : p.offsets;
+    const localization::LocalizerOptions& lo = s->config.localizer;
+    const NodeId before = index < memory.trail_start.size()
+                              ? NodeId(memory.trail_start[index])
+                              : gcs::kAnyNode;
+    auto matched = localization::FindCandidates(
+        s->gcs, p.features.descriptors, offsets, lo, before,
+        localization::LocalSearchBox(vehicle.pose.translation(), offsets,
+                                     footprint, lo));
+    if (!matched.ok()) continue;
+    localization::LocalizerOptions near = lo;
+    near.max_heading_deviation = std::max(
+        near.max_heading_deviation, 3.0 * std::sqrt(vehicle.heading_variance));
+    auto fix = localization::Place(*matched, vehicle.pose.heading, near);
+    if (fix.ok() && fix->supporting_matches >= options.strong_fix_support &&
+        fix->confidence >= options.strong_fix_confidence &&
+        Distance(fix->pose, vehicle.pose) <= footprint) {
+      return true;
+    }
+  }
+  return false;
+}
+
 // Per frame, how much of its speed a lost vehicle's motion model keeps: it
 // goes on about four more steps in all, then rests.
 constexpr double kLostVelocityDecay = 0.8;
@@ -308,16 +368,16 @@ double MapState::FootprintWidth(const VehicleState& vehicle) const {
 }
 
 absl::StatusOr<IngestResult> MapState::Apply(
-    const FrameInput& frame, const std::vector<Perception>& perceptions,
+    const FrameInput& given, const std::vector<Perception>& perceptions,
     FrameChanges* changes) {
-  VehicleState& vehicle = vehicles_[frame.vehicle];
-  vehicle.id = frame.vehicle;
+  VehicleState& vehicle = vehicles_[given.vehicle];
+  vehicle.id = given.vehicle;
   TrackingMemory& memory = vehicle.tracking;
   IngestResult result;
-  result.run = frame.run;
-  result.sequence = frame.sequence;
-  result.timestamp_us = frame.timestamp_us;
-  result.content_digest = frame.content_digest;
+  result.run = given.run;
+  result.sequence = given.sequence;
+  result.timestamp_us = given.timestamp_us;
+  result.content_digest = given.content_digest;
   for (const Perception& p : perceptions) {
     result.keypoints += p.features.size();
   }
@@ -325,6 +385,19 @@ absl::StatusOr<IngestResult> MapState::Apply(
   // 0. A loop closure solved since an earlier frame moves the map, and
   // every vehicle on it, first.
   if (loops_.DueToApply(frames_)) CloseLoops(&result, changes);
+  // A prior that the vehicle's track and the map both contradict is not
+  // taken: the frame goes on as one without a prior.
+  FrameInput without_prior;
+  const bool refuse_prior =
+      given.pose_prior &&
+      PriorContradictsTrack(sensors_, options_, vehicle,
+                            FootprintWidth(vehicle), *given.pose_prior,
+                            perceptions);
+  if (refuse_prior) {
+    without_prior = given;
+    without_prior.pose_prior.reset();
+  }
+  const FrameInput& frame = refuse_prior ? without_prior : given;
 
   // 1. Predict, and move the vehicle's trail along.
   std::vector<localization::OffsetMatrix> offsets;

@@ -28,10 +28,10 @@ std::vector<double> Altitudes(int n, double variation, double phase) {
 // (a turn in place at each corner, as at the lanes' own corners), so the
 // odometry never loses the previous frame.
 void SurveyTrack(const Eigen::Vector2d& origin, double lane_length_m, int lanes,
-                 double step_m, int flights, VehicleTrack* t) {
-  constexpr double kLaneSpacingM = 0.8;
+                 double lane_spacing_m, double step_m, int flights,
+                 VehicleTrack* t) {
   const std::vector<Pose2d> survey = testing::LawnmowerTrajectory(
-      origin, lane_length_m, kLaneSpacingM, lanes, step_m);
+      origin, lane_length_m, lane_spacing_m, lanes, step_m);
   // The lanes head 0 or pi and the legs joining them pi/2: a lane begins
   // wherever the heading leaves pi/2.
   std::vector<int> lane_of(survey.size());
@@ -88,17 +88,18 @@ absl::Status Validate(const Scenario::Options& o) {
   if (o.frames_per_loop < 8 || o.loops < 1) {
     return absl::InvalidArgumentError("frames_per_loop >= 8 and loops >= 1");
   }
-  // Consecutive survey frames must overlap well, also across a corner's
-  // quarter turn (the footprint is 1.6 m x 1.2 m).
-  if (!(o.step_m > 0.0 && o.step_m <= 0.3) || !(o.lane_length_m > 0.0)) {
-    return absl::InvalidArgumentError(
-        "step_m must be in (0, 0.3] and lane_length_m > 0");
-  }
   if (!(o.metres_per_pixel > 0.0 && o.metres_per_pixel <= 0.05) ||
       !(o.seabed_metres_per_pixel >= 0.0) || !(o.seabed_side_m >= 0.0)) {
     return absl::InvalidArgumentError(
         "metres_per_pixel must be in (0, 0.05], seabed_metres_per_pixel and "
         "seabed_side_m >= 0");
+  }
+  // Consecutive survey frames must overlap well, also across a corner's
+  // quarter turn (the footprint is 320 x 240 pixels).
+  if (!(o.step_m > 0.0 && o.step_m <= 60.0 * o.metres_per_pixel) ||
+      !(o.lane_length_m > 0.0) || o.lanes < 1) {
+    return absl::InvalidArgumentError(
+        "step_m must be in (0, 60 pixels], lane_length_m > 0 and lanes >= 1");
   }
   if (o.path == Scenario::Path::kCourse &&
       (!(o.step_fraction > 0.0 && o.step_fraction <= 0.6) ||
@@ -213,11 +214,17 @@ absl::StatusOr<std::unique_ptr<Scenario>> Scenario::Create(const Options& o) {
     }
     case Path::kLawnmower: {
       const double margin = half_diag + 0.2;
-      // Four lanes 0.8 m apart: a third of the footprint overlaps.
+      // A third of the footprint's height overlaps the lane before.
+      const double spacing = 160.0 * mpp;
       const double lane = std::min(o.lane_length_m, side - 2 * margin);
+      if ((o.lanes - 1) * spacing > side - 2 * margin) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            o.lanes, " lanes ", spacing, " m apart do not fit the seabed"));
+      }
       VehicleTrack t;
       t.id = "auv-1";
-      SurveyTrack({margin, margin}, lane, 4, o.step_m, o.loops, &t);
+      SurveyTrack({margin, margin}, lane, o.lanes, spacing, o.step_m, o.loops,
+                  &t);
       t.altitudes_m = Altitudes(t.frames(), variation, 0.0);
       vehicles.push_back(std::move(t));
       break;

@@ -81,10 +81,13 @@ class Scenario {
     int loops = 3;
     int vehicles = 2;  // kCrossing
     // kLawnmower: the lanes' length (shortened to fit the seabed) and the
-    // distance between consecutive frames along the path, metres. The lanes
-    // are 0.8 m apart: a third of the 1.2 m footprint overlaps.
+    // distance between consecutive frames along the path, metres, at most
+    // 60 pixels of the 320 px camera (0.3 m at 5 mm per pixel). The lanes
+    // are 160 such pixels apart (0.8 m at 5 mm): a third of the footprint's
+    // 240 px height overlaps the lane before.
     double lane_length_m = 4.0;
     double step_m = 0.03;
+    int lanes = 4;          // kLawnmower; they must fit the seabed
     int image_width = 320;  // 320 x 240 or 640 x 480
     int level = 0;          // WaterConditions::Level
     uint32_t seed = 1;

@@ -131,6 +131,36 @@ TEST(ScenarioTest, RejectsASurveyStepTheOdometryCannotFollow) {
   o.lane_length_m = 0.0;
   EXPECT_EQ(Scenario::Create(o).status().code(),
             absl::StatusCode::kInvalidArgument);
+  o = Survey(0.1);
+  o.lanes = 14;  // 10.4 m of lanes on a 10.24 m seabed
+  EXPECT_EQ(Scenario::Create(o).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+// A wider survey with a coarser camera: the lanes are spaced and the steps
+// bounded in the camera's pixels, so at 1 cm per pixel (a 3.2 x 2.4 m
+// footprint) the lanes are 1.6 m apart and a 0.5 m step is allowed.
+TEST(ScenarioTest, SurveyLanesScaleWithTheFootprint) {
+  Scenario::Options o = Survey(0.5);
+  EXPECT_FALSE(Scenario::Create(o).ok());  // over 60 px at 5 mm
+  o.metres_per_pixel = 0.01;
+  o.seabed_side_m = 16.0;
+  o.lanes = 6;
+  o.lane_length_m = 8.0;
+  o.loops = 1;
+  auto s = Scenario::Create(o);
+  ASSERT_TRUE(s.ok()) << s.status();
+  const VehicleTrack& t = (*s)->vehicles()[0];
+  std::map<int, std::vector<int>> lanes;
+  for (int i = 0; i < t.frames(); ++i) {
+    if (t.lane[i] >= 0) lanes[t.lane[i]].push_back(i);
+  }
+  ASSERT_EQ(lanes.size(), 6u);
+  for (const auto& [lane, frames] : lanes) {
+    EXPECT_NEAR(t.poses[frames.front()].y - t.poses[lanes[0][0]].y, 1.6 * lane,
+                1e-9);
+  }
+  EXPECT_NEAR(testing::PathLength(t.poses), 6 * 8.0 + 5 * 1.6, 1e-6);
 }
 
 }  // namespace
