@@ -4,7 +4,7 @@
 # experiments through it over gRPC, and plots them into docs/eval/.
 #
 #   eval/run_eval.sh                          # every experiment, full size
-#   eval/run_eval.sh --experiments loop       # one (loop robustness fusion cost quality nodes survey generalise)
+#   eval/run_eval.sh --experiments loop       # one (loop robustness fusion cost quality nodes survey generalise falseloop area)
 #   eval/run_eval.sh --experiments generalise --size small  # the scene family, a few minutes
 #   eval/run_eval.sh --size small             # the CI configuration
 #
