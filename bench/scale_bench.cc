@@ -441,8 +441,7 @@ const PlacesFixture& MakePlacesFixture(int places, int cells) {
   engine::MapSnapshot& snap = out->snapshot;
   snap = f.snapshot;
   const int filler = std::max(0, places - static_cast<int>(snap.places.size()));
-  const int lanes =
-      std::max(2, (filler + kFillerPerLane - 1) / kFillerPerLane);
+  const int lanes = std::max(2, (filler + kFillerPerLane - 1) / kFillerPerLane);
   // The chain lies south-west of the seabed's tile, among the filler cells.
   std::vector<Pose2d> truth =
       optimization::testing::Lawnmower(lanes, kFillerPerLane, 0.25, 1.0);

@@ -457,9 +457,9 @@ TEST_F(MapEngineTest, FalseRevisitsInARealRunBarelyMoveTheMap) {
           (inject == Inject::kWrongPrior || inject == Inject::kFarPrior) &&
           i == 140;
       if (wrong_prior) {
-        f.pose_prior = Compose(
-            truth[i],
-            Pose2d{0.0, inject == Inject::kFarPrior ? 3.0 : 0.5, 0.0});
+        f.pose_prior =
+            Compose(truth[i],
+                    Pose2d{0.0, inject == Inject::kFarPrior ? 3.0 : 0.5, 0.0});
       }
       auto r = engine.Ingest(f);
       EXPECT_TRUE(r.ok()) << r.status();

@@ -389,10 +389,9 @@ absl::StatusOr<IngestResult> MapState::Apply(
   // taken: the frame goes on as one without a prior.
   FrameInput without_prior;
   const bool refuse_prior =
-      given.pose_prior &&
-      PriorContradictsTrack(sensors_, options_, vehicle,
-                            FootprintWidth(vehicle), *given.pose_prior,
-                            perceptions);
+      given.pose_prior && PriorContradictsTrack(sensors_, options_, vehicle,
+                                                FootprintWidth(vehicle),
+                                                *given.pose_prior, perceptions);
   if (refuse_prior) {
     without_prior = given;
     without_prior.pose_prior.reset();
