@@ -199,8 +199,7 @@ int Run(int argc, char** argv) {
   o.metres_per_pixel = 0.01;  // a 3.2 x 2.4 m footprint
   o.seabed_side_m = 100.0;
   o.lane_length_m = 94.0;
-  o.lanes = 32;
-  o.lane_spacing_m = 1.6;  // a third of the 2.4 m footprint overlaps
+  o.lanes = 32;  // 1.6 m apart: a third of the 2.4 m footprint overlaps
   o.step_m = 0.3;
   o.loops = 2;  // the survey and a re-survey
   o.send_altimeter = false;
