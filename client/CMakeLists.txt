@@ -11,6 +11,7 @@ add_library(topomap_console_lib STATIC
     map_renderer.cc
     timestamps_file.cc
     descriptor_file.cc
+    file_storage_parser.cc
     commands/console.cc
     commands/maps_commands.cc
     commands/ingest_command.cc
@@ -36,7 +37,8 @@ install(TARGETS topomap RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 if(TOPOMAP_BUILD_TESTS)
   # Unit tests of the pieces that need no server.
   topomap_add_test(NAME client_test
-      SOURCES map_renderer_test.cc descriptor_file_test.cc map_export_test.cc
+      SOURCES map_renderer_test.cc descriptor_file_test.cc
+              file_storage_parser_test.cc map_export_test.cc
               timestamps_file_test.cc commands/console_test.cc
       LIBS topomap_console_lib)
   # The console binary against a real topomapd.

@@ -3,13 +3,12 @@
 
 #include <cstdint>
 #include <map>
-#include <memory>
-#include <opencv2/core/persistence.hpp>
 #include <string>
 #include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "client/file_storage_parser.h"
 #include "topomap/v1/topomap.pb.h"
 
 namespace topomap::client {
@@ -20,7 +19,10 @@ namespace v1 = ::topomap::v1;
 // robot's own feature pipeline (C++ cv::FileStorage, Python
 // cv2.FileStorage) can feed a map without images. YAML, JSON or XML, each
 // optionally gzip-compressed; docs/CONSOLE.md has the full format and
-// examples. In short:
+// examples. The text is read by FileStorageParser (our own bounded parser
+// of the subset cv::FileStorage writes; client/file_storage_parser.h), not
+// by OpenCV's parsers, which crash or hang on some malformed files. In
+// short:
 //
 //   %YAML:1.0
 //   ---
@@ -33,9 +35,9 @@ namespace v1 = ::topomap::v1;
 //         cols: 2                      # any numeric type
 //         dt: f
 //         data: [ 10., 20., 30., 40. ]
-//       descriptors: !!opencv-matrix   # required: N x D, uint8 ("u") or
-//         rows: 2                      # float ("f"; "d" is narrowed to
-//         cols: 4                      # float32)
+//       descriptors: !!opencv-matrix   # required: N x D, uint8 ("u",
+//         rows: 2                      # integers 0..255) or float ("f";
+//         cols: 4                      # "d" is narrowed to float32)
 //         dt: u
 //         data: [ 1, 2, 3, 4, 5, 6, 7, 8 ]
 //       altitude: 2.5          # optional: camera altitude, metres, > 0
@@ -44,8 +46,7 @@ namespace v1 = ::topomap::v1;
 //
 // Any other key is an error, so a misspelt key never silently drops data.
 //
-// Thread-compatible: use from one thread at a time (cv::FileStorage
-// promises no more for concurrent reads of one parse tree).
+// Thread-compatible: const methods may run at once; Open is a factory.
 class DescriptorFile {
  public:
   // One frame as the Ingest rpc carries it (vehicle and sequence unset).
@@ -61,27 +62,33 @@ class DescriptorFile {
   // followed by .gz (case-insensitive): the names cv::FileStorage reads.
   static bool HasDescriptorFileName(const std::string& path);
 
+  // Bounds on the file (FileStorageLimits, client/file_storage_parser.h):
+  // 256 MiB of text after gunzip, 16 MiB a line, 16 levels of nesting, 4 Mi
+  // values besides matrix data.
+  using Limits = FileStorageLimits;
+
   // Parses the file and checks every frame, so a bad frame is reported
   // before anything is sent. `default_sensor` is the sensor of frames for
   // which neither the frame nor the file names one. NotFound when the file
-  // does not exist or cannot be read; InvalidArgument naming the frame and
-  // the key for anything else (not FileStorage syntax, no `frames`
-  // sequence, a missing or non-matrix `descriptors`, more than 4096
-  // columns, multi-channel descriptors, an unsupported element type, NaN
-  // or Inf, keypoints not N x 2 or not one per descriptor, an unknown key,
-  // a matrix whose rows x cols x channels is not the number of its data
-  // values, or text that OpenCV 4.6's parsers are known to crash or hang
-  // on: a NUL byte, an XML attribute without a value, a YAML line that
-  // starts with `---` and holds more than blanks).
+  // does not exist or cannot be read; InvalidArgument for anything else,
+  // naming the line and the rule: beyond `limits`, not gzip or text of the
+  // format (a NUL byte, a syntax error: "not a valid OpenCV FileStorage
+  // file: line 4: ..."), no `frames` sequence, a missing or non-matrix
+  // `descriptors`, more than 4096 columns, multi-channel descriptors, an
+  // unsupported element type, uint8 values outside 0..255, NaN or Inf,
+  // keypoints not N x 2 or not one per descriptor, an unknown key, or a
+  // matrix whose rows x cols x channels is not the number of its data
+  // values ("line 7: frame 0: descriptors ...").
   static absl::StatusOr<DescriptorFile> Open(const std::string& path,
-                                             const std::string& default_sensor);
+                                             const std::string& default_sensor,
+                                             const Limits& limits = {});
 
   // Number of frames, >= 1.
   int64_t size() const { return static_cast<int64_t>(frames_.size()); }
 
-  // Frame `index` in [0, size()), decoded again from the parsed file (Open
-  // keeps the parse tree, not the converted frames, so memory stays one
-  // copy of the file). OutOfRange outside [0, size()).
+  // Frame `index` in [0, size()) (Open converted every frame: uint8 and
+  // float32 values take less memory than their text). OutOfRange outside
+  // [0, size()).
   absl::StatusOr<Frame> Read(int64_t index) const;
 
   // Every sensor the frames name, with the descriptor dimension of its
@@ -92,10 +99,7 @@ class DescriptorFile {
   DescriptorFile() = default;
 
   std::string path_;
-  std::string default_sensor_;
-  // The parse tree; FileNodes point into it, so it never moves.
-  std::unique_ptr<cv::FileStorage> storage_;
-  std::vector<cv::FileNode> frames_;
+  std::vector<Frame> frames_;
   std::map<std::string, int> dimensions_;
 };
 

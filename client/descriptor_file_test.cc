@@ -277,19 +277,41 @@ std::string Frame(const std::string& extra) {
 const std::vector<BadFile>& BadFiles() {
   static const auto* files = new std::vector<BadFile>{
       {"syntax.yml", "%YAML:1.0\n---\nframes: [ {\n  descriptors: [ 1, 2\n",
-       "not a valid OpenCV FileStorage file: line 4: Missing , between the "
-       "elements"},
+       "not a valid OpenCV FileStorage file: line 4: `[` is not closed"},
       {"not_yaml.yml", "this is not yaml at all: [",
        "not a valid OpenCV FileStorage file"},
       {"empty.json", "", "the file is empty"},
       {"indent.yml", "%YAML:1.0\n---\nframes:\n  - sensor: cam\n   x: 1\n",
-       "line 5: "},
+       "line 5: bad indentation (column 3; the sequence's `-` are at column "
+       "2)"},
+      {"top_level_list.yml", "%YAML:1.0\n---\n- 1\n",
+       "line 3: the top level must be a map with `frames`"},
+      {"control.json", "\x01\x02 not json",
+       "line 1: a control character (byte 1) at offset 0"},
+      {"tab.yml", "%YAML:1.0\nframes:\n\t- 1\n",
+       "line 3: a tab in the indentation"},
+      {"duplicate.yml", "%YAML:1.0\nsensor: a\nframes: []\nsensor: b\n",
+       "line 4: the key 'sensor' appears twice"},
+      {"unclosed.xml",
+       "<?xml version=\"1.0\"?>\n<opencv_storage>\n<frames>\n<_>\n</frames>\n",
+       "line 5: </frames> closes <_> of line 4"},
+      {"xml_root.xml", "<?xml version=\"1.0\"?>\n<storage></storage>\n",
+       "line 2: the top element is <storage>, not <opencv_storage>"},
+      {"uint8_range.yml",
+       "%YAML:1.0\n---\nframes:\n  - descriptors: !!opencv-matrix\n"
+       "      rows: 1\n      cols: 2\n      dt: u\n      data: [ 1, 256 ]\n",
+       "line 5: frame 0: descriptors value 1 is 256, not a uint8 (an integer "
+       "0..255)"},
+      {"bad_dt.yml",
+       "%YAML:1.0\n---\nframes:\n  - descriptors: !!opencv-matrix\n"
+       "      rows: 1\n      cols: 1\n      dt: x\n      data: [ 1 ]\n",
+       "line 7: frame 0: descriptors dt 'x' is not an element type"},
       {"no_frames.yml", "%YAML:1.0\n---\nsensor: cam\n", "needs `frames`"},
       {"empty_frames.yml", "%YAML:1.0\n---\nframes: []\n", "needs `frames`"},
       {"frame_not_map.yml", "%YAML:1.0\n---\nframes: [ 1, 2 ]\n",
        "frame 0: is not a map"},
       {"no_descriptors.yml", "%YAML:1.0\n---\nframes:\n  - timestamp: 1\n",
-       "frame 0: has no descriptors"},
+       "line 4: frame 0: has no descriptors"},
       {"descriptors_list.yml",
        "%YAML:1.0\n---\nframes:\n  - descriptors: [ 1, 2, 3 ]\n",
        "frame 0: descriptors is not an opencv-matrix"},
@@ -388,8 +410,8 @@ INSTANTIATE_TEST_SUITE_P(Malformed, DescriptorFileErrorTest,
                          });
 
 // fuzz/descriptor_file_fuzzer: a NUL byte made OpenCV 4.6's XML parser
-// dereference a null pointer (the console crashed); refused before any
-// parser sees the file, compressed or not.
+// dereference a null pointer (the console crashed, when OpenCV parsed these
+// files); no text format holds one, compressed or not.
 TEST(DescriptorFileTest, RefusesNulBytesBeforeParsing) {
   const std::string xml =
       std::string("<?xml version=") + std::string(35, '\0') +
@@ -400,8 +422,8 @@ TEST(DescriptorFileTest, RefusesNulBytesBeforeParsing) {
   ASSERT_FALSE(f.ok());
   EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(f.status().message()),
-              HasSubstr("not a valid OpenCV FileStorage file: a NUL byte at "
-                        "offset 14"));
+              HasSubstr("not a valid OpenCV FileStorage file: line 1: a NUL "
+                        "byte at offset 14"));
 
   const std::string gz = TempPath("nul.yml.gz");
   gzFile out = gzopen(gz.c_str(), "wb");
@@ -412,66 +434,169 @@ TEST(DescriptorFileTest, RefusesNulBytesBeforeParsing) {
   f = DescriptorFile::Open(gz, "cam");
   ASSERT_FALSE(f.ok());
   EXPECT_THAT(std::string(f.status().message()),
-              HasSubstr("a NUL byte at offset 23"));
+              HasSubstr("line 3: a NUL byte at offset 23"));
 }
 
-// fuzz/descriptor_file_fuzzer: OpenCV 4.6's XML parser dereferenced a null
-// pointer when an attribute's `=` ended a line or the file.
-TEST(DescriptorFileTest, RefusesXmlAttributesWithoutAValue) {
-  for (const std::string& text :
-       {std::string("<?xml version="),
-        std::string("<?xml version=\r\r\r\r\r\",sion=<seneos-s\"?>"),
-        std::string("<?xml version=\"1.0\"?>\n<opencv_storage>\n<a b= \n")}) {
-    // OpenCV reads XML by its content, even from a .yml file.
-    const std::string path = WriteText("attribute.yml", text);
+// Inputs found by fuzz/descriptor_file_fuzzer on which OpenCV 4.6's parsers
+// dereferenced a null pointer (an XML attribute whose `=` ends a line or
+// the file) or looped for ever (YAML: a line starting with `---` that goes
+// on; an indented key, then a line without `:` ending in a word with `-`;
+// docs/SECURITY.md). Our parser reads them as errors naming the line.
+TEST(DescriptorFileTest, WhatCrashedOrHungOpenCvIsAnErrorNamingTheLine) {
+  const struct {
+    std::string text;
+    std::string message;
+  } cases[] = {
+      {"<?xml version=", "line 1: `<?` is not closed"},
+      {"<?xml version=\r\r\r\r\r\",sion=<seneos-s\"?>",
+       "line 1: the <opencv_storage> element belongs here"},
+      {"<?xml version=\"1.0\"?>\n<opencv_storage>\n<a b= \n",
+       "line 4: the attribute b's value must be quoted"},
+      {"%YAML:1.0\n---- x\n---- x\n", "line 3: a second top-level value"},
+      {"%YAML:1.0\n--- ] s:e\n10---\nx",
+       "line 2: the document marker `---` must stand alone on its line"},
+      {"%YAML:1.0\n   s:2\nncv-\n",
+       "line 3: bad indentation (column 0; the top level is at column 3)"},
+      {"%YAML:1.0\n s: [1, 2]\nabc--  \r\n",
+       "line 3: bad indentation (column 0; the top level is at column 1)"},
+      {"%YAML:1.0\n  - timespys:\xc3\xa9\xff\n  ncv-matrix\n",
+       "line 3: a second top-level value"},
+  };
+  for (const auto& c : cases) {
+    const std::string path = WriteText("opencv_hazard.yml", c.text);
     absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(path, "cam");
-    ASSERT_FALSE(f.ok()) << text;
+    ASSERT_FALSE(f.ok()) << c.text;
     EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
     EXPECT_THAT(std::string(f.status().message()),
-                HasSubstr("an XML attribute without a value at offset"));
+                HasSubstr("not a valid OpenCV FileStorage file: " + c.message))
+        << c.text;
   }
-  // `=` at the end of a line is fine in YAML, and outside XML tags.
+  // `=` at the end of a line is fine in YAML; so are words ending in `-`
+  // and negative exponents.
   const std::string yml =
       WriteText("equals.yml",
                 "%YAML:1.0\n---\nsensor: \"a=\"\nframes:\n  - descriptors: "
                 "!!opencv-matrix\n      rows: 1\n      cols: 1\n      dt: u\n"
                 "      data: [ 1 ]\n");
   EXPECT_TRUE(DescriptorFile::Open(yml, "cam").ok());
-}
-
-// fuzz/descriptor_file_fuzzer: OpenCV 4.6's YAML parser looped for ever
-// on these (a line starting with `---` that goes on).
-TEST(DescriptorFileTest, RefusesWhatMakesTheYamlParserLoop) {
-  for (const char* text :
-       {"%YAML:1.0\n---- x\n---- x\n", "%YAML:1.0\n--- ] s:e\n10---\nx"}) {
-    const std::string path = WriteText("dashes.yml", text);
-    absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(path, "cam");
-    ASSERT_FALSE(f.ok()) << text;
-    EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
-    EXPECT_THAT(std::string(f.status().message()),
-                HasSubstr("line 2 starts with `---` and goes on"));
-  }
-}
-
-// fuzz/descriptor_file_fuzzer, again: an indented key, then a line without
-// a `:` ending in a word with a `-`, looped for ever too. Values and lines
-// that merely hold such a word are still read.
-TEST(DescriptorFileTest, RefusesALineEndingInAWordWithADash) {
-  for (const char* text :
-       {"%YAML:1.0\n   s:2\nncv-\n", "%YAML:1.0\n s: [1, 2]\nabc--  \r\n"}) {
-    const std::string path = WriteText("dash.yml", text);
-    absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(path, "cam");
-    ASSERT_FALSE(f.ok()) << text;
-    EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
-    EXPECT_THAT(std::string(f.status().message()),
-                HasSubstr("line 3 has no `:` and ends in a word with a `-`"));
-  }
-  const std::string yml =
+  const std::string dash =
       WriteText("dash_ok.yml",
                 "%YAML:1.0\n---\nsensor: cam-\nframes:\n  - descriptors: "
                 "!!opencv-matrix\n      rows: 1\n      cols: 1\n      dt: f\n"
                 "      data: [ -1.5e-05 ]\n");
-  EXPECT_TRUE(DescriptorFile::Open(yml, "cam").ok());
+  absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(dash, "x");
+  ASSERT_TRUE(f.ok()) << f.status();
+  EXPECT_EQ(f->Read(0)->sensor_id, "cam-");
+}
+
+// The limits (DescriptorFile::Limits): each refuses before the memory it
+// guards is taken, naming the line and the rule.
+TEST(DescriptorFileTest, RefusesTextBeyondTheSizeLimitEvenCompressed) {
+  std::string text = "%YAML:1.0\n---\nframes:\n  - descriptors: ";
+  text += kMatrixU8;
+  text += std::string(5000, '#') + "\n";
+  DescriptorFile::Limits limits;
+  limits.max_bytes = 4096;
+  limits.max_line_bytes = 1 << 20;
+  const std::string plain = WriteText("big.yml", text);
+  absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(plain, "cam", limits);
+  ASSERT_FALSE(f.ok());
+  EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(f.status().message()),
+              HasSubstr("the text is longer than 4096 bytes (after gunzip"));
+  // A gzip bomb: 5 KB of text compresses to far less than the limit.
+  const std::string gz = TempPath("big.yml.gz");
+  gzFile out = gzopen(gz.c_str(), "wb");
+  ASSERT_NE(out, nullptr);
+  gzwrite(out, text.data(), text.size());
+  gzclose(out);
+  std::ifstream in(gz, std::ios::binary | std::ios::ate);
+  EXPECT_LT(static_cast<int64_t>(in.tellg()), 4096);
+  f = DescriptorFile::Open(gz, "cam", limits);
+  ASSERT_FALSE(f.ok());
+  EXPECT_THAT(std::string(f.status().message()),
+              HasSubstr("the text is longer than 4096 bytes (after gunzip"));
+  // Under the default limits the same file reads.
+  EXPECT_TRUE(DescriptorFile::Open(gz, "cam").ok());
+}
+
+TEST(DescriptorFileTest, RefusesALineBeyondTheLineLimit) {
+  const std::string path = WriteText(
+      "long_line.yml",
+      absl::StrCat("%YAML:1.0\n---\nframes:\n  - descriptors: ", kMatrixU8,
+                   "    sensor: ", std::string(100, 'x'), "\n"));
+  DescriptorFile::Limits limits;
+  limits.max_line_bytes = 64;
+  absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(path, "cam", limits);
+  ASSERT_FALSE(f.ok());
+  EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(f.status().message()),
+              HasSubstr("line 9: the line is longer than 64 bytes"));
+  EXPECT_TRUE(DescriptorFile::Open(path, "cam").ok());
+}
+
+TEST(DescriptorFileTest, RefusesNestingBeyondTheDepthLimit) {
+  // 17 levels: the top map and 16 sequences.
+  const std::string deep = WriteText(
+      "deep.yml", absl::StrCat("%YAML:1.0\n---\nframes: ", std::string(16, '['),
+                               std::string(16, ']'), "\n"));
+  absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(deep, "cam");
+  ASSERT_FALSE(f.ok());
+  EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(f.status().message()),
+              HasSubstr("line 3: nested deeper than 16 levels"));
+  // The same in XML, and a million levels return as quickly.
+  const std::string xml =
+      WriteText("deep.xml", absl::StrCat(
+                                "<?xml version=\"1.0\"?>\n<opencv_storage>\n",
+                                [] {
+                                  std::string s;
+                                  for (int i = 0; i < 1000000; ++i) s += "<_>";
+                                  return s;
+                                }(),
+                                "\n"));
+  f = DescriptorFile::Open(xml, "cam");
+  ASSERT_FALSE(f.ok());
+  EXPECT_THAT(std::string(f.status().message()),
+              HasSubstr("line 3: nested deeper than 16 levels"));
+}
+
+TEST(DescriptorFileTest, RefusesMoreValuesThanTheNodeLimit) {
+  std::string text = "%YAML:1.0\n---\nframes:\n";
+  for (int i = 0; i < 10; ++i) {
+    absl::StrAppend(&text, "  - descriptors: ", kMatrixU8);
+  }
+  const std::string path = WriteText("many.yml", text);
+  // Each frame is 6 nodes (the frame, `descriptors`, rows, cols, dt,
+  // data), and `frames` one: 61; the data's numbers do not count.
+  DescriptorFile::Limits limits;
+  limits.max_nodes = 60;
+  absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(path, "cam", limits);
+  ASSERT_FALSE(f.ok());
+  EXPECT_EQ(f.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(f.status().message()),
+              HasSubstr("more than 60 values"));
+  limits.max_nodes = 61;
+  f = DescriptorFile::Open(path, "cam", limits);
+  ASSERT_TRUE(f.ok()) << f.status();
+  EXPECT_EQ(f->size(), 10);
+}
+
+// XML writes a one-value sequence as a scalar: still a 1 x 1 matrix.
+TEST(DescriptorFileTest, ReadsAOneValueXmlMatrix) {
+  const std::string path = WriteText(
+      "one.xml",
+      "<?xml version=\"1.0\"?>\n<opencv_storage>\n<frames>\n  <_>\n"
+      "    <descriptors type_id=\"opencv-matrix\">\n      <rows>1</rows>\n"
+      "      <cols>1</cols>\n      <dt>u</dt>\n      <data>\n        7</data>"
+      "</descriptors>\n    <sensor>&quot;a&lt;b&quot;</sensor></_></frames>\n"
+      "</opencv_storage>\n");
+  absl::StatusOr<DescriptorFile> f = DescriptorFile::Open(path, "cam");
+  ASSERT_TRUE(f.ok()) << f.status();
+  auto frame = f->Read(0);
+  ASSERT_TRUE(frame.ok());
+  EXPECT_EQ(frame->observation.descriptors().data(), std::string("\x07", 1));
+  EXPECT_EQ(frame->sensor_id, "\"a<b\"");
 }
 
 TEST(DescriptorFileTest, RejectsDescriptorsLongerThanTheServerTakes) {
@@ -498,7 +623,7 @@ TEST(DescriptorFileTest, ErrorsNameTheFrame) {
   auto f = DescriptorFile::Open(path, "cam");
   ASSERT_FALSE(f.ok());
   EXPECT_THAT(std::string(f.status().message()),
-              HasSubstr("frame 1: descriptors"));
+              HasSubstr("line 9: frame 1: descriptors"));
   EXPECT_THAT(std::string(f.status().message()), HasSubstr(path));
 }
 

@@ -28,10 +28,11 @@ target_link_libraries(image_gate_fuzzer PRIVATE topomap_features)
 
 # Only the reader of client/, not the whole console.
 topomap_add_fuzzer(descriptor_file_fuzzer
-    ${PROJECT_SOURCE_DIR}/client/descriptor_file.cc)
+    ${PROJECT_SOURCE_DIR}/client/descriptor_file.cc
+    ${PROJECT_SOURCE_DIR}/client/file_storage_parser.cc)
 find_package(ZLIB REQUIRED)
 target_link_libraries(descriptor_file_fuzzer PRIVATE topomap_proto
-    opencv_core absl::strings ZLIB::ZLIB)
+    absl::strings ZLIB::ZLIB)
 
 # Only the conversion file of server/, not the whole service.
 topomap_add_fuzzer(proto_conversion_fuzzer

@@ -1,7 +1,9 @@
 // The console's descriptor-file reader (client/descriptor_file.h) over any
 // file content: Open() and then Read() of every frame give a status, never
-// crash, and never allocate more than the file could describe. The first
-// byte picks the file name's extension (what cv::FileStorage goes by).
+// crash, never hang, and never allocate more than the file could describe.
+// The first byte picks the file name's extension (the reader goes by
+// content, so it should not matter; zlib reads the bytes, compressed or
+// not, whatever the name).
 #include <unistd.h>
 
 #include <cstddef>

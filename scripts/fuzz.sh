@@ -3,7 +3,8 @@
 # folder of their own) and runs each for a bounded time over its seed
 # corpus (fuzz/corpus/<target>/). Inputs found are kept in the build
 # folder, never in the tree; a crash stops the script with its input in
-# $BUILD_DIR/artifacts/<target>/.
+# $BUILD_DIR/artifacts/<target>/; so does a hang (an input that runs
+# longer than 20 s, `timeout-*`), of every target.
 #
 #   scripts/fuzz.sh [seconds per target, default 30] [target...]
 #
@@ -51,18 +52,6 @@ for t in "${targets[@]}"; do
     -rss_limit_mb=2048 -malloc_limit_mb=1024 -print_final_stats=1 \
     -artifact_prefix="$artifacts" "$corpus" "$root/fuzz/corpus/$t" \
     2>&1 | grep -E "^(#[0-9]+.*(DONE|INITED)|stat::|==[0-9]+==ERROR|SUMMARY|artifact|Done)" || true
-  # OpenCV 4.6's YAML parser (cv::FileStorage, which only the console's
-  # descriptor-file reader uses) loops forever on some inputs the fuzzer
-  # can reach in seconds (docs/SECURITY.md, fuzzing): for that target a
-  # hang is reported, not failed on, until the reader stops using it. A
-  # crash still fails.
-  if [[ "$t" == descriptor_file_fuzzer ]] &&
-     compgen -G "$artifacts/timeout-*" >/dev/null; then
-    echo "fuzz: $t hung in OpenCV's YAML parser (known, open):" \
-         "$artifacts" >&2
-    mkdir -p "$build_dir/known-hangs/$t"
-    mv "$artifacts"/timeout-* "$build_dir/known-hangs/$t/"
-  fi
   if compgen -G "$artifacts/*" >/dev/null; then
     echo "fuzz: $t found a problem; inputs in $artifacts" >&2
     exit 1
