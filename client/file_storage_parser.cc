@@ -195,7 +195,7 @@ class Parser {
       return Error(line, absl::StrCat("the key '", key, "' appears twice"));
     }
     if (absl::Status s = CountNode(line); !s.ok()) return s;
-    map->members.emplace_back(std::move(key), std::move(value));
+    map->members.push_back({std::move(key), std::move(value)});
     return absl::OkStatus();
   }
 

@@ -3,7 +3,6 @@
 
 #include <cstdint>
 #include <string>
-#include <utility>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -29,7 +28,8 @@ struct FileStorageNode {
   // the two is empty.
   std::vector<double> numbers;
   std::vector<FileStorageNode> items;
-  std::vector<std::pair<std::string, FileStorageNode>> members;  // kMap
+  struct Member;                // a key and its value
+  std::vector<Member> members;  // kMap, in the file's order
 
   bool IsNumber() const { return type == Type::kInt || type == Type::kReal; }
   // Elements of a sequence (numbers and items together).
@@ -38,6 +38,11 @@ struct FileStorageNode {
   }
   // The member `key` of a map, or nullptr.
   const FileStorageNode* Find(absl::string_view key) const;
+};
+
+struct FileStorageNode::Member {
+  std::string key;
+  FileStorageNode value;
 };
 
 // Bounds on what FileStorageParser reads; every one is checked before the
