@@ -12,6 +12,7 @@ target_link_libraries(topomap_eval_scene PUBLIC
 target_include_directories(topomap_eval_scene PUBLIC ${CMAKE_SOURCE_DIR})
 
 add_library(topomap_eval_lib STATIC
+    experiment_util.cc
     metrics.cc
     reference_chain.cc
     revisit_oracle.cc

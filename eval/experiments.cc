@@ -14,6 +14,7 @@
 #include "core/engine/perception.h"
 #include "core/gcs/bmu_search.h"
 #include "core/gcs/prototype_store.h"
+#include "eval/experiment_util.h"
 #include "eval/metrics.h"
 #include "eval/scene/scenario.h"
 #include "eval/service_runner.h"
@@ -48,11 +49,6 @@ absl::StatusOr<std::unique_ptr<Scenario>> MakeScenario(const EvalConfig& config,
   o.loops = loops;
   o.vehicles = vehicles;
   return Scenario::Create(o);
-}
-
-std::string NewMapId(const std::string& experiment) {
-  static int counter = 0;
-  return absl::StrCat("eval-", experiment, "-", ++counter);
 }
 
 json PoseXY(const Pose2d& p) { return json::array({p.x, p.y}); }

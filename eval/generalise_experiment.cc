@@ -13,6 +13,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/testing/trajectories.h"
+#include "eval/experiment_util.h"
 #include "eval/metrics.h"
 #include "eval/reference_chain.h"
 #include "eval/revisit_oracle.h"
@@ -24,20 +25,6 @@ namespace {
 using nlohmann::json;
 
 constexpr double kDegree = std::numbers::pi / 180.0;
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-json Spread(const std::vector<double>& v) {
-  if (v.empty()) return nullptr;
-  return {{"min", *std::min_element(v.begin(), v.end())},
-          {"median", Median(v)},
-          {"max", *std::max_element(v.begin(), v.end())}};
-}
 
 Scenario::Options SceneOptions(const GeneraliseConfig& c, uint32_t seed,
                                Scenario::SeabedKind seabed, int level,

@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "core/testing/trajectories.h"
 #include "eval/generalise_experiment.h"
+#include "eval/experiment_util.h"
 #include "eval/metrics.h"
 #include "eval/reference_chain.h"
 #include "eval/service_runner.h"
@@ -23,25 +24,6 @@ using nlohmann::json;
 // The generalise experiment's camera and seabed (GeneraliseConfig).
 constexpr double kMetresPerPixel = 0.01;
 constexpr double kMinAltitudeVariation = 0.03;
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-json Spread(const std::vector<double>& v) {
-  if (v.empty()) return nullptr;
-  return {{"min", *std::min_element(v.begin(), v.end())},
-          {"median", Median(v)},
-          {"max", *std::max_element(v.begin(), v.end())}};
-}
-
-std::string NewMapId(const std::string& experiment) {
-  static int counter = 0;
-  return absl::StrCat("eval-", experiment, "-", ++counter);
-}
 
 Scenario::Options CommonOptions(const LoopClosureConfig& c, uint32_t seed,
                                 Scenario::SeabedKind seabed, int level) {
