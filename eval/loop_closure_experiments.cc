@@ -10,8 +10,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/testing/trajectories.h"
-#include "eval/generalise_experiment.h"
 #include "eval/experiment_util.h"
+#include "eval/generalise_experiment.h"
 #include "eval/metrics.h"
 #include "eval/reference_chain.h"
 #include "eval/service_runner.h"
