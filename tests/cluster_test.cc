@@ -411,7 +411,7 @@ TEST(ClusterTest, TheClientLibraryRoutesEveryCallOfAMapToOneReplica) {
     EXPECT_EQ(upstreams[id].size(), 1u) << id << "\n" << log;
   }
   EXPECT_EQ(calls.count("-"), 0u) << "a map-scoped call without topomap-map\n"
-                                 << log;
+                                  << log;
 }
 
 }  // namespace
