@@ -1,5 +1,6 @@
 #include "client/commands/console.h"
 
+#include <cmath>
 #include <fstream>
 #include <iostream>
 #include <sstream>
@@ -40,6 +41,8 @@ void Console::PrintJson(const google::protobuf::Message& message) const {
 void Console::PrintJsonObject(const nlohmann::ordered_json& object) const {
   std::cout << JsonLine(object);
 }
+
+double Shown(double v) { return std::abs(v) < 0.0005 ? 0.0 : v; }
 
 std::string JsonLine(const nlohmann::ordered_json& object) {
   return object.dump(/*indent=*/-1, /*indent_char=*/' ', /*ensure_ascii=*/false,

@@ -51,6 +51,11 @@ void AddBackupCommand(CLI::App& app, Console* console);
 void AddHealthCommand(CLI::App& app, Console* console);
 void AddExportCommand(CLI::App& app, Console* console);
 
+// `v` to be printed with three decimals (poses, metres): 0 where it would
+// print as -0.000 (a coordinate a hair below zero), so that no console
+// line shows a negative zero; any other value as it is.
+double Shown(double v);
+
 // The whole file, or NotFound.
 absl::StatusOr<std::string> ReadFileBytes(const std::string& path);
 

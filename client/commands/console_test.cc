@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_format.h"
+
 namespace topomap::client {
 namespace {
 
@@ -56,6 +58,17 @@ TEST(JsonLineTest, BytesThatAreNotUtf8BecomeReplacementCharacters) {
   const nlohmann::json j = nlohmann::json::parse(line);
   EXPECT_EQ(j.at("path").get<std::string>(),
             "/tmp/a\xef\xbf\xbd\xef\xbf\xbd.db");
+}
+
+// A value a hair below zero prints as 0.000, not -0.000; a value that
+// rounds to -0.001 or beyond keeps its sign, and the rest are unchanged.
+TEST(ShownTest, NoNegativeZeroAtThreeDecimals) {
+  EXPECT_EQ(absl::StrFormat("%.3f", Shown(-0.0001)), "0.000");
+  EXPECT_EQ(absl::StrFormat("%.3f", Shown(-0.0)), "0.000");
+  EXPECT_EQ(absl::StrFormat("%.3f", -0.0001), "-0.000");  // what it mends
+  EXPECT_EQ(absl::StrFormat("%.3f", Shown(-0.0006)), "-0.001");
+  EXPECT_EQ(Shown(0.27), 0.27);
+  EXPECT_EQ(Shown(-12.5), -12.5);
 }
 
 TEST(ParseEndpointTest, EachForm) {

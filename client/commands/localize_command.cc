@@ -46,9 +46,9 @@ void AddLocalizeCommand(CLI::App& app, Console* console) {
     std::cout << absl::StrFormat(
         "pose x %.3f m  y %.3f m  heading %.3f rad  confidence %.2f  "
         "(%d of %d matches)  nearest place %d  map sigma %.3f m\n",
-        r->pose().x(), r->pose().y(), r->pose().heading(), r->confidence(),
-        r->supporting_matches(), r->candidate_matches(), r->nearest_place_id(),
-        r->map_position_sigma_m());
+        Shown(r->pose().x()), Shown(r->pose().y()), Shown(r->pose().heading()),
+        r->confidence(), r->supporting_matches(), r->candidate_matches(),
+        r->nearest_place_id(), r->map_position_sigma_m());
   });
 }
 

@@ -136,8 +136,9 @@ void PrintDescription(const v1::MapDescription& d) {
         "  vehicle %-10s %s %-11s pose (%.3f, %.3f, %.3f) frames %d last seq "
         "%d\n",
         v.vehicle_id(), v.placed() ? "placed  " : "unplaced",
-        TrackingStateName(v.tracking_state()), v.pose().x(), v.pose().y(),
-        v.pose().heading(), v.frames(), v.last_sequence());
+        TrackingStateName(v.tracking_state()), Shown(v.pose().x()),
+        Shown(v.pose().y()), Shown(v.pose().heading()), v.frames(),
+        v.last_sequence());
   }
 }
 

@@ -60,8 +60,8 @@ void AddPathCommand(CLI::App& app, Console* console) {
         r->seconds() * 1e3);
     for (int i = 0; i < r->place_ids_size(); ++i) {
       std::cout << absl::StrFormat("  place %d at (%.3f, %.3f)\n",
-                                   r->place_ids(i), r->positions(i).x(),
-                                   r->positions(i).y());
+                                   r->place_ids(i), Shown(r->positions(i).x()),
+                                   Shown(r->positions(i).y()));
     }
   });
 }

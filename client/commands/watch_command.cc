@@ -40,8 +40,8 @@ void AddWatchCommand(CLI::App& app, Console* console) {
             "-%d%s\n",
             c.vehicle_id(), c.run(), c.sequence(),
             c.placed() ? "placed" : "unplaced",
-            TrackingStateName(c.tracking_state()), c.vehicle_pose().x(),
-            c.vehicle_pose().y(), c.vehicle_pose().heading(),
+            TrackingStateName(c.tracking_state()), Shown(c.vehicle_pose().x()),
+            Shown(c.vehicle_pose().y()), Shown(c.vehicle_pose().heading()),
             c.nodes_added_size(), c.nodes_removed_size(),
             c.has_place_added()
                 ? absl::StrCat(" place ", c.place_added().place_id())
