@@ -86,6 +86,17 @@ bool MapOwnership::Serving(const MapId& map) const {
   return it != entries_.end() && it->second->served;
 }
 
+absl::StatusOr<int64_t> MapOwnership::Acquire(const MapId& map) {
+  absl::StatusOr<int64_t> token =
+      leases_->AcquireLease(map, options_.lease_ttl);
+  if (absl::IsFailedPrecondition(token.status())) {
+    return absl::UnavailableError(absl::StrCat(
+        "map ", map.value(), " is not served by replica ", options_.replica_id,
+        ": ", token.status().message(), "; retry"));
+  }
+  return token;
+}
+
 absl::Status MapOwnership::Serve(const MapId& map) {
   std::shared_ptr<Entry> entry;
   {
@@ -109,13 +120,7 @@ absl::Status MapOwnership::Serve(const MapId& map) {
       return absl::OkStatus();  // loaded by the call we waited for
     }
   }
-  absl::StatusOr<int64_t> token =
-      leases_->AcquireLease(map, options_.lease_ttl);
-  if (absl::IsFailedPrecondition(token.status())) {
-    return absl::UnavailableError(absl::StrCat(
-        "map ", map.value(), " is not served by replica ", options_.replica_id,
-        ": ", token.status().message(), "; retry"));
-  }
+  absl::StatusOr<int64_t> token = Acquire(map);
   TOPOMAP_RETURN_IF_ERROR(token.status());
   absl::Status loaded = engine_->LoadMap(map);
   if (absl::IsAlreadyExists(loaded)) loaded = absl::OkStatus();
@@ -159,13 +164,7 @@ absl::Status MapOwnership::Create(const MapId& map,
           absl::StrCat("map '", map.value(), "' already exists"));
     }
   }
-  absl::StatusOr<int64_t> token =
-      leases_->AcquireLease(map, options_.lease_ttl);
-  if (absl::IsFailedPrecondition(token.status())) {
-    return absl::UnavailableError(absl::StrCat(
-        "map ", map.value(), " is not served by replica ", options_.replica_id,
-        ": ", token.status().message(), "; retry"));
-  }
+  absl::StatusOr<int64_t> token = Acquire(map);
   TOPOMAP_RETURN_IF_ERROR(token.status());
   absl::Status created = create();
   if (!created.ok()) {

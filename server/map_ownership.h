@@ -110,6 +110,9 @@ class MapOwnership {
     std::chrono::steady_clock::time_point last_use;  // under mu_
   };
   std::shared_ptr<Entry> EntryFor(const MapId& map);
+  // Takes `map`'s lease; a lease another replica holds is UNAVAILABLE
+  // naming it, so the client retries (through nginx, on the holder).
+  absl::StatusOr<int64_t> Acquire(const MapId& map);
   bool Serving(const MapId& map) const;
   // With entry.load_mu held: unloads the map and forgets it; releases the
   // lease when `release`.
