@@ -19,7 +19,10 @@
 // says where the server's time went, from its histograms: milliseconds per
 // frame of perception, apply (under the map's write lock) and store (the
 // frame's commit), and the checkpoints written in the block with their
-// total seconds.
+// total seconds. --frames-csv writes one row per frame: the truth, the
+// corrected and odometry poses, and what IngestResult said of the frame
+// (odometry, localisation, tracking state), for finding where a run lost
+// track.
 //
 //   build/bench/long_survey_bench --csv long_survey.csv
 //   build/bench/long_survey_bench --frames 2000 --every 250   # a short run
@@ -188,6 +191,10 @@ int Run(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--seed", seed, "Scene seed")->capture_default_str();
   app.add_option("--csv", csv, "Also write the rows to this CSV file");
+  std::string frames_csv;
+  app.add_option(
+      "--frames-csv", frames_csv,
+      "Write one row per frame (truth, poses, what the server said)");
   app.add_option("--data-dir", data_dir, "opencv-doc photographs");
   CLI11_PARSE(app, argc, argv);
 
@@ -277,6 +284,16 @@ int Run(int argc, char** argv) {
                  "ms,checkpoints,checkpoint_s,server_rss_mib,cells,places,"
                  "localized_share,mean_error_m,loops_accepted\n");
   }
+  std::FILE* per_frame =
+      frames_csv.empty() ? nullptr : std::fopen(frames_csv.c_str(), "w");
+  if (per_frame != nullptr) {
+    std::fprintf(per_frame,
+                 "frame,true_x,true_y,true_heading,true_altitude_m,x,y,heading,"
+                 "odo_x,odo_y,"
+                 "odometry_ok,keypoints,odometry_inliers,localized,"
+                 "localization_support,localization_confidence,tracking_"
+                 "state,revisit,map_optimized,latency_ms\n");
+  }
   std::printf(
       "%7s %8s %8s %8s %8s %9s %7s %7s %7s %4s %7s %8s %9s %7s %6s %7s %6s\n",
       "frames", "frames/s", "p50 ms", "p99 ms", "max ms", "cpu ms/f", "perc",
@@ -299,8 +316,23 @@ int Run(int argc, char** argv) {
       status = 1;
       break;
     }
-    block.latency_ms.push_back(
-        std::chrono::duration<double, std::milli>(answered - sent).count());
+    const double latency_ms =
+        std::chrono::duration<double, std::milli>(answered - sent).count();
+    block.latency_ms.push_back(latency_ms);
+    if (per_frame != nullptr) {
+      const Pose2d& t = track.poses[i];
+      std::fprintf(
+          per_frame,
+          "%d,%.4f,%.4f,%.5f,%.4f,%.4f,%.4f,%.5f,%.4f,%.4f,%d,%d,%d,%d,%d,"
+          "%.4f,%d,%d,%d,%.1f\n",
+          i, t.x, t.y, t.heading, track.altitudes_m[i], r->corrected_pose().x(),
+          r->corrected_pose().y(), r->corrected_pose().heading(),
+          r->odometry_pose().x(), r->odometry_pose().y(), r->odometry_ok(),
+          r->keypoints(), r->odometry_inliers(), r->localized(),
+          r->localization_support(), r->localization_confidence(),
+          static_cast<int>(r->tracking_state()), r->revisit(),
+          r->map_optimized(), latency_ms);
+    }
     ++block.frames;
     if (r->localized()) ++block.localized;
     block.error_sum_m += std::hypot(r->corrected_pose().x() - track.poses[i].x,
@@ -373,6 +405,7 @@ int Run(int argc, char** argv) {
   }
   renderer.join();
   if (out != nullptr) std::fclose(out);
+  if (per_frame != nullptr) std::fclose(per_frame);
   const int code = (*server)->Stop();
   std::printf("topomapd stopped with code %d\n", code);
   return code == 0 ? 0 : 1;

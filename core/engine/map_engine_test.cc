@@ -345,6 +345,51 @@ TEST_F(MapEngineTest, CoastsThroughADropOutAndRelocalisesWhenLost) {
   EXPECT_LT(Distance(next.corrected_pose, truth[i]), 0.03);
 }
 
+// A vehicle lost while its odometry holds is looked for within its
+// odometry's reach, not over the whole map. The seabed here has a copy 20 m
+// away (the same stretch mapped there by a second vehicle whose first frame
+// carried that prior, as a seabed composed of repeated photographs has
+// one). Searched for over the whole map, the lost vehicle was placed on
+// the copy, 20.0 m off. Near its odometry it is found where it is.
+TEST_F(MapEngineTest, ALostVehicleWithItsOdometryIsFoundNearItNotAtALookAlike) {
+  MapEngine engine;
+  const MapId map("lookalike");
+  CreateMap(engine, map);
+  auto truth = [](int i) { return Pose2d{2.0 + 0.1 * i, 5.0, 0.0}; };
+  auto ingest = [&](FrameInput f) {
+    auto r = engine.Ingest(f);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? *r : IngestResult{};
+  };
+  for (const auto& [vehicle, dy] :
+       {std::pair<std::string, double>{"surveyor", 0.0}, {"copier", 20.0}}) {
+    for (int i = 0; i < 40; ++i) {
+      FrameInput f = Frame(map, vehicle, i, truth(i));
+      if (i == 0) f.pose_prior = Pose2d{truth(0).x, truth(0).y + dy, 0.0};
+      ingest(std::move(f));
+    }
+  }
+  // The vehicle starts with a prior 1.2 m off (more than half a footprint):
+  // its fixes are refused, and with three refusals in a row it is lost,
+  // while its odometry goes on.
+  bool lost = false;
+  int found = -1;
+  for (int i = 5; i < 40 && found < 0; ++i) {
+    FrameInput f = Frame(map, "auv", i, truth(i));
+    if (i == 5) f.pose_prior = Pose2d{truth(i).x, truth(i).y + 1.2, 0.0};
+    const IngestResult r = ingest(std::move(f));
+    EXPECT_LT(Distance(r.corrected_pose, truth(i)), 5.0)
+        << "frame " << i << " placed on the copy";
+    if (r.tracking == TrackingState::kLost) lost = true;
+    if (lost && r.tracking == TrackingState::kRelocalized) {
+      found = i;
+      EXPECT_LT(Distance(r.corrected_pose, truth(i)), 0.05) << "frame " << i;
+    }
+  }
+  EXPECT_TRUE(lost);
+  EXPECT_GE(found, 0) << "the lost vehicle was never found";
+}
+
 // Seabed reached only across a blind stretch longer than the footprint is
 // mapped in itself but placed in the map's frame only as well as the coast
 // across the stretch: Localize answers there NOT_FOUND, saying why, unless

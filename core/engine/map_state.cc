@@ -228,6 +228,9 @@ absl::StatusOr<Pose2d> MapState::Predict(
       predicted = step->pose;
       if (!step->first_frame) {
         RecordStep(step->motion.delta, frame.timestamp_us, &memory);
+        if (memory.chain_m >= 0) {
+          memory.chain_m += step->motion.delta.translation().norm();
+        }
       }
       const double sigma = options_.odometry_sigma_m +
                            options_.odometry_sigma_fraction *
@@ -248,6 +251,7 @@ absl::StatusOr<Pose2d> MapState::Predict(
       }
       predicted = Coast(memory, vehicle.pose, frame.timestamp_us);
       *coasted = true;
+      memory.chain_m = -1.0;
       const double sm = options_.lost_step_sigma_m +
                         0.5 * memory.velocity.translation().norm();
       const double sh = options_.lost_step_sigma_rad +
@@ -255,6 +259,10 @@ absl::StatusOr<Pose2d> MapState::Predict(
       vehicle.position_variance += sm * sm;
       vehicle.heading_variance += sh * sh;
     }
+    GrowGroundScaleVariance(!step.ok()    ? ScaleStep::kNone
+                            : step->dense ? ScaleStep::kDense
+                                          : ScaleStep::kKeyPoints,
+                            &memory);
     break;  // the first camera drives the odometry
   }
   if (frame.timestamp_us > 0) memory.last_timestamp_us = frame.timestamp_us;
@@ -279,26 +287,28 @@ absl::StatusOr<Pose2d> MapState::Predict(
     memory.state = TrackingState::kTracking;
     memory.coasted = 0;
     memory.rejected_fixes = 0;
+    memory.chain_m = 0.0;
   }
   return predicted;
 }
 
 void MapState::RescaleGround(VehicleState& vehicle,
                              const std::vector<Perception>& perceptions,
-                             double ratio,
+                             double ratio, double fix_sigma,
                              std::vector<localization::OffsetMatrix>* offsets) {
   if (!vehicle.odometry || !std::isfinite(ratio) || !(ratio > 0.0)) return;
-  // The map knows the ground's scale, the images without an altimeter only
-  // roughly: half the measured factor each fix filters its noise (about
-  // 1% at 50 agreeing matches) while a swell of a few percent is followed.
-  const double factor = std::sqrt(ratio);
   bool measured = true;
   for (size_t i = 0; i < perceptions.size(); ++i) {
     const Perception& p = perceptions[i];
     if (p.sensor == vehicle.odometry_sensor)
       measured = p.altitude_m.has_value();
   }
-  if (measured || factor == 1.0) return;
+  if (measured) return;
+  // One fix knows the scale only to a percent or two (FilterGroundScale).
+  const double factor =
+      FilterGroundScale(ratio, fix_sigma, options_.localization_sigma_floor_rad,
+                        &vehicle.tracking);
+  if (factor == 1.0) return;
   vehicle.odometry->RescaleGround(factor);
   for (size_t i = 0; i < perceptions.size(); ++i) {
     const Perception& p = perceptions[i];
@@ -456,11 +466,28 @@ absl::StatusOr<IngestResult> MapState::Apply(
   // for (new, lost, or too uncertain) is matched against the whole map.
   const double local_margin =
       gate + 3.0 * std::sqrt(2.0 * vehicle.position_variance);
+  // A lost vehicle whose odometry has not broken since its last fix is
+  // still near where the odometry puts it: visual odometry drifts by a
+  // fraction of the distance it covers (odometry_sigma_fraction a step,
+  // taken here as a bias, 3 sigma of it). A find farther away is a
+  // look-alike of the seabed, not the vehicle: in the long survey a vehicle
+  // lost after refused fixes, about 1.5 m off, was found 21 m and 52
+  // degrees away on a repeated photograph, and mapped the next lanes there.
+  // Such a vehicle is searched for within that reach; a new one, or one
+  // whose odometry broke (it coasted), over the whole map.
+  std::optional<double> lost_reach;
+  if (searching && vehicle.placed && memory.chain_m >= 0.0 &&
+      !frame.pose_prior) {
+    lost_reach =
+        footprint + 3.0 * (std::sqrt(vehicle.position_variance) +
+                           options_.odometry_sigma_fraction * memory.chain_m);
+  }
   auto local_box = [&](const Pose2d& at, size_t i,
                        const SensorMap* s) -> std::optional<gcs::WorldBox> {
-    if (searching) return std::nullopt;
+    if (searching && !lost_reach) return std::nullopt;
     return localization::LocalSearchBox(at.translation(), offsets[i],
-                                        local_margin, s->config.localizer);
+                                        searching ? *lost_reach : local_margin,
+                                        s->config.localizer);
   };
   struct SensorFix {
     SensorMap* sensor;
@@ -485,7 +512,10 @@ absl::StatusOr<IngestResult> MapState::Apply(
     }
     // A new or lost vehicle, and any placement far from the prediction, is
     // taken only where the map says so clearly.
-    if (searching) return strong ? Verdict::kLarge : Verdict::kRefused;
+    if (searching) {
+      if (lost_reach && correction > *lost_reach) return Verdict::kRefused;
+      return strong ? Verdict::kLarge : Verdict::kRefused;
+    }
     if (correction > gate) {
       // A tracked vehicle is off by more than its gate only through what
       // its sigma does not model, such as a ground-scale error, which grows
@@ -667,7 +697,8 @@ absl::StatusOr<IngestResult> MapState::Apply(
     for (const SensorFix& f : fixes) {
       if (f.sensor->config.id == vehicle.odometry_sensor &&
           f.fix.heading_observed) {
-        RescaleGround(vehicle, perceptions, f.fix.scale, &offsets);
+        RescaleGround(vehicle, perceptions, f.fix.scale,
+                      f.fix.heading_sigma_rad, &offsets);
       }
     }
   } else if (place_match && !place_match->within_gate) {
@@ -717,7 +748,8 @@ absl::StatusOr<IngestResult> MapState::Apply(
     // The view's ground scale times the registered ratio is this frame's.
     const PlaceView& view = place_views_.at(view_fix.place);
     RescaleGround(vehicle, perceptions,
-                  view.metres_per_pixel * view_fix.scale / mpp, &offsets);
+                  view.metres_per_pixel * view_fix.scale / mpp,
+                  kPlaceViewSigmaRad, &offsets);
   }
 
   // The tracking state.
@@ -726,6 +758,7 @@ absl::StatusOr<IngestResult> MapState::Apply(
                                                 : TrackingState::kTracking;
     memory.coasted = 0;
     memory.rejected_fixes = 0;
+    memory.chain_m = 0.0;
   } else {
     memory.rejected_fixes = refused ? memory.rejected_fixes + 1 : 0;
     memory.coasted = coasted ? memory.coasted + 1 : 0;
@@ -745,6 +778,7 @@ absl::StatusOr<IngestResult> MapState::Apply(
   // the map's frame).
   if (!vehicle.placed) {
     if (result.localized || node_count() == 0) vehicle.placed = true;
+    if (vehicle.placed) memory.chain_m = 0.0;
   }
   result.placed = vehicle.placed;
   result.tracking = memory.state;

@@ -159,11 +159,13 @@ class MapState {
   // of (MapOptions), metres.
   double FootprintWidth(const VehicleState& vehicle) const;
   // A fix of the odometry's camera measured the ground scale as `ratio`
-  // times the tracked one (a Localization::scale, or a place view's): the
-  // odometry's tracked scale, and this frame's camera offsets, move toward
-  // it when the frame had no altimeter.
+  // times the tracked one (a Localization::scale, or a place view's), its
+  // fit good to `fix_sigma` (of the log): the odometry's tracked scale, and
+  // this frame's camera offsets, move toward it, as far as the scale's
+  // filter trusts it, when the frame had no altimeter.
   void RescaleGround(VehicleState& vehicle,
                      const std::vector<Perception>& perceptions, double ratio,
+                     double fix_sigma,
                      std::vector<localization::OffsetMatrix>* offsets);
   // Step 2b of Apply: the frame registered to the view of a place near its
   // prediction that is the map to this vehicle (another vehicle's, or one

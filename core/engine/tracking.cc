@@ -11,6 +11,34 @@ namespace {
 constexpr size_t kEncodedSize = 10;
 constexpr size_t kSincePlaceSize = 10;  // and the candidate jump
 constexpr size_t kPlaceTrailSize = 2;
+constexpr size_t kScaleSize = 4;  // and the odometry chain
+
+// The ground scale's filter (FilterGroundScale), on the log of the
+// tracked scale of a camera without an altimeter. The odometry measures
+// each frame's scale against a keyframe: over the long survey's first lane,
+// 300 frames with no fix, it kept within 0.6% of the truth, about 0.05% a
+// frame as a random walk.
+constexpr double kScaleStepSigma = 0.0005;
+// A dense registration's scale change (sand, silt, murky water) is far
+// less sure, and a failed step sees none of the swell's: at level 4 the
+// swell moves the scale by up to 0.5% a frame.
+constexpr double kDenseScaleStepSigma = 0.005;
+constexpr double kBlindScaleStepSigma = 0.01;
+// Before any fix a vehicle's scale is the camera model's nominal altitude
+// followed through the swell: known to a few percent.
+constexpr double kScaleSigma0 = 0.05;
+// A fix's scale is taken to be good to this until the vehicle's own
+// innovations measure it: the long survey's fixes were 1-2% off the true
+// scale (rms), twenty times their fits' own standard error, since the
+// cells' positions, laid down at earlier frames' scales, limit them, not the
+// votes' noise. Never below localization_sigma_floor_rad (a similarity's
+// rotation and log-scale have the same standard error).
+constexpr double kFixScaleSigma0 = 0.01;
+// The running mean of the innovations' squares forgets at this rate.
+constexpr double kScaleInnovationWeight = 1.0 / 32.0;
+// A fix's scale innovation counts at most this many sigmas, in the update
+// and in the running mean square.
+constexpr double kScaleGateSigmas = 3.0;
 }  // namespace
 
 const char* TrackingStateName(TrackingState state) {
@@ -53,6 +81,9 @@ std::vector<double> TrackingMemory::Encode() const {
   // Then the place window.
   v.push_back(static_cast<double>(place_trail_start));
   v.push_back(static_cast<double>(place_trail_next));
+  // Then the ground scale's filter and the odometry chain.
+  v.insert(v.end(),
+           {scale_variance, scale_innovation, scale_innovation2, chain_m});
   return v;
 }
 
@@ -69,12 +100,14 @@ absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
   const size_t trail_end = kEncodedSize + 2 + 2 * sensors;
   const size_t since_end = trail_end + kSincePlaceSize;
   // ... and before place views the odometry without the place window.
-  const size_t full = since_end + kPlaceTrailSize;
+  const size_t windowed = since_end + kPlaceTrailSize;
+  // ... and before the ground scale's filter the place window.
+  const size_t full = windowed + kScaleSize;
   if (v.size() != kEncodedSize && v.size() != trail_end &&
-      v.size() != since_end && v.size() != full) {
+      v.size() != since_end && v.size() != windowed && v.size() != full) {
     return absl::InvalidArgumentError(absl::StrCat(
         "tracking state has ", v.size(), " values, not ", kEncodedSize, ", ",
-        trail_end, ", ", since_end, " or ", full));
+        trail_end, ", ", since_end, ", ", windowed, " or ", full));
   }
   for (double x : v) {
     if (!std::isfinite(x)) {
@@ -124,7 +157,7 @@ absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
     m.has_candidate = p[6] != 0.0;
     m.candidate = {p[7], p[8], p[9]};
   }
-  if (v.size() == full) {
+  if (v.size() >= windowed) {
     const double start = v[since_end], next = v[since_end + 1];
     if (start < 0 || next < start) {
       return absl::InvalidArgumentError("tracking place window out of range");
@@ -132,7 +165,55 @@ absl::StatusOr<TrackingMemory> TrackingMemory::Decode(
     m.place_trail_start = static_cast<int64_t>(start);
     m.place_trail_next = static_cast<int64_t>(next);
   }
+  if (v.size() == full) {
+    const double* p = v.data() + windowed;
+    if (p[0] < 0 || p[2] < 0) {
+      return absl::InvalidArgumentError("tracking ground scale out of range");
+    }
+    m.scale_variance = p[0];
+    m.scale_innovation = p[1];
+    m.scale_innovation2 = p[2];
+    m.chain_m = p[3];
+  }
   return m;
+}
+
+void GrowGroundScaleVariance(ScaleStep step, TrackingMemory* m) {
+  const double sigma = step == ScaleStep::kKeyPoints ? kScaleStepSigma
+                       : step == ScaleStep::kDense   ? kDenseScaleStepSigma
+                                                     : kBlindScaleStepSigma;
+  m->scale_variance = (m->scale_variance > 0.0 ? m->scale_variance
+                                               : kScaleSigma0 * kScaleSigma0) +
+                      sigma * sigma;
+}
+
+double FilterGroundScale(double ratio, double fix_sigma, double floor_sigma,
+                         TrackingMemory* m) {
+  if (!std::isfinite(ratio) || !(ratio > 0.0) || !std::isfinite(fix_sigma)) {
+    return 1.0;
+  }
+  const bool first = m->scale_innovation2 <= 0.0;
+  const double bias2 = m->scale_innovation * m->scale_innovation;
+  const double p = std::max(
+      m->scale_variance > 0.0 ? m->scale_variance : kScaleSigma0 * kScaleSigma0,
+      bias2);
+  const double map_variance = first ? kFixScaleSigma0 * kFixScaleSigma0
+                                    : std::max(m->scale_innovation2 - bias2 - p,
+                                               floor_sigma * floor_sigma);
+  const double s2 = p + map_variance + fix_sigma * fix_sigma;
+  const double bound = kScaleGateSigmas * std::sqrt(s2);
+  const double innovation = std::clamp(std::log(ratio), -bound, bound);
+  const double k = p / s2;
+  // The running means, of what the innovation will be once the scale has
+  // moved by this fix's share.
+  const double left = (1.0 - k) * innovation;
+  const double mean2 = first ? s2 : m->scale_innovation2;
+  m->scale_innovation = (1.0 - kScaleInnovationWeight) * m->scale_innovation +
+                        kScaleInnovationWeight * left;
+  m->scale_innovation2 = (1.0 - kScaleInnovationWeight) * mean2 +
+                         kScaleInnovationWeight * innovation * innovation;
+  m->scale_variance = (1.0 - k) * p;
+  return std::exp(k * innovation);
 }
 
 void AdvanceTrail(const std::vector<int64_t>& next_ids, int64_t next_place_id,

@@ -53,6 +53,18 @@ struct TrackingMemory {
   // correction), waiting for this frame's fix to confirm it.
   bool has_candidate = false;
   Pose2d candidate;
+  // The tracked ground scale's uncertainty (FilterGroundScale): the
+  // variance of its log, and the running mean and mean square of the
+  // map's scale innovations (what the fixes said minus what was tracked):
+  // their spread tells how well this vehicle's fixes know the scale, their
+  // mean how far the tracked scale is off. 0 = none yet.
+  double scale_variance = 0.0;
+  double scale_innovation = 0.0;
+  double scale_innovation2 = 0.0;
+  // Metres travelled on unbroken visual odometry since the last accepted
+  // fix or pose prior; < 0 when a step failed since, or before the first.
+  // It bounds where a lost vehicle can be (MapState::Apply, step 2).
+  double chain_m = -1.0;
 
   // A flat array for the store, and back (InvalidArgument for a wrong
   // length or a value out of range).
@@ -69,6 +81,33 @@ struct TrackingMemory {
 // `next_ids`: everything laid down before the vehicle came is the map.
 void AdvanceTrail(const std::vector<int64_t>& next_ids, int64_t next_place_id,
                   double step_m, double trail_m, TrackingMemory* m);
+
+// The ground scale's filter: a Kalman filter on the log of the scale
+// (metres per pixel) a camera without an altimeter is tracked at. The
+// odometry follows the swell from the images and drifts a little each frame
+// (GrowGroundScaleVariance, once per frame); a fix against the map measures
+// the true scale as `ratio` times the tracked one, its fit good to
+// `fix_sigma` (of the log). A fix is trusted as well as this vehicle's fixes
+// have been: the spread of their innovations (running mean square less the
+// squared running mean) less the filter's own share, at least
+// `floor_sigma`^2, plus the fit's own variance. A fix farther than three
+// sigmas counts as three sigmas (the pose fix still stands whole), so one
+// wild fix moves the scale little; innovations that keep one sign (their
+// running mean) say the tracked scale is off by that much, and the
+// scale's variance is at least its square, so a lasting difference is
+// caught up with. Returns the factor to multiply the tracked scale by and
+// updates `m`'s scale_variance, scale_innovation and scale_innovation2.
+// Taking half of every fix, as the engine did, let a few fixes in a row
+// against cells laid at a wrong scale carry the scale 8% off, and the
+// vehicle then lost the map (docs/EVALUATION.md, "A long survey").
+double FilterGroundScale(double ratio, double fix_sigma, double floor_sigma,
+                         TrackingMemory* m);
+// How the frame's odometry measured the ground scale's change: against a
+// keyframe on key points (0.05% a frame), by dense registration (0.5%: on
+// murky seabeds, where the swell must be followed through it), or not at all
+// (the step failed: 1%, the swell goes on unseen).
+enum class ScaleStep { kKeyPoints, kDense, kNone };
+void GrowGroundScaleVariance(ScaleStep step, TrackingMemory* m);
 
 // Folds one odometry step into the motion model: velocity <- (velocity +
 // delta) / 2 (the first step is taken whole).
