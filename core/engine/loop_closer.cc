@@ -172,7 +172,8 @@ LoopCloser::~LoopCloser() {
   if (job_.valid()) job_.wait();
 }
 
-void LoopCloser::Start(const map::PlaceGraph& places, int64_t frame) {
+void LoopCloser::Start(const map::PlaceGraph& places, int64_t frame,
+                       CellPositions cells) {
   if (state_.pending) return;
   state_.chi2_since = 0.0;
   state_.loops_since = 0;
@@ -183,10 +184,18 @@ void LoopCloser::Start(const map::PlaceGraph& places, int64_t frame) {
   solve.place_bound = places.next_id();
   solve.constraints = static_cast<int64_t>(state_.constraints.size());
   state_.pending = solve;
-  Launch(places);
+  Launch(places, std::move(cells));
 }
 
-void LoopCloser::Launch(const map::PlaceGraph& places) {
+std::optional<Eigen::Vector2d> LoopCloser::CellDelta(
+    const optimization::PlaceCorrections& corrections, PlaceId anchor,
+    const Eigen::Vector2d& position) {
+  auto moved = corrections.Apply(anchor, position);
+  if (!moved.ok()) return std::nullopt;
+  return Eigen::Vector2d(*moved - position);
+}
+
+void LoopCloser::Launch(const map::PlaceGraph& places, CellPositions cells) {
   const PendingSolve& solve = *state_.pending;
   // Places in ascending id and constraints in added order: the problem is
   // built in one order, so the solve is the same on replay.
@@ -203,10 +212,16 @@ void LoopCloser::Launch(const map::PlaceGraph& places) {
   std::vector<optimization::PoseGraphNode> nodes;
   std::vector<bool> roots;
   CopyPlaces(places, solve.place_bound, constraints, &nodes, &roots);
+  // The anchors of the sensors whose cells come along: a copy, since the
+  // frames go on anchoring cells while it solves.
+  std::vector<absl::flat_hash_map<int64_t, PlaceId>> anchors(
+      anchors_.begin(),
+      anchors_.begin() + std::min(anchors_.size(), cells.size()));
   job_ = std::async(
       std::launch::async,
       [nodes = std::move(nodes), roots = std::move(roots),
-       constraints = std::move(constraints)]() -> absl::StatusOr<Solved> {
+       constraints = std::move(constraints), anchors = std::move(anchors),
+       cells = std::move(cells)]() mutable -> absl::StatusOr<Solved> {
         if (nodes.size() < 2 || constraints.empty()) {
           return absl::FailedPreconditionError("nothing to optimise");
         }
@@ -220,8 +235,23 @@ void LoopCloser::Launch(const map::PlaceGraph& places) {
         auto bounds = optimization::PositionBounds(
             solved.nodes, roots, constraints,
             optimization::PoseGraphOptions{}.loop_chi2_gate);
+        // Each anchored cell's move from where it was at the start; a cell
+        // without an anchor goes to the place nearest it when the result is
+        // applied (among the places there are then), under the lock.
+        if (corrections.ok()) {
+          for (size_t i = 0; i < anchors.size(); ++i) {
+            for (auto& m : cells[i]) {
+              auto it = anchors[i].find(m.id.value());
+              if (it == anchors[i].end()) continue;
+              if (auto delta = CellDelta(*corrections, it->second, m.from)) {
+                m.delta = *delta;
+                m.prepared = true;
+              }
+            }
+          }
+        }
         return Solved{std::move(solved.nodes), std::move(bounds),
-                      std::move(corrections), solved.summary};
+                      std::move(corrections), solved.summary, std::move(cells)};
       });
 }
 
@@ -247,15 +277,15 @@ std::optional<LoopCloser::Outcome> LoopCloser::Finish() {
     Relax(state_.constraints[k]);
   }
   return Outcome{solve, std::move(solved->after),
-                 *std::move(solved->corrections)};
+                 *std::move(solved->corrections), std::move(solved->cells)};
 }
 
-void LoopCloser::Restore(LoopClosureState state,
-                         const map::PlaceGraph& places) {
+void LoopCloser::Restore(LoopClosureState state, const map::PlaceGraph& places,
+                         CellPositions cells) {
   if (job_.valid()) job_.wait();
   state_ = std::move(state);
   RecomputeBounds(places);
-  if (state_.pending) Launch(places);
+  if (state_.pending) Launch(places, std::move(cells));
 }
 
 void LoopCloser::Relax(const optimization::PoseConstraint& c) {

@@ -15,6 +15,7 @@
 #include "core/common/ids.h"
 #include "core/common/pose2d.h"
 #include "core/engine/engine_types.h"
+#include "core/gcs/growing_cell_structures.h"
 #include "core/map/place_graph.h"
 #include "core/optimization/place_corrections.h"
 #include "core/optimization/pose_graph_2d.h"
@@ -104,10 +105,20 @@ class LoopCloser {
   // stays flat as the map grows).
   bool Due(int places) const;
 
+  // Every sensor's cells as they are now (GrowingCellStructures::
+  // ExportPositions, by sensor index), for the solve to work out their moves
+  // with it; empty for none.
+  using CellPositions =
+      std::vector<std::vector<gcs::GrowingCellStructures::PositionMove>>;
+
   // Starts optimising every place of `places` against the constraints in
   // the background, `frame` frames into the map (MapState::frames()), and
-  // resets the counters of Due. No-op while a solve is pending.
-  void Start(const map::PlaceGraph& places, int64_t frame);
+  // resets the counters of Due. No-op while a solve is pending. With the
+  // solve, the background thread works out every cell of `cells` that has
+  // an anchor: its move by that anchor's correction (CellDelta), from its
+  // position now, on a copy of the anchors taken here (Outcome::cells).
+  void Start(const map::PlaceGraph& places, int64_t frame,
+             CellPositions cells = {});
   bool pending() const { return state_.pending.has_value(); }
   // Whether the pending solve has finished, so that Finish returns without
   // waiting (for benchmarks: nothing of the map may depend on it, as it
@@ -130,8 +141,20 @@ class LoopCloser {
     PendingSolve solve;
     std::vector<optimization::PoseGraphNode> after;
     optimization::PlaceCorrections corrections;
+    // The cells given to Start, each with its move `prepared` when it had
+    // an anchor the solve corrects: a cache for GrowingCellStructures::
+    // MovePositions, which takes a move only for a cell still where it was.
+    CellPositions cells;
   };
   std::optional<Outcome> Finish();
+
+  // How a cell at `position` anchored at `anchor` moves: C_anchor x - x,
+  // nullopt if `anchor` has no correction. The one formula for a move
+  // prepared off the lock and one worked out under it, so that both give
+  // the same bits.
+  static std::optional<Eigen::Vector2d> CellDelta(
+      const optimization::PlaceCorrections& corrections, PlaceId anchor,
+      const Eigen::Vector2d& position);
 
   // Cell anchors, per sensor index: the first place that observed the cell
   // (it shares the drift of the poses it was laid from). Anchor keeps an
@@ -148,8 +171,10 @@ class LoopCloser {
   const LoopClosureState& state() const { return state_; }
   // The state of a snapshot; a pending solve in it starts again from
   // `places` (the restored map's, with the same places and poses as when
-  // it was first started).
-  void Restore(LoopClosureState state, const map::PlaceGraph& places);
+  // it was first started), preparing the moves of `cells` (as Start) with
+  // the anchors as they are (RestoreAnchors first).
+  void Restore(LoopClosureState state, const map::PlaceGraph& places,
+               CellPositions cells = {});
   const LoopClosureOptions& options() const { return options_; }
 
  private:
@@ -158,9 +183,11 @@ class LoopCloser {
     std::vector<optimization::PositionBound> bounds;  // as `after`
     absl::StatusOr<optimization::PlaceCorrections> corrections;
     optimization::PoseGraphSummary summary;
+    CellPositions cells;  // with their moves prepared
   };
-  // Copies what `state_.pending` names and solves it on its own thread.
-  void Launch(const map::PlaceGraph& places);
+  // Copies what `state_.pending` names (and the anchors of `cells`) and
+  // solves it on its own thread.
+  void Launch(const map::PlaceGraph& places, CellPositions cells);
   // Extends the bounds of c's places by c (one step each way).
   void Relax(const optimization::PoseConstraint& c);
   // Every place's bound over the whole graph.

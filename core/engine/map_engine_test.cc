@@ -1092,5 +1092,57 @@ TEST_F(MapEngineTest, ClosingTheLoopMovesTheDriftedFirstPassBack) {
             EncodeLoopClosureState(y.loop_closure));
 }
 
+// The frame that applies a solve takes the cells' moves the background
+// thread worked out (from the cells as they were when the solve started);
+// the map it leaves is bit for bit the one of working out every move under
+// the lock, as before: the moves are a function of the map and the frames,
+// not of what was prepared.
+TEST_F(MapEngineTest, PreparedLoopClosureMovesLeaveTheMapOfMovesUnderTheLock) {
+  std::unique_ptr<MapState> maps[2];
+  for (int m = 0; m < 2; ++m) {
+    auto state = MapState::Create(MapId("m"), MapOptions());
+    ASSERT_TRUE(state.ok());
+    ASSERT_TRUE((*state)
+                    ->AddSensor(SensorConfig::Camera(SensorId("cam"), Camera()))
+                    .ok());
+    maps[m] = *std::move(state);
+  }
+  maps[1]->SetPreparedMovesForTesting(false);
+  const std::vector<Pose2d> loop = Loop(100, 2);
+  int optimizations = 0;
+  // As above: a fast, blind stretch drifts, and the loop corrects it.
+  for (int k = 0; k < static_cast<int>(loop.size()); ++k) {
+    if (k > 40 && k < 52 && k % 2 == 0) continue;
+    FrameInput f = Frame(MapId("m"), "v", k, loop[k]);
+    if (k > 40 && k < 52) f = Blind(std::move(f), k);
+    if (k == 0) f.pose_prior = loop[0];
+    auto a = maps[0]->Apply(f, Perceive(*maps[0], f), nullptr);
+    auto b = maps[1]->Apply(f, Perceive(*maps[1], f), nullptr);
+    ASSERT_TRUE(a.ok() && b.ok()) << a.status() << b.status();
+    ASSERT_EQ(a->map_optimized, b->map_optimized) << "frame " << k;
+    ASSERT_EQ(a->corrected_pose.x, b->corrected_pose.x) << "frame " << k;
+    ASSERT_EQ(a->corrected_pose.y, b->corrected_pose.y) << "frame " << k;
+    ASSERT_EQ(a->corrected_pose.heading, b->corrected_pose.heading);
+    optimizations += a->map_optimized ? 1 : 0;
+  }
+  ASSERT_GT(optimizations, 0) << "no loop closed";
+  const MapSnapshot x = maps[0]->Export();
+  const MapSnapshot y = maps[1]->Export();
+  ASSERT_EQ(x.places.size(), y.places.size());
+  for (size_t k = 0; k < x.places.size(); ++k) {
+    ASSERT_EQ(x.places[k].pose.x, y.places[k].pose.x);
+    ASSERT_EQ(x.places[k].pose.y, y.places[k].pose.y);
+    ASSERT_EQ(x.places[k].pose.heading, y.places[k].pose.heading);
+  }
+  ASSERT_EQ(x.sensors[0].gcs.nodes.size(), y.sensors[0].gcs.nodes.size());
+  for (size_t k = 0; k < x.sensors[0].gcs.nodes.size(); ++k) {
+    ASSERT_EQ(x.sensors[0].gcs.nodes[k].id, y.sensors[0].gcs.nodes[k].id);
+    ASSERT_EQ(x.sensors[0].gcs.nodes[k].position,
+              y.sensors[0].gcs.nodes[k].position);
+  }
+  EXPECT_EQ(EncodeLoopClosureState(x.loop_closure),
+            EncodeLoopClosureState(y.loop_closure));
+}
+
 }  // namespace
 }  // namespace topomap::engine

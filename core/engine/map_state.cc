@@ -809,7 +809,9 @@ absl::StatusOr<IngestResult> MapState::Apply(
   ++frames_;
   // 6. Close loops: when the graph's new edges disagree with it, optimise it
   // in the background; a later frame applies the result (step 0).
-  if (loops_.Due(places_.size())) loops_.Start(places_, frames_);
+  if (loops_.Due(places_.size())) {
+    loops_.Start(places_, frames_, ExportCellPositions());
+  }
   vehicle.frames.push_back(result);
   return result;
 }
@@ -955,23 +957,27 @@ void MapState::CloseLoops(IngestResult* result, FrameChanges* changes) {
     }
   }
   // Cells move with their anchors (the place nearest a cell that no place
-  // observed), before the places move.
+  // observed), before the places move. The background thread prepared the
+  // move of every cell that had an anchor when the solve started; a cell
+  // still where it was then takes it as it is (its anchor is the same:
+  // anchors are only added to cells without one, and places are never
+  // removed), any other is worked out here, so the map ends the same
+  // whatever was prepared.
   for (size_t i = 0; i < sensors_.size(); ++i) {
-    gcs::GrowingCellStructures& network = sensors_[i]->gcs;
-    std::vector<std::pair<NodeId, Eigen::Vector2d>> moves;
-    network.ForEachNode([&](const gcs::Node& n) {
-      std::optional<PlaceId> anchor = loops_.AnchorOf(i, n.id);
-      if (!anchor || places_.place(*anchor) == nullptr) {
-        auto near = places_.NearestPlace(n.position);
-        if (!near.ok()) return;
-        anchor = *near;
-      }
-      auto moved = corrections.Apply(*anchor, n.position);
-      if (moved.ok()) moves.emplace_back(n.id, *moved - n.position);
-    });
-    for (const auto& [id, delta] : moves) {
-      network.MoveNodePosition(id, delta).IgnoreError();  // it exists
-    }
+    const absl::Span<const gcs::GrowingCellStructures::PositionMove> prepared =
+        i < outcome->cells.size()
+            ? absl::MakeConstSpan(outcome->cells[i])
+            : absl::Span<const gcs::GrowingCellStructures::PositionMove>();
+    sensors_[i]->gcs.MovePositions(
+        prepared, [&](const gcs::Node& n) -> std::optional<Eigen::Vector2d> {
+          std::optional<PlaceId> anchor = loops_.AnchorOf(i, n.id);
+          if (!anchor || places_.place(*anchor) == nullptr) {
+            auto near = places_.NearestPlace(n.position);
+            if (!near.ok()) return std::nullopt;
+            anchor = *near;
+          }
+          return LoopCloser::CellDelta(corrections, *anchor, n.position);
+        });
   }
   std::vector<PlaceId> place_ids;
   std::vector<Pose2d> poses;
@@ -1017,6 +1023,14 @@ std::optional<double> MapState::MapSigmaAt(
     return loops_.PositionSigma(*near);
   }
   return loops_.PositionSigma(PlaceId(best));
+}
+
+LoopCloser::CellPositions MapState::ExportCellPositions() const {
+  LoopCloser::CellPositions cells;
+  if (!prepare_moves_) return cells;
+  cells.reserve(sensors_.size());
+  for (const auto& s : sensors_) cells.push_back(s->gcs.ExportPositions());
+  return cells;
 }
 
 void MapState::SetAnnMinCellsForTesting(int cells) {

@@ -137,6 +137,10 @@ class MapState {
   // Every sensor map uses its global index from `cells` cells on, in place
   // of kAnnMinCells: for tests on small maps.
   void SetAnnMinCellsForTesting(int cells);
+  // Whether a loop closure's background thread works out the cells' moves
+  // (default) or the frame that applies it does every one under the lock:
+  // for tests that the two give the same map, bit for bit.
+  void SetPreparedMovesForTesting(bool on) { prepare_moves_ = on; }
 
   absl::StatusOr<planning::PathResult> Plan(const PlanRequest& request) const;
 
@@ -211,6 +215,9 @@ class MapState {
   // Collects the pending pose-graph solve (LoopCloser::Finish) and moves
   // every place, cell and vehicle pose with it.
   void CloseLoops(IngestResult* result, FrameChanges* changes);
+  // Every sensor's cells for a solve to prepare their moves with
+  // (LoopCloser::Start); none when prepare_moves_ is off.
+  LoopCloser::CellPositions ExportCellPositions() const;
 
   MapId id_;
   MapOptions options_;
@@ -220,6 +227,7 @@ class MapState {
   LoopCloser loops_;
   std::map<VehicleId, VehicleState> vehicles_;
   int64_t frames_ = 0;
+  bool prepare_moves_ = true;  // derived-state switch, never stored
 };
 
 }  // namespace topomap::engine

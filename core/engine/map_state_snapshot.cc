@@ -183,13 +183,15 @@ absl::StatusOr<std::unique_ptr<MapState>> MapState::FromSnapshot(
           c.from.value(), " and ", c.to.value(), ", which it does not have"));
     }
   }
-  state->loops_.Restore(snap.loop_closure, state->places_);
   std::vector<SensorId> sensor_ids;
   for (const auto& s : state->sensors_) sensor_ids.push_back(s->config.id);
   state->loops_.RestoreAnchors(
       state->places_, sensor_ids, [&](size_t sensor, NodeId node) {
         return state->sensors_[sensor]->gcs.node(node) != nullptr;
       });
+  // After the anchors: a pending solve prepares the cells' moves with them.
+  state->loops_.Restore(snap.loop_closure, state->places_,
+                        state->ExportCellPositions());
   // The snapshot is what the store holds: the next checkpoint is relative
   // to it (FromState left each network with nothing marked).
   state->places_.ClearChanges();

@@ -194,6 +194,52 @@ absl::Status GrowingCellStructures::MoveNodePosition(
   return absl::OkStatus();
 }
 
+std::vector<GrowingCellStructures::PositionMove>
+GrowingCellStructures::ExportPositions() const {
+  std::vector<PositionMove> out;
+  out.reserve(static_cast<size_t>(size()));
+  for (size_t slot = 0; slot < nodes_.size(); ++slot) {
+    if (!store_.live(static_cast<int>(slot))) continue;
+    PositionMove& m = out.emplace_back();
+    m.id = nodes_[slot].id;
+    m.slot = static_cast<int32_t>(slot);
+    m.from = nodes_[slot].position;
+  }
+  return out;
+}
+
+int GrowingCellStructures::MovePositions(
+    absl::Span<const PositionMove> moves,
+    absl::FunctionRef<std::optional<Eigen::Vector2d>(const Node&)> fallback) {
+  int fell_back = 0;
+  size_t k = 0;
+  for (size_t slot = 0; slot < nodes_.size(); ++slot) {
+    while (k < moves.size() && static_cast<size_t>(moves[k].slot) < slot) ++k;
+    if (!store_.live(static_cast<int>(slot))) continue;
+    Node& n = nodes_[slot];
+    std::optional<Eigen::Vector2d> delta;
+    if (k < moves.size() && static_cast<size_t>(moves[k].slot) == slot &&
+        moves[k].prepared && moves[k].id == n.id &&
+        std::memcmp(moves[k].from.data(), n.position.data(),
+                    sizeof(double) * 2) == 0) {
+      delta = moves[k].delta;
+    } else {
+      ++fell_back;
+      delta = fallback(n);
+    }
+    if (!delta || !delta->allFinite()) continue;
+    // As MoveNodePosition, without its lookup.
+    const Eigen::Vector2d before = n.position;
+    n.position += *delta;
+    grid_.Move(static_cast<int>(slot), n.position);
+    if (std::memcmp(before.data(), n.position.data(), sizeof(double) * 2) !=
+        0) {
+      MarkMoved(static_cast<int>(slot));
+    }
+  }
+  return fell_back;
+}
+
 // ------------------------------------------------------ graph bookkeeping
 
 int GrowingCellStructures::CreateCell(const float* prototype,

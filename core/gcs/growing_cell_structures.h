@@ -13,8 +13,10 @@
 #include "absl/container/btree_map.h"
 #include "absl/container/btree_set.h"
 #include "absl/container/flat_hash_map.h"
+#include "absl/functional/function_ref.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/types/span.h"
 #include "core/common/descriptors.h"
 #include "core/common/ids.h"
 #include "core/gcs/ann_index.h"
@@ -120,8 +122,9 @@ namespace topomap::gcs {
 //
 // Threading: const methods may run concurrently with each other (the
 // lazy build of the global index is guarded by a mutex of its own); Train,
-// MoveNodePosition and DeleteWorstCell need exclusive access. Pointers and
-// references to nodes stay valid until the next non-const call.
+// MoveNodePosition, MovePositions and DeleteWorstCell need exclusive
+// access. Pointers and references to nodes stay valid until the next
+// non-const call.
 class GrowingCellStructures {
  public:
   // A box holding more than this share of the cells is searched globally.
@@ -217,6 +220,35 @@ class GrowingCellStructures {
   // Fusion (second paper II.C step c): position += delta. NotFound for an
   // unknown id, InvalidArgument for a non-finite delta.
   absl::Status MoveNodePosition(NodeId id, const Eigen::Vector2d& delta);
+
+  // Moving every cell at once, with the moves worked out off the map's lock
+  // (a loop closure, docs/ARCHITECTURE.md "Loop closure"). ExportPositions
+  // is the cells' ids and positions in slot order (O(cells), one pass over
+  // flat arrays); the caller fills in each move's `delta` and `prepared`
+  // elsewhere, on its own copy, while the network goes on changing.
+  // MovePositions then moves every cell, in slot order, as
+  // MoveNodePosition(id, delta) would (the spatial grid, the change
+  // tracking; a non-finite delta leaves the cell where it is):
+  //  - by moves[k].delta where the cell in moves[k].slot is still
+  //    moves[k].id, exactly at moves[k].from (bit for bit), and the move is
+  //    prepared: no lookup, the cost is the pass over the slots;
+  //  - by fallback(cell) otherwise (a cell created, moved or retrained since
+  //    the export, or one the caller did not prepare); nullopt leaves it.
+  // So the result is the same as calling fallback for every cell, provided
+  // a prepared delta is what fallback would give for a cell at `from`.
+  // `moves` must be ascending by slot (as exported). Returns the number of
+  // cells the fallback was asked for.
+  struct PositionMove {
+    NodeId id;
+    int32_t slot = -1;
+    Eigen::Vector2d from = Eigen::Vector2d::Zero();
+    Eigen::Vector2d delta = Eigen::Vector2d::Zero();
+    bool prepared = false;
+  };
+  std::vector<PositionMove> ExportPositions() const;
+  int MovePositions(
+      absl::Span<const PositionMove> moves,
+      absl::FunctionRef<std::optional<Eigen::Vector2d>(const Node&)> fallback);
 
   // Runs the deletion rule once (see above) outside training; returns the
   // removed ids in removal order (empty if it would leave < 3 cells).

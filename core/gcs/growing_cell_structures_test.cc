@@ -3,6 +3,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -603,6 +604,78 @@ TEST(GrowingCellStructuresTest, RestoredStateContinuesBitForBit) {
       EXPECT_EQ(sa->winners, sb->winners) << "frame " << i;
     }
     ExpectStatesIdentical(straight.ExportState(), restored.ExportState());
+  }
+}
+
+// A loop closure's moves, worked out off the lock on an export taken
+// frames earlier (MovePositions), leave the network exactly as moving every
+// cell by the same rule under the lock (MoveNodePosition): the cells
+// trained, created or deleted since the export, and the ones not prepared,
+// go to the fallback; the others take their prepared move without a lookup.
+TEST(GrowingCellStructuresTest, PreparedMovesEqualMovesWorkedOutAtTheEnd) {
+  GcsOptions o = BusyOptions(16);
+  std::mt19937 rng(31);
+  GrowingCellStructures live(o);
+  for (int i = 0; i < 40; ++i) {
+    Frame f = RandomFrame(25, 16, rng);
+    ASSERT_TRUE(live.Train(f.inputs, f.positions, i).ok());
+  }
+  // A rigid correction, as PlaceCorrections gives: C x - x.
+  const Eigen::Matrix2d r = Eigen::Rotation2Dd(0.013).toRotationMatrix();
+  const Eigen::Vector2d t(0.31, -0.07);
+  const auto delta = [&](const Eigen::Vector2d& x) -> Eigen::Vector2d {
+    return Eigen::Vector2d(r * x + t) - x;
+  };
+  std::vector<GrowingCellStructures::PositionMove> moves =
+      live.ExportPositions();
+  ASSERT_EQ(static_cast<int>(moves.size()), live.size());
+  int unprepared = 0;
+  for (size_t k = 0; k < moves.size(); ++k) {
+    EXPECT_EQ(live.node(moves[k].id)->position, moves[k].from);
+    if (k > 0) EXPECT_GT(moves[k].slot, moves[k - 1].slot);
+    if (k % 7 == 3) {  // as a cell without an anchor
+      ++unprepared;
+      continue;
+    }
+    moves[k].delta = delta(moves[k].from);
+    moves[k].prepared = true;
+  }
+  // Frames go on meanwhile: cells move, are created and deleted (max_nodes,
+  // deletion_interval), and freed slots are reused.
+  for (int i = 40; i < 43; ++i) {
+    Frame f = RandomFrame(3, 16, rng);
+    ASSERT_TRUE(live.Train(f.inputs, f.positions, i).ok());
+  }
+  live.TakeChanges();
+  GrowingCellStructures reference = live;
+
+  int asked = 0;
+  const int fell_back = live.MovePositions(
+      moves, [&](const Node& n) -> std::optional<Eigen::Vector2d> {
+        ++asked;
+        return delta(n.position);
+      });
+  for (NodeId id : reference.node_ids()) {
+    ASSERT_TRUE(
+        reference.MoveNodePosition(id, delta(reference.node(id)->position))
+            .ok());
+  }
+  EXPECT_EQ(fell_back, asked);
+  // Both paths were taken: some cells changed since the export.
+  EXPECT_GT(fell_back, unprepared);
+  EXPECT_LT(fell_back, live.size());
+  ExpectStatesIdentical(live.ExportState(), reference.ExportState());
+  // The spatial index and the change tracking followed.
+  const WorldBox box{{-50.0, -50.0}, {0.0, 0.0}};
+  EXPECT_EQ(live.CellsIn(box), reference.CellsIn(box));
+  EXPECT_FALSE(live.CellsIn(box).empty());
+  const GcsChanges a = live.TakeChanges();
+  const GcsChanges b = reference.TakeChanges();
+  ASSERT_EQ(a.moved.size(), b.moved.size());
+  EXPECT_EQ(static_cast<int>(a.moved.size()), live.size());
+  for (size_t k = 0; k < a.moved.size(); ++k) {
+    EXPECT_EQ(a.moved[k].first, b.moved[k].first);
+    EXPECT_EQ(a.moved[k].second, b.moved[k].second);
   }
 }
 

@@ -203,10 +203,15 @@ absl::Status PlaceGraph::SetPoses(absl::Span<const PlaceId> ids,
   }
   for (size_t i = 0; i < ids.size(); ++i) {
     const int s = slots[i];
-    GridErase(s);
+    // A loop closure moves every place, most of them within their grid
+    // cell: those keep their entry (NearestSlot breaks ties by id, so the
+    // order within a cell is immaterial).
+    const Eigen::Vector2d to = poses[i].translation();
+    const bool same_cell = CellKey(to) == CellKey(positions_[s]);
+    if (!same_cell) GridErase(s);
     places_[s].pose = poses[i];
-    positions_[s] = poses[i].translation();
-    GridInsert(s);
+    positions_[s] = to;
+    if (!same_cell) GridInsert(s);
   }
   // Weights as AddEdge computes them, on both arcs of every moved edge.
   for (const int s : slots) {
