@@ -419,10 +419,13 @@ BENCHMARK(BM_TrainWithFold)
 // to finish before the frame that applies it, so that apply_ms is the move
 // alone; M = 2: frames back to back while the solve runs on the other core
 // (apply_ms then includes any wait for it); M = 0: loop closure off, the
-// same frames (the control for frames/s). Counters: start_ms (the Apply
-// that copied the graph), apply_ms (the Apply that moved the map), max_ms
-// (the longest Apply, wall clock: MapEngine holds the map's writer lock
-// for one Apply), other_ms (the mean Apply of the other frames),
+// same frames (the control for frames/s); M = 3: as M = 1, with every
+// cell's move worked out under the lock instead of taken from the solve's
+// thread (MapState::SetPreparedMovesForTesting(false): the move as it was
+// before, the control for apply_ms on the same machine and load). Counters:
+// start_ms (the Apply that copied the graph), apply_ms (the Apply that moved
+// the map), max_ms (the longest Apply, wall clock: MapEngine holds the map's
+// writer lock for one Apply), other_ms (the mean Apply of the other frames),
 // frames_per_s (1 / the mean Apply of every frame), solve_s (the solve's
 // wall time), places, cells.
 constexpr int kFillerPerLane = 200;
@@ -518,12 +521,13 @@ void BM_LoopClosureHold(benchmark::State& bench) {
     engine::MapSnapshot snap = pf.snapshot;
     snap.options.loop_closure.enabled = mode != 0;
     auto state = engine::MapState::FromSnapshot(snap).value();
+    if (mode == 3) state->SetPreparedMovesForTesting(false);
     const int total =
         1 + pf.places / engine::LoopCloser::kPlacesPerDelayFrame + 1 + 10;
     for (int k = 0; k < total; ++k) {
       engine::FrameInput frame = Frame("tracker", k);
       if (k == 0) frame.pose_prior = Stretch()[0];
-      if (mode == 1 && state->loops().pending() &&
+      if ((mode == 1 || mode == 3) && state->loops().pending() &&
           state->loops().DueToApply(state->frames())) {
         while (!state->loops().solve_ready()) {
           std::this_thread::sleep_for(std::chrono::milliseconds(20));
@@ -566,7 +570,7 @@ void BM_LoopClosureHold(benchmark::State& bench) {
   bench.counters["cells"] = static_cast<double>(moved_cells);
 }
 BENCHMARK(BM_LoopClosureHold)
-    ->ArgsProduct({{10000}, {100000, 1000000}, {0, 1, 2}})
+    ->ArgsProduct({{10000}, {100000, 1000000}, {0, 1, 2, 3}})
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond);
 
