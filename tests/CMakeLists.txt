@@ -36,7 +36,8 @@ target_compile_options(topomap_reflection_proto PRIVATE -w)
 
 foreach(t rpc bad_input auth concurrency restart tls reflection health
           overload config shutdown gcs_options hardening deployment db_file
-          frame_run read_only_db perception_budget watch_gap watch_memory)
+          frame_run read_only_db perception_budget watch_gap watch_memory
+          loop_closure)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${t}_test.cc)
     topomap_add_test(NAME ${t}_integration_test
         SOURCES ${t}_test.cc
