@@ -214,7 +214,7 @@ void LoopCloser::Launch(const map::PlaceGraph& places, CellPositions cells) {
   CopyPlaces(places, solve.place_bound, constraints, &nodes, &roots);
   // The anchors of the sensors whose cells come along: a copy, since the
   // frames go on anchoring cells while it solves.
-  std::vector<absl::flat_hash_map<int64_t, PlaceId>> anchors(
+  std::vector<std::vector<int64_t>> anchors(
       anchors_.begin(),
       anchors_.begin() + std::min(anchors_.size(), cells.size()));
   job_ = std::async(
@@ -240,10 +240,12 @@ void LoopCloser::Launch(const map::PlaceGraph& places, CellPositions cells) {
         // applied (among the places there are then), under the lock.
         if (corrections.ok()) {
           for (size_t i = 0; i < anchors.size(); ++i) {
+            const std::vector<int64_t>& anchor = anchors[i];
             for (auto& m : cells[i]) {
-              auto it = anchors[i].find(m.id.value());
-              if (it == anchors[i].end()) continue;
-              if (auto delta = CellDelta(*corrections, it->second, m.from)) {
+              const size_t id = static_cast<size_t>(m.id.value());
+              if (id >= anchor.size() || anchor[id] == kNoAnchor) continue;
+              if (auto delta =
+                      CellDelta(*corrections, PlaceId(anchor[id]), m.from)) {
                 m.delta = *delta;
                 m.prepared = true;
               }
@@ -326,19 +328,31 @@ std::optional<double> LoopCloser::PositionSigma(PlaceId place) const {
 }
 
 void LoopCloser::Anchor(size_t sensor, NodeId node, PlaceId place) {
+  if (node.value() < 0) return;
   if (anchors_.size() <= sensor) anchors_.resize(sensor + 1);
-  anchors_[sensor].try_emplace(node.value(), place);
+  std::vector<int64_t>& anchors = anchors_[sensor];
+  const size_t id = static_cast<size_t>(node.value());
+  if (anchors.size() <= id) {
+    // Geometric growth: cells are anchored in about ascending id.
+    anchors.reserve(std::max(id + 1, 2 * anchors.size()));
+    anchors.resize(id + 1, kNoAnchor);
+  }
+  if (anchors[id] == kNoAnchor) anchors[id] = place.value();
 }
 
 void LoopCloser::Forget(size_t sensor, NodeId node) {
-  if (sensor < anchors_.size()) anchors_[sensor].erase(node.value());
+  if (sensor >= anchors_.size() || node.value() < 0) return;
+  const size_t id = static_cast<size_t>(node.value());
+  if (id < anchors_[sensor].size()) anchors_[sensor][id] = kNoAnchor;
 }
 
 std::optional<PlaceId> LoopCloser::AnchorOf(size_t sensor, NodeId node) const {
-  if (sensor >= anchors_.size()) return std::nullopt;
-  auto it = anchors_[sensor].find(node.value());
-  if (it == anchors_[sensor].end()) return std::nullopt;
-  return it->second;
+  if (sensor >= anchors_.size() || node.value() < 0) return std::nullopt;
+  const size_t id = static_cast<size_t>(node.value());
+  if (id >= anchors_[sensor].size() || anchors_[sensor][id] == kNoAnchor) {
+    return std::nullopt;
+  }
+  return PlaceId(anchors_[sensor][id]);
 }
 
 }  // namespace topomap::engine

@@ -196,7 +196,11 @@ class LoopCloser {
   LoopClosureOptions options_;
   LoopClosureState state_;
   std::future<absl::StatusOr<Solved>> job_;  // valid while pending
-  std::vector<absl::flat_hash_map<int64_t, PlaceId>> anchors_;  // by sensor
+  // By sensor, then by cell id (ids are dense: a counter, never reused),
+  // the anchor's place id or kNoAnchor: an array, so that a solve's copy
+  // is one memcpy and a look-up one index.
+  static constexpr int64_t kNoAnchor = -1;
+  std::vector<std::vector<int64_t>> anchors_;
   absl::flat_hash_map<int64_t, optimization::PositionBound> bounds_;
 };
 
