@@ -56,10 +56,12 @@ struct LoopClosureState {
 // from each localisation against the map), when to optimise them, and which
 // place each cell is tied to so that the cells move with the places.
 //
-// The solve runs off the map's lock: Start copies the graph (under the
-// caller's lock, O(places + constraints)) and solves it on a thread of its
-// own while frames keep flowing; the frame `apply_frame` collects it
-// (Finish, waiting if it is not done yet) and MapState moves the map then.
+// The solve runs off the map's lock: Start copies the graph and the cell
+// anchors (under the caller's lock, O(places + constraints + cells), flat
+// copies) and solves it on a thread of its own while frames keep flowing,
+// working out there the cells' moves too; the frame `apply_frame` collects
+// it (Finish, waiting if it is not done yet) and MapState moves the map
+// then, taking the prepared move of every cell still where it was.
 // Both points are frame counts, so replaying the same frames gives the same
 // map bit for bit. MapState owns one per map and applies the corrections
 // (MapState::CloseLoops).
