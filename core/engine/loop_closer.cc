@@ -172,7 +172,8 @@ LoopCloser::~LoopCloser() {
   if (job_.valid()) job_.wait();
 }
 
-void LoopCloser::Start(const map::PlaceGraph& places, int64_t frame) {
+void LoopCloser::Start(const map::PlaceGraph& places, int64_t frame,
+                       CellPositions cells) {
   if (state_.pending) return;
   state_.chi2_since = 0.0;
   state_.loops_since = 0;
@@ -183,10 +184,18 @@ void LoopCloser::Start(const map::PlaceGraph& places, int64_t frame) {
   solve.place_bound = places.next_id();
   solve.constraints = static_cast<int64_t>(state_.constraints.size());
   state_.pending = solve;
-  Launch(places);
+  Launch(places, std::move(cells));
 }
 
-void LoopCloser::Launch(const map::PlaceGraph& places) {
+std::optional<Eigen::Vector2d> LoopCloser::CellDelta(
+    const optimization::PlaceCorrections& corrections, PlaceId anchor,
+    const Eigen::Vector2d& position) {
+  auto moved = corrections.Apply(anchor, position);
+  if (!moved.ok()) return std::nullopt;
+  return Eigen::Vector2d(*moved - position);
+}
+
+void LoopCloser::Launch(const map::PlaceGraph& places, CellPositions cells) {
   const PendingSolve& solve = *state_.pending;
   // Places in ascending id and constraints in added order: the problem is
   // built in one order, so the solve is the same on replay.
@@ -203,10 +212,16 @@ void LoopCloser::Launch(const map::PlaceGraph& places) {
   std::vector<optimization::PoseGraphNode> nodes;
   std::vector<bool> roots;
   CopyPlaces(places, solve.place_bound, constraints, &nodes, &roots);
+  // The anchors of the sensors whose cells come along: a copy, since the
+  // frames go on anchoring cells while it solves.
+  std::vector<std::vector<int64_t>> anchors(
+      anchors_.begin(),
+      anchors_.begin() + std::min(anchors_.size(), cells.size()));
   job_ = std::async(
       std::launch::async,
       [nodes = std::move(nodes), roots = std::move(roots),
-       constraints = std::move(constraints)]() -> absl::StatusOr<Solved> {
+       constraints = std::move(constraints), anchors = std::move(anchors),
+       cells = std::move(cells)]() mutable -> absl::StatusOr<Solved> {
         if (nodes.size() < 2 || constraints.empty()) {
           return absl::FailedPreconditionError("nothing to optimise");
         }
@@ -220,8 +235,25 @@ void LoopCloser::Launch(const map::PlaceGraph& places) {
         auto bounds = optimization::PositionBounds(
             solved.nodes, roots, constraints,
             optimization::PoseGraphOptions{}.loop_chi2_gate);
+        // Each anchored cell's move from where it was at the start; a cell
+        // without an anchor goes to the place nearest it when the result is
+        // applied (among the places there are then), under the lock.
+        if (corrections.ok()) {
+          for (size_t i = 0; i < anchors.size(); ++i) {
+            const std::vector<int64_t>& anchor = anchors[i];
+            for (auto& m : cells[i]) {
+              const size_t id = static_cast<size_t>(m.id.value());
+              if (id >= anchor.size() || anchor[id] == kNoAnchor) continue;
+              if (auto delta =
+                      CellDelta(*corrections, PlaceId(anchor[id]), m.from)) {
+                m.delta = *delta;
+                m.prepared = true;
+              }
+            }
+          }
+        }
         return Solved{std::move(solved.nodes), std::move(bounds),
-                      std::move(corrections), solved.summary};
+                      std::move(corrections), solved.summary, std::move(cells)};
       });
 }
 
@@ -247,15 +279,15 @@ std::optional<LoopCloser::Outcome> LoopCloser::Finish() {
     Relax(state_.constraints[k]);
   }
   return Outcome{solve, std::move(solved->after),
-                 *std::move(solved->corrections)};
+                 *std::move(solved->corrections), std::move(solved->cells)};
 }
 
-void LoopCloser::Restore(LoopClosureState state,
-                         const map::PlaceGraph& places) {
+void LoopCloser::Restore(LoopClosureState state, const map::PlaceGraph& places,
+                         CellPositions cells) {
   if (job_.valid()) job_.wait();
   state_ = std::move(state);
   RecomputeBounds(places);
-  if (state_.pending) Launch(places);
+  if (state_.pending) Launch(places, std::move(cells));
 }
 
 void LoopCloser::Relax(const optimization::PoseConstraint& c) {
@@ -296,19 +328,31 @@ std::optional<double> LoopCloser::PositionSigma(PlaceId place) const {
 }
 
 void LoopCloser::Anchor(size_t sensor, NodeId node, PlaceId place) {
+  if (node.value() < 0) return;
   if (anchors_.size() <= sensor) anchors_.resize(sensor + 1);
-  anchors_[sensor].try_emplace(node.value(), place);
+  std::vector<int64_t>& anchors = anchors_[sensor];
+  const size_t id = static_cast<size_t>(node.value());
+  if (anchors.size() <= id) {
+    // Geometric growth: cells are anchored in about ascending id.
+    anchors.reserve(std::max(id + 1, 2 * anchors.size()));
+    anchors.resize(id + 1, kNoAnchor);
+  }
+  if (anchors[id] == kNoAnchor) anchors[id] = place.value();
 }
 
 void LoopCloser::Forget(size_t sensor, NodeId node) {
-  if (sensor < anchors_.size()) anchors_[sensor].erase(node.value());
+  if (sensor >= anchors_.size() || node.value() < 0) return;
+  const size_t id = static_cast<size_t>(node.value());
+  if (id < anchors_[sensor].size()) anchors_[sensor][id] = kNoAnchor;
 }
 
 std::optional<PlaceId> LoopCloser::AnchorOf(size_t sensor, NodeId node) const {
-  if (sensor >= anchors_.size()) return std::nullopt;
-  auto it = anchors_[sensor].find(node.value());
-  if (it == anchors_[sensor].end()) return std::nullopt;
-  return it->second;
+  if (sensor >= anchors_.size() || node.value() < 0) return std::nullopt;
+  const size_t id = static_cast<size_t>(node.value());
+  if (id >= anchors_[sensor].size() || anchors_[sensor][id] == kNoAnchor) {
+    return std::nullopt;
+  }
+  return PlaceId(anchors_[sensor][id]);
 }
 
 }  // namespace topomap::engine
