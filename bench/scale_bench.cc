@@ -775,6 +775,119 @@ BENCHMARK(BM_Relocalize)
     ->Iterations(kRelocFrames)
     ->Unit(benchmark::kMillisecond);
 
+// Lost vehicles restored with the map at N cells (placed, kLost, 2 m off
+// the stretch, no odometry yet), one per relocalisation frame, and each
+// one's candidate pose after its frame (nullopt: not found) on the exact
+// path, for BM_LostRelocalize's recall.
+engine::MapSnapshot WithLostVehicles(const engine::MapSnapshot& map) {
+  engine::MapSnapshot out = map;
+  for (int k = 0; k < kRelocFrames; ++k) {
+    engine::VehicleSnapshot v;
+    v.id = VehicleId("lost" + std::to_string(k));
+    v.placed = true;
+    v.pose = {Stretch()[0].x + 2.0, Stretch()[0].y, 0.0};
+    v.position_variance = 1.0;
+    v.heading_variance = 1.0;
+    v.tracking.state = engine::TrackingState::kLost;
+    v.last_sequence = 0;
+    out.vehicles.push_back(std::move(v));
+  }
+  return out;
+}
+std::map<int, std::vector<std::optional<Pose2d>>>& ExactFinds() {
+  static auto* finds = new std::map<int, std::vector<std::optional<Pose2d>>>();
+  return *finds;
+}
+
+// BM_LostRelocalize/N/M (issue 16 item 2): a lost vehicle's frame through
+// MapState as MapEngine runs it, at N cells. M = 1: MapState::SearchGlobally
+// (the global index, as MapEngine::Prepare calls it, outside the write
+// lock) and then Apply, which scores the cells found; M = 0: Apply alone,
+// which scans the whole map exactly (as every lost frame did before). Each
+// timed frame is the next frame of one of kRelocFrames lost vehicles (the
+// relocalisation frames near the stretch, RelocFrames): a find is a
+// candidate that the vehicle's next frame would confirm, so no frame moves
+// or trains a cell and every frame meets the same map. The index is built
+// before the timing (build_s). Counters: ms_cpu (the thread's CPU per
+// frame, search and Apply), search_ms and apply_ms (wall, each part),
+// found (share of frames with a find), recall (share of the frames the
+// exact path found that M = 1 found within 0.5 m of the exact find; run
+// M = 0 of the same N first, otherwise -1). M = 1 uses the index at every
+// size, as BM_Relocalize/N/1 does (the engine uses it from kAnnMinCells on).
+void BM_LostRelocalize(benchmark::State& bench) {
+  const int cells = static_cast<int>(bench.range(0));
+  const bool indexed = bench.range(1) == 1;
+  const Fixture& f = MakeFixture(cells);
+  const std::vector<engine::Perception>& frames = RelocFrames(f);
+  auto state =
+      engine::MapState::FromSnapshot(WithLostVehicles(f.snapshot)).value();
+  const gcs::GrowingCellStructures& map = state->sensor(Cam())->gcs;
+  double build_s = 0.0;
+  if (indexed) {
+    // At every size, as BM_Relocalize/N/1 (the engine from kAnnMinCells on).
+    state->SetAnnMinCellsForTesting(0);
+    const auto start = std::chrono::steady_clock::now();
+    map.ann_index();
+    build_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+            .count();
+  }
+  std::vector<std::optional<Pose2d>> finds;
+  double cpu_s = 0.0, search_s = 0.0, apply_s = 0.0;
+  int frame = 0;
+  for (auto _ : bench) {
+    const int k = frame % kRelocFrames;
+    const std::string id = "lost" + std::to_string(k);
+    engine::FrameInput input = Frame(id.c_str(), 1 + frame / kRelocFrames);
+    const std::vector<engine::Perception> seen = {frames[k]};
+    const double c0 = ThreadCpuSeconds();
+    const auto t0 = std::chrono::steady_clock::now();
+    if (indexed) input.global_candidates = state->SearchGlobally(input, seen);
+    const auto t1 = std::chrono::steady_clock::now();
+    auto r = state->Apply(input, seen, nullptr);
+    const auto t2 = std::chrono::steady_clock::now();
+    cpu_s += ThreadCpuSeconds() - c0;
+    search_s += std::chrono::duration<double>(t1 - t0).count();
+    apply_s += std::chrono::duration<double>(t2 - t1).count();
+    if (!r.ok() || (indexed && !input.global_candidates)) {
+      bench.SkipWithError(r.ok() ? "no global candidates"
+                                 : std::string(r.status().message()).c_str());
+      return;
+    }
+    const engine::TrackingMemory& memory =
+        state->vehicles().at(VehicleId(id)).tracking;
+    finds.push_back(memory.has_candidate ? std::optional(memory.candidate)
+                                         : std::nullopt);
+    ++frame;
+  }
+  int found = 0, exact_found = 0, agreed = 0;
+  const auto exact = ExactFinds().find(cells);
+  for (size_t i = 0; i < finds.size(); ++i) {
+    found += finds[i].has_value();
+    if (exact == ExactFinds().end() || i >= exact->second.size() ||
+        !exact->second[i]) {
+      continue;
+    }
+    ++exact_found;
+    agreed += finds[i] && Distance(*finds[i], *exact->second[i]) <= 0.5;
+  }
+  if (!indexed) ExactFinds()[cells] = finds;
+  const double n = std::max(frame, 1);
+  bench.counters["cells"] = map.size();
+  bench.counters["ms_cpu"] = 1e3 * cpu_s / n;
+  bench.counters["search_ms"] = 1e3 * search_s / n;
+  bench.counters["apply_ms"] = 1e3 * apply_s / n;
+  bench.counters["found"] = found / n;
+  bench.counters["exact_found"] = exact_found;
+  bench.counters["recall"] =
+      indexed ? (exact_found > 0 ? double(agreed) / exact_found : -1.0) : 1.0;
+  bench.counters["build_s"] = build_s;
+}
+BENCHMARK(BM_LostRelocalize)
+    ->ArgsProduct({{10000, 100000, 1000000}, {0, 1}})
+    ->Iterations(kRelocFrames)
+    ->Unit(benchmark::kMillisecond);
+
 // BM_TrainIndexUpkeep/N/1: GrowingCellStructures::Train of the stretch's
 // perceived frames on the sensor map (the real cells' region, as
 // BM_TrainWithFold), with the global index built, so that each frame also

@@ -442,4 +442,38 @@ absl::StatusOr<std::vector<engine::SensorObservation>> DecodeFramePayload(
   return out;
 }
 
+Blob EncodeGlobalCandidates(const engine::GlobalCandidates& candidates) {
+  std::vector<int64_t> flat;
+  flat.push_back(static_cast<int64_t>(candidates.cells.size()));
+  for (const std::vector<NodeId>& cells : candidates.cells) {
+    flat.push_back(static_cast<int64_t>(cells.size()));
+    for (NodeId n : cells) flat.push_back(n.value());
+  }
+  return EncodeInt64s(flat);
+}
+
+absl::StatusOr<engine::GlobalCandidates> DecodeGlobalCandidates(
+    absl::Span<const uint8_t> blob) {
+  TOPOMAP_ASSIGN_OR_RETURN(const std::vector<int64_t> flat, DecodeInt64s(blob));
+  auto bad = [] {
+    return absl::DataLossError("global candidates do not parse");
+  };
+  size_t at = 0;
+  if (flat.empty() || flat[0] < 0) return bad();
+  const int64_t observations = flat[at++];
+  engine::GlobalCandidates out;
+  for (int64_t i = 0; i < observations; ++i) {
+    if (at >= flat.size()) return bad();
+    const int64_t count = flat[at++];
+    if (count < 0 || static_cast<uint64_t>(count) > flat.size() - at) {
+      return bad();
+    }
+    std::vector<NodeId>& cells = out.cells.emplace_back();
+    cells.reserve(static_cast<size_t>(count));
+    for (int64_t j = 0; j < count; ++j) cells.emplace_back(flat[at++]);
+  }
+  if (at != flat.size()) return bad();
+  return out;
+}
+
 }  // namespace topomap::storage

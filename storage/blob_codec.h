@@ -73,6 +73,13 @@ absl::StatusOr<Blob> EncodeFramePayload(
 absl::StatusOr<std::vector<engine::SensorObservation>> DecodeFramePayload(
     absl::Span<const uint8_t> blob);
 
+// A frame's global-index candidates (engine::GlobalCandidates) as one
+// int64 array: the observation count, then per observation its cell count
+// and the cells. DataLoss for an array that does not parse so.
+Blob EncodeGlobalCandidates(const engine::GlobalCandidates& candidates);
+absl::StatusOr<engine::GlobalCandidates> DecodeGlobalCandidates(
+    absl::Span<const uint8_t> blob);
+
 }  // namespace topomap::storage
 
 #endif  // TOPOMAP_STORAGE_BLOB_CODEC_H_

@@ -215,6 +215,26 @@ TEST(BlobCodecTest, HostileHeadersAllocateNothingTheBlobCannotHold) {
       payload, [](const Blob& b) { return DecodeFramePayload(b).status(); });
 }
 
+TEST(BlobCodecTest, GlobalCandidatesRoundTripAndBadOnesAreDataLoss) {
+  engine::GlobalCandidates c;
+  c.cells.push_back({NodeId(7), NodeId(-1), NodeId(3), NodeId(9)});
+  c.cells.emplace_back();  // an observation searched exactly
+  c.cells.push_back({NodeId(int64_t{1} << 40), NodeId(0)});
+  const Blob blob = EncodeGlobalCandidates(c);
+  absl::StatusOr<engine::GlobalCandidates> back = DecodeGlobalCandidates(blob);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(*back, c);
+  // Cut short, one cell too many, a negative count, not int64s.
+  for (const std::vector<int64_t>& bad : std::vector<std::vector<int64_t>>{
+           {}, {2, 1, 5}, {1, 1, 5, 6}, {1, -1}, {-1}}) {
+    EXPECT_TRUE(
+        absl::IsDataLoss(DecodeGlobalCandidates(EncodeInt64s(bad)).status()));
+  }
+  Blob odd = blob;
+  odd.pop_back();
+  EXPECT_TRUE(absl::IsDataLoss(DecodeGlobalCandidates(odd).status()));
+}
+
 TEST(BlobCodecTest, PayloadUsesUint8WhenLosslessAndRoundTrips) {
   engine::SensorObservation obs_a, obs_b;
   obs_a.altitude_m = 2.0;

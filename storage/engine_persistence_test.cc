@@ -3,6 +3,7 @@
 // had never stopped.
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <opencv2/core.hpp>
 
 #include "core/engine/map_engine.h"
@@ -167,6 +168,176 @@ TEST_P(EnginePersistenceTest, ReloadedSandMapLocalisesAgainstTheSameViews) {
   }
   EXPECT_GT(by_views, 5);
   ExpectReloadContinuesBitForBit(frames, want, kStop, GetParam());
+}
+
+bool SameBits(double a, double b) {
+  return std::memcmp(&a, &b, sizeof(double)) == 0;
+}
+
+// Two exports of a map hold the same cells, places and vehicles, floating
+// point bit for bit.
+void ExpectSameSnapshot(const engine::MapSnapshot& x,
+                        const engine::MapSnapshot& y) {
+  ASSERT_EQ(x.sensors.size(), y.sensors.size());
+  for (size_t s = 0; s < x.sensors.size(); ++s) {
+    const gcs::GcsState& g = x.sensors[s].gcs;
+    const gcs::GcsState& h = y.sensors[s].gcs;
+    ASSERT_EQ(g.nodes.size(), h.nodes.size());
+    EXPECT_EQ(g.next_id, h.next_id);
+    EXPECT_EQ(g.signals, h.signals);
+    for (size_t i = 0; i < g.nodes.size(); ++i) {
+      const gcs::Node& m = g.nodes[i];
+      const gcs::Node& n = h.nodes[i];
+      ASSERT_EQ(m.id, n.id);
+      EXPECT_TRUE(m.prototype == n.prototype) << m.id;
+      EXPECT_TRUE(SameBits(m.position.x(), n.position.x())) << m.id;
+      EXPECT_TRUE(SameBits(m.position.y(), n.position.y())) << m.id;
+      EXPECT_TRUE(SameBits(m.signal_counter, n.signal_counter)) << m.id;
+      EXPECT_EQ(m.neighbours, n.neighbours) << m.id;
+    }
+  }
+  ASSERT_EQ(x.places.size(), y.places.size());
+  for (size_t i = 0; i < x.places.size(); ++i) {
+    EXPECT_EQ(x.places[i].id, y.places[i].id);
+    EXPECT_TRUE(SameBits(x.places[i].pose.x, y.places[i].pose.x));
+    EXPECT_TRUE(SameBits(x.places[i].pose.y, y.places[i].pose.y));
+  }
+  ASSERT_EQ(x.vehicles.size(), y.vehicles.size());
+  for (size_t i = 0; i < x.vehicles.size(); ++i) {
+    const engine::VehicleSnapshot& v = x.vehicles[i];
+    const engine::VehicleSnapshot& w = y.vehicles[i];
+    EXPECT_EQ(v.id, w.id);
+    EXPECT_EQ(v.tracking.state, w.tracking.state);
+    EXPECT_TRUE(SameBits(v.pose.x, w.pose.x));
+    EXPECT_TRUE(SameBits(v.pose.y, w.pose.y));
+    EXPECT_TRUE(SameBits(v.pose.heading, w.pose.heading));
+    EXPECT_TRUE(SameBits(v.position_variance, w.position_variance));
+  }
+}
+
+// A frame that shows the camera nothing (grey, with noise): no features.
+void Blind(engine::FrameInput& f) {
+  cv::Mat image(240, 320, CV_8UC1, cv::Scalar(128));
+  cv::Mat noise(image.size(), CV_16S);
+  cv::RNG rng(static_cast<uint64_t>(f.sequence) * 104729);
+  rng.fill(noise, cv::RNG::NORMAL, 0, 3.0);
+  cv::Mat noisy;
+  image.convertTo(noisy, CV_16S);
+  noisy += noise;
+  noisy.convertTo(image, CV_8U);
+  f.observations[0].image = ::topomap::testing::EncodeJpeg(image, 92);
+}
+
+engine::MapSnapshot Export(const engine::MapEngine& engine) {
+  engine::MapSnapshot out;
+  EXPECT_TRUE(
+      engine.Read(kMap, [&](const engine::MapState& s) { out = s.Export(); })
+          .ok());
+  return out;
+}
+
+// Issue 16 item 2: a vehicle lost over a map at or above its global
+// index's cell count (lowered here) is relocalised through the index:
+// MapEngine::Prepare searches its frames (outside the write lock) and the
+// cells found travel with each frame into Apply and the log. After a crash
+// the checkpoint plus those logged frames replay bit for bit (the engine
+// compares every replayed result with the acknowledged one) without any
+// index, and the map comes back exactly as it was.
+TEST_P(EnginePersistenceTest, LostVehicleRelocalisedThroughTheIndexReplays) {
+  cv::setNumThreads(1);
+  std::vector<engine::FrameInput> frames = MakeFrames(60, false);
+  // A lap and a fifth, then 15 blind frames (lost after 8), then the first
+  // lap's seabed again.
+  constexpr int kBlindFrom = 36, kBlindTo = 51, kCheckpointAfter = 40;
+  for (int i = kBlindFrom; i < kBlindTo; ++i) Blind(frames[i]);
+  // Where the frames were taken, in the map's frame (the first frame's
+  // pose, as it had no prior).
+  std::vector<Pose2d> truth =
+      ::topomap::testing::LoopTrajectory({5.0, 5.0}, 1.5, 30, 3);
+  const Pose2d origin = truth[0];
+  for (Pose2d& p : truth) p = Between(origin, p);
+  const testing::TestStoreLocation location(GetParam());
+  engine::EngineOptions engine_options;
+  engine_options.checkpoint_every_frames = 1000;  // CheckpointAll below
+  std::vector<engine::IngestResult> live;
+  int relocalised = -1, lost = 0;
+  engine::MapSnapshot before;
+  {
+    std::unique_ptr<engine::MapStore> store = location.Open();
+    ASSERT_NE(store, nullptr);
+    engine::MapEngine engine(store.get(), engine_options);
+    ASSERT_TRUE(engine.Open().ok());
+    ASSERT_TRUE(engine.CreateMap(kMap, {}).ok());
+    ASSERT_TRUE(engine.AddSensor(kMap, CameraConfig()).ok());
+    ASSERT_TRUE(engine.SetAnnMinCellsForTesting(kMap, 0).ok());
+    for (int i = 0; i < static_cast<int>(frames.size()); ++i) {
+      auto r = engine.Ingest(frames[i]);
+      ASSERT_TRUE(r.ok()) << i << ": " << r.status();
+      live.push_back(*r);
+      lost += r->tracking == engine::TrackingState::kLost;
+      if (i == kCheckpointAfter) ASSERT_TRUE(engine.CheckpointAll().ok());
+      if (relocalised < 0 && i >= kBlindTo &&
+          r->tracking == engine::TrackingState::kRelocalized) {
+        relocalised = i;
+        EXPECT_LT(Distance(r->corrected_pose, truth[i]), 0.03);
+      }
+      // Three tracked frames after it, then the "crash".
+      if (relocalised >= 0 && i == relocalised + 3) break;
+    }
+    ASSERT_GT(lost, 0);
+    ASSERT_GE(relocalised, kBlindTo) << "never relocalised";
+    for (int i = relocalised + 1; i < static_cast<int>(live.size()); ++i) {
+      EXPECT_EQ(live[i].tracking, engine::TrackingState::kTracking) << i;
+    }
+    before = Export(engine);
+  }  // "crash": no CheckpointAll, the tail is only in the log
+  const int stop = static_cast<int>(live.size());
+
+  std::unique_ptr<engine::MapStore> store = location.Open();
+  ASSERT_NE(store, nullptr);
+  {
+    auto stored = store->LoadMap(kMap);
+    ASSERT_TRUE(stored.ok()) << stored.status();
+    ASSERT_TRUE(stored->checkpoint.has_value());
+    ASSERT_EQ(stored->replay.size(),
+              static_cast<size_t>(stop - kCheckpointAfter - 1));
+    // The lost frames carry the index's cells (the blind ones too, for the
+    // noise's few features), up to the one that relocalised; the tracked
+    // frames after it carry none.
+    int with_cells = 0;
+    for (const engine::LoggedFrame& f : stored->replay) {
+      const int i = static_cast<int>(f.frame.sequence);
+      if (i > relocalised) {
+        EXPECT_FALSE(f.frame.global_candidates.has_value()) << i;
+        continue;
+      }
+      if (i >= kBlindTo) {
+        ASSERT_TRUE(f.frame.global_candidates.has_value()) << i;
+      }
+      if (!f.frame.global_candidates) continue;
+      ++with_cells;
+      ASSERT_EQ(f.frame.global_candidates->cells.size(), 1u);
+      EXPECT_FALSE(f.frame.global_candidates->cells[0].empty());
+    }
+    EXPECT_GE(with_cells, relocalised - kBlindTo + 1);
+  }
+  engine::MapEngine engine(store.get(), engine_options);
+  auto summary = engine.Open();
+  ASSERT_TRUE(summary.ok()) << summary.status();
+  EXPECT_EQ(summary->frames_replayed, stop - kCheckpointAfter - 1);
+  EXPECT_EQ(summary->replay_mismatches, 0);
+  ExpectSameSnapshot(before, Export(engine));
+  auto retry = engine.Ingest(frames[relocalised]);
+  ASSERT_TRUE(retry.ok()) << retry.status();
+  EXPECT_TRUE(retry->duplicate);
+  testing::ExpectSameIngestResult(live[relocalised], *retry, relocalised);
+  // The vehicle goes on tracking from the replayed map.
+  for (int i = stop; i < static_cast<int>(frames.size()); ++i) {
+    auto r = engine.Ingest(frames[i]);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(r->tracking, engine::TrackingState::kTracking) << i;
+    EXPECT_LT(Distance(r->corrected_pose, truth[i]), 0.03) << i;
+  }
 }
 
 }  // namespace

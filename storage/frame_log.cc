@@ -104,9 +104,9 @@ absl::StatusOr<int64_t> InsertFrame(Db& db, const MapId& map,
       db.Cached(
           "INSERT INTO frames(map, vehicle, sequence, timestamp_us, "
           "prior_x, prior_y, prior_heading, payload, " TOPOMAP_RESULT_COLUMNS
-          ") VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,"
-          "?,?,?,?)"));
-  static_assert(8 + kResultColumns == 31);
+          ", global_candidates) VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,"
+          "?,?,?,?,?,?,?,?,?,?,?,?,?)"));
+  static_assert(8 + kResultColumns + 1 == 32);
   s->Bind(1, map.value()).Bind(2, frame.vehicle.value());
   s->Bind(3, frame.sequence).Bind(4, frame.timestamp_us);
   if (frame.pose_prior.has_value()) {
@@ -118,6 +118,15 @@ absl::StatusOr<int64_t> InsertFrame(Db& db, const MapId& map,
   }
   s->BindBlob(8, payload);
   BindResult(*s, 9, result);
+  // Bound by reference: kept alive until the statement has run.
+  const Blob candidates = frame.global_candidates.has_value()
+                              ? EncodeGlobalCandidates(*frame.global_candidates)
+                              : Blob();
+  if (frame.global_candidates.has_value()) {
+    s->BindBlob(32, candidates);
+  } else {
+    s->BindNull(32);
+  }
   absl::Status status = s->Run();
   if (absl::IsAlreadyExists(status)) {
     return absl::AlreadyExistsError(absl::StrCat(
@@ -156,7 +165,8 @@ absl::StatusOr<std::vector<engine::LoggedFrame>> ReadReplay(Db& db,
       auto s,
       db.Cached("SELECT log_id, vehicle, sequence, timestamp_us, prior_x, "
                 "prior_y, prior_heading, payload, " TOPOMAP_RESULT_COLUMNS
-                " FROM frames WHERE map = ? AND log_id > ? ORDER BY log_id"));
+                ", global_candidates FROM frames WHERE map = ? AND log_id > ? "
+                "ORDER BY log_id"));
   s->Bind(1, map.value()).Bind(2, after);
   std::vector<engine::LoggedFrame> out;
   while (true) {
@@ -185,6 +195,16 @@ absl::StatusOr<std::vector<engine::LoggedFrame>> ReadReplay(Db& db,
     }
     f.frame.observations = *std::move(obs);
     f.result = ReadResult(*s, 8, f.frame.sequence);
+    constexpr int kCandidatesColumn = 8 + kResultColumns;
+    if (!s->IsNull(kCandidatesColumn)) {
+      absl::StatusOr<engine::GlobalCandidates> candidates =
+          DecodeGlobalCandidates(s->ColumnBlob(kCandidatesColumn));
+      if (!candidates.ok()) {
+        return absl::DataLossError(absl::StrCat("frame log id ", f.log_id, ": ",
+                                                candidates.status().message()));
+      }
+      f.frame.global_candidates = *std::move(candidates);
+    }
     f.result.timestamp_us = f.frame.timestamp_us;
     f.frame.run = f.result.run;
     f.frame.content_digest = f.result.content_digest;
@@ -197,8 +217,9 @@ template <typename Db>
 absl::Status DropPayloads(Db& db, const MapId& map, int64_t after,
                           int64_t through) {
   TOPOMAP_ASSIGN_OR_RETURN(
-      auto s, db.Cached("UPDATE frames SET payload = NULL WHERE map = ? AND "
-                        "log_id > ? AND log_id <= ? AND payload IS NOT NULL"));
+      auto s, db.Cached("UPDATE frames SET payload = NULL, global_candidates = "
+                        "NULL WHERE map = ? AND log_id > ? AND log_id <= ? AND "
+                        "payload IS NOT NULL"));
   s->Bind(1, map.value()).Bind(2, after).Bind(3, through);
   return s->Run();
 }

@@ -164,8 +164,14 @@ ALTER TABLE vehicles ADD COLUMN odometry_keyframe bytea;
 ALTER TABLE vehicles ADD COLUMN odometry_keyframe_mpp float8;
 )sql";
 
+// Version 4: the global index's candidates of a frame, as SQLite's
+// version 7 (schema.cc, docs/STORAGE.md).
+constexpr const char kPgMigration4[] = R"sql(
+ALTER TABLE frames ADD COLUMN global_candidates bytea;
+)sql";
+
 constexpr const char* kPgMigrations[] = {kPgMigration1, kPgMigration2,
-                                         kPgMigration3};
+                                         kPgMigration3, kPgMigration4};
 
 // pg_advisory_xact_lock key: "topomap" in ASCII, so that replicas opening
 // one database at once migrate it one after the other.

@@ -14,7 +14,7 @@ namespace topomap::storage {
 // count, starting at 1; the tables live in the connection's current schema
 // (search_path), so one database can hold several stores. Version 2 adds
 // map_leases(map, owner, token, expires_at).
-inline constexpr int64_t kPgSchemaVersion = 3;
+inline constexpr int64_t kPgSchemaVersion = 4;
 
 // 0 when the schema has no schema_version table.
 absl::StatusOr<int64_t> ReadPgSchemaVersion(PgDatabase& db);

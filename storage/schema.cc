@@ -223,10 +223,20 @@ ALTER TABLE vehicles ADD COLUMN odometry_keyframe BLOB;
 ALTER TABLE vehicles ADD COLUMN odometry_keyframe_mpp REAL;
 )sql";
 
+// Version 7: relocalisation through the global index (issue 16 item 2,
+// docs/STORAGE.md). The cells the index proposed for a new or lost
+// vehicle's frame (engine::GlobalCandidates, blob_codec's
+// EncodeGlobalCandidates), which Apply scored and replay scores again;
+// NULL for a frame searched by the exact scan, as every frame logged
+// before this version was. Dropped with the payload by a checkpoint.
+constexpr const char* kMigration7 = R"sql(
+ALTER TABLE frames ADD COLUMN global_candidates BLOB;
+)sql";
+
 const std::vector<const char*>& Migrations() {
   static const std::vector<const char*> kMigrations = {
-      kMigration1, kMigration2, kMigration3,
-      kMigration4, kMigration5, kMigration6};
+      kMigration1, kMigration2, kMigration3, kMigration4,
+      kMigration5, kMigration6, kMigration7};
   return kMigrations;
 }
 
@@ -257,7 +267,7 @@ absl::Status MigrateTo(Database& db, int64_t target) {
     return absl::InvalidArgumentError(
         absl::StrCat("no schema version ", target));
   }
-  static_assert(kSchemaVersion == 6, "add the migration to Migrations()");
+  static_assert(kSchemaVersion == 7, "add the migration to Migrations()");
   TOPOMAP_ASSIGN_OR_RETURN(int64_t version, ReadSchemaVersion(db));
   if (version > kSchemaVersion) {
     return absl::FailedPreconditionError(absl::StrCat(

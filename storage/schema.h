@@ -11,7 +11,7 @@ namespace topomap::storage {
 
 // The schema version this build writes. Migration i (1-based) takes a
 // database from version i - 1 to i; version 0 is an empty file.
-inline constexpr int64_t kSchemaVersion = 6;
+inline constexpr int64_t kSchemaVersion = 7;
 
 // The version recorded in `db` (0 when there is no schema_version table).
 // Reads only. DataLoss when the file is not a database or the recorded
@@ -41,7 +41,8 @@ absl::Status MigrateTo(Database& db, int64_t version);
 //   frames(log_id AUTOINCREMENT, map, vehicle, sequence, timestamp_us,
 //          prior_*, result columns incl. odometry and corrected pose,
 //          payload BLOB or NULL after a checkpoint, tracking_state, run,
-//          digest (FrameDigest as int64, NULL before version 3);
+//          digest (FrameDigest as int64, NULL before version 3),
+//          global_candidates (int64 array, NULL: none; version 7);
 //          (map, vehicle, run, sequence) UNIQUE)
 //   checkpoints(map PK, through_log_id, frames, next_place_id, written_at)
 //   gcs_state(map, sensor, dimension, next_id, signals, counter_scale)

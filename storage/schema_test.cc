@@ -130,6 +130,35 @@ TEST(SchemaTest, Version2IsUpgradedKeepingEveryFrame) {
             1);
 }
 
+// Version 7 adds the frames' global search cells; a frame logged before it
+// has none (it was searched by the exact scan, as its replay will be).
+TEST(SchemaTest, Version6IsUpgradedWithFramesWithoutGlobalCandidates) {
+  TempDir dir;
+  const std::string path = dir.File("v6.db");
+  {
+    absl::StatusOr<Database> db = Database::Open(path, {});
+    ASSERT_TRUE(db.ok());
+    ASSERT_TRUE(MigrateTo(*db, 6).ok());
+    ASSERT_TRUE(db->Exec("INSERT INTO maps VALUES('m', '')").ok());
+    ASSERT_TRUE(db->Exec("INSERT INTO frames(map, vehicle, sequence, "
+                         "timestamp_us, placed, odometry_ok, keypoints, "
+                         "odometry_matches, odometry_inliers, localized, "
+                         "localization_matches, localization_support, "
+                         "nodes_added, nodes_removed, node_count, revisit, "
+                         "payload) VALUES('m', 'v', 0, 0, 0, 0, 0, 0, 0, 0, "
+                         "0, 0, 0, 0, 0, 0, x'00')")
+                    .ok());
+    EXPECT_FALSE(db->Exec("SELECT global_candidates FROM frames").ok());
+  }
+  absl::StatusOr<Database> db = Database::Open(path, {});
+  ASSERT_TRUE(db.ok());
+  ASSERT_TRUE(Migrate(*db).ok());
+  EXPECT_EQ(*ReadSchemaVersion(*db), kSchemaVersion);
+  EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM frames WHERE "
+                          "global_candidates IS NULL AND payload IS NOT NULL"),
+            1);
+}
+
 TEST(SchemaTest, NewerSchemaIsRefusedAndTheFileIsNotTouched) {
   TempDir dir;
   const std::string path = dir.File("newer.db");

@@ -452,6 +452,16 @@ TEST_P(MapStoreTest, FrameLogPayloadsReplayAndCheckpointDropsThem) {
       // Odd sequences carry fractional descriptors (float32 storage).
       frames.push_back(MakeFrame(kMap, VehicleId(i < 3 ? "a" : "b"), i, 20, 128,
                                  /*uint8_able=*/i % 2 == 0));
+      // Two frames carry a global search's cells (two per descriptor row).
+      if (i == 1 || i == 4) {
+        engine::GlobalCandidates found;
+        std::vector<NodeId>& cells = found.cells.emplace_back();
+        for (int row = 0; row < 20; ++row) {
+          cells.push_back(NodeId(100 * i + row));
+          cells.push_back(NodeId(row % 3 == 0 ? -1 : 200 * i + row));
+        }
+        frames.back().frame.global_candidates = found;
+      }
       absl::StatusOr<int64_t> id =
           store->CommitFrame(kMap, frames.back().frame,
                              frames.back().perceptions, frames.back().result);
@@ -488,6 +498,7 @@ TEST_P(MapStoreTest, FrameLogPayloadsReplayAndCheckpointDropsThem) {
                           p.descriptors.size() * 4),
               0);
     EXPECT_EQ(obs.keypoints, p.keypoints);
+    EXPECT_EQ(got.frame.global_candidates, want.global_candidates) << i;
     ExpectSameResult(frames[i].result, got.result);
   }
   // uint8 payloads are a quarter of float ones (20 x 128 descriptors).
@@ -502,6 +513,10 @@ TEST_P(MapStoreTest, FrameLogPayloadsReplayAndCheckpointDropsThem) {
   engine::MapSnapshot snap = MakeSnapshot(*m);
   ASSERT_TRUE(store->WriteCheckpoint(snap, ids[3]).ok());
   EXPECT_EQ(QueryInt("SELECT count(*) FROM frames WHERE payload IS NULL"), 4);
+  // And so do their global search's cells: replay no longer needs them.
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM frames WHERE global_candidates IS "
+                     "NOT NULL"),
+            1);
   m = store->LoadMap(kMap);
   ASSERT_TRUE(m.ok()) << m.status();
   ASSERT_EQ(m->history.size(), 4u);
@@ -512,6 +527,8 @@ TEST_P(MapStoreTest, FrameLogPayloadsReplayAndCheckpointDropsThem) {
   ASSERT_EQ(m->replay.size(), 2u);
   EXPECT_EQ(m->replay[0].log_id, ids[4]);
   EXPECT_EQ(m->replay[1].frame.sequence, 5);
+  EXPECT_EQ(m->replay[0].frame.global_candidates,
+            frames[4].frame.global_candidates);
   // Trajectories are plain SQL.
   EXPECT_EQ(QueryInt("SELECT count(*) FROM frames WHERE vehicle = 'b' "
                      "AND corrected_x IS NOT NULL"),

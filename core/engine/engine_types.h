@@ -195,6 +195,23 @@ enum class TrackingState {
 };
 const char* TrackingStateName(TrackingState state);
 
+// A new or lost vehicle's frame searched through each sensor map's global
+// index before Apply (MapState::SearchGlobally, read-only, outside the
+// map's write lock; docs/ARCHITECTURE.md, "Global search"): per
+// observation, each descriptor's best and second-best cells as the index
+// found them. Apply scores exactly these cells, with the exact distance,
+// instead of scanning the whole map, and the store logs them with the
+// frame, so a replay scores the same cells and needs no index.
+struct GlobalCandidates {
+  // One entry per observation, in the frame's order. Empty where the
+  // observation's sensor map was below its index's cell count (Apply scans
+  // it exactly); otherwise two cells per descriptor row, row-major (best,
+  // second; NodeId(-1) for none).
+  std::vector<std::vector<NodeId>> cells;
+
+  bool operator==(const GlobalCandidates&) const = default;
+};
+
 // One frame of one vehicle for one map.
 struct FrameInput {
   MapId map;
@@ -214,6 +231,11 @@ struct FrameInput {
   // caller put here is replaced) and by the store for a logged frame, whose
   // image is not kept. Empty only for frames logged before digests existed.
   std::optional<uint64_t> content_digest;
+  // Set by MapEngine::Prepare (whatever the caller put here is replaced)
+  // for a vehicle it expects Apply to search for over the whole map, and by
+  // the store for a logged frame. Without it such a frame is searched by
+  // the exact scan.
+  std::optional<GlobalCandidates> global_candidates;
 };
 
 // What the engine did with a frame. This is what an acknowledgement carries.

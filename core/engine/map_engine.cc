@@ -245,6 +245,7 @@ absl::StatusOr<MapEngine::PreparedFrame> MapEngine::Prepare(
   if (frame.run < 0) return absl::InvalidArgumentError("run must be >= 0");
   // What tells a resend from another frame under the same sequence.
   frame.content_digest = FrameDigest(frame.observations);
+  frame.global_candidates.reset();
   PreparedFrame prepared;
   TOPOMAP_ASSIGN_OR_RETURN(prepared.slot_, Find(frame.map));
   prepared.frame_ = std::move(frame);
@@ -272,6 +273,16 @@ absl::StatusOr<MapEngine::PreparedFrame> MapEngine::Prepare(
   }
   TOPOMAP_ASSIGN_OR_RETURN(prepared.perceptions_,
                            Perceive(*prepared.slot_, f.map, f.observations));
+  // A new or lost vehicle is searched for through the global index here,
+  // under the reader lock, and Apply scores the cells found: the frame
+  // carries them, so a replay scores the same cells without an index
+  // (docs/ARCHITECTURE.md, "Global search").
+  {
+    std::shared_lock lock(prepared.slot_->mu);
+    if (prepared.slot_->state == nullptr) return NoMap(f.map);
+    prepared.frame_.global_candidates =
+        prepared.slot_->state->SearchGlobally(f, prepared.perceptions_);
+  }
   return prepared;
 }
 
@@ -411,6 +422,14 @@ absl::Status MapEngine::Read(
   TOPOMAP_ASSIGN_OR_RETURN(auto slot, Find(id));
   TOPOMAP_ASSIGN_OR_RETURN(auto lock, ReadLock(*slot, id));
   reader(*slot->state);
+  return absl::OkStatus();
+}
+
+absl::Status MapEngine::SetAnnMinCellsForTesting(const MapId& id, int cells) {
+  TOPOMAP_ASSIGN_OR_RETURN(auto slot, Find(id));
+  std::unique_lock lock(slot->mu);
+  if (slot->state == nullptr) return NoMap(id);
+  slot->state->SetAnnMinCellsForTesting(cells);
   return absl::OkStatus();
 }
 

@@ -203,6 +203,11 @@ class MapEngine {
   absl::Status Read(const MapId& id,
                     const std::function<void(const MapState&)>& reader) const;
 
+  // MapState::SetAnnMinCellsForTesting on a loaded map's sensors (under its
+  // write lock): for tests of the global index on small maps. Not stored;
+  // a reloaded map has the default again. NotFound for an unknown map.
+  absl::Status SetAnnMinCellsForTesting(const MapId& id, int cells);
+
  private:
   struct Slot {
     mutable std::shared_mutex mu;

@@ -84,6 +84,12 @@ bool PriorContradictsTrack(
 // goes on about four more steps in all, then rests.
 constexpr double kLostVelocityDecay = 0.8;
 
+// SearchGlobally searches a placed, not lost vehicle's frame from this
+// share of the lost_sigma_footprints bound on: Apply's decision is taken
+// after the prediction, which grows the variance, and a frame that Apply
+// searches without the index's cells falls back to the exact scan.
+constexpr double kSearchAheadShare = 0.5;
+
 // Place views (place_views.h): a frame the cells did not localise tries the
 // views of at most this many places near its prediction, nearest first,
 // within this share of the footprint's width (the registration's starts
@@ -507,9 +513,22 @@ absl::StatusOr<IngestResult> MapState::Apply(
     SensorMap* s = mutable_sensor(p.sensor);
     if (s->gcs.size() == 0) continue;
     const localization::LocalizerOptions& lo = s->config.localizer;
-    auto matched = localization::FindCandidates(s->gcs, p.features.descriptors,
-                                                offsets[i], lo, map_before(s),
-                                                local_box(predicted, i, s));
+    // A search goes through the cells the global index proposed before
+    // Apply, when the frame carries them (SearchGlobally); the scan of the
+    // whole map otherwise.
+    const std::vector<NodeId>* proposed =
+        searching && frame.global_candidates &&
+                i < frame.global_candidates->cells.size() &&
+                !frame.global_candidates->cells[i].empty()
+            ? &frame.global_candidates->cells[i]
+            : nullptr;
+    auto matched = proposed != nullptr
+                       ? localization::FindCandidatesAmong(
+                             s->gcs, p.features.descriptors, offsets[i], lo,
+                             *proposed, map_before(s))
+                       : localization::FindCandidates(
+                             s->gcs, p.features.descriptors, offsets[i], lo,
+                             map_before(s), local_box(predicted, i, s));
     if (!matched.ok()) continue;
     // A tracked vehicle is looked for around its predicted heading, within
     // a gate that widens with the heading's uncertainty. It is not looked
@@ -1021,6 +1040,53 @@ std::optional<double> MapState::MapSigmaAt(
 
 void MapState::SetAnnMinCellsForTesting(int cells) {
   for (auto& s : sensors_) s->gcs.set_ann_min_cells(cells);
+}
+
+std::optional<GlobalCandidates> MapState::SearchGlobally(
+    const FrameInput& frame, const std::vector<Perception>& perceptions) const {
+  // A prior places the vehicle: Apply does not search.
+  if (frame.pose_prior) return std::nullopt;
+  const VehicleState* vehicle = nullptr;
+  if (auto it = vehicles_.find(frame.vehicle); it != vehicles_.end()) {
+    vehicle = &it->second;
+    // Apply searches when the variance after the prediction is over the
+    // limit; the prediction is not known yet, so from a share of it on.
+    const double limit = kSearchAheadShare * options_.lost_sigma_footprints *
+                         FootprintWidth(*vehicle);
+    if (vehicle->placed && vehicle->tracking.state != TrackingState::kLost &&
+        vehicle->position_variance <= limit * limit) {
+      return std::nullopt;
+    }
+  }
+  GlobalCandidates out;
+  bool any = false;
+  for (const Perception& p : perceptions) {
+    std::vector<NodeId>& cells = out.cells.emplace_back();
+    const SensorMap* s = sensor(p.sensor);
+    if (s == nullptr || s->gcs.size() < s->gcs.ann_min_cells() ||
+        p.features.descriptors.rows() == 0 ||
+        p.features.descriptors.cols() != s->gcs.options().dimension) {
+      continue;
+    }
+    // The vehicle's trail only grows past its start (AdvanceTrail), so the
+    // cells before today's start are still before Apply's.
+    NodeId before = gcs::kAnyNode;
+    const int index = SensorIndex(s);
+    if (vehicle != nullptr &&
+        index < static_cast<int>(vehicle->tracking.trail_start.size())) {
+      before = NodeId(vehicle->tracking.trail_start[index]);
+    }
+    const std::vector<gcs::BmuMatch> matches =
+        s->gcs.FindBestMatchesIndexed(p.features.descriptors, before);
+    cells.reserve(2 * matches.size());
+    for (const gcs::BmuMatch& m : matches) {
+      cells.push_back(m.best);
+      cells.push_back(m.second);
+    }
+    any = true;
+  }
+  if (!any) return std::nullopt;
+  return out;
 }
 
 absl::StatusOr<LocalizeResult> MapState::Localize(

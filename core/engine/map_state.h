@@ -109,6 +109,11 @@ class MapState {
   //     moved nodes;
   //  5. add a place when the vehicle moved or turned enough, joined to its
   //     last place and, after a localisation, to an earlier place nearby.
+  // Step 2 searches a new or lost vehicle (or one whose position sigma is
+  // over MapOptions::lost_sigma_footprints) over each sensor's whole map:
+  // among the cells `frame.global_candidates` names for that observation
+  // (SearchGlobally), scored exactly, when it names any; by the exact scan
+  // otherwise. Apply never reads or builds a global index.
   // Deterministic: the same state and inputs give the same result and state.
   absl::StatusOr<IngestResult> Apply(const FrameInput& frame,
                                      const std::vector<Perception>& perceptions,
@@ -134,6 +139,19 @@ class MapState {
   absl::StatusOr<LocalizeResult> Localize(
       const std::vector<Perception>& perceptions,
       std::optional<double> heading_prior) const;
+  // The global search of a frame before Apply (docs/ARCHITECTURE.md,
+  // "Global search"), for FrameInput::global_candidates: when the frame's
+  // vehicle is new, unplaced or lost, or its position sigma is over half
+  // the lost_sigma_footprints bound (Apply may then search it), and the
+  // frame has no pose prior, each perception's descriptors are searched
+  // through its sensor map's global index (FindBestMatchesIndexed, among
+  // the cells before the vehicle's trail) on maps of at least
+  // ann_min_cells() cells. nullopt when the vehicle is tracked or no map is
+  // that large. Read-only, like Localize: the first call on a large map
+  // builds its index under the caller's reader lock.
+  std::optional<GlobalCandidates> SearchGlobally(
+      const FrameInput& frame,
+      const std::vector<Perception>& perceptions) const;
   // Every sensor map uses its global index from `cells` cells on, in place
   // of kAnnMinCells: for tests on small maps.
   void SetAnnMinCellsForTesting(int cells);

@@ -1,10 +1,13 @@
 // Global search through the approximate index (docs/ARCHITECTURE.md,
 // "Global search"): Localize with no pose goes through each sensor map's
-// HNSW index; Apply, which changes the map, searches exactly.
+// HNSW index; Apply, which changes the map, never reads an index: it scores
+// the cells SearchGlobally found for the frame before it, or scans exactly.
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <opencv2/core.hpp>
 #include <random>
+#include <string>
 
 #include "core/engine/map_state.h"
 #include "core/testing/image_encoding.h"
@@ -166,6 +169,122 @@ TEST_F(MapStateGlobalSearchTest, ApplyRelocalisesANewVehicleExactly) {
   EXPECT_TRUE(r->localized);
   EXPECT_LT(Distance(r->corrected_pose, looks_[0]), 0.05);
   EXPECT_FALSE(network().ann_index_built());
+}
+
+// Floating point bit for bit.
+bool SameBits(double a, double b) {
+  return std::memcmp(&a, &b, sizeof(double)) == 0;
+}
+
+void ExpectSameState(const MapState& a, const MapState& b) {
+  const MapSnapshot x = a.Export();
+  const MapSnapshot y = b.Export();
+  ASSERT_EQ(x.sensors.size(), y.sensors.size());
+  for (size_t s = 0; s < x.sensors.size(); ++s) {
+    const gcs::GcsState& g = x.sensors[s].gcs;
+    const gcs::GcsState& h = y.sensors[s].gcs;
+    ASSERT_EQ(g.nodes.size(), h.nodes.size());
+    EXPECT_EQ(g.next_id, h.next_id);
+    for (size_t i = 0; i < g.nodes.size(); ++i) {
+      const gcs::Node& m = g.nodes[i];
+      const gcs::Node& n = h.nodes[i];
+      ASSERT_EQ(m.id, n.id);
+      EXPECT_TRUE(m.prototype == n.prototype) << m.id;
+      EXPECT_TRUE(SameBits(m.position.x(), n.position.x())) << m.id;
+      EXPECT_TRUE(SameBits(m.position.y(), n.position.y())) << m.id;
+      EXPECT_TRUE(SameBits(m.signal_counter, n.signal_counter)) << m.id;
+      EXPECT_TRUE(SameBits(m.error, n.error)) << m.id;
+      EXPECT_EQ(m.neighbours, n.neighbours) << m.id;
+    }
+  }
+  EXPECT_EQ(x.places.size(), y.places.size());
+  ASSERT_EQ(x.vehicles.size(), y.vehicles.size());
+  for (size_t i = 0; i < x.vehicles.size(); ++i) {
+    const VehicleSnapshot& v = x.vehicles[i];
+    const VehicleSnapshot& w = y.vehicles[i];
+    EXPECT_EQ(v.id, w.id);
+    EXPECT_EQ(v.placed, w.placed);
+    EXPECT_TRUE(SameBits(v.pose.x, w.pose.x)) << v.id;
+    EXPECT_TRUE(SameBits(v.pose.y, w.pose.y)) << v.id;
+    EXPECT_TRUE(SameBits(v.pose.heading, w.pose.heading)) << v.id;
+    EXPECT_TRUE(SameBits(v.position_variance, w.position_variance)) << v.id;
+  }
+}
+
+// A tracked vehicle is not searched for: SearchGlobally proposes nothing,
+// and nothing on a map below the index's cell count either.
+TEST_F(MapStateGlobalSearchTest, SearchGloballyLeavesTrackedVehiclesAlone) {
+  FrameInput tracked = Frame("surveyor", kSurvey);
+  EXPECT_FALSE(state_->SearchGlobally(tracked, {seen_[0]}).has_value());
+  // A newcomer on a map below kAnnMinCells: the exact scan, no index.
+  EXPECT_FALSE(
+      state_->SearchGlobally(Frame("newcomer", 0), {seen_[0]}).has_value());
+  EXPECT_FALSE(network().ann_index_built());
+  state_->SetAnnMinCellsForTesting(0);
+  EXPECT_FALSE(state_->SearchGlobally(tracked, {seen_[0]}).has_value());
+  FrameInput placed = Frame("newcomer", 0);
+  placed.pose_prior = looks_[0];
+  EXPECT_FALSE(state_->SearchGlobally(placed, {seen_[0]}).has_value());
+  EXPECT_FALSE(network().ann_index_built());
+}
+
+// A new vehicle on a map over the index's cell count: SearchGlobally finds
+// its cells through the index (two per descriptor), Apply places it from
+// them where the exact scan does, and the same frame applied to the state
+// restored from before it (a replay) gives the same result and state bit
+// for bit without building an index.
+TEST_F(MapStateGlobalSearchTest, ApplyScoresTheIndexsCellsAndReplaysThem) {
+  auto exact = MapState::FromSnapshot(state_->Export());
+  auto replay = MapState::FromSnapshot(state_->Export());
+  ASSERT_TRUE(exact.ok() && replay.ok());
+  state_->SetAnnMinCellsForTesting(0);
+  (*replay)->SetAnnMinCellsForTesting(0);  // it may; Apply must not
+  int relocalised = 0;
+  for (int k = 0; k < kLooks; ++k) {
+    SCOPED_TRACE(k);
+    FrameInput f = Frame("newcomer" + std::to_string(k), 0);
+    std::optional<GlobalCandidates> found =
+        state_->SearchGlobally(f, {seen_[k]});
+    ASSERT_TRUE(found.has_value());
+    ASSERT_EQ(found->cells.size(), 1u);
+    EXPECT_EQ(found->cells[0].size(),
+              2 * static_cast<size_t>(seen_[k].features.descriptors.rows()));
+    f.global_candidates = found;
+    auto live = state_->Apply(f, {seen_[k]}, nullptr);
+    ASSERT_TRUE(live.ok()) << live.status();
+    auto again = (*replay)->Apply(f, {seen_[k]}, nullptr);
+    ASSERT_TRUE(again.ok()) << again.status();
+    EXPECT_EQ(live->localized, again->localized);
+    EXPECT_TRUE(SameBits(live->corrected_pose.x, again->corrected_pose.x));
+    EXPECT_TRUE(SameBits(live->corrected_pose.y, again->corrected_pose.y));
+    EXPECT_TRUE(
+        SameBits(live->corrected_pose.heading, again->corrected_pose.heading));
+    EXPECT_EQ(live->nodes_added, again->nodes_added);
+    FrameInput plain = f;
+    plain.global_candidates.reset();
+    auto scanned = (*exact)->Apply(plain, {seen_[k]}, nullptr);
+    ASSERT_TRUE(scanned.ok()) << scanned.status();
+    if (!scanned->localized) continue;
+    ++relocalised;
+    ASSERT_TRUE(live->localized);
+    EXPECT_LT(Distance(live->corrected_pose, scanned->corrected_pose), 0.05);
+    EXPECT_LT(Distance(live->corrected_pose, looks_[k]), 0.05);
+  }
+  EXPECT_GE(relocalised, kLooks * 3 / 4);
+  EXPECT_TRUE(network().ann_index_built());
+  EXPECT_FALSE((*replay)->sensor(SensorId("cam"))->gcs.ann_index_built());
+  ExpectSameState(*state_, **replay);
+}
+
+// Candidates that do not fit the frame (a corrupt log) are refused by the
+// localisation, not read past: the frame is not localised, nothing fails.
+TEST_F(MapStateGlobalSearchTest, CandidatesOfAnotherFrameAreNotReadPast) {
+  FrameInput f = Frame("newcomer", 0);
+  f.global_candidates = GlobalCandidates{{{NodeId(1), NodeId(2)}}};
+  auto r = state_->Apply(f, {seen_[0]}, nullptr);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_FALSE(r->localized);
+  EXPECT_FALSE(r->placed);
 }
 
 }  // namespace

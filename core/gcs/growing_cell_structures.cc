@@ -113,7 +113,6 @@ std::vector<BmuMatch> GrowingCellStructures::FindBestMatchesIndexed(
     return FindBestMatches(queries, before);
   }
   const AnnIndex& index = ann_index();
-  const int dimension = options_.dimension;
   std::vector<BmuMatch> out(queries.rows());
   std::vector<int64_t> ids;
   for (int q = 0; q < static_cast<int>(queries.rows()); ++q) {
@@ -121,27 +120,49 @@ std::vector<BmuMatch> GrowingCellStructures::FindBestMatchesIndexed(
     m.query = q;
     const float* x = queries.row(q).data();
     index.Search(x, ids);
-    for (int64_t id : ids) {
-      if (id >= before.value()) continue;
-      const int slot = SlotOf(NodeId(id));
-      if (slot < 0) continue;
-      // The exact eq. 1 distance, as the exact search re-scores its two
-      // best: which cells are looked at is approximate, not what they score.
-      const float d = SquaredDistance(x, store_.row(slot), dimension);
-      const NodeId n(id);
-      if (d < m.best_distance2 || (d == m.best_distance2 && n < m.best)) {
-        m.second = m.best;
-        m.second_distance2 = m.best_distance2;
-        m.best = n;
-        m.best_distance2 = d;
-      } else if (d < m.second_distance2 ||
-                 (d == m.second_distance2 && n < m.second)) {
-        m.second = n;
-        m.second_distance2 = d;
-      }
+    for (int64_t id : ids) ScoreCandidate(x, NodeId(id), before, m);
+  }
+  return out;
+}
+
+std::vector<BmuMatch> GrowingCellStructures::ScoreCandidates(
+    const DescriptorMatrix& queries, absl::Span<const NodeId> candidates,
+    int per_query, NodeId before) const {
+  std::vector<BmuMatch> out(queries.rows());
+  for (int q = 0; q < static_cast<int>(out.size()); ++q) out[q].query = q;
+  if (queries.cols() != options_.dimension || per_query < 0 ||
+      candidates.size() != static_cast<size_t>(queries.rows()) *
+                               static_cast<size_t>(per_query)) {
+    return out;
+  }
+  for (int q = 0; q < static_cast<int>(out.size()); ++q) {
+    const float* x = queries.row(q).data();
+    for (int j = 0; j < per_query; ++j) {
+      ScoreCandidate(x, candidates[static_cast<size_t>(q) * per_query + j],
+                     before, out[q]);
     }
   }
   return out;
+}
+
+void GrowingCellStructures::ScoreCandidate(const float* x, NodeId n,
+                                           NodeId before, BmuMatch& m) const {
+  if (n.value() < 0 || n >= before || n == m.best || n == m.second) return;
+  const int slot = SlotOf(n);
+  if (slot < 0) return;
+  // The exact eq. 1 distance, as the exact search re-scores its two best:
+  // which cells are looked at is approximate, not what they score.
+  const float d = SquaredDistance(x, store_.row(slot), options_.dimension);
+  if (d < m.best_distance2 || (d == m.best_distance2 && n < m.best)) {
+    m.second = m.best;
+    m.second_distance2 = m.best_distance2;
+    m.best = n;
+    m.best_distance2 = d;
+  } else if (d < m.second_distance2 ||
+             (d == m.second_distance2 && n < m.second)) {
+    m.second = n;
+    m.second_distance2 = d;
+  }
 }
 
 std::optional<std::vector<int>> GrowingCellStructures::LocalSlots(

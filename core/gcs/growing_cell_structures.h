@@ -15,6 +15,7 @@
 #include "absl/container/flat_hash_map.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/types/span.h"
 #include "core/common/descriptors.h"
 #include "core/common/ids.h"
 #include "core/gcs/ann_index.h"
@@ -182,6 +183,19 @@ class GrowingCellStructures {
   // O(queries x candidates x log cells).
   std::vector<BmuMatch> FindBestMatchesIndexed(const DescriptorMatrix& queries,
                                                NodeId before = kAnyNode) const;
+  // Best and second-best cells of each query among the cells given for it:
+  // candidates[q * per_query + j] for j < per_query (what
+  // FindBestMatchesIndexed reported, logged with a frame), scored with the
+  // exact SquaredDistance, ties to the lower id, as FindBestMatchesIndexed
+  // scores the index's candidates. Ids of cells that no longer exist, at or
+  // after `before`, or negative are skipped. A function of the network and
+  // the arguments only: no index is read or built. Every match is invalid
+  // when queries.cols() is not options().dimension or candidates.size() is
+  // not queries.rows() * per_query.
+  std::vector<BmuMatch> ScoreCandidates(const DescriptorMatrix& queries,
+                                        absl::Span<const NodeId> candidates,
+                                        int per_query,
+                                        NodeId before = kAnyNode) const;
   // The cell count from which FindBestMatchesIndexed uses the index
   // (kAnnMinCells, from BM_Relocalize). Tests lower it to reach the index
   // on small maps; only speed and the approximation depend on it.
@@ -252,6 +266,11 @@ class GrowingCellStructures {
  private:
   // change_mark_: 0 unmarked, kMarkMoved (the position only), kMarkChanged.
   static constexpr uint8_t kMarkMoved = 1;
+  // Offers cell `n` to query `x`'s match `m` (FindBestMatchesIndexed,
+  // ScoreCandidates): skipped if it is negative, at or after `before`, gone
+  // or already in `m`.
+  void ScoreCandidate(const float* x, NodeId n, NodeId before,
+                      BmuMatch& m) const;
   static constexpr uint8_t kMarkChanged = 2;
   void MarkChanged(int slot) {
     uint8_t& mark = change_mark_[slot];

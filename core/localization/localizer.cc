@@ -97,10 +97,14 @@ absl::Status LocalizerOptions::Validate() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<Candidates> FindCandidates(
-    const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
-    const OffsetMatrix& offsets, const LocalizerOptions& options, NodeId before,
-    const std::optional<gcs::WorldBox>& region, GlobalSearch search) {
+namespace {
+
+// FindCandidates' argument checks and the NotFound of an empty map or
+// frame, shared with FindCandidatesAmong.
+absl::Status CheckCandidateSearch(const gcs::GrowingCellStructures& map,
+                                  const DescriptorMatrix& descriptors,
+                                  const OffsetMatrix& offsets,
+                                  const LocalizerOptions& options) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
   if (descriptors.rows() != offsets.rows()) {
     return absl::InvalidArgumentError(
@@ -116,13 +120,41 @@ absl::StatusOr<Candidates> FindCandidates(
   if (descriptors.rows() == 0) {
     return absl::NotFoundError("the frame has no descriptors to match");
   }
+  return absl::OkStatus();
+}
 
+}  // namespace
+
+absl::StatusOr<Candidates> FindCandidates(
+    const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
+    const OffsetMatrix& offsets, const LocalizerOptions& options, NodeId before,
+    const std::optional<gcs::WorldBox>& region, GlobalSearch search) {
+  TOPOMAP_RETURN_IF_ERROR(
+      CheckCandidateSearch(map, descriptors, offsets, options));
   Candidates out = CandidatesFromMatches(
       map,
       region || search == GlobalSearch::kExact
           ? map.FindBestMatches(descriptors, before, region)
           : map.FindBestMatchesIndexed(descriptors, before),
       offsets, options);
+  out.descriptors = static_cast<int>(descriptors.rows());
+  return out;
+}
+
+absl::StatusOr<Candidates> FindCandidatesAmong(
+    const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
+    const OffsetMatrix& offsets, const LocalizerOptions& options,
+    absl::Span<const NodeId> cells, NodeId before) {
+  TOPOMAP_RETURN_IF_ERROR(
+      CheckCandidateSearch(map, descriptors, offsets, options));
+  if (cells.size() != 2 * static_cast<size_t>(descriptors.rows())) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(cells.size(), " candidate cells for ", descriptors.rows(),
+                     " descriptors; expected two per descriptor"));
+  }
+  Candidates out = CandidatesFromMatches(
+      map, map.ScoreCandidates(descriptors, cells, 2, before), offsets,
+      options);
   out.descriptors = static_cast<int>(descriptors.rows());
   return out;
 }

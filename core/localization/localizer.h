@@ -7,6 +7,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/types/span.h"
 #include "core/common/descriptors.h"
 #include "core/common/ids.h"
 #include "core/common/pose2d.h"
@@ -146,6 +147,19 @@ absl::StatusOr<Candidates> FindCandidates(
     NodeId before = gcs::kAnyNode,
     const std::optional<gcs::WorldBox>& region = std::nullopt,
     GlobalSearch search = GlobalSearch::kExact);
+
+// FindCandidates over given cells: each descriptor's best and second-best
+// cells among its two in `cells` (row-major: the best and second-best that
+// a global index search reported for it, GlobalCandidates), scored exactly
+// (GrowingCellStructures::ScoreCandidates; gone cells and those at or
+// after `before` skipped), then the distance threshold and ratio test. No
+// index is read: the answer is a function of `map` and the arguments, for
+// MapState::Apply and its replay. FindCandidates' errors, and
+// InvalidArgument when `cells` does not hold two per descriptor.
+absl::StatusOr<Candidates> FindCandidatesAmong(
+    const gcs::GrowingCellStructures& map, const DescriptorMatrix& descriptors,
+    const OffsetMatrix& offsets, const LocalizerOptions& options,
+    absl::Span<const NodeId> cells, NodeId before = gcs::kAnyNode);
 
 // The candidate matches from given best/second-best cells of each
 // descriptor (`matches`, one per row of `offsets`, as the map's searches
