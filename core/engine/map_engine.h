@@ -171,8 +171,12 @@ class MapEngine {
   //   absl::StatusOr<IngestResult> r = engine.Commit(*std::move(p));
   //
   // Prepare checks the frame, answers a retry from the stored result and
-  // runs the perception (decoding, SIFT) outside the map's lock. It never
-  // changes the map.
+  // runs the perception (decoding, SIFT) outside the map's lock. For a
+  // vehicle that Apply may search for over the whole map (new or lost) it
+  // then searches the global index under the map's reader lock
+  // (MapState::SearchGlobally; the first such search on a large map builds
+  // the index, seconds at 100k cells, minutes at 1M, while writers wait)
+  // and sets FrameInput::global_candidates. It never changes the map.
   class PreparedFrame;
   // `frame` is taken by value: move it in to spare a copy of its image.
   absl::StatusOr<PreparedFrame> Prepare(FrameInput frame) const;
