@@ -277,7 +277,14 @@ absl::StatusOr<MapEngine::PreparedFrame> MapEngine::Prepare(
   // under the reader lock, and Apply scores the cells found: the frame
   // carries them, so a replay scores the same cells without an index
   // (docs/ARCHITECTURE.md, "Global search").
+  // A tracked vehicle's frame, the common case, does not wait for the
+  // update in progress to find out that it needs no search.
+  bool tracked = false;
   {
+    std::lock_guard lock(prepared.slot_->pipelines_mu);
+    tracked = prepared.slot_->tracked.contains(f.vehicle);
+  }
+  if (!tracked && !f.pose_prior) {
     std::shared_lock lock(prepared.slot_->mu);
     if (prepared.slot_->state == nullptr) return NoMap(f.map);
     prepared.frame_.global_candidates =
@@ -340,6 +347,15 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
   if (changes == nullptr) changes = &local_changes;
   absl::StatusOr<IngestResult> result =
       slot->state->Apply(frame, perceptions, changes);
+  if (result.ok()) {
+    const bool tracked = slot->state->Tracked(frame.vehicle);
+    std::lock_guard pipelines_lock(slot->pipelines_mu);
+    if (tracked) {
+      slot->tracked.insert(frame.vehicle);
+    } else {
+      slot->tracked.erase(frame.vehicle);
+    }
+  }
   if (store_ == nullptr) {
     if (result.ok() && listener_) {
       listener_(frame.map, frame.vehicle, *result, *changes);

@@ -7,6 +7,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <shared_mutex>
 #include <vector>
 
@@ -225,6 +226,12 @@ class MapEngine {
     std::map<SensorId, std::shared_ptr<const SensorPipeline>>
         pipelines;      // guarded by pipelines_mu
     bool live = false;  // state != nullptr; guarded by pipelines_mu
+    // Vehicles whose last applied frame left them tracked
+    // (MapState::Tracked): Prepare does not wait for the map's lock to
+    // search their next frame globally. A stale entry only means a frame
+    // without global candidates, which Apply then scans exactly. Written
+    // under mu (unique) after each Apply; guarded by pipelines_mu.
+    std::set<VehicleId> tracked;
     // The map's store writes, one at a time in apply order: a committer
     // takes it before it releases mu and writes after, so the next frame
     // is applied meanwhile. Lock order: mu, then store_mu; never mu while

@@ -1042,21 +1042,25 @@ void MapState::SetAnnMinCellsForTesting(int cells) {
   for (auto& s : sensors_) s->gcs.set_ann_min_cells(cells);
 }
 
+bool MapState::Tracked(const VehicleId& id) const {
+  auto it = vehicles_.find(id);
+  if (it == vehicles_.end()) return false;
+  const VehicleState& vehicle = it->second;
+  // Apply searches when the variance after the prediction is over the
+  // limit; the prediction is not known yet, so from a share of it on.
+  const double limit = kSearchAheadShare * options_.lost_sigma_footprints *
+                       FootprintWidth(vehicle);
+  return vehicle.placed && vehicle.tracking.state != TrackingState::kLost &&
+         vehicle.position_variance <= limit * limit;
+}
+
 std::optional<GlobalCandidates> MapState::SearchGlobally(
     const FrameInput& frame, const std::vector<Perception>& perceptions) const {
   // A prior places the vehicle: Apply does not search.
-  if (frame.pose_prior) return std::nullopt;
+  if (frame.pose_prior || Tracked(frame.vehicle)) return std::nullopt;
   const VehicleState* vehicle = nullptr;
   if (auto it = vehicles_.find(frame.vehicle); it != vehicles_.end()) {
     vehicle = &it->second;
-    // Apply searches when the variance after the prediction is over the
-    // limit; the prediction is not known yet, so from a share of it on.
-    const double limit = kSearchAheadShare * options_.lost_sigma_footprints *
-                         FootprintWidth(*vehicle);
-    if (vehicle->placed && vehicle->tracking.state != TrackingState::kLost &&
-        vehicle->position_variance <= limit * limit) {
-      return std::nullopt;
-    }
   }
   GlobalCandidates out;
   bool any = false;

@@ -152,6 +152,10 @@ class MapState {
   std::optional<GlobalCandidates> SearchGlobally(
       const FrameInput& frame,
       const std::vector<Perception>& perceptions) const;
+  // Whether SearchGlobally leaves the vehicle's next frame alone: it is
+  // placed, not lost, and its position sigma is under half the
+  // lost_sigma_footprints bound. False for an unknown vehicle.
+  bool Tracked(const VehicleId& vehicle) const;
   // Every sensor map uses its global index from `cells` cells on, in place
   // of kAnnMinCells: for tests on small maps.
   void SetAnnMinCellsForTesting(int cells);
