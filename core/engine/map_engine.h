@@ -7,6 +7,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <shared_mutex>
 #include <vector>
 
@@ -171,8 +172,12 @@ class MapEngine {
   //   absl::StatusOr<IngestResult> r = engine.Commit(*std::move(p));
   //
   // Prepare checks the frame, answers a retry from the stored result and
-  // runs the perception (decoding, SIFT) outside the map's lock. It never
-  // changes the map.
+  // runs the perception (decoding, SIFT) outside the map's lock. For a
+  // vehicle that Apply may search for over the whole map (new or lost) it
+  // then searches the global index under the map's reader lock
+  // (MapState::SearchGlobally; the first such search on a large map builds
+  // the index, seconds at 100k cells, minutes at 1M, while writers wait)
+  // and sets FrameInput::global_candidates. It never changes the map.
   class PreparedFrame;
   // `frame` is taken by value: move it in to spare a copy of its image.
   absl::StatusOr<PreparedFrame> Prepare(FrameInput frame) const;
@@ -203,6 +208,11 @@ class MapEngine {
   absl::Status Read(const MapId& id,
                     const std::function<void(const MapState&)>& reader) const;
 
+  // MapState::SetAnnMinCellsForTesting on a loaded map's sensors (under its
+  // write lock): for tests of the global index on small maps. Not stored;
+  // a reloaded map has the default again. NotFound for an unknown map.
+  absl::Status SetAnnMinCellsForTesting(const MapId& id, int cells);
+
  private:
   struct Slot {
     mutable std::shared_mutex mu;
@@ -216,6 +226,12 @@ class MapEngine {
     std::map<SensorId, std::shared_ptr<const SensorPipeline>>
         pipelines;      // guarded by pipelines_mu
     bool live = false;  // state != nullptr; guarded by pipelines_mu
+    // Vehicles whose last applied frame left them tracked
+    // (MapState::Tracked): Prepare does not wait for the map's lock to
+    // search their next frame globally. A stale entry only means a frame
+    // without global candidates, which Apply then scans exactly. Written
+    // under mu (unique) after each Apply; guarded by pipelines_mu.
+    std::set<VehicleId> tracked;
     // The map's store writes, one at a time in apply order: a committer
     // takes it before it releases mu and writes after, so the next frame
     // is applied meanwhile. Lock order: mu, then store_mu; never mu while
