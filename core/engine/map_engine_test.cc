@@ -91,6 +91,23 @@ class MapEngineTest : public ::testing::Test {
 
 testing::SyntheticSeabed* MapEngineTest::seabed_ = nullptr;
 
+// Two exports of a map have the same places and the first sensor's cells,
+// bit for bit.
+void ExpectSamePlacesAndCells(const MapSnapshot& x, const MapSnapshot& y) {
+  ASSERT_EQ(x.places.size(), y.places.size());
+  for (size_t k = 0; k < x.places.size(); ++k) {
+    ASSERT_EQ(x.places[k].pose.x, y.places[k].pose.x);
+    ASSERT_EQ(x.places[k].pose.y, y.places[k].pose.y);
+    ASSERT_EQ(x.places[k].pose.heading, y.places[k].pose.heading);
+  }
+  ASSERT_EQ(x.sensors[0].gcs.nodes.size(), y.sensors[0].gcs.nodes.size());
+  for (size_t k = 0; k < x.sensors[0].gcs.nodes.size(); ++k) {
+    ASSERT_EQ(x.sensors[0].gcs.nodes[k].id, y.sensors[0].gcs.nodes[k].id);
+    ASSERT_EQ(x.sensors[0].gcs.nodes[k].position,
+              y.sensors[0].gcs.nodes[k].position);
+  }
+}
+
 // Compact cells (docs/EVALUATION.md, "Compact cells"): the same two loops
 // with the camera's prototypes held as float32, float16 and uint8 (nearest
 // and dithered rounding): the share of revisit frames localised within 5%
@@ -1122,17 +1139,7 @@ TEST_F(MapEngineTest, ClosingTheLoopMovesTheDriftedFirstPassBack) {
   // The copy restored during the first solve ends identical.
   const MapSnapshot x = (*original)->Export();
   const MapSnapshot y = copy->Export();
-  ASSERT_EQ(x.places.size(), y.places.size());
-  for (size_t k = 0; k < x.places.size(); ++k) {
-    ASSERT_EQ(x.places[k].pose.x, y.places[k].pose.x);
-    ASSERT_EQ(x.places[k].pose.y, y.places[k].pose.y);
-    ASSERT_EQ(x.places[k].pose.heading, y.places[k].pose.heading);
-  }
-  ASSERT_EQ(x.sensors[0].gcs.nodes.size(), y.sensors[0].gcs.nodes.size());
-  for (size_t k = 0; k < x.sensors[0].gcs.nodes.size(); ++k) {
-    ASSERT_EQ(x.sensors[0].gcs.nodes[k].position,
-              y.sensors[0].gcs.nodes[k].position);
-  }
+  ExpectSamePlacesAndCells(x, y);
   EXPECT_EQ(EncodeLoopClosureState(x.loop_closure),
             EncodeLoopClosureState(y.loop_closure));
 }
@@ -1173,18 +1180,7 @@ TEST_F(MapEngineTest, PreparedLoopClosureMovesLeaveTheMapOfMovesUnderTheLock) {
   ASSERT_GT(optimizations, 0) << "no loop closed";
   const MapSnapshot x = maps[0]->Export();
   const MapSnapshot y = maps[1]->Export();
-  ASSERT_EQ(x.places.size(), y.places.size());
-  for (size_t k = 0; k < x.places.size(); ++k) {
-    ASSERT_EQ(x.places[k].pose.x, y.places[k].pose.x);
-    ASSERT_EQ(x.places[k].pose.y, y.places[k].pose.y);
-    ASSERT_EQ(x.places[k].pose.heading, y.places[k].pose.heading);
-  }
-  ASSERT_EQ(x.sensors[0].gcs.nodes.size(), y.sensors[0].gcs.nodes.size());
-  for (size_t k = 0; k < x.sensors[0].gcs.nodes.size(); ++k) {
-    ASSERT_EQ(x.sensors[0].gcs.nodes[k].id, y.sensors[0].gcs.nodes[k].id);
-    ASSERT_EQ(x.sensors[0].gcs.nodes[k].position,
-              y.sensors[0].gcs.nodes[k].position);
-  }
+  ExpectSamePlacesAndCells(x, y);
   EXPECT_EQ(EncodeLoopClosureState(x.loop_closure),
             EncodeLoopClosureState(y.loop_closure));
 }

@@ -543,11 +543,12 @@ absl::StatusOr<IngestResult> MapState::Apply(
     SensorMap* s = mutable_sensor(p.sensor);
     if (s->gcs.size() == 0) continue;
     const localization::LocalizerOptions& lo = s->config.localizer;
-    // A search goes through the cells the global index proposed before
-    // Apply, when the frame carries them (SearchGlobally); the scan of the
-    // whole map otherwise.
+    // A search over the whole map goes through the cells the global index
+    // proposed before Apply, when the frame carries them (SearchGlobally);
+    // the scan of the whole map otherwise. A lost vehicle searched for
+    // within its odometry's reach scans the cells there.
     const std::vector<NodeId>* proposed =
-        searching && frame.global_candidates &&
+        searching && !lost_reach && frame.global_candidates &&
                 i < frame.global_candidates->cells.size() &&
                 !frame.global_candidates->cells[i].empty()
             ? &frame.global_candidates->cells[i]
@@ -1109,6 +1110,13 @@ std::optional<GlobalCandidates> MapState::SearchGlobally(
   const VehicleState* vehicle = nullptr;
   if (auto it = vehicles_.find(frame.vehicle); it != vehicles_.end()) {
     vehicle = &it->second;
+  }
+  // A lost vehicle whose odometry held since its last fix is searched for
+  // within its odometry's reach (Apply, step 2), not through the index.
+  if (vehicle != nullptr && vehicle->placed &&
+      vehicle->tracking.state == TrackingState::kLost &&
+      vehicle->tracking.chain_m >= 0.0) {
+    return std::nullopt;
   }
   GlobalCandidates out;
   bool any = false;

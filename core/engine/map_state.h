@@ -146,9 +146,10 @@ class MapState {
   // frame has no pose prior, each perception's descriptors are searched
   // through its sensor map's global index (FindBestMatchesIndexed, among
   // the cells before the vehicle's trail) on maps of at least
-  // ann_min_cells() cells. nullopt when the vehicle is tracked or no map is
-  // that large. Read-only, like Localize: the first call on a large map
-  // builds its index under the caller's reader lock.
+  // ann_min_cells() cells. nullopt when the vehicle is tracked, lost with
+  // its odometry unbroken since its last fix (Apply searches it within its
+  // odometry's reach), or no map is that large. Read-only, like Localize: the
+  // first call on a large map builds its index under the caller's reader lock.
   std::optional<GlobalCandidates> SearchGlobally(
       const FrameInput& frame,
       const std::vector<Perception>& perceptions) const;
