@@ -7,6 +7,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/engine/map_engine.h"
+#include "core/engine/snapshot_test_util.h"
 #include "storage/sqlite_store.h"
 #include "storage/test_dir.h"
 #include "storage/test_loop_frames.h"
@@ -168,51 +169,6 @@ TEST_P(EnginePersistenceTest, ReloadedSandMapLocalisesAgainstTheSameViews) {
   }
   EXPECT_GT(by_views, 5);
   ExpectReloadContinuesBitForBit(frames, want, kStop, GetParam());
-}
-
-bool SameBits(double a, double b) {
-  return std::memcmp(&a, &b, sizeof(double)) == 0;
-}
-
-// Two exports of a map hold the same cells, places and vehicles, floating
-// point bit for bit.
-void ExpectSameSnapshot(const engine::MapSnapshot& x,
-                        const engine::MapSnapshot& y) {
-  ASSERT_EQ(x.sensors.size(), y.sensors.size());
-  for (size_t s = 0; s < x.sensors.size(); ++s) {
-    const gcs::GcsState& g = x.sensors[s].gcs;
-    const gcs::GcsState& h = y.sensors[s].gcs;
-    ASSERT_EQ(g.nodes.size(), h.nodes.size());
-    EXPECT_EQ(g.next_id, h.next_id);
-    EXPECT_EQ(g.signals, h.signals);
-    for (size_t i = 0; i < g.nodes.size(); ++i) {
-      const gcs::Node& m = g.nodes[i];
-      const gcs::Node& n = h.nodes[i];
-      ASSERT_EQ(m.id, n.id);
-      EXPECT_TRUE(m.prototype == n.prototype) << m.id;
-      EXPECT_TRUE(SameBits(m.position.x(), n.position.x())) << m.id;
-      EXPECT_TRUE(SameBits(m.position.y(), n.position.y())) << m.id;
-      EXPECT_TRUE(SameBits(m.signal_counter, n.signal_counter)) << m.id;
-      EXPECT_EQ(m.neighbours, n.neighbours) << m.id;
-    }
-  }
-  ASSERT_EQ(x.places.size(), y.places.size());
-  for (size_t i = 0; i < x.places.size(); ++i) {
-    EXPECT_EQ(x.places[i].id, y.places[i].id);
-    EXPECT_TRUE(SameBits(x.places[i].pose.x, y.places[i].pose.x));
-    EXPECT_TRUE(SameBits(x.places[i].pose.y, y.places[i].pose.y));
-  }
-  ASSERT_EQ(x.vehicles.size(), y.vehicles.size());
-  for (size_t i = 0; i < x.vehicles.size(); ++i) {
-    const engine::VehicleSnapshot& v = x.vehicles[i];
-    const engine::VehicleSnapshot& w = y.vehicles[i];
-    EXPECT_EQ(v.id, w.id);
-    EXPECT_EQ(v.tracking.state, w.tracking.state);
-    EXPECT_TRUE(SameBits(v.pose.x, w.pose.x));
-    EXPECT_TRUE(SameBits(v.pose.y, w.pose.y));
-    EXPECT_TRUE(SameBits(v.pose.heading, w.pose.heading));
-    EXPECT_TRUE(SameBits(v.position_variance, w.position_variance));
-  }
 }
 
 // A frame that shows the camera nothing (grey, with noise): no features.

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "core/engine/map_state.h"
+#include "core/engine/snapshot_test_util.h"
 #include "core/testing/image_encoding.h"
 #include "core/testing/synthetic_seabed.h"
 #include "core/testing/trajectories.h"
@@ -171,44 +172,8 @@ TEST_F(MapStateGlobalSearchTest, ApplyRelocalisesANewVehicleExactly) {
   EXPECT_FALSE(network().ann_index_built());
 }
 
-// Floating point bit for bit.
-bool SameBits(double a, double b) {
-  return std::memcmp(&a, &b, sizeof(double)) == 0;
-}
-
 void ExpectSameState(const MapState& a, const MapState& b) {
-  const MapSnapshot x = a.Export();
-  const MapSnapshot y = b.Export();
-  ASSERT_EQ(x.sensors.size(), y.sensors.size());
-  for (size_t s = 0; s < x.sensors.size(); ++s) {
-    const gcs::GcsState& g = x.sensors[s].gcs;
-    const gcs::GcsState& h = y.sensors[s].gcs;
-    ASSERT_EQ(g.nodes.size(), h.nodes.size());
-    EXPECT_EQ(g.next_id, h.next_id);
-    for (size_t i = 0; i < g.nodes.size(); ++i) {
-      const gcs::Node& m = g.nodes[i];
-      const gcs::Node& n = h.nodes[i];
-      ASSERT_EQ(m.id, n.id);
-      EXPECT_TRUE(m.prototype == n.prototype) << m.id;
-      EXPECT_TRUE(SameBits(m.position.x(), n.position.x())) << m.id;
-      EXPECT_TRUE(SameBits(m.position.y(), n.position.y())) << m.id;
-      EXPECT_TRUE(SameBits(m.signal_counter, n.signal_counter)) << m.id;
-      EXPECT_TRUE(SameBits(m.error, n.error)) << m.id;
-      EXPECT_EQ(m.neighbours, n.neighbours) << m.id;
-    }
-  }
-  EXPECT_EQ(x.places.size(), y.places.size());
-  ASSERT_EQ(x.vehicles.size(), y.vehicles.size());
-  for (size_t i = 0; i < x.vehicles.size(); ++i) {
-    const VehicleSnapshot& v = x.vehicles[i];
-    const VehicleSnapshot& w = y.vehicles[i];
-    EXPECT_EQ(v.id, w.id);
-    EXPECT_EQ(v.placed, w.placed);
-    EXPECT_TRUE(SameBits(v.pose.x, w.pose.x)) << v.id;
-    EXPECT_TRUE(SameBits(v.pose.y, w.pose.y)) << v.id;
-    EXPECT_TRUE(SameBits(v.pose.heading, w.pose.heading)) << v.id;
-    EXPECT_TRUE(SameBits(v.position_variance, w.position_variance)) << v.id;
-  }
+  ExpectSameSnapshot(a.Export(), b.Export());
 }
 
 // A tracked vehicle is not searched for: SearchGlobally proposes nothing,
