@@ -27,6 +27,18 @@ constexpr std::array<double, 3> kNearScales = {1.0 / 1.08, 1.0, 1.08};
 constexpr int kRefinedStarts = 2;
 constexpr double kMinCorrelation = 0.35;
 constexpr double kMinPeak = 0.12;
+// A start this strong, which ECC only polishes (it stays within
+// kStrongStartMaxMovePx of it), is accepted from a lower correlation: where
+// independent sensor noise in each frame dominates a faint texture (sand
+// in harbour water), ECC's correlation of the whole frames stays at
+// 0.25-0.34 for the right motion while the phase correlation, which weighs
+// every frequency alike, still peaks at 0.54-0.73. Measured over 18
+// generated scenes (four seabeds, levels 0-4, steps of 10-30%): of 9,000
+// pairs of frames 5 m or more apart, no refined start that stayed within
+// 5 px reached a peak of 0.28 (the largest 0.27).
+constexpr double kStrongPeak = 0.4;
+constexpr double kStrongPeakMinCorrelation = 0.2;
+constexpr double kStrongStartMaxMovePx = 2.0;
 constexpr int kEccIterations = 50;
 constexpr double kEccEpsilon = 1e-4;
 constexpr double kMaxAnisotropy = 1.02;
@@ -82,6 +94,15 @@ cv::Matx23f StartWarp(double angle_deg, const cv::Point2d& shift,
   return cv::Matx23f(static_cast<float>(w(0, 0)), static_cast<float>(w(0, 1)),
                      static_cast<float>(w(0, 2)), static_cast<float>(w(1, 0)),
                      static_cast<float>(w(1, 1)), static_cast<float>(w(1, 2)));
+}
+
+// How far `refined` moves the texture's centre from where `start` puts it,
+// in texture pixels.
+double CentreMove(const cv::Matx23f& start, const cv::Matx23f& refined,
+                  const cv::Point2f& centre) {
+  const cv::Vec3f c(centre.x, centre.y, 1.0f);
+  const cv::Vec2f d = refined * c - start * c;
+  return std::hypot(d[0], d[1]);
 }
 
 }  // namespace
@@ -191,7 +212,13 @@ absl::StatusOr<DenseMotion> Search(const cv::Mat& a,
     } catch (const cv::Exception&) {
       continue;  // ECC diverged from this start: the images disagree there
     }
-    if (!std::isfinite(correlation) || correlation < kMinCorrelation) continue;
+    if (!std::isfinite(correlation)) continue;
+    const bool confirms_strong_start =
+        starts[k].peak >= kStrongPeak &&
+        correlation >= kStrongPeakMinCorrelation &&
+        CentreMove(starts[k].warp, cv::Matx23f(warp), centre) <=
+            kStrongStartMaxMovePx;
+    if (correlation < kMinCorrelation && !confirms_strong_start) continue;
     if (!found || correlation > best.correlation) {
       found = true;
       best.correlation = correlation;

@@ -60,7 +60,12 @@ struct DenseMotion {
 // steps of 10-50% of the footprint), every registration that was wrong by
 // more than 3 px or 1.5 degrees had a correlation of at most 0.25 and a
 // peak of at most 0.11, and the accepted ones were within 0.3 px and 0.2
-// degrees (medians 0.1 px and 0.05 degrees at texture resolution).
+// degrees (medians 0.1 px and 0.05 degrees at texture resolution). A
+// start whose peak reaches 0.4 is also accepted from a correlation of 0.2
+// when ECC moves it by at most 2 texture px: on sand in harbour water each
+// frame's own sensor noise keeps the correlation of right registrations at
+// 0.25-0.34 while their peak is 0.54-0.73, and over 9,000 pairs of frames
+// 5 m or more apart no start that ECC left within 5 px peaked above 0.27.
 //
 // NotFound when no candidate reaches both bounds (the frames do not
 // overlap, or have no texture in common); InvalidArgument for empty or

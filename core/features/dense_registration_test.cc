@@ -133,6 +133,34 @@ TEST_F(DenseRegistrationTest, RegistersAnEarlierPassNearAGuess) {
             absl::StatusCode::kInvalidArgument);
 }
 
+// Sand seen again through noise that dominates its faint texture: each
+// frame's own sensor noise keeps ECC's correlation of the right motion
+// under 0.35, but the phase correlation still peaks far above what frames
+// that do not overlap give, and ECC only polishes that start.
+TEST_F(DenseRegistrationTest, RegistersNoisySandOnAStrongStart) {
+  const Pose2d place{2.5, 2.4, 0.2};
+  const Pose2d delta{0.04, -0.03, 1.0 * kDeg};
+  auto noisy = [&](const Pose2d& pose, int seed) {
+    return MakeDenseTexture(
+        testing::Murky(seabed_->Render(pose, camera_), 8.0, seed));
+  };
+  const DenseTexture reference = noisy(place, 11);
+  auto motion = RegisterDenseNear(reference, noisy(Compose(place, delta), 12),
+                                  delta.heading, 1.0);
+  ASSERT_TRUE(motion.ok()) << motion.status();
+  EXPECT_LT(motion->correlation, 0.35);  // below the plain bound
+  EXPECT_GE(motion->peak, 0.4);
+  const PlanarMotion m = MotionFromHomography(motion->homography, camera_);
+  EXPECT_NEAR(m.delta.x, delta.x, 0.01);
+  EXPECT_NEAR(m.delta.y, delta.y, 0.01);
+  EXPECT_NEAR(m.delta.heading, delta.heading, 0.3 * kDeg);
+  // Sand 1.6 m away, through the same water: nothing.
+  EXPECT_EQ(RegisterDenseNear(reference, noisy({0.9, 2.5, 0.2}, 13), 0.0, 1.0)
+                .status()
+                .code(),
+            absl::StatusCode::kNotFound);
+}
+
 TEST_F(DenseRegistrationTest, FramesThatDoNotOverlapAreNotFound) {
   auto motion = RegisterDense(MakeDenseTexture(Murky({1.5, 2.5, 0.0}, 1)),
                               MakeDenseTexture(Murky({3.5, 2.5, 0.0}, 2)));
