@@ -418,16 +418,20 @@ BENCHMARK(BM_TrainWithFold)
 // 10 frames more. M = 1: the frames wait (untimed) for the background solve
 // to finish before the frame that applies it, so that apply_ms is the move
 // alone; M = 2: frames back to back while the solve runs on the other core
-// (apply_ms then includes any wait for it); M = 0: loop closure off, the
+// (move_ms then includes any wait for it); M = 0: loop closure off, the
 // same frames (the control for frames/s); M = 3: as M = 1, with every
 // cell's move worked out under the lock instead of taken from the solve's
 // thread (MapState::SetPreparedMovesForTesting(false): the move as it was
-// before, the control for apply_ms on the same machine and load). Counters:
-// start_ms (the Apply that copied the graph), apply_ms (the Apply that moved
-// the map), max_ms (the longest Apply, wall clock: MapEngine holds the map's
-// writer lock for one Apply), other_ms (the mean Apply of the other frames),
-// frames_per_s (1 / the mean Apply of every frame), solve_s (the solve's
-// wall time), places, cells.
+// before, the control for apply_ms on the same machine and load); M = 4:
+// as M = 1, with the move collected inside the frame's Apply, as before
+// MapEngine gave it a lock hold of its own (the control for move_ms).
+// Counters: start_ms (the Apply that copied the graph), move_ms (the move
+// of the map, MapState::CloseLoopsBeforeFrame: one hold of the writer lock;
+// 0 in mode 4), apply_ms (the Apply of the frame after the move, or that
+// moved the map in mode 4), max_ms (the longest hold, wall clock: MapEngine
+// holds the map's writer lock for one move or one Apply), other_ms (the mean
+// Apply of the other frames), frames_per_s (1 / the mean Apply of every frame),
+// solve_s (the solve's wall time), places, cells.
 constexpr int kFillerPerLane = 200;
 
 struct PlacesFixture {
@@ -514,7 +518,7 @@ void BM_LoopClosureHold(benchmark::State& bench) {
   const Fixture& f = MakeFixture(static_cast<int>(bench.range(1)));
   const int mode = static_cast<int>(bench.range(2));
   double start_s = 0, apply_s = 0, max_s = 0, other_s = 0, all_s = 0;
-  double solve_s = 0;
+  double solve_s = 0, move_s = 0;
   int others = 0, frames = 0, apply_frame = -1;
   int64_t moved_cells = 0;
   for (auto _ : bench) {
@@ -527,11 +531,21 @@ void BM_LoopClosureHold(benchmark::State& bench) {
     for (int k = 0; k < total; ++k) {
       engine::FrameInput frame = Frame("tracker", k);
       if (k == 0) frame.pose_prior = Stretch()[0];
-      if ((mode == 1 || mode == 3) && state->loops().pending() &&
+      if ((mode == 1 || mode == 3 || mode == 4) && state->loops().pending() &&
           state->loops().DueToApply(state->frames())) {
         while (!state->loops().solve_ready()) {
           std::this_thread::sleep_for(std::chrono::milliseconds(20));
         }
+      }
+      // MapEngine moves the map under a hold of its own before the frame
+      // (MapState::CloseLoopsBeforeFrame); mode 4 leaves it to the frame.
+      if (mode != 4 && state->LoopClosureDue()) {
+        const auto m0 = std::chrono::steady_clock::now();
+        state->CloseLoopsBeforeFrame();
+        move_s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - m0)
+                .count();
+        max_s = std::max(max_s, move_s);
       }
       const auto t0 = std::chrono::steady_clock::now();
       auto r = state->Apply(frame, {f.perceptions[k == 0 ? 0 : PoseOf(k - 1)]},
@@ -560,6 +574,7 @@ void BM_LoopClosureHold(benchmark::State& bench) {
     moved_cells = state->sensors()[0]->gcs.size();
   }
   bench.counters["start_ms"] = 1e3 * start_s;
+  bench.counters["move_ms"] = 1e3 * move_s;
   bench.counters["apply_ms"] = 1e3 * apply_s;
   bench.counters["apply_frame"] = apply_frame;
   bench.counters["max_ms"] = 1e3 * max_s;
@@ -570,7 +585,7 @@ void BM_LoopClosureHold(benchmark::State& bench) {
   bench.counters["cells"] = static_cast<double>(moved_cells);
 }
 BENCHMARK(BM_LoopClosureHold)
-    ->ArgsProduct({{10000}, {100000, 1000000}, {0, 1, 2, 3}})
+    ->ArgsProduct({{10000}, {100000, 1000000}, {0, 1, 2, 3, 4}})
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond);
 

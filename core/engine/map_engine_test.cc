@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstring>
+#include <functional>
 #include <limits>
 #include <map>
 #include <opencv2/core.hpp>
@@ -85,6 +86,14 @@ class MapEngineTest : public ::testing::Test {
   static std::vector<Pose2d> Loop(int frames_per_loop, int loops) {
     return testing::LoopTrajectory({5.0, 5.0}, 1.5, frames_per_loop, loops);
   }
+
+  // Flies a loop with a fast, blind stretch (which drifts, and the loop
+  // corrects it) into two maps, the second set up by `setup` and given
+  // `before` ahead of each frame, and expects every result, place and cell
+  // of the two the same, bit for bit, after at least one loop closure.
+  void ExpectTheSameLoopClosedMaps(
+      const std::function<void(MapState&)>& setup,
+      const std::function<void(MapState&)>& before);
 
   static testing::SyntheticSeabed* seabed_;
 };
@@ -1144,12 +1153,9 @@ TEST_F(MapEngineTest, ClosingTheLoopMovesTheDriftedFirstPassBack) {
             EncodeLoopClosureState(y.loop_closure));
 }
 
-// The frame that applies a solve takes the cells' moves the background
-// thread worked out (from the cells as they were when the solve started);
-// the map it leaves is bit for bit the one of working out every move under
-// the lock, as before: the moves are a function of the map and the frames,
-// not of what was prepared.
-TEST_F(MapEngineTest, PreparedLoopClosureMovesLeaveTheMapOfMovesUnderTheLock) {
+void MapEngineTest::ExpectTheSameLoopClosedMaps(
+    const std::function<void(MapState&)>& setup,
+    const std::function<void(MapState&)>& before) {
   std::unique_ptr<MapState> maps[2];
   for (int m = 0; m < 2; ++m) {
     auto state = MapState::Create(MapId("m"), MapOptions());
@@ -1159,16 +1165,16 @@ TEST_F(MapEngineTest, PreparedLoopClosureMovesLeaveTheMapOfMovesUnderTheLock) {
                     .ok());
     maps[m] = *std::move(state);
   }
-  maps[1]->SetPreparedMovesForTesting(false);
+  setup(*maps[1]);
   const std::vector<Pose2d> loop = Loop(100, 2);
   int optimizations = 0;
-  // As above: a fast, blind stretch drifts, and the loop corrects it.
   for (int k = 0; k < static_cast<int>(loop.size()); ++k) {
     if (k > 40 && k < 52 && k % 2 == 0) continue;
     FrameInput f = Frame(MapId("m"), "v", k, loop[k]);
     if (k > 40 && k < 52) f = Blind(std::move(f), k);
     if (k == 0) f.pose_prior = loop[0];
     auto a = maps[0]->Apply(f, Perceive(*maps[0], f), nullptr);
+    before(*maps[1]);
     auto b = maps[1]->Apply(f, Perceive(*maps[1], f), nullptr);
     ASSERT_TRUE(a.ok() && b.ok()) << a.status() << b.status();
     ASSERT_EQ(a->map_optimized, b->map_optimized) << "frame " << k;
@@ -1183,6 +1189,32 @@ TEST_F(MapEngineTest, PreparedLoopClosureMovesLeaveTheMapOfMovesUnderTheLock) {
   ExpectSamePlacesAndCells(x, y);
   EXPECT_EQ(EncodeLoopClosureState(x.loop_closure),
             EncodeLoopClosureState(y.loop_closure));
+}
+
+// The frame that applies a solve takes the cells' moves the background
+// thread worked out (from the cells as they were when the solve started);
+// the map it leaves is bit for bit the one of working out every move under
+// the lock, as before: the moves are a function of the map and the frames,
+// not of what was prepared.
+TEST_F(MapEngineTest, PreparedLoopClosureMovesLeaveTheMapOfMovesUnderTheLock) {
+  ExpectTheSameLoopClosedMaps(
+      [](MapState& m) { m.SetPreparedMovesForTesting(false); },
+      [](MapState&) {});
+}
+
+// MapEngine moves the map with a finished solve before the frame, under a
+// lock hold of its own (CloseLoopsBeforeFrame): the same map and results,
+// the optimisation reported by that frame, as when the frame moves it.
+TEST_F(MapEngineTest, MovingTheMapBeforeTheFrameLeavesTheSameMap) {
+  int moved = 0;
+  ExpectTheSameLoopClosedMaps([](MapState&) {},
+                              [&moved](MapState& m) {
+                                if (!m.LoopClosureDue()) return;
+                                m.CloseLoopsBeforeFrame();
+                                EXPECT_FALSE(m.LoopClosureDue());
+                                ++moved;
+                              });
+  EXPECT_GT(moved, 0);
 }
 
 }  // namespace

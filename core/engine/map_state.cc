@@ -401,6 +401,11 @@ absl::StatusOr<IngestResult> MapState::Apply(
   // 0. A loop closure solved since an earlier frame moves the map, and
   // every vehicle on it, first.
   if (loops_.DueToApply(frames_)) CloseLoops(&result, changes);
+  if (optimized_before_frame_) {
+    optimized_before_frame_ = false;
+    result.map_optimized = true;
+    if (changes != nullptr) changes->map_optimized = true;
+  }
   // A prior that the vehicle's track and the map both contradict is not
   // taken: the frame goes on as one without a prior.
   FrameInput without_prior;
@@ -992,6 +997,13 @@ std::optional<optimization::PoseConstraint> MapState::LoopEdge(
   loop.information = Eigen::Vector3d(1.0 / pv, 1.0 / pv, 1.0 / hv).asDiagonal();
   loop.kind = optimization::ConstraintKind::kLoop;
   return loop;
+}
+
+void MapState::CloseLoopsBeforeFrame() {
+  if (!loops_.DueToApply(frames_)) return;
+  IngestResult moved;
+  CloseLoops(&moved, nullptr);
+  optimized_before_frame_ = optimized_before_frame_ || moved.map_optimized;
 }
 
 void MapState::CloseLoops(IngestResult* result, FrameChanges* changes) {

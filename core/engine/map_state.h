@@ -124,6 +124,16 @@ class MapState {
     return place_views_;
   }
   const LoopCloser& loops() const { return loops_; }
+  // Whether the next Apply collects a loop closure's solve and moves the
+  // map with it (LoopCloser::DueToApply).
+  bool LoopClosureDue() const { return loops_.DueToApply(frames_); }
+  // Collects that solve now, as the next Apply would, so that MapEngine can
+  // hold the map's writer lock for the move alone and then again for the
+  // frame, not for both at once (issue 15: the hold is the swap). The map
+  // ends the same either way: the move depends on no frame. The next Apply
+  // reports it (IngestResult::map_optimized); a checkpoint in between holds
+  // the moved map with no solve pending, which replays the same.
+  void CloseLoopsBeforeFrame();
   const std::map<VehicleId, VehicleState>& vehicles() const {
     return vehicles_;
   }
@@ -253,6 +263,9 @@ class MapState {
   std::map<VehicleId, VehicleState> vehicles_;
   int64_t frames_ = 0;
   bool prepare_moves_ = true;  // derived-state switch, never stored
+  // CloseLoopsBeforeFrame moved the map; the next Apply says so. Never
+  // stored (a checkpoint is taken after a frame, which clears it).
+  bool optimized_before_frame_ = false;
 };
 
 }  // namespace topomap::engine
