@@ -4,6 +4,7 @@
 #include <benchmark/benchmark.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -12,6 +13,7 @@
 #include <vector>
 
 #include "storage/blob_codec.h"
+#include "storage/checkpoint_io.h"
 #include "storage/frame_log.h"
 #include "storage/pg_test_server.h"
 #include "storage/postgres_store.h"
@@ -282,6 +284,135 @@ BENCHMARK(BM_Checkpoint100k)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->Iterations(3);
+
+// A map of `nodes` cells in a SqliteStore on disk (FULL), for the delta
+// checkpoint benchmarks below; `log_id` is its one logged frame.
+struct DeltaFixture {
+  std::string path;
+  std::unique_ptr<SqliteStore> store;
+  engine::SensorConfig camera =
+      engine::SensorConfig::Camera(SensorId("cam"), CameraModel());
+  int64_t log_id = 0;
+};
+DeltaFixture MakeDeltaFixture(const std::string& name, int nodes) {
+  DeltaFixture f;
+  f.path = BenchFile(name);
+  f.store = OpenStore(f.path, Synchronous::kFull);
+  if (!f.store->AddSensor(kMap, f.camera).ok()) std::abort();
+  testing::TestFrame t = testing::MakeFrame(kMap, VehicleId("v"), 0, 500);
+  f.log_id = *f.store->CommitFrame(kMap, t.frame, t.perceptions, t.result);
+  if (!f.store
+           ->WriteCheckpoint(BigSnapshot(f.camera, nodes, nodes / 5), f.log_id)
+           .ok()) {
+    std::abort();
+  }
+  return f;
+}
+
+// What a loop closure leaves for the next checkpoint: every one of the
+// `nodes` cells only moved (gcs::GcsChanges::moved), nothing else changed.
+engine::MapDelta AllMovedDelta(const engine::SensorConfig& camera, int nodes,
+                               int round) {
+  engine::MapDelta d;
+  d.id = kMap;
+  engine::SensorDelta& s = d.sensors.emplace_back();
+  s.config = camera;
+  s.gcs.dimension = 128;
+  s.gcs.next_id = nodes;
+  s.gcs.moved.reserve(nodes);
+  for (int i = 0; i < nodes; ++i) {
+    s.gcs.moved.emplace_back(
+        NodeId(i), Eigen::Vector2d(0.01 * i + 1e-3 * round, 0.02 * i));
+  }
+  d.places.next_id = nodes / 5 + 1;
+  d.frames = 1;
+  return d;
+}
+
+// One delta checkpoint (SqliteStore::WriteCheckpointDelta, one
+// transaction, FULL) in which every cell of an Arg(0)-cell map has only
+// moved: the checkpoint after a loop closure (issue 16 item 4).
+void BM_DeltaCheckpointAllMoved(benchmark::State& state) {
+  const int nodes = static_cast<int>(state.range(0));
+  DeltaFixture f = MakeDeltaFixture("delta_moved", nodes);
+  int round = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    const engine::MapDelta d = AllMovedDelta(f.camera, nodes, ++round);
+    state.ResumeTiming();
+    if (!f.store->WriteCheckpointDelta(d, f.log_id).ok()) {
+      state.SkipWithError("delta failed");
+    }
+  }
+  state.SetItemsProcessed(state.iterations() * nodes);
+  f.store.reset();
+  RemoveDb(f.path);
+}
+BENCHMARK(BM_DeltaCheckpointAllMoved)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->ArgName("cells")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(5);
+
+// What BM_DeltaCheckpointAllMoved's write is made of, on the same file:
+// the position statements of every moved cell (`statements_ms`) and the
+// commit with its fsyncs (`commit_ms`), timed apart in one transaction.
+// Arg(1) = 0: one `UPDATE gcs_nodes SET x, y` per cell (what
+// WriteGcsDelta did before the position chunks); 1: the store's own
+// WriteCheckpointDelta rows (checkpoint_io.cc) as they are now.
+void BM_DeltaCheckpointAllMovedParts(benchmark::State& state) {
+  const int nodes = static_cast<int>(state.range(0));
+  const bool per_row = state.range(1) == 0;
+  DeltaFixture f = MakeDeltaFixture("delta_parts", nodes);
+  f.store.reset();
+  absl::StatusOr<Database> db = Database::Open(f.path, {});
+  if (!db.ok()) std::abort();
+  db->Exec("PRAGMA journal_mode = WAL").IgnoreError();
+  db->Exec("PRAGMA synchronous = FULL").IgnoreError();
+  double statements_s = 0, commit_s = 0;
+  int round = 0;
+  for (auto _ : state) {
+    const engine::MapDelta d = AllMovedDelta(f.camera, nodes, ++round);
+    const auto t0 = std::chrono::steady_clock::now();
+    auto txn = Transaction::Begin(*db);
+    if (!txn.ok()) std::abort();
+    if (per_row) {
+      auto s = db->Cached(
+          "UPDATE gcs_nodes SET x = ?4, y = ?5 WHERE map = ?1 AND "
+          "sensor = ?2 AND id = ?3");
+      if (!s.ok()) std::abort();
+      for (const auto& [id, p] : d.sensors[0].gcs.moved) {
+        (*s)->Reset();
+        (*s)->Bind(1, kMap.value()).Bind(2, std::string("cam"));
+        (*s)->Bind(3, id.value()).Bind(4, p.x()).Bind(5, p.y());
+        if (!(*s)->Run().ok()) std::abort();
+      }
+    } else if (!WriteDeltaRows(*db, d, f.log_id, 0).ok()) {
+      std::abort();
+    }
+    const auto t1 = std::chrono::steady_clock::now();
+    if (!txn->Commit().ok()) std::abort();
+    const auto t2 = std::chrono::steady_clock::now();
+    statements_s += std::chrono::duration<double>(t1 - t0).count();
+    commit_s += std::chrono::duration<double>(t2 - t1).count();
+  }
+  const double n = static_cast<double>(state.iterations());
+  state.counters["statements_ms"] = 1e3 * statements_s / n;
+  state.counters["commit_ms"] = 1e3 * commit_s / n;
+  db->Exec("PRAGMA wal_checkpoint(TRUNCATE)").IgnoreError();
+  RemoveDb(f.path);
+}
+BENCHMARK(BM_DeltaCheckpointAllMovedParts)
+    ->Args({10000, 0})
+    ->Args({100000, 0})
+    ->Args({10000, 1})
+    ->Args({100000, 1})
+    ->ArgNames({"cells", "store"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(5);
 
 // PostgresStore on the same work: $TOPOMAP_BENCH_PG_URI names a database
 // to use (its topomap tables are dropped first), otherwise a server of the
