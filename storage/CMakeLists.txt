@@ -29,7 +29,7 @@ topomap_add_test(NAME storage_test
             blob_codec_test.cc sqlite_store_test.cc sqlite_store_fault_test.cc
             crash_safety_test.cc engine_persistence_test.cc
             file_guard_test.cc fsync_fault_test.cc
-            incremental_checkpoint_test.cc pg_db_test.cc
+            incremental_checkpoint_test.cc pg_db_test.cc pg_schema_test.cc
             postgres_lease_test.cc
     LIBS topomap_storage topomap_pg_test_server topomap_testing)
 if(TARGET storage_test)

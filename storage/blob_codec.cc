@@ -476,4 +476,49 @@ absl::StatusOr<engine::GlobalCandidates> DecodeGlobalCandidates(
   return out;
 }
 
+bool PositionChunk::empty() const {
+  return std::find(present.begin(), present.end(), 1) == present.end();
+}
+
+Blob EncodePositionChunk(const PositionChunk& chunk) {
+  Writer w;
+  w.Put(kFormatVersion);
+  w.Put<uint32_t>(kPositionChunkCells);
+  std::array<uint8_t, kPositionChunkCells / 8> bitmap{};
+  size_t count = 0;
+  for (int i = 0; i < kPositionChunkCells; ++i) {
+    if (chunk.present[i] == 0) continue;
+    bitmap[i / 8] |= static_cast<uint8_t>(1u << (i % 8));
+    ++count;
+  }
+  w.PutArray(bitmap.data(), bitmap.size());
+  w.out.reserve(w.out.size() + count * 2 * sizeof(double));
+  for (int i = 0; i < kPositionChunkCells; ++i) {
+    if (chunk.present[i] != 0) w.PutArray(&chunk.xy[2 * i], 2);
+  }
+  return std::move(w.out);
+}
+
+absl::StatusOr<PositionChunk> DecodePositionChunk(
+    absl::Span<const uint8_t> blob) {
+  Reader r(blob);
+  TOPOMAP_RETURN_IF_ERROR(CheckVersion(r));
+  uint32_t slots = 0;
+  TOPOMAP_RETURN_IF_ERROR(r.Get(slots));
+  if (slots != kPositionChunkCells) {
+    return absl::DataLossError(absl::StrCat(
+        "position chunk of ", slots, " cells, expected ", kPositionChunkCells));
+  }
+  std::array<uint8_t, kPositionChunkCells / 8> bitmap{};
+  TOPOMAP_RETURN_IF_ERROR(r.GetArray(bitmap.data(), bitmap.size()));
+  PositionChunk chunk;
+  for (int i = 0; i < kPositionChunkCells; ++i) {
+    if ((bitmap[i / 8] >> (i % 8) & 1) == 0) continue;
+    chunk.present[i] = 1;
+    TOPOMAP_RETURN_IF_ERROR(r.GetArray(&chunk.xy[2 * i], 2));
+  }
+  TOPOMAP_RETURN_IF_ERROR(r.ExpectEnd());
+  return chunk;
+}
+
 }  // namespace topomap::storage

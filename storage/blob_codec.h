@@ -80,6 +80,25 @@ Blob EncodeGlobalCandidates(const engine::GlobalCandidates& candidates);
 absl::StatusOr<engine::GlobalCandidates> DecodeGlobalCandidates(
     absl::Span<const uint8_t> blob);
 
+// A chunk of cell positions (gcs_positions, docs/STORAGE.md "Cell
+// positions in chunks"): the cells of one sensor with ids in
+// [chunk * kPositionChunkCells, (chunk + 1) * kPositionChunkCells), slot i
+// being the cell chunk * kPositionChunkCells + i. `present` has a flag per
+// slot; `xy` holds x, y of every slot (those of absent slots are not
+// stored). The blob: format version (uint8), the slot count (uint32, must
+// be kPositionChunkCells), a bitmap of the present slots (bit i of byte
+// i / 8), then float64 x, y of each present slot in slot order: 16 bytes a
+// cell, copied bit for bit.
+inline constexpr int kPositionChunkCells = 2048;
+struct PositionChunk {
+  std::vector<uint8_t> present = std::vector<uint8_t>(kPositionChunkCells);
+  std::vector<double> xy = std::vector<double>(2 * kPositionChunkCells);
+  bool empty() const;
+};
+Blob EncodePositionChunk(const PositionChunk& chunk);
+absl::StatusOr<PositionChunk> DecodePositionChunk(
+    absl::Span<const uint8_t> blob);
+
 }  // namespace topomap::storage
 
 #endif  // TOPOMAP_STORAGE_BLOB_CODEC_H_

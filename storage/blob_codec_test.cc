@@ -235,6 +235,48 @@ TEST(BlobCodecTest, GlobalCandidatesRoundTripAndBadOnesAreDataLoss) {
   EXPECT_TRUE(absl::IsDataLoss(DecodeGlobalCandidates(odd).status()));
 }
 
+TEST(BlobCodecTest, PositionChunksKeepEveryBitAndBadOnesAreDataLoss) {
+  PositionChunk c;
+  EXPECT_TRUE(c.empty());
+  const double odd[] = {-0.0,
+                        std::numeric_limits<double>::denorm_min(),
+                        std::numeric_limits<double>::quiet_NaN(),
+                        1e300,
+                        -std::numeric_limits<double>::infinity(),
+                        1.0 / 3.0};
+  const int slots[] = {0, 7, 8, 1000, kPositionChunkCells - 1};
+  for (int i = 0; i < 5; ++i) {
+    c.present[slots[i]] = 1;
+    c.xy[2 * slots[i]] = odd[i];
+    c.xy[2 * slots[i] + 1] = odd[i + 1];
+  }
+  c.xy[2 * 3] = 42.0;  // an absent slot: not stored
+  EXPECT_FALSE(c.empty());
+  const Blob blob = EncodePositionChunk(c);
+  // Version, slot count, bitmap, then 16 bytes a present cell.
+  EXPECT_EQ(blob.size(), 1 + 4 + kPositionChunkCells / 8 + 5 * 16);
+  absl::StatusOr<PositionChunk> back = DecodePositionChunk(blob);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->present, c.present);
+  for (int i = 0; i < kPositionChunkCells; ++i) {
+    if (c.present[i] == 0) continue;
+    EXPECT_EQ(std::memcmp(&back->xy[2 * i], &c.xy[2 * i], 16), 0) << i;
+  }
+  EXPECT_EQ(back->xy[2 * 3], 0.0);
+  // Cut short, a byte too many, another slot count, another version.
+  Blob cut = blob;
+  cut.pop_back();
+  Blob longer = blob;
+  longer.push_back(0);
+  Blob slots_changed = blob;
+  slots_changed[1] ^= 1;
+  Blob version = blob;
+  version[0] = 9;
+  for (const Blob& bad : {cut, longer, slots_changed, version, Blob{}}) {
+    EXPECT_TRUE(absl::IsDataLoss(DecodePositionChunk(bad).status()));
+  }
+}
+
 TEST(BlobCodecTest, PayloadUsesUint8WhenLosslessAndRoundTrips) {
   engine::SensorObservation obs_a, obs_b;
   obs_a.altitude_m = 2.0;

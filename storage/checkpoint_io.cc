@@ -2,9 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <optional>
 #include <string>
 #include <type_traits>
 
+#include "absl/container/btree_map.h"
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
@@ -21,6 +24,7 @@ namespace {
 constexpr const char* kDeletes[] = {
     "DELETE FROM gcs_edges WHERE map = ?",
     "DELETE FROM gcs_nodes WHERE map = ?",
+    "DELETE FROM gcs_positions WHERE map = ?",
     "DELETE FROM gcs_state WHERE map = ?",
     "DELETE FROM place_nodes WHERE map = ?",
     "DELETE FROM place_edges WHERE map = ?",
@@ -331,6 +335,109 @@ absl::Status WriteNodeAndOwnedEdges(Db& db, const std::string& map,
   return absl::OkStatus();
 }
 
+// The chunk of a cell id, and its slot in it (ids are >= 0:
+// GrowingCellStructures::FromState refuses negative ones).
+int64_t ChunkOf(const NodeId& id) { return id.value() / kPositionChunkCells; }
+int SlotOf(const NodeId& id) {
+  return static_cast<int>(id.value() % kPositionChunkCells);
+}
+
+// The positions of a delta in gcs_positions (docs/STORAGE.md, "Cell
+// positions in chunks"). A chunk's entries override the gcs_nodes rows'
+// x, y, so every cell of the delta that has an entry, or gets one, must
+// leave it true: the moved cells are written into their chunks (made if
+// missing), the changed cells (whose rows were just rewritten with their
+// positions) into the chunks that exist, and the removed ones cleared from
+// them. Each touched chunk is read, changed and written back whole, in the
+// delta's transaction; one left empty is deleted.
+template <typename Db>
+absl::Status WritePositionChunks(Db& db, const std::string& map,
+                                 const std::string& sid,
+                                 const gcs::GcsChanges& g) {
+  if (g.moved.empty() && g.changed.empty() && g.removed.empty()) {
+    return absl::OkStatus();
+  }
+  for (const NodeId& id : g.removed) {
+    if (id.value() < 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("sensor ", sid, " removed cell ", id.value()));
+    }
+  }
+  // Read on first use; nullopt: the chunk has no row (and needs none yet).
+  absl::btree_map<int64_t, std::optional<PositionChunk>> chunks;
+  TOPOMAP_ASSIGN_OR_RETURN(
+      auto read, db.Cached("SELECT data FROM gcs_positions WHERE map = ? AND "
+                           "sensor = ? AND chunk = ?"));
+  auto chunk_of = [&](const NodeId& id,
+                      bool make) -> absl::StatusOr<PositionChunk*> {
+    if (id.value() < 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("sensor ", sid, " cell ", id.value()));
+    }
+    const int64_t c = ChunkOf(id);
+    auto [it, fresh] = chunks.try_emplace(c);
+    if (fresh) {
+      read->Reset();
+      read->Bind(1, map).Bind(2, sid).Bind(3, c);
+      TOPOMAP_ASSIGN_OR_RETURN(const bool row, read->Step());
+      if (row) {
+        absl::StatusOr<PositionChunk> decoded =
+            DecodePositionChunk(read->ColumnBlob(0));
+        if (!decoded.ok()) {
+          return absl::DataLossError(absl::StrCat("sensor ", sid,
+                                                  " position chunk ", c, ": ",
+                                                  decoded.status().message()));
+        }
+        it->second = *std::move(decoded);
+      }
+      read->Reset();  // no cursor open on the table while it is written
+    }
+    if (!it->second.has_value() && make) it->second.emplace();
+    return it->second.has_value() ? &*it->second : nullptr;
+  };
+  // The rows' order: removed, then changed; moved are neither.
+  for (const NodeId& id : g.removed) {
+    TOPOMAP_ASSIGN_OR_RETURN(PositionChunk* const c, chunk_of(id, false));
+    if (c != nullptr) c->present[SlotOf(id)] = 0;
+  }
+  auto set = [](PositionChunk& c, const NodeId& id, const Eigen::Vector2d& p) {
+    const int slot = SlotOf(id);
+    c.present[slot] = 1;
+    c.xy[2 * slot] = p.x();
+    c.xy[2 * slot + 1] = p.y();
+  };
+  for (const gcs::Node& n : g.changed) {
+    TOPOMAP_ASSIGN_OR_RETURN(PositionChunk* const c, chunk_of(n.id, false));
+    if (c != nullptr) set(*c, n.id, n.position);
+  }
+  for (const auto& [id, position] : g.moved) {
+    TOPOMAP_ASSIGN_OR_RETURN(PositionChunk* const c, chunk_of(id, true));
+    set(*c, id, position);
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      auto write,
+      db.Cached("INSERT INTO gcs_positions(map, sensor, chunk, data) "
+                "VALUES(?,?,?,?) ON CONFLICT(map, sensor, chunk) DO UPDATE "
+                "SET data = excluded.data"));
+  TOPOMAP_ASSIGN_OR_RETURN(
+      auto drop, db.Cached("DELETE FROM gcs_positions WHERE map = ? AND "
+                           "sensor = ? AND chunk = ?"));
+  for (const auto& [c, chunk] : chunks) {
+    if (!chunk.has_value()) continue;
+    if (chunk->empty()) {
+      drop->Reset();
+      drop->Bind(1, map).Bind(2, sid).Bind(3, c);
+      TOPOMAP_RETURN_IF_ERROR(drop->Run());
+      continue;
+    }
+    write->Reset();
+    write->Bind(1, map).Bind(2, sid).Bind(3, c);
+    write->BindBlob(4, EncodePositionChunk(*chunk));
+    TOPOMAP_RETURN_IF_ERROR(write->Run());
+  }
+  return absl::OkStatus();
+}
+
 // An edge (a, b), a < b, is owned by a: a changed cell rewrites the edges
 // it owns, and every edge added or removed changed both its ends
 // (GrowingCellStructures marks them), so the owner's rewrite covers it;
@@ -376,23 +483,11 @@ absl::Status WriteGcsDelta(Db& db, const std::string& map,
       TOPOMAP_RETURN_IF_ERROR(s->Run());
     }
   }
-  {
-    TOPOMAP_ASSIGN_OR_RETURN(
-        auto s,
-        db.Cached("UPDATE gcs_nodes SET x = ?4, y = ?5 WHERE map = ?1 AND "
-                  "sensor = ?2 AND id = ?3"));
-    for (const auto& [id, position] : g.moved) {
-      s->Reset();
-      s->Bind(1, map).Bind(2, sid).Bind(3, id.value());
-      s->Bind(4, position.x()).Bind(5, position.y());
-      TOPOMAP_RETURN_IF_ERROR(s->Run());
-    }
-  }
   for (const gcs::Node& n : g.changed) {
     TOPOMAP_RETURN_IF_ERROR(
         WriteNodeAndOwnedEdges(db, map, sid, g.dimension, n));
   }
-  return absl::OkStatus();
+  return WritePositionChunks(db, map, sid, g);
 }
 
 // Place rows like the cells': a place edge (a, b), a < b, is owned by a,
@@ -543,16 +638,56 @@ absl::Status ReadGcs(Db& db, const MapId& map,
       n.last_update = s->ColumnInt(8);
     }
   }
-  TOPOMAP_ASSIGN_OR_RETURN(
-      auto e, db.Cached("SELECT sensor, a, b FROM gcs_edges WHERE map = ? "
-                        "ORDER BY sensor, a, b"));
-  e->Bind(1, map.value());
   auto find_node = [](gcs::GcsState& g, int64_t id) -> gcs::Node* {
     auto it = std::lower_bound(
         g.nodes.begin(), g.nodes.end(), id,
         [](const gcs::Node& n, int64_t v) { return n.id.value() < v; });
     return it != g.nodes.end() && it->id.value() == id ? &*it : nullptr;
   };
+  {
+    // The chunks' positions override the rows' (none before version 8).
+    TOPOMAP_ASSIGN_OR_RETURN(
+        auto p, db.Cached("SELECT sensor, chunk, data FROM gcs_positions "
+                          "WHERE map = ? ORDER BY sensor, chunk"));
+    p->Bind(1, map.value());
+    while (true) {
+      TOPOMAP_ASSIGN_OR_RETURN(const bool row, p->Step());
+      if (!row) break;
+      const std::string sensor = p->ColumnText(0);
+      const int64_t c = p->ColumnInt(1);
+      auto it = by_id.find(sensor);
+      if (it == by_id.end()) {
+        return absl::DataLossError(
+            absl::StrCat("position chunk of unknown sensor ", sensor));
+      }
+      absl::StatusOr<PositionChunk> chunk =
+          DecodePositionChunk(p->ColumnBlob(2));
+      if (!chunk.ok()) {
+        return absl::DataLossError(absl::StrCat("sensor ", sensor,
+                                                " position chunk ", c, ": ",
+                                                chunk.status().message()));
+      }
+      if (c < 0 ||
+          c > std::numeric_limits<int64_t>::max() / kPositionChunkCells - 1) {
+        return absl::DataLossError(
+            absl::StrCat("sensor ", sensor, " position chunk ", c));
+      }
+      for (int slot = 0; slot < kPositionChunkCells; ++slot) {
+        if (chunk->present[slot] == 0) continue;
+        const int64_t id = c * kPositionChunkCells + slot;
+        gcs::Node* n = find_node(*it->second, id);
+        if (n == nullptr) {
+          return absl::DataLossError(absl::StrCat(
+              "sensor ", sensor, " position of missing node ", id));
+        }
+        n->position = {chunk->xy[2 * slot], chunk->xy[2 * slot + 1]};
+      }
+    }
+  }
+  TOPOMAP_ASSIGN_OR_RETURN(
+      auto e, db.Cached("SELECT sensor, a, b FROM gcs_edges WHERE map = ? "
+                        "ORDER BY sensor, a, b"));
+  e->Bind(1, map.value());
   while (true) {
     TOPOMAP_ASSIGN_OR_RETURN(const bool row, e->Step());
     if (!row) break;

@@ -170,8 +170,21 @@ constexpr const char kPgMigration4[] = R"sql(
 ALTER TABLE frames ADD COLUMN global_candidates bytea;
 )sql";
 
-constexpr const char* kPgMigrations[] = {kPgMigration1, kPgMigration2,
-                                         kPgMigration3, kPgMigration4};
+// Version 5: cell positions in chunks, as SQLite's version 8 (schema.cc,
+// docs/STORAGE.md "Cell positions in chunks").
+constexpr const char kPgMigration5[] = R"sql(
+CREATE TABLE gcs_positions(
+  map text COLLATE "C" NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  sensor text COLLATE "C" NOT NULL,
+  chunk bigint NOT NULL,
+  data bytea NOT NULL,
+  PRIMARY KEY(map, sensor, chunk),
+  FOREIGN KEY(map, sensor) REFERENCES gcs_state(map, sensor)
+    ON DELETE CASCADE);
+)sql";
+
+constexpr const char* kPgMigrations[] = {
+    kPgMigration1, kPgMigration2, kPgMigration3, kPgMigration4, kPgMigration5};
 
 // pg_advisory_xact_lock key: "topomap" in ASCII, so that replicas opening
 // one database at once migrate it one after the other.
@@ -197,7 +210,15 @@ absl::StatusOr<int64_t> ReadPgSchemaVersion(PgDatabase& db) {
 }
 
 absl::Status MigratePg(PgDatabase& db) {
+  return MigratePgTo(db, kPgSchemaVersion);
+}
+
+absl::Status MigratePgTo(PgDatabase& db, int64_t target) {
   static_assert(std::size(kPgMigrations) == kPgSchemaVersion);
+  if (target < 1 || target > kPgSchemaVersion) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("no PostgreSQL schema version ", target));
+  }
   TOPOMAP_ASSIGN_OR_RETURN(int64_t version, ReadPgSchemaVersion(db));
   if (version > kPgSchemaVersion) {
     return absl::FailedPreconditionError(
@@ -205,19 +226,19 @@ absl::Status MigratePg(PgDatabase& db) {
                      version, ", newer than this build's ", kPgSchemaVersion,
                      "; refusing to use it"));
   }
-  if (version == kPgSchemaVersion) return absl::OkStatus();
+  if (version >= target) return absl::OkStatus();
   TOPOMAP_ASSIGN_OR_RETURN(PgTransaction txn, PgTransaction::Begin(db));
   TOPOMAP_RETURN_IF_ERROR(db.Exec(
       absl::StrCat("SELECT pg_advisory_xact_lock(", kMigrationLock, ")")));
   // Another replica may have migrated between the read and the lock.
   TOPOMAP_ASSIGN_OR_RETURN(version, ReadPgSchemaVersion(db));
-  if (version >= kPgSchemaVersion) return txn.Commit();
-  for (int64_t v = version; v < kPgSchemaVersion; ++v) {
+  if (version >= target) return txn.Commit();
+  for (int64_t v = version; v < target; ++v) {
     TOPOMAP_RETURN_IF_ERROR(db.Exec(kPgMigrations[v]));
   }
   TOPOMAP_RETURN_IF_ERROR(db.Exec("DELETE FROM schema_version"));
-  TOPOMAP_RETURN_IF_ERROR(db.Exec(absl::StrCat(
-      "INSERT INTO schema_version VALUES(", kPgSchemaVersion, ")")));
+  TOPOMAP_RETURN_IF_ERROR(
+      db.Exec(absl::StrCat("INSERT INTO schema_version VALUES(", target, ")")));
   return txn.Commit();
 }
 

@@ -27,6 +27,7 @@ constexpr const char* kDeleteMap[] = {
     "DELETE FROM places WHERE map = ?",
     "DELETE FROM gcs_edges WHERE map = ?",
     "DELETE FROM gcs_nodes WHERE map = ?",
+    "DELETE FROM gcs_positions WHERE map = ?",
     "DELETE FROM gcs_state WHERE map = ?",
     "DELETE FROM checkpoints WHERE map = ?",
     "DELETE FROM frames WHERE map = ?",

@@ -233,10 +233,29 @@ constexpr const char* kMigration7 = R"sql(
 ALTER TABLE frames ADD COLUMN global_candidates BLOB;
 )sql";
 
+// Version 8: cell positions in chunks (issue 16 item 4, docs/STORAGE.md
+// "Cell positions in chunks"). A delta checkpoint writes the positions of
+// the cells that only moved (after a loop closure: every cell) here, a
+// blob of up to kPositionChunkCells cells each (blob_codec's
+// EncodePositionChunk), instead of one UPDATE of gcs_nodes per cell; a
+// chunk's positions override those of the cells' gcs_nodes rows. Nothing
+// to convert: a database of version 7 has no chunks, so every position is
+// its row's, as before.
+constexpr const char* kMigration8 = R"sql(
+CREATE TABLE gcs_positions(
+  map TEXT NOT NULL REFERENCES maps(id) ON DELETE CASCADE,
+  sensor TEXT NOT NULL,
+  chunk INTEGER NOT NULL,
+  data BLOB NOT NULL,
+  PRIMARY KEY(map, sensor, chunk),
+  FOREIGN KEY(map, sensor) REFERENCES gcs_state(map, sensor)
+    ON DELETE CASCADE) WITHOUT ROWID;
+)sql";
+
 const std::vector<const char*>& Migrations() {
   static const std::vector<const char*> kMigrations = {
       kMigration1, kMigration2, kMigration3, kMigration4,
-      kMigration5, kMigration6, kMigration7};
+      kMigration5, kMigration6, kMigration7, kMigration8};
   return kMigrations;
 }
 
@@ -267,7 +286,7 @@ absl::Status MigrateTo(Database& db, int64_t target) {
     return absl::InvalidArgumentError(
         absl::StrCat("no schema version ", target));
   }
-  static_assert(kSchemaVersion == 7, "add the migration to Migrations()");
+  static_assert(kSchemaVersion == 8, "add the migration to Migrations()");
   TOPOMAP_ASSIGN_OR_RETURN(int64_t version, ReadSchemaVersion(db));
   if (version > kSchemaVersion) {
     return absl::FailedPreconditionError(absl::StrCat(

@@ -11,7 +11,7 @@ namespace topomap::storage {
 
 // The schema version this build writes. Migration i (1-based) takes a
 // database from version i - 1 to i; version 0 is an empty file.
-inline constexpr int64_t kSchemaVersion = 7;
+inline constexpr int64_t kSchemaVersion = 8;
 
 // The version recorded in `db` (0 when there is no schema_version table).
 // Reads only. DataLoss when the file is not a database or the recorded
@@ -49,6 +49,10 @@ absl::Status MigrateTo(Database& db, int64_t version);
 //   gcs_nodes(map, sensor, id, prototype BLOB f32 LE, x, y, win_count,
 //             signal_counter, error, last_update)
 //   gcs_edges(map, sensor, a, b) with a < b (no FK to gcs_nodes, see .cc)
+//   gcs_positions(map, sensor, chunk, data BLOB)  version 8: the positions
+//             of the cells with ids in the chunk's range that moved since
+//             the last full checkpoint (blob_codec's PositionChunk); they
+//             override gcs_nodes' x, y
 //   places(map, id, x, y, heading, vehicle, timestamp)
 //   place_edges(map, ordinal, a, b, weight, kind)
 //   place_nodes(map, place, ordinal, sensor, node)   no FK to gcs_nodes

@@ -2,7 +2,14 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <vector>
+
 #include "absl/strings/str_cat.h"
+#include "storage/blob_codec.h"
+#include "storage/options_codec.h"
 #include "storage/sqlite_store.h"
 #include "storage/test_dir.h"
 
@@ -25,11 +32,11 @@ TEST(SchemaTest, EmptyFileGetsTheSchemaAndReopeningIsANoOp) {
       "SELECT name FROM sqlite_schema WHERE type = 'table' AND name NOT LIKE "
       "'sqlite_%' ORDER BY name");
   ASSERT_TRUE(tables.ok());
-  EXPECT_EQ(*tables,
-            (std::vector<std::string>{
-                "checkpoints", "frames", "gcs_edges", "gcs_nodes", "gcs_state",
-                "maps", "place_edges", "place_nodes", "place_views", "places",
-                "schema_version", "sensors", "vehicles"}));
+  EXPECT_EQ(*tables, (std::vector<std::string>{
+                         "checkpoints", "frames", "gcs_edges", "gcs_nodes",
+                         "gcs_positions", "gcs_state", "maps", "place_edges",
+                         "place_nodes", "place_views", "places",
+                         "schema_version", "sensors", "vehicles"}));
   // A second Migrate changes nothing: the data version (bumped by every
   // commit from any connection) stays put.
   const int64_t changes_before = *db->QueryInt("PRAGMA data_version");
@@ -157,6 +164,109 @@ TEST(SchemaTest, Version6IsUpgradedWithFramesWithoutGlobalCandidates) {
   EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM frames WHERE "
                           "global_candidates IS NULL AND payload IS NOT NULL"),
             1);
+}
+
+// Version 8 adds the cell position chunks (gcs_positions). A checkpoint of
+// version 7, written row by row as that build wrote it, reads the same
+// after the upgrade (no chunks: every position is its row's), and the next
+// delta's moved cells go to chunks over it.
+TEST(SchemaTest, Version7IsUpgradedAndReadsTheSameCellPositions) {
+  TempDir dir;
+  const std::string path = dir.File("v7.db");
+  const engine::SensorConfig sonar =
+      engine::SensorConfig::Descriptors(SensorId("sonar"), 2, 0.5);
+  const std::vector<Eigen::Vector2d> positions = {
+      {-0.0, std::numeric_limits<double>::denorm_min()},
+      {1e300, -1e-310},
+      {0.1, std::nextafter(0.2, 1.0)}};
+  {
+    absl::StatusOr<Database> db = Database::Open(path, {});
+    ASSERT_TRUE(db.ok());
+    ASSERT_TRUE(MigrateTo(*db, 7).ok());
+    ASSERT_EQ(*ReadSchemaVersion(*db), 7);
+    {
+      absl::StatusOr<Statement> s =
+          db->Prepare("INSERT INTO maps(id, options) VALUES('m', ?)");
+      ASSERT_TRUE(s.ok());
+      s->Bind(1, EncodeMapOptions({}));
+      ASSERT_TRUE(s->Run().ok());
+    }
+    {
+      absl::StatusOr<Statement> s = db->Prepare(
+          "INSERT INTO sensors(map, id, kind, dimension, trust, config, "
+          "ordinal) VALUES('m', 'sonar', ?, 2, 0.5, ?, 0)");
+      ASSERT_TRUE(s.ok());
+      s->Bind(1, static_cast<int64_t>(sonar.kind));
+      s->Bind(2, EncodeSensorConfig(sonar));
+      ASSERT_TRUE(s->Run().ok());
+    }
+    ASSERT_TRUE(db->Exec("INSERT INTO checkpoints(map, through_log_id, "
+                         "frames, next_place_id, written_at) "
+                         "VALUES('m', 0, 3, 1, 0);"
+                         "INSERT INTO gcs_state VALUES('m', 'sonar', 2, 3, "
+                         "30, 1.0);")
+                    .ok());
+    for (int64_t id = 0; id < 3; ++id) {
+      absl::StatusOr<Statement> s = db->Prepare(
+          "INSERT INTO gcs_nodes VALUES('m', 'sonar', ?, ?, ?, ?, 1, 0.5, "
+          "0.25, 7)");
+      ASSERT_TRUE(s.ok());
+      const Blob proto = EncodeFloats(std::vector<float>{1.0f * id, 2.0f});
+      s->Bind(1, id).BindBlob(2, proto);
+      s->Bind(3, positions[id].x()).Bind(4, positions[id].y());
+      ASSERT_TRUE(s->Run().ok());
+    }
+    EXPECT_FALSE(db->Exec("SELECT * FROM gcs_positions").ok());
+  }
+  auto same_bits = [](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+    return std::memcmp(a.data(), b.data(), 2 * sizeof(double)) == 0;
+  };
+  StoreOptions options;
+  options.path = path;
+  auto store = SqliteStore::Open(options);  // migrates
+  ASSERT_TRUE(store.ok()) << store.status();
+  {
+    absl::StatusOr<Database> db = Database::Open(path, {});
+    ASSERT_TRUE(db.ok());
+    EXPECT_EQ(*ReadSchemaVersion(*db), kSchemaVersion);
+    EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM gcs_positions"), 0);
+  }
+  absl::StatusOr<engine::StoredMap> m = (*store)->LoadMap(MapId("m"));
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_TRUE(m->checkpoint.has_value());
+  ASSERT_EQ(m->checkpoint->sensors.size(), 1u);
+  engine::MapSnapshot snap = *m->checkpoint;
+  const std::vector<gcs::Node>& nodes = snap.sensors[0].gcs.nodes;
+  ASSERT_EQ(nodes.size(), 3u);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_TRUE(same_bits(nodes[i].position, positions[i])) << i;
+  }
+
+  // A loop closure's delta over the upgraded database.
+  engine::MapDelta d;
+  d.id = snap.id;
+  engine::SensorDelta& s = d.sensors.emplace_back();
+  s.config = snap.sensors[0].config;
+  s.gcs.dimension = 2;
+  s.gcs.next_id = 3;
+  s.gcs.signals = 30;
+  for (const gcs::Node& n : nodes) {
+    s.gcs.moved.emplace_back(n.id, n.position + Eigen::Vector2d(0.5, -0.0));
+  }
+  d.places.next_id = 1;
+  d.frames = 3;
+  ASSERT_TRUE((*store)->WriteCheckpointDelta(d, 0).ok());
+  m = (*store)->LoadMap(MapId("m"));
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->checkpoint->sensors[0].gcs.nodes.size(), 3u);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_TRUE(same_bits(m->checkpoint->sensors[0].gcs.nodes[i].position,
+                          s.gcs.moved[i].second))
+        << i;
+  }
+  absl::StatusOr<Database> db = Database::Open(path, {});
+  ASSERT_TRUE(db.ok());
+  EXPECT_EQ(*db->QueryInt("SELECT count(*) FROM gcs_positions"), 1);
 }
 
 TEST(SchemaTest, NewerSchemaIsRefusedAndTheFileIsNotTouched) {

@@ -43,9 +43,9 @@ absl::Status FsyncFile(const std::string& path) {
 // The tables of one map, parents first (copy order); children first is the
 // reverse (delete order).
 constexpr const char* kMapTables[] = {
-    "maps",        "sensors",     "frames",      "checkpoints",
-    "gcs_state",   "gcs_nodes",   "gcs_edges",   "places",
-    "place_edges", "place_nodes", "place_views", "vehicles",
+    "maps",        "sensors",     "frames",        "checkpoints", "gcs_state",
+    "gcs_nodes",   "gcs_edges",   "gcs_positions", "places",      "place_edges",
+    "place_nodes", "place_views", "vehicles",
 };
 
 }  // namespace

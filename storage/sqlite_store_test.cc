@@ -2,14 +2,17 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstring>
+#include <functional>
 #include <limits>
 #include <opencv2/core.hpp>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
+#include "storage/blob_codec.h"
 #include "storage/sqlite_db.h"
 #include "storage/test_dir.h"
 #include "storage/test_frames.h"
@@ -169,7 +172,8 @@ void ExpectSameNodes(const gcs::GcsState& want, const gcs::GcsState& got) {
                           w.prototype.size() * sizeof(float)),
               0)
         << "node " << w.id;
-    EXPECT_EQ(std::memcmp(g.position.data(), w.position.data(), 16), 0);
+    EXPECT_EQ(std::memcmp(g.position.data(), w.position.data(), 16), 0)
+        << "node " << w.id;
     EXPECT_EQ(g.win_count, w.win_count);
     EXPECT_EQ(std::memcmp(&g.signal_counter, &w.signal_counter, 8), 0);
     EXPECT_EQ(g.error, w.error);
@@ -365,6 +369,192 @@ TEST_P(MapStoreTest, CheckpointRoundTripsEveryTableBitForBit) {
   EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_edges WHERE a >= b"), 0);
   EXPECT_EQ(QueryInt("SELECT count(*) FROM place_nodes"), 3);
   EXPECT_EQ(QueryInt("SELECT count(*) FROM place_views"), 1);
+}
+
+// The delta of `snap` in which every cell of every sensor only moved, to
+// `position(id)`; `snap` is moved with it.
+engine::MapDelta MoveEveryCell(
+    engine::MapSnapshot& snap,
+    const std::function<Eigen::Vector2d(int64_t)>& position) {
+  engine::MapDelta d;
+  d.id = snap.id;
+  for (engine::SensorSnapshot& sensor : snap.sensors) {
+    engine::SensorDelta& s = d.sensors.emplace_back();
+    s.config = sensor.config;
+    s.gcs.dimension = sensor.gcs.dimension;
+    s.gcs.next_id = sensor.gcs.next_id;
+    s.gcs.signals = sensor.gcs.signals;
+    s.gcs.counter_scale = sensor.gcs.counter_scale;
+    for (gcs::Node& n : sensor.gcs.nodes) {
+      n.position = position(n.id.value());
+      s.gcs.moved.emplace_back(n.id, n.position);
+    }
+  }
+  d.places.next_id = snap.next_place_id;
+  d.vehicles = snap.vehicles;
+  d.frames = snap.frames;
+  d.loop_closure = snap.loop_closure;
+  return d;
+}
+
+// Issue 16 item 4: after a loop closure every cell has only moved. The
+// delta writes the positions as chunks of kPositionChunkCells cells
+// (gcs_positions), not a row update per cell, and the map reads back bit
+// for bit, through a later delta that changes, removes, adds and moves
+// cells, and a full checkpoint, which leaves the positions in the rows.
+TEST_P(MapStoreTest, DeltaAfterAWholeMapMoveWritesPositionChunksBitForBit) {
+  auto store = Open();
+  CreateTestMap(*store);
+  TestFrame f = MakeFrame(kMap, VehicleId("a"), 0);
+  absl::StatusOr<int64_t> log_id =
+      store->CommitFrame(kMap, f.frame, f.perceptions, f.result);
+  ASSERT_TRUE(log_id.ok()) << log_id.status();
+  engine::MapSnapshot snap = MakeSnapshot(*store->LoadMap(kMap));
+  // In (a, b) order, as MapState::Export gives them and a load reads them.
+  std::sort(snap.edges.begin(), snap.edges.end(),
+            [](const map::PlaceEdge& x, const map::PlaceEdge& y) {
+              return std::pair(x.a, x.b) < std::pair(y.a, y.b);
+            });
+  // Camera cells over chunks 0, 1 and 2: ids 6, 8, ..., 4K + 4.
+  constexpr int64_t kK = kPositionChunkCells;
+  gcs::GcsState& cam = snap.sensors[0].gcs;
+  for (int64_t id = 6; id < 2 * kK + 6; id += 2) {
+    cam.nodes.push_back(MakeNode(id, 128, 0.5f));
+  }
+  for (int64_t id = 2 * kK + 6; id < 2 * kK + 6 + 40; id += 2) {
+    cam.nodes.push_back(MakeNode(id, 128, 0.5f));
+  }
+  cam.next_id = cam.nodes.back().id.value() + 1;
+  ASSERT_TRUE(store->WriteCheckpoint(snap, *log_id).ok());
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_positions"), 0);
+
+  // Every cell moved, to values with odd bits.
+  const engine::MapDelta all_moved =
+      MoveEveryCell(snap, [](int64_t id) -> Eigen::Vector2d {
+        switch (id % 4) {
+          case 0:
+            return {-0.0, std::numeric_limits<double>::denorm_min()};
+          case 1:
+            return {1e300, -1e-310};
+          case 2:
+            return {-std::numeric_limits<double>::infinity(), 0.1 * id};
+          default:
+            return {std::nextafter(0.3 * id, 1e9), -0.7 * id};
+        }
+      });
+  ASSERT_TRUE(store->WriteCheckpointDelta(all_moved, *log_id).ok());
+  // Camera chunks 0, 1, 2 and the sonar's chunk 0; the rows keep the
+  // positions of the full checkpoint.
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_positions"), 4);
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_positions WHERE sensor = "
+                     "'cam'"),
+            3);
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_nodes WHERE sensor = 'cam' "
+                     "AND id = 6 AND x = 0.6000000000000001"),
+            1);
+  {
+    auto fresh = Open();
+    absl::StatusOr<engine::StoredMap> m = fresh->LoadMap(kMap);
+    ASSERT_TRUE(m.ok()) << m.status();
+    ASSERT_TRUE(m->checkpoint.has_value());
+    SCOPED_TRACE("after every cell moved");
+    ExpectSameSnapshot(snap, *m->checkpoint);
+  }
+
+  // Then: cell 2 retrained (a changed cell in a chunk that exists), cell 5
+  // and every cell of chunk 1 removed, the cells of chunk 2 moved again, a
+  // new cell in chunk 3 (which has no chunk: its row holds its position).
+  engine::MapDelta d;
+  d.id = kMap;
+  for (const engine::SensorSnapshot& sensor : snap.sensors) {
+    engine::SensorDelta& s = d.sensors.emplace_back();
+    s.config = sensor.config;
+    s.gcs.dimension = sensor.gcs.dimension;
+    s.gcs.next_id = sensor.gcs.next_id;
+    s.gcs.signals = sensor.gcs.signals;
+    s.gcs.counter_scale = sensor.gcs.counter_scale;
+  }
+  gcs::GcsChanges& change = d.sensors[0].gcs;
+  std::vector<gcs::Node> kept;
+  for (gcs::Node& n : cam.nodes) {
+    const int64_t id = n.id.value();
+    if (id == 2) {
+      n.position = {12.5, -0.0};
+      n.win_count += 10;
+      n.neighbours = {NodeId(0), NodeId(1)};
+      change.changed.push_back(n);
+    } else if (id == 5 || (id >= kK && id < 2 * kK)) {
+      change.removed.push_back(n.id);
+      continue;
+    } else if (id >= 2 * kK) {
+      n.position = {-3.25 * id, 1e-320};
+      change.moved.emplace_back(n.id, n.position);
+    }
+    kept.push_back(n);
+  }
+  kept.push_back(MakeNode(3 * kK + 1, 128, 2.0f));
+  kept.back().position = {-0.0, -0.0};
+  change.changed.push_back(kept.back());
+  cam.nodes = kept;
+  cam.next_id = change.next_id = 3 * kK + 2;
+  d.places.next_id = snap.next_place_id;
+  d.vehicles = snap.vehicles;
+  d.frames = snap.frames;
+  d.loop_closure = snap.loop_closure;
+  ASSERT_TRUE(store->WriteCheckpointDelta(d, *log_id).ok());
+  // Chunk 1 was emptied (deleted); chunk 3 was not made.
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_positions WHERE sensor = "
+                     "'cam' AND chunk IN (0, 2)"),
+            2);
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_positions"), 3);
+  {
+    auto fresh = Open();
+    absl::StatusOr<engine::StoredMap> m = fresh->LoadMap(kMap);
+    ASSERT_TRUE(m.ok()) << m.status();
+    SCOPED_TRACE("after changes, removals and moves");
+    ExpectSameSnapshot(snap, *m->checkpoint);
+  }
+
+  // A full checkpoint writes the positions into the rows again.
+  ASSERT_TRUE(store->WriteCheckpoint(snap, *log_id).ok());
+  EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_positions"), 0);
+  auto fresh = Open();
+  absl::StatusOr<engine::StoredMap> m = fresh->LoadMap(kMap);
+  ASSERT_TRUE(m.ok()) << m.status();
+  SCOPED_TRACE("after a full checkpoint");
+  ExpectSameSnapshot(snap, *m->checkpoint);
+}
+
+// A chunk naming a cell that has no row is damage.
+TEST_P(MapStoreTest, PositionOfAMissingCellIsDataLoss) {
+  {
+    auto store = Open();
+    CreateTestMap(*store);
+    TestFrame f = MakeFrame(kMap, VehicleId("a"), 0);
+    absl::StatusOr<int64_t> log_id =
+        store->CommitFrame(kMap, f.frame, f.perceptions, f.result);
+    ASSERT_TRUE(log_id.ok()) << log_id.status();
+    engine::MapSnapshot snap = MakeSnapshot(*store->LoadMap(kMap));
+    ASSERT_TRUE(store->WriteCheckpoint(snap, *log_id).ok());
+    ASSERT_TRUE(store
+                    ->WriteCheckpointDelta(
+                        MoveEveryCell(snap,
+                                      [](int64_t id) -> Eigen::Vector2d {
+                                        return {1.0 * id, 2.0};
+                                      }),
+                        *log_id)
+                    .ok());
+  }
+  ASSERT_TRUE(
+      location_.Exec("DELETE FROM gcs_nodes WHERE sensor = 'cam' AND id = 5")
+          .ok());
+  auto store = Open();
+  absl::StatusOr<engine::StoredMap> m = store->LoadMap(kMap);
+  ASSERT_FALSE(m.ok());
+  EXPECT_TRUE(absl::IsDataLoss(m.status())) << m.status();
+  EXPECT_NE(m.status().message().find("position of missing node 5"),
+            absl::string_view::npos)
+      << m.status();
 }
 
 // stored_map_fuzzer: a damaged gcs_state.dimension made the load size
