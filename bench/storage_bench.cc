@@ -414,6 +414,55 @@ BENCHMARK(BM_DeltaCheckpointAllMovedParts)
     ->UseRealTime()
     ->Iterations(5);
 
+// What the position chunks cost a delta that only changed cells: 1,000
+// cells spread evenly over an Arg(0)-cell map (one in every N / 1000, the
+// worst spread for the chunks: every chunk has a changed cell), retrained
+// and moved a little (the rows rewritten whole, with their owned edges).
+// Arg(1) = 0: no chunks yet (before any loop closure: the rows alone);
+// 1: after a delta in which every cell moved (every chunk exists, and each
+// is read and rewritten for its changed cells).
+void BM_DeltaCheckpointChangedCells(benchmark::State& state) {
+  const int nodes = static_cast<int>(state.range(0));
+  DeltaFixture f = MakeDeltaFixture("delta_changed", nodes);
+  if (state.range(1) == 1 &&
+      !f.store
+           ->WriteCheckpointDelta(AllMovedDelta(f.camera, nodes, 0), f.log_id)
+           .ok()) {
+    std::abort();
+  }
+  const engine::MapSnapshot snap = BigSnapshot(f.camera, nodes, 0);
+  constexpr int kChanged = 1000;
+  int round = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    engine::MapDelta d = AllMovedDelta(f.camera, nodes, 0);
+    d.sensors[0].gcs.moved.clear();
+    ++round;
+    for (int i = 0; i < kChanged; ++i) {
+      gcs::Node n = snap.sensors[0].gcs.nodes[i * (nodes / kChanged)];
+      n.position.x() += 1e-3 * round;
+      n.win_count += round;
+      d.sensors[0].gcs.changed.push_back(std::move(n));
+    }
+    state.ResumeTiming();
+    if (!f.store->WriteCheckpointDelta(d, f.log_id).ok()) {
+      state.SkipWithError("delta failed");
+    }
+  }
+  state.SetItemsProcessed(state.iterations() * kChanged);
+  f.store.reset();
+  RemoveDb(f.path);
+}
+BENCHMARK(BM_DeltaCheckpointChangedCells)
+    ->Args({10000, 0})
+    ->Args({10000, 1})
+    ->Args({100000, 0})
+    ->Args({100000, 1})
+    ->ArgNames({"cells", "chunks"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(5);
+
 // PostgresStore on the same work: $TOPOMAP_BENCH_PG_URI names a database
 // to use (its topomap tables are dropped first), otherwise a server of the
 // benchmark's own (storage/pg_test_server.h: initdb in /tmp, the server's
@@ -481,6 +530,40 @@ BENCHMARK(BM_PostgresCheckpoint100k)
     ->Arg(0)
     ->Arg(1)
     ->ArgName("load")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(3);
+
+// BM_DeltaCheckpointAllMoved on PostgresStore: one delta in which every
+// cell of an Arg(0)-cell map only moved.
+void BM_PostgresDeltaCheckpointAllMoved(benchmark::State& state) {
+  const int nodes = static_cast<int>(state.range(0));
+  auto store = OpenPostgres();
+  const engine::SensorConfig camera =
+      engine::SensorConfig::Camera(SensorId("cam"), CameraModel());
+  if (!store->AddSensor(kMap, camera).ok()) std::abort();
+  testing::TestFrame t = testing::MakeFrame(kMap, VehicleId("v"), 0, 500);
+  const int64_t log_id =
+      *store->CommitFrame(kMap, t.frame, t.perceptions, t.result);
+  if (!store->WriteCheckpoint(BigSnapshot(camera, nodes, nodes / 5), log_id)
+           .ok()) {
+    std::abort();
+  }
+  int round = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    const engine::MapDelta d = AllMovedDelta(camera, nodes, ++round);
+    state.ResumeTiming();
+    if (!store->WriteCheckpointDelta(d, log_id).ok()) {
+      state.SkipWithError("delta failed");
+    }
+  }
+  state.SetItemsProcessed(state.iterations() * nodes);
+}
+BENCHMARK(BM_PostgresDeltaCheckpointAllMoved)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->ArgName("cells")
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->Iterations(3);
