@@ -414,6 +414,38 @@ BENCHMARK(BM_DeltaCheckpointAllMovedParts)
     ->UseRealTime()
     ->Iterations(5);
 
+// LoadMap of an Arg(0)-cell map (SqliteStore) whose positions are all in
+// the rows (Arg(1) = 0: after a full checkpoint) or all in position
+// chunks (1: after a delta in which every cell moved), which the load
+// overlays on the rows.
+void BM_LoadAfterAllMoved(benchmark::State& state) {
+  const int nodes = static_cast<int>(state.range(0));
+  DeltaFixture f = MakeDeltaFixture("load_moved", nodes);
+  if (state.range(1) == 1 &&
+      !f.store
+           ->WriteCheckpointDelta(AllMovedDelta(f.camera, nodes, 1), f.log_id)
+           .ok()) {
+    std::abort();
+  }
+  for (auto _ : state) {
+    auto m = f.store->LoadMap(kMap);
+    if (!m.ok() || m->checkpoint->sensors[0].gcs.nodes.size() !=
+                       static_cast<size_t>(nodes)) {
+      state.SkipWithError("load failed");
+    }
+    benchmark::DoNotOptimize(m);
+  }
+  f.store.reset();
+  RemoveDb(f.path);
+}
+BENCHMARK(BM_LoadAfterAllMoved)
+    ->Args({100000, 0})
+    ->Args({100000, 1})
+    ->ArgNames({"cells", "chunks"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(3);
+
 // What the position chunks cost a delta that only changed cells: 1,000
 // cells spread evenly over an Arg(0)-cell map (one in every N / 1000, the
 // worst spread for the chunks: every chunk has a changed cell), retrained
