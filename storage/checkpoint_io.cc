@@ -347,9 +347,9 @@ int SlotOf(const NodeId& id) {
 // x, y, so every cell of the delta that has an entry, or gets one, must
 // leave it true: the moved cells are written into their chunks (made if
 // missing), the changed cells (whose rows were just rewritten with their
-// positions) into the chunks that exist, and the removed ones cleared from
-// them. Each touched chunk is read, changed and written back whole, in the
-// delta's transaction; one left empty is deleted.
+// positions) only over the entries they have, and the removed ones cleared
+// from them. Each chunk that changed is read, changed and written back
+// whole, in the delta's transaction; one left empty is deleted.
 template <typename Db>
 absl::Status WritePositionChunks(Db& db, const std::string& map,
                                  const std::string& sid,
@@ -357,19 +357,16 @@ absl::Status WritePositionChunks(Db& db, const std::string& map,
   if (g.moved.empty() && g.changed.empty() && g.removed.empty()) {
     return absl::OkStatus();
   }
-  for (const NodeId& id : g.removed) {
-    if (id.value() < 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("sensor ", sid, " removed cell ", id.value()));
-    }
-  }
-  // Read on first use; nullopt: the chunk has no row (and needs none yet).
-  absl::btree_map<int64_t, std::optional<PositionChunk>> chunks;
+  // Read on first use; `chunk` nullopt: it has no row (and needs none yet).
+  struct Touched {
+    std::optional<PositionChunk> chunk;
+    bool dirty = false;
+  };
+  absl::btree_map<int64_t, Touched> chunks;
   TOPOMAP_ASSIGN_OR_RETURN(
       auto read, db.Cached("SELECT data FROM gcs_positions WHERE map = ? AND "
                            "sensor = ? AND chunk = ?"));
-  auto chunk_of = [&](const NodeId& id,
-                      bool make) -> absl::StatusOr<PositionChunk*> {
+  auto chunk_of = [&](const NodeId& id, bool make) -> absl::StatusOr<Touched*> {
     if (id.value() < 0) {
       return absl::InvalidArgumentError(
           absl::StrCat("sensor ", sid, " cell ", id.value()));
@@ -388,31 +385,39 @@ absl::Status WritePositionChunks(Db& db, const std::string& map,
                                                   " position chunk ", c, ": ",
                                                   decoded.status().message()));
         }
-        it->second = *std::move(decoded);
+        it->second.chunk = *std::move(decoded);
       }
       read->Reset();  // no cursor open on the table while it is written
     }
-    if (!it->second.has_value() && make) it->second.emplace();
-    return it->second.has_value() ? &*it->second : nullptr;
+    Touched& t = it->second;
+    if (!t.chunk.has_value() && make) t.chunk.emplace();
+    return &t;
+  };
+  auto set = [](Touched& t, const NodeId& id, const Eigen::Vector2d& p) {
+    const int slot = SlotOf(id);
+    t.chunk->present[slot] = 1;
+    t.chunk->xy[2 * slot] = p.x();
+    t.chunk->xy[2 * slot + 1] = p.y();
+    t.dirty = true;
   };
   // The rows' order: removed, then changed; moved are neither.
   for (const NodeId& id : g.removed) {
-    TOPOMAP_ASSIGN_OR_RETURN(PositionChunk* const c, chunk_of(id, false));
-    if (c != nullptr) c->present[SlotOf(id)] = 0;
+    TOPOMAP_ASSIGN_OR_RETURN(Touched* const t, chunk_of(id, false));
+    if (t->chunk.has_value() && t->chunk->present[SlotOf(id)] != 0) {
+      t->chunk->present[SlotOf(id)] = 0;
+      t->dirty = true;
+    }
   }
-  auto set = [](PositionChunk& c, const NodeId& id, const Eigen::Vector2d& p) {
-    const int slot = SlotOf(id);
-    c.present[slot] = 1;
-    c.xy[2 * slot] = p.x();
-    c.xy[2 * slot + 1] = p.y();
-  };
   for (const gcs::Node& n : g.changed) {
-    TOPOMAP_ASSIGN_OR_RETURN(PositionChunk* const c, chunk_of(n.id, false));
-    if (c != nullptr) set(*c, n.id, n.position);
+    // Without an entry the row just written holds the position.
+    TOPOMAP_ASSIGN_OR_RETURN(Touched* const t, chunk_of(n.id, false));
+    if (t->chunk.has_value() && t->chunk->present[SlotOf(n.id)] != 0) {
+      set(*t, n.id, n.position);
+    }
   }
   for (const auto& [id, position] : g.moved) {
-    TOPOMAP_ASSIGN_OR_RETURN(PositionChunk* const c, chunk_of(id, true));
-    set(*c, id, position);
+    TOPOMAP_ASSIGN_OR_RETURN(Touched* const t, chunk_of(id, true));
+    set(*t, id, position);
   }
   TOPOMAP_ASSIGN_OR_RETURN(
       auto write,
@@ -422,9 +427,10 @@ absl::Status WritePositionChunks(Db& db, const std::string& map,
   TOPOMAP_ASSIGN_OR_RETURN(
       auto drop, db.Cached("DELETE FROM gcs_positions WHERE map = ? AND "
                            "sensor = ? AND chunk = ?"));
-  for (const auto& [c, chunk] : chunks) {
-    if (!chunk.has_value()) continue;
-    if (chunk->empty()) {
+  for (const auto& [c, touched] : chunks) {
+    if (!touched.dirty) continue;
+    const PositionChunk& chunk = *touched.chunk;
+    if (chunk.empty()) {
       drop->Reset();
       drop->Bind(1, map).Bind(2, sid).Bind(3, c);
       TOPOMAP_RETURN_IF_ERROR(drop->Run());
@@ -432,7 +438,7 @@ absl::Status WritePositionChunks(Db& db, const std::string& map,
     }
     write->Reset();
     write->Bind(1, map).Bind(2, sid).Bind(3, c);
-    write->BindBlob(4, EncodePositionChunk(*chunk));
+    write->BindBlob(4, EncodePositionChunk(chunk));
     TOPOMAP_RETURN_IF_ERROR(write->Run());
   }
   return absl::OkStatus();

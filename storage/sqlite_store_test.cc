@@ -461,9 +461,9 @@ TEST_P(MapStoreTest, DeltaAfterAWholeMapMoveWritesPositionChunksBitForBit) {
     ExpectSameSnapshot(snap, *m->checkpoint);
   }
 
-  // Then: cell 2 retrained (a changed cell in a chunk that exists), cell 5
-  // and every cell of chunk 1 removed, the cells of chunk 2 moved again, a
-  // new cell in chunk 3 (which has no chunk: its row holds its position).
+  // Then: cell 2 retrained (a changed cell with an entry in its chunk),
+  // cell 5 and every cell of chunk 1 removed, the cells of chunk 2 moved
+  // again, and two new cells (their rows hold their positions).
   engine::MapDelta d;
   d.id = kMap;
   for (const engine::SensorSnapshot& sensor : snap.sensors) {
@@ -492,9 +492,21 @@ TEST_P(MapStoreTest, DeltaAfterAWholeMapMoveWritesPositionChunksBitForBit) {
     }
     kept.push_back(n);
   }
-  kept.push_back(MakeNode(3 * kK + 1, 128, 2.0f));
-  kept.back().position = {-0.0, -0.0};
-  change.changed.push_back(kept.back());
+  // New cells: one in chunk 2 (which has a chunk, but no entry for it),
+  // one in chunk 3 (which has none).
+  for (const int64_t id : {2 * kK + 7, 3 * kK + 1}) {
+    kept.push_back(MakeNode(id, 128, 2.0f));
+    kept.back().position = {-0.0, -1e-321 * id};
+  }
+  std::sort(kept.begin(), kept.end(),
+            [](const gcs::Node& x, const gcs::Node& y) { return x.id < y.id; });
+  for (const gcs::Node& n : kept) {
+    if (n.id.value() == 2 * kK + 7 || n.id.value() == 3 * kK + 1) {
+      change.changed.push_back(n);
+    }
+  }
+  std::sort(change.changed.begin(), change.changed.end(),
+            [](const gcs::Node& x, const gcs::Node& y) { return x.id < y.id; });
   cam.nodes = kept;
   cam.next_id = change.next_id = 3 * kK + 2;
   d.places.next_id = snap.next_place_id;
