@@ -42,6 +42,7 @@ class CountingStore final : public engine::MapStore {
   int full = 0;
   int deltas = 0;
   int64_t smallest_delta_cells = -1;
+  int64_t cells_moved = 0;  // cells only moved, over every delta stored
   int fail_delta = 0;
   int full_after_failure = 0;  // full checkpoints written after the failure
   int written = 0;             // checkpoints stored
@@ -88,6 +89,7 @@ class CountingStore final : public engine::MapStore {
     }
     absl::Status s = store_->WriteCheckpointDelta(delta, through_log_id);
     written += s.ok();
+    if (s.ok()) cells_moved += delta.moved();
     return s;
   }
   absl::StatusOr<std::vector<MapId>> ListMaps() override {
@@ -231,6 +233,9 @@ struct RunCounts {
   int nodes_removed = 0;
   int map_optimized = 0;
   int max_cells = 0;
+  int64_t cells_moved = 0;
+  // The most gcs_positions rows stored after a checkpoint.
+  int64_t most_position_chunks = 0;
 };
 
 // Frames [0, stop) into an engine over the store (SQLite or PostgreSQL)
@@ -277,11 +282,17 @@ void RunAgainstReference(const RunOptions& o, RunCounts* counts) {
       EXPECT_TRUE(stored->replay.empty());
       ExpectSameSnapshot(ExportOf(reference), *stored->checkpoint);
       if (::testing::Test::HasFatalFailure()) return;
+      absl::StatusOr<int64_t> chunks =
+          location.QueryInt("SELECT count(*) FROM gcs_positions");
+      ASSERT_TRUE(chunks.ok()) << chunks.status();
+      counts->most_position_chunks =
+          std::max(counts->most_position_chunks, *chunks);
     }
     counts->full = store.full;
     counts->deltas = store.deltas;
     counts->smallest_delta_cells = store.smallest_delta_cells;
     counts->full_after_failure = store.full_after_failure;
+    counts->cells_moved = store.cells_moved;
   }  // "crash": the tail is only in the log
 
   std::unique_ptr<engine::MapStore> backing = location.Open();
@@ -342,8 +353,12 @@ TEST_P(IncrementalCheckpointTest, ManyDeltasThenRestartEqualNoCheckpoints) {
   EXPECT_EQ(counts.deltas, 10);
   EXPECT_GE(counts.smallest_delta_cells, 0);
   EXPECT_LT(counts.smallest_delta_cells, counts.max_cells / 2);
-  // The second lap closed the loop: places and cells moved in a delta.
+  // The second lap closed the loop: places and cells moved in a delta,
+  // and the moved cells' positions went to position chunks (which the
+  // loads above overlaid on the rows, bit for bit).
   EXPECT_GT(counts.map_optimized, 0);
+  EXPECT_GT(counts.cells_moved, 0);
+  EXPECT_GT(counts.most_position_chunks, 0);
 }
 
 TEST_P(IncrementalCheckpointTest, DefaultShareMixesFullAndDeltaCheckpoints) {
