@@ -4,6 +4,7 @@
 #include <benchmark/benchmark.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -12,6 +13,7 @@
 #include <vector>
 
 #include "storage/blob_codec.h"
+#include "storage/checkpoint_io.h"
 #include "storage/frame_log.h"
 #include "storage/pg_test_server.h"
 #include "storage/postgres_store.h"
@@ -283,6 +285,216 @@ BENCHMARK(BM_Checkpoint100k)
     ->UseRealTime()
     ->Iterations(3);
 
+// A map of `nodes` cells in a SqliteStore on disk (FULL), for the delta
+// checkpoint benchmarks below; `log_id` is its one logged frame.
+struct DeltaFixture {
+  std::string path;
+  std::unique_ptr<SqliteStore> store;
+  engine::SensorConfig camera =
+      engine::SensorConfig::Camera(SensorId("cam"), CameraModel());
+  int64_t log_id = 0;
+};
+DeltaFixture MakeDeltaFixture(const std::string& name, int nodes) {
+  DeltaFixture f;
+  f.path = BenchFile(name);
+  f.store = OpenStore(f.path, Synchronous::kFull);
+  if (!f.store->AddSensor(kMap, f.camera).ok()) std::abort();
+  testing::TestFrame t = testing::MakeFrame(kMap, VehicleId("v"), 0, 500);
+  f.log_id = *f.store->CommitFrame(kMap, t.frame, t.perceptions, t.result);
+  if (!f.store
+           ->WriteCheckpoint(BigSnapshot(f.camera, nodes, nodes / 5), f.log_id)
+           .ok()) {
+    std::abort();
+  }
+  return f;
+}
+
+// What a loop closure leaves for the next checkpoint: every one of the
+// `nodes` cells only moved (gcs::GcsChanges::moved), nothing else changed.
+engine::MapDelta AllMovedDelta(const engine::SensorConfig& camera, int nodes,
+                               int round) {
+  engine::MapDelta d;
+  d.id = kMap;
+  engine::SensorDelta& s = d.sensors.emplace_back();
+  s.config = camera;
+  s.gcs.dimension = 128;
+  s.gcs.next_id = nodes;
+  s.gcs.moved.reserve(nodes);
+  for (int i = 0; i < nodes; ++i) {
+    s.gcs.moved.emplace_back(
+        NodeId(i), Eigen::Vector2d(0.01 * i + 1e-3 * round, 0.02 * i));
+  }
+  d.places.next_id = nodes / 5 + 1;
+  d.frames = 1;
+  return d;
+}
+
+// One delta checkpoint (SqliteStore::WriteCheckpointDelta, one
+// transaction, FULL) in which every cell of an Arg(0)-cell map has only
+// moved: the checkpoint after a loop closure (issue 16 item 4).
+void BM_DeltaCheckpointAllMoved(benchmark::State& state) {
+  const int nodes = static_cast<int>(state.range(0));
+  DeltaFixture f = MakeDeltaFixture("delta_moved", nodes);
+  int round = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    const engine::MapDelta d = AllMovedDelta(f.camera, nodes, ++round);
+    state.ResumeTiming();
+    if (!f.store->WriteCheckpointDelta(d, f.log_id).ok()) {
+      state.SkipWithError("delta failed");
+    }
+  }
+  state.SetItemsProcessed(state.iterations() * nodes);
+  f.store.reset();
+  RemoveDb(f.path);
+}
+BENCHMARK(BM_DeltaCheckpointAllMoved)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->ArgName("cells")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(5);
+
+// What BM_DeltaCheckpointAllMoved's write is made of, on the same file:
+// the position statements of every moved cell (`statements_ms`) and the
+// commit with its fsyncs (`commit_ms`), timed apart in one transaction.
+// Arg(1) = 0: one `UPDATE gcs_nodes SET x, y` per cell (what
+// WriteGcsDelta did before the position chunks); 1: the store's own
+// WriteCheckpointDelta rows (checkpoint_io.cc) as they are now.
+void BM_DeltaCheckpointAllMovedParts(benchmark::State& state) {
+  const int nodes = static_cast<int>(state.range(0));
+  const bool per_row = state.range(1) == 0;
+  DeltaFixture f = MakeDeltaFixture("delta_parts", nodes);
+  f.store.reset();
+  absl::StatusOr<Database> db = Database::Open(f.path, {});
+  if (!db.ok()) std::abort();
+  db->Exec("PRAGMA journal_mode = WAL").IgnoreError();
+  db->Exec("PRAGMA synchronous = FULL").IgnoreError();
+  double statements_s = 0, commit_s = 0;
+  int round = 0;
+  for (auto _ : state) {
+    const engine::MapDelta d = AllMovedDelta(f.camera, nodes, ++round);
+    const auto t0 = std::chrono::steady_clock::now();
+    auto txn = Transaction::Begin(*db);
+    if (!txn.ok()) std::abort();
+    if (per_row) {
+      auto s = db->Cached(
+          "UPDATE gcs_nodes SET x = ?4, y = ?5 WHERE map = ?1 AND "
+          "sensor = ?2 AND id = ?3");
+      if (!s.ok()) std::abort();
+      for (const auto& [id, p] : d.sensors[0].gcs.moved) {
+        (*s)->Reset();
+        (*s)->Bind(1, kMap.value()).Bind(2, std::string("cam"));
+        (*s)->Bind(3, id.value()).Bind(4, p.x()).Bind(5, p.y());
+        if (!(*s)->Run().ok()) std::abort();
+      }
+    } else if (!WriteDeltaRows(*db, d, f.log_id, 0).ok()) {
+      std::abort();
+    }
+    const auto t1 = std::chrono::steady_clock::now();
+    if (!txn->Commit().ok()) std::abort();
+    const auto t2 = std::chrono::steady_clock::now();
+    statements_s += std::chrono::duration<double>(t1 - t0).count();
+    commit_s += std::chrono::duration<double>(t2 - t1).count();
+  }
+  const double n = static_cast<double>(state.iterations());
+  state.counters["statements_ms"] = 1e3 * statements_s / n;
+  state.counters["commit_ms"] = 1e3 * commit_s / n;
+  db->Exec("PRAGMA wal_checkpoint(TRUNCATE)").IgnoreError();
+  RemoveDb(f.path);
+}
+BENCHMARK(BM_DeltaCheckpointAllMovedParts)
+    ->Args({10000, 0})
+    ->Args({100000, 0})
+    ->Args({10000, 1})
+    ->Args({100000, 1})
+    ->ArgNames({"cells", "store"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(5);
+
+// LoadMap of an Arg(0)-cell map (SqliteStore) whose positions are all in
+// the rows (Arg(1) = 0: after a full checkpoint) or all in position
+// chunks (1: after a delta in which every cell moved), which the load
+// overlays on the rows.
+void BM_LoadAfterAllMoved(benchmark::State& state) {
+  const int nodes = static_cast<int>(state.range(0));
+  DeltaFixture f = MakeDeltaFixture("load_moved", nodes);
+  if (state.range(1) == 1 &&
+      !f.store
+           ->WriteCheckpointDelta(AllMovedDelta(f.camera, nodes, 1), f.log_id)
+           .ok()) {
+    std::abort();
+  }
+  for (auto _ : state) {
+    auto m = f.store->LoadMap(kMap);
+    if (!m.ok() || m->checkpoint->sensors[0].gcs.nodes.size() !=
+                       static_cast<size_t>(nodes)) {
+      state.SkipWithError("load failed");
+    }
+    benchmark::DoNotOptimize(m);
+  }
+  f.store.reset();
+  RemoveDb(f.path);
+}
+BENCHMARK(BM_LoadAfterAllMoved)
+    ->Args({100000, 0})
+    ->Args({100000, 1})
+    ->ArgNames({"cells", "chunks"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(3);
+
+// What the position chunks cost a delta that only changed cells: 1,000
+// cells spread evenly over an Arg(0)-cell map (one in every N / 1000, the
+// worst spread for the chunks: every chunk has a changed cell), retrained
+// and moved a little (the rows rewritten whole, with their owned edges).
+// Arg(1) = 0: no chunks yet (before any loop closure: the rows alone);
+// 1: after a delta in which every cell moved (every chunk exists, and each
+// is read and rewritten for its changed cells).
+void BM_DeltaCheckpointChangedCells(benchmark::State& state) {
+  const int nodes = static_cast<int>(state.range(0));
+  DeltaFixture f = MakeDeltaFixture("delta_changed", nodes);
+  if (state.range(1) == 1 &&
+      !f.store
+           ->WriteCheckpointDelta(AllMovedDelta(f.camera, nodes, 0), f.log_id)
+           .ok()) {
+    std::abort();
+  }
+  const engine::MapSnapshot snap = BigSnapshot(f.camera, nodes, 0);
+  constexpr int kChanged = 1000;
+  int round = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    engine::MapDelta d = AllMovedDelta(f.camera, nodes, 0);
+    d.sensors[0].gcs.moved.clear();
+    ++round;
+    for (int i = 0; i < kChanged; ++i) {
+      gcs::Node n = snap.sensors[0].gcs.nodes[i * (nodes / kChanged)];
+      n.position.x() += 1e-3 * round;
+      n.win_count += round;
+      d.sensors[0].gcs.changed.push_back(std::move(n));
+    }
+    state.ResumeTiming();
+    if (!f.store->WriteCheckpointDelta(d, f.log_id).ok()) {
+      state.SkipWithError("delta failed");
+    }
+  }
+  state.SetItemsProcessed(state.iterations() * kChanged);
+  f.store.reset();
+  RemoveDb(f.path);
+}
+BENCHMARK(BM_DeltaCheckpointChangedCells)
+    ->Args({10000, 0})
+    ->Args({10000, 1})
+    ->Args({100000, 0})
+    ->Args({100000, 1})
+    ->ArgNames({"cells", "chunks"})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(5);
+
 // PostgresStore on the same work: $TOPOMAP_BENCH_PG_URI names a database
 // to use (its topomap tables are dropped first), otherwise a server of the
 // benchmark's own (storage/pg_test_server.h: initdb in /tmp, the server's
@@ -350,6 +562,40 @@ BENCHMARK(BM_PostgresCheckpoint100k)
     ->Arg(0)
     ->Arg(1)
     ->ArgName("load")
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime()
+    ->Iterations(3);
+
+// BM_DeltaCheckpointAllMoved on PostgresStore: one delta in which every
+// cell of an Arg(0)-cell map only moved.
+void BM_PostgresDeltaCheckpointAllMoved(benchmark::State& state) {
+  const int nodes = static_cast<int>(state.range(0));
+  auto store = OpenPostgres();
+  const engine::SensorConfig camera =
+      engine::SensorConfig::Camera(SensorId("cam"), CameraModel());
+  if (!store->AddSensor(kMap, camera).ok()) std::abort();
+  testing::TestFrame t = testing::MakeFrame(kMap, VehicleId("v"), 0, 500);
+  const int64_t log_id =
+      *store->CommitFrame(kMap, t.frame, t.perceptions, t.result);
+  if (!store->WriteCheckpoint(BigSnapshot(camera, nodes, nodes / 5), log_id)
+           .ok()) {
+    std::abort();
+  }
+  int round = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    const engine::MapDelta d = AllMovedDelta(camera, nodes, ++round);
+    state.ResumeTiming();
+    if (!store->WriteCheckpointDelta(d, log_id).ok()) {
+      state.SkipWithError("delta failed");
+    }
+  }
+  state.SetItemsProcessed(state.iterations() * nodes);
+}
+BENCHMARK(BM_PostgresDeltaCheckpointAllMoved)
+    ->Arg(10000)
+    ->Arg(100000)
+    ->ArgName("cells")
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->Iterations(3);
