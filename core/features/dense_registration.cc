@@ -33,9 +33,11 @@ constexpr double kMinPeak = 0.12;
 // in harbour water), ECC's correlation of the whole frames stays at
 // 0.25-0.34 for the right motion while the phase correlation, which weighs
 // every frequency alike, still peaks at 0.54-0.73. Measured over 18
-// generated scenes (four seabeds, levels 0-4, steps of 10-30%): of 9,000
-// pairs of frames 5 m or more apart, no refined start that stayed within
-// 5 px reached a peak of 0.28 (the largest 0.27).
+// generated scenes (four seabeds, levels 0-4, steps of 10-30%): of 17,344
+// searches of pairs of frames 5 m or more apart (RegisterDense's and
+// RegisterDenseNear's), no refined start that stayed within 5 px reached
+// a peak of 0.3 (the largest 0.29); the right registrations of later
+// passes at level 2 went from 1,473 to 1,533 of 1,536.
 constexpr double kStrongPeak = 0.4;
 constexpr double kStrongPeakMinCorrelation = 0.2;
 constexpr double kStrongStartMaxMovePx = 2.0;

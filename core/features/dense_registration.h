@@ -64,8 +64,9 @@ struct DenseMotion {
 // start whose peak reaches 0.4 is also accepted from a correlation of 0.2
 // when ECC moves it by at most 2 texture px: on sand in harbour water each
 // frame's own sensor noise keeps the correlation of right registrations at
-// 0.25-0.34 while their peak is 0.54-0.73, and over 9,000 pairs of frames
-// 5 m or more apart no start that ECC left within 5 px peaked above 0.27.
+// 0.25-0.34 while their peak is 0.54-0.73, and over 17,000 searches of
+// frames 5 m or more apart no start that ECC left within 5 px peaked above
+// 0.29.
 //
 // NotFound when no candidate reaches both bounds (the frames do not
 // overlap, or have no texture in common); InvalidArgument for empty or
