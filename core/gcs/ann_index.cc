@@ -74,7 +74,8 @@ void AnnIndex::Add(int64_t cell, const float* prototype) {
   ++impl_->live;
 }
 
-void AnnIndex::Rebuild(std::vector<std::pair<int64_t, const float*>> cells) {
+bool AnnIndex::Rebuild(std::vector<std::pair<int64_t, const float*>> cells,
+                       const std::atomic<bool>* cancel) {
   std::sort(cells.begin(), cells.end());  // label i is the i-th lowest id
   impl_->hnsw.reset();                    // `cells` never point into it
   impl_->cell_of_label.clear();
@@ -96,8 +97,14 @@ void AnnIndex::Rebuild(std::vector<std::pair<int64_t, const float*>> cells) {
   const int threads = static_cast<int>(std::clamp<size_t>(
       n / 8192, 1, std::max(1u, std::thread::hardware_concurrency())));
   std::atomic<size_t> next{0};
+  std::atomic<bool> stopped{false};
   auto work = [&] {
     for (size_t i; (i = next.fetch_add(1)) < n;) {
+      // One relaxed load per insertion (tens of microseconds each).
+      if (cancel != nullptr && cancel->load(std::memory_order_relaxed)) {
+        stopped = true;
+        return;
+      }
       hnsw.addPoint(cells[i].second, i);
     }
   };
@@ -105,6 +112,7 @@ void AnnIndex::Rebuild(std::vector<std::pair<int64_t, const float*>> cells) {
   for (int t = 1; t < threads; ++t) pool.emplace_back(work);
   work();
   for (std::thread& t : pool) t.join();
+  return !stopped;
 }
 
 void AnnIndex::Build(const PrototypeStore& store) {
@@ -115,6 +123,21 @@ void AnnIndex::Build(const PrototypeStore& store) {
       cells.emplace_back(store.id(slot).value(), store.row(slot));
   }
   Rebuild(std::move(cells));
+  MeasureReindexThreshold();
+}
+
+bool AnnIndex::Build(const AnnCells& copy, const std::atomic<bool>* cancel) {
+  std::vector<std::pair<int64_t, const float*>> cells;
+  cells.reserve(copy.ids.size());
+  for (size_t i = 0; i < copy.ids.size(); ++i) {
+    cells.emplace_back(copy.ids[i], copy.prototypes.data() + i * dimension_);
+  }
+  if (!Rebuild(std::move(cells), cancel)) return false;
+  MeasureReindexThreshold();
+  return true;
+}
+
+void AnnIndex::MeasureReindexThreshold() {
   // The typical distance between a cell and its nearest other cell.
   std::vector<float> nearest;
   const int n = impl_->live;
@@ -132,6 +155,16 @@ void AnnIndex::Build(const PrototypeStore& store) {
     const double d = std::sqrt(nearest[nearest.size() / 2]);
     reindex_threshold2_ =
         (options_.reindex_fraction * d) * (options_.reindex_fraction * d);
+  }
+}
+
+void AnnIndex::CatchUp(NodeId id, const float* prototype) {
+  if (prototype == nullptr) {
+    Remove(id);
+  } else if (!impl_->label_of_cell.contains(id.value())) {
+    Insert(id, prototype);
+  } else {
+    Refresh(id, prototype);
   }
 }
 
@@ -221,6 +254,24 @@ size_t AnnIndex::memory_bytes() const {
   bytes +=
       impl_->label_of_cell.capacity() * (sizeof(int64_t) + sizeof(size_t) + 1);
   return bytes;
+}
+
+bool AnnBuild::Run(const std::atomic<bool>* cancel) {
+  const bool built = index->Build(cells, cancel);
+  cells = AnnCells();  // the index holds its own copies
+  return built;
+}
+
+void AnnBuild::CatchUp(const AnnChanges& changes) {
+  const size_t dimension =
+      changes.live.ids.empty()
+          ? 0
+          : changes.live.prototypes.size() / changes.live.ids.size();
+  for (size_t i = 0; i < changes.live.ids.size(); ++i) {
+    index->CatchUp(NodeId(changes.live.ids[i]),
+                   changes.live.prototypes.data() + i * dimension);
+  }
+  for (int64_t id : changes.removed) index->CatchUp(NodeId(id), nullptr);
 }
 
 }  // namespace topomap::gcs

@@ -1,6 +1,7 @@
 #ifndef TOPOMAP_CORE_GCS_ANN_INDEX_H_
 #define TOPOMAP_CORE_GCS_ANN_INDEX_H_
 
+#include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
@@ -25,6 +26,14 @@ struct AnnOptions {
   // (measured on the cells when the index is built).
   double reindex_fraction = 0.1;
   uint32_t seed = 16;  // HNSW level generator
+};
+
+// A copy of cells for an index built off the network's lock
+// (GrowingCellStructures::StartAnnBuild): ids ascending, and their
+// prototypes row after row (ids.size() x dimension floats).
+struct AnnCells {
+  std::vector<int64_t> ids;
+  std::vector<float> prototypes;
 };
 
 // An approximate nearest-neighbour index (hnswlib's HNSW, squared L2 on the
@@ -61,6 +70,17 @@ class AnnIndex {
   // up to hardware_concurrency() threads, and measures the typical
   // nearest-neighbour distance.
   void Build(const PrototypeStore& store);
+  // The same from a copy of the cells, which may be taken while the
+  // network goes on changing (docs/ARCHITECTURE.md, "Global search").
+  // Returns false, leaving an index that must not be used, as soon as
+  // `cancel` (when given) is seen set: a build of 1M cells is minutes, and
+  // a map being deleted or a server shutting down does not wait for it.
+  bool Build(const AnnCells& cells, const std::atomic<bool>* cancel);
+  // Brings one cell up to date after a build from a copy, with the rules
+  // the network's own upkeep follows: a cell not indexed is inserted, an
+  // indexed one re-indexed only past the drift threshold (Refresh), and
+  // with `prototype` null (the cell is gone) it is removed.
+  void CatchUp(NodeId id, const float* prototype);
   // Adds a cell (re-indexes it if it is indexed).
   void Insert(NodeId id, const float* prototype);
   // Forgets a cell (a no-op for an id not indexed).
@@ -93,8 +113,11 @@ class AnnIndex {
   struct Impl;
   void Reserve(size_t elements);
   void Add(int64_t cell, const float* prototype);
-  // Indexes exactly `cells` (id, prototype).
-  void Rebuild(std::vector<std::pair<int64_t, const float*>> cells);
+  // Indexes exactly `cells` (id, prototype); false when cancelled.
+  bool Rebuild(std::vector<std::pair<int64_t, const float*>> cells,
+               const std::atomic<bool>* cancel = nullptr);
+  // The typical nearest-neighbour distance, once built.
+  void MeasureReindexThreshold();
 
   int dimension_;
   AnnOptions options_;
@@ -102,6 +125,31 @@ class AnnIndex {
   double reindex_threshold2_ = 0.0;
   int64_t reindexed_ = 0;
   int64_t compactions_ = 0;
+};
+
+// What changed in a network since its cells were copied for a build
+// (GrowingCellStructures::TakeAnnChanges): the cells created or retrained
+// since, with their prototypes now, and the cells removed since.
+struct AnnChanges {
+  AnnCells live;
+  std::vector<int64_t> removed;
+  bool empty() const { return live.ids.empty() && removed.empty(); }
+};
+
+// A global index built from a copy of a network's cells, away from the
+// network (docs/ARCHITECTURE.md, "Global search"): StartAnnBuild copies the
+// cells under the caller's reader lock, Run builds on any thread with no
+// lock, CatchUp applies what changed since (also off the lock), and
+// GrowingCellStructures::InstallAnnIndex brings in the rest and swaps it in
+// under the writer lock. Thread-compatible; owned by one builder.
+struct AnnBuild {
+  uint64_t token = 0;  // which StartAnnBuild of which network
+  AnnCells cells;      // the copy; dropped once built
+  std::unique_ptr<AnnIndex> index;
+
+  // Builds `index` from `cells`; false when `cancel` was seen set.
+  bool Run(const std::atomic<bool>* cancel);
+  void CatchUp(const AnnChanges& changes);
 };
 
 }  // namespace topomap::gcs

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <random>
 #include <set>
 
@@ -149,6 +150,126 @@ TEST(AnnIndexTest, ACopyOrARestoreBuildsItsOwnAMoveKeepsIt) {
   GrowingCellStructures moved = std::move(g);
   EXPECT_TRUE(moved.ann_index_built());
   ExpectIndexMatches(moved);
+}
+
+// The share of queries whose exact best cell (FindBestMatches) the indexed
+// search of `g` finds.
+double Recall(const GrowingCellStructures& g, const DescriptorMatrix& q) {
+  const auto exact = g.FindBestMatches(q);
+  const auto indexed = g.FindBestMatchesIndexed(q);
+  int same = 0;
+  for (size_t i = 0; i < exact.size(); ++i)
+    same += indexed[i].best == exact[i].best;
+  return exact.empty() ? 0.0 : static_cast<double>(same) / exact.size();
+}
+
+// Built off the lock (docs/ARCHITECTURE.md, "Global search"): the cells
+// copied, the network trained on (cells created, moved and deleted) before,
+// during and after the build, the changes caught up in a round off the
+// lock and the rest at the swap. Afterwards the index is what the network's
+// own upkeep keeps (every live cell indexed within the drift threshold,
+// nothing deleted) and finds the right cells as often as an index built
+// from scratch on the same cells.
+TEST(AnnIndexTest, ABuildOffTheLockCatchesUpAndFindsWhatAFreshBuildFinds) {
+  std::mt19937 rng(7);
+  GrowingCellStructures g = Grown(30, rng);
+  g.set_ann_min_cells(0);
+  AnnBuild build = g.StartAnnBuild();
+  ASSERT_EQ(build.cells.ids.size(), static_cast<size_t>(g.size()));
+  EXPECT_FALSE(g.ann_index_built());
+  int t = 30;
+  std::set<int64_t> gone;
+  auto train = [&](int frames) {
+    for (int end = t + frames; t < end; ++t) {
+      Frame f = RandomFrame(40, kDim, rng);
+      auto s = g.Train(f.inputs, f.positions, t);
+      ASSERT_TRUE(s.ok());
+      for (NodeId id : s->removed) gone.insert(id.value());
+    }
+  };
+  const int64_t first_new = g.next_id().value();
+  train(10);  // after the copy, before the build
+  ASSERT_TRUE(build.Run(nullptr));
+  EXPECT_TRUE(build.cells.ids.empty());  // the copy is dropped once built
+  EXPECT_GT(g.ann_changes_pending(), 0);
+  const AnnChanges round = g.TakeAnnChanges(build);
+  EXPECT_FALSE(round.live.ids.empty());
+  EXPECT_FALSE(round.removed.empty());
+  EXPECT_EQ(g.ann_changes_pending(), 0);
+  build.CatchUp(round);
+  train(10);  // after the catch-up round: caught up at the swap
+  ASSERT_GT(g.ann_changes_pending(), 0);
+  EXPECT_FALSE(g.ann_index_built());  // nothing reads the build until then
+  ASSERT_TRUE(g.InstallAnnIndex(std::move(build)));
+  EXPECT_EQ(g.ann_changes_pending(), 0);
+  ASSERT_TRUE(g.ann_index_built());
+  ASSERT_GT(g.next_id().value(), first_new);
+  ASSERT_FALSE(gone.empty());
+  const std::vector<float> zero(kDim, 0.0f);
+  for (int64_t id : gone) {
+    EXPECT_LT(g.ann_index().IndexedDistance2(NodeId(id), zero.data()), 0.0)
+        << "deleted cell " << id << " is still indexed";
+  }
+  ExpectIndexMatches(g);
+  // Queries near the cells (a prototype plus noise) and anywhere.
+  Frame near = RandomFrame(400, kDim, rng, 0.05f);
+  const std::vector<NodeId> ids = g.node_ids();
+  std::uniform_int_distribution<size_t> pick(0, ids.size() - 1);
+  for (int i = 0; i < near.inputs.rows(); ++i) {
+    near.inputs.row(i) += g.node(ids[pick(rng)])->prototype.transpose();
+  }
+  const Frame anywhere = RandomFrame(400, kDim, rng);
+  GrowingCellStructures fresh = g;  // a copy builds its own from scratch
+  fresh.set_ann_min_cells(0);
+  for (const DescriptorMatrix* q :
+       {static_cast<const DescriptorMatrix*>(&near.inputs), &anywhere.inputs}) {
+    const double swapped = Recall(g, *q);
+    const double scratch = Recall(fresh, *q);
+    EXPECT_GE(swapped, 0.95);
+    EXPECT_GE(swapped, scratch - 0.02) << "fresh build: " << scratch;
+  }
+  // Training after the swap keeps it up to date as before.
+  train(10);
+  ExpectIndexMatches(g);
+}
+
+// A build that is not this network's current one changes nothing: another
+// network's, one superseded by a later StartAnnBuild, or one abandoned.
+// Training goes on the same either way.
+TEST(AnnIndexTest, OnlyTheCurrentBuildIsInstalled) {
+  std::mt19937 rng(8);
+  GrowingCellStructures g = Grown(20, rng);
+  GrowingCellStructures other = g;
+  AnnBuild foreign = other.StartAnnBuild();
+  ASSERT_TRUE(foreign.Run(nullptr));
+  EXPECT_TRUE(g.TakeAnnChanges(foreign).empty());
+  EXPECT_FALSE(g.InstallAnnIndex(std::move(foreign)));
+  AnnBuild old = g.StartAnnBuild();
+  AnnBuild current = g.StartAnnBuild();
+  ASSERT_TRUE(old.Run(nullptr));
+  ASSERT_TRUE(current.Run(nullptr));
+  EXPECT_FALSE(g.InstallAnnIndex(std::move(old)));
+  EXPECT_FALSE(g.ann_index_built());
+  g.AbandonAnnBuild(current);
+  Frame f = RandomFrame(40, kDim, rng);
+  ASSERT_TRUE(g.Train(f.inputs, f.positions, 20).ok());
+  EXPECT_EQ(g.ann_changes_pending(), 0);  // nothing recorded once abandoned
+  EXPECT_FALSE(g.InstallAnnIndex(std::move(current)));
+  EXPECT_FALSE(g.ann_index_built());
+}
+
+// A cancelled build stops (a map deleted or a server shutting down does not
+// wait for minutes of insertions) and says so.
+TEST(AnnIndexTest, ACancelledBuildStops) {
+  std::mt19937 rng(9);
+  GrowingCellStructures g = Grown(20, rng);
+  AnnBuild build = g.StartAnnBuild();
+  const std::atomic<bool> cancel{true};
+  EXPECT_FALSE(build.Run(&cancel));
+  const std::atomic<bool> go{false};
+  AnnBuild again = g.StartAnnBuild();
+  EXPECT_TRUE(again.Run(&go));
+  EXPECT_EQ(again.index->size(), g.size());
 }
 
 TEST(AnnIndexTest, IndexedSearchScoresExactlyAndHonoursTheIdBound) {

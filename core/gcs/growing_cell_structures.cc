@@ -1,6 +1,7 @@
 #include "core/gcs/growing_cell_structures.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -105,6 +106,89 @@ const AnnIndex& GrowingCellStructures::ann_index() const {
 bool GrowingCellStructures::ann_index_built() const {
   std::lock_guard<std::mutex> lock(*ann_.mu);
   return ann_.index != nullptr;
+}
+
+namespace {
+// Tokens of builds off the lock, unique over every network of the process.
+std::atomic<uint64_t> next_ann_build{1};
+}  // namespace
+
+AnnBuild GrowingCellStructures::StartAnnBuild() const {
+  AnnBuild build;
+  build.token = next_ann_build.fetch_add(1);
+  build.index = std::make_unique<AnnIndex>(options_.dimension, AnnOptions());
+  const int d = options_.dimension;
+  build.cells.ids.reserve(size());
+  build.cells.prototypes.reserve(static_cast<size_t>(size()) * d);
+  // Ascending ids, as AnnIndex::Build(store) labels them.
+  for (const auto& [id, slot] : slot_of_) {
+    build.cells.ids.push_back(id.value());
+    const float* row = store_.row(slot);
+    build.cells.prototypes.insert(build.cells.prototypes.end(), row, row + d);
+  }
+  std::lock_guard<std::mutex> lock(*ann_.mu);
+  ann_.build_token = build.token;
+  ann_.touched.clear();
+  return build;
+}
+
+AnnChanges GrowingCellStructures::TakeAnnChanges(const AnnBuild& build) const {
+  std::vector<int64_t> touched;
+  {
+    std::lock_guard<std::mutex> lock(*ann_.mu);
+    if (ann_.build_token == 0 || ann_.build_token != build.token) return {};
+    touched.swap(ann_.touched);
+  }
+  std::sort(touched.begin(), touched.end());
+  touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+  // Each cell as it is now: ids are never reused, so its last state is all
+  // the index needs, whatever happened to it in between.
+  AnnChanges out;
+  const int d = options_.dimension;
+  for (int64_t id : touched) {
+    const int slot = SlotOf(NodeId(id));
+    if (slot < 0) {
+      out.removed.push_back(id);
+      continue;
+    }
+    out.live.ids.push_back(id);
+    const float* row = store_.row(slot);
+    out.live.prototypes.insert(out.live.prototypes.end(), row, row + d);
+  }
+  return out;
+}
+
+bool GrowingCellStructures::InstallAnnIndex(AnnBuild build) {
+  std::lock_guard<std::mutex> lock(*ann_.mu);
+  if (ann_.build_token == 0 || ann_.build_token != build.token ||
+      build.index == nullptr) {
+    return false;
+  }
+  ann_.build_token = 0;
+  std::vector<int64_t> touched = std::move(ann_.touched);
+  ann_.touched.clear();
+  if (ann_.index) return false;  // built meanwhile by ann_index()
+  std::sort(touched.begin(), touched.end());
+  touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+  for (int64_t id : touched) {
+    const int slot = SlotOf(NodeId(id));
+    build.index->CatchUp(NodeId(id), slot < 0 ? nullptr : store_.row(slot));
+  }
+  ann_.index = std::move(build.index);
+  return true;
+}
+
+void GrowingCellStructures::AbandonAnnBuild(const AnnBuild& build) const {
+  std::lock_guard<std::mutex> lock(*ann_.mu);
+  if (ann_.build_token != 0 && ann_.build_token == build.token) {
+    ann_.build_token = 0;
+    ann_.touched.clear();
+  }
+}
+
+int GrowingCellStructures::ann_changes_pending() const {
+  std::lock_guard<std::mutex> lock(*ann_.mu);
+  return static_cast<int>(ann_.touched.size());
 }
 
 std::vector<BmuMatch> GrowingCellStructures::FindBestMatchesIndexed(
@@ -302,6 +386,7 @@ int GrowingCellStructures::CreateCell(const float* prototype,
   if (counter_index_ready_) by_counter_.insert({0.0, id.value()});
   grid_.Insert(slot, position);
   if (ann_.index) ann_.index->Insert(id, prototype);
+  if (ann_.build_token != 0) ann_.touched.push_back(id.value());
   MarkChanged(slot);
   return slot;
 }
@@ -323,6 +408,7 @@ void GrowingCellStructures::RemoveCell(int slot) {
   slot_of_.erase(n.id);
   slot_by_id_.erase(n.id.value());
   if (ann_.index) ann_.index->Remove(n.id);
+  if (ann_.build_token != 0) ann_.touched.push_back(n.id.value());
   store_.Remove(slot);
   grid_.Remove(slot);
   n = Node();
@@ -464,6 +550,7 @@ void GrowingCellStructures::SyncMovedPrototypes() {
     // Eq. 4 moved it: the global index follows once it drifted past the
     // threshold (AnnIndex::Refresh), which only the indexed search reads.
     if (ann_.index) ann_.index->Refresh(nodes_[slot].id, store_.row(slot));
+    if (ann_.build_token != 0) ann_.touched.push_back(nodes_[slot].id.value());
   }
   unsynced_slots_.clear();
 }

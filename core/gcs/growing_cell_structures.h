@@ -8,6 +8,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "absl/container/btree_map.h"
@@ -208,6 +209,34 @@ class GrowingCellStructures {
   const AnnIndex& ann_index() const;
   // Whether it is built.
   bool ann_index_built() const;
+
+  // Building the global index off the caller's lock, for a caller that
+  // guards the network with a reader/writer lock (docs/ARCHITECTURE.md,
+  // "Global search"):
+  //  1. StartAnnBuild, under the reader lock: a copy of every live cell
+  //     (ids and prototypes, a copy of flat rows, cheap next to the build)
+  //     and, from then on, a record of every cell created, moved by eq. 4
+  //     or removed (where Train keeps a built index up to date). It supersedes
+  //     any earlier build not installed (that one's record is dropped).
+  //  2. AnnBuild::Run, with no lock held.
+  //  3. TakeAnnChanges, under the reader lock, as often as wanted: the
+  //     cells recorded since the copy or the last call, as they are now,
+  //     for AnnBuild::CatchUp with no lock held.
+  //  4. InstallAnnIndex, with exclusive access: the cells recorded since,
+  //     applied from the store, and the index swapped in; from then on the
+  //     network keeps it up to date as a lazily built one. False, changing
+  //     nothing, for a build this network did not start or that was
+  //     superseded or abandoned, or when an index is built already.
+  // AbandonAnnBuild (reader lock) drops the record of a build that will not
+  // be installed. What the index then answers depends on when the changes
+  // were caught up, as any index's answer depends on its history; training
+  // never reads it.
+  AnnBuild StartAnnBuild() const;
+  AnnChanges TakeAnnChanges(const AnnBuild& build) const;
+  bool InstallAnnIndex(AnnBuild build);
+  void AbandonAnnBuild(const AnnBuild& build) const;
+  // Cells recorded (with repeats) for the build in flight; 0 without one.
+  int ann_changes_pending() const;
 
   // The cells whose world position lies inside `box`, ascending (the
   // spatial index, exact).
@@ -463,6 +492,8 @@ class GrowingCellStructures {
         : mu(std::make_unique<std::mutex>()), min_cells(other.min_cells) {}
     LazyAnn& operator=(const LazyAnn& other) {
       index.reset();
+      build_token = 0;
+      touched.clear();
       min_cells = other.min_cells;
       return *this;
     }
@@ -470,14 +501,24 @@ class GrowingCellStructures {
     LazyAnn(LazyAnn&& other) noexcept
         : mu(std::make_unique<std::mutex>()),
           index(std::move(other.index)),
+          build_token(std::exchange(other.build_token, 0)),
+          touched(std::move(other.touched)),
           min_cells(other.min_cells) {}
     LazyAnn& operator=(LazyAnn&& other) noexcept {
       index = std::move(other.index);
+      build_token = std::exchange(other.build_token, 0);
+      touched = std::move(other.touched);
       min_cells = other.min_cells;
       return *this;
     }
     std::unique_ptr<std::mutex> mu;
     std::unique_ptr<AnnIndex> index;
+    // The build off the lock in flight (StartAnnBuild), 0 for none, and the
+    // ids of the cells created, retrained or removed since its copy (or
+    // its last TakeAnnChanges). Set and drained by const calls under `mu`;
+    // appended to by non-const calls, which have exclusive access.
+    uint64_t build_token = 0;
+    std::vector<int64_t> touched;
     int min_cells = kAnnMinCells;
   };
   mutable LazyAnn ann_;
