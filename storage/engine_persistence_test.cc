@@ -3,6 +3,7 @@
 // had never stopped.
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cstring>
 #include <opencv2/core.hpp>
 
@@ -199,7 +200,13 @@ engine::MapSnapshot Export(const engine::MapEngine& engine) {
 // the checkpoint plus those logged frames replay bit for bit (the engine
 // compares every replayed result with the acknowledged one) without any
 // index, and the map comes back exactly as it was.
-TEST_P(EnginePersistenceTest, LostVehicleRelocalisedThroughTheIndexReplays) {
+// With `index_held`, the map's index build (started by the first frame of
+// the new vehicle) is held back by the engine's test hook until the
+// "crash": every frame is searched by the exact scan, carries no cells, and
+// replays as exactly. Without, the test waits for that build after the
+// first frame, and the lost frames go through the index.
+void LostVehicleRelocalisesAndReplays(
+    const testing::TestStoreLocation& location, bool index_held) {
   cv::setNumThreads(1);
   std::vector<engine::FrameInput> frames = MakeFrames(60, false);
   // A lap and a fifth, then 15 blind frames (lost after 8), then the first
@@ -212,16 +219,23 @@ TEST_P(EnginePersistenceTest, LostVehicleRelocalisedThroughTheIndexReplays) {
       ::topomap::testing::LoopTrajectory({5.0, 5.0}, 1.5, 30, 3);
   const Pose2d origin = truth[0];
   for (Pose2d& p : truth) p = Between(origin, p);
-  const testing::TestStoreLocation location(GetParam());
   engine::EngineOptions engine_options;
   engine_options.checkpoint_every_frames = 1000;  // CheckpointAll below
   std::vector<engine::IngestResult> live;
   int relocalised = -1, lost = 0;
   engine::MapSnapshot before;
+  std::atomic<bool> build_cancelled{false};  // outlives the engine's hook
   {
     std::unique_ptr<engine::MapStore> store = location.Open();
     ASSERT_NE(store, nullptr);
     engine::MapEngine engine(store.get(), engine_options);
+    if (index_held) {
+      engine.SetIndexBuildHookForTesting(
+          [&](const MapId&, const std::atomic<bool>& cancel) {
+            cancel.wait(false);  // until the engine is destroyed
+            build_cancelled = true;
+          });
+    }
     ASSERT_TRUE(engine.Open().ok());
     ASSERT_TRUE(engine.CreateMap(kMap, {}).ok());
     ASSERT_TRUE(engine.AddSensor(kMap, CameraConfig()).ok());
@@ -230,6 +244,22 @@ TEST_P(EnginePersistenceTest, LostVehicleRelocalisedThroughTheIndexReplays) {
       auto r = engine.Ingest(frames[i]);
       ASSERT_TRUE(r.ok()) << i << ": " << r.status();
       live.push_back(*r);
+      if (i == 0) {
+        // The first frame (a new vehicle) started the index build.
+        if (index_held) {
+          ASSERT_TRUE(engine.IndexBuildRunningForTesting(kMap));
+        } else {
+          ASSERT_TRUE(engine.WaitForIndexBuildForTesting(kMap).ok());
+        }
+        bool built = false;
+        ASSERT_TRUE(engine
+                        .Read(kMap,
+                              [&](const engine::MapState& s) {
+                                built = s.sensors()[0]->gcs.ann_index_built();
+                              })
+                        .ok());
+        ASSERT_EQ(built, !index_held);
+      }
       lost += r->tracking == engine::TrackingState::kLost;
       if (i == kCheckpointAfter) ASSERT_TRUE(engine.CheckpointAll().ok());
       if (relocalised < 0 && i >= kBlindTo &&
@@ -246,7 +276,10 @@ TEST_P(EnginePersistenceTest, LostVehicleRelocalisedThroughTheIndexReplays) {
       EXPECT_EQ(live[i].tracking, engine::TrackingState::kTracking) << i;
     }
     before = Export(engine);
+    EXPECT_EQ(engine.IndexBuildRunningForTesting(kMap), index_held);
   }  // "crash": no CheckpointAll, the tail is only in the log
+  // The held build was stopped by the engine's destructor.
+  EXPECT_EQ(build_cancelled.load(), index_held);
   const int stop = static_cast<int>(live.size());
 
   std::unique_ptr<engine::MapStore> store = location.Open();
@@ -267,6 +300,10 @@ TEST_P(EnginePersistenceTest, LostVehicleRelocalisedThroughTheIndexReplays) {
         EXPECT_FALSE(f.frame.global_candidates.has_value()) << i;
         continue;
       }
+      if (index_held) {
+        EXPECT_FALSE(f.frame.global_candidates.has_value()) << i;
+        continue;
+      }
       if (i >= kBlindTo) {
         ASSERT_TRUE(f.frame.global_candidates.has_value()) << i;
       }
@@ -275,7 +312,7 @@ TEST_P(EnginePersistenceTest, LostVehicleRelocalisedThroughTheIndexReplays) {
       ASSERT_EQ(f.frame.global_candidates->cells.size(), 1u);
       EXPECT_FALSE(f.frame.global_candidates->cells[0].empty());
     }
-    EXPECT_GE(with_cells, relocalised - kBlindTo + 1);
+    if (!index_held) EXPECT_GE(with_cells, relocalised - kBlindTo + 1);
   }
   engine::MapEngine engine(store.get(), engine_options);
   auto summary = engine.Open();
@@ -294,6 +331,19 @@ TEST_P(EnginePersistenceTest, LostVehicleRelocalisedThroughTheIndexReplays) {
     EXPECT_EQ(r->tracking, engine::TrackingState::kTracking) << i;
     EXPECT_LT(Distance(r->corrected_pose, truth[i]), 0.03) << i;
   }
+}
+
+TEST_P(EnginePersistenceTest, LostVehicleRelocalisedThroughTheIndexReplays) {
+  const testing::TestStoreLocation location(GetParam());
+  LostVehicleRelocalisesAndReplays(location, /*index_held=*/false);
+}
+
+// Issue 16 item 2, the index built off the map's lock: while it is not
+// ready, a lost vehicle's frames are scanned exactly (no cells logged) and
+// replay as exactly as the indexed ones.
+TEST_P(EnginePersistenceTest, LostVehicleScannedWhileTheIndexBuildsReplays) {
+  const testing::TestStoreLocation location(GetParam());
+  LostVehicleRelocalisesAndReplays(location, /*index_held=*/true);
 }
 
 }  // namespace

@@ -8,7 +8,8 @@ target_link_libraries(topomap_engine PUBLIC
     topomap_localization topomap_fusion topomap_optimization topomap_common)
 
 topomap_add_test(NAME engine_test
-    SOURCES map_engine_test.cc map_engine_store_test.cc tracking_test.cc
+    SOURCES map_engine_test.cc map_engine_store_test.cc map_engine_index_build_test.cc
+    tracking_test.cc
     loop_closer_test.cc frame_digest_test.cc map_state_local_search_test.cc
     map_state_global_search_test.cc
     map_state_place_views_test.cc

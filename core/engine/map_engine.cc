@@ -117,11 +117,15 @@ absl::Status MapEngine::DeleteMap(const MapId& id) {
   const std::shared_ptr<Slot> slot = it->second;
   // Writers in flight on this map finish first; later ones find no map.
   std::unique_lock map_lock(slot->mu);
-  std::lock_guard store_lock(slot->store_mu);  // after the write in flight
+  std::unique_lock store_lock(slot->store_mu);  // after the write in flight
   if (store_ != nullptr) TOPOMAP_RETURN_IF_ERROR(store_->DeleteMap(id));
   slot->state.reset();  // callers already holding the slot see NotFound
   PublishPipelines(*slot);
   maps_.erase(it);
+  store_lock.unlock();
+  map_lock.unlock();
+  // A build in flight sees the flag within one insertion, and the map gone.
+  StopIndexBuild(*slot);
   return absl::OkStatus();
 }
 
@@ -285,10 +289,16 @@ absl::StatusOr<MapEngine::PreparedFrame> MapEngine::Prepare(
     tracked = prepared.slot_->tracked.contains(f.vehicle);
   }
   if (!tracked && !f.pose_prior) {
-    std::shared_lock lock(prepared.slot_->mu);
-    if (prepared.slot_->state == nullptr) return NoMap(f.map);
-    prepared.frame_.global_candidates =
-        prepared.slot_->state->SearchGlobally(f, prepared.perceptions_);
+    bool index_wanted = false;
+    {
+      std::shared_lock lock(prepared.slot_->mu);
+      if (prepared.slot_->state == nullptr) return NoMap(f.map);
+      prepared.frame_.global_candidates = prepared.slot_->state->SearchGlobally(
+          f, prepared.perceptions_, &index_wanted);
+    }
+    // Without its index this frame is scanned exactly in Apply; the index
+    // is built off the lock for the frames after it.
+    if (index_wanted) StartIndexBuild(*prepared.slot_, f.map);
   }
   return prepared;
 }
@@ -408,8 +418,15 @@ absl::StatusOr<LocalizeResult> MapEngine::Localize(
   TOPOMAP_ASSIGN_OR_RETURN(auto slot, Find(request.map));
   TOPOMAP_ASSIGN_OR_RETURN(std::vector<Perception> perceptions,
                            Perceive(*slot, request.map, request.observations));
-  TOPOMAP_ASSIGN_OR_RETURN(auto lock, ReadLock(*slot, request.map));
-  return slot->state->Localize(perceptions, request.heading_prior);
+  bool index_wanted = false;
+  absl::StatusOr<LocalizeResult> result;
+  {
+    TOPOMAP_ASSIGN_OR_RETURN(auto lock, ReadLock(*slot, request.map));
+    result = slot->state->Localize(perceptions, request.heading_prior,
+                                   &index_wanted);
+  }
+  if (index_wanted) StartIndexBuild(*slot, request.map);
+  return result;
 }
 
 absl::StatusOr<planning::PathResult> MapEngine::Plan(
@@ -439,6 +456,101 @@ absl::Status MapEngine::Read(
   TOPOMAP_ASSIGN_OR_RETURN(auto lock, ReadLock(*slot, id));
   reader(*slot->state);
   return absl::OkStatus();
+}
+
+MapEngine::~MapEngine() {
+  std::map<MapId, std::shared_ptr<Slot>> maps;
+  {
+    std::lock_guard lock(mu_);
+    maps = maps_;
+  }
+  for (auto& [id, slot] : maps) StopIndexBuild(*slot);
+}
+
+void MapEngine::StartIndexBuild(Slot& slot, const MapId& id) const {
+  std::lock_guard lock(slot.index_mu);
+  if (slot.index_running || slot.index_stopped) return;
+  if (slot.index_thread.joinable()) slot.index_thread.join();  // finished
+  slot.index_running = true;
+  slot.index_thread = std::thread(&MapEngine::BuildIndex, std::ref(slot), id,
+                                  index_build_hook_);
+}
+
+void MapEngine::BuildIndex(Slot& slot, const MapId& id, IndexBuildHook hook) {
+  // Cells changed while the build ran are caught up under the reader lock
+  // (a copy of the few changed rows) and inserted with no lock, for a few
+  // rounds, until so few are left that the writer lock's final catch-up
+  // and swap take about a frame's training upkeep.
+  constexpr int kCatchUpRounds = 8;
+  constexpr int kCellsUnderWriterLock = 64;
+  const std::atomic<bool>& cancel = slot.index_cancel;
+  MapState::GlobalIndexBuild build;
+  {
+    std::shared_lock lock(slot.mu);
+    if (slot.state != nullptr && !cancel) {
+      build = slot.state->StartGlobalIndexBuild();
+    }
+  }
+  if (!build.sensors.empty()) {
+    if (hook) hook(id, cancel);
+    bool built = build.Run(&cancel);
+    for (int round = 0; built && round < kCatchUpRounds; ++round) {
+      int cells = 0;
+      std::vector<gcs::AnnChanges> changes;
+      {
+        std::shared_lock lock(slot.mu);
+        if (slot.state == nullptr || cancel) {
+          built = false;
+          break;
+        }
+        changes = slot.state->TakeGlobalIndexChanges(build, &cells);
+      }
+      build.CatchUp(changes);
+      if (cells <= kCellsUnderWriterLock) break;
+    }
+    if (built && !cancel) {
+      // A state rebuilt meanwhile (a failed store write) did not start this
+      // build and refuses it; the next search starts another.
+      std::unique_lock lock(slot.mu);
+      if (slot.state != nullptr) {
+        slot.state->FinishGlobalIndexBuild(std::move(build));
+      }
+    } else {
+      std::shared_lock lock(slot.mu);
+      if (slot.state != nullptr) slot.state->AbandonGlobalIndexBuild(build);
+    }
+  }
+  {
+    std::lock_guard lock(slot.index_mu);
+    slot.index_running = false;
+  }
+  slot.index_cv.notify_all();
+}
+
+void MapEngine::StopIndexBuild(Slot& slot) {
+  std::thread thread;
+  {
+    std::lock_guard lock(slot.index_mu);
+    slot.index_stopped = true;
+    slot.index_cancel = true;
+    thread = std::move(slot.index_thread);
+  }
+  slot.index_cancel.notify_all();  // a test hook may wait for it
+  if (thread.joinable()) thread.join();
+}
+
+absl::Status MapEngine::WaitForIndexBuildForTesting(const MapId& id) const {
+  TOPOMAP_ASSIGN_OR_RETURN(auto slot, Find(id));
+  std::unique_lock lock(slot->index_mu);
+  slot->index_cv.wait(lock, [&] { return !slot->index_running; });
+  return absl::OkStatus();
+}
+
+bool MapEngine::IndexBuildRunningForTesting(const MapId& id) const {
+  auto slot = Find(id);
+  if (!slot.ok()) return false;
+  std::lock_guard lock((*slot)->index_mu);
+  return (*slot)->index_running;
 }
 
 absl::Status MapEngine::SetAnnMinCellsForTesting(const MapId& id, int cells) {

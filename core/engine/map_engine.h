@@ -2,6 +2,7 @@
 #define TOPOMAP_CORE_ENGINE_MAP_ENGINE_H_
 
 #include <atomic>
+#include <condition_variable>
 #include <functional>
 #include <map>
 #include <memory>
@@ -9,6 +10,7 @@
 #include <optional>
 #include <set>
 #include <shared_mutex>
+#include <thread>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -175,9 +177,11 @@ class MapEngine {
   // runs the perception (decoding, SIFT) outside the map's lock. For a
   // vehicle that Apply may search for over the whole map (new or lost) it
   // then searches the global index under the map's reader lock
-  // (MapState::SearchGlobally; the first such search on a large map builds
-  // the index, seconds at 100k cells, minutes at 1M, while writers wait)
-  // and sets FrameInput::global_candidates. It never changes the map.
+  // (MapState::SearchGlobally) and sets FrameInput::global_candidates. A
+  // large sensor map whose index is not built yet gives no candidates
+  // (Apply scans it exactly) and has its index built off the map's lock
+  // (seconds at 100k cells, minutes at 1M, while frames flow as usual). It
+  // never changes the map.
   class PreparedFrame;
   // `frame` is taken by value: move it in to spare a copy of its image.
   absl::StatusOr<PreparedFrame> Prepare(FrameInput frame) const;
@@ -197,6 +201,8 @@ class MapEngine {
 
   // Localises observations against a map without changing it. NotFound when
   // nothing matches (the message says why); ResourceExhausted as for Ingest.
+  // A large sensor map whose global index is not built yet is scanned
+  // exactly, and its index build is started off the lock (as by Prepare).
   absl::StatusOr<LocalizeResult> Localize(const LocalizeRequest& request) const;
 
   // A path over the place graph (Dijkstra or A*).
@@ -212,6 +218,24 @@ class MapEngine {
   // write lock): for tests of the global index on small maps. Not stored;
   // a reloaded map has the default again. NotFound for an unknown map.
   absl::Status SetAnnMinCellsForTesting(const MapId& id, int cells);
+
+  // Called on a map's index builder thread once the cells are copied, with
+  // no lock held, before the build (MapState::GlobalIndexBuild), with the
+  // flag that DeleteMap, UnloadMap and the destructor set to stop it: for
+  // tests that hold a build back. Set before use; not synchronised.
+  using IndexBuildHook =
+      std::function<void(const MapId&, const std::atomic<bool>& cancel)>;
+  void SetIndexBuildHookForTesting(IndexBuildHook hook) {
+    index_build_hook_ = std::move(hook);
+  }
+  // Waits until no index build runs for the map (returns at once when none
+  // does); NotFound for an unknown map. For tests and benchmarks.
+  absl::Status WaitForIndexBuildForTesting(const MapId& id) const;
+  // Whether a build of the map's global index is running.
+  bool IndexBuildRunningForTesting(const MapId& id) const;
+
+  // Stops every map's index build (the writes in flight are the callers').
+  ~MapEngine();
 
  private:
   struct Slot {
@@ -251,7 +275,31 @@ class MapEngine {
     // Set when the map could not be reloaded after a failed write: the
     // memory is ahead of the store, so writes are refused. Under both.
     bool diverged = false;
+    // The map's global index builder (MapState::GlobalIndexBuild), one
+    // build at a time on a thread of its own: started by a search that
+    // found a large sensor map without its index (StartIndexBuild), it
+    // copies the cells under the reader lock, builds with no lock, catches
+    // up under the reader lock and swaps the index in under the writer
+    // lock, briefly. Stopped for good (cancelled, joined) by DeleteMap,
+    // UnloadMap, the engine's destructor and the slot's. The thread uses
+    // the slot only, never the engine. Guarded by index_mu, except the
+    // cancel flag.
+    std::mutex index_mu;
+    std::condition_variable index_cv;  // index_running went false
+    std::thread index_thread;
+    bool index_running = false;
+    bool index_stopped = false;
+    std::atomic<bool> index_cancel{false};
+    ~Slot() { StopIndexBuild(*this); }
   };
+  // Starts `slot`'s index build unless one runs or the slot is stopped.
+  // Call without slot.mu held.
+  void StartIndexBuild(Slot& slot, const MapId& id) const;
+  // The build (thread body); `hook` is index_build_hook_ at the start.
+  static void BuildIndex(Slot& slot, const MapId& id, IndexBuildHook hook);
+  // Cancels and joins the build, and refuses new ones. Call without
+  // slot.mu held.
+  static void StopIndexBuild(Slot& slot);
   static absl::Status NoMap(const MapId& id);  // NotFound, naming the map
   // FailedPrecondition for a map that failed to load, with `why`.
   static absl::Status Unloadable(const MapId& id, const absl::Status& why);
@@ -294,6 +342,7 @@ class MapEngine {
   std::map<MapId, std::shared_ptr<Slot>> maps_;
   // Maps of the store that failed to load, and why; guarded by mu_.
   std::map<MapId, absl::Status> unavailable_;
+  IndexBuildHook index_build_hook_;
 };
 
 // A frame that went through MapEngine::Prepare: its perceptions, or the

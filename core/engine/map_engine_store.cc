@@ -140,10 +140,13 @@ absl::Status MapEngine::UnloadMap(const MapId& id) {
   }
   // Writers in flight on this map finish first; callers already holding
   // the slot then see NotFound.
-  std::unique_lock map_lock(slot->mu);
-  std::lock_guard store_lock(slot->store_mu);
-  slot->state.reset();
-  PublishPipelines(*slot);
+  {
+    std::unique_lock map_lock(slot->mu);
+    std::lock_guard store_lock(slot->store_mu);
+    slot->state.reset();
+    PublishPipelines(*slot);
+  }
+  StopIndexBuild(*slot);  // it sees the flag, and the map gone
   return absl::OkStatus();
 }
 

@@ -1091,6 +1091,74 @@ void MapState::SetAnnMinCellsForTesting(int cells) {
   for (auto& s : sensors_) s->gcs.set_ann_min_cells(cells);
 }
 
+bool MapState::GlobalIndexBuild::Run(const std::atomic<bool>* cancel) {
+  for (auto& [sensor, build] : sensors) {
+    if (!build.Run(cancel)) return false;
+  }
+  return true;
+}
+
+void MapState::GlobalIndexBuild::CatchUp(
+    const std::vector<gcs::AnnChanges>& changes) {
+  for (size_t i = 0; i < changes.size() && i < sensors.size(); ++i) {
+    sensors[i].second.CatchUp(changes[i]);
+  }
+}
+
+bool MapState::GlobalIndexWanted() const {
+  for (const auto& s : sensors_) {
+    if (s->gcs.size() >= s->gcs.ann_min_cells() && !s->gcs.ann_index_built()) {
+      return true;
+    }
+  }
+  return false;
+}
+
+MapState::GlobalIndexBuild MapState::StartGlobalIndexBuild() const {
+  GlobalIndexBuild build;
+  for (const auto& s : sensors_) {
+    if (s->gcs.size() >= s->gcs.ann_min_cells() && !s->gcs.ann_index_built()) {
+      build.sensors.emplace_back(s->config.id, s->gcs.StartAnnBuild());
+    }
+  }
+  return build;
+}
+
+std::vector<gcs::AnnChanges> MapState::TakeGlobalIndexChanges(
+    const GlobalIndexBuild& build, int* cells) const {
+  std::vector<gcs::AnnChanges> out;
+  int total = 0;
+  for (const auto& [id, b] : build.sensors) {
+    const SensorMap* s = sensor(id);
+    out.push_back(s != nullptr ? s->gcs.TakeAnnChanges(b) : gcs::AnnChanges());
+    total += static_cast<int>(out.back().live.ids.size() +
+                              out.back().removed.size());
+  }
+  if (cells != nullptr) *cells = total;
+  return out;
+}
+
+int MapState::FinishGlobalIndexBuild(GlobalIndexBuild build) {
+  int installed = 0;
+  for (auto& [id, b] : build.sensors) {
+    SensorMap* s = mutable_sensor(id);
+    if (s != nullptr && s->gcs.InstallAnnIndex(std::move(b))) ++installed;
+  }
+  return installed;
+}
+
+void MapState::AbandonGlobalIndexBuild(const GlobalIndexBuild& build) const {
+  for (const auto& [id, b] : build.sensors) {
+    if (const SensorMap* s = sensor(id)) s->gcs.AbandonAnnBuild(b);
+  }
+}
+
+void MapState::BuildGlobalIndexes() {
+  GlobalIndexBuild build = StartGlobalIndexBuild();
+  build.Run(nullptr);
+  FinishGlobalIndexBuild(std::move(build));
+}
+
 bool MapState::Tracked(const VehicleId& id) const {
   auto it = vehicles_.find(id);
   if (it == vehicles_.end()) return false;
@@ -1104,7 +1172,8 @@ bool MapState::Tracked(const VehicleId& id) const {
 }
 
 std::optional<GlobalCandidates> MapState::SearchGlobally(
-    const FrameInput& frame, const std::vector<Perception>& perceptions) const {
+    const FrameInput& frame, const std::vector<Perception>& perceptions,
+    bool* index_wanted) const {
   // A prior places the vehicle: Apply does not search.
   if (frame.pose_prior || Tracked(frame.vehicle)) return std::nullopt;
   const VehicleState* vehicle = nullptr;
@@ -1126,6 +1195,12 @@ std::optional<GlobalCandidates> MapState::SearchGlobally(
     if (s == nullptr || s->gcs.size() < s->gcs.ann_min_cells() ||
         p.features.descriptors.rows() == 0 ||
         p.features.descriptors.cols() != s->gcs.options().dimension) {
+      continue;
+    }
+    // Not built yet (it is built off the lock, and swapped in when ready):
+    // Apply scans this map exactly, as it does a small one.
+    if (!s->gcs.ann_index_built()) {
+      if (index_wanted != nullptr) *index_wanted = true;
       continue;
     }
     // The vehicle's trail only grows past its start (AdvanceTrail), so the
@@ -1151,7 +1226,7 @@ std::optional<GlobalCandidates> MapState::SearchGlobally(
 
 absl::StatusOr<LocalizeResult> MapState::Localize(
     const std::vector<Perception>& perceptions,
-    std::optional<double> heading_prior) const {
+    std::optional<double> heading_prior, bool* index_wanted) const {
   std::vector<fusion::SensorEstimate> estimates;
   LocalizeResult out;
   double sin_sum = 0.0, cos_sum = 0.0;
@@ -1159,11 +1234,17 @@ absl::StatusOr<LocalizeResult> MapState::Localize(
   for (const Perception& p : perceptions) {
     const SensorMap* s = sensor(p.sensor);
     // Localize changes nothing, so the index's history-dependent answer
-    // cannot reach the map (Apply searches exactly).
-    auto fix = localization::Localize(s->gcs, p.features.descriptors, p.offsets,
-                                      heading_prior, s->config.localizer,
-                                      gcs::kAnyNode,
-                                      localization::GlobalSearch::kIndexed);
+    // cannot reach the map (Apply searches exactly). A large map whose
+    // index is not built yet is scanned exactly: the build runs off the
+    // lock (GlobalIndexBuild), never here.
+    const bool unbuilt =
+        s->gcs.size() >= s->gcs.ann_min_cells() && !s->gcs.ann_index_built();
+    if (unbuilt && index_wanted != nullptr) *index_wanted = true;
+    auto fix = localization::Localize(
+        s->gcs, p.features.descriptors, p.offsets, heading_prior,
+        s->config.localizer, gcs::kAnyNode,
+        unbuilt ? localization::GlobalSearch::kExact
+                : localization::GlobalSearch::kIndexed);
     if (!fix.ok()) {
       absl::StrAppend(&reasons, reasons.empty() ? "" : "; ", "sensor '",
                       p.sensor.value(), "': ", fix.status().message());

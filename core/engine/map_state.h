@@ -1,10 +1,12 @@
 #ifndef TOPOMAP_CORE_ENGINE_MAP_STATE_H_
 #define TOPOMAP_CORE_ENGINE_MAP_STATE_H_
 
+#include <atomic>
 #include <deque>
 #include <map>
 #include <memory>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -133,12 +135,13 @@ class MapState {
   // Read-only localisation of observations (already perceived), over each
   // sensor's whole map: through its global index (GlobalSearch::kIndexed)
   // from gcs::GrowingCellStructures::kAnnMinCells cells on, by the exact
-  // scan below (docs/ARCHITECTURE.md, "Global search"). The first call on
-  // a map that large builds the index (seconds at 100k cells, minutes at
-  // 1M, docs/EVALUATION.md) under the map's reader lock.
+  // scan below (docs/ARCHITECTURE.md, "Global search"). Never builds an
+  // index: a map that large without one is scanned exactly, and
+  // `*index_wanted` (when given) is set so that the caller can have it
+  // built off the lock (GlobalIndexBuild).
   absl::StatusOr<LocalizeResult> Localize(
       const std::vector<Perception>& perceptions,
-      std::optional<double> heading_prior) const;
+      std::optional<double> heading_prior, bool* index_wanted = nullptr) const;
   // The global search of a frame before Apply (docs/ARCHITECTURE.md,
   // "Global search"), for FrameInput::global_candidates: when the frame's
   // vehicle is new, unplaced or lost, or its position sigma is over half
@@ -146,13 +149,51 @@ class MapState {
   // frame has no pose prior, each perception's descriptors are searched
   // through its sensor map's global index (FindBestMatchesIndexed, among
   // the cells before the vehicle's trail) on maps of at least
-  // ann_min_cells() cells. nullopt when the vehicle is tracked, lost with
-  // its odometry unbroken since its last fix (Apply searches it within its
-  // odometry's reach), or no map is that large. Read-only, like Localize: the
-  // first call on a large map builds its index under the caller's reader lock.
+  // ann_min_cells() cells and whose index is built. nullopt when the
+  // vehicle is tracked, lost with its odometry unbroken since its last fix
+  // (Apply searches it within its odometry's reach), or no map is that
+  // large and indexed. Read-only, like Localize: it never builds an index;
+  // where one is missing the perception gets no cells (Apply scans that
+  // map exactly) and `*index_wanted` (when given) is set.
   std::optional<GlobalCandidates> SearchGlobally(
-      const FrameInput& frame,
-      const std::vector<Perception>& perceptions) const;
+      const FrameInput& frame, const std::vector<Perception>& perceptions,
+      bool* index_wanted = nullptr) const;
+
+  // The sensor maps' global indexes, built off the map's lock and swapped
+  // in (docs/ARCHITECTURE.md, "Global search"; MapEngine runs it on a
+  // thread of the map's own):
+  //  1. StartGlobalIndexBuild, under the reader lock: a copy of the cells of
+  //     every sensor map at or over its ann_min_cells() without an index
+  //     (O(cells x dimension), a copy of flat rows).
+  //  2. GlobalIndexBuild::Run, with no lock: the HNSW builds (seconds at
+  //     100k cells, minutes at 1M), meanwhile frames are applied as usual.
+  //  3. TakeGlobalIndexChanges under the reader lock, then
+  //     GlobalIndexBuild::CatchUp with no lock, as often as wanted: the
+  //     cells created, moved by eq. 4 or removed since.
+  //  4. FinishGlobalIndexBuild, with exclusive access: the last changes and
+  //     the swap; Train keeps each index up to date from then on.
+  // AbandonGlobalIndexBuild (reader lock) for a build that will not be
+  // finished. Apply never reads an index, so when the swap happens changes
+  // no map: only which frames carry global candidates, which are logged.
+  struct GlobalIndexBuild {
+    std::vector<std::pair<SensorId, gcs::AnnBuild>> sensors;
+    // False when `cancel` was seen set (the build must then be abandoned).
+    bool Run(const std::atomic<bool>* cancel);
+    void CatchUp(const std::vector<gcs::AnnChanges>& changes);
+  };
+  // Whether a sensor map at or over its ann_min_cells() has no index.
+  bool GlobalIndexWanted() const;
+  GlobalIndexBuild StartGlobalIndexBuild() const;
+  // One per build.sensors entry; the total cell count in `*cells`.
+  std::vector<gcs::AnnChanges> TakeGlobalIndexChanges(
+      const GlobalIndexBuild& build, int* cells) const;
+  // The number of indexes swapped in (a sensor map that got one meanwhile,
+  // or a build of another state, is left as it is).
+  int FinishGlobalIndexBuild(GlobalIndexBuild build);
+  void AbandonGlobalIndexBuild(const GlobalIndexBuild& build) const;
+  // Steps 1 to 4 on the calling thread, with exclusive access: for tests
+  // and tools that use a MapState without an engine.
+  void BuildGlobalIndexes();
   // Whether SearchGlobally leaves the vehicle's next frame alone: it is
   // placed, not lost, and its position sigma is under half the
   // lost_sigma_footprints bound. False for an unknown vehicle.

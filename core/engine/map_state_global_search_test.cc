@@ -147,6 +147,19 @@ TEST_F(MapStateGlobalSearchTest, LocalizeUsesTheIndexAboveItsCellCount) {
   auto restored = MapState::FromSnapshot(state_->Export());
   ASSERT_TRUE(restored.ok()) << restored.status();
   (*restored)->SetAnnMinCellsForTesting(0);
+  // Over the count but not built yet: Localize scans exactly, asks for the
+  // index, and does not build it (that is done off the lock).
+  bool wanted = false;
+  auto unbuilt = state_->Localize({seen_[0]}, std::nullopt, &wanted);
+  ASSERT_TRUE(unbuilt.ok()) << unbuilt.status();
+  EXPECT_TRUE(wanted);
+  EXPECT_FALSE(network().ann_index_built());
+  EXPECT_TRUE(SameBits(unbuilt->pose.x, small->pose.x));
+  EXPECT_TRUE(SameBits(unbuilt->pose.y, small->pose.y));
+  EXPECT_TRUE(state_->GlobalIndexWanted());
+  state_->BuildGlobalIndexes();
+  (*restored)->BuildGlobalIndexes();
+  EXPECT_FALSE(state_->GlobalIndexWanted());
   for (int k = 0; k < kLooks; ++k) {
     auto live = state_->Localize({seen_[k]}, std::nullopt);
     auto again = (*restored)->Localize({seen_[k]}, std::nullopt);
@@ -204,6 +217,14 @@ TEST_F(MapStateGlobalSearchTest, ApplyScoresTheIndexsCellsAndReplaysThem) {
   ASSERT_TRUE(exact.ok() && replay.ok());
   state_->SetAnnMinCellsForTesting(0);
   (*replay)->SetAnnMinCellsForTesting(0);  // it may; Apply must not
+  // Until the index is built (off the lock, MapEngine) a new vehicle gets
+  // no cells, and Apply scans exactly.
+  bool wanted = false;
+  EXPECT_FALSE(state_->SearchGlobally(Frame("newcomer", 0), {seen_[0]}, &wanted)
+                   .has_value());
+  EXPECT_TRUE(wanted);
+  EXPECT_FALSE(network().ann_index_built());
+  state_->BuildGlobalIndexes();
   int relocalised = 0;
   for (int k = 0; k < kLooks; ++k) {
     SCOPED_TRACE(k);
