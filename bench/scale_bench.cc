@@ -69,6 +69,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -76,6 +77,7 @@
 #include <memory>
 #include <numeric>
 #include <random>
+#include <shared_mutex>
 #include <string>
 #include <thread>
 
@@ -930,6 +932,113 @@ void BM_TrainIndexUpkeep(benchmark::State& bench) {
 BENCHMARK(BM_TrainIndexUpkeep)
     ->ArgsProduct({{1000, 100000}, {0, 1}})
     ->Iterations(30)
+    ->Unit(benchmark::kMillisecond);
+
+// BM_IndexBuildWait/N/M (issue 16 item 2): the writer's wait while a
+// map's global index is built at N cells. A builder thread builds it while
+// the tracker's frames (as BM_TrackingIngest) are applied one after the
+// other under the writer lock of a std::shared_mutex, as MapEngine guards a
+// map. M = 0, before: the build under the reader lock (what the first
+// indexed search did, GrowingCellStructures::ann_index()): the writer's
+// first frame waits for all of it. M = 1, after: MapEngine::BuildIndex's
+// steps (MapState::StartGlobalIndexBuild under the reader lock, Run with no
+// lock, up to 8 catch-up rounds under the reader lock until at most 64
+// cells are left, FinishGlobalIndexBuild under the writer lock). Frames
+// are applied until the index is in. Counters: build_s (the builder's wall
+// time, copy to swap), max_wait_ms (the longest a frame waited for the
+// writer lock), max_apply_ms (the longest Apply, the lock held),
+// copy_ms and swap_ms (M = 1: the reader lock held for the copy, the
+// writer lock for the last catch-up and the swap), frames (applied during
+// the build), caught_up (cells caught up after the copy, in rounds and at
+// the swap).
+void BM_IndexBuildWait(benchmark::State& bench) {
+  const Fixture& f = MakeFixture(static_cast<int>(bench.range(0)));
+  const bool off_lock = bench.range(1) == 1;
+  auto state = engine::MapState::FromSnapshot(f.snapshot).value();
+  state->SetAnnMinCellsForTesting(0);
+  engine::FrameInput first = Frame("tracker", 0);
+  first.pose_prior = Stretch()[0];
+  if (!state->Apply(first, {f.perceptions[0]}, nullptr).ok()) std::abort();
+  for (auto _ : bench) {
+    std::shared_mutex mu;
+    std::atomic<bool> started{false}, done{false};
+    double build_s = 0.0, copy_s = 0.0, swap_s = 0.0;
+    int caught_up = 0;
+    std::thread builder([&] {
+      const auto t0 = std::chrono::steady_clock::now();
+      if (!off_lock) {
+        std::shared_lock lock(mu);
+        started = true;
+        state->sensor(Cam())->gcs.ann_index();
+      } else {
+        engine::MapState::GlobalIndexBuild build;
+        {
+          std::shared_lock lock(mu);
+          build = state->StartGlobalIndexBuild();
+          copy_s = std::chrono::duration<double>(
+                       std::chrono::steady_clock::now() - t0)
+                       .count();
+        }
+        started = true;
+        if (!build.Run(nullptr)) std::abort();
+        for (int round = 0; round < 8; ++round) {
+          int cells = 0;
+          std::vector<gcs::AnnChanges> changes;
+          {
+            std::shared_lock lock(mu);
+            changes = state->TakeGlobalIndexChanges(build, &cells);
+          }
+          build.CatchUp(changes);
+          caught_up += cells;
+          if (cells <= 64) break;
+        }
+        std::unique_lock lock(mu);
+        const auto s0 = std::chrono::steady_clock::now();
+        caught_up += state->sensor(Cam())->gcs.ann_changes_pending();
+        if (state->FinishGlobalIndexBuild(std::move(build)) != 1) std::abort();
+        swap_s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - s0)
+                .count();
+      }
+      build_s =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)
+              .count();
+      done = true;
+    });
+    while (!started) std::this_thread::yield();
+    double max_wait_s = 0.0, max_apply_s = 0.0;
+    int frames = 0;
+    while (!done) {
+      const auto t0 = std::chrono::steady_clock::now();
+      std::unique_lock lock(mu);
+      const auto t1 = std::chrono::steady_clock::now();
+      auto r = state->Apply(Frame("tracker", frames + 1),
+                            {f.perceptions[PoseOf(frames)]}, nullptr);
+      const auto t2 = std::chrono::steady_clock::now();
+      lock.unlock();
+      if (!r.ok()) std::abort();
+      max_wait_s =
+          std::max(max_wait_s, std::chrono::duration<double>(t1 - t0).count());
+      max_apply_s =
+          std::max(max_apply_s, std::chrono::duration<double>(t2 - t1).count());
+      ++frames;
+    }
+    builder.join();
+    if (!state->sensor(Cam())->gcs.ann_index_built()) std::abort();
+    bench.counters["build_s"] = build_s;
+    bench.counters["max_wait_ms"] = 1e3 * max_wait_s;
+    bench.counters["max_apply_ms"] = 1e3 * max_apply_s;
+    bench.counters["copy_ms"] = 1e3 * copy_s;
+    bench.counters["swap_ms"] = 1e3 * swap_s;
+    bench.counters["frames"] = frames;
+    bench.counters["caught_up"] = caught_up;
+  }
+  bench.counters["cells"] = f.cells;
+  bench.counters["nproc"] = std::thread::hardware_concurrency();
+}
+BENCHMARK(BM_IndexBuildWait)
+    ->ArgsProduct({{10000, 100000}, {0, 1}})
+    ->Iterations(1)
     ->Unit(benchmark::kMillisecond);
 
 BENCHMARK(BM_CheckpointExport)
