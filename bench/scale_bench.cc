@@ -781,6 +781,76 @@ BENCHMARK(BM_Relocalize)
     ->Iterations(kRelocFrames)
     ->Unit(benchmark::kMillisecond);
 
+// BM_RelocalizeTuning/N/E/S (issue 16's 50 ms target at 1M cells):
+// BM_Relocalize/N/1 (Localize through the map's hnswlib index) with the
+// index's search beam set to E (AnnOptions::ef_search, 48 by default; at
+// least the 8 candidates) and only every S-th descriptor of each frame
+// queried and placed (its offsets with it). The index is built once per
+// process (the fixture's, shared with BM_Relocalize/N/1) and retuned;
+// recall is against the exact scan on every descriptor (BM_Relocalize's
+// exact answers): the share of the frames it relocalises that this puts
+// within 0.5 m of the exact pose. CPU time is the benchmark thread's.
+void BM_RelocalizeTuning(benchmark::State& bench) {
+  const int cells = static_cast<int>(bench.range(0));
+  const int ef = static_cast<int>(bench.range(1));
+  const int stride = static_cast<int>(bench.range(2));
+  RelocFixture& r = MakeRelocFixture(cells);
+  const std::vector<engine::Perception>& frames =
+      RelocFrames(MakeFixture(cells));
+  r.map->set_ann_min_cells(0);
+  const gcs::GrowingCellStructures& map = *r.map;
+  const auto build_start = std::chrono::steady_clock::now();
+  map.ann_index();
+  const double build_s = std::chrono::duration<double>(
+                             std::chrono::steady_clock::now() - build_start)
+                             .count();
+  r.map->set_ann_ef_search(ef);
+  std::vector<DescriptorMatrix> queries;
+  std::vector<localization::OffsetMatrix> offsets;
+  for (const engine::Perception& p : frames) {
+    const int rows =
+        (static_cast<int>(p.features.descriptors.rows()) + stride - 1) / stride;
+    DescriptorMatrix q(rows, p.features.descriptors.cols());
+    localization::OffsetMatrix o(rows, 2);
+    for (int i = 0; i < rows; ++i) {
+      q.row(i) = p.features.descriptors.row(i * stride);
+      o.row(i) = p.offsets.row(i * stride);
+    }
+    queries.push_back(std::move(q));
+    offsets.push_back(std::move(o));
+  }
+  int frame = 0, exact_found = 0, agreed = 0, localized = 0;
+  int64_t queried = 0;
+  for (auto _ : bench) {
+    const size_t k = frame % frames.size();
+    auto fix = localization::Localize(map, queries[k], offsets[k], std::nullopt,
+                                      r.options, gcs::kAnyNode,
+                                      localization::GlobalSearch::kIndexed);
+    queried += queries[k].rows();
+    localized += fix.ok() ? 1 : 0;
+    if (const std::optional<Pose2d>& exact = r.exact[k]) {
+      ++exact_found;
+      if (fix.ok() &&
+          (fix->pose.translation() - exact->translation()).norm() <= 0.5) {
+        ++agreed;
+      }
+    }
+    ++frame;
+  }
+  r.map->set_ann_ef_search(gcs::AnnOptions().ef_search);
+  bench.counters["cells"] = map.size();
+  bench.counters["recall"] =
+      exact_found > 0 ? static_cast<double>(agreed) / exact_found : 0.0;
+  bench.counters["exact_found"] = exact_found;
+  bench.counters["localized"] = frame > 0 ? double(localized) / frame : 0.0;
+  bench.counters["descriptors"] = frame > 0 ? double(queried) / frame : 0;
+  bench.counters["build_s"] = build_s;  // 0 once built by an earlier run
+}
+BENCHMARK(BM_RelocalizeTuning)
+    ->ArgsProduct({{100000, 1000000}, {48, 32, 16}, {1, 2, 4}})
+    ->Iterations(kRelocFrames)
+    ->Unit(benchmark::kMillisecond);
+
 // Lost vehicles restored with the map at N cells (placed, kLost, 2 m off
 // the stretch, no odometry yet), one per relocalisation frame, and each
 // one's candidate pose after its frame (nullopt: not found) on the exact

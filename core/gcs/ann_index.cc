@@ -231,6 +231,11 @@ double AnnIndex::IndexedDistance2(NodeId id, const float* prototype) const {
   return SquaredDistance(impl_->Copy(it->second), prototype, dimension_);
 }
 
+void AnnIndex::set_ef_search(int ef) {
+  options_.ef_search = std::max(ef, options_.candidates);
+  if (impl_->hnsw) impl_->hnsw->setEf(options_.ef_search);
+}
+
 int AnnIndex::size() const { return impl_->live; }
 
 int AnnIndex::deleted() const {

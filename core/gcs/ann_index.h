@@ -105,6 +105,9 @@ class AnnIndex {
   // The squared drift past which Refresh re-indexes.
   double reindex_threshold2() const { return reindex_threshold2_; }
   const AnnOptions& options() const { return options_; }
+  // Sets options().ef_search (at least options().candidates) for the
+  // searches from now on: for benchmarks that tune it on a built index.
+  void set_ef_search(int ef);
   int64_t reindexed() const { return reindexed_; }  // Refresh calls that did
   // Rebuilds that dropped removed elements (Remove).
   int64_t compactions() const { return compactions_; }

@@ -108,6 +108,11 @@ bool GrowingCellStructures::ann_index_built() const {
   return ann_.index != nullptr;
 }
 
+void GrowingCellStructures::set_ann_ef_search(int ef) {
+  std::lock_guard<std::mutex> lock(*ann_.mu);
+  if (ann_.index) ann_.index->set_ef_search(ef);
+}
+
 namespace {
 // Tokens of builds off the lock, unique over every network of the process.
 std::atomic<uint64_t> next_ann_build{1};

@@ -209,6 +209,9 @@ class GrowingCellStructures {
   const AnnIndex& ann_index() const;
   // Whether it is built.
   bool ann_index_built() const;
+  // The built index's search beam (AnnIndex::set_ef_search); a no-op when
+  // it is not built. For benchmarks: only speed and recall depend on it.
+  void set_ann_ef_search(int ef);
 
   // Building the global index off the caller's lock, for a caller that
   // guards the network with a reader/writer lock (docs/ARCHITECTURE.md,
