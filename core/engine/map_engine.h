@@ -41,6 +41,13 @@ namespace topomap::engine {
 //    they wait at most for the one update in progress and its store write,
 //    never see half of an update, and never see a frame that is not
 //    durable.
+//  * A map's global index (docs/ARCHITECTURE.md, "Global search") is
+//    built on a thread of the map's own, started by the first search that
+//    needs it (Prepare of a new or lost vehicle's frame, Localize): its
+//    cells are copied under the shared lock, the build runs with no lock,
+//    and the index is caught up and swapped in under the map's lock,
+//    briefly. Meanwhile those searches are exact. DeleteMap, UnloadMap and
+//    the destructor stop it and wait for it to end.
 //  * Frames of one vehicle must arrive in (run, sequence) order; a
 //    vehicle's frames sent concurrently are applied in whatever order they
 //    take the lock, and an older one than the last applied is refused.
