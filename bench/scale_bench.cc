@@ -1107,7 +1107,7 @@ void BM_IndexBuildWait(benchmark::State& bench) {
   bench.counters["nproc"] = std::thread::hardware_concurrency();
 }
 BENCHMARK(BM_IndexBuildWait)
-    ->ArgsProduct({{10000, 100000}, {0, 1}})
+    ->ArgsProduct({{10000, 100000, 1000000}, {0, 1}})
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond);
 
