@@ -1018,7 +1018,9 @@ BENCHMARK(BM_TrainIndexUpkeep)
 // time, copy to swap), max_wait_ms (the longest a frame waited for the
 // writer lock), max_apply_ms (the longest Apply, the lock held),
 // copy_ms and swap_ms (M = 1: the reader lock held for the copy, the
-// writer lock for the last catch-up and the swap), frames (applied during
+// writer lock for the last catch-up and the swap; the writer starts after
+// the copy, so max_wait_ms leaves it out: in MapEngine a frame that arrives
+// during the copy waits up to copy_ms), frames (applied during
 // the build), caught_up (cells caught up after the copy, in rounds and at
 // the swap).
 void BM_IndexBuildWait(benchmark::State& bench) {
