@@ -69,6 +69,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -76,6 +77,7 @@
 #include <memory>
 #include <numeric>
 #include <random>
+#include <shared_mutex>
 #include <string>
 #include <thread>
 
@@ -794,6 +796,76 @@ BENCHMARK(BM_Relocalize)
     ->Iterations(kRelocFrames)
     ->Unit(benchmark::kMillisecond);
 
+// BM_RelocalizeTuning/N/E/S (issue 16's 50 ms target at 1M cells):
+// BM_Relocalize/N/1 (Localize through the map's hnswlib index) with the
+// index's search beam set to E (AnnOptions::ef_search, 48 by default; at
+// least the 8 candidates) and only every S-th descriptor of each frame
+// queried and placed (its offsets with it). The index is built once per
+// process (the fixture's, shared with BM_Relocalize/N/1) and retuned;
+// recall is against the exact scan on every descriptor (BM_Relocalize's
+// exact answers): the share of the frames it relocalises that this puts
+// within 0.5 m of the exact pose. CPU time is the benchmark thread's.
+void BM_RelocalizeTuning(benchmark::State& bench) {
+  const int cells = static_cast<int>(bench.range(0));
+  const int ef = static_cast<int>(bench.range(1));
+  const int stride = static_cast<int>(bench.range(2));
+  RelocFixture& r = MakeRelocFixture(cells);
+  const std::vector<engine::Perception>& frames =
+      RelocFrames(MakeFixture(cells));
+  r.map->set_ann_min_cells(0);
+  const gcs::GrowingCellStructures& map = *r.map;
+  const auto build_start = std::chrono::steady_clock::now();
+  map.ann_index();
+  const double build_s = std::chrono::duration<double>(
+                             std::chrono::steady_clock::now() - build_start)
+                             .count();
+  r.map->set_ann_ef_search(ef);
+  std::vector<DescriptorMatrix> queries;
+  std::vector<localization::OffsetMatrix> offsets;
+  for (const engine::Perception& p : frames) {
+    const int rows =
+        (static_cast<int>(p.features.descriptors.rows()) + stride - 1) / stride;
+    DescriptorMatrix q(rows, p.features.descriptors.cols());
+    localization::OffsetMatrix o(rows, 2);
+    for (int i = 0; i < rows; ++i) {
+      q.row(i) = p.features.descriptors.row(i * stride);
+      o.row(i) = p.offsets.row(i * stride);
+    }
+    queries.push_back(std::move(q));
+    offsets.push_back(std::move(o));
+  }
+  int frame = 0, exact_found = 0, agreed = 0, localized = 0;
+  int64_t queried = 0;
+  for (auto _ : bench) {
+    const size_t k = frame % frames.size();
+    auto fix = localization::Localize(map, queries[k], offsets[k], std::nullopt,
+                                      r.options, gcs::kAnyNode,
+                                      localization::GlobalSearch::kIndexed);
+    queried += queries[k].rows();
+    localized += fix.ok() ? 1 : 0;
+    if (const std::optional<Pose2d>& exact = r.exact[k]) {
+      ++exact_found;
+      if (fix.ok() &&
+          (fix->pose.translation() - exact->translation()).norm() <= 0.5) {
+        ++agreed;
+      }
+    }
+    ++frame;
+  }
+  r.map->set_ann_ef_search(gcs::AnnOptions().ef_search);
+  bench.counters["cells"] = map.size();
+  bench.counters["recall"] =
+      exact_found > 0 ? static_cast<double>(agreed) / exact_found : 0.0;
+  bench.counters["exact_found"] = exact_found;
+  bench.counters["localized"] = frame > 0 ? double(localized) / frame : 0.0;
+  bench.counters["descriptors"] = frame > 0 ? double(queried) / frame : 0;
+  bench.counters["build_s"] = build_s;  // 0 once built by an earlier run
+}
+BENCHMARK(BM_RelocalizeTuning)
+    ->ArgsProduct({{100000, 1000000}, {48, 32, 16}, {1, 2, 4}})
+    ->Iterations(kRelocFrames)
+    ->Unit(benchmark::kMillisecond);
+
 // Lost vehicles restored with the map at N cells (placed, kLost, 2 m off
 // the stretch, no odometry yet), one per relocalisation frame, and each
 // one's candidate pose after its frame (nullopt: not found) on the exact
@@ -945,6 +1017,115 @@ void BM_TrainIndexUpkeep(benchmark::State& bench) {
 BENCHMARK(BM_TrainIndexUpkeep)
     ->ArgsProduct({{1000, 100000}, {0, 1}})
     ->Iterations(30)
+    ->Unit(benchmark::kMillisecond);
+
+// BM_IndexBuildWait/N/M (issue 16 item 2): the writer's wait while a
+// map's global index is built at N cells. A builder thread builds it while
+// the tracker's frames (as BM_TrackingIngest) are applied one after the
+// other under the writer lock of a std::shared_mutex, as MapEngine guards a
+// map. M = 0, before: the build under the reader lock (what the first
+// indexed search did, GrowingCellStructures::ann_index()): the writer's
+// first frame waits for all of it. M = 1, after: MapEngine::BuildIndex's
+// steps (MapState::StartGlobalIndexBuild under the reader lock, Run with no
+// lock, up to 8 catch-up rounds under the reader lock until at most 64
+// cells are left, FinishGlobalIndexBuild under the writer lock). Frames
+// are applied until the index is in. Counters: build_s (the builder's wall
+// time, copy to swap), max_wait_ms (the longest a frame waited for the
+// writer lock), max_apply_ms (the longest Apply, the lock held),
+// copy_ms and swap_ms (M = 1: the reader lock held for the copy, the
+// writer lock for the last catch-up and the swap; the writer starts after
+// the copy, so max_wait_ms leaves it out: in MapEngine a frame that arrives
+// during the copy waits up to copy_ms), frames (applied during
+// the build), caught_up (cells caught up after the copy, in rounds and at
+// the swap).
+void BM_IndexBuildWait(benchmark::State& bench) {
+  const Fixture& f = MakeFixture(static_cast<int>(bench.range(0)));
+  const bool off_lock = bench.range(1) == 1;
+  auto state = engine::MapState::FromSnapshot(f.snapshot).value();
+  state->SetAnnMinCellsForTesting(0);
+  engine::FrameInput first = Frame("tracker", 0);
+  first.pose_prior = Stretch()[0];
+  if (!state->Apply(first, {f.perceptions[0]}, nullptr).ok()) std::abort();
+  for (auto _ : bench) {
+    std::shared_mutex mu;
+    std::atomic<bool> started{false}, done{false};
+    double build_s = 0.0, copy_s = 0.0, swap_s = 0.0;
+    int caught_up = 0;
+    std::thread builder([&] {
+      const auto t0 = std::chrono::steady_clock::now();
+      if (!off_lock) {
+        std::shared_lock lock(mu);
+        started = true;
+        state->sensor(Cam())->gcs.ann_index();
+      } else {
+        engine::MapState::GlobalIndexBuild build;
+        {
+          std::shared_lock lock(mu);
+          build = state->StartGlobalIndexBuild();
+          copy_s = std::chrono::duration<double>(
+                       std::chrono::steady_clock::now() - t0)
+                       .count();
+        }
+        started = true;
+        if (!build.Run(nullptr)) std::abort();
+        for (int round = 0; round < 8; ++round) {
+          int cells = 0;
+          std::vector<gcs::AnnChanges> changes;
+          {
+            std::shared_lock lock(mu);
+            changes = state->TakeGlobalIndexChanges(build, &cells);
+          }
+          build.CatchUp(changes);
+          caught_up += cells;
+          if (cells <= 64) break;
+        }
+        std::unique_lock lock(mu);
+        const auto s0 = std::chrono::steady_clock::now();
+        caught_up += state->sensor(Cam())->gcs.ann_changes_pending();
+        if (state->FinishGlobalIndexBuild(std::move(build)) != 1) std::abort();
+        swap_s =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - s0)
+                .count();
+      }
+      build_s =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)
+              .count();
+      done = true;
+    });
+    while (!started) std::this_thread::yield();
+    double max_wait_s = 0.0, max_apply_s = 0.0;
+    int frames = 0;
+    while (!done) {
+      const auto t0 = std::chrono::steady_clock::now();
+      std::unique_lock lock(mu);
+      const auto t1 = std::chrono::steady_clock::now();
+      auto r = state->Apply(Frame("tracker", frames + 1),
+                            {f.perceptions[PoseOf(frames)]}, nullptr);
+      const auto t2 = std::chrono::steady_clock::now();
+      lock.unlock();
+      if (!r.ok()) std::abort();
+      max_wait_s =
+          std::max(max_wait_s, std::chrono::duration<double>(t1 - t0).count());
+      max_apply_s =
+          std::max(max_apply_s, std::chrono::duration<double>(t2 - t1).count());
+      ++frames;
+    }
+    builder.join();
+    if (!state->sensor(Cam())->gcs.ann_index_built()) std::abort();
+    bench.counters["build_s"] = build_s;
+    bench.counters["max_wait_ms"] = 1e3 * max_wait_s;
+    bench.counters["max_apply_ms"] = 1e3 * max_apply_s;
+    bench.counters["copy_ms"] = 1e3 * copy_s;
+    bench.counters["swap_ms"] = 1e3 * swap_s;
+    bench.counters["frames"] = frames;
+    bench.counters["caught_up"] = caught_up;
+  }
+  bench.counters["cells"] = f.cells;
+  bench.counters["nproc"] = std::thread::hardware_concurrency();
+}
+BENCHMARK(BM_IndexBuildWait)
+    ->ArgsProduct({{10000, 100000, 1000000}, {0, 1}})
+    ->Iterations(1)
     ->Unit(benchmark::kMillisecond);
 
 BENCHMARK(BM_CheckpointExport)
