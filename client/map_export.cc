@@ -91,6 +91,9 @@ std::string MapGeoJson(const std::string& map_id, const MapGraph& graph) {
            {"vehicle_id", p.vehicle_id()},
            {"heading", p.pose().heading()},
            {"timestamp_us", p.timestamp_us()}}}});
+    if (p.has_position_sigma_m()) {
+      features.back()["properties"]["position_sigma_m"] = p.position_sigma_m();
+    }
   }
   for (const v1::PlaceEdgeMsg& e : graph.edges) {
     auto a = by_id.find(e.a()), b = by_id.find(e.b());

@@ -163,6 +163,7 @@ TEST(MapExportTest, GeoJsonPlacesAndEdges) {
     p.mutable_pose()->set_y(0.25);
     p.set_timestamp_us(1000 * i);
   }
+  g.places[1].set_position_sigma_m(0.25);
   v1::PlaceEdgeMsg& e = g.edges.emplace_back();
   e.set_a(1);
   e.set_b(2);
@@ -175,6 +176,9 @@ TEST(MapExportTest, GeoJsonPlacesAndEdges) {
   EXPECT_EQ(j["features"][0]["geometry"]["type"], "Point");
   EXPECT_EQ(j["features"][0]["geometry"]["coordinates"][0], 0.5);
   EXPECT_EQ(j["features"][1]["properties"]["timestamp_us"], 2000);
+  // A place's position bound where the server knows it.
+  EXPECT_FALSE(j["features"][0]["properties"].contains("position_sigma_m"));
+  EXPECT_EQ(j["features"][1]["properties"]["position_sigma_m"], 0.25);
   const auto& edge = j["features"][2];
   EXPECT_EQ(edge["geometry"]["type"], "LineString");
   EXPECT_EQ(edge["geometry"]["coordinates"][1][0], 1.0);

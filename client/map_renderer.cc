@@ -108,6 +108,7 @@ enum class Align { kLeft, kCentre, kRight };
 
 // The colours of each kind (BGR), shared by the drawing and the legend.
 const cv::Scalar kCellGrey(170, 170, 170);
+const cv::Scalar kBound(200, 160, 120);  // a place's position bound
 const cv::Scalar kDark(60, 60, 60);
 const cv::Scalar kRevisit(200, 0, 200);
 const cv::Scalar kLoop(0, 140, 255);
@@ -172,6 +173,13 @@ void DrawLegend(const MapGraph& g, const v1::PlanPathResponse* path,
   entry("place", [&](cv::Point2d a, cv::Point2d b) {
     out.Dot((a + b) / 2, 4, kDark, false);
   });
+  if (std::any_of(g.places.begin(), g.places.end(), [&](const auto& p) {
+        return p.position_sigma_m() * f.scale > 4;
+      })) {
+    entry("place position bound (1 sigma)", [&](cv::Point2d a, cv::Point2d b) {
+      out.Dot((a + b) / 2, 8, kBound, false);
+    });
+  }
   entry("odometry edge", line(kDark, 1));
   entry("revisit edge", line(kRevisit, 3));
   entry("loop constraint", line(kLoop, 3, true));
@@ -249,6 +257,11 @@ void Draw(const MapGraph& g, const v1::PlanPathResponse* path, const Frame& f,
     }
   }
   edges(/*odometry=*/false);
+  // Each place's position bound, where it is wider than the place's mark.
+  for (const auto& p : g.places) {
+    const double r = p.position_sigma_m() * f.scale;
+    if (r > 4) out.Dot(place_at[p.place_id()], r, kBound, false);
+  }
   for (const auto& [id, p] : place_at) out.Dot(p, 4, kDark, false);
   for (size_t i = 0; i < g.vehicles.size(); ++i) {
     const auto& v = g.vehicles[i].vehicle();

@@ -109,6 +109,38 @@ TEST(MapRendererTest, HighlightsThePath) {
   EXPECT_NE(svg->find(">planned path</text>"), std::string::npos);
 }
 
+// A place whose position bound is wider than its mark gets a ring of that
+// radius, and the legend says what it is; narrow bounds draw nothing.
+TEST(MapRendererTest, DrawsWidePlaceBoundsAsRings) {
+  RenderOptions o;
+  o.size_px = 600;
+  MapGraph g = TwoVehicleGraph();
+  auto plain = MapRenderer(o).RenderSvg(g, nullptr);
+  ASSERT_TRUE(plain.ok());
+  EXPECT_EQ(plain->find("position bound"), std::string::npos);
+  g.places[0].set_position_sigma_m(0.0);   // a root: nothing
+  g.places[1].set_position_sigma_m(0.01);  // 1.3 px: under the mark
+  g.places[2].set_position_sigma_m(0.5);   // 65 px at 130 px a metre
+  auto svg = MapRenderer(o).RenderSvg(g, nullptr);
+  ASSERT_TRUE(svg.ok());
+  EXPECT_NE(svg->find(">place position bound (1 sigma)<"), std::string::npos);
+  // Place 3 at (2, 1) m: pixel (40 + 260, 40 + 130) in the axes' box.
+  EXPECT_NE(
+      svg->find(absl::StrCat("<circle cx=\"", MapRenderer::kLeftBandPx + 300,
+                             ".0\" cy=\"", MapRenderer::kTopBandPx + 170,
+                             ".0\" r=\"65.0\" fill=\"none\" "
+                             "stroke=\"#78a0c8\"/>")),
+      std::string::npos)
+      << *svg;
+  // One ring on the map and one in the legend.
+  size_t rings = 0;
+  for (size_t at = svg->find("stroke=\"#78a0c8\""); at != std::string::npos;
+       at = svg->find("stroke=\"#78a0c8\"", at + 1)) {
+    ++rings;
+  }
+  EXPECT_EQ(rings, 2u);
+}
+
 TEST(MapRendererTest, TitleLegendAndAxesInMetres) {
   RenderOptions o;
   o.size_px = 600;

@@ -20,7 +20,11 @@ void CopyGraph(const engine::MapState& state, bool trajectories,
   const map::PlaceGraph& g = state.places();
   out->places.resize(g.size());
   for (int slot = 0; slot < g.size(); ++slot) {
-    PlaceToProto(*g.place(g.IdAt(slot)), &out->places[slot]);
+    const PlaceId id = g.IdAt(slot);
+    PlaceToProto(*g.place(id), &out->places[slot]);
+    if (std::optional<double> sigma = state.loops().PositionSigma(id)) {
+      out->places[slot].set_position_sigma_m(*sigma);
+    }
   }
   std::sort(
       out->places.begin(), out->places.end(),

@@ -5,9 +5,11 @@
 // says so (IngestResult.map_optimized).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <opencv2/core.hpp>
 #include <random>
+#include <vector>
 
 #include "core/testing/image_encoding.h"
 #include "core/testing/trajectories.h"
@@ -102,6 +104,31 @@ TEST(LoopClosureTest, DescribeMapCountsTheOptimisationsOfARunWithARevisit) {
   EXPECT_GT(after.last_frame(), 0);
   EXPECT_LT(after.last_frame(), seq);
   EXPECT_GT(after.solve_seconds(), 0.0);
+
+  // GetMapGraph gives each place its position bound: 0 at the pose prior's
+  // place, grown by odometry elsewhere.
+  auto inspect = v1::InspectionService::NewStub((*s)->channel());
+  v1::GetMapGraphRequest g;
+  g.set_map_id("loop");
+  auto context = Ctx();
+  auto reader = inspect->GetMapGraph(context.get(), g);
+  std::vector<v1::PlaceMsg> places;
+  v1::MapGraphPage page;
+  while (reader->Read(&page)) {
+    for (const v1::PlaceMsg& p : page.places()) places.push_back(p);
+  }
+  const grpc::Status read = reader->Finish();
+  ASSERT_TRUE(read.ok()) << read.error_message();
+  ASSERT_GE(static_cast<int64_t>(places.size()), after.places_optimized());
+  double largest = 0.0;
+  for (const v1::PlaceMsg& p : places) {
+    ASSERT_TRUE(p.has_position_sigma_m()) << "place " << p.place_id();
+    EXPECT_TRUE(std::isfinite(p.position_sigma_m()));
+    EXPECT_GE(p.position_sigma_m(), 0.0);
+    largest = std::max(largest, p.position_sigma_m());
+  }
+  EXPECT_EQ(places.front().position_sigma_m(), 0.0);  // the prior's place
+  EXPECT_GT(largest, 0.0);
 }
 
 }  // namespace
