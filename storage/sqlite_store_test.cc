@@ -427,6 +427,15 @@ TEST_P(MapStoreTest, DeltaAfterAWholeMapMoveWritesPositionChunksBitForBit) {
   cam.next_id = cam.nodes.back().id.value() + 1;
   ASSERT_TRUE(store->WriteCheckpoint(snap, *log_id).ok());
   EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_positions"), 0);
+  // What a fresh store reads back is `snap`, bit for bit.
+  auto expect_read_back = [&](const char* when) {
+    SCOPED_TRACE(when);
+    auto fresh = Open();
+    absl::StatusOr<engine::StoredMap> m = fresh->LoadMap(kMap);
+    ASSERT_TRUE(m.ok()) << m.status();
+    ASSERT_TRUE(m->checkpoint.has_value());
+    ExpectSameSnapshot(snap, *m->checkpoint);
+  };
 
   // Every cell moved, to values with odd bits.
   const engine::MapDelta all_moved =
@@ -452,14 +461,7 @@ TEST_P(MapStoreTest, DeltaAfterAWholeMapMoveWritesPositionChunksBitForBit) {
   EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_nodes WHERE sensor = 'cam' "
                      "AND id = 6 AND x = 0.6000000000000001"),
             1);
-  {
-    auto fresh = Open();
-    absl::StatusOr<engine::StoredMap> m = fresh->LoadMap(kMap);
-    ASSERT_TRUE(m.ok()) << m.status();
-    ASSERT_TRUE(m->checkpoint.has_value());
-    SCOPED_TRACE("after every cell moved");
-    ExpectSameSnapshot(snap, *m->checkpoint);
-  }
+  expect_read_back("after every cell moved");
 
   // Then: cell 2 retrained (a changed cell with an entry in its chunk),
   // cell 5 and every cell of chunk 1 removed, the cells of chunk 2 moved
@@ -519,22 +521,12 @@ TEST_P(MapStoreTest, DeltaAfterAWholeMapMoveWritesPositionChunksBitForBit) {
                      "'cam' AND chunk IN (0, 2)"),
             2);
   EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_positions"), 3);
-  {
-    auto fresh = Open();
-    absl::StatusOr<engine::StoredMap> m = fresh->LoadMap(kMap);
-    ASSERT_TRUE(m.ok()) << m.status();
-    SCOPED_TRACE("after changes, removals and moves");
-    ExpectSameSnapshot(snap, *m->checkpoint);
-  }
+  expect_read_back("after changes, removals and moves");
 
   // A full checkpoint writes the positions into the rows again.
   ASSERT_TRUE(store->WriteCheckpoint(snap, *log_id).ok());
   EXPECT_EQ(QueryInt("SELECT count(*) FROM gcs_positions"), 0);
-  auto fresh = Open();
-  absl::StatusOr<engine::StoredMap> m = fresh->LoadMap(kMap);
-  ASSERT_TRUE(m.ok()) << m.status();
-  SCOPED_TRACE("after a full checkpoint");
-  ExpectSameSnapshot(snap, *m->checkpoint);
+  expect_read_back("after a full checkpoint");
 }
 
 // A chunk naming a cell that has no row is damage.
