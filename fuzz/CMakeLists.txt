@@ -10,8 +10,9 @@
 #                            the engine's answers back to responses
 #   blob_codec_fuzzer        storage/ decoders of checkpoint and frame-log
 #                            cells: blob_codec (arrays, frame features,
-#                            textures, payloads), options_codec (map
-#                            options, sensor configs), re-encoded
+#                            textures, payloads, position chunks),
+#                            options_codec (map options, sensor
+#                            configs), re-encoded
 #   stored_map_fuzzer        a stored map with one cell of one row changed,
 #                            loaded by MapEngine::Open over SqliteStore
 #

@@ -1,10 +1,11 @@
 // storage/'s decoders of what a checkpoint and the frame log hold, over any
 // bytes (what a damaged or hostile database file hands back): the
-// blob_codec arrays, frame features, place-view textures and frame
-// payloads, and options_codec's map options and sensor configs. Each gives
-// a status or a value, never crashes or allocates past what the blob could
-// hold; what decodes encodes back to the same bytes where the format is
-// canonical, and decodes again otherwise.
+// blob_codec arrays, frame features, place-view textures, frame payloads
+// and cell-position chunks, and options_codec's map options and sensor
+// configs. Each gives a status or a value, never crashes or allocates past
+// what the blob could hold; what decodes encodes back to the same bytes
+// where the format is canonical, and decodes again otherwise.
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
@@ -35,7 +36,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   namespace storage = topomap::storage;
   if (size < 1) return 0;
   const absl::Span<const uint8_t> blob(data + 1, size - 1);
-  switch (data[0] % 10) {
+  // 0-249 pick the first ten decoders as they always did (the corpus
+  // keeps its meaning); 250-255 the position chunks.
+  switch (data[0] < 250 ? data[0] % 10 : 10) {
     case 0:
       ExpectRoundTrip(storage::DecodeFloats(blob), blob,
                       [](const auto& v) { return storage::EncodeFloats(v); });
@@ -87,6 +90,17 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
         auto back = storage::DecodeMapOptions(again);
         if (!back.ok() || storage::EncodeMapOptions(*back) != again) {
           std::abort();  // the encoded form is canonical
+        }
+      }
+      break;
+    }
+    case 10: {  // gcs_positions.data: canonical, every bit copied
+      auto chunk = storage::DecodePositionChunk(blob);
+      if (chunk.ok()) {
+        const storage::Blob again = storage::EncodePositionChunk(*chunk);
+        if (again.size() != blob.size() ||
+            !std::equal(again.begin(), again.end(), blob.begin())) {
+          std::abort();
         }
       }
       break;
