@@ -313,18 +313,18 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
   Slot* const slot = prepared.slot_.get();
   const FrameInput& frame = prepared.frame_;
   const std::vector<Perception>& perceptions = prepared.perceptions_;
-  // A loop closure's solve moves the map under a hold of the lock of its
-  // own: readers and the other vehicles wait for the move or for this
-  // frame, never for both.
-  {
-    std::unique_lock lock(slot->mu);
-    if (slot->state != nullptr && !slot->store_failed && !slot->diverged &&
-        slot->state->LoopClosureDue()) {
-      slot->state->CloseLoopsBeforeFrame();
-    }
-  }
   std::unique_lock lock(slot->mu);
   if (slot->state == nullptr) return NoMap(frame.map);
+  // A loop closure's solve moves the map under a hold of the lock of its
+  // own: readers and the other vehicles wait for the move or for this
+  // frame, never for both. Only the frame that finds a solve due takes the
+  // lock twice.
+  if (!slot->store_failed && !slot->diverged && slot->state->LoopClosureDue()) {
+    slot->state->CloseLoopsBeforeFrame();
+    lock.unlock();
+    lock.lock();
+    if (slot->state == nullptr) return NoMap(frame.map);
+  }
   // Frames applied after a failed write are gone from the store: back to
   // what it holds before anything else.
   if (slot->store_failed) SettleLocked(*slot);
