@@ -172,6 +172,8 @@ grpc::Status InspectionService::WatchMap(
         case WatchHub::Watcher::Next::kOverflow:
           return absl::ResourceExhaustedError(
               "watcher fell too far behind; re-read the graph and watch again");
+        case WatchHub::Watcher::Next::kMoved:
+          return absl::UnavailableError(watcher->moved_reason());
       }
     }
   };

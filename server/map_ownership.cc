@@ -200,6 +200,7 @@ void MapOwnership::DropLocked(const MapId& map, Entry& entry, bool release,
   if (release) (void)leases_->ReleaseLease(map);
   logger_->info("map {} no longer served by replica {}: {}",
                 LogSafe(map.value()), LogSafe(options_.replica_id), why);
+  if (options_.on_dropped) options_.on_dropped(map, why);
 }
 
 absl::Status MapOwnership::Explain(const MapId& map, absl::Status status) {
@@ -261,6 +262,8 @@ void MapOwnership::RenewOnce() {
     std::lock_guard lock(mu_);
     for (const auto& [id, entry] : entries_) {
       if (!entry->served) continue;
+      // A watched map is in use now.
+      if (options_.in_use && options_.in_use(id)) entry->last_use = now;
       (now - entry->last_use >= idle ? release : renew).emplace_back(id, entry);
     }
   }

@@ -34,6 +34,14 @@ struct MapOwnershipOptions {
   // (--lease-idle-seconds), so that the replica the front door routes it
   // to now (a replica back after a failover) can take it; > 0.
   absl::Duration idle_release = absl::Seconds(30);
+  // Optional. A map for which `in_use` is true is never idle (the server:
+  // it has watchers, whose stream named it once, at its start).
+  std::function<bool(const MapId&)> in_use;
+  // Optional. Called when a map stops being served here while it still
+  // exists (its lease was lost or released), with why; not after
+  // Deleted. Called with the map's own lock held (serialised with its
+  // Serve) but no other, so it must not call back into MapOwnership.
+  std::function<void(const MapId&, const std::string& why)> on_dropped;
 
   // InvalidArgument naming the first bad field.
   absl::Status Validate() const;
@@ -52,7 +60,10 @@ struct MapOwnershipOptions {
 //    the map is unloaded at once: nothing is served from it any more, and
 //    its writes are refused by the store's fencing anyway (a write of a
 //    replica that lost the lease is FailedPrecondition, nothing stored).
-//    A map idle for idle_release is unloaded and its lease released.
+//    A map idle for idle_release is unloaded and its lease released (a
+//    watched map is not idle: in_use). Either way the map's watchers are
+//    told (on_dropped): the map still exists, served elsewhere or nowhere
+//    until the next call names it.
 //  * Explain(map, status) turns what a call on a map that moved away gets
 //    (NotFound from the engine after the unload, FailedPrecondition from a
 //    fenced write) into Unavailable, so clients retry instead of giving up.

@@ -6,8 +6,12 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <functional>
+#include <mutex>
 #include <random>
 #include <thread>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "spdlog/sinks/null_sink.h"
@@ -43,7 +47,8 @@ class MapOwnershipTest : public ::testing::Test {
   // `idle`: the idle release; the ttl is long unless a test expires a
   // lease by SQL.
   Replica Start(const std::string& name, absl::Duration idle = absl::Hours(1),
-                absl::Duration renew = absl::Milliseconds(50)) {
+                absl::Duration renew = absl::Milliseconds(50),
+                std::function<void(MapOwnershipOptions&)> hooks = nullptr) {
     Replica r;
     auto store = storage::PostgresStore::Open(
         {.uri = uri_, .lease_owner = MapOwnership::LeaseOwnerName(name)});
@@ -56,6 +61,7 @@ class MapOwnershipTest : public ::testing::Test {
     o.lease_ttl = absl::Minutes(10);
     o.renew_interval = renew;
     o.idle_release = idle;
+    if (hooks) hooks(o);
     EXPECT_TRUE(o.Validate().ok());
     r.ownership = std::make_unique<MapOwnership>(
         r.store.get(), r.store.get(), r.engine.get(), o,
@@ -240,6 +246,55 @@ TEST_F(MapOwnershipTest, AnIdleMapIsReleased) {
   absl::StatusOr<engine::MapInfo> info = b.engine->Describe(kMap);
   ASSERT_TRUE(info.ok()) << info.status();
   EXPECT_EQ(info->frames, 1);
+}
+
+// Issue 18: a watched map is in use, so it is not released when idle;
+// once nobody watches it, it is, and the watchers' hook hears why; a lost
+// lease is reported the same way.
+TEST_F(MapOwnershipTest, AWatchedMapStaysAndADroppedOneIsReported) {
+  std::atomic<bool> watched{true};
+  std::mutex mu;
+  std::vector<std::string> dropped;  // guarded by mu
+  auto hooks = [&](MapOwnershipOptions& o) {
+    o.in_use = [&](const MapId& map) { return map == kMap && watched.load(); };
+    o.on_dropped = [&](const MapId& map, const std::string& why) {
+      std::lock_guard lock(mu);
+      dropped.push_back(absl::StrCat(map.value(), ": ", why));
+    };
+  };
+  auto reports = [&] {
+    std::lock_guard lock(mu);
+    return dropped;
+  };
+  Replica a =
+      Start("a", absl::Milliseconds(100), absl::Milliseconds(20), hooks);
+  ASSERT_TRUE(Create(a).ok());
+  ASSERT_TRUE(Ingest(a, Frame(0)).ok());
+  // Twenty idle periods with a watcher: still served, nothing reported.
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  EXPECT_EQ(a.ownership->Served(), std::vector<MapId>{kMap});
+  EXPECT_TRUE(reports().empty());
+  // Nobody watches: released as idle, and said so.
+  watched = false;
+  ASSERT_TRUE(Eventually([&] { return a.ownership->Served().empty(); }));
+  ASSERT_TRUE(Eventually([&] { return !reports().empty(); }));
+  EXPECT_EQ(reports(), std::vector<std::string>{"reef: idle"});
+
+  // Served again, watched, and its lease taken by B: reported with the
+  // renewal's failure.
+  watched = true;
+  Replica b = Start("b");
+  ASSERT_TRUE(Ingest(a, Frame(1)).ok());
+  ASSERT_TRUE(Eventually([&] {
+    Expire();
+    return b.ownership->Serve(kMap).ok();
+  }));
+  ASSERT_TRUE(Eventually([&] { return reports().size() == 2; }));
+  EXPECT_THAT(reports()[1], HasSubstr("reef: the lease did not renew"));
+  // Deleting a map is not a drop: the watchers get the deletion instead.
+  ASSERT_TRUE(b.engine->DeleteMap(kMap).ok());
+  b.ownership->Deleted(kMap);
+  EXPECT_EQ(reports().size(), 2u);
 }
 
 }  // namespace

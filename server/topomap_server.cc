@@ -183,6 +183,16 @@ absl::Status TopomapServer::Init() {
     owned.lease_ttl = absl::Seconds(options_.lease_ttl_seconds);
     owned.renew_interval = owned.lease_ttl / 3;
     owned.idle_release = absl::Seconds(options_.lease_idle_seconds);
+    // Watchers keep their map here, and are told when it leaves.
+    owned.in_use = [hub](const MapId& map) { return hub->HasWatchers(map); };
+    owned.on_dropped = [hub, replica = options_.replica_id](
+                           const MapId& map, const std::string& why) {
+      hub->EndMap(map, absl::StrCat("map ", map.value(),
+                                    " is no longer served by replica ", replica,
+                                    " (", why,
+                                    "); watch again to reach the replica "
+                                    "that serves it now"));
+    };
     TOPOMAP_RETURN_IF_ERROR(owned.Validate());
     ownership_ = std::make_unique<MapOwnership>(leases_, store_.get(),
                                                 engine_.get(), owned, logger_);

@@ -5,8 +5,9 @@ namespace topomap::server {
 WatchHub::Watcher::Next WatchHub::Watcher::Wait(
     std::chrono::milliseconds timeout, v1::MapChange* out) {
   std::unique_lock lock(mu);
-  cv.wait_for(lock, timeout,
-              [&] { return !queue.empty() || closed || overflow || gap; });
+  cv.wait_for(lock, timeout, [&] {
+    return !queue.empty() || closed || overflow || gap || moved.has_value();
+  });
   if (overflow) return Next::kOverflow;
   if (gap) {
     gap = false;
@@ -22,7 +23,13 @@ WatchHub::Watcher::Next WatchHub::Watcher::Wait(
     bytes = bytes > size ? bytes - size : 0;
     return Next::kChange;
   }
+  if (moved) return Next::kMoved;
   return closed ? Next::kClosed : Next::kTimeout;
+}
+
+std::string WatchHub::Watcher::moved_reason() const {
+  std::lock_guard lock(mu);
+  return moved.value_or("");
 }
 
 std::shared_ptr<WatchHub::Watcher> WatchHub::Subscribe(const MapId& map,
@@ -117,6 +124,18 @@ void WatchHub::CloseMap(const MapId& map) {
     // last thing the watcher will receive.
     w->queue.push_back(gone);
     w->closed = true;
+    w->cv.notify_one();
+  }
+  watchers_.erase(it);
+}
+
+void WatchHub::EndMap(const MapId& map, const std::string& reason) {
+  std::lock_guard lock(mu_);
+  auto it = watchers_.find(map);
+  if (it == watchers_.end()) return;
+  for (const auto& w : it->second) {
+    std::lock_guard wl(w->mu);
+    w->moved = reason;
     w->cv.notify_one();
   }
   watchers_.erase(it);

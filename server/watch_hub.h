@@ -9,7 +9,9 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <set>
+#include <string>
 
 #include "core/common/ids.h"
 #include "topomap/v1/topomap.pb.h"
@@ -40,17 +42,21 @@ class WatchHub {
  public:
   class Watcher {
    public:
-    enum class Next { kChange, kTimeout, kClosed, kOverflow };
+    enum class Next { kChange, kTimeout, kClosed, kOverflow, kMoved };
     // Waits up to `timeout` for the next change (moved into *out; a gap
     // marker is a kChange too). kClosed once the map was deleted (after
     // its map_deleted change was delivered) or the hub shut down;
     // kOverflow, for good, once a watcher without resync_on_gap fell
-    // behind.
+    // behind; kMoved, for good, once the map stopped being served here
+    // (EndMap; after the changes queued before it), with the reason in
+    // moved_reason().
     Next Wait(std::chrono::milliseconds timeout, v1::MapChange* out);
+    // Why the map stopped being served here, once Wait said kMoved.
+    std::string moved_reason() const;
 
    private:
     friend class WatchHub;
-    std::mutex mu;
+    mutable std::mutex mu;
     std::condition_variable cv;
     std::deque<v1::MapChange> queue;
     size_t bytes = 0;  // serialized size of what `queue` holds
@@ -59,6 +65,7 @@ class WatchHub {
     bool closed = false;
     bool overflow = false;  // without resync_on_gap: the stream must end
     bool gap = false;       // with it: the marker is due before `queue`
+    std::optional<std::string> moved;  // EndMap's reason
   };
 
   // `max_queue`: changes buffered per watcher before it overflows (> 0);
@@ -87,6 +94,11 @@ class WatchHub {
   void Publish(const MapId& map, const v1::MapChange& change);
   // Delivers a map_deleted change and closes the map's watchers.
   void CloseMap(const MapId& map);
+  // Ends the map's watchers, after what they have queued, with `reason`:
+  // the map is no longer served here (a replica lost its lease or
+  // released it), though it still exists; their streams end UNAVAILABLE
+  // so that clients watch again where it is served now.
+  void EndMap(const MapId& map, const std::string& reason);
   // Closes every watcher, now and later (server shutting down).
   void Shutdown();
 

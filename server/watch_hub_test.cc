@@ -35,6 +35,30 @@ TEST(WatchHubTest, DeliversInOrderToEveryWatcherOfTheMap) {
   EXPECT_EQ(other->Wait(kShort, &c), Next::kTimeout);
 }
 
+// Issue 18: a replica that stops serving a map ends its watchers, after
+// what they have queued, with the reason; the map's later watchers, and
+// other maps', are not affected.
+TEST(WatchHubTest, EndMapDeliversWhatIsQueuedThenSaysWhy) {
+  WatchHub hub(16);
+  auto w = hub.Subscribe(MapId("m"));
+  auto other = hub.Subscribe(MapId("n"));
+  hub.Publish(MapId("m"), Change(7));
+  hub.EndMap(MapId("m"), "lease lost");
+  v1::MapChange c;
+  ASSERT_EQ(w->Wait(kShort, &c), Next::kChange);
+  EXPECT_EQ(c.sequence(), 7);
+  EXPECT_EQ(w->Wait(kShort, &c), Next::kMoved);
+  EXPECT_EQ(w->moved_reason(), "lease lost");
+  EXPECT_FALSE(hub.HasWatchers(MapId("m")));
+  EXPECT_EQ(other->Wait(kShort, &c), Next::kTimeout);
+  // A watcher that comes after (the map served here again) is a new one.
+  auto again = hub.Subscribe(MapId("m"));
+  hub.Publish(MapId("m"), Change(8));
+  ASSERT_EQ(again->Wait(kShort, &c), Next::kChange);
+  EXPECT_EQ(c.sequence(), 8);
+  hub.Unsubscribe(MapId("m"), w);  // after EndMap: harmless
+}
+
 TEST(WatchHubTest, OverflowIsReportedNotDropped) {
   WatchHub hub(2);
   auto w = hub.Subscribe(MapId("m"));

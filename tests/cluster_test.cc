@@ -414,5 +414,82 @@ TEST(ClusterTest, TheClientLibraryRoutesEveryCallOfAMapToOneReplica) {
                                   << log;
 }
 
+// A WatchMap stream holds its map on its replica (a watched map is not
+// idle), and when the replica loses the map's lease anyway it is told so:
+// the stream ends UNAVAILABLE naming the replica, where it used to get
+// no more changes and no word.
+TEST(ClusterTest, AWatcherKeepsItsMapAndIsToldWhenItsReplicaLosesIt) {
+  storage::testing::PgTestServer* pg = storage::testing::PgTestServer::Shared();
+  ASSERT_NE(pg, nullptr);
+  absl::StatusOr<std::string> uri = pg->CreateDatabase();
+  ASSERT_TRUE(uri.ok()) << uri.status();
+  const int p0 = FreePort(), p1 = FreePort();
+  auto r0 = StartReplica(*uri, 0, p0);
+  ASSERT_TRUE(r0.ok()) << r0.status();
+  auto r1 = StartReplica(*uri, 1, p1);
+  ASSERT_TRUE(r1.ok()) << r1.status();
+  const std::string map = "watched";
+  auto maps = v1::MapService::NewStub((*r0)->channel());
+  v1::CreateMapResponse created;
+  ASSERT_TRUE(
+      maps->CreateMap(MapCtx(map).get(), TestScene::NewMap(map), &created)
+          .ok());
+  auto mapping = v1::MappingService::NewStub((*r0)->channel());
+  std::mt19937 rng(4);
+  auto ingest = [&](int64_t seq) {
+    v1::IngestFrameResponse result;
+    return mapping->IngestFrame(
+        MapCtx(map).get(),
+        TestScene::SonarFrame(map, "auv", seq,
+                              Pose2d{1.0 + 0.01 * seq, 1.0, 0.0}, rng),
+        &result);
+  };
+  ASSERT_TRUE(ingest(0).ok());
+
+  auto inspect = v1::InspectionService::NewStub((*r0)->channel());
+  v1::WatchMapRequest w;
+  w.set_map_id(map);
+  auto watch_ctx = MapCtx(map, 120);
+  auto watcher = inspect->WatchMap(watch_ctx.get(), w);
+  watcher->WaitForInitialMetadata();
+  // Three idle periods (kLeaseIdle) with only the watcher on the map: r0
+  // still serves it, so the watcher gets the next frame's change.
+  std::this_thread::sleep_for(std::chrono::seconds(6));
+  ASSERT_TRUE(ingest(1).ok());
+  v1::MapChange change;
+  ASSERT_TRUE(watcher->Read(&change));
+  EXPECT_EQ(change.sequence(), 1);
+
+  // r1 takes the lease (expired by SQL, as a stalled r0 would leave it):
+  // r0's next renewal fails, it unloads the map and ends the watcher.
+  auto db = storage::PgDatabase::Open(*uri);
+  ASSERT_TRUE(db.ok()) << db.status();
+  auto describe = v1::MapService::NewStub((*r1)->channel());
+  bool taken = false;
+  for (int attempt = 0; attempt < 200 && !taken; ++attempt) {
+    ASSERT_TRUE((*db)
+                    ->Exec("UPDATE map_leases SET expires_at = now() - "
+                           "interval '1 second'")
+                    .ok());
+    v1::DescribeMapRequest d;
+    d.set_map_id(map);
+    v1::MapDescription info;
+    taken = describe->DescribeMap(MapCtx(map).get(), d, &info).ok();
+    if (!taken) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_TRUE(taken);
+  while (watcher->Read(&change)) {
+  }
+  const grpc::Status ended = watcher->Finish();
+  EXPECT_EQ(ended.error_code(), grpc::StatusCode::UNAVAILABLE)
+      << ended.error_message();
+  EXPECT_NE(ended.error_message().find("no longer served by replica r0"),
+            std::string::npos)
+      << ended.error_message();
+  EXPECT_NE(ended.error_message().find("watch again"), std::string::npos);
+  EXPECT_EQ((*r0)->Stop(), 0) << (*r0)->Log();
+  EXPECT_EQ((*r1)->Stop(), 0) << (*r1)->Log();
+}
+
 }  // namespace
 }  // namespace topomap::tests
