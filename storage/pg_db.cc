@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "core/common/status_macros.h"
 
 namespace topomap::storage {
 
@@ -67,6 +68,14 @@ absl::Status PgStatus(const std::exception& e, absl::string_view context) {
     if (state == "XX001" || state == "XX002") return absl::DataLossError(msg);
   }
   return absl::InternalError(msg);
+}
+
+// The session is gone: the connection broke, or the server ended it
+// (57P01 admin shutdown, 57P02 crash shutdown, 57P03 cannot connect now).
+bool SessionLost(const std::exception& e) {
+  if (dynamic_cast<const pqxx::broken_connection*>(&e) != nullptr) return true;
+  const auto* sql = dynamic_cast<const pqxx::sql_error*>(&e);
+  return sql != nullptr && absl::StartsWith(sql->sqlstate(), "57P");
 }
 
 std::string TranslateSql(absl::string_view sql) {
@@ -287,9 +296,34 @@ absl::StatusOr<std::unique_ptr<PgDatabase>> PgDatabase::Open(
   }
 }
 
+absl::Status PgDatabase::Failed(const std::exception& e,
+                                absl::string_view context) {
+  if (SessionLost(e)) broken_ = true;
+  return PgStatus(e, context);
+}
+
+absl::Status PgDatabase::ReconnectIfBroken() {
+  if (!broken_ || txn_ != nullptr) return absl::OkStatus();
+  try {
+    auto conn = std::make_unique<PgConnection>(uri_);
+    for (const auto& [sql, statement] : cache_) {
+      conn->c.prepare(statement->name_, statement->sql_);
+    }
+    conn_ = std::move(conn);
+    broken_ = false;
+    return absl::OkStatus();
+  } catch (const std::exception& e) {
+    // Not the connection string: it may hold a password.
+    return absl::UnavailableError(
+        absl::StrCat("reconnecting to PostgreSQL: ",
+                     absl::StripTrailingAsciiWhitespace(e.what())));
+  }
+}
+
 absl::StatusOr<pqxx::result> PgDatabase::Execute(
     const std::string& name, const std::string& sql,
     const std::vector<std::optional<std::string>>* params) {
+  TOPOMAP_RETURN_IF_ERROR(ReconnectIfBroken());
   try {
     auto run = [&](pqxx::transaction_base& t) -> pqxx::result {
       if (name.empty()) return t.exec(sql);
@@ -304,7 +338,7 @@ absl::StatusOr<pqxx::result> PgDatabase::Execute(
     pqxx::nontransaction t(conn_->c);
     return run(t);
   } catch (const std::exception& e) {
-    return PgStatus(e, sql);
+    return Failed(e, sql);
   }
 }
 
@@ -315,12 +349,13 @@ absl::Status PgDatabase::Exec(absl::string_view sql) {
 absl::StatusOr<PgScopedStatement> PgDatabase::Cached(absl::string_view sql) {
   auto it = cache_.find(sql);
   if (it == cache_.end()) {
+    TOPOMAP_RETURN_IF_ERROR(ReconnectIfBroken());
     const std::string name = absl::StrCat("s", cache_.size() + 1);
     const std::string translated = TranslateSql(sql);
     try {
       conn_->c.prepare(name, translated);
     } catch (const std::exception& e) {
-      return PgStatus(e, translated);
+      return Failed(e, translated);
     }
     it = cache_
              .emplace(std::string(sql),
@@ -344,29 +379,40 @@ absl::StatusOr<int64_t> PgDatabase::LastInsertRowId() {
 
 // ------------------------------------------------------------ PgTransaction
 
-absl::StatusOr<PgTransaction> PgTransaction::Begin(PgDatabase& db) {
+absl::StatusOr<PgTransaction> PgTransaction::Open(
+    PgDatabase& db,
+    const std::function<std::unique_ptr<pqxx::transaction_base>(PgConnection&)>&
+        begin) {
   if (db.txn_ != nullptr) {
     return absl::InternalError("a transaction is already open");
   }
-  try {
-    db.txn_ = std::make_unique<pqxx::work>(db.conn_->c);
-  } catch (const std::exception& e) {
-    return PgStatus(e, "BEGIN");
+  // Twice at most: a connection found gone at BEGIN, where nothing had
+  // run yet, is replaced and the transaction begun again.
+  for (int attempt = 0;; ++attempt) {
+    TOPOMAP_RETURN_IF_ERROR(db.ReconnectIfBroken());
+    try {
+      db.txn_ = begin(*db.conn_);
+      return PgTransaction(&db);
+    } catch (const std::exception& e) {
+      absl::Status s = db.Failed(e, "BEGIN");
+      if (!db.broken_ || attempt > 0) return s;
+    }
   }
-  return PgTransaction(&db);
+}
+
+absl::StatusOr<PgTransaction> PgTransaction::Begin(PgDatabase& db) {
+  return Open(db, [](PgConnection& c) {
+    return std::unique_ptr<pqxx::transaction_base>(
+        std::make_unique<pqxx::work>(c.c));
+  });
 }
 
 absl::StatusOr<PgTransaction> PgTransaction::BeginReadSnapshot(PgDatabase& db) {
-  if (db.txn_ != nullptr) {
-    return absl::InternalError("a transaction is already open");
-  }
-  try {
-    db.txn_ = std::make_unique<
-        pqxx::transaction<pqxx::repeatable_read, pqxx::read_only>>(db.conn_->c);
-  } catch (const std::exception& e) {
-    return PgStatus(e, "BEGIN");
-  }
-  return PgTransaction(&db);
+  return Open(db, [](PgConnection& c) {
+    return std::unique_ptr<pqxx::transaction_base>(
+        std::make_unique<
+            pqxx::transaction<pqxx::repeatable_read, pqxx::read_only>>(c.c));
+  });
 }
 
 PgTransaction::~PgTransaction() {
@@ -384,7 +430,7 @@ absl::Status PgTransaction::Commit() {
   try {
     db->txn_->commit();
   } catch (const std::exception& e) {
-    status = PgStatus(e, "COMMIT");
+    status = db->Failed(e, "COMMIT");
     if (status.code() == absl::StatusCode::kInternal) {
       status = absl::UnavailableError(status.message());
     }

@@ -2,6 +2,7 @@
 #define TOPOMAP_STORAGE_PG_DB_H_
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -61,6 +62,8 @@ struct PgConnection;  // a pqxx::connection (pg_db.cc)
 // first execution). Thread-compatible: used under its owner's lock.
 class PgStatement {
  public:
+  friend class PgDatabase;  // prepares the statement again on a new
+                            // connection
   PgStatement(PgDatabase* db, std::string name, std::string sql);
   ~PgStatement();
   PgStatement(const PgStatement&) = delete;
@@ -126,6 +129,14 @@ class PgScopedStatement {
 };
 
 // One PostgreSQL connection and at most one open transaction on it.
+// When the server drops the connection (a restart, a failover, an idle
+// timeout, pg_terminate_backend), the call that finds it broken fails
+// Unavailable (its outcome is unknown when it was a write), and the next
+// call outside a transaction opens a new one, with the cached statements
+// prepared on it again; a transaction begun on a connection found broken
+// at its BEGIN reconnects and begins again (nothing had run). So an owner
+// never has to be recreated, and a client's retry reaches a live
+// connection.
 // Move-only (held by pointer). Thread-compatible: owners guard it.
 class PgDatabase {
  public:
@@ -159,8 +170,15 @@ class PgDatabase {
       const std::string& name, const std::string& sql,
       const std::vector<std::optional<std::string>>* params);
 
+  // A new connection in place of one that broke (see above), when no
+  // transaction is open; OK and nothing done otherwise.
+  absl::Status ReconnectIfBroken();
+  // Notes whether `e` means the connection is gone; returns PgStatus(e).
+  absl::Status Failed(const std::exception& e, absl::string_view context);
+
   std::string uri_;
   std::unique_ptr<PgConnection> conn_;
+  bool broken_ = false;  // the last call found the connection gone
   std::unique_ptr<pqxx::transaction_base> txn_;
   absl::flat_hash_map<std::string, std::unique_ptr<PgStatement>> cache_;
 };
@@ -184,6 +202,11 @@ class PgTransaction {
 
  private:
   explicit PgTransaction(PgDatabase* db) : db_(db) {}
+  // Begins with `begin` on the database's connection (see PgDatabase).
+  static absl::StatusOr<PgTransaction> Open(
+      PgDatabase& db,
+      const std::function<
+          std::unique_ptr<pqxx::transaction_base>(PgConnection&)>& begin);
   PgDatabase* db_;
 };
 

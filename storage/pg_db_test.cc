@@ -6,6 +6,7 @@
 #include <cstring>
 #include <limits>
 
+#include "absl/strings/str_cat.h"
 #include "storage/pg_test_server.h"
 
 namespace topomap::storage {
@@ -106,6 +107,75 @@ TEST(PgDbTest, ErrorsAreMapped) {
   EXPECT_EQ(*(*db)->QueryInt("SELECT count(*) FROM p"), 1);
   EXPECT_TRUE(absl::IsUnavailable(
       PgDatabase::Open("postgresql://postgres@127.0.0.1:1/none").status()));
+}
+
+// Issue 18: a connection the server dropped (a PostgreSQL restart, a
+// failover, an idle timeout; here pg_terminate_backend) fails the call
+// that finds it broken with Unavailable, and the next call reconnects:
+// statements prepared before are prepared again, transactions work.
+TEST(PgDbTest, ABrokenConnectionIsReopenedByTheNextCall) {
+  testing::PgTestServer* server = testing::PgTestServer::Shared();
+  ASSERT_NE(server, nullptr);
+  absl::StatusOr<std::string> uri = server->CreateDatabase();
+  ASSERT_TRUE(uri.ok()) << uri.status();
+  auto db = PgDatabase::Open(*uri);
+  ASSERT_TRUE(db.ok());
+  ASSERT_TRUE((*db)->Exec("CREATE TABLE t(id bigint PRIMARY KEY)").ok());
+  auto insert = [&](int64_t id) -> absl::Status {
+    absl::StatusOr<PgScopedStatement> s =
+        (*db)->Cached("INSERT INTO t VALUES(?)");
+    if (!s.ok()) return s.status();
+    return (*s)->Bind(1, id).Run();
+  };
+  ASSERT_TRUE(insert(1).ok());
+  auto killer = PgDatabase::Open(*uri);
+  ASSERT_TRUE(killer.ok());
+  const int64_t pid = *(*db)->QueryInt("SELECT pg_backend_pid()");
+  ASSERT_TRUE((*killer)
+                  ->Exec(absl::StrCat("SELECT pg_terminate_backend(", pid, ")"))
+                  .ok());
+  const absl::Status broken = insert(2);
+  EXPECT_TRUE(absl::IsUnavailable(broken)) << broken;
+  // The next call reconnects.
+  const absl::Status again = insert(3);
+  EXPECT_TRUE(again.ok()) << again;
+  EXPECT_NE(*(*db)->QueryInt("SELECT pg_backend_pid()"), pid);
+  {
+    auto txn = PgTransaction::Begin(**db);
+    ASSERT_TRUE(txn.ok()) << txn.status();
+    ASSERT_TRUE(insert(4).ok());
+    ASSERT_TRUE(txn->Commit().ok());
+  }
+  EXPECT_EQ(*(*db)->QueryInt("SELECT count(*) FROM t"), 3);  // 1, 3, 4
+  // Broken inside a transaction: that call fails, the next one works.
+  {
+    auto txn = PgTransaction::Begin(**db);
+    ASSERT_TRUE(txn.ok()) << txn.status();
+    ASSERT_TRUE(insert(5).ok());
+    const int64_t now = *(*db)->QueryInt("SELECT pg_backend_pid()");
+    ASSERT_TRUE(
+        (*killer)
+            ->Exec(absl::StrCat("SELECT pg_terminate_backend(", now, ")"))
+            .ok());
+    EXPECT_TRUE(absl::IsUnavailable(insert(6)));
+    EXPECT_TRUE(absl::IsUnavailable(txn->Commit()));
+  }
+  EXPECT_TRUE(insert(7).ok());
+  EXPECT_EQ(*(*db)->QueryInt("SELECT count(*) FROM t"), 4);  // 1, 3, 4, 7
+  // Found broken by a BEGIN, where nothing had run yet: it reconnects and
+  // begins again, and the call goes through.
+  const int64_t idle = *(*db)->QueryInt("SELECT pg_backend_pid()");
+  ASSERT_TRUE(
+      (*killer)
+          ->Exec(absl::StrCat("SELECT pg_terminate_backend(", idle, ")"))
+          .ok());
+  {
+    auto txn = PgTransaction::Begin(**db);
+    ASSERT_TRUE(txn.ok()) << txn.status();
+    ASSERT_TRUE(insert(8).ok());
+    ASSERT_TRUE(txn->Commit().ok());
+  }
+  EXPECT_EQ(*(*db)->QueryInt("SELECT count(*) FROM t"), 5);
 }
 
 }  // namespace

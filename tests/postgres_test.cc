@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "storage/pg_db.h"
 #include "storage/pg_test_server.h"
 #include "tests/server_process.h"
 #include "tests/test_scene.h"
@@ -107,6 +109,55 @@ TEST(PostgresTest, MapsSurviveARestartAndAKill) {
   // A retry of an acknowledged frame is a duplicate, not a new frame.
   ASSERT_EQ(Ingest(**s, "auv2", 7, 1), 1);
   EXPECT_EQ(Describe(**s).frames(), before.frames() + 8);
+  EXPECT_EQ((*s)->Stop(), 0) << (*s)->Log();
+}
+
+// Issue 18: PostgreSQL dropped topomapd's connection (a database restart,
+// a failover, an idle timeout; here pg_terminate_backend on every one of
+// its connections). The call that finds it broken is UNAVAILABLE, the
+// client resends, and the next call reconnects: every frame is
+// acknowledged and stored once, health is SERVING again, and no restart
+// of topomapd was needed.
+TEST(PostgresTest, ADroppedConnectionIsReopenedWithoutARestart) {
+  storage::testing::PgTestServer* pg = storage::testing::PgTestServer::Shared();
+  ASSERT_NE(pg, nullptr);
+  absl::StatusOr<std::string> uri = pg->CreateDatabase();
+  ASSERT_TRUE(uri.ok()) << uri.status();
+  auto s = StartOn(*uri);
+  ASSERT_TRUE(s.ok()) << s.status();
+  auto maps = v1::MapService::NewStub((*s)->channel());
+  v1::CreateMapResponse created;
+  ASSERT_TRUE(
+      maps->CreateMap(Ctx().get(), TestScene::NewMap("reef"), &created).ok());
+  ASSERT_EQ(Ingest(**s, "auv1", 0, 4), 4);
+
+  auto db = storage::PgDatabase::Open(*uri);
+  ASSERT_TRUE(db.ok()) << db.status();
+  const absl::StatusOr<int64_t> dropped = (*db)->QueryInt(
+      "SELECT count(pg_terminate_backend(pid)) FROM pg_stat_activity "
+      "WHERE datname = current_database() AND pid <> pg_backend_pid()");
+  ASSERT_TRUE(dropped.ok()) << dropped.status();
+  EXPECT_GE(*dropped, 1);
+
+  auto mapping = v1::MappingService::NewStub((*s)->channel());
+  int unavailable = 0;
+  for (int i = 4; i < 10; ++i) {
+    const v1::IngestFrameRequest f = TestScene::Get().ImageFrame(
+        "reef", "auv1", i, Pose2d{1.5 + 0.06 * (i % 10), 1.5, 0.0});
+    grpc::Status st;
+    for (int attempt = 0; attempt < 5; ++attempt) {
+      v1::IngestFrameResponse r;
+      st = mapping->IngestFrame(Ctx().get(), f, &r);
+      if (st.error_code() != grpc::StatusCode::UNAVAILABLE) break;
+      ++unavailable;
+    }
+    ASSERT_TRUE(st.ok()) << "frame " << i << ": " << st.error_message();
+  }
+  EXPECT_LE(unavailable, 2);  // the call that found it broken, at most
+  EXPECT_EQ(Describe(**s).frames(), 10);
+  EXPECT_TRUE(WaitForHealth((*s)->channel(),
+                            grpc::health::v1::HealthCheckResponse::SERVING));
+  EXPECT_EQ(*(*db)->QueryInt("SELECT count(*) FROM frames"), 10);
   EXPECT_EQ((*s)->Stop(), 0) << (*s)->Log();
 }
 
