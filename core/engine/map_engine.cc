@@ -1,5 +1,7 @@
 #include "core/engine/map_engine.h"
 
+#include <algorithm>
+
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
 #include "core/engine/frame_digest.h"
@@ -482,11 +484,12 @@ void MapEngine::StartIndexBuild(Slot& slot, const MapId& id) const {
   if (slot.index_running || slot.index_stopped) return;
   if (slot.index_thread.joinable()) slot.index_thread.join();  // finished
   slot.index_running = true;
-  slot.index_thread = std::thread(&MapEngine::BuildIndex, std::ref(slot), id,
-                                  index_build_hook_);
+  slot.index_thread = std::thread(
+      &MapEngine::BuildIndex, std::ref(slot), id,
+      IndexHooks{index_build_hook_, index_slice_hook_, index_slice_cells_});
 }
 
-void MapEngine::BuildIndex(Slot& slot, const MapId& id, IndexBuildHook hook) {
+void MapEngine::BuildIndex(Slot& slot, const MapId& id, IndexHooks hooks) {
   // Cells changed while the build ran are caught up under the reader lock
   // (a copy of the few changed rows) and inserted with no lock, for a few
   // rounds, until so few are left that the writer lock's final catch-up
@@ -495,15 +498,26 @@ void MapEngine::BuildIndex(Slot& slot, const MapId& id, IndexBuildHook hook) {
   constexpr int kCellsUnderWriterLock = 64;
   const std::atomic<bool>& cancel = slot.index_cancel;
   MapState::GlobalIndexBuild build;
+  bool copied = false;
   {
     std::shared_lock lock(slot.mu);
     if (slot.state != nullptr && !cancel) {
-      build = slot.state->StartGlobalIndexBuild();
+      build = slot.state->StartGlobalIndexBuild(hooks.slice_cells);
+      copied = std::all_of(build.sensors.begin(), build.sensors.end(),
+                           [](const auto& s) { return s.second.copied; });
     }
   }
+  // The rest of the copy, a slice per hold of the reader lock: the frames
+  // waiting for the writer lock go between slices.
+  while (!build.sensors.empty() && !copied) {
+    if (hooks.between_slices) hooks.between_slices(id, cancel);
+    std::shared_lock lock(slot.mu);
+    if (slot.state == nullptr || cancel) break;
+    copied = slot.state->CopyGlobalIndexCells(build, hooks.slice_cells);
+  }
   if (!build.sensors.empty()) {
-    if (hook) hook(id, cancel);
-    bool built = build.Run(&cancel);
+    if (copied && hooks.after_copy) hooks.after_copy(id, cancel);
+    bool built = copied && build.Run(&cancel);
     for (int round = 0; built && round < kCatchUpRounds; ++round) {
       int cells = 0;
       std::vector<gcs::AnnChanges> changes;

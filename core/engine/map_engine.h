@@ -44,7 +44,8 @@ namespace topomap::engine {
 //  * A map's global index (docs/ARCHITECTURE.md, "Global search") is
 //    built on a thread of the map's own, started by the first search that
 //    needs it (Prepare of a new or lost vehicle's frame, Localize): its
-//    cells are copied under the shared lock, the build runs with no lock,
+//    cells are copied in slices, each under a hold of the shared lock of
+//    its own, the build runs with no lock,
 //    and the index is caught up and swapped in under the map's lock,
 //    briefly. Meanwhile those searches are exact. DeleteMap, UnloadMap and
 //    the destructor stop it and wait for it to end.
@@ -235,6 +236,18 @@ class MapEngine {
   void SetIndexBuildHookForTesting(IndexBuildHook hook) {
     index_build_hook_ = std::move(hook);
   }
+  // The index build copies the cells kIndexCopySliceCells at a time, each
+  // slice under a hold of the reader lock of its own
+  // (MapState::CopyGlobalIndexCells): at 1M cells one copy held it 1.6 s.
+  static constexpr int kIndexCopySliceCells = 32768;
+  // Copies `cells` per slice instead, and calls `hook` on the builder
+  // thread between two slices, with no lock held (it may apply frames
+  // through this engine): for tests of what changes between slices. Set
+  // before use; not synchronised.
+  void SetIndexCopySlicesForTesting(int cells, IndexBuildHook hook) {
+    index_slice_cells_ = cells;
+    index_slice_hook_ = std::move(hook);
+  }
   // Waits until no index build runs for the map (returns at once when none
   // does); NotFound for an unknown map. For tests and benchmarks.
   absl::Status WaitForIndexBuildForTesting(const MapId& id) const;
@@ -285,8 +298,8 @@ class MapEngine {
     // The map's global index builder (MapState::GlobalIndexBuild), one
     // build at a time on a thread of its own: started by a search that
     // found a large sensor map without its index (StartIndexBuild), it
-    // copies the cells under the reader lock, builds with no lock, catches
-    // up under the reader lock and swaps the index in under the writer
+    // copies the cells in slices under the reader lock, builds with no lock,
+    // catches up under the reader lock and swaps the index in under the writer
     // lock, briefly. Stopped for good (cancelled, joined) by DeleteMap,
     // UnloadMap, the engine's destructor and the slot's. The thread uses
     // the slot only, never the engine. Guarded by index_mu, except the
@@ -302,8 +315,14 @@ class MapEngine {
   // Starts `slot`'s index build unless one runs or the slot is stopped.
   // Call without slot.mu held.
   void StartIndexBuild(Slot& slot, const MapId& id) const;
-  // The build (thread body); `hook` is index_build_hook_ at the start.
-  static void BuildIndex(Slot& slot, const MapId& id, IndexBuildHook hook);
+  // The test hooks and slice size, as set when a build starts.
+  struct IndexHooks {
+    IndexBuildHook after_copy;
+    IndexBuildHook between_slices;
+    int slice_cells = kIndexCopySliceCells;
+  };
+  // The build (thread body).
+  static void BuildIndex(Slot& slot, const MapId& id, IndexHooks hooks);
   // Cancels and joins the build, and refuses new ones. Call without
   // slot.mu held.
   static void StopIndexBuild(Slot& slot);
@@ -350,6 +369,8 @@ class MapEngine {
   // Maps of the store that failed to load, and why; guarded by mu_.
   std::map<MapId, absl::Status> unavailable_;
   IndexBuildHook index_build_hook_;
+  IndexBuildHook index_slice_hook_;
+  int index_slice_cells_ = kIndexCopySliceCells;
 };
 
 // A frame that went through MapEngine::Prepare: its perceptions, or the

@@ -9,11 +9,13 @@
 #include <algorithm>
 #include <atomic>
 #include <future>
+#include <map>
 #include <opencv2/core.hpp>
 #include <random>
 #include <string>
 
 #include "core/engine/map_engine.h"
+#include "core/engine/snapshot_test_util.h"
 #include "core/testing/image_encoding.h"
 #include "core/testing/synthetic_seabed.h"
 #include "core/testing/trajectories.h"
@@ -240,6 +242,154 @@ TEST_F(MapEngineIndexBuildTest, WritersDoNotWaitForTheIndexBuild) {
   EXPECT_TRUE(placed->localized);
   EXPECT_LT(Distance(placed->corrected_pose, Look(7)), 0.05);
   EXPECT_FALSE(engine.IndexBuildRunningForTesting(kMap));
+}
+
+// The cells are copied a slice at a time, each slice under a hold of the
+// reader lock of its own (at 1M cells one copy held it 1.6 s). A hook runs
+// between slices, with no lock held, and applies frames there (not a
+// timing: the frames run between two given slices): they create cells
+// (ids above every copied one), retrain copied and not yet copied ones and
+// may delete some. The build catches all of it up: the swapped-in index
+// holds exactly the map's cells, each within the drift threshold of where
+// it is, and finds the exact best cell as often as an index built from
+// scratch on the final cells. The index changes no map: the frames, with
+// the global candidates their Prepare logged, replayed from scratch give
+// the same map bit for bit.
+TEST_F(MapEngineIndexBuildTest, CellsChangedBetweenCopySlicesAreCaughtUp) {
+  MapEngine engine;
+  // Every frame of the map as it was committed (global candidates and all),
+  // for the replay below.
+  std::vector<FrameInput> log;
+  auto commit = [&](FrameInput f) {
+    auto prepared = engine.Prepare(std::move(f));
+    ASSERT_TRUE(prepared.ok()) << prepared.status();
+    FrameInput logged = prepared->frame();
+    auto r = engine.Commit(*std::move(prepared));
+    ASSERT_TRUE(r.ok()) << r.status();
+    log.push_back(std::move(logged));
+  };
+  ASSERT_TRUE(engine.CreateMap(kMap, MapOptions()).ok());
+  ASSERT_TRUE(
+      engine.AddSensor(kMap, SensorConfig::Camera(kCam, Camera())).ok());
+  ASSERT_TRUE(engine.SetAnnMinCellsForTesting(kMap, 0).ok());
+  for (int k = 0; k < 6; ++k) {
+    FrameInput f = Frame("surveyor", k, (*truth_)[k]);
+    if (k == 0) f.pose_prior = (*truth_)[0];
+    commit(std::move(f));
+  }
+  // The cells before the build, by id.
+  std::map<int64_t, Eigen::VectorXf> at_start;
+  ASSERT_TRUE(engine
+                  .Read(kMap,
+                        [&](const MapState& s) {
+                          s.sensor(kCam)->gcs.ForEachNode(
+                              [&](const gcs::Node& n) {
+                                at_start[n.id.value()] = n.prototype;
+                              });
+                        })
+                  .ok());
+  ASSERT_GT(at_start.size(), 400u);
+  // Four slices or so; two frames of the surveyor between each two.
+  const int slice = static_cast<int>(at_start.size() / 4) + 1;
+  const int64_t first_slice_end = std::next(at_start.begin(), slice)->first;
+  int between = 0;
+  int next = 6;
+  engine.SetIndexCopySlicesForTesting(
+      slice, [&](const MapId&, const std::atomic<bool>&) {
+        ++between;
+        for (int i = 0; i < 2; ++i, ++next) {
+          commit(Frame("surveyor", next, (*truth_)[next]));
+        }
+      });
+  // A newcomer's Localize with no prior starts the build.
+  ASSERT_TRUE(engine.Localize(Request(Look(2))).ok());
+  ASSERT_TRUE(engine.WaitForIndexBuildForTesting(kMap).ok());
+  ASSERT_TRUE(IndexBuilt(engine));
+  EXPECT_GE(between, 3);
+  int created = 0, moved = 0, moved_in_first_slice = 0, removed = 0;
+  ASSERT_TRUE(
+      engine
+          .Read(kMap,
+                [&](const MapState& s) {
+                  const gcs::GrowingCellStructures& map = s.sensor(kCam)->gcs;
+                  std::map<int64_t, bool> seen;
+                  map.ForEachNode([&](const gcs::Node& n) {
+                    auto it = at_start.find(n.id.value());
+                    if (it == at_start.end()) {
+                      ++created;
+                    } else if (it->second != n.prototype) {
+                      ++moved;
+                      moved_in_first_slice += n.id.value() < first_slice_end;
+                    }
+                    seen[n.id.value()] = true;
+                  });
+                  for (const auto& [id, unused] : at_start) {
+                    removed += !seen.contains(id);
+                  }
+                  const gcs::AnnIndex& index = map.ann_index();
+                  EXPECT_EQ(index.size(), map.size());
+                  map.ForEachNode([&](const gcs::Node& n) {
+                    const double drift =
+                        index.IndexedDistance2(n.id, n.prototype.data());
+                    EXPECT_GE(drift, 0.0) << n.id.value() << " not indexed";
+                    EXPECT_LE(drift, index.reindex_threshold2() + 1e-9);
+                  });
+                  // Recall of the right cell: each cell's own prototype
+                  // finds it, as through an index built from scratch.
+                  gcs::GrowingCellStructures fresh = map;  // builds its own
+                  const gcs::AnnIndex& scratch = fresh.ann_index();
+                  int swapped_found = 0, scratch_found = 0;
+                  std::vector<int64_t> out;
+                  map.ForEachNode([&](const gcs::Node& n) {
+                    index.Search(n.prototype.data(), out);
+                    swapped_found += std::find(out.begin(), out.end(),
+                                               n.id.value()) != out.end();
+                    scratch.Search(n.prototype.data(), out);
+                    scratch_found += std::find(out.begin(), out.end(),
+                                               n.id.value()) != out.end();
+                  });
+                  EXPECT_GE(swapped_found, 0.95 * map.size())
+                      << swapped_found << " of " << map.size();
+                  EXPECT_GE(swapped_found, scratch_found - 0.01 * map.size())
+                      << swapped_found << " vs a fresh build's "
+                      << scratch_found;
+                })
+          .ok());
+  // The frames between slices changed cells of every kind the catch-up
+  // must see: new ones, and retrained ones already copied.
+  EXPECT_GT(created, 0);
+  EXPECT_GT(moved, 0);
+  EXPECT_GT(moved_in_first_slice, 0);
+  RecordProperty("removed", removed);
+  // A newcomer through the index, logged with its candidates.
+  {
+    auto prepared = engine.Prepare(Frame("newcomer", 0, Look(7)));
+    ASSERT_TRUE(prepared.ok()) << prepared.status();
+    ASSERT_TRUE(prepared->frame().global_candidates.has_value());
+    FrameInput logged = prepared->frame();
+    auto placed = engine.Commit(*std::move(prepared));
+    ASSERT_TRUE(placed.ok()) << placed.status();
+    EXPECT_TRUE(placed->localized);
+    log.push_back(std::move(logged));
+  }
+  // The replay, without any index, as MapEngine::Rebuild does it.
+  auto replayed = MapState::Create(kMap, MapOptions());
+  ASSERT_TRUE(replayed.ok()) << replayed.status();
+  ASSERT_TRUE(
+      (*replayed)->AddSensor(SensorConfig::Camera(kCam, Camera())).ok());
+  for (const FrameInput& f : log) {
+    std::vector<Perception> perceptions;
+    for (const SensorObservation& obs : f.observations) {
+      auto p = (*replayed)->sensor(obs.sensor)->pipeline->Perceive(obs);
+      ASSERT_TRUE(p.ok()) << p.status();
+      perceptions.push_back(*std::move(p));
+    }
+    ASSERT_TRUE((*replayed)->Apply(f, perceptions, nullptr).ok());
+  }
+  MapSnapshot live;
+  ASSERT_TRUE(
+      engine.Read(kMap, [&](const MapState& s) { live = s.Export(); }).ok());
+  ExpectSameSnapshot(live, (*replayed)->Export());
 }
 
 // DeleteMap during a build: the build sees the cancel flag, stops, and is

@@ -1126,14 +1126,35 @@ bool MapState::GlobalIndexWanted() const {
   return false;
 }
 
-MapState::GlobalIndexBuild MapState::StartGlobalIndexBuild() const {
+MapState::GlobalIndexBuild MapState::StartGlobalIndexBuild(
+    int slice_cells) const {
   GlobalIndexBuild build;
   for (const auto& s : sensors_) {
     if (s->gcs.size() >= s->gcs.ann_min_cells() && !s->gcs.ann_index_built()) {
-      build.sensors.emplace_back(s->config.id, s->gcs.StartAnnBuild());
+      // Every record starts now; the cells are copied in the slices below.
+      build.sensors.emplace_back(s->config.id, s->gcs.StartAnnBuild(0));
     }
   }
+  CopyGlobalIndexCells(build, slice_cells);
   return build;
+}
+
+bool MapState::CopyGlobalIndexCells(GlobalIndexBuild& build,
+                                    int slice_cells) const {
+  int left = slice_cells;
+  for (auto& [id, b] : build.sensors) {
+    if (b.copied) continue;
+    const SensorMap* s = sensor(id);
+    if (s == nullptr) {
+      b.copied = true;  // gone: the install finds no map for it
+      continue;
+    }
+    const size_t before = b.cells.ids.size();
+    s->gcs.CopyAnnCells(b, left);
+    left -= static_cast<int>(b.cells.ids.size() - before);
+    if (!b.copied) return false;  // this slice is full
+  }
+  return true;
 }
 
 std::vector<gcs::AnnChanges> MapState::TakeGlobalIndexChanges(

@@ -3,6 +3,7 @@
 
 #include <atomic>
 #include <deque>
+#include <limits>
 #include <map>
 #include <memory>
 #include <optional>
@@ -172,9 +173,13 @@ class MapState {
   // The sensor maps' global indexes, built off the map's lock and swapped
   // in (docs/ARCHITECTURE.md, "Global search"; MapEngine runs it on a
   // thread of the map's own):
-  //  1. StartGlobalIndexBuild, under the reader lock: a copy of the cells of
-  //     every sensor map at or over its ann_min_cells() without an index
-  //     (O(cells x dimension), a copy of flat rows).
+  //  1. StartGlobalIndexBuild, under the reader lock: the builds of every
+  //     sensor map at or over its ann_min_cells() without an index, and a
+  //     copy of up to `slice_cells` of their cells (flat rows); then
+  //     CopyGlobalIndexCells, each call under a reader lock of its own,
+  //     the next `slice_cells`, until it returns true (every cell copied).
+  //     Writers may run between slices: what they change is caught up in
+  //     steps 3 and 4 (gcs::GrowingCellStructures::CopyAnnCells).
   //  2. GlobalIndexBuild::Run, with no lock: the HNSW builds (seconds at
   //     100k cells, minutes at 1M), meanwhile frames are applied as usual.
   //  3. TakeGlobalIndexChanges under the reader lock, then
@@ -193,7 +198,9 @@ class MapState {
   };
   // Whether a sensor map at or over its ann_min_cells() has no index.
   bool GlobalIndexWanted() const;
-  GlobalIndexBuild StartGlobalIndexBuild() const;
+  GlobalIndexBuild StartGlobalIndexBuild(
+      int slice_cells = std::numeric_limits<int>::max()) const;
+  bool CopyGlobalIndexCells(GlobalIndexBuild& build, int slice_cells) const;
   // One per build.sensors entry; the total cell count in `*cells`.
   std::vector<gcs::AnnChanges> TakeGlobalIndexChanges(
       const GlobalIndexBuild& build, int* cells) const;

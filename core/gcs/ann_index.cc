@@ -262,6 +262,7 @@ size_t AnnIndex::memory_bytes() const {
 }
 
 bool AnnBuild::Run(const std::atomic<bool>* cancel) {
+  if (!copied) return false;  // a slice is missing: not an index of the map
   const bool built = index->Build(cells, cancel);
   cells = AnnCells();  // the index holds its own copies
   return built;

@@ -148,9 +148,15 @@ struct AnnChanges {
 struct AnnBuild {
   uint64_t token = 0;  // which StartAnnBuild of which network
   AnnCells cells;      // the copy; dropped once built
+  // The copy is taken in slices (GrowingCellStructures::CopyAnnCells): the
+  // next slice starts at the first live id at or above `copy_next`, and
+  // `copied` says every slice is in.
+  int64_t copy_next = 0;
+  bool copied = false;
   std::unique_ptr<AnnIndex> index;
 
-  // Builds `index` from `cells`; false when `cancel` was seen set.
+  // Builds `index` from `cells` (every slice copied); false when `cancel`
+  // was seen set.
   bool Run(const std::atomic<bool>* cancel);
   void CatchUp(const AnnChanges& changes);
 };

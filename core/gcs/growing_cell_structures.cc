@@ -118,23 +118,48 @@ namespace {
 std::atomic<uint64_t> next_ann_build{1};
 }  // namespace
 
-AnnBuild GrowingCellStructures::StartAnnBuild() const {
+AnnBuild GrowingCellStructures::StartAnnBuild(int max_cells) const {
   AnnBuild build;
   build.token = next_ann_build.fetch_add(1);
   build.index = std::make_unique<AnnIndex>(options_.dimension, AnnOptions());
+  // Room for the cells created while the slices are copied; the pages are
+  // touched slice by slice, not here.
+  const size_t room = static_cast<size_t>(size()) + size() / 16 + 64;
+  build.cells.ids.reserve(room);
+  build.cells.prototypes.reserve(room * options_.dimension);
+  {
+    // The record starts before the first slice is copied.
+    std::lock_guard<std::mutex> lock(*ann_.mu);
+    ann_.build_token = build.token;
+    ann_.touched.clear();
+  }
+  CopyAnnCells(build, max_cells);
+  return build;
+}
+
+bool GrowingCellStructures::CopyAnnCells(AnnBuild& build, int max_cells) const {
+  if (build.copied) return true;
+  {
+    std::lock_guard<std::mutex> lock(*ann_.mu);
+    if (ann_.build_token == 0 || ann_.build_token != build.token) {
+      build.copied = true;  // superseded or abandoned: refused at install
+      return true;
+    }
+  }
   const int d = options_.dimension;
-  build.cells.ids.reserve(size());
-  build.cells.prototypes.reserve(static_cast<size_t>(size()) * d);
   // Ascending ids, as AnnIndex::Build(store) labels them.
-  for (const auto& [id, slot] : slot_of_) {
-    build.cells.ids.push_back(id.value());
-    const float* row = store_.row(slot);
+  auto it = slot_of_.lower_bound(NodeId(build.copy_next));
+  for (int n = 0; it != slot_of_.end() && n < max_cells; ++it, ++n) {
+    build.cells.ids.push_back(it->first.value());
+    const float* row = store_.row(it->second);
     build.cells.prototypes.insert(build.cells.prototypes.end(), row, row + d);
   }
-  std::lock_guard<std::mutex> lock(*ann_.mu);
-  ann_.build_token = build.token;
-  ann_.touched.clear();
-  return build;
+  if (it == slot_of_.end()) {
+    build.copied = true;
+  } else {
+    build.copy_next = it->first.value();
+  }
+  return build.copied;
 }
 
 AnnChanges GrowingCellStructures::TakeAnnChanges(const AnnBuild& build) const {

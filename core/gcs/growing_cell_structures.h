@@ -216,12 +216,21 @@ class GrowingCellStructures {
   // Building the global index off the caller's lock, for a caller that
   // guards the network with a reader/writer lock (docs/ARCHITECTURE.md,
   // "Global search"):
-  //  1. StartAnnBuild, under the reader lock: a copy of every live cell
-  //     (ids and prototypes, a copy of flat rows, cheap next to the build)
-  //     and, from then on, a record of every cell created, moved by eq. 4
-  //     or removed (where Train keeps a built index up to date). It supersedes
-  //     any earlier build not installed (that one's record is dropped).
-  //  2. AnnBuild::Run, with no lock held.
+  //  1. StartAnnBuild, under the reader lock: from then on a record of
+  //     every cell created, moved by eq. 4 or removed (where Train keeps a
+  //     built index up to date), and a copy of the first `max_cells` live
+  //     cells in ascending id (ids and prototypes, flat rows, cheap next to
+  //     the build). It supersedes any earlier build not installed (that
+  //     one's record is dropped). Until `build.copied`, CopyAnnCells copies
+  //     the next `max_cells` (ids above the last copied), each call under a
+  //     reader lock of its own, so that writers run between slices: a cell
+  //     changed after its slice was copied is in the record, one changed
+  //     before it is copied as it is, and one created meanwhile has a
+  //     higher id than any copied (ids are a counter), so the copy and the
+  //     catch-up below miss nothing (docs/ARCHITECTURE.md, "Global search").
+  //     CopyAnnCells returns build.copied; it stops (copied, nothing more)
+  //     for a build superseded or abandoned, which InstallAnnIndex refuses.
+  //  2. AnnBuild::Run, once copied, with no lock held.
   //  3. TakeAnnChanges, under the reader lock, as often as wanted: the
   //     cells recorded since the copy or the last call, as they are now,
   //     for AnnBuild::CatchUp with no lock held.
@@ -234,7 +243,8 @@ class GrowingCellStructures {
   // be installed. What the index then answers depends on when the changes
   // were caught up, as any index's answer depends on its history; training
   // never reads it.
-  AnnBuild StartAnnBuild() const;
+  AnnBuild StartAnnBuild(int max_cells = std::numeric_limits<int>::max()) const;
+  bool CopyAnnCells(AnnBuild& build, int max_cells) const;
   AnnChanges TakeAnnChanges(const AnnBuild& build) const;
   bool InstallAnnIndex(AnnBuild build);
   void AbandonAnnBuild(const AnnBuild& build) const;
