@@ -73,6 +73,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <map>
 #include <memory>
 #include <numeric>
@@ -426,13 +427,24 @@ BENCHMARK(BM_TrainWithFold)
 // thread (MapState::SetPreparedMovesForTesting(false): the move as it was
 // before, the control for apply_ms on the same machine and load); M = 4:
 // as M = 1, with the move collected inside the frame's Apply, as before
-// MapEngine gave it a lock hold of its own (the control for move_ms).
-// Counters: start_ms (the Apply that copied the graph), move_ms (the move
+// MapEngine gave it a lock hold of its own (the control for move_ms), and
+// the copy inside the starting frame's Apply; M = 5: as M = 1, with the
+// copy inside the starting frame's Apply, as before MapEngine took it out
+// (the control for start_ms and copy_max_ms). In M = 0-3, as in
+// MapEngine, the frame that starts the solve only records it, and the
+// graph, the anchors and then the cells (MapEngine::kLoopCopySliceCells at
+// a time) are copied after it, a step per hold of the lock
+// (MapState::CopyForLoopClosure).
+// Counters: start_ms (the Apply that started the solve), copy_max_ms (the
+// longest copy step, one hold of the reader lock; 0 in M = 4 and 5, where
+// the copy is in start_ms), copy_ms (every step), copy_steps, move_ms (the move
 // of the map, MapState::CloseLoopsBeforeFrame: one hold of the writer lock;
 // 0 in mode 4), apply_ms (the Apply of the frame after the move, or that
 // moved the map in mode 4), max_ms (the longest hold, wall clock: MapEngine
 // holds the map's writer lock for one move or one Apply), other_ms (the mean
 // Apply of the other frames), frames_per_s (1 / the mean Apply of every frame),
+// max_ms counts the copy steps too (the longest hold of the lock, reader or
+// writer: what a frame may wait for),
 // solve_s (the solve's wall time), places, cells.
 constexpr int kFillerPerLane = 200;
 
@@ -520,14 +532,15 @@ void BM_LoopClosureHold(benchmark::State& bench) {
   const Fixture& f = MakeFixture(static_cast<int>(bench.range(1)));
   const int mode = static_cast<int>(bench.range(2));
   double start_s = 0, apply_s = 0, max_s = 0, other_s = 0, all_s = 0;
-  double solve_s = 0, move_s = 0;
-  int others = 0, frames = 0, apply_frame = -1;
+  double solve_s = 0, move_s = 0, copy_s = 0, copy_max_s = 0;
+  int others = 0, frames = 0, apply_frame = -1, copy_steps = 0;
   int64_t moved_cells = 0;
   for (auto _ : bench) {
     engine::MapSnapshot snap = pf.snapshot;
     snap.options.loop_closure.enabled = mode != 0;
     auto state = engine::MapState::FromSnapshot(snap).value();
     if (mode == 3) state->SetPreparedMovesForTesting(false);
+    state->SetLoopClosureCopiesDeferred(mode <= 3);
     const int total =
         1 + pf.places / engine::LoopCloser::kPlacesPerDelayFrame + 1 + 10;
     for (int k = 0; k < total; ++k) {
@@ -562,6 +575,18 @@ void BM_LoopClosureHold(benchmark::State& bench) {
       max_s = std::max(max_s, s);
       all_s += s;
       ++frames;
+      // MapEngine::CopyForLoopClosure, after the frame's hold.
+      while (state->LoopClosureCopyPending()) {
+        const auto c0 = std::chrono::steady_clock::now();
+        state->CopyForLoopClosure(engine::MapEngine::kLoopCopySliceCells);
+        const double c =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - c0)
+                .count();
+        copy_s += c;
+        copy_max_s = std::max(copy_max_s, c);
+        max_s = std::max(max_s, c);
+        ++copy_steps;
+      }
       if (k == 0) {
         start_s = s;
       } else if (r->map_optimized) {
@@ -576,6 +601,9 @@ void BM_LoopClosureHold(benchmark::State& bench) {
     moved_cells = state->sensors()[0]->gcs.size();
   }
   bench.counters["start_ms"] = 1e3 * start_s;
+  bench.counters["copy_ms"] = 1e3 * copy_s;
+  bench.counters["copy_max_ms"] = 1e3 * copy_max_s;
+  bench.counters["copy_steps"] = copy_steps;
   bench.counters["move_ms"] = 1e3 * move_s;
   bench.counters["apply_ms"] = 1e3 * apply_s;
   bench.counters["apply_frame"] = apply_frame;
@@ -587,7 +615,7 @@ void BM_LoopClosureHold(benchmark::State& bench) {
   bench.counters["cells"] = static_cast<double>(moved_cells);
 }
 BENCHMARK(BM_LoopClosureHold)
-    ->ArgsProduct({{10000}, {100000, 1000000}, {0, 1, 2, 3, 4}})
+    ->ArgsProduct({{10000}, {100000, 1000000}, {0, 1, 2, 3, 4, 5}})
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond);
 
@@ -1126,6 +1154,93 @@ void BM_IndexBuildWait(benchmark::State& bench) {
 BENCHMARK(BM_IndexBuildWait)
     ->ArgsProduct({{10000, 100000, 1000000}, {0, 1}})
     ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
+
+// BM_IndexCopyWait/N/M (issue 16 item 2): the copy that starts a global
+// index build (MapEngine::BuildIndex's step 1) while the tracker's frames
+// are applied under the writer lock of a std::shared_mutex, as MapEngine
+// guards a map; the writer starts before the copy. M = 0, before: one
+// copy under one hold of the reader lock (MapState::StartGlobalIndexBuild
+// of every cell). M = 1, after: MapEngine::kIndexCopySliceCells cells per
+// hold (StartGlobalIndexBuild, then CopyGlobalIndexCells until done). The
+// build itself is left out (abandoned: BM_IndexBuildWait times it).
+// Counters: copy_ms (first slice to last), max_hold_ms (the longest hold
+// of the reader lock), max_wait_ms (the longest a frame waited for the
+// writer lock), slices, frames (applied during the copy).
+void BM_IndexCopyWait(benchmark::State& bench) {
+  const Fixture& f = MakeFixture(static_cast<int>(bench.range(0)));
+  const bool sliced = bench.range(1) == 1;
+  auto state = engine::MapState::FromSnapshot(f.snapshot).value();
+  state->SetAnnMinCellsForTesting(0);
+  engine::FrameInput first = Frame("tracker", 0);
+  first.pose_prior = Stretch()[0];
+  if (!state->Apply(first, {f.perceptions[0]}, nullptr).ok()) std::abort();
+  int frames = 0;
+  for (auto _ : bench) {
+    std::shared_mutex mu;
+    std::atomic<bool> writing{false}, done{false};
+    double copy_s = 0.0, max_hold_s = 0.0;
+    int slices = 0;
+    std::thread builder([&] {
+      while (!writing) std::this_thread::yield();
+      const int slice = sliced ? engine::MapEngine::kIndexCopySliceCells
+                               : std::numeric_limits<int>::max();
+      const auto t0 = std::chrono::steady_clock::now();
+      engine::MapState::GlobalIndexBuild build;
+      bool copied = false;
+      while (!copied) {
+        std::shared_lock lock(mu);
+        const auto h0 = std::chrono::steady_clock::now();
+        if (slices == 0) {
+          build = state->StartGlobalIndexBuild(slice);
+          copied = build.sensors.empty() || build.sensors[0].second.copied;
+        } else {
+          copied = state->CopyGlobalIndexCells(build, slice);
+        }
+        ++slices;
+        max_hold_s = std::max(
+            max_hold_s,
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - h0)
+                .count());
+      }
+      copy_s =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)
+              .count();
+      {
+        std::shared_lock lock(mu);
+        state->AbandonGlobalIndexBuild(build);
+      }
+      done = true;
+    });
+    double max_wait_s = 0.0;
+    int applied = 0;
+    while (!done) {
+      writing = true;
+      const auto t0 = std::chrono::steady_clock::now();
+      std::unique_lock lock(mu);
+      const auto t1 = std::chrono::steady_clock::now();
+      auto r = state->Apply(Frame("tracker", frames + 1),
+                            {f.perceptions[PoseOf(frames)]}, nullptr);
+      lock.unlock();
+      if (!r.ok()) std::abort();
+      max_wait_s =
+          std::max(max_wait_s, std::chrono::duration<double>(t1 - t0).count());
+      ++frames;
+      ++applied;
+    }
+    builder.join();
+    bench.counters["copy_ms"] = 1e3 * copy_s;
+    bench.counters["max_hold_ms"] = 1e3 * max_hold_s;
+    bench.counters["max_wait_ms"] = 1e3 * max_wait_s;
+    bench.counters["slices"] = slices;
+    bench.counters["frames"] = applied;
+  }
+  bench.counters["cells"] = f.cells;
+  bench.counters["nproc"] = std::thread::hardware_concurrency();
+}
+BENCHMARK(BM_IndexCopyWait)
+    ->ArgsProduct({{100000, 1000000}, {0, 1}})
+    ->Iterations(3)
     ->Unit(benchmark::kMillisecond);
 
 BENCHMARK(BM_CheckpointExport)

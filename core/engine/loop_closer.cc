@@ -169,11 +169,49 @@ bool LoopCloser::Due(int places) const {
 }
 
 LoopCloser::~LoopCloser() {
-  if (job_.valid()) job_.wait();
+  if (launch_ != nullptr) Settle();
 }
+
+LoopCloser::Launcher::~Launcher() {
+  if (feed == nullptr) return;
+  std::lock_guard lock(feed->mu);
+  feed->closed = true;
+  feed->cv.notify_all();
+}
+
+void LoopCloser::Settle() const {
+  std::lock_guard lock(launch_->mu);
+  if (launch_->feed != nullptr) {
+    std::lock_guard feed_lock(launch_->feed->mu);
+    launch_->feed->closed = true;
+    launch_->feed->cv.notify_all();
+  }
+  if (launch_->job.valid()) launch_->job.wait();
+}
+
+namespace {
+// A feed already closed, holding `cells` (every one the solve gets).
+template <typename Feed, typename Cells>
+std::shared_ptr<Feed> ClosedFeed(Cells cells) {
+  auto feed = std::make_shared<Feed>();
+  feed->cells = std::move(cells);
+  feed->closed = true;
+  return feed;
+}
+}  // namespace
 
 void LoopCloser::Start(const map::PlaceGraph& places, int64_t frame,
                        CellPositions cells) {
+  if (state_.pending) return;
+  StartDeferred(places, frame, 0);
+  const size_t sensors = cells.size();
+  std::lock_guard lock(launch_->mu);
+  launch_->deferred = false;
+  Launch(places, sensors, ClosedFeed<CellFeed>(std::move(cells)));
+}
+
+void LoopCloser::StartDeferred(const map::PlaceGraph& places, int64_t frame,
+                               size_t sensors) {
   if (state_.pending) return;
   state_.chi2_since = 0.0;
   state_.loops_since = 0;
@@ -184,7 +222,60 @@ void LoopCloser::Start(const map::PlaceGraph& places, int64_t frame,
   solve.place_bound = places.next_id();
   solve.constraints = static_cast<int64_t>(state_.constraints.size());
   state_.pending = solve;
-  Launch(places, std::move(cells));
+  std::lock_guard lock(launch_->mu);
+  launch_->deferred = true;
+  launch_->sensors = sensors;
+}
+
+bool LoopCloser::copy_pending() const {
+  std::lock_guard lock(launch_->mu);
+  if (!state_.pending) return false;
+  if (launch_->deferred) return true;
+  if (launch_->feed == nullptr) return false;
+  std::lock_guard feed_lock(launch_->feed->mu);
+  return !launch_->feed->closed;
+}
+
+bool LoopCloser::CopyStep(const map::PlaceGraph& places, int max_cells,
+                          const ExportSlice& export_slice) const {
+  std::lock_guard lock(launch_->mu);
+  if (!state_.pending) return true;
+  if (launch_->deferred) {
+    // The graph and the anchors: O(places + constraints + cells / 8 bytes),
+    // flat copies. The cells follow a slice per call.
+    launch_->deferred = false;
+    auto feed = std::make_shared<CellFeed>();
+    feed->cells.resize(launch_->sensors);
+    feed->closed = launch_->sensors == 0;
+    Launch(places, launch_->sensors, feed);
+    return feed->closed;
+  }
+  if (launch_->feed == nullptr) return true;
+  CellFeed& feed = *launch_->feed;
+  std::lock_guard feed_lock(feed.mu);
+  if (feed.closed) return true;
+  if (feed.sensor < feed.cells.size()) {
+    const int next = export_slice(feed.sensor, feed.next_slot, max_cells,
+                                  &feed.cells[feed.sensor]);
+    if (next < 0) {
+      ++feed.sensor;
+      feed.next_slot = 0;
+    } else {
+      feed.next_slot = next;
+    }
+  }
+  if (feed.sensor >= feed.cells.size()) {
+    feed.closed = true;
+    feed.cv.notify_all();
+  }
+  return feed.closed;
+}
+
+bool LoopCloser::solve_ready() const {
+  std::lock_guard lock(launch_->mu);
+  return launch_->job.valid() &&
+         launch_->job.wait_for(std::chrono::seconds(0)) ==
+             std::future_status::ready;
 }
 
 std::optional<Eigen::Vector2d> LoopCloser::CellDelta(
@@ -195,7 +286,8 @@ std::optional<Eigen::Vector2d> LoopCloser::CellDelta(
   return Eigen::Vector2d(*moved - position);
 }
 
-void LoopCloser::Launch(const map::PlaceGraph& places, CellPositions cells) {
+void LoopCloser::Launch(const map::PlaceGraph& places, size_t sensors,
+                        std::shared_ptr<CellFeed> feed) const {
   const PendingSolve& solve = *state_.pending;
   // Places in ascending id and constraints in added order: the problem is
   // built in one order, so the solve is the same on replay.
@@ -215,19 +307,29 @@ void LoopCloser::Launch(const map::PlaceGraph& places, CellPositions cells) {
   // The anchors of the sensors whose cells come along: a copy, since the
   // frames go on anchoring cells while it solves.
   std::vector<std::vector<int64_t>> anchors(
-      anchors_.begin(),
-      anchors_.begin() + std::min(anchors_.size(), cells.size()));
-  job_ = std::async(
+      anchors_.begin(), anchors_.begin() + std::min(anchors_.size(), sensors));
+  launch_->feed = feed;
+  launch_->job = std::async(
       std::launch::async,
       [nodes = std::move(nodes), roots = std::move(roots),
        constraints = std::move(constraints), anchors = std::move(anchors),
-       cells = std::move(cells)]() mutable -> absl::StatusOr<Solved> {
+       feed = std::move(feed)]() mutable -> absl::StatusOr<Solved> {
+        // The cells, once every slice is in or Finish gave up waiting for
+        // the rest: whichever cells came, a prepared move is only a cache.
+        auto take_cells = [&feed] {
+          std::unique_lock lock(feed->mu);
+          feed->cv.wait(lock, [&] { return feed->closed; });
+          return std::move(feed->cells);
+        };
         if (nodes.size() < 2 || constraints.empty()) {
+          take_cells();
           return absl::FailedPreconditionError("nothing to optimise");
         }
-        TOPOMAP_ASSIGN_OR_RETURN(
-            optimization::PoseGraphResult solved,
-            optimization::OptimizePoseGraph(nodes, constraints));
+        absl::StatusOr<optimization::PoseGraphResult> optimized =
+            optimization::OptimizePoseGraph(nodes, constraints);
+        CellPositions cells = take_cells();
+        if (!optimized.ok()) return optimized.status();
+        optimization::PoseGraphResult& solved = *optimized;
         auto corrections =
             optimization::PlaceCorrections::Create(nodes, solved.nodes);
         // At the solution, the loops it rejected disagree with the poses by
@@ -239,7 +341,7 @@ void LoopCloser::Launch(const map::PlaceGraph& places, CellPositions cells) {
         // without an anchor goes to the place nearest it when the result is
         // applied (among the places there are then), under the lock.
         if (corrections.ok()) {
-          for (size_t i = 0; i < anchors.size(); ++i) {
+          for (size_t i = 0; i < anchors.size() && i < cells.size(); ++i) {
             const std::vector<int64_t>& anchor = anchors[i];
             for (auto& m : cells[i]) {
               const size_t id = static_cast<size_t>(m.id.value());
@@ -257,11 +359,28 @@ void LoopCloser::Launch(const map::PlaceGraph& places, CellPositions cells) {
       });
 }
 
-std::optional<LoopCloser::Outcome> LoopCloser::Finish() {
+std::optional<LoopCloser::Outcome> LoopCloser::Finish(
+    const map::PlaceGraph* places) {
   if (!state_.pending) return std::nullopt;
+  {
+    std::lock_guard lock(launch_->mu);
+    if (launch_->deferred) {
+      // Nobody copied it yet: the graph now, no cells (all worked out by
+      // the caller). The same solve as a copy taken earlier.
+      launch_->deferred = false;
+      if (places == nullptr) std::abort();  // a deferred solve needs them
+      Launch(*places, launch_->sensors, ClosedFeed<CellFeed>(CellPositions()));
+    }
+  }
+  Settle();  // the slices not fed are given up
   const PendingSolve solve = *state_.pending;
   state_.pending.reset();
-  absl::StatusOr<Solved> solved = job_.get();
+  absl::StatusOr<Solved> solved;
+  {
+    std::lock_guard lock(launch_->mu);
+    solved = launch_->job.get();
+    launch_->feed.reset();
+  }
   if (!solved.ok() || !solved->corrections.ok()) return std::nullopt;
   LoopClosureStats& stats = state_.stats;
   ++stats.optimizations;
@@ -284,10 +403,16 @@ std::optional<LoopCloser::Outcome> LoopCloser::Finish() {
 
 void LoopCloser::Restore(LoopClosureState state, const map::PlaceGraph& places,
                          CellPositions cells) {
-  if (job_.valid()) job_.wait();
+  Settle();
   state_ = std::move(state);
   RecomputeBounds(places);
-  if (state_.pending) Launch(places, std::move(cells));
+  std::lock_guard lock(launch_->mu);
+  launch_->deferred = false;
+  launch_->feed.reset();
+  if (state_.pending) {
+    const size_t sensors = cells.size();
+    Launch(places, sensors, ClosedFeed<CellFeed>(std::move(cells)));
+  }
 }
 
 void LoopCloser::Relax(const optimization::PoseConstraint& c) {

@@ -4,8 +4,12 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
+#include <condition_variable>
 #include <cstdint>
+#include <functional>
 #include <future>
+#include <memory>
+#include <mutex>
 #include <optional>
 #include <vector>
 
@@ -121,14 +125,38 @@ class LoopCloser {
   // position now, on a copy of the anchors taken here (Outcome::cells).
   void Start(const map::PlaceGraph& places, int64_t frame,
              CellPositions cells = {});
+  // Start without the copies: only the pending solve's numbers are
+  // recorded (what the solve sees is fixed by them and the map, whenever it
+  // is copied: places do not move until it is applied, constraints are only
+  // appended, and the cells' moves are a cache, see Outcome::cells). The
+  // graph, the anchors and the cells of `sensors` sensors are then copied
+  // by CopyStep, a step per call, each under a reader lock of the caller's
+  // own (docs/ARCHITECTURE.md, "Off the write lock"); a Finish that comes
+  // first copies the graph itself and takes the cells fed so far.
+  void StartDeferred(const map::PlaceGraph& places, int64_t frame,
+                     size_t sensors);
+  // Whether a deferred solve's copy is not done (CopyStep has more to do).
+  bool copy_pending() const;
+  // One step of a deferred solve's copy, with the map under a reader lock
+  // (or exclusive access): the first launches the solve on a copy of the
+  // graph and the anchors, each later one appends a slice of up to
+  // `max_cells` cells of one sensor to what its thread prepares moves for,
+  // from `export_slice(sensor, first_slot, max_cells, out)` (which appends
+  // the live cells from slot `first_slot` on to `out` and returns the slot
+  // to go on from, -1 at the end: GrowingCellStructures::ExportPositions).
+  // Returns true once nothing is left (or nothing was deferred). Const:
+  // callers under one reader lock may call it concurrently (a mutex of its
+  // own orders them); Finish waits for none of it.
+  using ExportSlice = std::function<int(
+      size_t sensor, int first_slot, int max_cells,
+      std::vector<gcs::GrowingCellStructures::PositionMove>* out)>;
+  bool CopyStep(const map::PlaceGraph& places, int max_cells,
+                const ExportSlice& export_slice) const;
   bool pending() const { return state_.pending.has_value(); }
   // Whether the pending solve has finished, so that Finish returns without
   // waiting (for benchmarks: nothing of the map may depend on it, as it
   // depends on wall time).
-  bool solve_ready() const {
-    return job_.valid() &&
-           job_.wait_for(std::chrono::seconds(0)) == std::future_status::ready;
-  }
+  bool solve_ready() const;
   // Whether the frame that finds `frames` applied before it collects the
   // pending solve.
   bool DueToApply(int64_t frames) const {
@@ -148,7 +176,9 @@ class LoopCloser {
     // MovePositions, which takes a move only for a cell still where it was.
     CellPositions cells;
   };
-  std::optional<Outcome> Finish();
+  // `places` (the map's) is needed only for a deferred solve whose copy
+  // never started.
+  std::optional<Outcome> Finish(const map::PlaceGraph* places = nullptr);
 
   // How a cell at `position` anchored at `anchor` moves: C_anchor x - x,
   // nullopt if `anchor` has no correction. The one formula for a move
@@ -187,9 +217,34 @@ class LoopCloser {
     optimization::PoseGraphSummary summary;
     CellPositions cells;  // with their moves prepared
   };
-  // Copies what `state_.pending` names (and the anchors of `cells`) and
-  // solves it on its own thread.
-  void Launch(const map::PlaceGraph& places, CellPositions cells);
+  // The cells a solve prepares moves for, fed by CopyStep while it runs:
+  // its thread takes them once `closed` (every slice in, or Finish came).
+  struct CellFeed {
+    std::mutex mu;
+    std::condition_variable cv;
+    CellPositions cells;  // by sensor index
+    size_t sensor = 0;    // the next slice's sensor and first slot
+    int next_slot = 0;
+    bool closed = false;
+  };
+  // What a deferred solve's copy has done, guarded by `mu` (CopyStep runs
+  // under the caller's reader lock, so it is const and this mutable).
+  struct Launcher {
+    std::mutex mu;
+    bool deferred = false;  // StartDeferred, not launched yet
+    size_t sensors = 0;     // whose cells to feed
+    std::shared_ptr<CellFeed> feed;
+    std::future<absl::StatusOr<Solved>> job;
+    // Closes the feed, so that the job (whose future waits for it) ends.
+    ~Launcher();
+  };
+  // Copies what `state_.pending` names (and the anchors of `sensors`
+  // sensors' cells) and solves it on its own thread, which prepares the
+  // moves of the cells in `feed` once it is closed.
+  void Launch(const map::PlaceGraph& places, size_t sensors,
+              std::shared_ptr<CellFeed> feed) const;
+  // Closes the feed and waits for the solve, if one runs.
+  void Settle() const;
   // Extends the bounds of c's places by c (one step each way).
   void Relax(const optimization::PoseConstraint& c);
   // Every place's bound over the whole graph.
@@ -197,7 +252,9 @@ class LoopCloser {
 
   LoopClosureOptions options_;
   LoopClosureState state_;
-  std::future<absl::StatusOr<Solved>> job_;  // valid while pending
+  // The running solve (its job valid while pending) and a deferred copy's
+  // progress; a pointer so that LoopCloser stays movable.
+  std::unique_ptr<Launcher> launch_ = std::make_unique<Launcher>();
   // By sensor, then by cell id (ids are dense: a counter, never reused),
   // the anchor's place id or kNoAnchor: an array, so that a solve's copy
   // is one memcpy and a look-up one index.

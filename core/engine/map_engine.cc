@@ -367,8 +367,13 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
   }
   FrameChanges local_changes;
   if (changes == nullptr) changes = &local_changes;
+  // A loop closure's solve that this frame starts copies the graph and the
+  // cells after the frame's hold, under reader-lock holds of their own
+  // (CopyForLoopClosure below).
+  slot->state->SetLoopClosureCopiesDeferred(true);
   absl::StatusOr<IngestResult> result =
       slot->state->Apply(frame, perceptions, changes);
+  const bool copy_wanted = result.ok() && slot->state->LoopClosureCopyPending();
   if (result.ok()) {
     const bool tracked = slot->state->Tracked(frame.vehicle);
     std::lock_guard pipelines_lock(slot->pipelines_mu);
@@ -382,6 +387,8 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
     if (result.ok() && listener_) {
       listener_(frame.map, frame.vehicle, *result, *changes);
     }
+    lock.unlock();
+    if (copy_wanted) CopyForLoopClosure(*slot);
     return result;
   }
   // Writes go in apply order: this one after the previous frame's.
@@ -413,6 +420,8 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
     // The frame is durable already; a failed checkpoint is retried on the
     // next frame and costs only a longer replay.
     if (checkpoint) WriteCheckpoint(*slot, *checkpoint, *log_id).IgnoreError();
+    store_lock.unlock();  // never mu while holding store_mu
+    if (copy_wanted) CopyForLoopClosure(*slot);
     return result;
   }
   // The memory is ahead of what is durable, by this frame and any applied
@@ -423,6 +432,17 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
   lock.lock();
   if (slot->state != nullptr) SettleLocked(*slot);
   return log_id.status();
+}
+
+void MapEngine::CopyForLoopClosure(Slot& slot) {
+  // A step per hold of the reader lock: the frames waiting for the writer
+  // lock go between them. Replaced or deleted meanwhile, the state has
+  // nothing deferred (a restored one copies at once), and the loop ends.
+  for (bool done = false; !done;) {
+    std::shared_lock lock(slot.mu);
+    if (slot.state == nullptr) return;
+    done = slot.state->CopyForLoopClosure(kLoopCopySliceCells);
+  }
 }
 
 absl::StatusOr<LocalizeResult> MapEngine::Localize(

@@ -37,6 +37,11 @@ namespace topomap::engine {
 //  * Every checkpoint_every_frames frames a checkpoint is copied under the
 //    map's lock (what changed since the last one: MapState::TakeCheckpoint)
 //    and written after it, like a frame, in apply order.
+//  * A frame that starts a loop closure's solve copies what the solve
+//    needs after its hold of the map's lock and its store write, in steps
+//    under the shared lock (the graph, then slices of cells), before it
+//    returns; the frame that applies the solve moves the map under a hold
+//    of the map's lock of its own, then applies its frame.
 //  * Readers (Describe, Localize, Plan, Read) hold the map's shared lock:
 //    they wait at most for the one update in progress and its store write,
 //    never see half of an update, and never see a frame that is not
@@ -240,6 +245,12 @@ class MapEngine {
   // slice under a hold of the reader lock of its own
   // (MapState::CopyGlobalIndexCells): at 1M cells one copy held it 1.6 s.
   static constexpr int kIndexCopySliceCells = 32768;
+  // A loop closure's solve started by a frame copies the place graph and
+  // the anchors, then this many cells' positions at a time, each step under
+  // a hold of the reader lock of its own, after the frame's hold and its
+  // store write (MapState::CopyForLoopClosure; the frame is acknowledged
+  // after the copy).
+  static constexpr int kLoopCopySliceCells = 65536;
   // Copies `cells` per slice instead, and calls `hook` on the builder
   // thread between two slices, with no lock held (it may apply frames
   // through this engine): for tests of what changes between slices. Set
@@ -312,6 +323,7 @@ class MapEngine {
     std::atomic<bool> index_cancel{false};
     ~Slot() { StopIndexBuild(*this); }
   };
+  static void CopyForLoopClosure(Slot& slot);
   // Starts `slot`'s index build unless one runs or the slot is stopped.
   // Call without slot.mu held.
   void StartIndexBuild(Slot& slot, const MapId& id) const;

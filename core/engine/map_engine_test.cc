@@ -1217,5 +1217,31 @@ TEST_F(MapEngineTest, MovingTheMapBeforeTheFrameLeavesTheSameMap) {
   EXPECT_GT(moved, 0);
 }
 
+// MapEngine copies what a started solve needs after the frame's hold, a
+// step per reader-lock hold (MapState::CopyForLoopClosure: the graph, then
+// slices of cells), while later frames are applied between the steps. What
+// the solve computes depends on none of that: copied in full before the
+// next frame, a few steps before each frame (so that the frame collecting
+// it finds only some of the cells fed), or never (the collecting frame
+// copies the graph itself), the map and every result are bit for bit those
+// of the copy inside the starting frame's Apply.
+TEST_F(MapEngineTest, CopyingTheSolveAfterTheFrameLeavesTheSameMap) {
+  for (int steps_per_frame : {1000000, 3, 0}) {
+    SCOPED_TRACE(steps_per_frame);
+    int steps = 0;
+    ExpectTheSameLoopClosedMaps(
+        [](MapState& m) { m.SetLoopClosureCopiesDeferred(true); },
+        [&](MapState& m) {
+          for (int i = 0; i < steps_per_frame && m.LoopClosureCopyPending();
+               ++i) {
+            m.CopyForLoopClosure(64);
+            ++steps;
+          }
+        });
+    if (steps_per_frame > 3) EXPECT_GT(steps, 3);  // the cells took slices
+    if (steps_per_frame == 0) EXPECT_EQ(steps, 0);
+  }
+}
+
 }  // namespace
 }  // namespace topomap::engine

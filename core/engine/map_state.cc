@@ -869,7 +869,12 @@ absl::StatusOr<IngestResult> MapState::Apply(
   // 6. Close loops: when the graph's new edges disagree with it, optimise it
   // in the background; a later frame applies the result (step 0).
   if (loops_.Due(places_.size())) {
-    loops_.Start(places_, frames_, ExportCellPositions());
+    if (defer_loop_copies_) {
+      loops_.StartDeferred(places_, frames_,
+                           prepare_moves_ ? sensors_.size() : 0);
+    } else {
+      loops_.Start(places_, frames_, ExportCellPositions());
+    }
   }
   vehicle.frames.push_back(result);
   return result;
@@ -1009,7 +1014,7 @@ void MapState::CloseLoopsBeforeFrame() {
 void MapState::CloseLoops(IngestResult* result, FrameChanges* changes) {
   // A graph that did not solve leaves the map as it is: the next trigger
   // tries again with more edges.
-  std::optional<LoopCloser::Outcome> outcome = loops_.Finish();
+  std::optional<LoopCloser::Outcome> outcome = loops_.Finish(&places_);
   if (!outcome) return;
   optimization::PlaceCorrections& corrections = outcome->corrections;
   // Places laid while it solved move as their vehicle's previous place did
@@ -1097,6 +1102,17 @@ LoopCloser::CellPositions MapState::ExportCellPositions() const {
   cells.reserve(sensors_.size());
   for (const auto& s : sensors_) cells.push_back(s->gcs.ExportPositions());
   return cells;
+}
+
+bool MapState::CopyForLoopClosure(int max_cells) const {
+  return loops_.CopyStep(
+      places_, max_cells,
+      [this](size_t sensor, int first_slot, int cells,
+             std::vector<gcs::GrowingCellStructures::PositionMove>* out) {
+        return sensor < sensors_.size() ? sensors_[sensor]->gcs.ExportPositions(
+                                              first_slot, cells, out)
+                                        : -1;
+      });
 }
 
 void MapState::SetAnnMinCellsForTesting(int cells) {

@@ -137,6 +137,22 @@ class MapState {
   // reports it (IngestResult::map_optimized); a checkpoint in between holds
   // the moved map with no solve pending, which replays the same.
   void CloseLoopsBeforeFrame();
+  // Whether the solve that an Apply started still wants its copies of the
+  // graph and the cells (a deferred start: SetLoopClosureCopiesDeferred).
+  bool LoopClosureCopyPending() const { return loops_.copy_pending(); }
+  // One step of that copy (LoopCloser::CopyStep): the first copies the
+  // place graph and the anchors and starts the solve, each later one up to
+  // `max_cells` cells' positions. For a caller that holds the map's reader
+  // lock for one step at a time, so that writers run between them; returns
+  // true once nothing is left. What the solve computes does not depend on
+  // when the steps run, or whether they all do (a collected solve takes
+  // the cells fed so far): Apply stays a function of the frames.
+  bool CopyForLoopClosure(int max_cells) const;
+  // Whether the Apply that starts a loop closure's solve copies the graph
+  // and the cells then, under the caller's exclusive access (off, the
+  // default), or leaves them to CopyForLoopClosure (MapEngine). Derived
+  // state, never stored: the map ends the same either way.
+  void SetLoopClosureCopiesDeferred(bool on) { defer_loop_copies_ = on; }
   const std::map<VehicleId, VehicleState>& vehicles() const {
     return vehicles_;
   }
@@ -310,7 +326,8 @@ class MapState {
   LoopCloser loops_;
   std::map<VehicleId, VehicleState> vehicles_;
   int64_t frames_ = 0;
-  bool prepare_moves_ = true;  // derived-state switch, never stored
+  bool prepare_moves_ = true;       // derived-state switch, never stored
+  bool defer_loop_copies_ = false;  // the same
   // CloseLoopsBeforeFrame moved the map; the next Apply says so. Never
   // stored (a checkpoint is taken after a frame, which clears it).
   bool optimized_before_frame_ = false;

@@ -343,6 +343,21 @@ GrowingCellStructures::ExportPositions() const {
   return out;
 }
 
+int GrowingCellStructures::ExportPositions(
+    int first_slot, int max_cells, std::vector<PositionMove>* out) const {
+  int n = 0;
+  size_t slot = static_cast<size_t>(std::max(first_slot, 0));
+  for (; slot < nodes_.size() && n < max_cells; ++slot) {
+    if (!store_.live(static_cast<int>(slot))) continue;
+    PositionMove& m = out->emplace_back();
+    m.id = nodes_[slot].id;
+    m.slot = static_cast<int32_t>(slot);
+    m.from = nodes_[slot].position;
+    ++n;
+  }
+  return slot < nodes_.size() ? static_cast<int>(slot) : -1;
+}
+
 int GrowingCellStructures::MovePositions(
     absl::Span<const PositionMove> moves,
     absl::FunctionRef<std::optional<Eigen::Vector2d>(const Node&)> fallback) {

@@ -301,6 +301,13 @@ class GrowingCellStructures {
     bool prepared = false;
   };
   std::vector<PositionMove> ExportPositions() const;
+  // The same a slice at a time (each under a reader lock of the caller's
+  // own): the live cells from slot `first_slot` on, at most `max_cells` of
+  // them, appended to `*out`; returns the slot to go on from, or -1 once
+  // the last slot is exported. Slices exported one after the other are
+  // ascending by slot, as MovePositions wants them.
+  int ExportPositions(int first_slot, int max_cells,
+                      std::vector<PositionMove>* out) const;
   int MovePositions(
       absl::Span<const PositionMove> moves,
       absl::FunctionRef<std::optional<Eigen::Vector2d>(const Node&)> fallback);
