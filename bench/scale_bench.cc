@@ -575,10 +575,15 @@ void BM_LoopClosureHold(benchmark::State& bench) {
       max_s = std::max(max_s, s);
       all_s += s;
       ++frames;
-      // MapEngine::CopyForLoopClosure, after the frame's hold.
+      // MapEngine::CopyForLoopClosure, after the frame's hold: each slice's
+      // buffer paged in off the lock (untimed), then the step (timed).
+      std::vector<gcs::GrowingCellStructures::PositionMove> spare;
       while (state->LoopClosureCopyPending()) {
+        spare.resize(engine::MapEngine::kLoopCopySliceCells);
+        spare.clear();
         const auto c0 = std::chrono::steady_clock::now();
-        state->CopyForLoopClosure(engine::MapEngine::kLoopCopySliceCells);
+        state->CopyForLoopClosure(engine::MapEngine::kLoopCopySliceCells,
+                                  &spare);
         const double c =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - c0)
                 .count();
@@ -1161,8 +1166,11 @@ BENCHMARK(BM_IndexBuildWait)
 // are applied under the writer lock of a std::shared_mutex, as MapEngine
 // guards a map; the writer starts before the copy. M = 0, before: one
 // copy under one hold of the reader lock (MapState::StartGlobalIndexBuild
-// of every cell). M = 1, after: MapEngine::kIndexCopySliceCells cells per
-// hold (StartGlobalIndexBuild, then CopyGlobalIndexCells until done). The
+// of every cell). M = 1, after, as MapEngine::BuildIndex: the records
+// started and the room allocated under one hold (StartGlobalIndexBuild(0)),
+// the room paged in with no lock (GlobalIndexBuild::Prefault), then
+// MapEngine::kIndexCopySliceCells cells per hold (CopyGlobalIndexCells
+// until done). The
 // build itself is left out (abandoned: BM_IndexBuildWait times it).
 // Counters: copy_ms (first slice to last), max_hold_ms (the longest hold
 // of the reader lock), max_wait_ms (the longest a frame waited for the
@@ -1192,7 +1200,7 @@ void BM_IndexCopyWait(benchmark::State& bench) {
         std::shared_lock lock(mu);
         const auto h0 = std::chrono::steady_clock::now();
         if (slices == 0) {
-          build = state->StartGlobalIndexBuild(slice);
+          build = state->StartGlobalIndexBuild(sliced ? 0 : slice);
           copied = build.sensors.empty() || build.sensors[0].second.copied;
         } else {
           copied = state->CopyGlobalIndexCells(build, slice);
@@ -1202,6 +1210,8 @@ void BM_IndexCopyWait(benchmark::State& bench) {
             max_hold_s,
             std::chrono::duration<double>(std::chrono::steady_clock::now() - h0)
                 .count());
+        lock.unlock();
+        if (slices == 1 && sliced) build.Prefault();
       }
       copy_s =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)

@@ -236,8 +236,10 @@ bool LoopCloser::copy_pending() const {
   return !launch_->feed->closed;
 }
 
-bool LoopCloser::CopyStep(const map::PlaceGraph& places, int max_cells,
-                          const ExportSlice& export_slice) const {
+bool LoopCloser::CopyStep(
+    const map::PlaceGraph& places, int max_cells,
+    const ExportSlice& export_slice,
+    std::vector<gcs::GrowingCellStructures::PositionMove>* spare) const {
   std::lock_guard lock(launch_->mu);
   if (!state_.pending) return true;
   if (launch_->deferred) {
@@ -246,6 +248,7 @@ bool LoopCloser::CopyStep(const map::PlaceGraph& places, int max_cells,
     launch_->deferred = false;
     auto feed = std::make_shared<CellFeed>();
     feed->cells.resize(launch_->sensors);
+    feed->slices.resize(launch_->sensors);
     feed->closed = launch_->sensors == 0;
     Launch(places, launch_->sensors, feed);
     return feed->closed;
@@ -255,8 +258,12 @@ bool LoopCloser::CopyStep(const map::PlaceGraph& places, int max_cells,
   std::lock_guard feed_lock(feed.mu);
   if (feed.closed) return true;
   if (feed.sensor < feed.cells.size()) {
-    const int next = export_slice(feed.sensor, feed.next_slot, max_cells,
-                                  &feed.cells[feed.sensor]);
+    std::vector<gcs::GrowingCellStructures::PositionMove> slice;
+    if (spare != nullptr) slice = std::move(*spare);
+    slice.clear();
+    const int next =
+        export_slice(feed.sensor, feed.next_slot, max_cells, &slice);
+    feed.slices[feed.sensor].push_back(std::move(slice));
     if (next < 0) {
       ++feed.sensor;
       feed.next_slot = 0;
@@ -319,7 +326,17 @@ void LoopCloser::Launch(const map::PlaceGraph& places, size_t sensors,
         auto take_cells = [&feed] {
           std::unique_lock lock(feed->mu);
           feed->cv.wait(lock, [&] { return feed->closed; });
-          return std::move(feed->cells);
+          CellPositions cells = std::move(feed->cells);
+          for (size_t i = 0; i < feed->slices.size() && i < cells.size(); ++i) {
+            size_t total = cells[i].size();
+            for (const auto& slice : feed->slices[i]) total += slice.size();
+            cells[i].reserve(total);
+            for (const auto& slice : feed->slices[i]) {
+              cells[i].insert(cells[i].end(), slice.begin(), slice.end());
+            }
+          }
+          feed->slices.clear();
+          return cells;
         };
         if (nodes.size() < 2 || constraints.empty()) {
           take_cells();

@@ -146,12 +146,17 @@ class LoopCloser {
   // to go on from, -1 at the end: GrowingCellStructures::ExportPositions).
   // Returns true once nothing is left (or nothing was deferred). Const:
   // callers under one reader lock may call it concurrently (a mutex of its
-  // own orders them); Finish waits for none of it.
+  // own orders them); Finish waits for none of it. A slice is exported into
+  // `*spare` when given (emptied first; its capacity, at least max_cells,
+  // allocated and touched by the caller with no lock held, so that the
+  // slice's hold does not page fresh memory in), which it takes.
   using ExportSlice = std::function<int(
       size_t sensor, int first_slot, int max_cells,
       std::vector<gcs::GrowingCellStructures::PositionMove>* out)>;
   bool CopyStep(const map::PlaceGraph& places, int max_cells,
-                const ExportSlice& export_slice) const;
+                const ExportSlice& export_slice,
+                std::vector<gcs::GrowingCellStructures::PositionMove>* spare =
+                    nullptr) const;
   bool pending() const { return state_.pending.has_value(); }
   // Whether the pending solve has finished, so that Finish returns without
   // waiting (for benchmarks: nothing of the map may depend on it, as it
@@ -223,7 +228,12 @@ class LoopCloser {
     std::mutex mu;
     std::condition_variable cv;
     CellPositions cells;  // by sensor index
-    size_t sensor = 0;    // the next slice's sensor and first slot
+    // CopyStep's slices by sensor, in order; the solve's thread appends
+    // them to `cells` (off the lock: the copy under it is only the slice).
+    std::vector<
+        std::vector<std::vector<gcs::GrowingCellStructures::PositionMove>>>
+        slices;
+    size_t sensor = 0;  // the next slice's sensor and first slot
     int next_slot = 0;
     bool closed = false;
   };

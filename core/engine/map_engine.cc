@@ -434,14 +434,25 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
   return log_id.status();
 }
 
+void MapEngine::TouchSpare(
+    std::vector<gcs::GrowingCellStructures::PositionMove>& spare, int cells) {
+  spare.clear();
+  spare.resize(static_cast<size_t>(cells));  // writes every page
+  spare.clear();                             // keeps them
+}
+
 void MapEngine::CopyForLoopClosure(Slot& slot) {
   // A step per hold of the reader lock: the frames waiting for the writer
   // lock go between them. Replaced or deleted meanwhile, the state has
   // nothing deferred (a restored one copies at once), and the loop ends.
+  // Each slice's buffer is allocated and paged in with no lock held: on
+  // this project's VM a fresh page costs far more than the copy into it.
+  std::vector<gcs::GrowingCellStructures::PositionMove> spare;
   for (bool done = false; !done;) {
+    TouchSpare(spare, kLoopCopySliceCells);
     std::shared_lock lock(slot.mu);
     if (slot.state == nullptr) return;
-    done = slot.state->CopyForLoopClosure(kLoopCopySliceCells);
+    done = slot.state->CopyForLoopClosure(kLoopCopySliceCells, &spare);
   }
 }
 
@@ -522,15 +533,19 @@ void MapEngine::BuildIndex(Slot& slot, const MapId& id, IndexHooks hooks) {
   {
     std::shared_lock lock(slot.mu);
     if (slot.state != nullptr && !cancel) {
-      build = slot.state->StartGlobalIndexBuild(hooks.slice_cells);
+      // The records start; the rows' room is allocated, not paged in.
+      build = slot.state->StartGlobalIndexBuild(0);
       copied = std::all_of(build.sensors.begin(), build.sensors.end(),
                            [](const auto& s) { return s.second.copied; });
     }
   }
+  // Paged in with no lock held (512 MB at 1M cells): on this project's VM
+  // a fresh page costs far more than the copy into it.
+  build.Prefault();
   // The rest of the copy, a slice per hold of the reader lock: the frames
   // waiting for the writer lock go between slices.
-  while (!build.sensors.empty() && !copied) {
-    if (hooks.between_slices) hooks.between_slices(id, cancel);
+  for (bool first = true; !build.sensors.empty() && !copied; first = false) {
+    if (!first && hooks.between_slices) hooks.between_slices(id, cancel);
     std::shared_lock lock(slot.mu);
     if (slot.state == nullptr || cancel) break;
     copied = slot.state->CopyGlobalIndexCells(build, hooks.slice_cells);

@@ -244,7 +244,7 @@ class MapEngine {
   // The index build copies the cells kIndexCopySliceCells at a time, each
   // slice under a hold of the reader lock of its own
   // (MapState::CopyGlobalIndexCells): at 1M cells one copy held it 1.6 s.
-  static constexpr int kIndexCopySliceCells = 32768;
+  static constexpr int kIndexCopySliceCells = 16384;
   // A loop closure's solve started by a frame copies the place graph and
   // the anchors, then this many cells' positions at a time, each step under
   // a hold of the reader lock of its own, after the frame's hold and its
@@ -324,6 +324,9 @@ class MapEngine {
     ~Slot() { StopIndexBuild(*this); }
   };
   static void CopyForLoopClosure(Slot& slot);
+  // Empties `spare` with room for `cells` moves, every page of it written.
+  static void TouchSpare(
+      std::vector<gcs::GrowingCellStructures::PositionMove>& spare, int cells);
   // Starts `slot`'s index build unless one runs or the slot is stopped.
   // Call without slot.mu held.
   void StartIndexBuild(Slot& slot, const MapId& id) const;

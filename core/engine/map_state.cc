@@ -1104,7 +1104,9 @@ LoopCloser::CellPositions MapState::ExportCellPositions() const {
   return cells;
 }
 
-bool MapState::CopyForLoopClosure(int max_cells) const {
+bool MapState::CopyForLoopClosure(
+    int max_cells,
+    std::vector<gcs::GrowingCellStructures::PositionMove>* spare) const {
   return loops_.CopyStep(
       places_, max_cells,
       [this](size_t sensor, int first_slot, int cells,
@@ -1112,7 +1114,8 @@ bool MapState::CopyForLoopClosure(int max_cells) const {
         return sensor < sensors_.size() ? sensors_[sensor]->gcs.ExportPositions(
                                               first_slot, cells, out)
                                         : -1;
-      });
+      },
+      spare);
 }
 
 void MapState::SetAnnMinCellsForTesting(int cells) {
@@ -1124,6 +1127,10 @@ bool MapState::GlobalIndexBuild::Run(const std::atomic<bool>* cancel) {
     if (!build.Run(cancel)) return false;
   }
   return true;
+}
+
+void MapState::GlobalIndexBuild::Prefault() {
+  for (auto& [sensor, build] : sensors) build.Prefault();
 }
 
 void MapState::GlobalIndexBuild::CatchUp(

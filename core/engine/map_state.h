@@ -147,7 +147,10 @@ class MapState {
   // true once nothing is left. What the solve computes does not depend on
   // when the steps run, or whether they all do (a collected solve takes
   // the cells fed so far): Apply stays a function of the frames.
-  bool CopyForLoopClosure(int max_cells) const;
+  // `spare`: as LoopCloser::CopyStep's.
+  bool CopyForLoopClosure(int max_cells,
+                          std::vector<gcs::GrowingCellStructures::PositionMove>*
+                              spare = nullptr) const;
   // Whether the Apply that starts a loop closure's solve copies the graph
   // and the cells then, under the caller's exclusive access (off, the
   // default), or leaves them to CopyForLoopClosure (MapEngine). Derived
@@ -211,6 +214,8 @@ class MapState {
     // False when `cancel` was seen set (the build must then be abandoned).
     bool Run(const std::atomic<bool>* cancel);
     void CatchUp(const std::vector<gcs::AnnChanges>& changes);
+    // gcs::AnnBuild::Prefault of each, with no lock held.
+    void Prefault();
   };
   // Whether a sensor map at or over its ann_min_cells() has no index.
   bool GlobalIndexWanted() const;

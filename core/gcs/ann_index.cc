@@ -261,6 +261,15 @@ size_t AnnIndex::memory_bytes() const {
   return bytes;
 }
 
+void AnnBuild::Prefault() {
+  const size_t ids = cells.ids.size();
+  const size_t rows = cells.prototypes.size();
+  cells.ids.resize(cells.ids.capacity());
+  cells.prototypes.resize(cells.prototypes.capacity());
+  cells.ids.resize(ids);
+  cells.prototypes.resize(rows);
+}
+
 bool AnnBuild::Run(const std::atomic<bool>* cancel) {
   if (!copied) return false;  // a slice is missing: not an index of the map
   const bool built = index->Build(cells, cancel);

@@ -155,6 +155,10 @@ struct AnnBuild {
   bool copied = false;
   std::unique_ptr<AnnIndex> index;
 
+  // Pages in the room StartAnnBuild allocated for the copy (writes it),
+  // keeping what is copied: for a caller with no lock held, so that the
+  // slices under it copy into memory already there.
+  void Prefault();
   // Builds `index` from `cells` (every slice copied); false when `cancel`
   // was seen set.
   bool Run(const std::atomic<bool>* cancel);

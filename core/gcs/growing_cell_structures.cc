@@ -345,6 +345,9 @@ GrowingCellStructures::ExportPositions() const {
 
 int GrowingCellStructures::ExportPositions(
     int first_slot, int max_cells, std::vector<PositionMove>* out) const {
+  if (out->capacity() - out->size() < static_cast<size_t>(max_cells)) {
+    out->reserve(out->size() + std::min(max_cells, size()));
+  }
   int n = 0;
   size_t slot = static_cast<size_t>(std::max(first_slot, 0));
   for (; slot < nodes_.size() && n < max_cells; ++slot) {
