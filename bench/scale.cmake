@@ -3,6 +3,8 @@
 #   build/bench/scale_bench --benchmark_filter='TrackingIngest/(1000|10000)$'
 #   build/bench/scale_bench --benchmark_filter='Relocalize/100000/'
 #   build/bench/scale_bench --benchmark_filter='CheckpointAfterChange/100000/'
+#   build/bench/scale_bench --benchmark_filter='IndexCopyWait/1000000/'
+#   build/bench/scale_bench --benchmark_filter='LoopClosureHold/10000/1000000/(1|5)/'
 find_package(OpenMP REQUIRED)  # faiss's config does not look for it
 find_package(faiss REQUIRED)
 topomap_add_benchmark(NAME scale_bench SOURCES scale_bench.cc
