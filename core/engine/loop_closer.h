@@ -62,7 +62,9 @@ struct LoopClosureState {
 //
 // The solve runs off the map's lock: Start copies the graph and the cell
 // anchors (under the caller's lock, O(places + constraints + cells), flat
-// copies) and solves it on a thread of its own while frames keep flowing,
+// copies), or StartDeferred records it and CopyStep copies the same later,
+// a step per reader-lock hold of the caller's, and solves it on a thread
+// of its own while frames keep flowing,
 // working out there the cells' moves too; the frame `apply_frame` collects
 // it (Finish, waiting if it is not done yet) and MapState moves the map
 // then, taking the prepared move of every cell still where it was.
