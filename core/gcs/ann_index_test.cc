@@ -233,6 +233,57 @@ TEST(AnnIndexTest, ABuildOffTheLockCatchesUpAndFindsWhatAFreshBuildFinds) {
   ExpectIndexMatches(g);
 }
 
+// The copy in slices (CopyAnnCells), with training between slices: cells
+// created (above every copied id), moved and deleted, copied or not yet.
+// Nothing is missed: once caught up and installed the index is what the
+// network's own upkeep keeps, and a slice of a superseded build copies
+// nothing.
+TEST(AnnIndexTest, ACopyInSlicesWithTrainingBetweenMissesNothing) {
+  std::mt19937 rng(9);
+  GrowingCellStructures g = Grown(30, rng);
+  g.set_ann_min_cells(0);
+  const int slice = g.size() / 5 + 1;
+  AnnBuild build = g.StartAnnBuild(0);
+  build.Prefault();
+  EXPECT_TRUE(build.cells.ids.empty());
+  int t = 30, slices = 0;
+  std::set<int64_t> gone;
+  while (!g.CopyAnnCells(build, slice)) {
+    ++slices;
+    for (int end = t + 2; t < end; ++t) {
+      Frame f = RandomFrame(40, kDim, rng);
+      auto s = g.Train(f.inputs, f.positions, t);
+      ASSERT_TRUE(s.ok());
+      for (NodeId id : s->removed) gone.insert(id.value());
+    }
+  }
+  EXPECT_GE(slices, 4);
+  ASSERT_FALSE(gone.empty());
+  EXPECT_TRUE(std::is_sorted(build.cells.ids.begin(), build.cells.ids.end()));
+  EXPECT_EQ(build.cells.prototypes.size(), build.cells.ids.size() * kDim);
+  ASSERT_TRUE(build.Run(nullptr));
+  build.CatchUp(g.TakeAnnChanges(build));
+  ASSERT_TRUE(g.InstallAnnIndex(std::move(build)));
+  const std::vector<float> zero(kDim, 0.0f);
+  for (int64_t id : gone) {
+    EXPECT_LT(g.ann_index().IndexedDistance2(NodeId(id), zero.data()), 0.0)
+        << "deleted cell " << id << " is still indexed";
+  }
+  ExpectIndexMatches(g);
+  // A later build supersedes an earlier one mid-copy: the earlier copies
+  // no more, and its install is refused.
+  GrowingCellStructures h = Grown(30, rng);
+  AnnBuild old = h.StartAnnBuild(1);
+  AnnBuild current = h.StartAnnBuild(0);
+  EXPECT_TRUE(h.CopyAnnCells(old, h.size()));
+  EXPECT_EQ(old.cells.ids.size(), 1u);
+  EXPECT_FALSE(h.CopyAnnCells(current, 1));
+  EXPECT_TRUE(h.CopyAnnCells(current, h.size()));
+  EXPECT_EQ(current.cells.ids.size(), static_cast<size_t>(h.size()));
+  ASSERT_TRUE(old.Run(nullptr));
+  EXPECT_FALSE(h.InstallAnnIndex(std::move(old)));
+}
+
 // A build that is not this network's current one changes nothing: another
 // network's, one superseded by a later StartAnnBuild, or one abandoned.
 // Training goes on the same either way.
