@@ -1059,11 +1059,12 @@ BENCHMARK(BM_TrainIndexUpkeep)
 // map. M = 0, before: the build under the reader lock (what the first
 // indexed search did, GrowingCellStructures::ann_index()): the writer's
 // first frame waits for all of it. M = 1, after: MapEngine::BuildIndex's
-// steps (MapState::StartGlobalIndexBuild under the reader lock, Run with no
-// lock, up to 8 catch-up rounds under the reader lock until at most 64
-// cells are left, FinishGlobalIndexBuild under the writer lock). Frames
-// are applied until the index is in. Counters: build_s (the builder's wall
-// time, copy to swap), max_wait_ms (the longest a frame waited for the
+// steps as of session 14, the copy in one hold (MapEngine now copies in
+// slices: BM_IndexCopyWait) (MapState::StartGlobalIndexBuild under the reader
+// lock, Run with no lock, up to 8 catch-up rounds under the reader lock until
+// at most 64 cells are left, FinishGlobalIndexBuild under the writer lock).
+// Frames are applied until the index is in. Counters: build_s (the builder's
+// wall time, copy to swap), max_wait_ms (the longest a frame waited for the
 // writer lock), max_apply_ms (the longest Apply, the lock held),
 // copy_ms and swap_ms (M = 1: the reader lock held for the copy, the
 // writer lock for the last catch-up and the swap; the writer starts after
