@@ -1,5 +1,7 @@
 #include "core/engine/map_engine.h"
 
+#include <algorithm>
+
 #include "absl/strings/str_cat.h"
 #include "core/common/status_macros.h"
 #include "core/engine/frame_digest.h"
@@ -365,8 +367,13 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
   }
   FrameChanges local_changes;
   if (changes == nullptr) changes = &local_changes;
+  // A loop closure's solve that this frame starts copies the graph and the
+  // cells after the frame's hold, under reader-lock holds of their own
+  // (CopyForLoopClosure below).
+  slot->state->SetLoopClosureCopiesDeferred(true);
   absl::StatusOr<IngestResult> result =
       slot->state->Apply(frame, perceptions, changes);
+  const bool copy_wanted = result.ok() && slot->state->LoopClosureCopyPending();
   if (result.ok()) {
     const bool tracked = slot->state->Tracked(frame.vehicle);
     std::lock_guard pipelines_lock(slot->pipelines_mu);
@@ -380,6 +387,8 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
     if (result.ok() && listener_) {
       listener_(frame.map, frame.vehicle, *result, *changes);
     }
+    lock.unlock();
+    if (copy_wanted) CopyForLoopClosure(*slot);
     return result;
   }
   // Writes go in apply order: this one after the previous frame's.
@@ -411,6 +420,8 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
     // The frame is durable already; a failed checkpoint is retried on the
     // next frame and costs only a longer replay.
     if (checkpoint) WriteCheckpoint(*slot, *checkpoint, *log_id).IgnoreError();
+    store_lock.unlock();  // never mu while holding store_mu
+    if (copy_wanted) CopyForLoopClosure(*slot);
     return result;
   }
   // The memory is ahead of what is durable, by this frame and any applied
@@ -421,6 +432,28 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
   lock.lock();
   if (slot->state != nullptr) SettleLocked(*slot);
   return log_id.status();
+}
+
+void MapEngine::TouchSpare(
+    std::vector<gcs::GrowingCellStructures::PositionMove>& spare, int cells) {
+  spare.clear();
+  spare.resize(static_cast<size_t>(cells));  // writes every page
+  spare.clear();                             // keeps them
+}
+
+void MapEngine::CopyForLoopClosure(Slot& slot) {
+  // A step per hold of the reader lock: the frames waiting for the writer
+  // lock go between them. Replaced or deleted meanwhile, the state has
+  // nothing deferred (a restored one copies at once), and the loop ends.
+  // Each slice's buffer is allocated and paged in with no lock held: on
+  // this project's VM a fresh page costs far more than the copy into it.
+  std::vector<gcs::GrowingCellStructures::PositionMove> spare;
+  for (bool done = false; !done;) {
+    TouchSpare(spare, kLoopCopySliceCells);
+    std::shared_lock lock(slot.mu);
+    if (slot.state == nullptr) return;
+    done = slot.state->CopyForLoopClosure(kLoopCopySliceCells, &spare);
+  }
 }
 
 absl::StatusOr<LocalizeResult> MapEngine::Localize(
@@ -482,11 +515,12 @@ void MapEngine::StartIndexBuild(Slot& slot, const MapId& id) const {
   if (slot.index_running || slot.index_stopped) return;
   if (slot.index_thread.joinable()) slot.index_thread.join();  // finished
   slot.index_running = true;
-  slot.index_thread = std::thread(&MapEngine::BuildIndex, std::ref(slot), id,
-                                  index_build_hook_);
+  slot.index_thread = std::thread(
+      &MapEngine::BuildIndex, std::ref(slot), id,
+      IndexHooks{index_build_hook_, index_slice_hook_, index_slice_cells_});
 }
 
-void MapEngine::BuildIndex(Slot& slot, const MapId& id, IndexBuildHook hook) {
+void MapEngine::BuildIndex(Slot& slot, const MapId& id, IndexHooks hooks) {
   // Cells changed while the build ran are caught up under the reader lock
   // (a copy of the few changed rows) and inserted with no lock, for a few
   // rounds, until so few are left that the writer lock's final catch-up
@@ -495,15 +529,30 @@ void MapEngine::BuildIndex(Slot& slot, const MapId& id, IndexBuildHook hook) {
   constexpr int kCellsUnderWriterLock = 64;
   const std::atomic<bool>& cancel = slot.index_cancel;
   MapState::GlobalIndexBuild build;
+  bool copied = false;
   {
     std::shared_lock lock(slot.mu);
     if (slot.state != nullptr && !cancel) {
-      build = slot.state->StartGlobalIndexBuild();
+      // The records start; the rows' room is allocated, not paged in.
+      build = slot.state->StartGlobalIndexBuild(0);
+      copied = std::all_of(build.sensors.begin(), build.sensors.end(),
+                           [](const auto& s) { return s.second.copied; });
     }
   }
+  // Paged in with no lock held (512 MB at 1M cells): on this project's VM
+  // a fresh page costs far more than the copy into it.
+  build.Prefault();
+  // The rest of the copy, a slice per hold of the reader lock: the frames
+  // waiting for the writer lock go between slices.
+  for (bool first = true; !build.sensors.empty() && !copied; first = false) {
+    if (!first && hooks.between_slices) hooks.between_slices(id, cancel);
+    std::shared_lock lock(slot.mu);
+    if (slot.state == nullptr || cancel) break;
+    copied = slot.state->CopyGlobalIndexCells(build, hooks.slice_cells);
+  }
   if (!build.sensors.empty()) {
-    if (hook) hook(id, cancel);
-    bool built = build.Run(&cancel);
+    if (copied && hooks.after_copy) hooks.after_copy(id, cancel);
+    bool built = copied && build.Run(&cancel);
     for (int round = 0; built && round < kCatchUpRounds; ++round) {
       int cells = 0;
       std::vector<gcs::AnnChanges> changes;

@@ -869,7 +869,12 @@ absl::StatusOr<IngestResult> MapState::Apply(
   // 6. Close loops: when the graph's new edges disagree with it, optimise it
   // in the background; a later frame applies the result (step 0).
   if (loops_.Due(places_.size())) {
-    loops_.Start(places_, frames_, ExportCellPositions());
+    if (defer_loop_copies_) {
+      loops_.StartDeferred(places_, frames_,
+                           prepare_moves_ ? sensors_.size() : 0);
+    } else {
+      loops_.Start(places_, frames_, ExportCellPositions());
+    }
   }
   vehicle.frames.push_back(result);
   return result;
@@ -1009,7 +1014,7 @@ void MapState::CloseLoopsBeforeFrame() {
 void MapState::CloseLoops(IngestResult* result, FrameChanges* changes) {
   // A graph that did not solve leaves the map as it is: the next trigger
   // tries again with more edges.
-  std::optional<LoopCloser::Outcome> outcome = loops_.Finish();
+  std::optional<LoopCloser::Outcome> outcome = loops_.Finish(&places_);
   if (!outcome) return;
   optimization::PlaceCorrections& corrections = outcome->corrections;
   // Places laid while it solved move as their vehicle's previous place did
@@ -1099,6 +1104,20 @@ LoopCloser::CellPositions MapState::ExportCellPositions() const {
   return cells;
 }
 
+bool MapState::CopyForLoopClosure(
+    int max_cells,
+    std::vector<gcs::GrowingCellStructures::PositionMove>* spare) const {
+  return loops_.CopyStep(
+      places_, max_cells,
+      [this](size_t sensor, int first_slot, int cells,
+             std::vector<gcs::GrowingCellStructures::PositionMove>* out) {
+        return sensor < sensors_.size() ? sensors_[sensor]->gcs.ExportPositions(
+                                              first_slot, cells, out)
+                                        : -1;
+      },
+      spare);
+}
+
 void MapState::SetAnnMinCellsForTesting(int cells) {
   for (auto& s : sensors_) s->gcs.set_ann_min_cells(cells);
 }
@@ -1108,6 +1127,10 @@ bool MapState::GlobalIndexBuild::Run(const std::atomic<bool>* cancel) {
     if (!build.Run(cancel)) return false;
   }
   return true;
+}
+
+void MapState::GlobalIndexBuild::Prefault() {
+  for (auto& [sensor, build] : sensors) build.Prefault();
 }
 
 void MapState::GlobalIndexBuild::CatchUp(
@@ -1126,14 +1149,35 @@ bool MapState::GlobalIndexWanted() const {
   return false;
 }
 
-MapState::GlobalIndexBuild MapState::StartGlobalIndexBuild() const {
+MapState::GlobalIndexBuild MapState::StartGlobalIndexBuild(
+    int slice_cells) const {
   GlobalIndexBuild build;
   for (const auto& s : sensors_) {
     if (s->gcs.size() >= s->gcs.ann_min_cells() && !s->gcs.ann_index_built()) {
-      build.sensors.emplace_back(s->config.id, s->gcs.StartAnnBuild());
+      // Every record starts now; the cells are copied in the slices below.
+      build.sensors.emplace_back(s->config.id, s->gcs.StartAnnBuild(0));
     }
   }
+  CopyGlobalIndexCells(build, slice_cells);
   return build;
+}
+
+bool MapState::CopyGlobalIndexCells(GlobalIndexBuild& build,
+                                    int slice_cells) const {
+  int left = slice_cells;
+  for (auto& [id, b] : build.sensors) {
+    if (b.copied) continue;
+    const SensorMap* s = sensor(id);
+    if (s == nullptr) {
+      b.copied = true;  // gone: the install finds no map for it
+      continue;
+    }
+    const size_t before = b.cells.ids.size();
+    s->gcs.CopyAnnCells(b, left);
+    left -= static_cast<int>(b.cells.ids.size() - before);
+    if (!b.copied) return false;  // this slice is full
+  }
+  return true;
 }
 
 std::vector<gcs::AnnChanges> MapState::TakeGlobalIndexChanges(

@@ -3,6 +3,7 @@
 
 #include <atomic>
 #include <deque>
+#include <limits>
 #include <map>
 #include <memory>
 #include <optional>
@@ -136,6 +137,25 @@ class MapState {
   // reports it (IngestResult::map_optimized); a checkpoint in between holds
   // the moved map with no solve pending, which replays the same.
   void CloseLoopsBeforeFrame();
+  // Whether the solve that an Apply started still wants its copies of the
+  // graph and the cells (a deferred start: SetLoopClosureCopiesDeferred).
+  bool LoopClosureCopyPending() const { return loops_.copy_pending(); }
+  // One step of that copy (LoopCloser::CopyStep): the first copies the
+  // place graph and the anchors and starts the solve, each later one up to
+  // `max_cells` cells' positions. For a caller that holds the map's reader
+  // lock for one step at a time, so that writers run between them; returns
+  // true once nothing is left. What the solve computes does not depend on
+  // when the steps run, or whether they all do (a collected solve takes
+  // the cells fed so far): Apply stays a function of the frames.
+  // `spare`: as LoopCloser::CopyStep's.
+  bool CopyForLoopClosure(int max_cells,
+                          std::vector<gcs::GrowingCellStructures::PositionMove>*
+                              spare = nullptr) const;
+  // Whether the Apply that starts a loop closure's solve copies the graph
+  // and the cells then, under the caller's exclusive access (off, the
+  // default), or leaves them to CopyForLoopClosure (MapEngine). Derived
+  // state, never stored: the map ends the same either way.
+  void SetLoopClosureCopiesDeferred(bool on) { defer_loop_copies_ = on; }
   const std::map<VehicleId, VehicleState>& vehicles() const {
     return vehicles_;
   }
@@ -172,9 +192,13 @@ class MapState {
   // The sensor maps' global indexes, built off the map's lock and swapped
   // in (docs/ARCHITECTURE.md, "Global search"; MapEngine runs it on a
   // thread of the map's own):
-  //  1. StartGlobalIndexBuild, under the reader lock: a copy of the cells of
-  //     every sensor map at or over its ann_min_cells() without an index
-  //     (O(cells x dimension), a copy of flat rows).
+  //  1. StartGlobalIndexBuild, under the reader lock: the builds of every
+  //     sensor map at or over its ann_min_cells() without an index, and a
+  //     copy of up to `slice_cells` of their cells (flat rows); then
+  //     CopyGlobalIndexCells, each call under a reader lock of its own,
+  //     the next `slice_cells`, until it returns true (every cell copied).
+  //     Writers may run between slices: what they change is caught up in
+  //     steps 3 and 4 (gcs::GrowingCellStructures::CopyAnnCells).
   //  2. GlobalIndexBuild::Run, with no lock: the HNSW builds (seconds at
   //     100k cells, minutes at 1M), meanwhile frames are applied as usual.
   //  3. TakeGlobalIndexChanges under the reader lock, then
@@ -190,10 +214,14 @@ class MapState {
     // False when `cancel` was seen set (the build must then be abandoned).
     bool Run(const std::atomic<bool>* cancel);
     void CatchUp(const std::vector<gcs::AnnChanges>& changes);
+    // gcs::AnnBuild::Prefault of each, with no lock held.
+    void Prefault();
   };
   // Whether a sensor map at or over its ann_min_cells() has no index.
   bool GlobalIndexWanted() const;
-  GlobalIndexBuild StartGlobalIndexBuild() const;
+  GlobalIndexBuild StartGlobalIndexBuild(
+      int slice_cells = std::numeric_limits<int>::max()) const;
+  bool CopyGlobalIndexCells(GlobalIndexBuild& build, int slice_cells) const;
   // One per build.sensors entry; the total cell count in `*cells`.
   std::vector<gcs::AnnChanges> TakeGlobalIndexChanges(
       const GlobalIndexBuild& build, int* cells) const;
@@ -303,7 +331,8 @@ class MapState {
   LoopCloser loops_;
   std::map<VehicleId, VehicleState> vehicles_;
   int64_t frames_ = 0;
-  bool prepare_moves_ = true;  // derived-state switch, never stored
+  bool prepare_moves_ = true;       // derived-state switch, never stored
+  bool defer_loop_copies_ = false;  // the same
   // CloseLoopsBeforeFrame moved the map; the next Apply says so. Never
   // stored (a checkpoint is taken after a frame, which clears it).
   bool optimized_before_frame_ = false;

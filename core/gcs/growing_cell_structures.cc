@@ -118,23 +118,48 @@ namespace {
 std::atomic<uint64_t> next_ann_build{1};
 }  // namespace
 
-AnnBuild GrowingCellStructures::StartAnnBuild() const {
+AnnBuild GrowingCellStructures::StartAnnBuild(int max_cells) const {
   AnnBuild build;
   build.token = next_ann_build.fetch_add(1);
   build.index = std::make_unique<AnnIndex>(options_.dimension, AnnOptions());
+  // Room for the cells created while the slices are copied; the pages are
+  // touched slice by slice, not here.
+  const size_t room = static_cast<size_t>(size()) + size() / 16 + 64;
+  build.cells.ids.reserve(room);
+  build.cells.prototypes.reserve(room * options_.dimension);
+  {
+    // The record starts before the first slice is copied.
+    std::lock_guard<std::mutex> lock(*ann_.mu);
+    ann_.build_token = build.token;
+    ann_.touched.clear();
+  }
+  CopyAnnCells(build, max_cells);
+  return build;
+}
+
+bool GrowingCellStructures::CopyAnnCells(AnnBuild& build, int max_cells) const {
+  if (build.copied) return true;
+  {
+    std::lock_guard<std::mutex> lock(*ann_.mu);
+    if (ann_.build_token == 0 || ann_.build_token != build.token) {
+      build.copied = true;  // superseded or abandoned: refused at install
+      return true;
+    }
+  }
   const int d = options_.dimension;
-  build.cells.ids.reserve(size());
-  build.cells.prototypes.reserve(static_cast<size_t>(size()) * d);
   // Ascending ids, as AnnIndex::Build(store) labels them.
-  for (const auto& [id, slot] : slot_of_) {
-    build.cells.ids.push_back(id.value());
-    const float* row = store_.row(slot);
+  auto it = slot_of_.lower_bound(NodeId(build.copy_next));
+  for (int n = 0; it != slot_of_.end() && n < max_cells; ++it, ++n) {
+    build.cells.ids.push_back(it->first.value());
+    const float* row = store_.row(it->second);
     build.cells.prototypes.insert(build.cells.prototypes.end(), row, row + d);
   }
-  std::lock_guard<std::mutex> lock(*ann_.mu);
-  ann_.build_token = build.token;
-  ann_.touched.clear();
-  return build;
+  if (it == slot_of_.end()) {
+    build.copied = true;
+  } else {
+    build.copy_next = it->first.value();
+  }
+  return build.copied;
 }
 
 AnnChanges GrowingCellStructures::TakeAnnChanges(const AnnBuild& build) const {
@@ -316,6 +341,24 @@ GrowingCellStructures::ExportPositions() const {
     m.from = nodes_[slot].position;
   }
   return out;
+}
+
+int GrowingCellStructures::ExportPositions(
+    int first_slot, int max_cells, std::vector<PositionMove>* out) const {
+  if (out->capacity() - out->size() < static_cast<size_t>(max_cells)) {
+    out->reserve(out->size() + std::min(max_cells, size()));
+  }
+  int n = 0;
+  size_t slot = static_cast<size_t>(std::max(first_slot, 0));
+  for (; slot < nodes_.size() && n < max_cells; ++slot) {
+    if (!store_.live(static_cast<int>(slot))) continue;
+    PositionMove& m = out->emplace_back();
+    m.id = nodes_[slot].id;
+    m.slot = static_cast<int32_t>(slot);
+    m.from = nodes_[slot].position;
+    ++n;
+  }
+  return slot < nodes_.size() ? static_cast<int>(slot) : -1;
 }
 
 int GrowingCellStructures::MovePositions(
