@@ -2,9 +2,10 @@
 # Builds the tests with sanitizers in build folders of their own and runs
 # them with CTest:
 #
-#   scripts/sanitize.sh address [ctest -R regex]   ASan + UBSan: unit and
-#       integration tests (the integration tests start an instrumented
-#       topomapd), in build-asan
+#   scripts/sanitize.sh address [ctest -R regex]   ASan + UBSan: builds the
+#       whole tree and runs every CTest test but runtime_packages_test
+#       (core, storage, client, eval, server and integration tests; the
+#       integration tests start an instrumented topomapd), in build-asan
 #   scripts/sanitize.sh thread [ctest -R regex]    TSan: the unit tests of
 #       core/ and storage/, in build-tsan (absl::Mutex made visible to TSan
 #       by cmake/tsan_absl_mutex.cc; the script tests are not run)
@@ -26,7 +27,8 @@ mode="${1:-address}"
 regex="${2:-}"
 
 core_storage_tests=(se2_residual_test odometry_chain_check_test
-  pose_graph_2d_test place_corrections_test cell_anchors_test gcs_test
+  pose_graph_2d_test place_corrections_test position_bounds_test
+  cell_anchors_test gcs_test
   planner_test engine_test fusion_test features_test visual_odometry_test
   common_test localization_test place_graph_test testing_test storage_test
   storage_crash_child)
