@@ -5,12 +5,32 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <memory>
+#include <string>
 
 #include "absl/strings/str_cat.h"
 #include "storage/pg_test_server.h"
 
 namespace topomap::storage {
 namespace {
+
+// A database of its own on the test's PostgreSQL server, and its URI.
+struct FreshDb {
+  std::string uri;
+  std::unique_ptr<PgDatabase> db;
+};
+FreshDb OpenFresh() {
+  testing::PgTestServer* server = testing::PgTestServer::Shared();
+  EXPECT_NE(server, nullptr);
+  if (server == nullptr) return {};
+  absl::StatusOr<std::string> uri = server->CreateDatabase();
+  EXPECT_TRUE(uri.ok()) << uri.status();
+  if (!uri.ok()) return {};
+  absl::StatusOr<std::unique_ptr<PgDatabase>> db = PgDatabase::Open(*uri);
+  EXPECT_TRUE(db.ok()) << db.status();
+  if (!db.ok()) return {};
+  return {*uri, *std::move(db)};
+}
 
 TEST(PgDbTest, TranslatesSqliteParametersAndConflicts) {
   EXPECT_EQ(TranslateSql("SELECT a FROM t WHERE x = ? AND y = ?"),
@@ -36,12 +56,9 @@ bool SameBits(double a, double b) { return std::memcmp(&a, &b, 8) == 0; }
 // (-0, NaN, infinities, the smallest denormal, the largest finite), every
 // int64 and every byte of a blob.
 TEST(PgDbTest, ValuesRoundTripBitForBit) {
-  testing::PgTestServer* server = testing::PgTestServer::Shared();
-  ASSERT_NE(server, nullptr);
-  absl::StatusOr<std::string> uri = server->CreateDatabase();
-  ASSERT_TRUE(uri.ok()) << uri.status();
-  absl::StatusOr<std::unique_ptr<PgDatabase>> db = PgDatabase::Open(*uri);
-  ASSERT_TRUE(db.ok()) << db.status();
+  FreshDb fresh = OpenFresh();
+  ASSERT_NE(fresh.db, nullptr);
+  std::unique_ptr<PgDatabase>* db = &fresh.db;
   ASSERT_TRUE(
       (*db)->Exec("CREATE TABLE v(d float8, i bigint, b bytea, t text)").ok());
   const double doubles[] = {-0.0,
@@ -83,12 +100,9 @@ TEST(PgDbTest, ValuesRoundTripBitForBit) {
 }
 
 TEST(PgDbTest, ErrorsAreMapped) {
-  testing::PgTestServer* server = testing::PgTestServer::Shared();
-  ASSERT_NE(server, nullptr);
-  absl::StatusOr<std::string> uri = server->CreateDatabase();
-  ASSERT_TRUE(uri.ok()) << uri.status();
-  auto db = PgDatabase::Open(*uri);
-  ASSERT_TRUE(db.ok());
+  FreshDb fresh = OpenFresh();
+  ASSERT_NE(fresh.db, nullptr);
+  std::unique_ptr<PgDatabase>* db = &fresh.db;
   ASSERT_TRUE((*db)
                   ->Exec("CREATE TABLE p(id bigint PRIMARY KEY); "
                          "CREATE TABLE c(id bigint REFERENCES p(id))")
@@ -114,12 +128,9 @@ TEST(PgDbTest, ErrorsAreMapped) {
 // that finds it broken with Unavailable, and the next call reconnects:
 // statements prepared before are prepared again, transactions work.
 TEST(PgDbTest, ABrokenConnectionIsReopenedByTheNextCall) {
-  testing::PgTestServer* server = testing::PgTestServer::Shared();
-  ASSERT_NE(server, nullptr);
-  absl::StatusOr<std::string> uri = server->CreateDatabase();
-  ASSERT_TRUE(uri.ok()) << uri.status();
-  auto db = PgDatabase::Open(*uri);
-  ASSERT_TRUE(db.ok());
+  FreshDb fresh = OpenFresh();
+  ASSERT_NE(fresh.db, nullptr);
+  std::unique_ptr<PgDatabase>* db = &fresh.db;
   ASSERT_TRUE((*db)->Exec("CREATE TABLE t(id bigint PRIMARY KEY)").ok());
   auto insert = [&](int64_t id) -> absl::Status {
     absl::StatusOr<PgScopedStatement> s =
@@ -128,7 +139,7 @@ TEST(PgDbTest, ABrokenConnectionIsReopenedByTheNextCall) {
     return (*s)->Bind(1, id).Run();
   };
   ASSERT_TRUE(insert(1).ok());
-  auto killer = PgDatabase::Open(*uri);
+  auto killer = PgDatabase::Open(fresh.uri);
   ASSERT_TRUE(killer.ok());
   const int64_t pid = *(*db)->QueryInt("SELECT pg_backend_pid()");
   ASSERT_TRUE((*killer)

@@ -25,6 +25,16 @@ absl::StatusOr<std::unique_ptr<ServerProcess>> StartOn(const std::string& uri) {
   return ServerProcess::Start(o);
 }
 
+// Creates the map "reef" of TestScene.
+::testing::AssertionResult CreateReef(ServerProcess& server) {
+  auto maps = v1::MapService::NewStub(server.channel());
+  v1::CreateMapResponse created;
+  const grpc::Status s =
+      maps->CreateMap(Ctx().get(), TestScene::NewMap("reef"), &created);
+  if (s.ok()) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << s.error_message();
+}
+
 v1::MapDescription Describe(ServerProcess& server) {
   auto maps = v1::MapService::NewStub(server.channel());
   v1::DescribeMapRequest d;
@@ -77,10 +87,7 @@ TEST(PostgresTest, MapsSurviveARestartAndAKill) {
   {
     auto s = StartOn(*uri);
     ASSERT_TRUE(s.ok()) << s.status();
-    auto maps = v1::MapService::NewStub((*s)->channel());
-    v1::CreateMapResponse created;
-    ASSERT_TRUE(
-        maps->CreateMap(Ctx().get(), TestScene::NewMap("reef"), &created).ok());
+    ASSERT_TRUE(CreateReef(**s));
     ASSERT_EQ(Ingest(**s, "auv1", 0, 10), 10);
     before = Describe(**s);
     where_before = Where(**s);
@@ -125,10 +132,7 @@ TEST(PostgresTest, ADroppedConnectionIsReopenedWithoutARestart) {
   ASSERT_TRUE(uri.ok()) << uri.status();
   auto s = StartOn(*uri);
   ASSERT_TRUE(s.ok()) << s.status();
-  auto maps = v1::MapService::NewStub((*s)->channel());
-  v1::CreateMapResponse created;
-  ASSERT_TRUE(
-      maps->CreateMap(Ctx().get(), TestScene::NewMap("reef"), &created).ok());
+  ASSERT_TRUE(CreateReef(**s));
   ASSERT_EQ(Ingest(**s, "auv1", 0, 4), 4);
 
   auto db = storage::PgDatabase::Open(*uri);

@@ -141,6 +141,19 @@ struct HeldBuild {
 // indexed, deleted ones are not, it finds the exact best cell of real SIFT
 // descriptors as often as an index built from scratch on the same cells,
 // and the next newcomer's frame carries its candidates.
+
+// The map's index holds exactly its cells, each within the drift that
+// triggers a re-index.
+void ExpectEveryCellIndexed(const gcs::GrowingCellStructures& map) {
+  const gcs::AnnIndex& index = map.ann_index();
+  EXPECT_EQ(index.size(), map.size());
+  map.ForEachNode([&](const gcs::Node& n) {
+    const double drift = index.IndexedDistance2(n.id, n.prototype.data());
+    EXPECT_GE(drift, 0.0) << n.id.value() << " not indexed";
+    EXPECT_LE(drift, index.reindex_threshold2() + 1e-9);
+  });
+}
+
 TEST_F(MapEngineIndexBuildTest, WritersDoNotWaitForTheIndexBuild) {
   MapEngine engine;
   HeldBuild held;
@@ -199,40 +212,34 @@ TEST_F(MapEngineIndexBuildTest, WritersDoNotWaitForTheIndexBuild) {
     });
     ASSERT_TRUE(p.ok());
   }
-  ASSERT_TRUE(
-      engine
-          .Read(kMap,
-                [&](const MapState& s) {
-                  const gcs::GrowingCellStructures& map = s.sensor(kCam)->gcs;
-                  const gcs::AnnIndex& index = map.ann_index();
-                  EXPECT_EQ(index.size(), map.size());
-                  map.ForEachNode([&](const gcs::Node& n) {
-                    const double drift =
-                        index.IndexedDistance2(n.id, n.prototype.data());
-                    EXPECT_GE(drift, 0.0) << n.id.value() << " not indexed";
-                    EXPECT_LE(drift, index.reindex_threshold2() + 1e-9);
-                  });
-                  gcs::GrowingCellStructures fresh = map;  // builds its own
-                  fresh.set_ann_min_cells(0);
-                  int exact_found = 0, swapped = 0, scratch = 0;
-                  for (const Perception& p : seen) {
-                    const auto& q = p.features.descriptors;
-                    const auto e = map.FindBestMatches(q);
-                    const auto a = map.FindBestMatchesIndexed(q);
-                    const auto b = fresh.FindBestMatchesIndexed(q);
-                    for (size_t i = 0; i < e.size(); ++i) {
-                      ++exact_found;
-                      swapped += a[i].best == e[i].best;
-                      scratch += b[i].best == e[i].best;
-                    }
-                  }
-                  ASSERT_GT(exact_found, 500);
-                  EXPECT_GE(swapped, 0.9 * exact_found)
-                      << swapped << " of " << exact_found;
-                  EXPECT_GE(swapped, scratch - 0.02 * exact_found)
-                      << swapped << " vs a fresh build's " << scratch;
-                })
-          .ok());
+  ASSERT_TRUE(engine
+                  .Read(kMap,
+                        [&](const MapState& s) {
+                          const gcs::GrowingCellStructures& map =
+                              s.sensor(kCam)->gcs;
+                          ExpectEveryCellIndexed(map);
+                          gcs::GrowingCellStructures fresh =
+                              map;  // builds its own
+                          fresh.set_ann_min_cells(0);
+                          int exact_found = 0, swapped = 0, scratch = 0;
+                          for (const Perception& p : seen) {
+                            const auto& q = p.features.descriptors;
+                            const auto e = map.FindBestMatches(q);
+                            const auto a = map.FindBestMatchesIndexed(q);
+                            const auto b = fresh.FindBestMatchesIndexed(q);
+                            for (size_t i = 0; i < e.size(); ++i) {
+                              ++exact_found;
+                              swapped += a[i].best == e[i].best;
+                              scratch += b[i].best == e[i].best;
+                            }
+                          }
+                          ASSERT_GT(exact_found, 500);
+                          EXPECT_GE(swapped, 0.9 * exact_found)
+                              << swapped << " of " << exact_found;
+                          EXPECT_GE(swapped, scratch - 0.02 * exact_found)
+                              << swapped << " vs a fresh build's " << scratch;
+                        })
+                  .ok());
   // The next newcomer goes through the index, and is placed from it.
   auto next = engine.Prepare(Frame("second", 0, Look(7)));
   ASSERT_TRUE(next.ok()) << next.status();
@@ -326,14 +333,8 @@ TEST_F(MapEngineIndexBuildTest, CellsChangedBetweenCopySlicesAreCaughtUp) {
                   for (const auto& [id, unused] : at_start) {
                     removed += !seen.contains(id);
                   }
+                  ExpectEveryCellIndexed(map);
                   const gcs::AnnIndex& index = map.ann_index();
-                  EXPECT_EQ(index.size(), map.size());
-                  map.ForEachNode([&](const gcs::Node& n) {
-                    const double drift =
-                        index.IndexedDistance2(n.id, n.prototype.data());
-                    EXPECT_GE(drift, 0.0) << n.id.value() << " not indexed";
-                    EXPECT_LE(drift, index.reindex_threshold2() + 1e-9);
-                  });
                   // Recall of the right cell: each cell's own prototype
                   // finds it, as through an index built from scratch.
                   gcs::GrowingCellStructures fresh = map;  // builds its own
