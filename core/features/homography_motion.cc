@@ -107,16 +107,51 @@ absl::StatusOr<Eigen::Matrix3d> FitSimilarity(
   for (int r = 0; r < 2; ++r) {
     for (int c = 0; c < 3; ++c) h(r, c) = a.at<double>(r, c);
   }
-  // Least squares on the consensus, then a recount with the refined model;
-  // twice, as the set may grow once the model is exact.
-  for (int round = 0; round < 2 && idx.size() >= 2; ++round) {
+  // RANSAC's model is that of its best minimal sample, and its consensus
+  // at the threshold can be a percent off in scale over a narrow overlap
+  // (seen at 40% overlap: a sample 2% off in scale held 65 matches, the
+  // true motion 64). So the model is refined: least squares on the
+  // consensus and a recount, to a fixed point (at most four rounds); then,
+  // as the consensus can hold matches a few pixels off (a pebble matched
+  // to its neighbour), least squares on the matches within 3 sigma of the
+  // residuals (sigma from their median, as for a 2-D Gaussian: median |r|
+  // = 1.177 sigma), never more than the threshold. The inlier count is the
+  // final model's at the threshold.
+  for (int round = 0; round < 4 && idx.size() >= 2; ++round) {
     const Eigen::Matrix3d refined = Umeyama(src, dst, idx);
     std::vector<int> recount =
         SimilarityInliers(src, dst, refined, options.reprojection_threshold_px);
-    if (recount.size() < idx.size()) break;
+    if (recount.size() < 2) break;
     h = refined;
+    if (recount == idx) break;
     idx = std::move(recount);
   }
+  for (int round = 0; round < 2 && idx.size() >= 8; ++round) {
+    std::vector<double> r;
+    r.reserve(idx.size());
+    for (int i : idx) {
+      const Eigen::Vector2d p =
+          h.topLeftCorner<2, 2>() * Eigen::Vector2d(src[i].x, src[i].y) +
+          h.topRightCorner<2, 1>();
+      r.push_back((p - Eigen::Vector2d(dst[i].x, dst[i].y)).norm());
+    }
+    std::vector<double> sorted = r;
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2,
+                     sorted.end());
+    const double sigma = sorted[sorted.size() / 2] / 1.177;
+    const double cut =
+        std::min(options.reprojection_threshold_px, std::max(0.3, 3 * sigma));
+    std::vector<int> tight;
+    for (size_t k = 0; k < idx.size(); ++k) {
+      if (r[k] <= cut) tight.push_back(idx[k]);
+    }
+    if (tight.size() < std::max<size_t>(8, idx.size() / 2) ||
+        tight.size() == idx.size()) {
+      break;
+    }
+    h = Umeyama(src, dst, tight);
+  }
+  idx = SimilarityInliers(src, dst, h, options.reprojection_threshold_px);
   *inliers = static_cast<int>(idx.size());
   return h;
 }

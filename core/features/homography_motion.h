@@ -104,8 +104,10 @@ absl::StatusOr<PlanarMotion> EstimatePlanarMotion(
     const MotionOptions& options);
 
 // The similarity step of EstimatePlanarMotion: RANSAC, then least squares
-// on the inliers; `dst` ~ s R `src` + t as a 3x3 matrix, and the inlier
-// count in `inliers`. NotFound when RANSAC finds no model.
+// on the consensus and a recount to a fixed point, then least squares on
+// the matches within 3 sigma of the residuals (sigma from their median);
+// `dst` ~ s R `src` + t as a 3x3 matrix, and the final model's inlier count
+// at the threshold in `inliers`. NotFound when RANSAC finds no model.
 absl::StatusOr<Eigen::Matrix3d> FitSimilarity(
     const std::vector<cv::Point2f>& src, const std::vector<cv::Point2f>& dst,
     const MotionOptions& options, int* inliers);

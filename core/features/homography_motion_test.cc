@@ -1,5 +1,6 @@
 #include "core/features/homography_motion.h"
 
+#include <Eigen/LU>
 #include <random>
 
 #include "core/features/feature_matcher.h"
@@ -231,6 +232,56 @@ TEST(EstimatePlanarMotionTest, SimilarityRecoversScaleAndMotion) {
   const PlanarMotion exact = MotionFromHomography(h, cam);
   EXPECT_NEAR(m->delta.x, exact.delta.x, 1e-3);
   EXPECT_NEAR(m->delta.y, exact.delta.y, 1e-3);
+}
+
+// Where two frames overlap in a strip (three 20% steps apart), RANSAC's
+// best minimal sample can hold as many matches at its 3 px threshold with
+// the scale a percent or two off, and a few matches 2-4 px off (a pebble
+// matched to its neighbour) tilt a fit on the whole consensus. The refined
+// model keeps the scale to half a percent in every trial.
+TEST(FitSimilarityTest, TheScaleHoldsOverANarrowOverlap) {
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, 0.7);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double scale = 0.985, angle = 0.05;
+  double worst = 0.0, sum2 = 0.0;
+  constexpr int kTrials = 200;
+  for (int trial = 0; trial < kTrials; ++trial) {
+    std::vector<cv::Point2f> src, dst;
+    auto truth = [&](double x, double y) {
+      return cv::Point2d(
+          scale * (std::cos(angle) * x - std::sin(angle) * y) + 40.0,
+          scale * (std::sin(angle) * x + std::cos(angle) * y) + 3.0);
+    };
+    for (int i = 0; i < 70; ++i) {  // the overlap: 80 x 240 px
+      const double x = 240.0 + 80.0 * u(rng), y = 240.0 * u(rng);
+      const cv::Point2d t = truth(x, y);
+      double ox = noise(rng), oy = noise(rng);
+      if (i < 12) {  // matched to a neighbour 2-4 px away
+        const double r = 2.0 + 2.0 * u(rng), a = 2.0 * M_PI * u(rng);
+        ox = r * std::cos(a);
+        oy = r * std::sin(a);
+      }
+      src.emplace_back(x, y);
+      dst.emplace_back(t.x + ox, t.y + oy);
+    }
+    for (int i = 0; i < 20; ++i) {  // wrong matches anywhere
+      src.emplace_back(320.0 * u(rng), 240.0 * u(rng));
+      dst.emplace_back(320.0 * u(rng), 240.0 * u(rng));
+    }
+    int inliers = 0;
+    auto h = FitSimilarity(src, dst, MotionOptions{}, &inliers);
+    ASSERT_TRUE(h.ok()) << h.status();
+    const double s = std::sqrt(h->topLeftCorner<2, 2>().determinant());
+    worst = std::max(worst, std::abs(s / scale - 1.0));
+    sum2 += (s / scale - 1.0) * (s / scale - 1.0);
+    EXPECT_GE(inliers, 50) << "trial " << trial;
+  }
+  // 58 good matches over the strip at 0.7 px: about 0.13% rms is what
+  // least squares on them gives. A fit on the raw consensus was 2% off in
+  // the worst trial here.
+  EXPECT_LT(std::sqrt(sum2 / kTrials), 0.0025);
+  EXPECT_LT(worst, 0.007);
 }
 
 TEST(MotionOptionsTest, Validate) {
