@@ -43,3 +43,16 @@ if(TOPOMAP_BUILD_TESTS AND EXISTS ${CMAKE_SOURCE_DIR}/tests/server_process.cc)
       TIMEOUT 900)
   add_dependencies(eval_small_test topomapd)
 endif()
+
+# A scene built from outside (eval/outside: its own seabed, water and
+# trajectory, rendered in Python) through the real topomapd and the Python
+# client, with the issue's bounds against the plain chain.
+if(TOPOMAP_BUILD_TESTS AND TARGET topomap_python)
+  add_test(NAME outside_eval_test
+      COMMAND /usr/bin/python3
+              ${CMAKE_CURRENT_SOURCE_DIR}/outside/outside_eval_test.py
+              $<TARGET_FILE:topomapd>)
+  set_tests_properties(outside_eval_test PROPERTIES
+      TIMEOUT 600 LABELS integration
+      ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1")
+endif()
