@@ -73,7 +73,8 @@ void IngestEach(engine::MapEngine& engine,
                 const std::vector<v1::IngestFrameRequest>& frames) {
   const server::RequestLimits limits;
   for (const auto& f : frames) {
-    auto in = server::FrameFromProto(f.map_id(), f.frame(), limits);
+    auto in = server::FrameFromProto(f.map_id(), f.frame(),
+                                     engine::ApiFrame::kImage, limits);
     if (!engine.Ingest(*in).ok()) std::abort();
   }
 }
@@ -87,7 +88,8 @@ void IngestReadingAhead(engine::MapEngine& engine,
   std::thread reader([&] {
     const server::RequestLimits limits;
     for (const auto& f : frames) {
-      auto in = server::FrameFromProto(f.map_id(), f.frame(), limits);
+      auto in = server::FrameFromProto(f.map_id(), f.frame(),
+                                       engine::ApiFrame::kImage, limits);
       auto prepared = engine.Prepare(*std::move(in));
       if (!prepared.ok()) std::abort();
       auto pending = std::make_unique<server::PendingFrame>();

@@ -75,7 +75,8 @@ std::string TrajectoryKittiTimes(const v1::VehicleTrack& track) {
   return out;
 }
 
-std::string MapGeoJson(const std::string& map_id, const MapGraph& graph) {
+std::string MapGeoJson(const std::string& map_id, const MapGraph& graph,
+                       v1::WorldFrame frame) {
   using nlohmann::json;
   std::map<int64_t, const v1::PlaceMsg*> by_id;
   json features = json::array();
@@ -117,7 +118,9 @@ std::string MapGeoJson(const std::string& map_id, const MapGraph& graph) {
   json doc = {{"type", "FeatureCollection"},
               {"topomap",
                {{"map_id", map_id},
-                {"frame", "map world frame: x right, y down"},
+                {"frame", frame == v1::WORLD_FRAME_ENU
+                              ? "map world frame: ENU, x east, y north"
+                              : "map world frame: x right, y down"},
                 {"units", "metres"}}},
               {"features", std::move(features)}};
   return doc.dump() + "\n";

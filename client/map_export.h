@@ -10,7 +10,10 @@ namespace topomap::client {
 
 // Standard file formats of what GetMapGraph returns, for tools outside
 // topomap (evo, QGIS, spreadsheets). Poses are in the map's world frame
-// (metres; x right, y down, heading from +x towards +y, as the API says).
+// (MapOptions.world_frame, as the API gives them: metres; in the image
+// frame x right, y down, heading from +x towards +y; in ENU x east, y
+// north, heading counter-clockwise from east, so that a TUM or KITTI
+// rotation about z is REP-103's yaw).
 // Pure functions; thread-safe.
 
 // One vehicle's trajectory as CSV: a header line, then one line per frame
@@ -52,8 +55,10 @@ std::string TrajectoryKittiTimes(const v1::VehicleTrack& track);
 // timestamp_us) and place edges (LineString features: a, b, weight_m,
 // edge_kind "odometry" or "revisit") as one GeoJSON FeatureCollection.
 // Coordinates are map metres, not WGS84 longitude/latitude: the collection
-// says so in its "topomap" member (frame, units, map id).
-std::string MapGeoJson(const std::string& map_id, const MapGraph& graph);
+// says so in its "topomap" member (frame, units, map id); `frame` is the
+// map's world frame, which the graph's poses are in.
+std::string MapGeoJson(const std::string& map_id, const MapGraph& graph,
+                       v1::WorldFrame frame = v1::WORLD_FRAME_IMAGE);
 
 // `track` with only the frames of run `run` (its vehicle description
 // unchanged); NotFound naming the runs the track has when `run` is none

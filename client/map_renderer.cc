@@ -17,19 +17,21 @@ namespace {
 // axes' box is [box_x, box_x + box_w] x [box_y, box_y + box_h]; the map sits
 // inside it with `margin` pixels around.
 struct Frame {
-  double min_x = 0, min_y = 0, scale = 1;  // pixels per metre
-  int width = 0, height = 0, margin = 0;   // the whole picture
+  double min_x = 0, min_y = 0, max_y = 0, scale = 1;  // pixels per metre
+  int width = 0, height = 0, margin = 0;              // the whole picture
   int box_x = 0, box_y = 0, box_w = 0, box_h = 0;
+  bool y_up = false;  // ENU: north up
   cv::Point2d operator()(double x, double y) const {
     return {box_x + margin + (x - min_x) * scale,
-            box_y + margin + (y - min_y) * scale};
+            box_y + margin + (y_up ? max_y - y : y - min_y) * scale};
   }
   // The world coordinates at the box's edges.
   double WorldX(double px) const {
     return min_x + (px - box_x - margin) / scale;
   }
   double WorldY(double py) const {
-    return min_y + (py - box_y - margin) / scale;
+    const double d = (py - box_y - margin) / scale;
+    return y_up ? max_y - d : min_y + d;
   }
 };
 
@@ -65,7 +67,8 @@ Frame Fit(const MapGraph& g, const v1::PlanPathResponse* path,
   f.width = f.box_x + f.box_w + MapRenderer::kLegendBandPx;
   // The legend may be taller than a flat map.
   f.height = f.box_y + std::max(f.box_h, 300) + MapRenderer::kBottomBandPx;
-  f.min_x = lo_x, f.min_y = lo_y;
+  f.min_x = lo_x, f.min_y = lo_y, f.max_y = lo_y + h;
+  f.y_up = o.world_frame == v1::WORLD_FRAME_ENU;
   return f;
 }
 
@@ -135,22 +138,27 @@ void DrawAxes(const Frame& f, Painter& out) {
   out.Line({x0, y1}, {x1, y1}, kBlack, 1);
   out.Line({x0, y0}, {x0, y1}, kBlack, 1);
   out.Line({x1, y0}, {x1, y1}, kBlack, 1);
-  const double step = TickMetres(
-      std::max(f.WorldX(x1) - f.WorldX(x0), f.WorldY(y1) - f.WorldY(y0)));
+  // In ENU the top edge has the larger y.
+  const double lo_y = std::min(f.WorldY(y0), f.WorldY(y1));
+  const double hi_y = std::max(f.WorldY(y0), f.WorldY(y1));
+  const double step =
+      TickMetres(std::max(f.WorldX(x1) - f.WorldX(x0), hi_y - lo_y));
   for (double v = std::ceil(f.WorldX(x0) / step) * step; v <= f.WorldX(x1);
        v += step) {
     const double px = f(v, 0).x;
     out.Line({px, y1}, {px, y1 + 5}, kBlack, 1);
     out.Text({px, y1 + 18}, TickLabel(v, step), kBlack, Align::kCentre);
   }
-  for (double v = std::ceil(f.WorldY(y0) / step) * step; v <= f.WorldY(y1);
-       v += step) {
+  for (double v = std::ceil(lo_y / step) * step; v <= hi_y; v += step) {
     const double py = f(0, v).y;
     out.Line({x0 - 5, py}, {x0, py}, kBlack, 1);
     out.Text({x0 - 8, py + 4}, TickLabel(v, step), kBlack, Align::kRight);
   }
-  out.Text({(x0 + x1) / 2, y1 + 36}, "x (m)", kBlack, Align::kCentre);
-  out.Text({x0 - 8, y0 - 8}, "y (m)", kBlack, Align::kRight);
+  // The axes' names say which world frame the map is in.
+  out.Text({(x0 + x1) / 2, y1 + 36}, f.y_up ? "x east (m)" : "x right (m)",
+           kBlack, Align::kCentre);
+  out.Text({x0 - 8, y0 - 8}, f.y_up ? "y north (m)" : "y down (m)", kBlack,
+           Align::kRight);
 }
 
 void DrawLegend(const MapGraph& g, const v1::PlanPathResponse* path,

@@ -24,6 +24,10 @@ struct RenderOptions {
   // descriptor space, which may lie far apart on the floor, so on a real
   // map they cover the picture; off by default.
   bool cell_links = false;
+  // The map's world frame (DescribeMap's options.world_frame), which the
+  // graph's poses are in: the image frame (UNSPECIFIED too) is drawn with y
+  // down, as the camera sees it; ENU with y (north) up.
+  v1::WorldFrame world_frame = v1::WORLD_FRAME_IMAGE;
 
   absl::Status Validate() const;
 };
@@ -35,9 +39,11 @@ struct RenderOptions {
 // in its own colour with its name at its pose, an optional planned path in
 // thick yellow with a green start and a red goal marker, the title above,
 // axes in metres (ticks every 1, 2 or 5 x 10^k m, labelled) around the map,
-// and a legend of every kind drawn on the right. World x is right and y is
-// down (core/common/pose2d.h), which is also image orientation, so no axis
-// is flipped: y grows down the left axis.
+// and a legend of every kind drawn on the right. In the image frame x is
+// right and y is down, which is also the picture's orientation: y grows
+// down the left axis ("x right", "y down"). In ENU (REP-103) north is up:
+// y grows up the left axis ("x east", "y north"), so the same map is drawn
+// the same way up in both frames.
 //
 // Stateless; thread-safe.
 class MapRenderer {

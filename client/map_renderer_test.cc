@@ -77,6 +77,40 @@ TEST(MapRendererTest, FitsTheMapAndDrawsEachVehicleInItsColour) {
   EXPECT_GT(Colours(*img).size(), 5u);
 }
 
+// The same map in ENU (y negated, as the server gives it) is drawn the same
+// way up: north at the top, and the axes say so.
+TEST(MapRendererTest, EnuIsDrawnNorthUp) {
+  MapGraph g = TwoVehicleGraph();
+  auto flip = [](v1::Pose2d* p) { p->set_y(-p->y()); };
+  for (auto& p : g.places) flip(p.mutable_pose());
+  for (auto& n : g.nodes) n.mutable_position()->set_y(-n.position().y());
+  for (auto& v : g.vehicles) {
+    for (auto& t : *v.mutable_trajectory()) flip(t.mutable_corrected_pose());
+    flip(v.mutable_vehicle()->mutable_pose());
+  }
+  RenderOptions o;
+  o.size_px = 600;
+  o.world_frame = v1::WORLD_FRAME_ENU;
+  auto img = MapRenderer(o).RenderPng(g, nullptr);
+  ASSERT_TRUE(img.ok()) << img.status();
+  constexpr int kLeft = MapRenderer::kLeftBandPx,
+                kTop = MapRenderer::kTopBandPx;
+  // Vehicle a (y = 0) is still on the top margin row, b (3 m south, y = -3)
+  // at the bottom, exactly as in the image frame.
+  EXPECT_EQ(img->at<cv::Vec3b>(kTop + 40, kLeft + 200), cv::Vec3b(40, 40, 220));
+  EXPECT_EQ(img->at<cv::Vec3b>(kTop + 40 + 390, kLeft + 200),
+            cv::Vec3b(200, 120, 0));
+  auto svg = MapRenderer(o).RenderSvg(g, nullptr);
+  ASSERT_TRUE(svg.ok());
+  EXPECT_NE(svg->find(">x east (m)<"), std::string::npos);
+  EXPECT_NE(svg->find(">y north (m)<"), std::string::npos);
+  EXPECT_EQ(svg->find(">y down (m)<"), std::string::npos);
+  // y ticks from 0 down to -3 beside the box.
+  EXPECT_NE(svg->find("text-anchor=\"end\" font-family=\"sans-serif\" "
+                      "font-size=\"13\">-3</text>"),
+            std::string::npos);
+}
+
 TEST(MapRendererTest, HighlightsThePath) {
   v1::PlanPathResponse path;
   for (int i = 0; i < 3; ++i) {
@@ -150,9 +184,9 @@ TEST(MapRendererTest, TitleLegendAndAxesInMetres) {
   EXPECT_NE(svg->find("font-weight=\"bold\">map &quot;reef&quot; &lt;1&gt;"
                       "</text>"),
             std::string::npos);
-  for (const char* label :
-       {">GCS cell<", ">place<", ">odometry edge<", ">revisit edge<",
-        ">loop constraint<", ">track a<", ">track b<", ">x (m)<", ">y (m)<"}) {
+  for (const char* label : {">GCS cell<", ">place<", ">odometry edge<",
+                            ">revisit edge<", ">loop constraint<", ">track a<",
+                            ">track b<", ">x right (m)<", ">y down (m)<"}) {
     EXPECT_NE(svg->find(label), std::string::npos) << label;
   }
   EXPECT_EQ(svg->find(">planned path<"), std::string::npos);  // no path

@@ -51,6 +51,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size < 1) return 0;
   const server::RequestLimits limits = Limits();
   const std::string bytes(reinterpret_cast<const char*>(data + 1), size - 1);
+  // Both API frames: the selector's next bit picks one.
+  const engine::ApiFrame world = (data[0] / 6) % 2 == 0
+                                     ? engine::ApiFrame::kImage
+                                     : engine::ApiFrame::kEnu;
   switch (data[0] % 6) {
     case 0: {  // CreateMap: options and sensors, then a real (empty) map
       v1::CreateMapRequest r;
@@ -89,7 +93,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     case 2: {  // IngestFrame, perceived but never committed
       v1::IngestFrameRequest r;
       if (!r.ParseFromString(bytes)) return 0;
-      auto frame = server::FrameFromProto("m", r.frame(), limits);
+      auto frame = server::FrameFromProto("m", r.frame(), world, limits);
       if (!frame.ok()) return 0;
       (void)Engine().Prepare(*std::move(frame));
       return 0;
@@ -98,12 +102,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       v1::LocalizeRequest r;
       if (!r.ParseFromString(bytes)) return 0;
       r.set_map_id("m");
-      auto request = server::LocalizeFromProto(r, limits);
+      auto request = server::LocalizeFromProto(r, world, limits);
       if (!request.ok()) return 0;
       auto result = Engine().Localize(*request);
       if (result.ok()) {
         v1::LocalizeResponse response;
-        server::LocalizeResultToProto(*result, &response);
+        server::LocalizeResultToProto(*result, world, &response);
       }
       return 0;
     }
@@ -111,12 +115,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       v1::PlanPathRequest r;
       if (!r.ParseFromString(bytes)) return 0;
       r.set_map_id("m");
-      auto request = server::PlanFromProto(r, limits);
+      auto request = server::PlanFromProto(r, world, limits);
       if (!request.ok()) return 0;
       auto path = Engine().Plan(*request);
       if (path.ok()) {
         v1::PlanPathResponse response;
-        server::PathToProto(*path, &response);
+        server::PathToProto(*path, world, &response);
       }
       return 0;
     }

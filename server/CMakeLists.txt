@@ -46,6 +46,7 @@ add_library(topomap_server_lib STATIC
     json_log_format.cc
     listen_policy.cc
     log_safe.cc
+    map_frames.cc
     map_ownership.cc
     map_service.cc
     mapping_service.cc
@@ -60,6 +61,7 @@ add_library(topomap_server_lib STATIC
     stream_limiter.cc
     timed_store.cc
     tls_files.cc
+    world_frame.cc
     token_authorizer.cc
     topomap_server.cc
     watch_hub.cc
@@ -95,7 +97,7 @@ topomap_add_test(NAME server_test
             ingest_queue_test.cc log_safe_test.cc
             stream_limiter_test.cc listen_policy_test.cc
             server_metrics_test.cc json_log_format_test.cc
-            ingest_summary_test.cc heap_releaser_test.cc
+            ingest_summary_test.cc heap_releaser_test.cc world_frame_test.cc
     LIBS topomap_server_lib
     LABELS server)
 

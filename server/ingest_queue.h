@@ -21,6 +21,8 @@ struct PendingFrame {
   // Not OK: the frame failed before its commit (the ack carries this).
   absl::Status status;
   std::optional<engine::MapEngine::PreparedFrame> prepared;
+  // The map's API world frame, which the result is given in.
+  engine::ApiFrame world = engine::ApiFrame::kImage;
   // Counted in flight (IngestQueue::Enter, or a slot of the limiter for
   // IngestFrame): to be given back after the commit.
   bool entered = false;

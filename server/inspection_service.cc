@@ -17,11 +17,13 @@ struct GraphCopy {
 
 void CopyGraph(const engine::MapState& state, bool trajectories,
                GraphCopy* out) {
+  // Every pose in the map's API frame (MapOptions.world_frame).
+  const engine::ApiFrame frame = state.options().api_frame;
   const map::PlaceGraph& g = state.places();
   out->places.resize(g.size());
   for (int slot = 0; slot < g.size(); ++slot) {
     const PlaceId id = g.IdAt(slot);
-    PlaceToProto(*g.place(id), &out->places[slot]);
+    PlaceToProto(*g.place(id), frame, &out->places[slot]);
     if (std::optional<double> sigma = state.loops().PositionSigma(id)) {
       out->places[slot].set_position_sigma_m(*sigma);
     }
@@ -50,22 +52,21 @@ void CopyGraph(const engine::MapState& state, bool trajectories,
       v1::GcsNodeMsg& m = out->nodes.emplace_back();
       m.set_sensor_id(sensor->config.id.value());
       m.set_node_id(n.id.value());
-      m.mutable_position()->set_x(n.position.x());
-      m.mutable_position()->set_y(n.position.y());
+      PointToProto(n.position.cast<double>(), frame, m.mutable_position());
       for (NodeId nb : n.neighbours) m.add_neighbours(nb.value());
     });
   }
   for (const auto& [id, v] : state.vehicles()) {
     v1::VehicleTrack& t = out->vehicles.emplace_back();
-    VehicleToProto(v.Info(), t.mutable_vehicle());
+    VehicleToProto(v.Info(), frame, t.mutable_vehicle());
     if (!trajectories) continue;
     for (const engine::IngestResult& r : v.frames) {
       v1::TrajectoryPoint* p = t.add_trajectory();
       p->set_sequence(r.sequence);
       p->set_run(r.run);
       p->set_timestamp_us(r.timestamp_us);
-      PoseToProto(r.odometry_pose, p->mutable_odometry_pose());
-      PoseToProto(r.corrected_pose, p->mutable_corrected_pose());
+      PoseToProto(r.odometry_pose, frame, p->mutable_odometry_pose());
+      PoseToProto(r.corrected_pose, frame, p->mutable_corrected_pose());
       p->set_placed(r.placed);
     }
   }

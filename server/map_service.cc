@@ -44,6 +44,8 @@ grpc::Status MapService::CreateMap(grpc::ServerContext* context,
     TOPOMAP_RETURN_IF_ERROR(ctx_.ownership != nullptr
                                 ? ctx_.ownership->Create(id, create)
                                 : create());
+    // Replaces what a map of this id deleted meanwhile may have left.
+    if (ctx_.frames != nullptr) ctx_.frames->Put(id, options.api_frame);
     TOPOMAP_ASSIGN_OR_RETURN(engine::MapInfo info, ctx_.engine->Describe(id));
     MapInfoToProto(info, response->mutable_map());
     return absl::OkStatus();
@@ -100,6 +102,7 @@ grpc::Status MapService::DeleteMap(grpc::ServerContext* context,
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
     const MapId id(request->map_id());
     TOPOMAP_RETURN_IF_ERROR(ctx_.engine->DeleteMap(id));
+    if (ctx_.frames != nullptr) ctx_.frames->Forget(id);
     if (ctx_.ownership != nullptr) ctx_.ownership->Deleted(id);
     ctx_.hub->CloseMap(id);
     if (ctx_.on_maps_changed) ctx_.on_maps_changed();

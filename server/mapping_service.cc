@@ -49,9 +49,11 @@ std::unique_ptr<PendingFrame> MappingService::Prepare(
   frame->sequence = request.frame().sequence();
   frame->status = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(frame->call->Begin());
-    TOPOMAP_ASSIGN_OR_RETURN(
-        engine::FrameInput input,
-        FrameFromProto(request.map_id(), request.frame(), ctx_.limits));
+    TOPOMAP_ASSIGN_OR_RETURN(frame->world,
+                             FrameOf(ctx_, MapId(request.map_id())));
+    TOPOMAP_ASSIGN_OR_RETURN(engine::FrameInput input,
+                             FrameFromProto(request.map_id(), request.frame(),
+                                            frame->world, ctx_.limits));
     if (!enter()) return Busy();
     frame->entered = true;
     const auto start = std::chrono::steady_clock::now();
@@ -89,7 +91,7 @@ absl::Status MappingService::Commit(PendingFrame& frame,
       ctx_.metrics->ObserveStage(map, "apply", std::max(0.0, total - store));
       ctx_.metrics->ObserveStage(map, "store", store);
     }
-    IngestResultToProto(result, out);
+    IngestResultToProto(result, frame.world, out);
     return absl::OkStatus();
   };
   // A frame of a map that moved to another replica is acknowledged

@@ -12,11 +12,13 @@ grpc::Status NavigationService::Localize(grpc::ServerContext* context,
   call.set_map(request->map_id());
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
+    TOPOMAP_ASSIGN_OR_RETURN(engine::ApiFrame frame,
+                             FrameOf(ctx_, MapId(request->map_id())));
     TOPOMAP_ASSIGN_OR_RETURN(engine::LocalizeRequest in,
-                             LocalizeFromProto(*request, ctx_.limits));
+                             LocalizeFromProto(*request, frame, ctx_.limits));
     TOPOMAP_ASSIGN_OR_RETURN(engine::LocalizeResult r,
                              ctx_.engine->Localize(in));
-    LocalizeResultToProto(r, response);
+    LocalizeResultToProto(r, frame, response);
     return absl::OkStatus();
   };
   return call.Finish(run());
@@ -32,10 +34,12 @@ grpc::Status NavigationService::PlanPath(grpc::ServerContext* context,
   }
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
+    TOPOMAP_ASSIGN_OR_RETURN(engine::ApiFrame frame,
+                             FrameOf(ctx_, MapId(request->map_id())));
     TOPOMAP_ASSIGN_OR_RETURN(engine::PlanRequest in,
-                             PlanFromProto(*request, ctx_.limits));
+                             PlanFromProto(*request, frame, ctx_.limits));
     TOPOMAP_ASSIGN_OR_RETURN(planning::PathResult path, ctx_.engine->Plan(in));
-    PathToProto(path, response);
+    PathToProto(path, frame, response);
     return absl::OkStatus();
   };
   return call.Finish(run());

@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "core/common/status_macros.h"
+#include "server/world_frame.h"
 
 namespace topomap::server {
 namespace {
@@ -151,14 +152,22 @@ absl::Status CheckId(absl::string_view field, absl::string_view id) {
   return absl::OkStatus();
 }
 
-Pose2d PoseFromProto(const v1::Pose2d& p) {
-  return Pose2d{p.x(), p.y(), p.heading()};
+Pose2d PoseFromProto(const v1::Pose2d& p, engine::ApiFrame frame) {
+  return FromWorld(frame, Pose2d{p.x(), p.y(), p.heading()});
 }
 
-void PoseToProto(const Pose2d& pose, v1::Pose2d* out) {
-  out->set_x(pose.x);
-  out->set_y(pose.y);
-  out->set_heading(pose.heading);
+void PoseToProto(const Pose2d& pose, engine::ApiFrame frame, v1::Pose2d* out) {
+  const Pose2d w = ToWorld(frame, pose);
+  out->set_x(w.x);
+  out->set_y(w.y);
+  out->set_heading(w.heading);
+}
+
+void PointToProto(const Eigen::Vector2d& p, engine::ApiFrame frame,
+                  v1::Point2d* out) {
+  const Eigen::Vector2d w = ToWorld(frame, p);
+  out->set_x(w.x());
+  out->set_y(w.y());
 }
 
 absl::StatusOr<engine::SensorConfig> SensorFromProto(const v1::SensorSpec& s) {
@@ -322,8 +331,26 @@ absl::StatusOr<engine::MapOptions> MapOptionsFromProto(
   TOPOMAP_RETURN_IF_ERROR(
       set_dim(o.has_max_image_height(), o.max_image_height(), g.max_height,
               "options.max_image_height", &m.image_gate.max_height));
+  TOPOMAP_ASSIGN_OR_RETURN(m.api_frame, ApiFrameFromProto(o.world_frame()));
   TOPOMAP_RETURN_IF_ERROR(m.Validate());
   return m;
+}
+
+void MapOptionsToProto(const engine::MapOptions& m, v1::MapOptions* out) {
+  out->set_place_distance_m(m.place_distance_m);
+  out->set_place_angle_rad(m.place_angle_rad);
+  out->set_min_localization_confidence(m.min_localization_confidence);
+  out->set_max_correction_m(m.max_correction_m);
+  out->set_revisit_radius_m(m.revisit_radius_m);
+  out->set_pose_prior_sigma_m(m.pose_prior_sigma_m);
+  out->set_max_descriptors_per_frame(m.max_descriptors_per_frame);
+  out->set_min_image_width(m.image_gate.min_width);
+  out->set_min_image_height(m.image_gate.min_height);
+  out->set_max_image_width(m.image_gate.max_width);
+  out->set_max_image_height(m.image_gate.max_height);
+  out->set_localize_max_map_sigma_m(m.localize_max_map_sigma_m);
+  out->set_loop_closure(m.loop_closure.enabled);
+  out->set_world_frame(ApiFrameToProto(m.api_frame));
 }
 
 absl::StatusOr<engine::SensorObservation> ObservationFromProto(
@@ -378,6 +405,7 @@ absl::StatusOr<std::vector<engine::SensorObservation>> ObservationsFromProto(
 
 absl::StatusOr<engine::FrameInput> FrameFromProto(const std::string& map_id,
                                                   const v1::Frame& frame,
+                                                  engine::ApiFrame world,
                                                   const RequestLimits& limits) {
   TOPOMAP_RETURN_IF_ERROR(CheckId("map_id", map_id));
   TOPOMAP_RETURN_IF_ERROR(CheckId("frame.vehicle_id", frame.vehicle_id()));
@@ -390,12 +418,13 @@ absl::StatusOr<engine::FrameInput> FrameFromProto(const std::string& map_id,
   in.sequence = frame.sequence();
   in.timestamp_us = frame.timestamp_us();
   if (frame.has_pose_prior()) {
-    const Pose2d p = PoseFromProto(frame.pose_prior());
-    if (!std::isfinite(p.x) || !std::isfinite(p.y) ||
-        !std::isfinite(p.heading)) {
+    const v1::Pose2d& p = frame.pose_prior();
+    if (!std::isfinite(p.x()) || !std::isfinite(p.y()) ||
+        !std::isfinite(p.heading())) {
       return Invalid("frame.pose_prior", "must be finite");
     }
-    in.pose_prior = Pose2d{p.x, p.y, WrapAngle(p.heading)};
+    const Pose2d q = PoseFromProto(p, world);
+    in.pose_prior = Pose2d{q.x, q.y, WrapAngle(q.heading)};
   }
   TOPOMAP_ASSIGN_OR_RETURN(in.observations,
                            ObservationsFromProto(frame.observations(), limits));
@@ -416,13 +445,14 @@ v1::TrackingState TrackingStateToProto(engine::TrackingState state) {
   return v1::TRACKING_STATE_TRACKING;
 }
 
-void IngestResultToProto(const engine::IngestResult& r, v1::IngestResult* out) {
+void IngestResultToProto(const engine::IngestResult& r, engine::ApiFrame frame,
+                         v1::IngestResult* out) {
   out->set_sequence(r.sequence);
   out->set_run(r.run);
   out->set_duplicate(r.duplicate);
   out->set_placed(r.placed);
-  PoseToProto(r.odometry_pose, out->mutable_odometry_pose());
-  PoseToProto(r.corrected_pose, out->mutable_corrected_pose());
+  PoseToProto(r.odometry_pose, frame, out->mutable_odometry_pose());
+  PoseToProto(r.corrected_pose, frame, out->mutable_corrected_pose());
   out->set_odometry_ok(r.odometry_ok);
   out->set_keypoints(r.keypoints);
   out->set_odometry_matches(r.odometry_matches);
@@ -440,10 +470,11 @@ void IngestResultToProto(const engine::IngestResult& r, v1::IngestResult* out) {
   out->set_map_optimized(r.map_optimized);
 }
 
-void VehicleToProto(const engine::VehicleInfo& v, v1::VehicleDescription* out) {
+void VehicleToProto(const engine::VehicleInfo& v, engine::ApiFrame frame,
+                    v1::VehicleDescription* out) {
   out->set_vehicle_id(v.id.value());
   out->set_placed(v.placed);
-  PoseToProto(v.pose, out->mutable_pose());
+  PoseToProto(v.pose, frame, out->mutable_pose());
   out->set_last_sequence(v.last_sequence);
   out->set_last_run(v.last_run);
   out->set_last_place_id(v.last_place ? v.last_place->value() : 0);
@@ -462,9 +493,11 @@ void MapInfoToProto(const engine::MapInfo& info, v1::MapDescription* out) {
   out->set_nodes(info.nodes);
   out->set_places(info.places);
   out->set_place_edges(info.place_edges);
+  const engine::ApiFrame frame = info.options.api_frame;
   for (const engine::VehicleInfo& v : info.vehicles) {
-    VehicleToProto(v, out->add_vehicles());
+    VehicleToProto(v, frame, out->add_vehicles());
   }
+  MapOptionsToProto(info.options, out->mutable_options());
   out->set_frames(info.frames);
   const engine::LoopClosureStats& lc = info.loop_closure;
   v1::LoopClosureDescription* l = out->mutable_loop_closure();
@@ -479,7 +512,8 @@ void MapInfoToProto(const engine::MapInfo& info, v1::MapDescription* out) {
 }
 
 absl::StatusOr<engine::LocalizeRequest> LocalizeFromProto(
-    const v1::LocalizeRequest& request, const RequestLimits& limits) {
+    const v1::LocalizeRequest& request, engine::ApiFrame frame,
+    const RequestLimits& limits) {
   TOPOMAP_RETURN_IF_ERROR(CheckId("map_id", request.map_id()));
   engine::LocalizeRequest out;
   out.map = MapId(request.map_id());
@@ -489,14 +523,15 @@ absl::StatusOr<engine::LocalizeRequest> LocalizeFromProto(
     if (!std::isfinite(request.heading_prior())) {
       return Invalid("heading_prior", "must be finite");
     }
-    out.heading_prior = WrapAngle(request.heading_prior());
+    out.heading_prior =
+        HeadingFromWorld(frame, WrapAngle(request.heading_prior()));
   }
   return out;
 }
 
 void LocalizeResultToProto(const engine::LocalizeResult& r,
-                           v1::LocalizeResponse* out) {
-  PoseToProto(r.pose, out->mutable_pose());
+                           engine::ApiFrame frame, v1::LocalizeResponse* out) {
+  PoseToProto(r.pose, frame, out->mutable_pose());
   out->set_supporting_matches(r.supporting_matches);
   out->set_candidate_matches(r.candidate_matches);
   out->set_confidence(r.confidence);
@@ -512,7 +547,8 @@ void LocalizeResultToProto(const engine::LocalizeResult& r,
 namespace {
 
 absl::StatusOr<engine::PathEndpoint> EndpointFromProto(
-    const v1::PathEndpoint& e, bool is_start, const RequestLimits& limits) {
+    const v1::PathEndpoint& e, bool is_start, engine::ApiFrame frame,
+    const RequestLimits& limits) {
   const char* name = is_start ? "from" : "to";
   switch (e.endpoint_case()) {
     case v1::PathEndpoint::kPlaceId:
@@ -521,7 +557,7 @@ absl::StatusOr<engine::PathEndpoint> EndpointFromProto(
     case v1::PathEndpoint::kPosition: {
       const Eigen::Vector2d p(e.position().x(), e.position().y());
       if (!p.allFinite()) return Invalid(name, "position must be finite");
-      return engine::PathEndpoint::AtPosition(p);
+      return engine::PathEndpoint::AtPosition(FromWorld(frame, p));
     }
     case v1::PathEndpoint::kVehicleId:
       TOPOMAP_RETURN_IF_ERROR(
@@ -540,14 +576,15 @@ absl::StatusOr<engine::PathEndpoint> EndpointFromProto(
 }  // namespace
 
 absl::StatusOr<engine::PlanRequest> PlanFromProto(
-    const v1::PlanPathRequest& request, const RequestLimits& limits) {
+    const v1::PlanPathRequest& request, engine::ApiFrame frame,
+    const RequestLimits& limits) {
   TOPOMAP_RETURN_IF_ERROR(CheckId("map_id", request.map_id()));
   engine::PlanRequest out;
   out.map = MapId(request.map_id());
-  TOPOMAP_ASSIGN_OR_RETURN(out.from,
-                           EndpointFromProto(request.from(), true, limits));
-  TOPOMAP_ASSIGN_OR_RETURN(out.to,
-                           EndpointFromProto(request.to(), false, limits));
+  TOPOMAP_ASSIGN_OR_RETURN(
+      out.from, EndpointFromProto(request.from(), true, frame, limits));
+  TOPOMAP_ASSIGN_OR_RETURN(
+      out.to, EndpointFromProto(request.to(), false, frame, limits));
   switch (request.algorithm()) {
     case v1::PLAN_ALGORITHM_DIJKSTRA:
       out.options.algorithm = planning::Algorithm::kDijkstra;
@@ -566,12 +603,11 @@ absl::StatusOr<engine::PlanRequest> PlanFromProto(
   return out;
 }
 
-void PathToProto(const planning::PathResult& path, v1::PlanPathResponse* out) {
+void PathToProto(const planning::PathResult& path, engine::ApiFrame frame,
+                 v1::PlanPathResponse* out) {
   for (PlaceId p : path.places) out->add_place_ids(p.value());
   for (const Eigen::Vector2d& p : path.positions) {
-    v1::Point2d* q = out->add_positions();
-    q->set_x(p.x());
-    q->set_y(p.y());
+    PointToProto(p, frame, out->add_positions());
   }
   out->set_cost(path.cost);
   out->set_nodes_expanded(path.nodes_expanded);
@@ -581,9 +617,10 @@ void PathToProto(const planning::PathResult& path, v1::PlanPathResponse* out) {
                          : v1::PLAN_ALGORITHM_ASTAR);
 }
 
-void PlaceToProto(const map::Place& place, v1::PlaceMsg* out) {
+void PlaceToProto(const map::Place& place, engine::ApiFrame frame,
+                  v1::PlaceMsg* out) {
   out->set_place_id(place.id.value());
-  PoseToProto(place.pose, out->mutable_pose());
+  PoseToProto(place.pose, frame, out->mutable_pose());
   out->set_vehicle_id(place.vehicle.value());
   out->set_timestamp_us(place.timestamp);
 }
@@ -596,7 +633,8 @@ void EdgeToProto(const map::PlaceEdge& edge, v1::PlaceEdgeMsg* out) {
                                                      : v1::EDGE_KIND_ODOMETRY);
 }
 
-v1::MapChange ChangeToProto(const MapId& map, const VehicleId& vehicle,
+v1::MapChange ChangeToProto(const MapId& map, engine::ApiFrame frame,
+                            const VehicleId& vehicle,
                             const engine::IngestResult& result,
                             const engine::FrameChanges& changes) {
   v1::MapChange c;
@@ -605,7 +643,7 @@ v1::MapChange ChangeToProto(const MapId& map, const VehicleId& vehicle,
   c.set_run(result.run);
   c.set_sequence(result.sequence);
   c.set_placed(result.placed);
-  PoseToProto(result.corrected_pose, c.mutable_vehicle_pose());
+  PoseToProto(result.corrected_pose, frame, c.mutable_vehicle_pose());
   c.set_tracking_state(TrackingStateToProto(result.tracking));
   c.set_map_optimized(changes.map_optimized);
   for (const auto& [sensor, node] : changes.nodes_added) {
@@ -622,7 +660,7 @@ v1::MapChange ChangeToProto(const MapId& map, const VehicleId& vehicle,
     // A place is created at the frame's corrected pose (MapState).
     v1::PlaceMsg* p = c.mutable_place_added();
     p->set_place_id(result.place->value());
-    PoseToProto(result.corrected_pose, p->mutable_pose());
+    PoseToProto(result.corrected_pose, frame, p->mutable_pose());
     p->set_vehicle_id(vehicle.value());
   }
   for (const map::PlaceEdge& e : changes.edges_added) {

@@ -46,8 +46,13 @@ struct RequestLimits {
 // server limits) and returns InvalidArgument naming the field; the engine
 // validates the rest. Thread-safe (pure functions).
 
-Pose2d PoseFromProto(const v1::Pose2d& p);
-void PoseToProto(const Pose2d& pose, v1::Pose2d* out);
+// Every function that takes or gives a pose or position of a map takes the
+// map's API frame (MapOptions.world_frame): inbound values are converted
+// into the engine's frame, outbound ones out of it (server/world_frame.h).
+Pose2d PoseFromProto(const v1::Pose2d& p, engine::ApiFrame frame);
+void PoseToProto(const Pose2d& pose, engine::ApiFrame frame, v1::Pose2d* out);
+void PointToProto(const Eigen::Vector2d& p, engine::ApiFrame frame,
+                  v1::Point2d* out);
 
 // The set fields of `s.gcs` override the kind's defaults
 // (SensorConfig::Camera / ::Descriptors); a bad value is InvalidArgument
@@ -59,6 +64,8 @@ void SensorToProto(const engine::SensorConfig& config, v1::SensorSpec* out);
 // Unset fields take the engine's defaults, clamped to `limits`.
 absl::StatusOr<engine::MapOptions> MapOptionsFromProto(
     const v1::MapOptions& options, const RequestLimits& limits);
+// Every field of v1::MapOptions set to the value in force.
+void MapOptionsToProto(const engine::MapOptions& options, v1::MapOptions* out);
 
 // Descriptors are unpacked (uint8 or float32 little-endian) into the
 // engine's float matrix; an image is passed through the server's gate.
@@ -70,28 +77,38 @@ absl::StatusOr<std::vector<engine::SensorObservation>> ObservationsFromProto(
 
 absl::StatusOr<engine::FrameInput> FrameFromProto(const std::string& map_id,
                                                   const v1::Frame& frame,
+                                                  engine::ApiFrame world,
                                                   const RequestLimits& limits);
 
 // The engine's tracking state in the API.
 v1::TrackingState TrackingStateToProto(engine::TrackingState state);
-void IngestResultToProto(const engine::IngestResult& r, v1::IngestResult* out);
+void IngestResultToProto(const engine::IngestResult& r, engine::ApiFrame frame,
+                         v1::IngestResult* out);
+// In the frame of info.options.api_frame, which it reports in
+// out->options().world_frame.
 void MapInfoToProto(const engine::MapInfo& info, v1::MapDescription* out);
-void VehicleToProto(const engine::VehicleInfo& v, v1::VehicleDescription* out);
+void VehicleToProto(const engine::VehicleInfo& v, engine::ApiFrame frame,
+                    v1::VehicleDescription* out);
 
 absl::StatusOr<engine::LocalizeRequest> LocalizeFromProto(
-    const v1::LocalizeRequest& request, const RequestLimits& limits);
+    const v1::LocalizeRequest& request, engine::ApiFrame frame,
+    const RequestLimits& limits);
 void LocalizeResultToProto(const engine::LocalizeResult& r,
-                           v1::LocalizeResponse* out);
+                           engine::ApiFrame frame, v1::LocalizeResponse* out);
 
 absl::StatusOr<engine::PlanRequest> PlanFromProto(
-    const v1::PlanPathRequest& request, const RequestLimits& limits);
-void PathToProto(const planning::PathResult& path, v1::PlanPathResponse* out);
+    const v1::PlanPathRequest& request, engine::ApiFrame frame,
+    const RequestLimits& limits);
+void PathToProto(const planning::PathResult& path, engine::ApiFrame frame,
+                 v1::PlanPathResponse* out);
 
-void PlaceToProto(const map::Place& place, v1::PlaceMsg* out);
+void PlaceToProto(const map::Place& place, engine::ApiFrame frame,
+                  v1::PlaceMsg* out);
 void EdgeToProto(const map::PlaceEdge& edge, v1::PlaceEdgeMsg* out);
 
 // The watch event of one committed frame.
-v1::MapChange ChangeToProto(const MapId& map, const VehicleId& vehicle,
+v1::MapChange ChangeToProto(const MapId& map, engine::ApiFrame frame,
+                            const VehicleId& vehicle,
                             const engine::IngestResult& result,
                             const engine::FrameChanges& changes);
 

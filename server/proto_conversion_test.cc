@@ -89,14 +89,16 @@ TEST(ProtoConversionTest, FrameNeedsVehicleAndObservations) {
   v1::Frame f;
   f.set_sequence(1);
   *f.add_observations() = Floats({1, 2}, 2);
-  EXPECT_FALSE(FrameFromProto("m", f, RequestLimits()).ok());
+  EXPECT_FALSE(
+      FrameFromProto("m", f, engine::ApiFrame::kImage, RequestLimits()).ok());
   f.set_vehicle_id("auv");
-  auto in = FrameFromProto("m", f, RequestLimits());
+  auto in = FrameFromProto("m", f, engine::ApiFrame::kImage, RequestLimits());
   ASSERT_TRUE(in.ok()) << in.status();
   EXPECT_EQ(in->vehicle.value(), "auv");
   EXPECT_FALSE(in->pose_prior.has_value());
   f.clear_observations();
-  EXPECT_FALSE(FrameFromProto("m", f, RequestLimits()).ok());
+  EXPECT_FALSE(
+      FrameFromProto("m", f, engine::ApiFrame::kImage, RequestLimits()).ok());
 }
 
 TEST(ProtoConversionTest, SensorSpecRoundTrip) {
@@ -346,7 +348,7 @@ TEST(ProtoConversionTest, PlanEndpoints) {
   r.mutable_from()->set_place_id(3);
   r.mutable_to()->mutable_position()->set_x(1.5);
   r.set_algorithm(v1::PLAN_ALGORITHM_DIJKSTRA);
-  auto p = PlanFromProto(r, RequestLimits());
+  auto p = PlanFromProto(r, engine::ApiFrame::kImage, RequestLimits());
   ASSERT_TRUE(p.ok()) << p.status();
   EXPECT_EQ(p->from.kind, engine::PathEndpoint::Kind::kPlace);
   EXPECT_EQ(p->from.place.value(), 3);
@@ -354,7 +356,8 @@ TEST(ProtoConversionTest, PlanEndpoints) {
   EXPECT_EQ(p->to.position.x(), 1.5);
   EXPECT_EQ(p->options.algorithm, planning::Algorithm::kDijkstra);
   r.clear_to();
-  EXPECT_FALSE(PlanFromProto(r, RequestLimits()).ok());
+  EXPECT_FALSE(
+      PlanFromProto(r, engine::ApiFrame::kImage, RequestLimits()).ok());
 }
 
 // A console following a vehicle on WatchMap sees where it starts a new run.
@@ -365,7 +368,8 @@ TEST(ProtoConversionTest, ChangeCarriesTheRunAndSequenceOfItsFrame) {
   r.placed = true;
   r.corrected_pose = Pose2d{1.5, -2.0, 0.25};
   const v1::MapChange c =
-      ChangeToProto(MapId("reef"), VehicleId("auv"), r, engine::FrameChanges());
+      ChangeToProto(MapId("reef"), engine::ApiFrame::kImage, VehicleId("auv"),
+                    r, engine::FrameChanges());
   EXPECT_EQ(c.map_id(), "reef");
   EXPECT_EQ(c.vehicle_id(), "auv");
   EXPECT_EQ(c.run(), 2);

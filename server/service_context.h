@@ -8,6 +8,7 @@
 
 #include "absl/status/status.h"
 #include "core/engine/map_engine.h"
+#include "server/map_frames.h"
 #include "server/open_streams.h"
 #include "server/proto_conversion.h"
 #include "server/server_metrics.h"
@@ -66,7 +67,18 @@ struct ServiceContext {
   // only once this replica holds the map's lease; null = one server that
   // serves every map of its store.
   MapOwnership* ownership = nullptr;
+  // Each map's API world frame (MapOptions.world_frame); null = every map
+  // in the image frame (tests).
+  MapFrames* frames = nullptr;
 };
+
+// The API frame of `map` (MapFrames::Get), for converting a call's poses
+// (server/world_frame.h); the image frame when ctx.frames is null.
+inline absl::StatusOr<engine::ApiFrame> FrameOf(const ServiceContext& ctx,
+                                                const MapId& map) {
+  if (ctx.frames == nullptr) return engine::ApiFrame::kImage;
+  return ctx.frames->Get(map);
+}
 
 }  // namespace topomap::server
 

@@ -144,6 +144,7 @@ absl::Status TopomapServer::Init() {
   engine::EngineOptions engine_options;
   engine_options.perception_memory_bytes = options_.perception_memory_mb << 20;
   engine_ = std::make_unique<engine::MapEngine>(store_.get(), engine_options);
+  frames_ = std::make_unique<MapFrames>(engine_.get());
   // At most one release a second: malloc_trim walks every arena.
   releaser_ = std::make_unique<HeapReleaser>(
       std::chrono::seconds(1), [logger = logger_] {
@@ -163,19 +164,22 @@ absl::Status TopomapServer::Init() {
       [releaser = releaser_.get()] { releaser->Request(); });
   limiter_ = std::make_unique<InflightLimiter>(options_.max_inflight_ingests);
   WatchHub* hub = hub_.get();
-  engine_->SetListener(
-      [hub, metrics = metrics_.get(), summary = summary_.get()](
-          const MapId& map, const VehicleId& vehicle,
-          const engine::IngestResult& result,
-          const engine::FrameChanges& changes) {
-        if (metrics != nullptr) metrics->ObserveFrame(map, result);
-        if (summary != nullptr) summary->Record(map, vehicle, result);
-        // In commit order, holding up the map's next write: only copy into the
-        // queues.
-        if (!result.duplicate && hub->HasWatchers(map)) {
-          hub->Publish(map, ChangeToProto(map, vehicle, result, changes));
-        }
-      });
+  MapFrames* frames = frames_.get();
+  engine_->SetListener([hub, frames, metrics = metrics_.get(),
+                        summary = summary_.get()](
+                           const MapId& map, const VehicleId& vehicle,
+                           const engine::IngestResult& result,
+                           const engine::FrameChanges& changes) {
+    if (metrics != nullptr) metrics->ObserveFrame(map, result);
+    if (summary != nullptr) summary->Record(map, vehicle, result);
+    // In commit order, holding up the map's next write: only copy into the
+    // queues.
+    if (!result.duplicate && hub->HasWatchers(map)) {
+      // Peek: the ingest Get()s its map's frame before it commits.
+      hub->Publish(
+          map, ChangeToProto(map, frames->Peek(map), vehicle, result, changes));
+    }
+  });
   if (leases_ != nullptr) {
     // A replica loads a map when it takes its lease, not all at start.
     MapOwnershipOptions owned;
@@ -185,8 +189,10 @@ absl::Status TopomapServer::Init() {
     owned.idle_release = absl::Seconds(options_.lease_idle_seconds);
     // Watchers keep their map here, and are told when it leaves.
     owned.in_use = [hub](const MapId& map) { return hub->HasWatchers(map); };
-    owned.on_dropped = [hub, replica = options_.replica_id](
+    owned.on_dropped = [hub, frames, replica = options_.replica_id](
                            const MapId& map, const std::string& why) {
+      // Read again when it comes back: it may be another map by then.
+      frames->Forget(map);
       hub->EndMap(map, absl::StrCat("map ", map.value(),
                                     " is no longer served by replica ", replica,
                                     " (", why,
@@ -217,6 +223,7 @@ absl::Status TopomapServer::Init() {
   }
 
   ctx_.engine = engine_.get();
+  ctx_.frames = frames_.get();
   ctx_.hub = hub_.get();
   ctx_.authorizer = &authorizer_;
   ctx_.logger = logger_;

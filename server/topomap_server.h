@@ -75,6 +75,7 @@ class TopomapServer {
   std::unique_ptr<ServerMetrics> metrics_;
   std::unique_ptr<IngestSummary> summary_;
   std::unique_ptr<engine::MapEngine> engine_;
+  std::unique_ptr<MapFrames> frames_;  // each map's API world frame
   // --replica-id: the maps this replica holds the lease of; null = one
   // server serving every map. leases_ is the PostgresStore inside store_.
   engine::MapLeases* leases_ = nullptr;

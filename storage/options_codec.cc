@@ -64,6 +64,8 @@ void VisitMapOptions(engine::MapOptions& o, V& v) {
   v("loop_closure.trigger_chi2", o.loop_closure.trigger_chi2);
   v("loop_closure.min_new_place_fraction",
     o.loop_closure.min_new_place_fraction);
+  // Missing (maps made before the option): kImage.
+  v("api_frame", o.api_frame);
 }
 
 template <typename V>

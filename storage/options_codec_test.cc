@@ -59,6 +59,7 @@ engine::MapOptions OddMapOptions() {
   o.loop_closure.enabled = false;
   o.loop_closure.trigger_chi2 = 26.5;
   o.loop_closure.min_new_place_fraction = 0.125;
+  o.api_frame = engine::ApiFrame::kEnu;
   return o;
 }
 
@@ -107,8 +108,8 @@ TEST(OptionsCodecTest, MapOptionsRoundTripEveryField) {
   const std::vector<std::string> lines = Lines(text);
   const std::vector<std::string> defaults = Lines(EncodeMapOptions({}));
   // 5 gate + 2 matcher + 8 motion + 1 altitude + 1 place graph + 16 map
-  // fields + 8 tracking fields + 3 loop closure.
-  ASSERT_EQ(lines.size(), 44u);
+  // fields + 8 tracking fields + 3 loop closure + the API's frame.
+  ASSERT_EQ(lines.size(), 45u);
   ASSERT_EQ(defaults.size(), lines.size());
   for (size_t i = 0; i < lines.size(); ++i) {
     EXPECT_NE(lines[i], defaults[i])
@@ -123,6 +124,7 @@ TEST(OptionsCodecTest, MapOptionsRoundTripEveryField) {
   EXPECT_TRUE(back->odometry.matcher.cross_check);
   EXPECT_EQ(back->odometry.motion.method, odd.odometry.motion.method);
   EXPECT_EQ(back->odometry.motion.max_scale_change, 0.1 + 0.2);
+  EXPECT_EQ(back->api_frame, engine::ApiFrame::kEnu);
   EXPECT_EQ(back->odometry_sigma_m, 5e-324);
   EXPECT_EQ(back->pose_prior_sigma_m, std::numeric_limits<double>::max());
   EXPECT_TRUE(std::isinf(back->localize_max_map_sigma_m));
@@ -169,6 +171,8 @@ TEST(OptionsCodecTest, UnknownKeysIgnoredMissingKeysDefaulted) {
   EXPECT_EQ(o->place_angle_rad, defaults.place_angle_rad);
   EXPECT_EQ(o->odometry.motion.min_inliers,
             defaults.odometry.motion.min_inliers);
+  // A map stored before the API had a frame option speaks the image frame.
+  EXPECT_EQ(o->api_frame, engine::ApiFrame::kImage);
 }
 
 TEST(OptionsCodecTest, MalformedInputIsInvalidArgument) {

@@ -63,6 +63,16 @@ topomap_add_test(NAME metrics_integration_test
     TIMEOUT 240)
 add_dependencies(metrics_integration_test topomapd)
 
+# The same survey in an image-frame map and an ENU one (MapOptions.
+# world_frame): every answer is the same pose in the other frame; the
+# export through the client library's writers.
+topomap_add_test(NAME world_frame_integration_test
+    SOURCES world_frame_test.cc
+    LIBS topomap_test_support topomap_client
+    LABELS integration
+    TIMEOUT 240)
+add_dependencies(world_frame_integration_test topomapd)
+
 # The operator page (--http-listen) in a real headless Chromium, over the
 # DevTools protocol on a pipe; skipped when chromium is not installed.
 find_package(nlohmann_json 3 REQUIRED)

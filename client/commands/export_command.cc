@@ -79,7 +79,13 @@ void AddExportCommand(CLI::App& app, Console* console) {
              : f->format == "kitti-times" ? TrajectoryKittiTimes(*track)
                                           : TrajectoryKitti(*track);
     } else {
-      text = MapGeoJson(f->map, *graph);
+      // The collection names the map's world frame.
+      auto described = client->DescribeMap(f->map);
+      if (!described.ok()) {
+        console->exit_code = console->Fail(described.status());
+        return;
+      }
+      text = MapGeoJson(f->map, *graph, described->options().world_frame());
     }
     if (f->out.empty()) {
       std::cout << text;

@@ -110,6 +110,12 @@ void PrintDescription(const v1::MapDescription& d) {
   std::cout << absl::StrFormat(
       "map %s: %d nodes, %d places, %d place edges, %d frames\n", d.map_id(),
       d.nodes(), d.places(), d.place_edges(), d.frames());
+  // The image frame (x right, y down) is every map's default and not
+  // printed; an ENU map says so, as every pose of it is given in ENU.
+  if (d.options().world_frame() == v1::WORLD_FRAME_ENU) {
+    std::cout << "  world frame ENU: x east, y north, heading "
+                 "counter-clockwise from east (REP-103)\n";
+  }
   const v1::LoopClosureDescription& l = d.loop_closure();
   if (l.loop_constraints() > 0) {
     std::cout << absl::StrFormat(
@@ -171,6 +177,7 @@ void AddMapsCommands(CLI::App& app, Console* console) {
     bool no_sensor = false;
     SensorFlags sensor;
     double place_distance = -1;
+    std::string world_frame = "image";
   };
   auto cf = std::make_shared<CreateFlags>();
   CLI::App* create = maps->add_subcommand(
@@ -181,6 +188,12 @@ void AddMapsCommands(CLI::App& app, Console* console) {
   create->add_option("--place-distance", cf->place_distance,
                      "Add a place each time a vehicle moved this many "
                      "metres; unset = the server's default (0.25)");
+  create
+      ->add_option("--world-frame", cf->world_frame,
+                   "The frame of every pose and position of the map: image "
+                   "(x right, y down, the default) or enu (x east, y north, "
+                   "heading counter-clockwise; ROS REP-103)")
+      ->check(CLI::IsMember({"image", "enu"}));
   create->callback([console, cf] {
     auto client = console->Connect();
     if (!client) return;
@@ -190,6 +203,8 @@ void AddMapsCommands(CLI::App& app, Console* console) {
     if (cf->place_distance >= 0) {
       req.mutable_options()->set_place_distance_m(cf->place_distance);
     }
+    req.mutable_options()->set_world_frame(
+        cf->world_frame == "enu" ? v1::WORLD_FRAME_ENU : v1::WORLD_FRAME_IMAGE);
     auto d = client->CreateMap(req);
     if (!d.ok()) {
       console->exit_code = console->Fail(d.status());

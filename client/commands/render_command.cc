@@ -47,6 +47,12 @@ void AddRenderCommand(CLI::App& app, Console* console) {
     }
     auto client = console->Connect();
     if (!client) return;
+    // The map's world frame: ENU is drawn north up.
+    auto described = client->DescribeMap(f->map);
+    if (!described.ok()) {
+      console->exit_code = console->Fail(described.status());
+      return;
+    }
     auto graph = client->GetMapGraph(f->map, /*include_trajectories=*/true);
     if (!graph.ok()) {
       console->exit_code = console->Fail(graph.status());
@@ -85,6 +91,7 @@ void AddRenderCommand(CLI::App& app, Console* console) {
       }
     }
     ro.cell_links = f->cell_links;
+    ro.world_frame = described->options().world_frame();
     MapRenderer renderer(ro);
     if (!f->png.empty()) {
       auto img = renderer.RenderPng(*graph, path.get());

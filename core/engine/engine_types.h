@@ -75,6 +75,12 @@ struct LoopClosureOptions {
   absl::Status Validate() const;
 };
 
+// The frame the API presents a map's poses in (topomap.proto WorldFrame).
+// The engine never reads it: every pose inside core is in the frame of
+// core/common/pose2d.h; it is stored with the map's options so that the
+// server (server/world_frame.h) converts at the API's edge.
+enum class ApiFrame { kImage = 0, kEnu = 1 };
+
 // Options of one map. Plain value, validated once at CreateMap.
 struct MapOptions {
   features::ImageGateOptions image_gate;
@@ -160,6 +166,8 @@ struct MapOptions {
   // Most keypoints or descriptors accepted in one perception.
   int max_descriptors_per_frame = 4096;
   LoopClosureOptions loop_closure;
+  // Not used by the engine (see ApiFrame).
+  ApiFrame api_frame = ApiFrame::kImage;
 
   absl::Status Validate() const;
 };

@@ -2,7 +2,9 @@
 // and vehicles from topomapd's JSON API, kept live by its Server-Sent Events
 // (the same changes as WatchMap), with pan, zoom and path planning. Hand
 // written, no framework; nothing is fetched from anywhere but this server.
-// World frame: metres, x right, y down, as the SVG's own axes.
+// World frame: the map's (its graph's "frame"): "image" is x right, y down,
+// as the SVG's own axes; "enu" is x east, y north (REP-103), drawn north up,
+// so y is flipped on the screen and headings turn counter-clockwise.
 'use strict';
 
 (function () {
@@ -35,7 +37,7 @@
   const pathSel = {from: null, to: null, result: null, error: ''};
 
   function emptyModel(map) {
-    return {map: map, loaded: false, frames: 0, places: new Map(),
+    return {map: map, loaded: false, frames: 0, frame: 'image', places: new Map(),
             edges: [], edgeKeys: new Set(), vehicles: new Map(), cells: []};
   }
 
@@ -142,6 +144,10 @@
     const m = emptyModel(map);
     m.loaded = true;
     m.frames = g.frames;
+    m.frame = g.frame || 'image';
+    $('frame-note').textContent = m.frame === 'enu'
+        ? 'world frame: ENU, x east, y north up (m)'
+        : 'world frame: x right, y down (m)';
     for (const p of g.places) m.places.set(p.id, p);
     for (const e of g.edges) addEdge(m, e);
     for (const v of g.vehicles) m.vehicles.set(v.id, v);
@@ -204,8 +210,13 @@
 
   // ---------------------------------------------------------------- view --
 
+  // +1 for the image frame (y down, as the screen), -1 for ENU (north up).
+  function ySign() {
+    return model.frame === 'enu' ? -1 : 1;
+  }
+
   function toScreen(x, y) {
-    return [x * view.scale + view.tx, y * view.scale + view.ty];
+    return [x * view.scale + view.tx, ySign() * y * view.scale + view.ty];
   }
 
   function fit() {
@@ -223,7 +234,7 @@
     view.scale = Math.min((w - 80) / Math.max(maxX - minX, span / 4),
                           (h - 80) / Math.max(maxY - minY, span / 4));
     view.tx = w / 2 - view.scale * (minX + maxX) / 2;
-    view.ty = h / 2 - view.scale * (minY + maxY) / 2;
+    view.ty = h / 2 - view.scale * ySign() * (minY + maxY) / 2;
     view.fitted = true;
     queueRender();
   }
@@ -296,7 +307,9 @@
     for (const v of vehicles) {
       if (v.x === undefined) continue;
       const [x, y] = toScreen(v.x, v.y);
-      const deg = (v.heading || 0) * 180 / Math.PI;
+      // SVG turns clockwise on the screen: the image frame's heading does
+      // too, ENU's yaw the other way.
+      const deg = ySign() * (v.heading || 0) * 180 / Math.PI;
       const g = el('g', {class: 'vehicle', 'data-vehicle': v.id,
                          'data-tracking': v.tracking,
                          transform: 'translate(' + x + ',' + y + ')'}, layers.vehicles);

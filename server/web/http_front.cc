@@ -271,7 +271,9 @@ void HttpFront::Impl::Path(const httplib::Request& req,
   }
   absl::StatusOr<planning::PathResult> path = ctx.engine->Plan(plan);
   if (!path.ok()) return SendError(res, path.status());
-  SendJson(res, 200, PathJson(*path));
+  absl::StatusOr<engine::ApiFrame> frame = FrameOf(ctx, plan.map);
+  if (!frame.ok()) return SendError(res, frame.status());
+  SendJson(res, 200, PathJson(*path, *frame));
 }
 
 void HttpFront::Impl::Events(const httplib::Request& req,

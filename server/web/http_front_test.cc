@@ -97,7 +97,8 @@ class HttpFrontTest : public ::testing::Test {
                                const engine::IngestResult& r,
                                const engine::FrameChanges& changes) {
       if (!r.duplicate && hub_.HasWatchers(map)) {
-        hub_.Publish(map, ChangeToProto(map, vehicle, r, changes));
+        hub_.Publish(map, ChangeToProto(map, engine::ApiFrame::kImage, vehicle,
+                                        r, changes));
       }
     });
     ASSERT_TRUE(engine_.CreateMap(map_, engine::MapOptions()).ok());

@@ -3,6 +3,7 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "server/world_frame.h"
 
 namespace topomap::server::web {
 namespace {
@@ -11,6 +12,17 @@ using nlohmann::json;
 
 json PoseJson(double x, double y, double heading) {
   return json{{"x", x}, {"y", y}, {"heading", heading}};
+}
+
+// An engine pose, in the map's API frame.
+json PoseJson(engine::ApiFrame frame, const Pose2d& pose) {
+  const Pose2d w = ToWorld(frame, pose);
+  return PoseJson(w.x, w.y, w.heading);
+}
+
+json PointJson(engine::ApiFrame frame, const Eigen::Vector2d& p) {
+  const Eigen::Vector2d w = ToWorld(frame, p);
+  return json::array({w.x(), w.y()});
 }
 
 const char* EdgeKindName(map::EdgeKind kind) {
@@ -44,7 +56,7 @@ engine::TrackingState FromProto(v1::TrackingState s) {
 // The placed frames' corrected positions, thinned to at most `max_points`
 // evenly over the trajectory; the newest is always the last.
 json TrackJson(const std::vector<engine::IngestResult>& frames,
-               size_t max_points) {
+               engine::ApiFrame frame, size_t max_points) {
   std::vector<const engine::IngestResult*> placed;
   placed.reserve(frames.size());
   for (const engine::IngestResult& r : frames) {
@@ -57,7 +69,7 @@ json TrackJson(const std::vector<engine::IngestResult>& frames,
   for (size_t k = 0; k < keep; ++k) {
     // k = 0 -> 0 and k = keep - 1 -> n - 1, evenly between.
     const size_t i = keep == 1 ? 0 : k * (n - 1) / (keep - 1);
-    track.push_back({placed[i]->corrected_pose.x, placed[i]->corrected_pose.y});
+    track.push_back(PointJson(frame, placed[i]->corrected_pose.translation()));
   }
   return track;
 }
@@ -73,7 +85,8 @@ json MapListJson(
                            {"frames", m.frames},
                            {"places", m.places},
                            {"cells", m.nodes},
-                           {"vehicles", m.vehicles.size()}});
+                           {"vehicles", m.vehicles.size()},
+                           {"frame", ApiFrameName(m.options.api_frame)}});
   }
   for (const auto& [id, why] : unavailable) {
     out["unavailable"].push_back(
@@ -85,12 +98,15 @@ json MapListJson(
 }
 
 json GraphJson(const engine::MapState& state, const GraphJsonOptions& options) {
-  json out{{"map", state.id().value()}, {"frames", state.frames()}};
+  const engine::ApiFrame frame = state.options().api_frame;
+  json out{{"map", state.id().value()},
+           {"frames", state.frames()},
+           {"frame", ApiFrameName(frame)}};
   const map::PlaceGraph& g = state.places();
   json places = json::array();
   for (int slot = 0; slot < g.size(); ++slot) {
     const map::Place& p = *g.place(g.IdAt(slot));
-    json j = PoseJson(p.pose.x, p.pose.y, p.pose.heading);
+    json j = PoseJson(frame, p.pose);
     j["id"] = p.id.value();
     j["vehicle"] = p.vehicle.value();
     places.push_back(std::move(j));
@@ -113,7 +129,7 @@ json GraphJson(const engine::MapState& state, const GraphJsonOptions& options) {
   json vehicles = json::array();
   for (const auto& [id, v] : state.vehicles()) {
     const engine::VehicleInfo info = v.Info();
-    json j = PoseJson(info.pose.x, info.pose.y, info.pose.heading);
+    json j = PoseJson(frame, info.pose);
     j["id"] = id.value();
     j["tracking"] = engine::TrackingStateName(info.tracking);
     j["placed"] = info.placed;
@@ -121,7 +137,7 @@ json GraphJson(const engine::MapState& state, const GraphJsonOptions& options) {
     j["frames"] = info.frames;
     j["run"] = info.last_run;
     j["sequence"] = info.last_sequence;
-    j["track"] = TrackJson(v.frames, options.max_track_points);
+    j["track"] = TrackJson(v.frames, frame, options.max_track_points);
     vehicles.push_back(std::move(j));
   }
   out["vehicles"] = std::move(vehicles);
@@ -132,10 +148,11 @@ json GraphJson(const engine::MapState& state, const GraphJsonOptions& options) {
       sensor->gcs.ForEachNode([&](const gcs::Node& n) {
         json nb = json::array();
         for (NodeId id : n.neighbours) nb.push_back(id.value());
+        const Eigen::Vector2d w = ToWorld(frame, n.position.cast<double>());
         cells.push_back({{"sensor", sensor_id},
                          {"id", n.id.value()},
-                         {"x", n.position.x()},
-                         {"y", n.position.y()},
+                         {"x", w.x()},
+                         {"y", w.y()},
                          {"neighbours", std::move(nb)}});
       });
     }
@@ -175,12 +192,12 @@ json ChangeJson(const v1::MapChange& change) {
   return out;
 }
 
-json PathJson(const planning::PathResult& path) {
+json PathJson(const planning::PathResult& path, engine::ApiFrame frame) {
   json places = json::array();
   for (PlaceId id : path.places) places.push_back(id.value());
   json positions = json::array();
   for (const Eigen::Vector2d& p : path.positions) {
-    positions.push_back({p.x(), p.y()});
+    positions.push_back(PointJson(frame, p));
   }
   return json{
       {"places", std::move(places)},

@@ -16,9 +16,12 @@ namespace topomap::server::web {
 
 // The JSON the operator page reads (server/web/app.js), made from the
 // engine's own types, and from the watch stream's v1::MapChange for the
-// live updates. World frame as everywhere in topomap: metres, x right,
-// y down, headings in radians from +x towards +y. The shapes are written
-// out in docs/SERVER.md ("Operator page").
+// live updates. Poses in the map's API world frame (MapOptions.world_frame,
+// server/world_frame.h), as the gRPC API gives them: metres, radians;
+// the image frame (x right, y down, heading from +x towards +y) or ENU (x
+// east, y north, yaw counter-clockwise). The graph and the map list say
+// which ("frame": "image" or "enu"). The shapes are written out in
+// docs/SERVER.md ("Operator page").
 //
 // Pure functions of their arguments; thread-safe.
 
@@ -30,14 +33,14 @@ struct GraphJsonOptions {
   size_t max_track_points = 4000;
 };
 
-// {"maps": [{"id", "frames", "places", "cells", "vehicles"}],
+// {"maps": [{"id", "frames", "places", "cells", "vehicles", "frame"}],
 //  "unavailable": [{"id", "reason"}]}, in the order given.
 nlohmann::json MapListJson(
     const std::vector<engine::MapInfo>& maps,
     const std::vector<std::pair<MapId, absl::Status>>& unavailable);
 
-// One map as the page draws it: {"map", "frames", "places": [{"id", "x",
-// "y", "heading", "vehicle"}], "edges": [{"a", "b", "kind"}] (kind
+// One map as the page draws it: {"map", "frames", "frame", "places": [{"id",
+// "x", "y", "heading", "vehicle"}], "edges": [{"a", "b", "kind"}] (kind
 // "odometry", "revisit" or "loop": the pose graph's loop constraints),
 // "vehicles": [{"id", "x", "y", "heading", "tracking"
 // (engine::TrackingStateName), "placed", "sigma", "frames", "run", "sequence",
@@ -46,7 +49,8 @@ nlohmann::json MapListJson(
 nlohmann::json GraphJson(const engine::MapState& state,
                          const GraphJsonOptions& options);
 
-// One change of the watch stream: {"vehicle", "run", "sequence", "placed",
+// One change of the watch stream (already in the map's API frame, as
+// ChangeToProto made it): {"vehicle", "run", "sequence", "placed",
 // "pose": {"x", "y", "heading"}, "tracking", "place" (absent when the frame
 // added none), "edges", "nodes_added", "nodes_removed", "map_optimized"},
 // or {"gap": true} / {"map_deleted": true} for those markers.
@@ -54,7 +58,8 @@ nlohmann::json ChangeJson(const v1::MapChange& change);
 
 // A planned path: {"places": [ids], "positions": [[x, y], ...], "cost",
 // "nodes_expanded", "seconds", "algorithm"}.
-nlohmann::json PathJson(const planning::PathResult& path);
+nlohmann::json PathJson(const planning::PathResult& path,
+                        engine::ApiFrame frame);
 
 // {"error": message, "code": "NOT_FOUND"} and the HTTP status for it
 // (InvalidArgument and OutOfRange 400, Unauthenticated 401,

@@ -209,12 +209,71 @@ TEST(WebJsonPathTest, PathListsPlacesAndPositions) {
   p.cost = 2.5;
   p.nodes_expanded = 7;
   p.algorithm = planning::Algorithm::kDijkstra;
-  const json j = PathJson(p);
+  const json j = PathJson(p, engine::ApiFrame::kImage);
   EXPECT_EQ(j["places"], (json{1, 4}));
   EXPECT_EQ(j["positions"], (json{{0.0, 1.0}, {2.0, 3.0}}));
   EXPECT_EQ(j["cost"], 2.5);
   EXPECT_EQ(j["nodes_expanded"], 7);
   EXPECT_EQ(j["algorithm"], "Dijkstra");
+}
+
+// An ENU map's graph and paths come in ENU, as the gRPC API gives them:
+// the same map as an image-frame one, y and headings negated.
+TEST(WebJsonFrameTest, EnuMapIsGivenInEnu) {
+  engine::MapEngine engine;
+  engine::MapOptions enu;
+  enu.api_frame = engine::ApiFrame::kEnu;
+  for (const auto& [id, options] :
+       {std::pair{MapId("img"), engine::MapOptions()},
+        std::pair{MapId("enu"), enu}}) {
+    ASSERT_TRUE(engine.CreateMap(id, options).ok());
+    ASSERT_TRUE(engine
+                    .AddSensor(id, engine::SensorConfig::Descriptors(
+                                       SensorId("sonar"), 16, 1.0))
+                    .ok());
+    Fly(engine, id, "auv1", 8, 1.5);
+  }
+  json img, en;
+  ASSERT_TRUE(engine
+                  .Read(MapId("img"),
+                        [&](const engine::MapState& s) {
+                          img = GraphJson(s, {.cells = true});
+                        })
+                  .ok());
+  ASSERT_TRUE(engine
+                  .Read(MapId("enu"),
+                        [&](const engine::MapState& s) {
+                          en = GraphJson(s, {.cells = true});
+                        })
+                  .ok());
+  EXPECT_EQ(img["frame"], "image");
+  EXPECT_EQ(en["frame"], "enu");
+  ASSERT_EQ(img["places"].size(), en["places"].size());
+  ASSERT_GE(img["places"].size(), 2u);
+  for (size_t i = 0; i < img["places"].size(); ++i) {
+    const json& a = img["places"][i];
+    const json& b = en["places"][i];
+    EXPECT_EQ(a["id"], b["id"]);
+    EXPECT_DOUBLE_EQ(a["x"], b["x"]);
+    EXPECT_DOUBLE_EQ(a["y"].get<double>(), -b["y"].get<double>());
+    EXPECT_GT(std::abs(a["y"].get<double>()), 1.0);  // priors at y = 1.5
+  }
+  ASSERT_EQ(img["vehicles"].size(), 1u);
+  const json& va = img["vehicles"][0];
+  const json& vb = en["vehicles"][0];
+  EXPECT_DOUBLE_EQ(va["x"], vb["x"]);
+  EXPECT_DOUBLE_EQ(va["y"].get<double>(), -vb["y"].get<double>());
+  ASSERT_EQ(va["track"].size(), vb["track"].size());
+  EXPECT_DOUBLE_EQ(va["track"][1][1].get<double>(),
+                   -vb["track"][1][1].get<double>());
+  ASSERT_EQ(img["cells"].size(), en["cells"].size());
+  ASSERT_GT(img["cells"].size(), 0u);
+  EXPECT_DOUBLE_EQ(img["cells"][0]["y"].get<double>(),
+                   -en["cells"][0]["y"].get<double>());
+  planning::PathResult p;
+  p.positions = {{2.0, 3.0}};
+  EXPECT_EQ(PathJson(p, engine::ApiFrame::kEnu)["positions"],
+            (json{{2.0, -3.0}}));
 }
 
 TEST(WebJsonErrorTest, StatusCodesMapToHttp) {
