@@ -356,7 +356,7 @@ TEST_F(ConsoleTest, IngestLocalizePathRenderBackup) {
   // Title, legend, axes and the path's ends.
   EXPECT_NE(svg_text.find(">map reef: "), std::string::npos) << svg_text;
   for (const char* label : {">track auv1<", ">planned path<", ">start<",
-                            ">goal<", ">x right (m)<", ">y down (m)<"}) {
+                            ">goal<", ">x right, y down (m)<", ">y (m)<"}) {
     EXPECT_NE(svg_text.find(label), std::string::npos) << label;
   }
   ASSERT_EQ(

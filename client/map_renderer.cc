@@ -154,11 +154,12 @@ void DrawAxes(const Frame& f, Painter& out) {
     out.Line({x0 - 5, py}, {x0, py}, kBlack, 1);
     out.Text({x0 - 8, py + 4}, TickLabel(v, step), kBlack, Align::kRight);
   }
-  // The axes' names say which world frame the map is in.
-  out.Text({(x0 + x1) / 2, y1 + 36}, f.y_up ? "x east (m)" : "x right (m)",
-           kBlack, Align::kCentre);
-  out.Text({x0 - 8, y0 - 8}, f.y_up ? "y north (m)" : "y down (m)", kBlack,
-           Align::kRight);
+  // The x axis's name says which world frame the map is in (the left band
+  // has room for "y (m)" only).
+  out.Text({(x0 + x1) / 2, y1 + 36},
+           f.y_up ? "x east, y north (m)" : "x right, y down (m)", kBlack,
+           Align::kCentre);
+  out.Text({x0 - 8, y0 - 8}, "y (m)", kBlack, Align::kRight);
 }
 
 void DrawLegend(const MapGraph& g, const v1::PlanPathResponse* path,

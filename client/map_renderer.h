@@ -41,9 +41,9 @@ struct RenderOptions {
 // axes in metres (ticks every 1, 2 or 5 x 10^k m, labelled) around the map,
 // and a legend of every kind drawn on the right. In the image frame x is
 // right and y is down, which is also the picture's orientation: y grows
-// down the left axis ("x right", "y down"). In ENU (REP-103) north is up:
-// y grows up the left axis ("x east", "y north"), so the same map is drawn
-// the same way up in both frames.
+// down the left axis (the x axis is named "x right, y down (m)"). In ENU
+// (REP-103) north is up: y grows up the left axis ("x east, y north (m)"),
+// so the same map is drawn the same way up in both frames.
 //
 // Stateless; thread-safe.
 class MapRenderer {

@@ -102,9 +102,8 @@ TEST(MapRendererTest, EnuIsDrawnNorthUp) {
             cv::Vec3b(200, 120, 0));
   auto svg = MapRenderer(o).RenderSvg(g, nullptr);
   ASSERT_TRUE(svg.ok());
-  EXPECT_NE(svg->find(">x east (m)<"), std::string::npos);
-  EXPECT_NE(svg->find(">y north (m)<"), std::string::npos);
-  EXPECT_EQ(svg->find(">y down (m)<"), std::string::npos);
+  EXPECT_NE(svg->find(">x east, y north (m)<"), std::string::npos);
+  EXPECT_EQ(svg->find("y down"), std::string::npos);
   // y ticks from 0 down to -3 beside the box.
   EXPECT_NE(svg->find("text-anchor=\"end\" font-family=\"sans-serif\" "
                       "font-size=\"13\">-3</text>"),
@@ -186,7 +185,7 @@ TEST(MapRendererTest, TitleLegendAndAxesInMetres) {
             std::string::npos);
   for (const char* label : {">GCS cell<", ">place<", ">odometry edge<",
                             ">revisit edge<", ">loop constraint<", ">track a<",
-                            ">track b<", ">x right (m)<", ">y down (m)<"}) {
+                            ">track b<", ">x right, y down (m)<", ">y (m)<"}) {
     EXPECT_NE(svg->find(label), std::string::npos) << label;
   }
   EXPECT_EQ(svg->find(">planned path<"), std::string::npos);  // no path

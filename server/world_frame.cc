@@ -8,7 +8,11 @@ namespace {
 bool IsEnu(engine::ApiFrame frame) { return frame == engine::ApiFrame::kEnu; }
 
 // The ENU reflection, y -> -y and heading -> -heading; its own inverse.
-Pose2d Reflect(const Pose2d& p) { return {p.x, -p.y, WrapAngle(-p.heading)}; }
+// 0.0 - v, not -v: a 0 stays +0 (no "-0" in JSON and exports).
+double Negate(double v) { return 0.0 - v; }
+Pose2d Reflect(const Pose2d& p) {
+  return {p.x, Negate(p.y), WrapAngle(Negate(p.heading))};
+}
 
 }  // namespace
 
@@ -21,19 +25,19 @@ Pose2d FromWorld(engine::ApiFrame frame, const Pose2d& pose) {
 }
 
 Eigen::Vector2d ToWorld(engine::ApiFrame frame, const Eigen::Vector2d& p) {
-  return IsEnu(frame) ? Eigen::Vector2d(p.x(), -p.y()) : p;
+  return IsEnu(frame) ? Eigen::Vector2d(p.x(), Negate(p.y())) : p;
 }
 
 Eigen::Vector2d FromWorld(engine::ApiFrame frame, const Eigen::Vector2d& p) {
-  return IsEnu(frame) ? Eigen::Vector2d(p.x(), -p.y()) : p;
+  return IsEnu(frame) ? Eigen::Vector2d(p.x(), Negate(p.y())) : p;
 }
 
 double HeadingToWorld(engine::ApiFrame frame, double heading) {
-  return IsEnu(frame) ? WrapAngle(-heading) : heading;
+  return IsEnu(frame) ? WrapAngle(Negate(heading)) : heading;
 }
 
 double HeadingFromWorld(engine::ApiFrame frame, double heading) {
-  return IsEnu(frame) ? WrapAngle(-heading) : heading;
+  return IsEnu(frame) ? WrapAngle(Negate(heading)) : heading;
 }
 
 absl::StatusOr<engine::ApiFrame> ApiFrameFromProto(v1::WorldFrame frame) {

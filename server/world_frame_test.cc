@@ -40,6 +40,16 @@ TEST(WorldFrameTest, EnuKnownPose) {
   EXPECT_TRUE(ToWorld(ApiFrame::kEnu, ahead).isApprox(ahead_enu, 1e-12));
 }
 
+// A zero stays +0: JSON and the exports never show "-0".
+TEST(WorldFrameTest, ZeroStaysPositive) {
+  const Pose2d w = ToWorld(ApiFrame::kEnu, Pose2d{0.0, 0.0, 0.0});
+  EXPECT_FALSE(std::signbit(w.y));
+  EXPECT_FALSE(std::signbit(w.heading));
+  EXPECT_FALSE(
+      std::signbit(ToWorld(ApiFrame::kEnu, Eigen::Vector2d(1.0, 0.0)).y()));
+  EXPECT_FALSE(std::signbit(HeadingFromWorld(ApiFrame::kEnu, 0.0)));
+}
+
 TEST(WorldFrameTest, RoundTripsBothWays) {
   for (ApiFrame frame : {ApiFrame::kImage, ApiFrame::kEnu}) {
     for (double h : {-3.0, -M_PI / 3, 0.0, 0.1, 2.5, M_PI}) {

@@ -68,7 +68,7 @@ add_dependencies(metrics_integration_test topomapd)
 # export through the client library's writers.
 topomap_add_test(NAME world_frame_integration_test
     SOURCES world_frame_test.cc
-    LIBS topomap_test_support topomap_client
+    LIBS topomap_test_support topomap_console_lib
     LABELS integration
     TIMEOUT 240)
 add_dependencies(world_frame_integration_test topomapd)

@@ -59,7 +59,9 @@ class WorldFrameTest : public ::testing::Test {
     Connect();
   }
   void TearDown() override {
-    if (server_) EXPECT_EQ(server_->Stop(), 0) << server_->Log();
+    if (server_) {
+      EXPECT_EQ(server_->Stop(), 0) << server_->Log();
+    }
   }
   void Connect() {
     maps_ = v1::MapService::NewStub(server_->channel());
