@@ -49,11 +49,15 @@ std::unique_ptr<PendingFrame> MappingService::Prepare(
   frame->sequence = request.frame().sequence();
   frame->status = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(frame->call->Begin());
-    TOPOMAP_ASSIGN_OR_RETURN(frame->world,
-                             FrameOf(ctx_, MapId(request.map_id())));
+    // The frame's own checks answer first, then an unknown map (NotFound),
+    // as when only the engine looked the map up.
+    const absl::StatusOr<engine::ApiFrame> world =
+        FrameOf(ctx_, MapId(request.map_id()));
+    frame->world = world.value_or(engine::ApiFrame::kImage);
     TOPOMAP_ASSIGN_OR_RETURN(engine::FrameInput input,
                              FrameFromProto(request.map_id(), request.frame(),
                                             frame->world, ctx_.limits));
+    TOPOMAP_RETURN_IF_ERROR(world.status());
     if (!enter()) return Busy();
     frame->entered = true;
     const auto start = std::chrono::steady_clock::now();

@@ -12,10 +12,13 @@ grpc::Status NavigationService::Localize(grpc::ServerContext* context,
   call.set_map(request->map_id());
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
-    TOPOMAP_ASSIGN_OR_RETURN(engine::ApiFrame frame,
-                             FrameOf(ctx_, MapId(request->map_id())));
+    // The request's own checks answer before an unknown map (NotFound).
+    const absl::StatusOr<engine::ApiFrame> world =
+        FrameOf(ctx_, MapId(request->map_id()));
+    const engine::ApiFrame frame = world.value_or(engine::ApiFrame::kImage);
     TOPOMAP_ASSIGN_OR_RETURN(engine::LocalizeRequest in,
                              LocalizeFromProto(*request, frame, ctx_.limits));
+    TOPOMAP_RETURN_IF_ERROR(world.status());
     TOPOMAP_ASSIGN_OR_RETURN(engine::LocalizeResult r,
                              ctx_.engine->Localize(in));
     LocalizeResultToProto(r, frame, response);
@@ -34,10 +37,13 @@ grpc::Status NavigationService::PlanPath(grpc::ServerContext* context,
   }
   auto run = [&]() -> absl::Status {
     TOPOMAP_RETURN_IF_ERROR(call.Begin());
-    TOPOMAP_ASSIGN_OR_RETURN(engine::ApiFrame frame,
-                             FrameOf(ctx_, MapId(request->map_id())));
+    // The request's own checks answer before an unknown map (NotFound).
+    const absl::StatusOr<engine::ApiFrame> world =
+        FrameOf(ctx_, MapId(request->map_id()));
+    const engine::ApiFrame frame = world.value_or(engine::ApiFrame::kImage);
     TOPOMAP_ASSIGN_OR_RETURN(engine::PlanRequest in,
                              PlanFromProto(*request, frame, ctx_.limits));
+    TOPOMAP_RETURN_IF_ERROR(world.status());
     TOPOMAP_ASSIGN_OR_RETURN(planning::PathResult path, ctx_.engine->Plan(in));
     PathToProto(path, frame, response);
     return absl::OkStatus();
