@@ -12,14 +12,19 @@
 //   (best cell per query only); bytes_per_cell is what the rows take.
 // BM_TrainStep: one Train() of a 500 x 128 frame against a 1k / 10k-cell
 // network (a triangulated grid restored with FromState).
+// BM_MovePositions: a loop closure's move of every cell (see below).
 
 #include <benchmark/benchmark.h>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <ctime>
 #include <limits>
+#include <optional>
 #include <random>
 #include <type_traits>
 #include <vector>
@@ -195,6 +200,78 @@ void BM_TrainStep(benchmark::State& state) {
   state.counters["cells_end"] = gcs->size();
 }
 
+// BM_MovePositions/N/G: a loop closure's move of every cell of an N-cell
+// network (GridState, 0.1 m apart, re-filed in the 1.6 m buckets of a
+// camera map) by a rigid correction (0.01 rad about the origin and a
+// 0.3 m shift: most cells change bucket), every move prepared as the
+// solve's thread prepares them (ExportPositions, the delta, and with G = 1
+// GridAfter, untimed); then MovePositions alone, timed: what
+// MapState::CloseLoops holds the map's writer lock for, per sensor. G = 0
+// re-files every cell in the grid under the lock (the control). move_ms is
+// wall clock, move_cpu_ms the thread's CPU time (the same on an idle
+// machine; on a loaded one the difference is time spent preempted).
+void BM_MovePositions(benchmark::State& state) {
+  const int cells = static_cast<int>(state.range(0));
+  const bool prepared_grid = state.range(1) != 0;
+  GcsOptions o;
+  o.dimension = kDim;
+  auto gcs = GrowingCellStructures::FromState(o, GridState(cells));
+  if (!gcs.ok()) {
+    state.SkipWithError(std::string(gcs.status().message()).c_str());
+    return;
+  }
+  gcs->SetIndexBucket(1.6);
+  const Eigen::Matrix2d r = Eigen::Rotation2Dd(0.01).toRotationMatrix();
+  const Eigen::Vector2d t(0.3, -0.2);
+  const auto delta = [&](const Eigen::Vector2d& x) -> Eigen::Vector2d {
+    return Eigen::Vector2d(r * x + t) - x;
+  };
+  const auto cpu_now = [] {
+    timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+  };
+  double wall_s = 0.0, cpu_s = 0.0, worst_s = 0.0;
+  int moves = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    std::vector<GrowingCellStructures::PositionMove> prepared =
+        gcs->ExportPositions();
+    for (auto& m : prepared) {
+      m.delta = delta(m.from);
+      m.prepared = true;
+    }
+    std::optional<SpatialGrid> grid;
+    if (prepared_grid) {
+      grid = GrowingCellStructures::GridAfter(prepared, gcs->index_bucket());
+    }
+    gcs->TakeChanges();  // as a checkpoint between two loop closures
+    state.ResumeTiming();
+    const auto w0 = std::chrono::steady_clock::now();
+    const double c0 = cpu_now();
+    const int fell_back = gcs->MovePositions(
+        prepared,
+        [&](const Node& n) { return std::optional(delta(n.position)); },
+        grid ? &*grid : nullptr);
+    const double c = cpu_now() - c0;
+    const double w =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - w0)
+            .count();
+    state.PauseTiming();
+    grid.reset();  // the old grid, destroyed after the lock
+    state.ResumeTiming();
+    benchmark::DoNotOptimize(fell_back);
+    wall_s += w;
+    cpu_s += c;
+    worst_s = std::max(worst_s, w);
+    ++moves;
+  }
+  state.counters["move_ms"] = 1e3 * wall_s / std::max(1, moves);
+  state.counters["move_cpu_ms"] = 1e3 * cpu_s / std::max(1, moves);
+  state.counters["move_max_ms"] = 1e3 * worst_s;
+  state.counters["cells"] = gcs->size();
+}
+
 template <typename T>
 void RunCompactSearch(benchmark::State& state, int cells) {
   using Rows =
@@ -280,6 +357,10 @@ BENCHMARK(BM_BmuNaiveEigen)
     ->Arg(100000)
     ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_TrainStep)->Arg(1000)->Arg(10000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_MovePositions)
+    ->ArgsProduct({{100000, 1000000}, {0, 1}})
+    ->Iterations(5)
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace topomap::gcs

@@ -77,6 +77,7 @@
 #include <map>
 #include <memory>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <shared_mutex>
 #include <string>
@@ -275,6 +276,7 @@ void Run(benchmark::State& bench, bool report_items) {
     bench.SetItemsProcessed(bench.iterations());
   } else {
     bench.counters["max_ms"] = 1e3 * max_s;
+    bench.counters["max_frame"] = max_frame;
     bench.counters["max_cpu_ms"] = 1e3 * max_cpu_s;
     bench.counters["max_frame"] = max_frame;
   }
@@ -444,7 +446,8 @@ BENCHMARK(BM_TrainWithFold)
 // holds the map's writer lock for one move or one Apply), other_ms (the mean
 // Apply of the other frames), frames_per_s (1 / the mean Apply of every frame),
 // max_ms counts the copy steps too (the longest hold of the lock, reader or
-// writer: what a frame may wait for),
+// writer: what a frame may wait for), max_frame (the frame whose Apply
+// was the longest; -1 when a move or a copy step was longer),
 // solve_s (the solve's wall time), places, cells.
 constexpr int kFillerPerLane = 200;
 
@@ -534,6 +537,7 @@ void BM_LoopClosureHold(benchmark::State& bench) {
   double start_s = 0, apply_s = 0, max_s = 0, other_s = 0, all_s = 0;
   double solve_s = 0, move_s = 0, copy_s = 0, copy_max_s = 0;
   int others = 0, frames = 0, apply_frame = -1, copy_steps = 0;
+  int max_frame = -1;
   int64_t moved_cells = 0;
   for (auto _ : bench) {
     engine::MapSnapshot snap = pf.snapshot;
@@ -556,11 +560,14 @@ void BM_LoopClosureHold(benchmark::State& bench) {
       // (MapState::CloseLoopsBeforeFrame); mode 4 leaves it to the frame.
       if (mode != 4 && state->LoopClosureDue()) {
         const auto m0 = std::chrono::steady_clock::now();
-        state->CloseLoopsBeforeFrame();
+        std::optional<engine::LoopCloser::Outcome> spent =
+            state->CloseLoopsBeforeFrame();
         move_s =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - m0)
                 .count();
+        if (move_s > max_s) max_frame = -1;
         max_s = std::max(max_s, move_s);
+        spent.reset();  // as MapEngine, after the lock
       }
       const auto t0 = std::chrono::steady_clock::now();
       auto r = state->Apply(frame, {f.perceptions[k == 0 ? 0 : PoseOf(k - 1)]},
@@ -572,6 +579,7 @@ void BM_LoopClosureHold(benchmark::State& bench) {
         bench.SkipWithError(std::string(r.status().message()).c_str());
         return;
       }
+      if (s > max_s) max_frame = k;
       max_s = std::max(max_s, s);
       all_s += s;
       ++frames;
@@ -589,6 +597,7 @@ void BM_LoopClosureHold(benchmark::State& bench) {
                 .count();
         copy_s += c;
         copy_max_s = std::max(copy_max_s, c);
+        if (c > max_s) max_frame = -1;
         max_s = std::max(max_s, c);
         ++copy_steps;
       }
@@ -613,6 +622,7 @@ void BM_LoopClosureHold(benchmark::State& bench) {
   bench.counters["apply_ms"] = 1e3 * apply_s;
   bench.counters["apply_frame"] = apply_frame;
   bench.counters["max_ms"] = 1e3 * max_s;
+  bench.counters["max_frame"] = max_frame;
   bench.counters["other_ms"] = others > 0 ? 1e3 * other_s / others : 0.0;
   bench.counters["frames_per_s"] = all_s > 0 ? frames / all_s : 0.0;
   bench.counters["solve_s"] = solve_s;

@@ -315,11 +315,15 @@ void LoopCloser::Launch(const map::PlaceGraph& places, size_t sensors,
   // frames go on anchoring cells while it solves.
   std::vector<std::vector<int64_t>> anchors(
       anchors_.begin(), anchors_.begin() + std::min(anchors_.size(), sensors));
+  std::vector<double> buckets(
+      grid_buckets_.begin(),
+      grid_buckets_.begin() + std::min(grid_buckets_.size(), sensors));
   launch_->feed = feed;
   launch_->job = std::async(
       std::launch::async,
       [nodes = std::move(nodes), roots = std::move(roots),
        constraints = std::move(constraints), anchors = std::move(anchors),
+       buckets = std::move(buckets),
        feed = std::move(feed)]() mutable -> absl::StatusOr<Solved> {
         // The cells, once every slice is in or Finish gave up waiting for
         // the rest: whichever cells came, a prepared move is only a cache.
@@ -371,8 +375,21 @@ void LoopCloser::Launch(const map::PlaceGraph& places, size_t sensors,
             }
           }
         }
+        // The cells' spatial grid after the move, so that the frame that
+        // applies it swaps the grid in instead of re-filing every cell
+        // (most of them change buckets) under the lock.
+        std::vector<std::optional<gcs::SpatialGrid>> grids(cells.size());
+        if (corrections.ok()) {
+          for (size_t i = 0; i < cells.size() && i < buckets.size(); ++i) {
+            if (buckets[i] > 0.0 && !cells[i].empty()) {
+              grids[i] =
+                  gcs::GrowingCellStructures::GridAfter(cells[i], buckets[i]);
+            }
+          }
+        }
         return Solved{std::move(solved.nodes), std::move(bounds),
-                      std::move(corrections), solved.summary, std::move(cells)};
+                      std::move(corrections),  solved.summary,
+                      std::move(cells),        std::move(grids)};
       });
 }
 
@@ -415,7 +432,8 @@ std::optional<LoopCloser::Outcome> LoopCloser::Finish(
     Relax(state_.constraints[k]);
   }
   return Outcome{solve, std::move(solved->after),
-                 *std::move(solved->corrections), std::move(solved->cells)};
+                 *std::move(solved->corrections), std::move(solved->cells),
+                 std::move(solved->grids)};
 }
 
 void LoopCloser::Restore(LoopClosureState state, const map::PlaceGraph& places,
@@ -467,6 +485,11 @@ std::optional<double> LoopCloser::PositionSigma(PlaceId place) const {
   auto it = bounds_.find(place.value());
   if (it == bounds_.end() || !it->second.known()) return std::nullopt;
   return std::sqrt(it->second.position_variance);
+}
+
+void LoopCloser::SetGridBucket(size_t sensor, double bucket_m) {
+  if (grid_buckets_.size() <= sensor) grid_buckets_.resize(sensor + 1, 0.0);
+  grid_buckets_[sensor] = bucket_m;
 }
 
 void LoopCloser::Anchor(size_t sensor, NodeId node, PlaceId place) {

@@ -182,6 +182,11 @@ class LoopCloser {
     // an anchor the solve corrects: a cache for GrowingCellStructures::
     // MovePositions, which takes a move only for a cell still where it was.
     CellPositions cells;
+    // By sensor index as `cells`: the spatial grid of those cells at their
+    // prepared positions (GrowingCellStructures::GridAfter, in the buckets
+    // SetGridBucket gave), for MovePositions to swap in; none for a sensor
+    // without cells or without a bucket.
+    std::vector<std::optional<gcs::SpatialGrid>> grids;
   };
   // `places` (the map's) is needed only for a deferred solve whose copy
   // never started.
@@ -194,6 +199,12 @@ class LoopCloser {
   static std::optional<Eigen::Vector2d> CellDelta(
       const optimization::PlaceCorrections& corrections, PlaceId anchor,
       const Eigen::Vector2d& position);
+
+  // The bucket size of the spatial grid of sensor `sensor`'s cells
+  // (GrowingCellStructures::index_bucket()), for the solve's thread to
+  // build the grid of the moved cells (Outcome::grids); a sensor without
+  // one gets no grid. Derived state, like the grid.
+  void SetGridBucket(size_t sensor, double bucket_m);
 
   // Cell anchors, per sensor index: the first place that observed the cell
   // (it shares the drift of the poses it was laid from). Anchor keeps an
@@ -223,6 +234,7 @@ class LoopCloser {
     absl::StatusOr<optimization::PlaceCorrections> corrections;
     optimization::PoseGraphSummary summary;
     CellPositions cells;  // with their moves prepared
+    std::vector<std::optional<gcs::SpatialGrid>> grids;  // as Outcome's
   };
   // The cells a solve prepares moves for, fed by CopyStep while it runs:
   // its thread takes them once `closed` (every slice in, or Finish came).
@@ -272,6 +284,7 @@ class LoopCloser {
   // is one memcpy and a look-up one index.
   static constexpr int64_t kNoAnchor = -1;
   std::vector<std::vector<int64_t>> anchors_;
+  std::vector<double> grid_buckets_;  // by sensor, 0 for none
   absl::flat_hash_map<int64_t, optimization::PositionBound> bounds_;
 };
 

@@ -322,8 +322,10 @@ absl::StatusOr<IngestResult> MapEngine::Commit(
   // frame, never for both. Only the frame that finds a solve due takes the
   // lock twice.
   if (!slot->store_failed && !slot->diverged && slot->state->LoopClosureDue()) {
-    slot->state->CloseLoopsBeforeFrame();
+    std::optional<LoopCloser::Outcome> spent =
+        slot->state->CloseLoopsBeforeFrame();
     lock.unlock();
+    spent.reset();  // the old grids and the moves, freed off the lock
     lock.lock();
     if (slot->state == nullptr) return NoMap(frame.map);
   }

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -91,9 +92,12 @@ class MapEngineTest : public ::testing::Test {
   // corrects it) into two maps, the second set up by `setup` and given
   // `before` ahead of each frame, and expects every result, place and cell
   // of the two the same, bit for bit, after at least one loop closure.
+  // `after`, when given, is called with both maps after every frame.
   void ExpectTheSameLoopClosedMaps(
       const std::function<void(MapState&)>& setup,
-      const std::function<void(MapState&)>& before);
+      const std::function<void(MapState&)>& before,
+      const std::function<void(const MapState&, const MapState&)>& after =
+          nullptr);
 
   static testing::SyntheticSeabed* seabed_;
 };
@@ -1155,7 +1159,8 @@ TEST_F(MapEngineTest, ClosingTheLoopMovesTheDriftedFirstPassBack) {
 
 void MapEngineTest::ExpectTheSameLoopClosedMaps(
     const std::function<void(MapState&)>& setup,
-    const std::function<void(MapState&)>& before) {
+    const std::function<void(MapState&)>& before,
+    const std::function<void(const MapState&, const MapState&)>& after) {
   std::unique_ptr<MapState> maps[2];
   for (int m = 0; m < 2; ++m) {
     auto state = MapState::Create(MapId("m"), MapOptions());
@@ -1182,6 +1187,7 @@ void MapEngineTest::ExpectTheSameLoopClosedMaps(
     ASSERT_EQ(a->corrected_pose.y, b->corrected_pose.y) << "frame " << k;
     ASSERT_EQ(a->corrected_pose.heading, b->corrected_pose.heading);
     optimizations += a->map_optimized ? 1 : 0;
+    if (after) after(*maps[0], *maps[1]);
   }
   ASSERT_GT(optimizations, 0) << "no loop closed";
   const MapSnapshot x = maps[0]->Export();
@@ -1200,6 +1206,69 @@ TEST_F(MapEngineTest, PreparedLoopClosureMovesLeaveTheMapOfMovesUnderTheLock) {
   ExpectTheSameLoopClosedMaps(
       [](MapState& m) { m.SetPreparedMovesForTesting(false); },
       [](MapState&) {});
+}
+
+// Every cell of `m` in its spatial grid where it is, and no other.
+void ExpectEveryCellFiledWhereItIs(const MapState& m) {
+  const gcs::GrowingCellStructures& g = m.sensors()[0]->gcs;
+  const gcs::WorldBox everything{{-1e6, -1e6}, {1e6, 1e6}};
+  ASSERT_EQ(g.CellsIn(everything), g.node_ids());
+  for (NodeId id : g.node_ids()) {
+    const std::vector<NodeId> at =
+        g.CellsIn(gcs::WorldBox::Around(g.node(id)->position, 1e-9));
+    ASSERT_TRUE(std::find(at.begin(), at.end(), id) != at.end())
+        << "cell " << id.value() << " is not filed where it is";
+  }
+}
+
+// The solve's thread also builds the spatial grid of the moved cells
+// (GrowingCellStructures::GridAfter), which the move swaps in, correcting
+// it for the cells trained, created or not copied since. After every move
+// the grid holds every cell where it is, and answers as the grid of the
+// map whose moves were all worked out under the lock (re-filed one by one):
+// with the cells copied in full, and with only some of them fed (the copy
+// three slices a frame, the rest inserted under the lock).
+TEST_F(MapEngineTest, SwappedInCellGridHoldsEveryCellWhereItIs) {
+  int compared = 0;
+  int64_t seen = 0;
+  ExpectTheSameLoopClosedMaps(
+      [](MapState& m) { m.SetPreparedMovesForTesting(false); },
+      [](MapState&) {},
+      [&](const MapState& swapped, const MapState& refiled) {
+        // After each move (the frames in between keep the grid up to date
+        // cell by cell, with or without a swap before them).
+        const int64_t moves = swapped.loops().state().stats.optimizations;
+        if (moves == seen) return;
+        seen = moves;
+        ExpectEveryCellFiledWhereItIs(swapped);
+        const gcs::GrowingCellStructures& a = swapped.sensors()[0]->gcs;
+        const gcs::GrowingCellStructures& b = refiled.sensors()[0]->gcs;
+        for (NodeId id : a.node_ids()) {
+          const gcs::WorldBox box =
+              gcs::WorldBox::Around(a.node(id)->position, 0.7);
+          ASSERT_EQ(a.CellsIn(box), b.CellsIn(box)) << "cell " << id.value();
+        }
+        ++compared;
+      });
+  EXPECT_GT(compared, 0);
+  int steps = 0;
+  int64_t seen_fed = 0;
+  ExpectTheSameLoopClosedMaps(
+      [](MapState& m) { m.SetLoopClosureCopiesDeferred(true); },
+      [&steps](MapState& m) {
+        for (int i = 0; i < 3 && m.LoopClosureCopyPending(); ++i) {
+          m.CopyForLoopClosure(64);
+          ++steps;
+        }
+      },
+      [&](const MapState& full, const MapState& fed) {
+        const int64_t moves = fed.loops().state().stats.optimizations;
+        if (moves == seen_fed) return;
+        seen_fed = moves;
+        ExpectEveryCellFiledWhereItIs(full);
+        ExpectEveryCellFiledWhereItIs(fed);
+      });
+  EXPECT_GT(steps, 3);
 }
 
 // MapEngine moves the map with a finished solve before the frame, under a

@@ -187,6 +187,7 @@ absl::Status MapState::AddSensor(const SensorConfig& config) {
   TOPOMAP_ASSIGN_OR_RETURN(auto network,
                            gcs::GrowingCellStructures::Create(config.gcs));
   network.SetIndexBucket(IndexBucket(config));
+  loops_.SetGridBucket(sensors_.size(), network.index_bucket());
   sensors_.push_back(std::make_unique<SensorMap>(
       SensorMap{config, std::move(pipeline), std::move(network)}));
   return absl::OkStatus();
@@ -1004,18 +1005,20 @@ std::optional<optimization::PoseConstraint> MapState::LoopEdge(
   return loop;
 }
 
-void MapState::CloseLoopsBeforeFrame() {
-  if (!loops_.DueToApply(frames_)) return;
+std::optional<LoopCloser::Outcome> MapState::CloseLoopsBeforeFrame() {
+  if (!loops_.DueToApply(frames_)) return std::nullopt;
   IngestResult moved;
-  CloseLoops(&moved, nullptr);
+  std::optional<LoopCloser::Outcome> spent = CloseLoops(&moved, nullptr);
   optimized_before_frame_ = optimized_before_frame_ || moved.map_optimized;
+  return spent;
 }
 
-void MapState::CloseLoops(IngestResult* result, FrameChanges* changes) {
+std::optional<LoopCloser::Outcome> MapState::CloseLoops(IngestResult* result,
+                                                        FrameChanges* changes) {
   // A graph that did not solve leaves the map as it is: the next trigger
   // tries again with more edges.
   std::optional<LoopCloser::Outcome> outcome = loops_.Finish(&places_);
-  if (!outcome) return;
+  if (!outcome) return std::nullopt;
   optimization::PlaceCorrections& corrections = outcome->corrections;
   // Places laid while it solved move as their vehicle's previous place did
   // (in the order they were laid, so a chain of them follows its head).
@@ -1039,8 +1042,13 @@ void MapState::CloseLoops(IngestResult* result, FrameChanges* changes) {
         i < outcome->cells.size()
             ? absl::MakeConstSpan(outcome->cells[i])
             : absl::Span<const gcs::GrowingCellStructures::PositionMove>();
+    gcs::SpatialGrid* const grid =
+        i < outcome->grids.size() && outcome->grids[i].has_value()
+            ? &*outcome->grids[i]
+            : nullptr;
     sensors_[i]->gcs.MovePositions(
-        prepared, [&](const gcs::Node& n) -> std::optional<Eigen::Vector2d> {
+        prepared,
+        [&](const gcs::Node& n) -> std::optional<Eigen::Vector2d> {
           std::optional<PlaceId> anchor = loops_.AnchorOf(i, n.id);
           if (!anchor || places_.place(*anchor) == nullptr) {
             auto near = places_.NearestPlace(n.position);
@@ -1048,7 +1056,8 @@ void MapState::CloseLoops(IngestResult* result, FrameChanges* changes) {
             anchor = *near;
           }
           return LoopCloser::CellDelta(corrections, *anchor, n.position);
-        });
+        },
+        grid);
   }
   std::vector<PlaceId> place_ids;
   std::vector<Pose2d> poses;
@@ -1069,6 +1078,7 @@ void MapState::CloseLoops(IngestResult* result, FrameChanges* changes) {
   }
   result->map_optimized = true;
   if (changes != nullptr) changes->map_optimized = true;
+  return outcome;
 }
 
 std::optional<double> MapState::MapSigmaAt(

@@ -135,8 +135,11 @@ class MapState {
   // frame, not for both at once (issue 15: the hold is the swap). The map
   // ends the same either way: the move depends on no frame. The next Apply
   // reports it (IngestResult::map_optimized); a checkpoint in between holds
-  // the moved map with no solve pending, which replays the same.
-  void CloseLoopsBeforeFrame();
+  // the moved map with no solve pending, which replays the same. Returns
+  // what the move leaves behind (the prepared moves and the cells' old
+  // spatial grids, tens of MB at 1M cells; nullopt if nothing moved), for
+  // the caller to destroy after releasing its lock.
+  std::optional<LoopCloser::Outcome> CloseLoopsBeforeFrame();
   // Whether the solve that an Apply started still wants its copies of the
   // graph and the cells (a deferred start: SetLoopClosureCopiesDeferred).
   bool LoopClosureCopyPending() const { return loops_.copy_pending(); }
@@ -317,8 +320,10 @@ class MapState {
   std::optional<optimization::PoseConstraint> LoopEdge(
       PlaceId id, const LoopFix& fix) const;
   // Collects the pending pose-graph solve (LoopCloser::Finish) and moves
-  // every place, cell and vehicle pose with it.
-  void CloseLoops(IngestResult* result, FrameChanges* changes);
+  // every place, cell and vehicle pose with it; returns the spent outcome
+  // (see CloseLoopsBeforeFrame).
+  std::optional<LoopCloser::Outcome> CloseLoops(IngestResult* result,
+                                                FrameChanges* changes);
   // Every sensor's cells for a solve to prepare their moves with
   // (LoopCloser::Start); none when prepare_moves_ is off.
   LoopCloser::CellPositions ExportCellPositions() const;

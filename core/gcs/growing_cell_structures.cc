@@ -361,34 +361,86 @@ int GrowingCellStructures::ExportPositions(
   return slot < nodes_.size() ? static_cast<int>(slot) : -1;
 }
 
+namespace {
+// Where a prepared move puts a cell still at `m.from`.
+Eigen::Vector2d PreparedTarget(const GrowingCellStructures::PositionMove& m) {
+  if (!m.prepared || !m.delta.allFinite()) return m.from;
+  Eigen::Vector2d to = m.from;
+  to += m.delta;  // as MovePositions adds it, for the same bits
+  return to;
+}
+}  // namespace
+
+SpatialGrid GrowingCellStructures::GridAfter(
+    absl::Span<const PositionMove> moves, double bucket_m) {
+  SpatialGrid grid(bucket_m);
+  // Room for the slots the network may add before the move, so that an
+  // insertion under the lock does not copy the whole grid.
+  if (!moves.empty()) grid.Reserve(2 * (moves.back().slot + 1));
+  for (const PositionMove& m : moves) grid.Insert(m.slot, PreparedTarget(m));
+  return grid;
+}
+
 int GrowingCellStructures::MovePositions(
     absl::Span<const PositionMove> moves,
-    absl::FunctionRef<std::optional<Eigen::Vector2d>(const Node&)> fallback) {
+    absl::FunctionRef<std::optional<Eigen::Vector2d>(const Node&)> fallback,
+    SpatialGrid* grid_after) {
+  // The prepared grid only for the same buckets: which cells a box holds
+  // does not depend on them, but the cost of a query does.
+  SpatialGrid* const after =
+      grid_after != nullptr && grid_after->bucket_m() == grid_.bucket_m()
+          ? grid_after
+          : nullptr;
   int fell_back = 0;
   size_t k = 0;
   for (size_t slot = 0; slot < nodes_.size(); ++slot) {
     while (k < moves.size() && static_cast<size_t>(moves[k].slot) < slot) ++k;
-    if (!store_.live(static_cast<int>(slot))) continue;
+    const PositionMove* const m =
+        k < moves.size() && static_cast<size_t>(moves[k].slot) == slot
+            ? &moves[k++]
+            : nullptr;
+    const bool exported = m != nullptr;
+    if (!store_.live(static_cast<int>(slot))) {
+      // Gone since the export.
+      if (after != nullptr && exported) after->Remove(static_cast<int>(slot));
+      continue;
+    }
     Node& n = nodes_[slot];
+    const bool unchanged =
+        exported && m->id == n.id &&
+        std::memcmp(m->from.data(), n.position.data(), sizeof(double) * 2) == 0;
     std::optional<Eigen::Vector2d> delta;
-    if (k < moves.size() && static_cast<size_t>(moves[k].slot) == slot &&
-        moves[k].prepared && moves[k].id == n.id &&
-        std::memcmp(moves[k].from.data(), n.position.data(),
-                    sizeof(double) * 2) == 0) {
-      delta = moves[k].delta;
+    if (unchanged && m->prepared) {
+      delta = m->delta;
     } else {
       ++fell_back;
       delta = fallback(n);
     }
-    if (!delta || !delta->allFinite()) continue;
-    // As MoveNodePosition, without its lookup.
     const Eigen::Vector2d before = n.position;
-    n.position += *delta;
-    grid_.Move(static_cast<int>(slot), n.position);
+    if (delta && delta->allFinite()) n.position += *delta;
+    if (after == nullptr) {
+      // As MoveNodePosition, without its lookup.
+      if (delta && delta->allFinite()) {
+        grid_.Move(static_cast<int>(slot), n.position);
+      }
+    } else if (!exported) {
+      after->Insert(static_cast<int>(slot), n.position);
+    } else if (!unchanged || !m->prepared) {
+      // GridAfter put it where the export said it would go.
+      after->Move(static_cast<int>(slot), n.position);
+    }
     if (std::memcmp(before.data(), n.position.data(), sizeof(double) * 2) !=
         0) {
       MarkMoved(static_cast<int>(slot));
     }
+  }
+  if (after != nullptr) {
+    // Exported from slots the network does not have (none: its slots are
+    // never given back).
+    for (; k < moves.size(); ++k) {
+      if (after->contains(moves[k].slot)) after->Remove(moves[k].slot);
+    }
+    std::swap(grid_, *after);
   }
   return fell_back;
 }

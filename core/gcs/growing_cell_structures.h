@@ -293,12 +293,22 @@ class GrowingCellStructures {
   // a prepared delta is what fallback would give for a cell at `from`.
   // `moves` must be ascending by slot (as exported). Returns the number of
   // cells the fallback was asked for.
+  //
+  // With `grid_after` (GridAfter of the same `moves`, built off the lock),
+  // the spatial grid is not updated cell by cell: `*grid_after` holds every
+  // exported cell at its prepared position already, and the pass corrects it
+  // for the cells that differ (a cell moved by the fallback, created in a
+  // slot not exported, or gone since the export) and swaps it in, O(1); the
+  // old grid is left in `*grid_after`, for the caller to destroy after its
+  // lock. The grid answers the same queries either way (every live cell at
+  // its position, no other). A grid of another bucket size is not used
+  // (the grid is updated cell by cell, as without one).
   struct PositionMove {
     NodeId id;
     int32_t slot = -1;
+    bool prepared = false;  // here, not last: 48 bytes, not 56, to read
     Eigen::Vector2d from = Eigen::Vector2d::Zero();
     Eigen::Vector2d delta = Eigen::Vector2d::Zero();
-    bool prepared = false;
   };
   std::vector<PositionMove> ExportPositions() const;
   // The same a slice at a time (each under a reader lock of the caller's
@@ -310,7 +320,14 @@ class GrowingCellStructures {
                       std::vector<PositionMove>* out) const;
   int MovePositions(
       absl::Span<const PositionMove> moves,
-      absl::FunctionRef<std::optional<Eigen::Vector2d>(const Node&)> fallback);
+      absl::FunctionRef<std::optional<Eigen::Vector2d>(const Node&)> fallback,
+      SpatialGrid* grid_after = nullptr);
+  // The spatial grid, in buckets of `bucket_m` (index_bucket()), of the
+  // cells of `moves` where MovePositions would put them if none changed:
+  // from + delta for a prepared move with a finite delta, `from` otherwise.
+  // Touches nothing of a network: for the thread that prepares the moves.
+  static SpatialGrid GridAfter(absl::Span<const PositionMove> moves,
+                               double bucket_m);
 
   // Runs the deletion rule once (see above) outside training; returns the
   // removed ids in removal order (empty if it would leave < 3 cells).

@@ -679,6 +679,135 @@ TEST(GrowingCellStructuresTest, PreparedMovesEqualMovesWorkedOutAtTheEnd) {
   }
 }
 
+// The spatial grid of the moved cells, built off the lock from the export
+// (GridAfter), swapped in by MovePositions and corrected there for every
+// cell that changed since: moved by the fallback, created in a slot the
+// export did not have, gone, or a new cell in a reused slot. It answers
+// every query as the grid updated cell by cell does, and holds no cell
+// that is gone.
+TEST(GrowingCellStructuresTest, PreparedGridSwappedInHoldsEveryCellWhereItIs) {
+  GcsOptions o = BusyOptions(16);
+  std::mt19937 rng(41);
+  GrowingCellStructures live(o);
+  for (int i = 0; i < 40; ++i) {
+    Frame f = RandomFrame(25, 16, rng);
+    ASSERT_TRUE(live.Train(f.inputs, f.positions, i).ok());
+  }
+  const Eigen::Matrix2d r = Eigen::Rotation2Dd(0.4).toRotationMatrix();
+  const Eigen::Vector2d t(3.1, -2.7);
+  const auto delta = [&](const Eigen::Vector2d& x) -> Eigen::Vector2d {
+    return Eigen::Vector2d(r * x + t) - x;
+  };
+  std::vector<GrowingCellStructures::PositionMove> moves =
+      live.ExportPositions();
+  for (size_t k = 0; k < moves.size(); ++k) {
+    if (k % 7 == 3) continue;  // as a cell without an anchor
+    moves[k].delta = delta(moves[k].from);
+    moves[k].prepared = true;
+  }
+  SpatialGrid grid =
+      GrowingCellStructures::GridAfter(moves, live.index_bucket());
+  EXPECT_EQ(grid.size(), static_cast<int>(moves.size()));
+  // Frames go on meanwhile, and cells are deleted with their slots left
+  // empty; then the slots are compared with the export.
+  for (int i = 40; i < 46; ++i) {
+    Frame f = RandomFrame(4, 16, rng);
+    ASSERT_TRUE(live.Train(f.inputs, f.positions, i).ok());
+  }
+  ASSERT_FALSE(live.DeleteWorstCell().empty());
+  std::set<int> exported_slots;
+  std::map<int, NodeId> exported_id;
+  for (const auto& m : moves) {
+    exported_slots.insert(m.slot);
+    exported_id[m.slot] = m.id;
+  }
+  // The slots now: ExportPositions lists the live ones.
+  int reused = 0, fresh_slot = 0;
+  std::set<int> live_slots;
+  for (const auto& m : live.ExportPositions()) {
+    live_slots.insert(m.slot);
+    if (!exported_slots.count(m.slot)) {
+      ++fresh_slot;
+    } else if (exported_id[m.slot] != m.id) {
+      ++reused;
+    }
+  }
+  int emptied = 0;
+  for (int slot : exported_slots) emptied += live_slots.count(slot) ? 0 : 1;
+  ASSERT_GT(emptied, 0);
+  ASSERT_GT(fresh_slot + reused, 0);
+  GrowingCellStructures reference = live;
+
+  const auto fallback = [&](const Node& n) -> std::optional<Eigen::Vector2d> {
+    return delta(n.position);
+  };
+  const int fell_back = live.MovePositions(moves, fallback, &grid);
+  EXPECT_EQ(reference.MovePositions(moves, fallback), fell_back);
+  EXPECT_GT(fell_back, 0);
+  ExpectStatesIdentical(live.ExportState(), reference.ExportState());
+  // The old grid is handed back: the cells as they were before the move.
+  EXPECT_EQ(grid.size(), live.size());
+  // Every cell where it is, and nothing else, at any box size.
+  const WorldBox everything{{-1e6, -1e6}, {1e6, 1e6}};
+  EXPECT_EQ(live.CellsIn(everything), live.node_ids());
+  for (NodeId id : live.node_ids()) {
+    const Eigen::Vector2d p = live.node(id)->position;
+    const std::vector<NodeId> near = live.CellsIn(WorldBox::Around(p, 1e-9));
+    EXPECT_TRUE(std::find(near.begin(), near.end(), id) != near.end())
+        << "cell " << id.value();
+    for (double radius : {0.3, 2.0, 9.0}) {
+      EXPECT_EQ(live.CellsIn(WorldBox::Around(p, radius)),
+                reference.CellsIn(WorldBox::Around(p, radius)))
+          << "cell " << id.value() << " radius " << radius;
+    }
+  }
+  const GcsChanges a = live.TakeChanges();
+  const GcsChanges b = reference.TakeChanges();
+  ASSERT_EQ(a.moved.size(), b.moved.size());
+  for (size_t k = 0; k < a.moved.size(); ++k) {
+    EXPECT_EQ(a.moved[k].first, b.moved[k].first);
+    EXPECT_EQ(a.moved[k].second, b.moved[k].second);
+  }
+  // Later moves keep the swapped-in grid up to date as any other.
+  const NodeId first = live.node_ids().front();
+  ASSERT_TRUE(live.MoveNodePosition(first, {0.5, 0.5}).ok());
+  ASSERT_TRUE(reference.MoveNodePosition(first, {0.5, 0.5}).ok());
+  EXPECT_EQ(live.CellsIn(WorldBox::Around(live.node(first)->position, 1.0)),
+            reference.CellsIn(
+                WorldBox::Around(reference.node(first)->position, 1.0)));
+}
+
+// A grid in other buckets than the network's is not swapped in: the cells
+// are re-filed one by one, as without one.
+TEST(GrowingCellStructuresTest, PreparedGridOfOtherBucketsIsNotUsed) {
+  GcsOptions o = BusyOptions(8);
+  std::mt19937 rng(43);
+  GrowingCellStructures live(o);
+  for (int i = 0; i < 10; ++i) {
+    Frame f = RandomFrame(20, 8, rng);
+    ASSERT_TRUE(live.Train(f.inputs, f.positions, i).ok());
+  }
+  std::vector<GrowingCellStructures::PositionMove> moves =
+      live.ExportPositions();
+  for (auto& m : moves) {
+    m.delta = {1.25, -0.5};
+    m.prepared = true;
+  }
+  SpatialGrid grid =
+      GrowingCellStructures::GridAfter(moves, 3.0 * live.index_bucket());
+  const int before = grid.size();
+  live.MovePositions(
+      moves, [](const Node&) { return std::optional<Eigen::Vector2d>(); },
+      &grid);
+  EXPECT_EQ(grid.size(), before);
+  EXPECT_EQ(grid.bucket_m(), 3.0 * live.index_bucket());  // not swapped
+  for (NodeId id : live.node_ids()) {
+    const std::vector<NodeId> near =
+        live.CellsIn(WorldBox::Around(live.node(id)->position, 1e-9));
+    EXPECT_TRUE(std::find(near.begin(), near.end(), id) != near.end());
+  }
+}
+
 // Eq. 5's q and the deletion victim come from ordered sets kept up to date
 // across calls; a network restored before every frame builds them afresh
 // from every cell (which picks what a scan of every cell picks), so the two

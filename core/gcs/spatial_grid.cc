@@ -63,9 +63,18 @@ void SpatialGrid::Detach(int handle) {
   e.bucket = -1;
 }
 
+void SpatialGrid::Reserve(int handles) {
+  if (handles > 0) entries_.reserve(static_cast<size_t>(handles));
+}
+
 void SpatialGrid::Insert(int handle, const Eigen::Vector2d& position) {
   if (handle >= static_cast<int>(entries_.size())) {
-    entries_.resize(std::max<size_t>(handle + 1, entries_.size() * 2));
+    // Geometric growth of the capacity, the size only to the handle: a
+    // capacity reserved ahead (Reserve) is paged in as it is used.
+    if (static_cast<size_t>(handle) >= entries_.capacity()) {
+      entries_.reserve(std::max<size_t>(handle + 1, entries_.capacity() * 2));
+    }
+    entries_.resize(static_cast<size_t>(handle) + 1);
   }
   entries_[handle].position = position;
   Attach(handle, KeyOf(position));

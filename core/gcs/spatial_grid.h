@@ -50,6 +50,9 @@ class SpatialGrid {
            entries_[handle].bucket >= 0;
   }
 
+  // Capacity for the handles below `handles` without reallocating (the
+  // memory is paged in only as handles are inserted).
+  void Reserve(int handles);
   // Adds `handle` (>= 0, not present) at `position` (finite).
   void Insert(int handle, const Eigen::Vector2d& position);
   // Moves a present handle to `position` (finite).
