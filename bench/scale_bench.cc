@@ -73,6 +73,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <limits>
 #include <map>
 #include <memory>
@@ -441,14 +442,14 @@ BENCHMARK(BM_TrainWithFold)
 // longest copy step, one hold of the reader lock; 0 in M = 4 and 5, where
 // the copy is in start_ms), copy_ms (every step), copy_steps, move_ms (the move
 // of the map, MapState::CloseLoopsBeforeFrame: one hold of the writer lock;
-// 0 in mode 4), apply_ms (the Apply of the frame after the move, or that
-// moved the map in mode 4), max_ms (the longest hold, wall clock: MapEngine
-// holds the map's writer lock for one move or one Apply), other_ms (the mean
-// Apply of the other frames), frames_per_s (1 / the mean Apply of every frame),
-// max_ms counts the copy steps too (the longest hold of the lock, reader or
-// writer: what a frame may wait for), max_frame (the frame whose Apply
-// was the longest; -1 when a move or a copy step was longer),
-// solve_s (the solve's wall time), places, cells.
+// 0 in mode 4; move_cpu_ms the same move's CPU time), apply_ms (the Apply of
+// the frame after the move, or that moved the map in mode 4), max_ms (the
+// longest hold, wall clock: MapEngine holds the map's writer lock for one move
+// or one Apply), other_ms (the mean Apply of the other frames), frames_per_s (1
+// / the mean Apply of every frame), max_ms counts the copy steps too (the
+// longest hold of the lock, reader or writer: what a frame may wait for),
+// max_frame (the frame whose Apply was the longest; -1 when a move or a copy
+// step was longer), solve_s (the solve's wall time), places, cells.
 constexpr int kFillerPerLane = 200;
 
 struct PlacesFixture {
@@ -535,7 +536,7 @@ void BM_LoopClosureHold(benchmark::State& bench) {
   const Fixture& f = MakeFixture(static_cast<int>(bench.range(1)));
   const int mode = static_cast<int>(bench.range(2));
   double start_s = 0, apply_s = 0, max_s = 0, other_s = 0, all_s = 0;
-  double solve_s = 0, move_s = 0, copy_s = 0, copy_max_s = 0;
+  double solve_s = 0, move_s = 0, move_cpu_s = 0, copy_s = 0, copy_max_s = 0;
   int others = 0, frames = 0, apply_frame = -1, copy_steps = 0;
   int max_frame = -1;
   int64_t moved_cells = 0;
@@ -560,8 +561,10 @@ void BM_LoopClosureHold(benchmark::State& bench) {
       // (MapState::CloseLoopsBeforeFrame); mode 4 leaves it to the frame.
       if (mode != 4 && state->LoopClosureDue()) {
         const auto m0 = std::chrono::steady_clock::now();
+        const double mc0 = ThreadCpuSeconds();
         std::optional<engine::LoopCloser::Outcome> spent =
             state->CloseLoopsBeforeFrame();
+        move_cpu_s = ThreadCpuSeconds() - mc0;
         move_s =
             std::chrono::duration<double>(std::chrono::steady_clock::now() - m0)
                 .count();
@@ -619,6 +622,7 @@ void BM_LoopClosureHold(benchmark::State& bench) {
   bench.counters["copy_max_ms"] = 1e3 * copy_max_s;
   bench.counters["copy_steps"] = copy_steps;
   bench.counters["move_ms"] = 1e3 * move_s;
+  bench.counters["move_cpu_ms"] = 1e3 * move_cpu_s;
   bench.counters["apply_ms"] = 1e3 * apply_s;
   bench.counters["apply_frame"] = apply_frame;
   bench.counters["max_ms"] = 1e3 * max_s;
