@@ -6,6 +6,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <map>
 #include <random>
@@ -558,6 +559,36 @@ GcsOptions BusyOptions(int dim) {
   return o;
 }
 
+// A network of BusyOptions(dim) trained on `frames` frames of `inputs`
+// random inputs each, the i-th at signal time i.
+GrowingCellStructures TrainedBusy(int dim, int frames, int inputs,
+                                  std::mt19937& rng) {
+  GrowingCellStructures net(BusyOptions(dim));
+  for (int i = 0; i < frames; ++i) {
+    Frame f = RandomFrame(inputs, dim, rng);
+    EXPECT_TRUE(net.Train(f.inputs, f.positions, i).ok());
+  }
+  return net;
+}
+
+// x -> R(angle) x + t - x: a rigid correction, as PlaceCorrections gives.
+std::function<Eigen::Vector2d(const Eigen::Vector2d&)> RigidDelta(
+    double angle, const Eigen::Vector2d& t) {
+  const Eigen::Matrix2d r = Eigen::Rotation2Dd(angle).toRotationMatrix();
+  return [r, t](const Eigen::Vector2d& x) -> Eigen::Vector2d {
+    return Eigen::Vector2d(r * x + t) - x;
+  };
+}
+
+// The moves two change records hold, the same cell by cell.
+void ExpectSameMoves(const GcsChanges& a, const GcsChanges& b) {
+  ASSERT_EQ(a.moved.size(), b.moved.size());
+  for (size_t k = 0; k < a.moved.size(); ++k) {
+    EXPECT_EQ(a.moved[k].first, b.moved[k].first);
+    EXPECT_EQ(a.moved[k].second, b.moved[k].second);
+  }
+}
+
 TEST(GrowingCellStructuresTest, SameFramesGiveBitIdenticalNetworks) {
   for (Neighbourhood nh : {Neighbourhood::kDirect, Neighbourhood::kGaussian}) {
     GcsOptions o = BusyOptions(16);
@@ -613,19 +644,9 @@ TEST(GrowingCellStructuresTest, RestoredStateContinuesBitForBit) {
 // trained, created or deleted since the export, and the ones not prepared,
 // go to the fallback; the others take their prepared move without a lookup.
 TEST(GrowingCellStructuresTest, PreparedMovesEqualMovesWorkedOutAtTheEnd) {
-  GcsOptions o = BusyOptions(16);
   std::mt19937 rng(31);
-  GrowingCellStructures live(o);
-  for (int i = 0; i < 40; ++i) {
-    Frame f = RandomFrame(25, 16, rng);
-    ASSERT_TRUE(live.Train(f.inputs, f.positions, i).ok());
-  }
-  // A rigid correction, as PlaceCorrections gives: C x - x.
-  const Eigen::Matrix2d r = Eigen::Rotation2Dd(0.013).toRotationMatrix();
-  const Eigen::Vector2d t(0.31, -0.07);
-  const auto delta = [&](const Eigen::Vector2d& x) -> Eigen::Vector2d {
-    return Eigen::Vector2d(r * x + t) - x;
-  };
+  GrowingCellStructures live = TrainedBusy(16, 40, 25, rng);
+  const auto delta = RigidDelta(0.013, {0.31, -0.07});
   std::vector<GrowingCellStructures::PositionMove> moves =
       live.ExportPositions();
   ASSERT_EQ(static_cast<int>(moves.size()), live.size());
@@ -670,13 +691,8 @@ TEST(GrowingCellStructuresTest, PreparedMovesEqualMovesWorkedOutAtTheEnd) {
   EXPECT_EQ(live.CellsIn(box), reference.CellsIn(box));
   EXPECT_FALSE(live.CellsIn(box).empty());
   const GcsChanges a = live.TakeChanges();
-  const GcsChanges b = reference.TakeChanges();
-  ASSERT_EQ(a.moved.size(), b.moved.size());
   EXPECT_EQ(static_cast<int>(a.moved.size()), live.size());
-  for (size_t k = 0; k < a.moved.size(); ++k) {
-    EXPECT_EQ(a.moved[k].first, b.moved[k].first);
-    EXPECT_EQ(a.moved[k].second, b.moved[k].second);
-  }
+  ExpectSameMoves(a, reference.TakeChanges());
 }
 
 // The spatial grid of the moved cells, built off the lock from the export
@@ -686,18 +702,9 @@ TEST(GrowingCellStructuresTest, PreparedMovesEqualMovesWorkedOutAtTheEnd) {
 // every query as the grid updated cell by cell does, and holds no cell
 // that is gone.
 TEST(GrowingCellStructuresTest, PreparedGridSwappedInHoldsEveryCellWhereItIs) {
-  GcsOptions o = BusyOptions(16);
   std::mt19937 rng(41);
-  GrowingCellStructures live(o);
-  for (int i = 0; i < 40; ++i) {
-    Frame f = RandomFrame(25, 16, rng);
-    ASSERT_TRUE(live.Train(f.inputs, f.positions, i).ok());
-  }
-  const Eigen::Matrix2d r = Eigen::Rotation2Dd(0.4).toRotationMatrix();
-  const Eigen::Vector2d t(3.1, -2.7);
-  const auto delta = [&](const Eigen::Vector2d& x) -> Eigen::Vector2d {
-    return Eigen::Vector2d(r * x + t) - x;
-  };
+  GrowingCellStructures live = TrainedBusy(16, 40, 25, rng);
+  const auto delta = RigidDelta(0.4, {3.1, -2.7});
   std::vector<GrowingCellStructures::PositionMove> moves =
       live.ExportPositions();
   for (size_t k = 0; k < moves.size(); ++k) {
@@ -761,13 +768,7 @@ TEST(GrowingCellStructuresTest, PreparedGridSwappedInHoldsEveryCellWhereItIs) {
           << "cell " << id.value() << " radius " << radius;
     }
   }
-  const GcsChanges a = live.TakeChanges();
-  const GcsChanges b = reference.TakeChanges();
-  ASSERT_EQ(a.moved.size(), b.moved.size());
-  for (size_t k = 0; k < a.moved.size(); ++k) {
-    EXPECT_EQ(a.moved[k].first, b.moved[k].first);
-    EXPECT_EQ(a.moved[k].second, b.moved[k].second);
-  }
+  ExpectSameMoves(live.TakeChanges(), reference.TakeChanges());
   // Later moves keep the swapped-in grid up to date as any other.
   const NodeId first = live.node_ids().front();
   ASSERT_TRUE(live.MoveNodePosition(first, {0.5, 0.5}).ok());
@@ -780,13 +781,8 @@ TEST(GrowingCellStructuresTest, PreparedGridSwappedInHoldsEveryCellWhereItIs) {
 // A grid in other buckets than the network's is not swapped in: the cells
 // are re-filed one by one, as without one.
 TEST(GrowingCellStructuresTest, PreparedGridOfOtherBucketsIsNotUsed) {
-  GcsOptions o = BusyOptions(8);
   std::mt19937 rng(43);
-  GrowingCellStructures live(o);
-  for (int i = 0; i < 10; ++i) {
-    Frame f = RandomFrame(20, 8, rng);
-    ASSERT_TRUE(live.Train(f.inputs, f.positions, i).ok());
-  }
+  GrowingCellStructures live = TrainedBusy(8, 10, 20, rng);
   std::vector<GrowingCellStructures::PositionMove> moves =
       live.ExportPositions();
   for (auto& m : moves) {
