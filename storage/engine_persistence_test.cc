@@ -45,10 +45,11 @@ engine::SensorConfig CameraConfig(
 
 std::vector<engine::IngestResult> RunUninterrupted(
     const std::vector<engine::FrameInput>& frames,
-    const engine::SensorConfig& camera = CameraConfig()) {
+    const engine::SensorConfig& camera = CameraConfig(),
+    const engine::MapOptions& options = {}) {
   std::vector<engine::IngestResult> want;
   engine::MapEngine engine;
-  EXPECT_TRUE(engine.CreateMap(kMap, {}).ok());
+  EXPECT_TRUE(engine.CreateMap(kMap, options).ok());
   EXPECT_TRUE(engine.AddSensor(kMap, camera).ok());
   for (const engine::FrameInput& f : frames) {
     auto r = engine.Ingest(f);
@@ -64,7 +65,8 @@ std::vector<engine::IngestResult> RunUninterrupted(
 void ExpectReloadContinuesBitForBit(
     const std::vector<engine::FrameInput>& frames,
     const std::vector<engine::IngestResult>& want, int stop, Backend backend,
-    const engine::SensorConfig& camera = CameraConfig()) {
+    const engine::SensorConfig& camera = CameraConfig(),
+    const engine::MapOptions& options = {}) {
   ASSERT_EQ(want.size(), frames.size());
   const int kStop = stop;
 
@@ -76,7 +78,7 @@ void ExpectReloadContinuesBitForBit(
     ASSERT_NE(store, nullptr);
     engine::MapEngine engine(store.get(), engine_options);
     ASSERT_TRUE(engine.Open().ok());
-    ASSERT_TRUE(engine.CreateMap(kMap, {}).ok());
+    ASSERT_TRUE(engine.CreateMap(kMap, options).ok());
     ASSERT_TRUE(engine.AddSensor(kMap, camera).ok());
     for (int i = 0; i < kStop; ++i) {
       auto r = engine.Ingest(frames[i]);
@@ -113,6 +115,10 @@ void ExpectReloadContinuesBitForBit(
   }
 }
 
+// A loop closure's trigger low enough that the small lap's closing edges
+// start a solve.
+constexpr double kLowTriggerChi2 = 1.0;
+
 // On SQLite and on PostgreSQL (issue 18).
 class EnginePersistenceTest : public ::testing::TestWithParam<Backend> {};
 
@@ -123,10 +129,16 @@ INSTANTIATE_TEST_SUITE_P(Stores, EnginePersistenceTest,
 
 TEST_P(EnginePersistenceTest, ReloadedMapContinuesBitForBit) {
   cv::setNumThreads(1);
-  // A lap and a fifth: the loop closes near frame 28.
+  // A lap and a fifth: the loop closes near frame 28. The odometry over the
+  // photographs is good enough that the closing edges disagree with the
+  // graph by less than the default trigger, so the trigger is lowered: the
+  // test is of the replay of a solve, not of when one is due.
   const std::vector<engine::FrameInput> frames = MakeFrames(36, false);
   ASSERT_EQ(frames.size(), 36u);
-  const std::vector<engine::IngestResult> want = RunUninterrupted(frames);
+  engine::MapOptions options;
+  options.loop_closure.trigger_chi2 = kLowTriggerChi2;
+  const std::vector<engine::IngestResult> want =
+      RunUninterrupted(frames, CameraConfig(), options);
   ASSERT_EQ(want.size(), frames.size());
   // Checkpoints after 7, 14, 21 and 28 frames, then 4 to replay (the loop
   // closes in them), then 4 more after the restart.
@@ -136,7 +148,8 @@ TEST_P(EnginePersistenceTest, ReloadedMapContinuesBitForBit) {
   int optimized = 0;
   for (int i = 28; i < kStop; ++i) optimized += want[i].map_optimized;
   EXPECT_GT(optimized, 0);
-  ExpectReloadContinuesBitForBit(frames, want, kStop, GetParam());
+  ExpectReloadContinuesBitForBit(frames, want, kStop, GetParam(),
+                                 CameraConfig(), options);
 }
 
 // The same with uint8 prototypes and dithered rounding: the rounding is a

@@ -574,9 +574,13 @@ TEST_F(MapEngineTest, FalseRevisitsInARealRunBarelyMoveTheMap) {
       "a wrong prior %.4f m, a prior 3 m off %.4f m\n",
       clean, look_alike, wrong_prior, far_prior);
   EXPECT_LT(clean, 0.05);
-  EXPECT_LT(look_alike, 1.1 * clean);
-  EXPECT_LT(wrong_prior, 1.1 * clean);
-  EXPECT_LT(far_prior, 1.1 * clean);
+  // Within 10% of the clean map, or 2 mm: the clean map is now a few
+  // millimetres off (4.6 mm), where 10% is a fraction of a millimetre;
+  // before the guard a wrong prior took it to 0.87 m.
+  const double bound = std::max(1.1 * clean, clean + 0.002);
+  EXPECT_LT(look_alike, bound);
+  EXPECT_LT(wrong_prior, bound);
+  EXPECT_LT(far_prior, bound);
 }
 
 TEST_F(MapEngineTest, DuplicateSequenceReturnsStoredResult) {
