@@ -35,9 +35,11 @@ find_package(ZLIB REQUIRED)
 target_link_libraries(descriptor_file_fuzzer PRIVATE topomap_proto
     absl::strings ZLIB::ZLIB)
 
-# Only the conversion file of server/, not the whole service.
+# Only the conversion files of server/ (proto_conversion and the world
+# frame it converts through), not the whole service.
 topomap_add_fuzzer(proto_conversion_fuzzer
-    ${PROJECT_SOURCE_DIR}/server/proto_conversion.cc)
+    ${PROJECT_SOURCE_DIR}/server/proto_conversion.cc
+    ${PROJECT_SOURCE_DIR}/server/world_frame.cc)
 target_link_libraries(proto_conversion_fuzzer PRIVATE topomap_engine
     topomap_proto)
 
