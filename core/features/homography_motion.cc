@@ -64,16 +64,20 @@ Eigen::Matrix3d Umeyama(const std::vector<cv::Point2f>& src,
   return h;
 }
 
+// Where the similarity `h` puts `s`, less `d`, pixels.
+Eigen::Vector2d SimilarityResidual(const Eigen::Matrix3d& h,
+                                   const cv::Point2f& s, const cv::Point2f& d) {
+  return h.topLeftCorner<2, 2>() * Eigen::Vector2d(s.x, s.y) +
+         h.topRightCorner<2, 1>() - Eigen::Vector2d(d.x, d.y);
+}
+
 std::vector<int> SimilarityInliers(const std::vector<cv::Point2f>& src,
                                    const std::vector<cv::Point2f>& dst,
                                    const Eigen::Matrix3d& h, double threshold) {
   std::vector<int> idx;
   const double t2 = threshold * threshold;
   for (int i = 0; i < static_cast<int>(src.size()); ++i) {
-    const Eigen::Vector2d p =
-        h.topLeftCorner<2, 2>() * Eigen::Vector2d(src[i].x, src[i].y) +
-        h.topRightCorner<2, 1>();
-    if ((p - Eigen::Vector2d(dst[i].x, dst[i].y)).squaredNorm() <= t2) {
+    if (SimilarityResidual(h, src[i], dst[i]).squaredNorm() <= t2) {
       idx.push_back(i);
     }
   }
@@ -129,12 +133,7 @@ absl::StatusOr<Eigen::Matrix3d> FitSimilarity(
   for (int round = 0; round < 2 && idx.size() >= 8; ++round) {
     std::vector<double> r;
     r.reserve(idx.size());
-    for (int i : idx) {
-      const Eigen::Vector2d p =
-          h.topLeftCorner<2, 2>() * Eigen::Vector2d(src[i].x, src[i].y) +
-          h.topRightCorner<2, 1>();
-      r.push_back((p - Eigen::Vector2d(dst[i].x, dst[i].y)).norm());
-    }
+    for (int i : idx) r.push_back(SimilarityResidual(h, src[i], dst[i]).norm());
     std::vector<double> sorted = r;
     std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2,
                      sorted.end());
